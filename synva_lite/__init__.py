@@ -1,0 +1,39 @@
+"""synva_lite: synthetic vessel meshes with intracranial aneurysms (a compact SynVA).
+
+The main entry points:
+
+- :func:`generate_vessel` -- a SynVA-P1 healthy bifurcation;
+- :func:`generate_sample` -- a complete labeled sample (vessel + aneurysm);
+- :func:`load_sample` -- read a sample folder;
+- :func:`morphology` -- the 18 morphological parameters.
+"""
+
+from __future__ import annotations
+
+import logging
+
+__version__ = "0.1.0"
+
+from .errors import SynVAError, SynVAFormatError, SynVAGenerationError, SynVAInputError  # noqa: E402
+from .params import override  # noqa: E402
+from .procedural.vessel import HealthyVessel, VesselParams, generate_vessel  # noqa: E402
+
+logging.getLogger(__name__).addHandler(logging.NullHandler())
+
+
+def __getattr__(name):  # lazy: keep `import synva_lite` light
+    if name in ("generate_sample", "SampleParams"):
+        from .procedural import assemble
+        return getattr(assemble, name)
+    if name in ("SynVASample", "load_sample"):
+        from . import sample
+        return getattr(sample, name)
+    if name in ("morphology", "Morphology"):
+        from . import morphology as _m
+        return getattr(_m, name if name == "Morphology" else "compute_morphology")
+    raise AttributeError(f"module 'synva_lite' has no attribute {name!r}")
+
+
+__all__ = ["__version__", "generate_vessel", "VesselParams", "HealthyVessel", "override", "SynVAError",
+           "SynVAInputError", "SynVAGenerationError", "SynVAFormatError", "generate_sample", "SampleParams",
+           "SynVASample", "load_sample", "morphology", "Morphology"]

@@ -1,0 +1,1 @@
+"""Geometry building blocks: SDF, meshing, noise, remeshing, curvature, mesh topology."""

@@ -1,0 +1,99 @@
+"""Marching cubes and mesh cleaning (paper, Appendix SynVA-P1, "Meshing")."""
+
+from __future__ import annotations
+
+import numpy as np
+import trimesh
+from skimage import measure
+
+from ..errors import SynVAInputError
+from .sdf import Grid
+
+
+def as_mesh(vertices, faces) -> trimesh.Trimesh:
+    """A :class:`trimesh.Trimesh` that keeps the given vertex order (``process=False``)."""
+    v = np.asarray(vertices, dtype=np.float64)
+    f = np.asarray(faces, dtype=np.int64)
+    if v.ndim != 2 or v.shape[1] != 3:
+        raise SynVAInputError(f"vertices must have shape (n, 3), got {v.shape}")
+    if f.ndim != 2 or f.shape[1] != 3:
+        raise SynVAInputError(f"faces must have shape (m, 3), got {f.shape}")
+    if f.size and (f.min() < 0 or f.max() >= len(v)):
+        raise SynVAInputError(f"faces index vertices 0..{len(v) - 1}, got indices {f.min()}..{f.max()}")
+    return trimesh.Trimesh(v, f, process=False)
+
+
+def marching_cubes(grid: Grid, *, level: float = 0.0) -> trimesh.Trimesh:
+    """Extract the ``level`` iso-surface of a grid (negative inside) as an outward-oriented mesh.
+
+    Parameters
+    ----------
+    grid : Grid
+        Field values on a regular lattice; the iso-surface must not touch the grid border.
+    level : float
+        Iso-value, 0 for the SDF surface.
+    """
+    vals = grid.values
+    if vals.ndim != 3 or min(vals.shape) < 2:
+        raise SynVAInputError(f"grid.values must be a 3-D array with >= 2 points per axis, got {vals.shape}")
+    border = np.concatenate([vals[[0, -1]].ravel(), vals[:, [0, -1]].ravel(), vals[:, :, [0, -1]].ravel()])
+    if np.any(border <= level):
+        raise SynVAInputError("the surface touches the grid border; enlarge the grid (pad) so it is closed")
+    verts, faces, _, _ = measure.marching_cubes(vals, level=level, spacing=(grid.voxel,) * 3,
+                                                gradient_direction="ascent", allow_degenerate=True)
+    mesh = as_mesh(verts + grid.origin, faces)
+    if mesh.volume < 0:  # orientation guard (skimage conventions have changed between releases)
+        mesh.invert()
+    return mesh
+
+
+def clean_mesh(mesh: trimesh.Trimesh, *, merge_tol: float = 1e-6) -> trimesh.Trimesh:
+    """Merge close vertices, drop degenerate and duplicate faces, unreferenced vertices, non-finite
+    values; fix the winding so that normals point outwards; recompute vertex normals.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+    merge_tol : float
+        Vertices closer than this (absolute units, via rounding) are merged.
+
+    Returns
+    -------
+    trimesh.Trimesh
+        A new mesh (the input is left untouched).
+
+    Notes
+    -----
+    Faces that become degenerate by index (two corners merged) are removed; collinear slivers with
+    three distinct corners are kept, since deleting them would open the surface (remeshing removes
+    them later).
+    """
+    v = np.asarray(mesh.vertices, dtype=float)
+    f = np.asarray(mesh.faces, dtype=np.int64)
+    finite = np.all(np.isfinite(v), axis=1)
+    if not finite.all():
+        f = f[finite[f].all(axis=1)]
+    key = np.round(v / merge_tol).astype(np.int64)
+    key[~finite] = np.iinfo(np.int64).min
+    _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
+    f = inverse.reshape(-1)[f]
+    v = v[first]
+    ok = (f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])
+    f = f[ok]
+    _, uniq = np.unique(np.sort(f, axis=1), axis=0, return_index=True)
+    f = f[np.sort(uniq)]
+    used = np.zeros(len(v), bool)
+    used[f.ravel()] = True
+    remap = np.cumsum(used) - 1
+    out = as_mesh(v[used], remap[f])
+    if out.is_watertight:
+        trimesh.repair.fix_normals(out)
+    else:
+        trimesh.repair.fix_winding(out)
+    out._cache.clear()
+    return out
+
+
+def euler_characteristic(mesh: trimesh.Trimesh) -> int:
+    """``V - E + F`` counting unique edges."""
+    return int(len(mesh.vertices) - len(mesh.edges_unique) + len(mesh.faces))

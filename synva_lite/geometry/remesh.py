@@ -1,0 +1,73 @@
+"""Isotropic explicit remeshing through pymeshlab (paper, Appendix SynVA-P1, "Remesh")."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pymeshlab
+import trimesh
+
+from ..errors import SynVAInputError, check_range
+from .meshing import as_mesh
+
+
+@dataclass(frozen=True)
+class RemeshParams:
+    """Isotropic remeshing (the paper gives no numbers).
+
+    Attributes
+    ----------
+    relative_edge_length : float
+        Target edge length as a fraction of the parent radius (0.25: about 11 edges around the
+        thinnest child the sampling allows).
+    iterations : int
+        Remeshing iterations (3; 10 costs twice the time for a barely different mesh).
+    feature_angle : float
+        Crease angle in degrees kept as a feature (pymeshlab ``featuredeg``).
+    """
+
+    relative_edge_length: float = 0.25
+    iterations: int = 3
+    feature_angle: float = 30.0
+
+    def __post_init__(self):
+        check_range("relative_edge_length", self.relative_edge_length, 0.0, lo_open=True)
+        if int(self.iterations) != self.iterations or self.iterations < 0:
+            raise SynVAInputError(f"iterations must be a non-negative integer, got {self.iterations!r}")
+        check_range("feature_angle", self.feature_angle, 0.0, 180.0)
+
+
+def to_meshset(mesh: trimesh.Trimesh) -> pymeshlab.MeshSet:
+    ms = pymeshlab.MeshSet()
+    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=np.asarray(mesh.vertices, dtype=np.float64),
+                               face_matrix=np.asarray(mesh.faces, dtype=np.int32)))
+    return ms
+
+
+def from_meshset(ms: pymeshlab.MeshSet) -> trimesh.Trimesh:
+    m = ms.current_mesh()
+    return as_mesh(m.vertex_matrix(), m.face_matrix())
+
+
+def isotropic_remesh(mesh: trimesh.Trimesh, target_length: float, *, iterations: int = 3,
+                     feature_angle: float = 30.0) -> trimesh.Trimesh:
+    """Remesh towards edges of ``target_length`` (absolute units); returns a new mesh.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+    target_length : float
+        Target edge length, > 0.
+    iterations : int
+        pymeshlab ``iterations``.
+    feature_angle : float
+        pymeshlab ``featuredeg``.
+    """
+    check_range("target_length", target_length, 0.0, lo_open=True)
+    if iterations == 0:
+        return mesh.copy()
+    ms = to_meshset(mesh)
+    ms.meshing_isotropic_explicit_remeshing(targetlen=pymeshlab.PureValue(float(target_length)),
+                                            iterations=int(iterations), featuredeg=float(feature_angle))
+    return from_meshset(ms)

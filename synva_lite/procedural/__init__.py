@@ -1,0 +1,1 @@
+"""SynVA-P1, the procedural model: centerlines, healthy vessel, ostium, aneurysm, assembly."""

@@ -1,0 +1,94 @@
+"""Off-screen pictures with pyvista: fixed camera, window size and label colours.
+
+Importing this module sets ``VTK_DEFAULT_OPENGL_WINDOW=vtkEGLRenderWindow`` (unless already set)
+before pyvista loads, so that no X warning lands in notebook outputs.
+"""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
+
+import numpy as np  # noqa: E402
+
+#: Label colours (RGB 0-255): vessel grey-blue, aneurysm red, ostium yellow.
+LABEL_COLORS = np.array([[170, 185, 205], [215, 60, 50], [250, 210, 40]], dtype=np.uint8)
+LABEL_NAMES = ("vessel", "aneurysm", "ostium")
+
+
+def _pv():
+    import pyvista as pv
+
+    pv.OFF_SCREEN = True
+    return pv
+
+
+def to_polydata(vertices, faces):
+    """A :class:`pyvista.PolyData` from triangle arrays."""
+    pv = _pv()
+    f = np.asarray(faces, dtype=np.int64)
+    cells = np.hstack([np.full((len(f), 1), 3, dtype=np.int64), f]).ravel()
+    return pv.PolyData(np.asarray(vertices, dtype=float), cells)
+
+
+def label_rgb(labels) -> np.ndarray:
+    """Per-vertex RGB (n, 3) uint8 from labels 0/1/2."""
+    return LABEL_COLORS[np.asarray(labels, dtype=int)]
+
+
+def render_meshes(items, path=None, *, shape=None, window_size=(900, 600), view=(1.0, -1.0, 0.6),
+                  show_edges=False, titles=None, point_size=None, background="white", zoom=1.0):
+    """Render a grid of meshes off-screen and write a PNG (or return the image array).
+
+    Parameters
+    ----------
+    items : sequence
+        Each item is a :class:`trimesh.Trimesh`, or a tuple ``(mesh, labels)`` (labels colour the
+        vertices), or a tuple ``(points, labels)`` with ``points`` an (n, 3) array (point cloud).
+    path : str or pathlib.Path, optional
+        PNG file to write; when ``None`` the RGB image array is returned.
+    shape : (rows, cols), optional
+        Subplot grid; defaults to one row.
+    view : (3,) float
+        Camera direction (from the focal point towards the camera), identical for every panel.
+    """
+    pv = _pv()
+    items = list(items)
+    if not items:
+        from .errors import SynVAInputError
+
+        raise SynVAInputError("items must hold at least one mesh")
+    shape = shape or (1, len(items))
+    pl = pv.Plotter(off_screen=True, shape=shape, window_size=list(window_size), border=False)
+    pl.set_background(background)
+    for i, it in enumerate(items):
+        pl.subplot(i // shape[1], i % shape[1])
+        labels = None
+        if isinstance(it, tuple):
+            it, labels = it
+        if isinstance(it, np.ndarray):
+            poly = pv.PolyData(np.asarray(it, float))
+            kw = dict(render_points_as_spheres=True, point_size=point_size or 4)
+        else:
+            poly = to_polydata(it.vertices, it.faces)
+            kw = dict(smooth_shading=True, show_edges=show_edges, edge_color="#333333", line_width=0.5)
+        if labels is not None:
+            poly.point_data["rgb"] = label_rgb(labels)
+            pl.add_mesh(poly, scalars="rgb", rgb=True, **kw)
+        else:
+            pl.add_mesh(poly, color="#c8d2e0", **kw)
+        if titles is not None:
+            pl.add_text(str(titles[i]), font_size=9, color="black")
+        d = np.asarray(view, float)
+        d /= np.linalg.norm(d)
+        pl.view_vector(d, viewup=(0.0, 0.0, 1.0) if abs(d[2]) < 0.95 else (0.0, 1.0, 0.0))
+        pl.reset_camera()
+        pl.camera.zoom(zoom)
+    if path is not None:
+        pl.screenshot(str(path))
+        pl.close()
+        return str(path)
+    img = pl.screenshot(return_img=True)
+    pl.close()
+    return img
