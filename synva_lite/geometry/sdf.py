@@ -14,6 +14,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
 from ..errors import SynVAInputError, check_range
 
@@ -34,15 +35,12 @@ class SDFParams:
         Half-width of the exactly evaluated band, in voxels (>= 1.5; 2 by default).
     pad : int
         Extra voxels around the tight box, so that the surface is closed (>= 2).
-    chunk : int
-        Segments evaluated together (a speed knob only).
     """
 
     bound: float = 20.0
     resolution: int = 200
     band: float = 2.0
     pad: int = 2
-    chunk: int = 6
 
     def __post_init__(self):
         check_range("bound", self.bound, 0.0, lo_open=True)
@@ -51,8 +49,6 @@ class SDFParams:
         check_range("band", self.band, 1.5)
         if int(self.pad) != self.pad or self.pad < 2:
             raise SynVAInputError(f"pad must be an integer >= 2, got {self.pad!r}")
-        if int(self.chunk) != self.chunk or self.chunk < 1:
-            raise SynVAInputError(f"chunk must be a positive integer, got {self.chunk!r}")
 
     @property
     def voxel(self) -> float:
@@ -140,8 +136,8 @@ def tight_box(polylines, radii, params: SDFParams = SDFParams()):
 def narrow_band_sdf(polylines, radii, params: SDFParams = SDFParams()) -> Grid:
     """Capsule-union SDF on a tight window of the paper's lattice, exact within the band.
 
-    Each chunk of consecutive segments updates only the grid points in its bounding box grown by
-    ``radius + band``: inside points and band points get exact values; points farther than the
+    Each segment updates only the grid points in its bounding box grown by ``radius + band``
+    (a numba loop): inside points and band points get exact values; points farther than the
     band keep a positive value (at least ``band``), so the sign is right everywhere.
 
     Returns
@@ -154,22 +150,40 @@ def narrow_band_sdf(polylines, radii, params: SDFParams = SDFParams()) -> Grid:
     lo, shape = tight_box(polylines, radii, params)
     origin = -params.bound + h * lo
     cap = params.band * h
-    values = np.full(tuple(shape), cap)
+    values = np.full(tuple(int(x) for x in shape), cap)
     for p, r in zip(polylines, radii):
-        reach = r + cap
-        for s in range(0, len(p) - 1, params.chunk):
-            a = p[s:s + params.chunk]
-            b = p[s + 1:s + params.chunk + 1]
-            a = a[: len(b)]
-            seg = np.concatenate([a, b])
-            i0 = np.maximum(np.floor((seg.min(axis=0) - reach - origin) / h).astype(int), 0)
-            i1 = np.minimum(np.ceil((seg.max(axis=0) + reach - origin) / h).astype(int) + 1, shape)
-            axes = [origin[d] + h * np.arange(i0[d], i1[d]) for d in range(3)]
-            X = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
-            dist = segment_distance(X, a, b).min(axis=1) - r
-            view = values[i0[0]:i1[0], i0[1]:i1[1], i0[2]:i1[2]]
-            np.minimum(view, dist.reshape(view.shape), out=view)
+        _band_update(values, np.ascontiguousarray(p), float(r), origin.astype(np.float64), float(h), float(cap))
     return Grid(values=values, origin=origin, voxel=h)
+
+
+@njit(cache=True)
+def _band_update(values, poly, r, origin, h, cap):
+    """values = min(values, dist(grid point, segment) - r) over the boxes of each segment."""
+    nx, ny, nz = values.shape
+    reach = r + cap
+    for s in range(poly.shape[0] - 1):
+        ax, ay, az = poly[s, 0], poly[s, 1], poly[s, 2]
+        bx, by, bz = poly[s + 1, 0], poly[s + 1, 1], poly[s + 1, 2]
+        ex, ey, ez = bx - ax, by - ay, bz - az
+        ee = max(ex * ex + ey * ey + ez * ez, 1e-300)
+        i0 = max(int(np.floor((min(ax, bx) - reach - origin[0]) / h)), 0)
+        i1 = min(int(np.ceil((max(ax, bx) + reach - origin[0]) / h)) + 1, nx)
+        j0 = max(int(np.floor((min(ay, by) - reach - origin[1]) / h)), 0)
+        j1 = min(int(np.ceil((max(ay, by) + reach - origin[1]) / h)) + 1, ny)
+        k0 = max(int(np.floor((min(az, bz) - reach - origin[2]) / h)), 0)
+        k1 = min(int(np.ceil((max(az, bz) + reach - origin[2]) / h)) + 1, nz)
+        for i in range(i0, i1):
+            px = origin[0] + h * i - ax
+            for j in range(j0, j1):
+                py = origin[1] + h * j - ay
+                for k in range(k0, k1):
+                    pz = origin[2] + h * k - az
+                    t = (px * ex + py * ey + pz * ez) / ee
+                    t = min(max(t, 0.0), 1.0)
+                    dx, dy, dz = px - t * ex, py - t * ey, pz - t * ez
+                    d = np.sqrt(dx * dx + dy * dy + dz * dz) - r
+                    if d < values[i, j, k]:
+                        values[i, j, k] = d
 
 
 def dense_sdf(polylines, radii, params: SDFParams = SDFParams(), *, window=None) -> Grid:

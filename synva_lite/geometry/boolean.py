@@ -1,0 +1,57 @@
+"""Boolean union with per-triangle provenance through manifold3d.
+
+Each input is wrapped with ``.as_original()``, so the output mesh reports, for every triangle, the
+input it came from (``run_original_id``): exact labels at no cost.
+"""
+
+from __future__ import annotations
+
+import manifold3d
+import numpy as np
+import trimesh
+
+from ..errors import SynVAGenerationError
+from .meshing import as_mesh
+
+
+def _to_manifold(mesh: trimesh.Trimesh, name: str) -> manifold3d.Manifold:
+    mg = manifold3d.Mesh(vert_properties=np.asarray(mesh.vertices, dtype=np.float32),
+                         tri_verts=np.asarray(mesh.faces, dtype=np.uint32))
+    m = manifold3d.Manifold(mg)
+    if m.status() != manifold3d.Error.NoError or m.is_empty():
+        raise SynVAGenerationError(f"{name} is not a closed manifold mesh ({m.status()})")
+    return m
+
+
+def union_with_provenance(meshes) -> tuple[trimesh.Trimesh, np.ndarray]:
+    """Union of closed meshes; returns the mesh and, per face, the index of its source mesh.
+
+    Parameters
+    ----------
+    meshes : sequence of trimesh.Trimesh
+        Closed, consistently oriented meshes.
+
+    Returns
+    -------
+    mesh : trimesh.Trimesh
+    source : (m,) int
+        ``source[f]`` is the index in ``meshes`` of the input that face ``f`` came from.
+    """
+    parts = [_to_manifold(m, f"meshes[{i}]").as_original() for i, m in enumerate(meshes)]
+    ids = [p.original_id() for p in parts]
+    out = parts[0]
+    for p in parts[1:]:
+        out = out + p
+    if out.is_empty():
+        raise SynVAGenerationError("boolean union produced an empty mesh")
+    mg = out.to_mesh()
+    tri = np.asarray(mg.tri_verts, dtype=np.int64)
+    verts = np.asarray(mg.vert_properties, dtype=np.float64)[:, :3]
+    run_index = np.asarray(mg.run_index, dtype=np.int64)
+    run_id = np.asarray(mg.run_original_id, dtype=np.int64)
+    per_run = np.repeat(run_id, np.diff(run_index) // 3)
+    lookup = {int(oid): k for k, oid in enumerate(ids)}
+    source = np.array([lookup[int(o)] for o in per_run], dtype=np.int64) if len(per_run) else np.zeros(0, int)
+    if len(source) != len(tri):
+        raise SynVAGenerationError("boolean union: provenance does not cover every triangle")
+    return as_mesh(verts, tri), source

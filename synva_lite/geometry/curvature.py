@@ -1,0 +1,41 @@
+"""Per-vertex mean curvature by algebraic point set surfaces (APSS) through pymeshlab.
+
+pymeshlab's APSS 'Mean' is ``k1 + k2`` (twice the mean curvature); we return ``H = (k1 + k2) / 2``,
+positive where the surface is convex for outward normals (a sphere of radius R gives 1/R). Its
+'K1'/'K2' types crash the process, and the default ``filterscale=2`` is noisy on fine meshes, so
+we use 4.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pymeshlab
+import trimesh
+
+from ..errors import check_range
+from .remesh import to_meshset
+
+
+def apss_mean_curvature(mesh: trimesh.Trimesh, *, filter_scale: float = 4.0) -> np.ndarray:
+    """Mean curvature ``H`` (n,) at every vertex.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+        Outward-oriented surface.
+    filter_scale : float
+        APSS ``filterscale`` (neighbourhood size in average edge lengths); 4 to 8 are stable.
+    """
+    check_range("filter_scale", filter_scale, 0.0, lo_open=True)
+    ms = to_meshset(mesh)
+    ms.compute_curvature_and_color_apss_per_vertex(filterscale=float(filter_scale), curvaturetype="Mean")
+    q = np.asarray(ms.current_mesh().vertex_scalar_array(), dtype=float) / 2.0
+    bad = ~np.isfinite(q)
+    if bad.any():  # APSS can fail on isolated vertices: fill from the neighbours' median
+        nb = mesh.vertex_neighbors
+        for i in np.flatnonzero(bad):
+            vals = q[list(nb[i])]
+            vals = vals[np.isfinite(vals)]
+            q[i] = np.median(vals) if len(vals) else 0.0
+    return q
+

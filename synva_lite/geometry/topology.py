@@ -1,0 +1,93 @@
+"""Mesh topology helpers: boundary loops, label regions, vertex rings."""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.sparse as sp
+from scipy.sparse.csgraph import connected_components
+
+from ..errors import SynVAInputError
+
+
+def boundary_edges(faces) -> np.ndarray:
+    """Directed boundary edges (k, 2): edges used by exactly one face, in face orientation."""
+    f = np.asarray(faces, dtype=np.int64)
+    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    key = np.sort(e, axis=1)
+    _, inv, cnt = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    return e[cnt[inv.reshape(-1)] == 1]
+
+
+def boundary_loops(faces) -> list[np.ndarray]:
+    """Ordered boundary loops (list of vertex-id arrays), longest first.
+
+    Raises
+    ------
+    SynVAInputError
+        When a boundary vertex has more than one outgoing boundary edge (non-manifold boundary).
+    """
+    be = boundary_edges(faces)
+    if len(be) == 0:
+        return []
+    nxt = {}
+    for a, b in be:
+        if a in nxt:
+            raise SynVAInputError(f"non-manifold boundary at vertex {int(a)}")
+        nxt[int(a)] = int(b)
+    loops, seen = [], set()
+    for start in list(nxt):
+        if start in seen:
+            continue
+        loop, v = [], start
+        while v not in seen:
+            seen.add(v)
+            loop.append(v)
+            v = nxt.get(v)
+            if v is None:
+                raise SynVAInputError("open boundary chain (boundary edges do not close into loops)")
+        loops.append(np.array(loop, dtype=np.int64))
+    loops.sort(key=len, reverse=True)
+    return loops
+
+
+def vertex_adjacency(faces, n_vertices: int) -> sp.csr_matrix:
+    """Symmetric vertex adjacency matrix (n, n) from triangle faces."""
+    f = np.asarray(faces, dtype=np.int64)
+    i = np.concatenate([f[:, 0], f[:, 1], f[:, 2], f[:, 1], f[:, 2], f[:, 0]])
+    j = np.concatenate([f[:, 1], f[:, 2], f[:, 0], f[:, 0], f[:, 1], f[:, 2]])
+    A = sp.coo_matrix((np.ones(len(i), dtype=np.int8), (i, j)), shape=(n_vertices, n_vertices)).tocsr()
+    A.data[:] = 1
+    return A
+
+
+def region_components(adjacency: sp.csr_matrix, mask) -> tuple[int, np.ndarray]:
+    """Connected components of the vertices in ``mask`` (labels -1 outside the mask)."""
+    mask = np.asarray(mask, bool)
+    idx = np.flatnonzero(mask)
+    sub = adjacency[idx][:, idx]
+    n, lab = connected_components(sub, directed=False)
+    out = np.full(len(mask), -1, dtype=np.int64)
+    out[idx] = lab
+    return n, out
+
+
+def k_ring(adjacency: sp.csr_matrix, seeds, k: int) -> np.ndarray:
+    """Boolean mask of the vertices within ``k`` edges of ``seeds``."""
+    n = adjacency.shape[0]
+    m = np.zeros(n, bool)
+    m[np.asarray(seeds, dtype=np.int64)] = True
+    for _ in range(int(k)):
+        m = m | (adjacency @ m.astype(np.int8) > 0)
+    return m
+
+
+def check_labels(labels, n_vertices: int, *, name: str = "labels") -> np.ndarray:
+    lab = np.asarray(labels)
+    if lab.shape != (n_vertices,):
+        raise SynVAInputError(f"{name} must have one entry per vertex ({n_vertices}), got shape {lab.shape}")
+    if lab.size and (not np.issubdtype(lab.dtype, np.integer) and not np.all(np.mod(lab, 1) == 0)):
+        raise SynVAInputError(f"{name} must be integers in {{0, 1, 2}}")
+    bad = ~np.isin(lab, (0, 1, 2))
+    if bad.any():
+        raise SynVAInputError(f"{name} must be in {{0, 1, 2}}, got values {sorted(set(lab[bad].tolist()))[:5]}")
+    return lab.astype(np.int8)

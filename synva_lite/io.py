@@ -1,0 +1,156 @@
+"""Atomic file writing and a small, exact binary PLY writer/reader.
+
+Files are written to a temporary name in the same folder and renamed, so that a reader never sees
+a half-written file. The PLY files are plain ``binary_little_endian 1.0`` with float64 vertex
+coordinates, which trimesh, meshio, MeshLab, ParaView and Open3D read.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+from pathlib import Path
+
+import numpy as np
+
+from .errors import SynVAFormatError
+
+_PLY_TYPES = {np.dtype("<f8"): "double", np.dtype("<f4"): "float", np.dtype("u1"): "uchar",
+              np.dtype("i1"): "char", np.dtype("<i4"): "int", np.dtype("<u4"): "uint"}
+_PLY_NAMES = {v: k for k, v in _PLY_TYPES.items()}
+_PLY_NAMES.update({"float64": np.dtype("<f8"), "float32": np.dtype("<f4"), "uint8": np.dtype("u1"),
+                   "int8": np.dtype("i1"), "int32": np.dtype("<i4"), "uint32": np.dtype("<u4")})
+
+
+def write_bytes_atomic(path, data: bytes) -> Path:
+    """Write ``data`` to ``path`` through a temporary file and an atomic rename."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as fh:
+            fh.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+def write_json_atomic(path, obj) -> Path:
+    return write_bytes_atomic(path, (json.dumps(obj, indent=2, sort_keys=True, default=_json_default) + "\n").encode())
+
+
+def _json_default(o):
+    if isinstance(o, np.integer):
+        return int(o)
+    if isinstance(o, np.floating):
+        return float(o)
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(f"{type(o).__name__} is not JSON serialisable")
+
+
+def npy_bytes(arr) -> bytes:
+    import io
+
+    buf = io.BytesIO()
+    np.save(buf, np.asarray(arr), allow_pickle=False)
+    return buf.getvalue()
+
+
+def ply_bytes(vertices, faces=None, *, normals=None, colors=None, scalars=None) -> bytes:
+    """Binary PLY: float64 ``x y z``, optional ``nx ny nz``, ``red green blue`` (uchar), named
+    scalars (dict name -> array), and optional triangle faces (``vertex_indices``, int32)."""
+    v = np.asarray(vertices, dtype="<f8")
+    cols = [("x", v[:, 0]), ("y", v[:, 1]), ("z", v[:, 2])]
+    if normals is not None:
+        n = np.asarray(normals, dtype="<f8")
+        cols += [("nx", n[:, 0]), ("ny", n[:, 1]), ("nz", n[:, 2])]
+    if colors is not None:
+        c = np.asarray(colors, dtype="u1")
+        cols += [("red", c[:, 0]), ("green", c[:, 1]), ("blue", c[:, 2])]
+    for name, arr in (scalars or {}).items():
+        a = np.asarray(arr)
+        a = a.astype("<i4") if a.dtype.kind in "iub" else a.astype("<f8")
+        cols.append((name, a))
+    vt = np.dtype([(name, a.dtype.newbyteorder("<") if a.dtype.itemsize > 1 else a.dtype) for name, a in cols])
+    rec = np.empty(len(v), dtype=vt)
+    for name, a in cols:
+        rec[name] = a
+    header = ["ply", "format binary_little_endian 1.0", "comment synva_lite", f"element vertex {len(v)}"]
+    header += [f"property {_PLY_TYPES[np.dtype(vt[name])]} {name}" for name, _ in cols]
+    body = rec.tobytes()
+    if faces is not None:
+        f = np.asarray(faces, dtype="<i4")
+        header += [f"element face {len(f)}", "property list uchar int vertex_indices"]
+        frec = np.empty(len(f), dtype=np.dtype([("n", "u1"), ("i", "<i4", (3,))]))
+        frec["n"] = 3
+        frec["i"] = f
+        body += frec.tobytes()
+    header.append("end_header")
+    return ("\n".join(header) + "\n").encode("ascii") + body
+
+
+def write_ply_atomic(path, vertices, faces=None, **kw) -> Path:
+    return write_bytes_atomic(path, ply_bytes(vertices, faces, **kw))
+
+
+def read_ply(path) -> dict:
+    """Read a PLY written by :func:`ply_bytes` (binary little endian, triangles).
+
+    Returns a dict with ``vertex`` (structured array) and ``faces`` ((m, 3) int64 or None).
+    Raises :class:`SynVAFormatError` naming the file when it is missing, truncated or foreign.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise SynVAFormatError(f"missing file: {path}")
+    data = path.read_bytes()
+    end = data.find(b"end_header\n")
+    if not data.startswith(b"ply\n") or end < 0:
+        raise SynVAFormatError(f"{path}: not a PLY file (no header)")
+    lines = data[:end].decode("ascii", "replace").splitlines()
+    if "format binary_little_endian 1.0" not in lines:
+        raise SynVAFormatError(f"{path}: only binary_little_endian PLY is supported here")
+    elements, cur = [], None
+    for ln in lines:
+        parts = ln.split()
+        if parts[:1] == ["element"]:
+            cur = [parts[1], int(parts[2]), []]
+            elements.append(cur)
+        elif parts[:1] == ["property"] and cur is not None:
+            if parts[1] == "list":
+                cur[2].append(("__list__", parts[2], parts[3], parts[4]))
+            else:
+                if parts[1] not in _PLY_NAMES:
+                    raise SynVAFormatError(f"{path}: unsupported PLY property type {parts[1]!r}")
+                cur[2].append((parts[2], _PLY_NAMES[parts[1]]))
+    off = end + len(b"end_header\n")
+    out = {"vertex": None, "faces": None}
+    for name, count, props in elements:
+        if props and props[0][0] == "__list__":
+            dt = np.dtype([("n", _PLY_NAMES[props[0][1]]), ("i", _PLY_NAMES[props[0][2]], (3,))])
+        else:
+            dt = np.dtype(props)
+        nbytes = dt.itemsize * count
+        if off + nbytes > len(data):
+            raise SynVAFormatError(f"{path}: truncated ({len(data)} bytes, the header announces more)")
+        arr = np.frombuffer(data, dtype=dt, count=count, offset=off)
+        off += nbytes
+        if name == "vertex":
+            out["vertex"] = arr
+        elif name == "face":
+            if count and np.any(arr["n"] != 3):
+                raise SynVAFormatError(f"{path}: only triangle faces are supported")
+            out["faces"] = arr["i"].astype(np.int64)
+    if out["vertex"] is None:
+        raise SynVAFormatError(f"{path}: no vertex element")
+    return out
+
+
+def ply_xyz(rec) -> np.ndarray:
+    return np.stack([rec["x"], rec["y"], rec["z"]], axis=1).astype(np.float64)

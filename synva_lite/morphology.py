@@ -1,0 +1,282 @@
+"""The 18 morphological parameters of an aneurysm (paper, Appendix "Morphological Parameters").
+
+Definitions follow the paper (after Niemann et al. 2018 and Saalfeld et al. 2018). Choices the
+paper leaves open, and ours:
+
+- *Aneurysm surface*: the faces with no vessel (0) vertex, i.e. the aneurysm side of the ostium
+  ring, ring included. Its boundary loop, ordered, is the ostium ring: ``C_O`` and the ostium sizes
+  use the ring vertices (the vertices the cut passes through), not every label-2 vertex, so that
+  an irregular band of ostium labels does not bias them.
+- ``C_O`` is the mean of the ring vertices (the paper's "centre of mass" of the ostium vertices);
+  the ostium normal is the least-squares plane normal, oriented towards the aneurysm.
+- ``V_A``: the ostium is closed by a fan of triangles from ``C_O`` (a hole-closing operation that
+  always succeeds for a single boundary loop); the volume is the divergence-theorem sum, in which
+  the fan triangles contribute nothing because they contain ``C_O``. If the open surface is not a
+  disc with a single boundary loop (no watertight closure), the convex-hull volume is used and
+  ``volume_fallback`` is set, as in the paper (``UI`` is then 0).
+- ``A_O1`` is that fan's area; ``A_O2`` the area of the ring projected onto the plane through
+  ``C_O``. vmtk4aneurysms instead caps the ostium with a smooth surface for its ostium area, which
+  is larger on saddle-shaped necks; we keep the paper's fan, which is exact for planar necks.
+- ``H_max`` is measured from ``C_O``; ``H_ortho`` is the largest distance to the ostium plane
+  (vmtk4aneurysms' "height" is this orthogonal one).
+- ``W_max`` / ``W_ortho``: from every aneurysm vertex a ray towards its closest point on the axis
+  (the line through ``C_O`` along the ``H_max`` direction, respectively the normal) is cast against
+  the capped surface; the first hit past the axis gives the chord length. Vertices on the axis cast
+  no ray.
+- ``D_max`` and ``N_max`` are searched over convex-hull vertices only (the farthest pair of a point
+  set lies on its hull), so no O(n^2) loop over all vertices.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass, field
+
+import numpy as np
+import trimesh
+from scipy.spatial import ConvexHull
+from scipy.spatial.distance import pdist
+
+from .errors import SynVAInputError
+from .geometry.topology import boundary_loops, check_labels
+
+#: parameter name -> physical dimension (0: index, 1: length, 2: area, 3: volume)
+PARAMETERS = {
+    "A_A": 2, "V_A": 3, "A_O1": 2, "A_O2": 2, "D_max": 1, "H_max": 1, "W_max": 1, "H_ortho": 1,
+    "W_ortho": 1, "N_max": 1, "N_avg": 1, "AR1": 0, "AR2": 0, "A_CH": 2, "V_CH": 3, "EI": 0, "NSI": 0,
+    "UI": 0,
+}
+_C = (18.0 * np.pi) ** (1.0 / 3.0)
+
+
+@dataclass
+class Morphology:
+    """The 18 parameters plus the ostium frame.
+
+    Lengths, areas and volumes are in the units of the input coordinates; ``to_dict(scale=s)``
+    adds the values for coordinates multiplied by ``s``.
+    """
+
+    A_A: float
+    V_A: float
+    A_O1: float
+    A_O2: float
+    D_max: float
+    H_max: float
+    W_max: float
+    H_ortho: float
+    W_ortho: float
+    N_max: float
+    N_avg: float
+    AR1: float
+    AR2: float
+    A_CH: float
+    V_CH: float
+    EI: float
+    NSI: float
+    UI: float
+    ostium_centroid: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    ostium_normal: np.ndarray = field(default_factory=lambda: np.zeros(3))
+    volume_fallback: bool = False
+    n_aneurysm_vertices: int = 0
+    n_ring_vertices: int = 0
+
+    def values(self) -> dict:
+        return {k: float(getattr(self, k)) for k in PARAMETERS}
+
+    def scaled(self, s: float) -> dict:
+        """Parameter values for the input coordinates multiplied by ``s``."""
+        return {k: float(getattr(self, k)) * s ** PARAMETERS[k] for k in PARAMETERS}
+
+    def to_dict(self, scale: float | None = None) -> dict:
+        d = asdict(self)
+        d["ostium_centroid"] = np.asarray(self.ostium_centroid).tolist()
+        d["ostium_normal"] = np.asarray(self.ostium_normal).tolist()
+        if scale is not None:
+            d["physical"] = self.scaled(float(scale))
+            d["physical_scale"] = float(scale)
+        return d
+
+    def to_series(self):
+        """A pandas Series (one row of a table) of the 18 parameters and the fallback flag."""
+        import pandas as pd
+
+        return pd.Series({**self.values(), "volume_fallback": self.volume_fallback})
+
+
+def _aneurysm_surface(vertices, faces, labels):
+    lab = check_labels(labels, len(vertices))
+    if not (lab == 1).any():
+        raise SynVAInputError("labels hold no aneurysm vertex (label 1)")
+    if not (lab == 2).any():
+        raise SynVAInputError("labels hold no ostium vertex (label 2)")
+    f = np.asarray(faces, np.int64)
+    amask = ~(lab[f] == 0).any(axis=1)
+    if not amask.any():
+        raise SynVAInputError("no aneurysm face (every face touches a vessel vertex)")
+    return f[amask]
+
+
+def _check_vertices(vertices):
+    v = np.asarray(vertices, dtype=np.float64)
+    if v.ndim != 2 or v.shape[1] != 3:
+        raise SynVAInputError(f"vertices must have shape (n, 3), got {v.shape}")
+    if not np.all(np.isfinite(v)):
+        raise SynVAInputError("vertices hold NaN or infinite coordinates")
+    return v
+
+
+def _farthest_pair(points) -> float:
+    p = np.asarray(points)
+    if len(p) < 2:
+        return 0.0
+    if len(p) > 64:
+        try:
+            p = p[ConvexHull(p).vertices]
+        except Exception:  # noqa: BLE001 - degenerate (planar) sets: fall back to all points
+            pass
+    return float(pdist(p).max())
+
+
+def _widths(mesh: trimesh.Trimesh, points, origin, axis) -> float:
+    """Largest chord from a point through its closest axis point to the opposite surface."""
+    p = np.asarray(points)
+    rel = p - origin
+    q = origin + np.outer(rel @ axis, axis)
+    d = q - p
+    dist = np.linalg.norm(d, axis=1)
+    ok = dist > 1e-9 * max(mesh.scale, 1e-12)
+    if not ok.any():
+        return 0.0
+    p, d, dist = p[ok], d[ok] / dist[ok, None], dist[ok]
+    locs, ray_idx, _ = mesh.ray.intersects_location(p, d, multiple_hits=True)
+    if len(locs) == 0:
+        return 0.0
+    t = np.einsum("ij,ij->i", locs - p[ray_idx], d[ray_idx])
+    past = t > dist[ray_idx] * (1.0 - 1e-9)
+    if not past.any():
+        return 0.0
+    # first hit past the axis, per ray
+    t, r = t[past], ray_idx[past]
+    order = np.lexsort((t, r))
+    t, r = t[order], r[order]
+    first = np.concatenate([[True], r[1:] != r[:-1]])
+    return float(t[first].max())
+
+
+def morphology_of_open_surface(vertices, faces) -> Morphology:
+    """Parameters of an open aneurysm surface whose single boundary loop is the ostium.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+        The aneurysm faces; their boundary (edges used once) must form the ostium loop.
+    """
+    v = _check_vertices(vertices)
+    f = np.asarray(faces, np.int64)
+    if f.ndim != 2 or f.shape[1] != 3 or len(f) == 0:
+        raise SynVAInputError(f"faces must have shape (m > 0, 3), got {f.shape}")
+    used = np.unique(f)
+    loops = boundary_loops(f)
+    if not loops:
+        raise SynVAInputError("the aneurysm surface has no boundary: no ostium (label 2) ring to measure")
+    ring = loops[0]
+    rp = v[ring]
+    c = rp.mean(axis=0)
+    _, _, vt = np.linalg.svd(rp - c, full_matrices=False)
+    n = vt[-1]
+    av = v[used]
+    if (av.mean(axis=0) - c) @ n < 0:
+        n = -n
+    # areas and volume
+    tri = v[f]
+    A_A = float(np.linalg.norm(np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0]), axis=1).sum() / 2.0)
+    closed = len(loops) == 1 and _is_disc(f, ring)
+    rel = tri - c
+    V_signed = float(np.einsum("ij,ij->i", rel[:, 0], np.cross(rel[:, 1], rel[:, 2])).sum() / 6.0)
+    rnext = np.roll(rp, -1, axis=0)
+    A_O1 = float(np.linalg.norm(np.cross(rp - c, rnext - c), axis=1).sum() / 2.0)
+    e1 = vt[0]
+    e2 = np.cross(n, e1)
+    x, y = (rp - c) @ e1, (rp - c) @ e2
+    A_O2 = float(abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))) / 2.0)
+    try:
+        hull = ConvexHull(av)
+        A_CH, V_CH = float(hull.area), float(hull.volume)
+    except Exception as exc:  # noqa: BLE001 - qhull raises its own error type for flat sets
+        raise SynVAInputError(f"aneurysm vertices are degenerate (flat or too few): {exc}") from None
+    fallback = not closed
+    V_A = V_CH if fallback else abs(V_signed)
+    # extents
+    D_max = _farthest_pair(av)
+    dc = np.linalg.norm(av - c, axis=1)
+    H_max = float(dc.max())
+    h_axis = (av[int(np.argmax(dc))] - c) / max(H_max, 1e-300)
+    H_ortho = float(np.abs((av - c) @ n).max())
+    capped = trimesh.Trimesh(np.vstack([v, c]), np.vstack([f, _fan(ring, len(v))]), process=False)
+    W_max = _widths(capped, av, c, h_axis)
+    W_ortho = _widths(capped, av, c, n)
+    N_max = _farthest_pair(rp)
+    N_avg = float(2.0 * np.linalg.norm(rp - c, axis=1).mean())
+    return Morphology(
+        A_A=A_A, V_A=V_A, A_O1=A_O1, A_O2=A_O2, D_max=D_max, H_max=H_max, W_max=W_max, H_ortho=H_ortho,
+        W_ortho=W_ortho, N_max=N_max, N_avg=N_avg, AR1=H_ortho / N_max, AR2=H_ortho / N_avg, A_CH=A_CH,
+        V_CH=V_CH, EI=1.0 - _C * V_CH ** (2 / 3) / A_CH, NSI=1.0 - _C * V_A ** (2 / 3) / A_A,
+        UI=1.0 - V_A / V_CH, ostium_centroid=c, ostium_normal=n, volume_fallback=fallback,
+        n_aneurysm_vertices=int(len(used)), n_ring_vertices=int(len(ring)))
+
+
+def _fan(ring, apex) -> np.ndarray:
+    r = np.asarray(ring)
+    # boundary loops follow the face orientation; the cap must run the other way to close it
+    return np.stack([np.roll(r, -1), r, np.full(len(r), apex)], axis=1)
+
+
+def _is_disc(faces, ring) -> bool:
+    """Edge-manifold with exactly the one boundary loop: the fan closes it watertight."""
+    e = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
+    _, cnt = np.unique(e, axis=0, return_counts=True)
+    return bool(cnt.max() <= 2 and (cnt == 1).sum() == len(ring))
+
+
+def compute_morphology(sample_or_vertices, faces=None, labels=None) -> Morphology:
+    """The 18 morphological parameters.
+
+    Parameters
+    ----------
+    sample_or_vertices : SynVASample or (n, 3) float
+        A sample, or the vertices of a labeled mesh / of an open aneurysm surface.
+    faces : (m, 3) int, optional
+        Needed with vertices.
+    labels : (n,) int, optional
+        0 vessel, 1 aneurysm, 2 ostium. Without labels, ``faces`` is taken to be an open aneurysm
+        surface whose boundary is the ostium.
+
+    Returns
+    -------
+    Morphology
+
+    Examples
+    --------
+    >>> import synva_lite
+    >>> s = synva_lite.generate_sample(seed=0, morphology=False)
+    >>> m = synva_lite.morphology(s)
+    >>> m.V_A <= m.V_CH
+    True
+    """
+    from .sample import SynVASample
+
+    if isinstance(sample_or_vertices, SynVASample):
+        s = sample_or_vertices
+        if not s.has_aneurysm:
+            raise SynVAInputError("the sample has no aneurysm (no vertex labeled 1)")
+        return morphology_of_open_surface(s.vertices, _aneurysm_surface(s.vertices, s.faces, s.labels))
+    v = _check_vertices(sample_or_vertices)
+    if faces is None:
+        raise SynVAInputError("faces are required when vertices are given")
+    if labels is None:
+        return morphology_of_open_surface(v, faces)
+    return morphology_of_open_surface(v, _aneurysm_surface(v, faces, labels))
+
+
+__all__ = ["Morphology", "compute_morphology", "morphology_of_open_surface", "PARAMETERS"]

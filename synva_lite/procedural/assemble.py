@@ -1,0 +1,441 @@
+"""Stitching and post-processing: the complete labeled SynVA-P1 sample.
+
+Paper, Appendix SynVA-P1, "Stitching and Post-processing": union of vessel and sac, remeshing,
+cleaning, smoothing; openings at the centerline ends; labels 0/1/2 and their consistency;
+validation with retries; neck smoothing; normalisation to [-1, 1]; ostium centroid and normal from
+the ostium vertices; sub-meshes; morphology.
+
+Labels come from the union's per-triangle provenance (manifold3d), carried through remeshing by
+closest-face transfer: exact by construction. The paper's centroid ray casting is available as
+``labeling="raycast"`` for comparison.
+"""
+
+from __future__ import annotations
+
+import logging
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import trimesh
+
+from .. import __version__
+from .._rng import stage_rng
+from ..errors import SynVAGenerationError, SynVAInputError, check_range
+from ..geometry.boolean import union_with_provenance
+from ..geometry.curvature import apss_mean_curvature
+from ..geometry.meshing import as_mesh, clean_mesh
+from ..geometry.noise import taubin
+from ..geometry.remesh import isotropic_remesh
+from ..geometry.topology import boundary_loops, k_ring, vertex_adjacency
+from ..params import to_dict
+from ..sample import SynVASample, submeshes
+from .aneurysm import AneurysmParams, generate_sac
+from .centerlines import Centerlines
+from .labeling import make_consistent, raycast_labels, transfer_face_labels
+from .ostium import Ostium, OstiumParams, select_ostium
+from .vessel import HealthyVessel, VesselParams, check_closed_surface, generate_vessel
+
+log = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class AssembleParams:
+    """Stitching and post-processing.
+
+    Attributes
+    ----------
+    smooth_iterations : int
+        Taubin (volume-preserving Laplacian) passes after the union remeshing (3).
+    cut_offset : float
+        Openings: the cut plane lies this many radii back from the centerline end (0.5), which
+        removes the round end cap.
+    local_cut_radius : float
+        Openings: only faces with a vertex within this many radii of the end are cut (2, paper).
+    min_ostium_vertices : int
+        Validation: fewest ostium-ring vertices of a valid sample (12).
+    neck_rings : int
+        Neck smoothing: vertices within this many edges of the ostium (3).
+    neck_iterations : int
+        Neck smoothing: Taubin passes (10).
+    labeling : str
+        ``"provenance"`` (default, exact) or ``"raycast"`` (the paper's method).
+    raycast_tolerance : float
+        Ray-casting tolerance, in sac radii (0.05).
+    """
+
+    smooth_iterations: int = 3
+    cut_offset: float = 0.5
+    local_cut_radius: float = 2.0
+    min_ostium_vertices: int = 12
+    neck_rings: int = 3
+    neck_iterations: int = 10
+    labeling: str = "provenance"
+    raycast_tolerance: float = 0.05
+
+    def __post_init__(self):
+        check_range("cut_offset", self.cut_offset, 0.0, 2.0)
+        check_range("local_cut_radius", self.local_cut_radius, 0.5)
+        if self.labeling not in ("provenance", "raycast"):
+            raise SynVAInputError(f"labeling must be 'provenance' or 'raycast', got {self.labeling!r}")
+        if int(self.min_ostium_vertices) != self.min_ostium_vertices or self.min_ostium_vertices < 3:
+            raise SynVAInputError(f"min_ostium_vertices must be an integer >= 3, got {self.min_ostium_vertices!r}")
+
+
+@dataclass(frozen=True)
+class SampleParams:
+    """Everything that defines a P1 sample; defaults are the paper's."""
+
+    vessel: VesselParams = VesselParams()
+    ostium: OstiumParams = OstiumParams()
+    aneurysm: AneurysmParams = AneurysmParams()
+    assemble: AssembleParams = AssembleParams()
+    aneurysm_attempts: int = 3
+    vessel_attempts: int = 3
+
+    def __post_init__(self):
+        for name, cls in (("vessel", VesselParams), ("ostium", OstiumParams), ("aneurysm", AneurysmParams),
+                          ("assemble", AssembleParams)):
+            if not isinstance(getattr(self, name), cls):
+                raise SynVAInputError(f"{name} must be a {cls.__name__}, got {type(getattr(self, name)).__name__}")
+        for name in ("aneurysm_attempts", "vessel_attempts"):
+            v = getattr(self, name)
+            if int(v) != v or v < 1:
+                raise SynVAInputError(f"{name} must be a positive integer, got {v!r}")
+
+
+# ---------------------------------------------------------------------------------------------
+# openings
+# ---------------------------------------------------------------------------------------------
+
+def cut_plane(vertices, faces, labels, *, origin, normal, local_center, local_radius):
+    """Remove the part of the surface beyond a plane, only among faces near ``local_center``.
+
+    Faces with a vertex within ``local_radius`` of ``local_center`` are clipped against the plane
+    (``(x - origin) . normal > 0`` is removed); other faces are left untouched. New vertices on
+    cut edges take the label of the kept end. Returns ``(vertices, faces, labels)``.
+    """
+    v = np.asarray(vertices, float)
+    f = np.asarray(faces, np.int64)
+    lab = np.asarray(labels)
+    n = np.asarray(normal, float)
+    n = n / np.linalg.norm(n)
+    s = (v - origin) @ n
+    eps = 1e-9 * max(local_radius, 1e-12)
+    s[np.abs(s) < eps] = 0.0
+    near = np.linalg.norm(v - local_center, axis=1) < local_radius
+    local = near[f].any(axis=1)
+    beyond = s[f] > 0
+    keep_whole = ~local | ~beyond.any(axis=1)
+    new_faces = [f[keep_whole]]
+    mixed = np.flatnonzero(local & beyond.any(axis=1) & ~beyond.all(axis=1))
+    new_v = []
+    new_l = []
+    edge_ids: dict = {}
+
+    def cut(a, b):  # a kept (s <= 0), b removed (s > 0)
+        if s[a] == 0.0:
+            return a
+        key = (a, b)
+        if key not in edge_ids:
+            t = s[a] / (s[a] - s[b])
+            new_v.append(v[a] + t * (v[b] - v[a]))
+            new_l.append(lab[a])
+            edge_ids[key] = len(v) + len(new_v) - 1
+        return edge_ids[key]
+
+    extra = []
+    for fi in mixed:
+        tri = [int(x) for x in f[fi]]
+        out = [s[x] > 0 for x in tri]
+        # rotate so that the pattern starts canonically
+        if sum(out) == 2:
+            k = out.index(False)
+            a, b, c = tri[k], tri[(k + 1) % 3], tri[(k + 2) % 3]
+            extra.append([a, cut(a, b), cut(a, c)])
+        else:
+            k = out.index(True)
+            c, a, b = tri[k], tri[(k + 1) % 3], tri[(k + 2) % 3]
+            ebc, eac = cut(b, c), cut(a, c)
+            extra.append([a, b, ebc])
+            extra.append([a, ebc, eac])
+    if extra:
+        new_faces.append(np.asarray(extra, np.int64))
+    f2 = np.concatenate(new_faces)
+    f2 = f2[(f2[:, 0] != f2[:, 1]) & (f2[:, 1] != f2[:, 2]) & (f2[:, 0] != f2[:, 2])]
+    v2 = np.concatenate([v, np.asarray(new_v).reshape(-1, 3)])
+    l2 = np.concatenate([lab, np.asarray(new_l, dtype=lab.dtype)])
+    used = np.zeros(len(v2), bool)
+    used[f2.ravel()] = True
+    remap = np.cumsum(used) - 1
+    return v2[used], remap[f2], l2[used]
+
+
+def cut_openings(vertices, faces, labels, centerlines: Centerlines, params: AssembleParams):
+    """One opening per centerline end: plane along the end tangent, local to ``2 r`` of the end."""
+    v, f, lab = vertices, faces, labels
+    for (end, tangent), r in zip(centerlines.end_tangents(), centerlines.radii):
+        origin = end - params.cut_offset * r * tangent
+        v, f, lab = cut_plane(v, f, lab, origin=origin, normal=tangent, local_center=end,
+                              local_radius=params.local_cut_radius * r)
+    return v, f, lab
+
+
+# ---------------------------------------------------------------------------------------------
+# assembly
+# ---------------------------------------------------------------------------------------------
+
+def normalize(vertices):
+    """Centre the bounding box and scale its largest half-extent to 1; returns ``(v, center, scale)``."""
+    v = np.asarray(vertices, float)
+    lo, hi = v.min(axis=0), v.max(axis=0)
+    center = (lo + hi) / 2.0
+    scale = float((hi - lo).max() / 2.0)
+    return (v - center) / scale, center, scale
+
+
+def ostium_frame(vertices, labels, ring=None):
+    """Ostium centroid (centre of mass of the ostium vertices) and plane-fit normal, oriented
+    towards the aneurysm."""
+    v = np.asarray(vertices, float)
+    idx = np.flatnonzero(np.asarray(labels) == 2) if ring is None else np.asarray(ring)
+    p = v[idx]
+    c = p.mean(axis=0)
+    _, _, vt = np.linalg.svd(p - c, full_matrices=False)
+    nrm = vt[-1]
+    an = v[np.asarray(labels) == 1]
+    ref = (an.mean(axis=0) if len(an) else v[np.asarray(labels) == 2].mean(axis=0)) - c
+    if nrm @ ref < 0:
+        nrm = -nrm
+    return c, nrm / np.linalg.norm(nrm)
+
+
+def check_ostium(faces, labels, min_vertices: int):
+    """The ordered ostium ring, or a list of problems."""
+    if not (labels == 1).any():
+        return None, ["no aneurysm vertex"]
+    _, amask = submeshes(faces, labels)
+    try:
+        loops = boundary_loops(np.asarray(faces)[amask])
+    except SynVAInputError as exc:
+        return None, [f"aneurysm boundary: {exc}"]
+    problems = []
+    if len(loops) != 1:
+        problems.append(f"{len(loops)} ostium rings")
+    elif not np.all(labels[loops[0]] == 2):
+        problems.append("ostium ring holds non-ostium vertices")
+    elif len(loops[0]) < min_vertices:
+        problems.append(f"only {len(loops[0])} ostium vertices (< {min_vertices})")
+    return (loops[0] if not problems else None), problems
+
+
+def stitch(vessel: HealthyVessel, sac_mesh: trimesh.Trimesh, params: SampleParams, timings: dict):
+    """Union, remeshing, label transfer and smoothing of vessel + sac (closed, physical units).
+
+    Returns ``(mesh, labels01)``.
+    """
+    t = time.perf_counter()
+    union, source = union_with_provenance([vessel.mesh, sac_mesh])
+    timings["union"] = time.perf_counter() - t
+    t = time.perf_counter()
+    r0 = float(vessel.centerlines.radii[0])
+    L = params.vessel.remesh.relative_edge_length * r0
+    mesh = isotropic_remesh(union, L, iterations=params.vessel.remesh.iterations,
+                            feature_angle=params.vessel.remesh.feature_angle)
+    mesh = clean_mesh(mesh, merge_tol=1e-9 * r0)
+    timings["remesh_union"] = time.perf_counter() - t
+    t = time.perf_counter()
+    if params.assemble.labeling == "provenance":
+        labels = transfer_face_labels(mesh.vertices, union.vertices, union.faces, source)
+    else:
+        R = float(np.linalg.norm(np.asarray(sac_mesh.vertices) - np.asarray(sac_mesh.vertices).mean(0), axis=1).mean())
+        labels = raycast_labels(mesh.vertices, sac_mesh, tolerance=params.assemble.raycast_tolerance * R)
+    timings["labels"] = time.perf_counter() - t
+    taubin(mesh, iterations=params.assemble.smooth_iterations)
+    return mesh, labels
+
+
+def assemble_sample(vessel: HealthyVessel, ostium: Ostium | None, sac_mesh, params: SampleParams, *,
+                    timings: dict):
+    """Stitch (when a sac is given), cut openings, label, validate, smooth the neck, normalise.
+
+    Returns ``(SynVASample-ready dict, problems)``; problems is empty when the sample is valid.
+    """
+    if sac_mesh is not None:
+        mesh, lab01 = stitch(vessel, sac_mesh, params, timings)
+    else:
+        mesh, lab01 = vessel.mesh.copy(), np.zeros(len(vessel.mesh.vertices), np.int8)
+    closed_problems = check_closed_surface(mesh)
+    t = time.perf_counter()
+    v, f, lab01 = cut_openings(mesh.vertices, mesh.faces, lab01, vessel.centerlines, params.assemble)
+    timings["openings"] = time.perf_counter() - t
+    labels = make_consistent(f, lab01) if sac_mesh is not None else lab01.astype(np.int8)
+    problems = [f"before cuts: {p}" for p in closed_problems]
+    try:
+        nloops = len(boundary_loops(f))
+    except SynVAInputError as exc:
+        nloops = -1
+        problems.append(str(exc))
+    if nloops != 3:
+        problems.append(f"{nloops} boundary loops after the cuts (expected 3)")
+    ring = None
+    if sac_mesh is not None:
+        ring, p2 = check_ostium(f, labels, params.assemble.min_ostium_vertices)
+        problems += p2
+    if problems:
+        return None, problems
+    out = as_mesh(v, f)
+    if sac_mesh is not None and params.assemble.neck_iterations > 0:
+        A = vertex_adjacency(f, len(v))
+        mask = k_ring(A, np.flatnonzero(labels == 2), params.assemble.neck_rings)
+        from ..geometry.topology import boundary_edges
+
+        mask[np.unique(boundary_edges(f))] = False  # never move the openings
+        taubin(out, iterations=params.assemble.neck_iterations, mask=mask)
+    vn, center, scale = normalize(out.vertices)
+    return dict(vertices=vn, faces=np.asarray(out.faces), labels=labels, ring=ring, center=center,
+                scale=scale, watertight_before_cuts=not closed_problems), []
+
+
+def _ostium_from_arg(ostium, vessel: HealthyVessel) -> Ostium:
+    if isinstance(ostium, Ostium):
+        return ostium
+    try:
+        point, normal = ostium[:2]
+    except (TypeError, ValueError):
+        raise SynVAInputError("ostium must be an Ostium or a (point, normal[, radius]) tuple") from None
+    point = np.asarray(point, float)
+    if len(ostium) > 2:
+        radius = float(ostium[2])
+    else:  # local radius: the nearest branch
+        d = [np.min(np.linalg.norm(np.asarray(p) - point, axis=1)) for p in vessel.centerlines.points]
+        radius = float(vessel.centerlines.radii[int(np.argmin(d))])
+    return Ostium(point=point, normal=normal, radius=radius, strategy="manual")
+
+
+def generate_sample(seed: int = 0, params: SampleParams | None = None, *, aneurysm: bool = True,
+                    ostium=None, strategy: str | None = None, morphology: bool = True,
+                    keep_parts: bool = False) -> SynVASample:
+    """Generate one complete labeled SynVA-P1 sample.
+
+    Parameters
+    ----------
+    seed : int
+        Non-negative seed; the same seed and parameters give identical bytes on disk.
+    params : SampleParams, optional
+        Defaults to the paper's values.
+    aneurysm : bool
+        ``False`` gives a healthy sample (labels all 0) in the same format.
+    ostium : Ostium or (point, normal[, radius]), optional
+        Place the aneurysm here instead of using a strategy (physical vessel coordinates).
+    strategy : {"bifurcation", "curvature"}, optional
+        Force an ostium strategy.
+    morphology : bool
+        Compute the morphological parameters.
+    keep_parts : bool
+        Attach the intermediate parts as ``sample.parts`` (healthy vessel, ostium, sac; physical
+        units; not saved to disk), for teaching and for tests.
+
+    Raises
+    ------
+    SynVAGenerationError
+        When no valid sample results within ``aneurysm_attempts`` per vessel and
+        ``vessel_attempts`` vessels.
+    """
+    params = SampleParams() if params is None else params
+    if not isinstance(params, SampleParams):
+        raise SynVAInputError(f"params must be a SampleParams, got {type(params).__name__}")
+    if strategy is not None:
+        from ..params import override
+
+        params = override(params, **{"ostium.strategy": strategy})
+    t_all = time.perf_counter()
+    history = []
+    for va in range(params.vessel_attempts):
+        timings: dict = {}
+        vessel = generate_vessel(seed, params.vessel, attempt_offset=va * params.vessel.max_attempts)
+        timings.update({f"vessel_{k}": x for k, x in vessel.timings.items()})
+        curv = None
+        n_an = params.aneurysm_attempts if aneurysm else 1
+        for aa in range(n_an):
+            attempt = va * params.aneurysm_attempts + aa
+            ost, sac = None, None
+            try:
+                if aneurysm:
+                    t = time.perf_counter()
+                    if ostium is not None:
+                        ost = _ostium_from_arg(ostium, vessel)
+                    else:
+                        if curv is None:
+                            curv = apss_mean_curvature(vessel.mesh, filter_scale=params.ostium.filter_scale)
+                        ost = select_ostium(vessel.mesh, vessel.centerlines, params.ostium,
+                                            rng=stage_rng(seed, "ostium", attempt=attempt), curv=curv)
+                    timings["ostium"] = time.perf_counter() - t
+                    t = time.perf_counter()
+                    sac = generate_sac(ost, stage_rng(seed, "aneurysm", attempt=attempt), params.aneurysm,
+                                       bleb_rng=stage_rng(seed, "bleb", attempt=attempt),
+                                       edge_length=params.vessel.remesh.relative_edge_length
+                                       * float(vessel.centerlines.radii[0]))
+                    timings["aneurysm"] = time.perf_counter() - t
+                built, problems = assemble_sample(vessel, ost, sac.mesh if sac else None, params, timings=timings)
+            except SynVAGenerationError as exc:
+                built, problems = None, [str(exc)]
+            history.append(dict(vessel_attempt=va, aneurysm_attempt=aa, problems=problems))
+            if built is None:
+                log.info("seed %s: attempt %s/%s rejected: %s", seed, va, aa, "; ".join(problems))
+                continue
+            s = _finish(seed, params, vessel, ost, sac, built, history, timings, t_all, morphology, aneurysm)
+            if keep_parts:
+                s.parts = dict(vessel=vessel, ostium=ost, sac=sac)
+            return s
+    raise SynVAGenerationError(f"no valid sample for seed={seed} after {len(history)} attempts; last problems: "
+                               f"{history[-1]['problems']}")
+
+
+def _finish(seed, params, vessel, ost, sac, built, history, timings, t_all, want_morphology, aneurysm):
+    center, scale = built["center"], built["scale"]
+    v, labels = built["vertices"], built["labels"]
+    ost_json: dict = {}
+    if aneurysm:
+        c, nrm = ostium_frame(v, labels)
+        ost_json = dict(centroid=c.tolist(), normal=nrm.tolist(), ring=[int(i) for i in built["ring"]],
+                        initial_point=((ost.point - center) / scale).tolist(), initial_normal=ost.normal.tolist(),
+                        strategy=ost.strategy)
+    meta = dict(
+        synva_lite_version=__version__,
+        generator="SynVA-P1",
+        seed=int(seed),
+        params=to_dict(params),
+        normalization=dict(center=center.tolist(), scale=scale,
+                           note="x_physical = x * scale + center"),
+        strategy=(ost.strategy if ost is not None else None),
+        ostium_info=(ost.info if ost is not None else {}),
+        bleb=bool(sac.draws.get("bleb")) if sac is not None else False,
+        aneurysm_draws=(sac.draws if sac is not None else {}),
+        vessel_draws=vessel.draws,
+        attempts=dict(total=len(history), vessel=history[-1]["vessel_attempt"] + 1,
+                      aneurysm=history[-1]["aneurysm_attempt"] + 1, rejected=[h for h in history[:-1]]),
+        watertight_before_cuts=built["watertight_before_cuts"],
+        expected_openings=3,
+    )
+    s = SynVASample(vertices=v, faces=built["faces"], labels=labels, ostium=ost_json,
+                    centerlines=[(np.asarray(p) - center) / scale for p in vessel.centerlines.points],
+                    radii=vessel.centerlines.radii / scale, meta=meta)
+    if want_morphology and aneurysm:
+        t = time.perf_counter()
+        try:
+            from ..morphology import compute_morphology
+        except ImportError:  # morphology module not available
+            compute_morphology = None
+        if compute_morphology is not None:
+            m = compute_morphology(s)
+            s.morphology = m.to_dict(scale=scale)
+        timings["morphology"] = time.perf_counter() - t
+    timings["total"] = time.perf_counter() - t_all
+    s.meta["timings_seconds"] = {k: round(float(x), 4) for k, x in timings.items()}
+    s.meta["validation"] = s.validate()
+    return s
+
+
+__all__ = ["SampleParams", "AssembleParams", "generate_sample", "cut_plane", "cut_openings", "normalize",
+           "ostium_frame"]

@@ -1,0 +1,189 @@
+"""Ostium positioning: bifurcation and curvature strategies (paper, Appendix SynVA-P1, "Ostium Positioning").
+
+An ostium here is a surface point plus a unit normal (the initial growth direction of the sac) and
+the local vessel radius there.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+from ..errors import SynVAGenerationError, SynVAInputError, check_range
+from ..geometry.curvature import apss_mean_curvature
+from .centerlines import Centerlines, curvature
+
+STRATEGIES = ("bifurcation", "curvature")
+
+
+@dataclass(frozen=True)
+class OstiumParams:
+    """Ostium selection.
+
+    Attributes
+    ----------
+    p_bifurcation : float
+        Probability of the bifurcation strategy (0.5); otherwise curvature.
+    strategy : str or None
+        Force ``"bifurcation"`` or ``"curvature"`` (``None``: draw with ``p_bifurcation``).
+    flow_points : int
+        Centerline points averaged for the parent flow direction (5).
+    max_deviation_deg : float
+        Largest angle between the junction->vertex direction and the flow direction (45).
+    bifurcation_search : float
+        Search radius around the junction, in parent radii (2.5; not given in the paper).
+    p_outward : float
+        Curvature strategy: probability of the maximal-curvature (outward) vertex, 0.9.
+    end_margin : float
+        Curvature strategy: centerline points closer than this many local radii to either end
+        of a branch are excluded (3; the openings cut within 2 r of the far end).
+    curvature_search : float
+        Curvature strategy: vertices within this many local radii of the chosen centerline point
+        and within half a radius of its cross-section plane are candidates (1.6).
+    filter_scale : float
+        APSS filter scale (4).
+    """
+
+    p_bifurcation: float = 0.5
+    strategy: str | None = None
+    flow_points: int = 5
+    max_deviation_deg: float = 45.0
+    bifurcation_search: float = 2.5
+    p_outward: float = 0.9
+    end_margin: float = 3.0
+    curvature_search: float = 1.6
+    filter_scale: float = 4.0
+
+    def __post_init__(self):
+        check_range("p_bifurcation", self.p_bifurcation, 0.0, 1.0)
+        if self.strategy is not None and self.strategy not in STRATEGIES:
+            raise SynVAInputError(f"strategy must be one of {STRATEGIES} or None, got {self.strategy!r}")
+        check_range("max_deviation_deg", self.max_deviation_deg, 0.0, 180.0)
+        check_range("bifurcation_search", self.bifurcation_search, 0.0, lo_open=True)
+        check_range("p_outward", self.p_outward, 0.0, 1.0)
+        check_range("end_margin", self.end_margin, 0.0)
+        check_range("curvature_search", self.curvature_search, 0.0, lo_open=True)
+
+
+@dataclass
+class Ostium:
+    """A chosen ostium.
+
+    Attributes
+    ----------
+    point : (3,) float
+        Surface point (a mesh vertex for the automatic strategies).
+    normal : (3,) float
+        Unit growth direction (outward from the vessel).
+    radius : float
+        Local vessel radius at the ostium.
+    strategy : str
+        ``"bifurcation"``, ``"curvature"`` or ``"manual"``.
+    info : dict
+        Details (vertex id, inward/outward choice, branch, curvature value).
+    """
+
+    point: np.ndarray
+    normal: np.ndarray
+    radius: float
+    strategy: str = "manual"
+    info: dict = field(default_factory=dict)
+
+    def __post_init__(self):
+        self.point = np.asarray(self.point, dtype=float).reshape(3)
+        n = np.asarray(self.normal, dtype=float).reshape(3)
+        if not np.all(np.isfinite(self.point)) or not np.all(np.isfinite(n)):
+            raise SynVAInputError("ostium point and normal must be finite")
+        nn = np.linalg.norm(n)
+        if nn < 1e-12:
+            raise SynVAInputError("ostium normal must be a non-zero vector")
+        self.normal = n / nn
+        check_range("ostium radius", self.radius, 0.0, lo_open=True)
+
+
+def bifurcation_ostium(mesh, centerlines: Centerlines, curv: np.ndarray, params: OstiumParams) -> Ostium:
+    """Minimal-curvature vertex near the junction within ``max_deviation_deg`` of the flow direction."""
+    j = centerlines.junction
+    flow = centerlines.flow_direction(params.flow_points)
+    v = np.asarray(mesh.vertices)
+    d = v - j
+    dist = np.linalg.norm(d, axis=1)
+    r0 = float(centerlines.radii[0])
+    cosang = (d @ flow) / np.maximum(dist, 1e-12)
+    ok = (dist < params.bifurcation_search * r0) & (cosang >= np.cos(np.radians(params.max_deviation_deg)))
+    if not ok.any():
+        raise SynVAGenerationError("bifurcation strategy: no vertex within the search cone")
+    idx = np.flatnonzero(ok)
+    i = int(idx[np.argmin(curv[idx])])
+    normal = v[i] - j
+    # local radius at the carina: the mean of the two child radii
+    return Ostium(point=v[i], normal=normal, radius=float(np.mean(centerlines.radii[1:])),
+                  strategy="bifurcation", info=dict(vertex=i, curvature=float(curv[i])))
+
+
+def curvature_ostium(mesh, centerlines: Centerlines, curv: np.ndarray, params: OstiumParams, rng) -> Ostium:
+    """Vertex of maximal (p_outward) or minimal curvature at the most curved centerline point."""
+    best = (-np.inf, None, None)
+    for b, (p, r) in enumerate(zip(centerlines.points, centerlines.radii)):
+        p = np.asarray(p)
+        seg = np.linalg.norm(np.diff(p, axis=0), axis=1)
+        s = np.concatenate([[0.0], np.cumsum(seg)])
+        margin = params.end_margin * r
+        # near the junction the branches overlap: keep clear of the parent radius there too
+        keep = (s > max(margin, params.end_margin * centerlines.radii[0])) & (s < s[-1] - margin)
+        if not keep.any():
+            continue
+        score = curvature(p) * r
+        k = np.flatnonzero(keep)[np.argmax(score[keep])]
+        if score[k] > best[0]:
+            best = (float(score[k]), b, int(k))
+    if best[1] is None:
+        raise SynVAGenerationError("curvature strategy: every centerline point lies within the end margins")
+    _, b, k = best
+    p = np.asarray(centerlines.points[b])
+    r = float(centerlines.radii[b])
+    c = p[k]
+    t = p[min(k + 1, len(p) - 1)] - p[max(k - 1, 0)]
+    t /= np.linalg.norm(t)
+    v = np.asarray(mesh.vertices)
+    d = v - c
+    # candidates: the ring of wall around c that belongs to this branch
+    own = cKDTree(np.concatenate(centerlines.points)).query(v)[1]
+    offsets = np.cumsum([0] + [len(q) for q in centerlines.points])
+    ok = (np.linalg.norm(d, axis=1) < params.curvature_search * r) & (np.abs(d @ t) < 0.5 * r)
+    ok &= (own >= offsets[b]) & (own < offsets[b + 1])
+    if not ok.any():
+        raise SynVAGenerationError("curvature strategy: no surface vertex near the chosen centerline point")
+    idx = np.flatnonzero(ok)
+    outward = bool(np.random.default_rng(rng).random() < params.p_outward)
+    i = int(idx[np.argmax(curv[idx])] if outward else idx[np.argmin(curv[idx])])
+    return Ostium(point=v[i], normal=v[i] - c, radius=r, strategy="curvature",
+                  info=dict(vertex=i, curvature=float(curv[i]), outward=outward, branch=int(b),
+                            centerline_index=k, score=best[0]))
+
+
+def select_ostium(mesh, centerlines: Centerlines, params: OstiumParams = OstiumParams(), *, rng=None,
+                  curv=None) -> Ostium:
+    """Choose the ostium of a healthy vessel by the bifurcation or the curvature strategy.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+        The closed healthy vessel.
+    centerlines : Centerlines
+    params : OstiumParams
+    rng : numpy.random.Generator or int, optional
+        Draws the strategy (unless forced) and the inward/outward choice.
+    curv : (n,) float, optional
+        Precomputed APSS mean curvature.
+    """
+    rng = np.random.default_rng(rng)
+    u_strategy, u_side = rng.random(), rng.integers(0, 2**31 - 1)
+    strategy = params.strategy or ("bifurcation" if u_strategy < params.p_bifurcation else "curvature")
+    if curv is None:
+        curv = apss_mean_curvature(mesh, filter_scale=params.filter_scale)
+    if strategy == "bifurcation":
+        return bifurcation_ostium(mesh, centerlines, curv, params)
+    return curvature_ostium(mesh, centerlines, curv, params, u_side)

@@ -1,0 +1,307 @@
+"""The standardised SynVA sample and its folder format (DESIGN.md section 3).
+
+One folder per sample, readable without synva_lite (PLY, NumPy, JSON; no pickles):
+
+==========================  =====================================================================
+``mesh.ply``                vertices, faces, vertex normals (normalised coordinates in [-1, 1])
+``labels.npy``              int8 per vertex: 0 vessel, 1 aneurysm, 2 ostium
+``pointcloud.ply``          vertices with normals, labels as colour and as the scalar ``label``
+``vessel.ply``              vessel sub-mesh (+ ``vessel_labels.npy``: 0 and 2)
+``aneurysm.ply``            aneurysm sub-mesh (+ ``aneurysm_labels.npy``: 1 and 2); the two
+                            sub-meshes share the ostium vertices
+``ostium.json``             centroid, normal (towards the aneurysm), ordered ring vertex ids
+``centerlines.npz``         ``points_<i>`` (n, 3) and ``radii`` per branch (normalised units)
+``morphology.json``         the morphological parameters (normalised and physical units)
+``meta.json``               version, seed, parameters, normalisation transform, attempts, timings,
+                            validation report
+==========================  =====================================================================
+
+Physical coordinates are ``x_phys = x * scale + center`` with ``scale`` and ``center`` from
+``meta.json["normalization"]``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import trimesh
+
+from .errors import SynVAFormatError, SynVAInputError
+from .geometry.meshing import as_mesh
+from .geometry.topology import boundary_loops, check_labels
+from .io import npy_bytes, ply_bytes, ply_xyz, read_ply
+from .render import label_rgb
+
+FILES = ("mesh.ply", "labels.npy", "pointcloud.ply", "vessel.ply", "vessel_labels.npy", "aneurysm.ply",
+         "aneurysm_labels.npy", "ostium.json", "centerlines.npz", "morphology.json", "meta.json")
+
+
+def submeshes(faces, labels):
+    """Split into the vessel part (faces with a 0 vertex) and the aneurysm part (the rest).
+
+    Returns ``(vessel_faces_mask, aneurysm_faces_mask)``. A face never holds both 0 and 1 in a
+    consistent labeling, so the two parts meet exactly at ostium (2) vertices.
+    """
+    lab = np.asarray(labels)[np.asarray(faces)]
+    vessel = (lab == 0).any(axis=1)
+    return vessel, ~vessel
+
+
+def extract_submesh(vertices, faces, face_mask):
+    """Sub-mesh of the masked faces; returns ``(vertices, faces, original_vertex_ids)``."""
+    f = np.asarray(faces)[face_mask]
+    ids = np.unique(f)
+    remap = np.full(len(vertices), -1, np.int64)
+    remap[ids] = np.arange(len(ids))
+    return np.asarray(vertices)[ids], remap[f], ids
+
+
+@dataclass
+class SynVASample:
+    """A labeled vessel (optionally with an aneurysm) in normalised coordinates.
+
+    Attributes
+    ----------
+    vertices : (n, 3) float
+        In [-1, 1].
+    faces : (m, 3) int
+    labels : (n,) int8
+        0 vessel, 1 aneurysm, 2 ostium.
+    ostium : dict
+        ``centroid`` (3,), ``normal`` (3,) towards the aneurysm, ``ring`` ordered vertex ids; empty
+        for a healthy sample.
+    centerlines : list of (k, 3) float
+        Branch centerlines (normalised).
+    radii : (b,) float
+        Branch radii (normalised).
+    morphology : dict
+        Morphological parameters (empty until computed).
+    meta : dict
+        Seed, parameters, ``normalization`` (center, scale), attempts, timings, strategy, bleb ...
+        Timings live under ``meta["timings_seconds"]``: the only field that differs between two
+        runs of the same seed.
+    parts : dict
+        Intermediate parts (only with ``generate_sample(..., keep_parts=True)``; never saved).
+    """
+
+    vertices: np.ndarray
+    faces: np.ndarray
+    labels: np.ndarray
+    ostium: dict = field(default_factory=dict)
+    centerlines: list = field(default_factory=list)
+    radii: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    morphology: dict = field(default_factory=dict)
+    meta: dict = field(default_factory=dict)
+    parts: dict = field(default_factory=dict, repr=False, compare=False)
+
+    def __post_init__(self):
+        self.vertices = np.asarray(self.vertices, dtype=np.float64)
+        self.faces = np.asarray(self.faces, dtype=np.int64)
+        self.labels = check_labels(self.labels, len(self.vertices))
+        self.radii = np.asarray(self.radii, dtype=np.float64)
+
+    # ---- views -------------------------------------------------------------------------------
+    @property
+    def mesh(self) -> trimesh.Trimesh:
+        return as_mesh(self.vertices, self.faces)
+
+    @property
+    def normals(self) -> np.ndarray:
+        return np.asarray(self.mesh.vertex_normals)
+
+    @property
+    def has_aneurysm(self) -> bool:
+        return bool((self.labels == 1).any())
+
+    def point_cloud(self, label=None):
+        """Vertices (and normals) of the whole sample or of one class."""
+        m = np.ones(len(self.labels), bool) if label is None else self.labels == label
+        return self.vertices[m], self.normals[m]
+
+    def submesh(self, part: str):
+        """``(vertices, faces, labels, original_ids)`` of ``"vessel"`` or ``"aneurysm"``."""
+        vmask, amask = submeshes(self.faces, self.labels)
+        if part not in ("vessel", "aneurysm"):
+            raise SynVAInputError(f"part must be 'vessel' or 'aneurysm', got {part!r}")
+        v, f, ids = extract_submesh(self.vertices, self.faces, vmask if part == "vessel" else amask)
+        return v, f, self.labels[ids], ids
+
+    def to_physical(self, points) -> np.ndarray:
+        """Normalised coordinates -> physical units (the generator's millimetre-like units)."""
+        n = self.meta.get("normalization", {"center": [0, 0, 0], "scale": 1.0})
+        return np.asarray(points) * float(n["scale"]) + np.asarray(n["center"])
+
+    # ---- checks ------------------------------------------------------------------------------
+    def validate(self) -> dict:
+        """A report: ``ok`` plus the checks (boundary loops, ostium ring, label counts, finiteness)."""
+        rep: dict = {}
+        problems = []
+        rep["finite"] = bool(np.all(np.isfinite(self.vertices)))
+        if not rep["finite"]:
+            problems.append("non-finite coordinates")
+        rep["in_unit_box"] = bool(np.all(np.abs(self.vertices) <= 1.0 + 1e-9))
+        if not rep["in_unit_box"]:
+            problems.append("coordinates outside [-1, 1]")
+        rep["label_counts"] = {str(k): int((self.labels == k).sum()) for k in (0, 1, 2)}
+        try:
+            loops = boundary_loops(self.faces)
+            rep["boundary_loops"] = len(loops)
+        except SynVAInputError as exc:
+            rep["boundary_loops"] = -1
+            problems.append(str(exc))
+        expected_loops = self.meta.get("expected_openings", 3)
+        if rep["boundary_loops"] != expected_loops:
+            problems.append(f"{rep['boundary_loops']} boundary loops (expected {expected_loops})")
+        rep["watertight_before_cuts"] = self.meta.get("watertight_before_cuts")
+        if rep["watertight_before_cuts"] is False:
+            problems.append("the closed mesh was not watertight before the openings were cut")
+        if self.has_aneurysm:
+            lf = self.labels[self.faces]
+            rep["faces_touching_0_and_1"] = int(((lf == 0).any(axis=1) & (lf == 1).any(axis=1)).sum())
+            if rep["faces_touching_0_and_1"]:
+                problems.append(f"{rep['faces_touching_0_and_1']} faces touch both vessel and aneurysm")
+            _, amask = submeshes(self.faces, self.labels)
+            try:
+                rings = boundary_loops(self.faces[amask])
+            except SynVAInputError as exc:
+                rings = []
+                problems.append(f"aneurysm boundary: {exc}")
+            rep["ostium_rings"] = len(rings)
+            if len(rings) != 1:
+                problems.append(f"{len(rings)} ostium rings (expected 1)")
+            elif not np.all(self.labels[rings[0]] == 2):
+                problems.append("the aneurysm boundary holds vertices not labeled ostium")
+            for k in (1, 2):
+                if rep["label_counts"][str(k)] == 0:
+                    problems.append(f"no vertex labeled {k}")
+        elif rep["label_counts"]["1"] or rep["label_counts"]["2"]:
+            problems.append("healthy sample with aneurysm/ostium labels")
+        rep["ok"] = not problems
+        rep["problems"] = problems
+        return rep
+
+    # ---- disk --------------------------------------------------------------------------------
+    def file_bytes(self) -> dict:
+        """The bytes of every file of the folder format (deterministic for the same sample)."""
+        normals = self.normals
+        vmask, amask = submeshes(self.faces, self.labels)
+        vv, vf, vids = extract_submesh(self.vertices, self.faces, vmask)
+        av, af, aids = extract_submesh(self.vertices, self.faces, amask)
+        cl = {f"points_{i}": np.asarray(p, dtype=np.float64) for i, p in enumerate(self.centerlines)}
+        import io
+
+        buf = io.BytesIO()
+        np.savez(buf, radii=self.radii, **cl)
+        out = {
+            "mesh.ply": ply_bytes(self.vertices, self.faces, normals=normals),
+            "labels.npy": npy_bytes(self.labels.astype(np.int8)),
+            "pointcloud.ply": ply_bytes(self.vertices, None, normals=normals, colors=label_rgb(self.labels),
+                                        scalars={"label": self.labels.astype(np.int32)}),
+            "vessel.ply": ply_bytes(vv, vf, normals=normals[vids]),
+            "vessel_labels.npy": npy_bytes(self.labels[vids].astype(np.int8)),
+            "aneurysm.ply": ply_bytes(av, af, normals=normals[aids]),
+            "aneurysm_labels.npy": npy_bytes(self.labels[aids].astype(np.int8)),
+            "ostium.json": _json_bytes(self.ostium),
+            "centerlines.npz": buf.getvalue(),
+            "morphology.json": _json_bytes(self.morphology),
+            "meta.json": _json_bytes(self.meta),
+        }
+        return out
+
+    def save(self, path) -> Path:
+        """Write the folder atomically: into a temporary sibling folder, then renamed into place.
+
+        An existing folder at ``path`` is replaced only once the new one is complete.
+        """
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
+        try:
+            for name, data in self.file_bytes().items():
+                (tmp / name).write_bytes(data)
+            if path.exists():
+                old = path.with_name(f".{path.name}.old")
+                if old.exists():
+                    shutil.rmtree(old)
+                os.replace(path, old)
+                os.replace(tmp, path)
+                shutil.rmtree(old)
+            else:
+                os.replace(tmp, path)
+        except BaseException:
+            shutil.rmtree(tmp, ignore_errors=True)
+            raise
+        return path
+
+
+def _json_bytes(obj) -> bytes:
+    from .io import _json_default
+
+    return (json.dumps(obj, indent=2, sort_keys=True, default=_json_default) + "\n").encode()
+
+
+def _load_json(path: Path):
+    if not path.is_file():
+        raise SynVAFormatError(f"missing file: {path}")
+    try:
+        return json.loads(path.read_text())
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise SynVAFormatError(f"{path}: damaged JSON ({exc})") from None
+
+
+def _load_npy(path: Path):
+    if not path.is_file():
+        raise SynVAFormatError(f"missing file: {path}")
+    try:
+        return np.load(path, allow_pickle=False)
+    except (ValueError, OSError, EOFError) as exc:
+        raise SynVAFormatError(f"{path}: damaged NumPy file ({exc})") from None
+
+
+def load_sample(path) -> SynVASample:
+    """Read a sample folder written by :meth:`SynVASample.save`.
+
+    Raises
+    ------
+    SynVAFormatError
+        Naming the file, when a file is missing, truncated or inconsistent with the others.
+    """
+    path = Path(path)
+    if not path.is_dir():
+        raise SynVAFormatError(f"not a sample folder: {path}")
+    mesh = read_ply(path / "mesh.ply")
+    if mesh["faces"] is None:
+        raise SynVAFormatError(f"{path / 'mesh.ply'}: no faces")
+    vertices = ply_xyz(mesh["vertex"])
+    labels = _load_npy(path / "labels.npy")
+    if labels.shape != (len(vertices),):
+        raise SynVAFormatError(f"{path / 'labels.npy'}: {labels.shape[0] if labels.ndim else 0} labels for "
+                               f"{len(vertices)} vertices")
+    for name in ("pointcloud.ply", "vessel.ply", "aneurysm.ply"):
+        read_ply(path / name)  # presence and integrity
+    for name in ("vessel_labels.npy", "aneurysm_labels.npy"):
+        _load_npy(path / name)
+    npz = path / "centerlines.npz"
+    if not npz.is_file():
+        raise SynVAFormatError(f"missing file: {npz}")
+    try:
+        with np.load(npz, allow_pickle=False) as z:
+            radii = z["radii"]
+            cls = [z[f"points_{i}"] for i in range(len(radii))]
+    except (ValueError, OSError, KeyError, EOFError) as exc:
+        raise SynVAFormatError(f"{npz}: damaged ({exc})") from None
+    try:
+        return SynVASample(vertices=vertices, faces=mesh["faces"], labels=labels,
+                           ostium=_load_json(path / "ostium.json"), centerlines=cls, radii=radii,
+                           morphology=_load_json(path / "morphology.json"), meta=_load_json(path / "meta.json"))
+    except SynVAInputError as exc:
+        raise SynVAFormatError(f"{path / 'labels.npy'}: {exc}") from None
+
+
+__all__ = ["SynVASample", "load_sample", "FILES", "submeshes", "extract_submesh"]

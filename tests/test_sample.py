@@ -1,0 +1,147 @@
+import json
+import multiprocessing as mp
+
+import numpy as np
+import pytest
+
+import synva_lite
+from synva_lite import SynVAFormatError, SynVAInputError, generate_sample, load_sample
+from synva_lite.geometry.topology import boundary_loops
+from synva_lite.procedural.ostium import Ostium
+from synva_lite.sample import FILES, submeshes
+
+N_SEEDS = 200
+
+
+def _summary(seed):
+    s = generate_sample(seed=seed, morphology=False)
+    lab = s.labels
+    vmask, amask = submeshes(s.faces, lab)
+    rings = boundary_loops(s.faces[amask])
+    return dict(seed=seed, ok=s.validate()["ok"], counts=np.bincount(lab, minlength=3).tolist(),
+                loops=len(boundary_loops(s.faces)), maxabs=float(np.abs(s.vertices).max()),
+                rings=len(rings), ring_closed=bool(len(rings) == 1 and np.all(lab[rings[0]] == 2)),
+                cover=bool(np.all(vmask | amask)), strategy=s.meta["strategy"], bleb=s.meta["bleb"],
+                outward=s.meta["ostium_info"].get("outward"), attempts=s.meta["attempts"]["total"])
+
+
+@pytest.fixture(scope="module")
+def many():
+    with mp.get_context("fork").Pool(2) as pool:
+        return pool.map(_summary, range(N_SEEDS), chunksize=4)
+
+
+def test_two_hundred_seeds_all_valid(many):
+    assert len(many) == N_SEEDS
+    for r in many:
+        assert r["ok"], r
+        assert all(c > 0 for c in r["counts"]), r
+        assert r["loops"] == 3, r
+        assert r["maxabs"] <= 1.0 + 1e-12, r
+        assert r["rings"] == 1 and r["ring_closed"], r
+        assert r["cover"], r
+
+
+def test_strategy_and_bleb_probabilities(many):
+    bif = np.mean([r["strategy"] == "bifurcation" for r in many])
+    bleb = np.mean([r["bleb"] for r in many])
+    # binomial standard errors over 200 seeds: 0.035 and 0.032; allow about 3.5 of them
+    assert 0.38 <= bif <= 0.62, bif
+    assert 0.19 <= bleb <= 0.41, bleb
+    outward = [r["outward"] for r in many if r["strategy"] == "curvature"]
+    assert 0.75 <= np.mean(outward) <= 0.99
+
+
+def test_labels_match_construction_truth():
+    for seed in (0, 2, 7):
+        s = generate_sample(seed=seed, keep_parts=True, morphology=False)
+        phys = s.to_physical(s.vertices)
+        vessel, sac = s.parts["vessel"].mesh, s.parts["sac"].mesh
+        an = phys[s.labels == 1]
+        # aneurysm vertices lie on the sac side: outside the healthy vessel
+        assert (~vessel.contains(an)).mean() >= 0.99
+        # vessel vertices are not inside the sac
+        assert (~sac.contains(phys[s.labels == 0])).mean() >= 0.99
+
+
+def test_raycast_labeling_option_runs_and_provenance_is_default():
+    p = synva_lite.override(synva_lite.SampleParams(), **{"assemble.labeling": "raycast"})
+    s = generate_sample(seed=2, params=p, morphology=False)
+    assert s.meta["params"]["assemble"]["labeling"] == "raycast"
+    assert synva_lite.SampleParams().assemble.labeling == "provenance"
+
+
+def test_healthy_sample_same_format(tmp_path):
+    s = generate_sample(seed=3, aneurysm=False)
+    assert set(np.unique(s.labels)) == {0}
+    rep = s.validate()
+    assert rep["ok"] and rep["boundary_loops"] == 3
+    s.save(tmp_path / "h")
+    assert sorted(p.name for p in (tmp_path / "h").iterdir()) == sorted(FILES)
+    t = load_sample(tmp_path / "h")
+    assert not t.has_aneurysm
+
+
+def test_forced_strategy_and_manual_ostium():
+    s = generate_sample(seed=4, strategy="curvature", morphology=False)
+    assert s.meta["strategy"] == "curvature"
+    s = generate_sample(seed=4, strategy="bifurcation", morphology=False)
+    assert s.meta["strategy"] == "bifurcation"
+    v = synva_lite.generate_vessel(seed=4)
+    i = int(np.argmax(v.mesh.vertices[:, 2] * 0 + v.mesh.vertex_normals[:, 0]))
+    ost = Ostium(point=v.mesh.vertices[i], normal=v.mesh.vertex_normals[i], radius=float(v.radii[0]))
+    m = generate_sample(seed=4, ostium=ost, morphology=False)
+    assert m.meta["strategy"] == "manual" and m.validate()["ok"]
+
+
+def test_round_trip_and_deterministic_bytes(tmp_path):
+    a = generate_sample(seed=5)
+    b = generate_sample(seed=5)
+    fa, fb = a.file_bytes(), b.file_bytes()
+    for name in FILES:
+        if name == "meta.json":
+            ma, mb = json.loads(fa[name]), json.loads(fb[name])
+            ma.pop("timings_seconds"), mb.pop("timings_seconds")
+            assert ma == mb
+        else:
+            assert fa[name] == fb[name], name
+    a.save(tmp_path / "s")
+    c = load_sample(tmp_path / "s")
+    np.testing.assert_array_equal(c.vertices, a.vertices)
+    np.testing.assert_array_equal(c.faces, a.faces)
+    np.testing.assert_array_equal(c.labels, a.labels)
+    assert c.ostium == json.loads(json.dumps(a.ostium))
+    for p, q in zip(c.centerlines, a.centerlines):
+        np.testing.assert_array_equal(p, q)
+    # readable without synva_lite
+    import trimesh
+    m = trimesh.load(tmp_path / "s" / "mesh.ply", process=False)
+    np.testing.assert_allclose(m.vertices, a.vertices)
+    assert np.load(tmp_path / "s" / "labels.npy").dtype == np.int8
+
+
+def test_damaged_folder_errors(tmp_path):
+    s = generate_sample(seed=6, morphology=False)
+    d = s.save(tmp_path / "s")
+    data = (d / "mesh.ply").read_bytes()
+    (d / "mesh.ply").write_bytes(data[: len(data) // 2])
+    with pytest.raises(SynVAFormatError, match="mesh.ply"):
+        load_sample(d)
+    s.save(d)  # overwrite restores it
+    load_sample(d)
+    (d / "labels.npy").unlink()
+    with pytest.raises(SynVAFormatError, match="labels.npy"):
+        load_sample(d)
+    s.save(d)
+    np.save(d / "labels.npy", np.zeros(3, np.int8))
+    with pytest.raises(SynVAFormatError, match="labels.npy"):
+        load_sample(d)
+    with pytest.raises(SynVAFormatError, match="not a sample folder"):
+        load_sample(tmp_path / "nope")
+
+
+def test_bad_arguments():
+    with pytest.raises(SynVAInputError, match="strategy"):
+        generate_sample(seed=0, strategy="random")
+    with pytest.raises(SynVAInputError, match="ostium"):
+        generate_sample(seed=0, ostium="here")
