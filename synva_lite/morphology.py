@@ -33,11 +33,11 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 import trimesh
+from numba import njit
 from scipy.spatial import ConvexHull
-from scipy.spatial.distance import pdist
 
 from .errors import SynVAInputError
-from .geometry.topology import boundary_loops, check_labels
+from .geometry.topology import boundary_loops, check_labels, edge_use_counts
 
 #: parameter name -> physical dimension (0: index, 1: length, 2: area, 3: volume)
 PARAMETERS = {
@@ -125,16 +125,36 @@ def _check_vertices(vertices):
     return v
 
 
-def _farthest_pair(points) -> float:
-    p = np.asarray(points)
+@njit(cache=True)
+def _max_pair_distance(p, r, order):
+    """Exact diameter with pruning: |pi - pj| <= r_i + r_j (r: distance to the centroid)."""
+    best = 0.0
+    n = p.shape[0]
+    for a in range(n):
+        i = order[a]
+        if r[i] + r[order[0]] <= best:
+            break
+        for b in range(a + 1, n):
+            j = order[b]
+            if r[i] + r[j] <= best:
+                break
+            dx, dy, dz = p[i, 0] - p[j, 0], p[i, 1] - p[j, 1], p[i, 2] - p[j, 2]
+            d = np.sqrt(dx * dx + dy * dy + dz * dz)
+            if d > best:
+                best = d
+    return best
+
+
+def _farthest_pair(points, hull_vertices=None) -> float:
+    """Largest distance between two points, searched over the convex-hull vertices."""
+    p = np.asarray(points, dtype=np.float64)
     if len(p) < 2:
         return 0.0
-    if len(p) > 64:
-        try:
-            p = p[ConvexHull(p).vertices]
-        except Exception:  # noqa: BLE001 - degenerate (planar) sets: fall back to all points
-            pass
-    return float(pdist(p).max())
+    if hull_vertices is not None:
+        p = p[hull_vertices]
+    p = np.ascontiguousarray(p)
+    r = np.linalg.norm(p - p.mean(axis=0), axis=1)
+    return float(_max_pair_distance(p, r, np.argsort(-r)))
 
 
 def _widths(mesh: trimesh.Trimesh, points, origin, axis) -> float:
@@ -147,20 +167,13 @@ def _widths(mesh: trimesh.Trimesh, points, origin, axis) -> float:
     ok = dist > 1e-9 * max(mesh.scale, 1e-12)
     if not ok.any():
         return 0.0
-    p, d, dist = p[ok], d[ok] / dist[ok, None], dist[ok]
-    locs, ray_idx, _ = mesh.ray.intersects_location(p, d, multiple_hits=True)
+    p, d, dist, q = p[ok], d[ok] / dist[ok, None], dist[ok], q[ok]
+    # the first hit of a ray that starts on the axis is the surface on the opposite side
+    locs, ray_idx, _ = mesh.ray.intersects_location(q, d, multiple_hits=False)
     if len(locs) == 0:
         return 0.0
-    t = np.einsum("ij,ij->i", locs - p[ray_idx], d[ray_idx])
-    past = t > dist[ray_idx] * (1.0 - 1e-9)
-    if not past.any():
-        return 0.0
-    # first hit past the axis, per ray
-    t, r = t[past], ray_idx[past]
-    order = np.lexsort((t, r))
-    t, r = t[order], r[order]
-    first = np.concatenate([[True], r[1:] != r[:-1]])
-    return float(t[first].max())
+    t = np.einsum("ij,ij->i", locs - q[ray_idx], d[ray_idx])
+    return float((dist[ray_idx] + t).max())
 
 
 def morphology_of_open_surface(vertices, faces) -> Morphology:
@@ -208,7 +221,7 @@ def morphology_of_open_surface(vertices, faces) -> Morphology:
     fallback = not closed
     V_A = V_CH if fallback else abs(V_signed)
     # extents
-    D_max = _farthest_pair(av)
+    D_max = _farthest_pair(av, hull.vertices)
     dc = np.linalg.norm(av - c, axis=1)
     H_max = float(dc.max())
     h_axis = (av[int(np.argmax(dc))] - c) / max(H_max, 1e-300)
@@ -234,8 +247,7 @@ def _fan(ring, apex) -> np.ndarray:
 
 def _is_disc(faces, ring) -> bool:
     """Edge-manifold with exactly the one boundary loop: the fan closes it watertight."""
-    e = np.sort(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]), axis=1)
-    _, cnt = np.unique(e, axis=0, return_counts=True)
+    cnt = edge_use_counts(np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]]))
     return bool(cnt.max() <= 2 and (cnt == 1).sum() == len(ring))
 
 

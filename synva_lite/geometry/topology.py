@@ -13,9 +13,19 @@ def boundary_edges(faces) -> np.ndarray:
     """Directed boundary edges (k, 2): edges used by exactly one face, in face orientation."""
     f = np.asarray(faces, dtype=np.int64)
     e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
-    key = np.sort(e, axis=1)
-    _, inv, cnt = np.unique(key, axis=0, return_inverse=True, return_counts=True)
-    return e[cnt[inv.reshape(-1)] == 1]
+    cnt = edge_use_counts(e)
+    return e[cnt == 1]
+
+
+def edge_use_counts(edges) -> np.ndarray:
+    """For each (directed) edge, how many edges of the list join the same two vertices."""
+    e = np.asarray(edges, dtype=np.int64)
+    if len(e) == 0:
+        return np.zeros(0, np.int64)
+    n = int(e.max()) + 1
+    key = np.minimum(e[:, 0], e[:, 1]) * n + np.maximum(e[:, 0], e[:, 1])
+    _, inv, cnt = np.unique(key, return_inverse=True, return_counts=True)
+    return cnt[inv]
 
 
 def boundary_loops(faces) -> list[np.ndarray]:

@@ -297,14 +297,26 @@ def assemble_sample(vessel: HealthyVessel, ostium: Ostium | None, sac_mesh, para
                 scale=scale, watertight_before_cuts=not closed_problems), []
 
 
+def _check_ostium_tuple(ostium):
+    """Validate a manual ostium argument before any generation work."""
+    try:
+        for x in ostium[:2]:
+            np.asarray(x, dtype=float).reshape(3)
+        if len(ostium) < 2:
+            raise ValueError
+    except (TypeError, ValueError, IndexError):
+        raise SynVAInputError("ostium must be an Ostium or a (point (3,), normal (3,)[, radius]) tuple, "
+                              f"got {ostium!r}") from None
+
+
 def _ostium_from_arg(ostium, vessel: HealthyVessel) -> Ostium:
     if isinstance(ostium, Ostium):
         return ostium
     try:
-        point, normal = ostium[:2]
-    except (TypeError, ValueError):
-        raise SynVAInputError("ostium must be an Ostium or a (point, normal[, radius]) tuple") from None
-    point = np.asarray(point, float)
+        point, normal = (np.asarray(x, dtype=float).reshape(3) for x in ostium[:2])
+    except (TypeError, ValueError, IndexError):
+        raise SynVAInputError("ostium must be an Ostium or a (point (3,), normal (3,)[, radius]) tuple, "
+                              f"got {ostium!r}") from None
     if len(ostium) > 2:
         radius = float(ostium[2])
     else:  # local radius: the nearest branch
@@ -349,6 +361,8 @@ def generate_sample(seed: int = 0, params: SampleParams | None = None, *, aneury
         from ..params import override
 
         params = override(params, **{"ostium.strategy": strategy})
+    if ostium is not None and not isinstance(ostium, Ostium):
+        _check_ostium_tuple(ostium)
     t_all = time.perf_counter()
     history = []
     for va in range(params.vessel_attempts):

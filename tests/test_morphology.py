@@ -1,0 +1,127 @@
+import numpy as np
+import pytest
+import trimesh
+from scipy.spatial.transform import Rotation
+
+import synva_lite
+from synva_lite import SynVAInputError
+from synva_lite.morphology import PARAMETERS, compute_morphology
+from synva_lite.shapes import KINDS, analytic_sac
+
+INDICES = ("EI", "NSI", "UI")
+
+
+def _errors(m, ref):
+    vals = m.values()
+    return {k: (abs(vals[k] - ref[k]) if k in INDICES else abs(vals[k] - ref[k]) / abs(ref[k])) for k in ref}
+
+
+@pytest.mark.parametrize("kind", sorted(KINDS))
+def test_analytic_sacs_converge_within_one_percent(kind):
+    errs = []
+    for n in (12, 24, 48):
+        v, f, ref = analytic_sac(kind, n_rings=n, scale=1.7)
+        m = compute_morphology(v, f)
+        assert not m.volume_fallback
+        errs.append(_errors(m, ref))
+    fine = errs[-1]
+    for k, e in fine.items():
+        assert e < 0.01, (kind, k, e)
+    # the error shrinks with refinement (for the quantities that are not exact on every mesh)
+    for k in ("A_A", "V_A", "A_O1", "A_O2", "A_CH", "V_CH"):
+        assert errs[2][k] < errs[1][k] < errs[0][k], (kind, k, [e[k] for e in errs])
+    assert len(PARAMETERS) == 18
+
+
+def test_hemisphere_values_by_hand():
+    v, f, _ = analytic_sac("hemisphere", n_rings=48)
+    m = compute_morphology(v, f)
+    assert m.A_A == pytest.approx(2 * np.pi, rel=2e-3)
+    assert m.V_A == pytest.approx(2 * np.pi / 3, rel=2e-3)
+    assert m.H_ortho == pytest.approx(1.0, abs=1e-12)
+    assert m.N_max == pytest.approx(2.0, abs=1e-12)
+    assert m.AR1 == pytest.approx(0.5, abs=1e-12)
+    np.testing.assert_allclose(m.ostium_normal, [0, 0, 1], atol=1e-12)
+    np.testing.assert_allclose(m.ostium_centroid, 0, atol=1e-12)
+
+
+@pytest.fixture(scope="module")
+def sample():
+    return synva_lite.generate_sample(seed=2, morphology=False)
+
+
+def test_rigid_motion_and_scaling(sample):
+    base = compute_morphology(sample)
+    R = Rotation.from_euler("xyz", [0.3, -1.1, 2.0]).as_matrix()
+    moved = sample.vertices @ R.T + np.array([3.0, -2.0, 0.5])
+    m = compute_morphology(moved, sample.faces, sample.labels)
+    for k in PARAMETERS:
+        assert getattr(m, k) == pytest.approx(getattr(base, k), rel=1e-6, abs=1e-9), k
+    s = 2.5
+    m = compute_morphology(sample.vertices * s, sample.faces, sample.labels)
+    for k, dim in PARAMETERS.items():
+        assert getattr(m, k) == pytest.approx(getattr(base, k) * s**dim, rel=1e-6, abs=1e-9), k
+    np.testing.assert_allclose(m.ostium_normal, base.ostium_normal, atol=1e-9)
+
+
+def test_sample_morphology_consistent(sample):
+    m = compute_morphology(sample)
+    assert 0 <= m.NSI < 1 and 0 <= m.UI < 1 and 0 <= m.EI < 1
+    assert m.V_A <= m.V_CH and m.A_O2 <= m.A_O1 + 1e-12
+    assert m.H_ortho <= m.H_max + 1e-12 and m.N_avg <= m.N_max + 1e-12 and m.H_max <= m.D_max + 1e-12
+    # the sample's stored ostium frame agrees with the morphology's
+    np.testing.assert_allclose(m.ostium_normal @ np.asarray(sample.ostium["normal"]), 1.0, atol=0.05)
+    row = m.to_series()
+    assert set(PARAMETERS) <= set(row.index)
+    d = m.to_dict(scale=3.0)
+    assert d["physical"]["V_A"] == pytest.approx(m.V_A * 27)
+
+
+def test_generated_sample_carries_morphology():
+    s = synva_lite.generate_sample(seed=1)
+    assert set(PARAMETERS) <= set(s.morphology)
+    scale = s.meta["normalization"]["scale"]
+    assert s.morphology["physical"]["D_max"] == pytest.approx(s.morphology["D_max"] * scale)
+
+
+def test_open_surface_without_closure_uses_convex_hull_flag():
+    v, f, _ = analytic_sac("cap", n_rings=16)
+    # punch a second hole: no watertight closure of a single ostium ring
+    f2 = f[np.linalg.norm(v[f].mean(axis=1) - [0, 0, 1.0], axis=1) > 0.3]
+    m = compute_morphology(v, f2)
+    assert m.volume_fallback and m.UI == 0.0 and m.V_A == m.V_CH
+
+
+def test_intra_real_cases(realdata):
+    for case in ("AN1", "AN142"):
+        mesh = trimesh.load(realdata / "intra/annotated/obj" / f"{case}_full.obj", process=False)
+        ad = np.loadtxt(realdata / "intra/annotated/ad" / f"{case}-_norm.ad")
+        labels = ad[:, 6].astype(int)
+        assert len(labels) == len(mesh.vertices)
+        m = compute_morphology(np.asarray(mesh.vertices), np.asarray(mesh.faces), labels)
+        vals = m.values()
+        assert all(np.isfinite(x) for x in vals.values()), vals
+        assert 0 <= m.NSI < 1 and 0 <= m.UI < 1
+        assert m.V_A <= m.V_CH + 1e-9
+        assert m.A_A > 0 and m.N_max > 0
+
+
+def test_bad_input():
+    v, f, _ = analytic_sac("hemisphere", n_rings=8)
+    lab = np.ones(len(v), int)
+    with pytest.raises(SynVAInputError, match="ostium"):
+        compute_morphology(v, f, lab)
+    with pytest.raises(SynVAInputError, match="aneurysm"):
+        compute_morphology(v, f, np.zeros(len(v), int))
+    with pytest.raises(SynVAInputError, match="one entry per vertex"):
+        compute_morphology(v, f, lab[:-1])
+    bad = v.copy()
+    bad[0, 0] = np.nan
+    with pytest.raises(SynVAInputError, match="NaN"):
+        compute_morphology(bad, f)
+    lab[0] = 5
+    with pytest.raises(SynVAInputError, match=r"\{0, 1, 2\}"):
+        compute_morphology(v, f, lab)
+    closed = trimesh.creation.icosphere(2)
+    with pytest.raises(SynVAInputError, match="no boundary"):
+        compute_morphology(closed.vertices, closed.faces)
