@@ -1,0 +1,64 @@
+import re
+import subprocess
+import sys
+import tomllib
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _name(req: str) -> str:
+    return re.split(r"[<>=!\[ ;]", req.strip(), maxsplit=1)[0].lower().replace("_", "-")
+
+
+def test_environment_yml_lists_the_same_packages_as_pyproject():
+    py = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    names = {_name(r) for r in py["dependencies"]}
+    for reqs in py["optional-dependencies"].values():
+        names |= {_name(r) for r in reqs}
+    env = (ROOT / "environment.yml").read_text()
+    pip_section = env.split("- pip:", 1)[1]
+    env_names = {_name(line.strip()[2:]) for line in pip_section.splitlines() if line.strip().startswith("- ")}
+    assert names == env_names, (names ^ env_names)
+
+
+def test_readme_shows_the_two_commands_first():
+    text = (ROOT / "README.md").read_text()
+    first_block = text.split("```", 2)[1]
+    assert "make demo" in first_block and "make test" in first_block
+    assert "make test" in (ROOT / ".ci" / "run").read_text()
+
+
+def test_missing_extra_names_the_fix():
+    with pytest.raises(ImportError, match=r"pip install .*synva_lite\[cfd\]"):
+        require_missing("pytetwild")
+
+
+def require_missing(module):
+    import importlib
+    import synva_lite._optional as opt
+    real = importlib.import_module
+
+    def fake(name, *a, **k):
+        if name == module:
+            raise ImportError(name)
+        return real(name, *a, **k)
+
+    opt.importlib.import_module = fake
+    try:
+        return opt.require(module)
+    finally:
+        opt.importlib.import_module = real
+
+
+def test_cli_sample_and_vessel(tmp_path):
+    out = subprocess.run([sys.executable, "-m", "synva_lite.cli", "sample", "--seed", "1", "--out",
+                          str(tmp_path / "s")], capture_output=True, text=True, check=True)
+    assert "wrote" in out.stdout
+    from synva_lite import load_sample
+    assert load_sample(tmp_path / "s").has_aneurysm
+    r = subprocess.run([sys.executable, "-m", "synva_lite.cli", "sample", "--seed", "-1", "--out",
+                        str(tmp_path / "t")], capture_output=True, text=True)
+    assert r.returncode == 2 and "seed" in r.stderr
