@@ -64,10 +64,19 @@ def test_labels_match_construction_truth():
         assert (~sac.contains(phys[s.labels == 0])).mean() >= 0.99
 
 
-def test_raycast_labeling_option_runs_and_provenance_is_default():
-    p = synva_lite.override(synva_lite.SampleParams(), **{"assemble.labeling": "raycast"})
-    s = generate_sample(seed=2, params=p, morphology=False)
-    assert s.meta["params"]["assemble"]["labeling"] == "raycast"
+def test_raycast_labeling_oversegments_and_provenance_is_default():
+    from synva_lite.procedural.labeling import raycast_labels, transfer_face_labels
+    from synva_lite.geometry.boolean import union_with_provenance
+    s = generate_sample(seed=0, keep_parts=True, morphology=False)
+    vessel, sac = s.parts["vessel"].mesh, s.parts["sac"]
+    union, source = union_with_provenance([vessel, sac.mesh])
+    phys = s.to_physical(s.vertices)
+    truth = transfer_face_labels(phys, union.vertices, union.faces, source)
+    ray = raycast_labels(phys, s.faces, sac.mesh, tolerance=0.05 * sac.radius)
+    # it sees the sac ...
+    assert ray[truth == 1].mean() > 0.9
+    # ... and the vessel wall across the neck as well
+    assert ray.sum() > 2 * truth.sum()
     assert synva_lite.SampleParams().assemble.labeling == "provenance"
 
 

@@ -249,7 +249,8 @@ def stitch(vessel: HealthyVessel, sac_mesh: trimesh.Trimesh, params: SampleParam
         labels = transfer_face_labels(mesh.vertices, union.vertices, union.faces, source)
     else:
         R = float(np.linalg.norm(np.asarray(sac_mesh.vertices) - np.asarray(sac_mesh.vertices).mean(0), axis=1).mean())
-        labels = raycast_labels(mesh.vertices, sac_mesh, tolerance=params.assemble.raycast_tolerance * R)
+        labels = raycast_labels(mesh.vertices, mesh.faces, sac_mesh,
+                                tolerance=params.assemble.raycast_tolerance * R)
     timings["labels"] = time.perf_counter() - t
     taubin(mesh, iterations=params.assemble.smooth_iterations)
     return mesh, labels

@@ -18,21 +18,35 @@ def transfer_face_labels(points, source_vertices, source_faces, face_labels) -> 
     return np.asarray(face_labels)[fi].astype(np.int8)
 
 
-def raycast_labels(vertices, sac_mesh, *, tolerance: float) -> np.ndarray:
-    """The paper's labeling: 1 where the ray from the sac centroid to a vertex first meets the sac
-    surface at the vertex's own distance (within ``tolerance``); k-d tree fallback where the ray
-    finds nothing.
+def raycast_labels(vertices, faces, sac_mesh, *, tolerance: float) -> np.ndarray:
+    """The paper's labeling: a vertex is aneurysm (1) when the ray from the sac centroid towards it
+    first meets the surface at the vertex's own distance (within ``tolerance``), i.e. when the
+    vertex is visible from the centroid; where the ray meets nothing (it leaves through an
+    opening), a k-d tree fallback marks vertices within ``tolerance`` of the sac.
 
-    It is kept for comparison (notebook 05): from the centroid, vertices far down the lumen can
-    also line up with the sac surface and be marked as aneurysm.
+    Kept for comparison (notebook 05): from inside the sac, the vessel wall across the neck is
+    visible as well, so far more than the sac is marked.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+        The pathological surface being labeled.
+    sac_mesh : trimesh.Trimesh
+        The closed sac; its vertex centroid is the ray origin.
+    tolerance : float
+        Absolute distance tolerance.
     """
+    import trimesh
+
     v = np.asarray(vertices, float)
+    mesh = trimesh.Trimesh(v, np.asarray(faces), process=False)
     c = np.asarray(sac_mesh.vertices).mean(axis=0)
     d = v - c
     dist = np.linalg.norm(d, axis=1)
     dirs = d / np.maximum(dist, 1e-12)[:, None]
-    locs, idx_ray, _ = sac_mesh.ray.intersects_location(np.repeat(c[None], len(v), axis=0), dirs,
-                                                        multiple_hits=False)
+    locs, idx_ray, _ = mesh.ray.intersects_location(np.repeat(c[None], len(v), axis=0), dirs,
+                                                    multiple_hits=False)
     hit = np.full(len(v), np.nan)
     hit[idx_ray] = np.linalg.norm(locs - c, axis=1)
     lab = np.zeros(len(v), np.int8)
