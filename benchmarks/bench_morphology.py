@@ -25,7 +25,7 @@ def noisy_sac(n_sub=5):
     m = stretched_sphere([0, 0, 0], 2.0, [0, 0, 1], 0.4, subdivisions=n_sub)
     apply_noise(m, 0, reference_radius=2.0)
     m = clean_mesh(m)
-    keep = (m.vertices[m.faces].mean(axis=1)[:, 2] > -1.2)
+    keep = (m.vertices[m.faces].mean(axis=1)[:, 2] > 0.35)
     return m.vertices, m.faces[keep]
 
 

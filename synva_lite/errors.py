@@ -46,6 +46,16 @@ def check_range(name: str, value, lo=None, hi=None, *, lo_open=False, hi_open=Fa
     return value
 
 
+def check_int(name: str, value, lo=None, hi=None):
+    """Raise :class:`SynVAInputError` unless ``value`` is an integer within ``[lo, hi]``."""
+    ok = isinstance(value, (int,)) or (hasattr(value, "is_integer") and float(value).is_integer())
+    if isinstance(value, bool) or not ok or (lo is not None and value < lo) or (hi is not None and value > hi):
+        lo_s = "-inf" if lo is None else str(lo)
+        hi_s = "inf" if hi is None else str(hi)
+        raise SynVAInputError(f"{name} must be an integer in [{lo_s}, {hi_s}], got {value!r}")
+    return int(value)
+
+
 def check_interval(name: str, interval, lo=None, hi=None, *, lo_open=False, hi_open=False):
     """Validate a ``(low, high)`` sampling interval whose ends lie within the given bounds."""
     try:

@@ -9,7 +9,6 @@ we use 4.
 from __future__ import annotations
 
 import numpy as np
-import pymeshlab
 import trimesh
 
 from ..errors import check_range

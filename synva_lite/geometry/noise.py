@@ -18,7 +18,7 @@ from numba import njit
 from opensimplex.internals import _init as _os_init
 from opensimplex.internals import _noise3 as _os_noise3
 
-from ..errors import SynVAInputError, check_range
+from ..errors import SynVAInputError, check_int, check_range
 
 
 @njit(cache=True)
@@ -72,14 +72,12 @@ class NoiseParams:
     taubin_mu: float = 0.53
 
     def __post_init__(self):
-        if int(self.iterations) != self.iterations or self.iterations < 0:
-            raise SynVAInputError(f"iterations must be a non-negative integer, got {self.iterations!r}")
+        check_int("iterations", self.iterations, 0)
         check_range("base_frequency", self.base_frequency, 0.0, lo_open=True)
         check_range("frequency_growth", self.frequency_growth, 0.0, lo_open=True)
         check_range("reduction_start", self.reduction_start, 1.0)
         check_range("reduction_step", self.reduction_step, 0.0)
-        if int(self.taubin_iterations) != self.taubin_iterations or self.taubin_iterations < 0:
-            raise SynVAInputError(f"taubin_iterations must be a non-negative integer, got {self.taubin_iterations!r}")
+        check_int("taubin_iterations", self.taubin_iterations, 0)
 
 
 def taubin(mesh: trimesh.Trimesh, *, iterations: int, lamb: float = 0.5, mu: float = 0.53,

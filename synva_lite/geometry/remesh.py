@@ -8,7 +8,7 @@ import numpy as np
 import pymeshlab
 import trimesh
 
-from ..errors import SynVAInputError, check_range
+from ..errors import check_int, check_range
 from .meshing import as_mesh
 
 
@@ -33,8 +33,7 @@ class RemeshParams:
 
     def __post_init__(self):
         check_range("relative_edge_length", self.relative_edge_length, 0.0, lo_open=True)
-        if int(self.iterations) != self.iterations or self.iterations < 0:
-            raise SynVAInputError(f"iterations must be a non-negative integer, got {self.iterations!r}")
+        check_int("iterations", self.iterations, 0)
         check_range("feature_angle", self.feature_angle, 0.0, 180.0)
 
 

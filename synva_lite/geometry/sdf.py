@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 from numba import njit
 
-from ..errors import SynVAInputError, check_range
+from ..errors import SynVAInputError, check_int, check_range
 
 
 @dataclass(frozen=True)
@@ -44,11 +44,9 @@ class SDFParams:
 
     def __post_init__(self):
         check_range("bound", self.bound, 0.0, lo_open=True)
-        if int(self.resolution) != self.resolution or self.resolution < 2:
-            raise SynVAInputError(f"resolution must be an integer >= 2, got {self.resolution!r}")
+        check_int("resolution", self.resolution, 2)
         check_range("band", self.band, 1.5)
-        if int(self.pad) != self.pad or self.pad < 2:
-            raise SynVAInputError(f"pad must be an integer >= 2, got {self.pad!r}")
+        check_int("pad", self.pad, 2)
 
     @property
     def voxel(self) -> float:

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import trimesh
 
-from ..errors import SynVAGenerationError, SynVAInputError, check_interval, check_range
+from ..errors import SynVAGenerationError, SynVAInputError, check_int, check_interval, check_range
 from ..geometry.boolean import union_with_provenance
 from ..geometry.meshing import as_mesh, clean_mesh
 from ..geometry.noise import NoiseParams, apply_noise, taubin
@@ -70,8 +70,7 @@ class AneurysmParams:
     smooth_iterations: int = 5
 
     def __post_init__(self):
-        if int(self.subdivisions) != self.subdivisions or not 1 <= self.subdivisions <= 6:
-            raise SynVAInputError(f"subdivisions must be an integer in 1..6, got {self.subdivisions!r}")
+        check_int("subdivisions", self.subdivisions, 1, 6)
         check_interval("radius_factor", self.radius_factor, 0.0, lo_open=True)
         check_interval("stretch", self.stretch, 0.0, 5.0)
         check_range("p_bleb", self.p_bleb, 0.0, 1.0)

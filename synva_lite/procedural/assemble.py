@@ -21,7 +21,7 @@ import trimesh
 
 from .. import __version__
 from .._rng import stage_rng
-from ..errors import SynVAGenerationError, SynVAInputError, check_range
+from ..errors import SynVAGenerationError, SynVAInputError, check_int, check_range
 from ..geometry.boolean import union_with_provenance
 from ..geometry.curvature import apss_mean_curvature
 from ..geometry.meshing import as_mesh, clean_mesh
@@ -78,8 +78,7 @@ class AssembleParams:
         check_range("local_cut_radius", self.local_cut_radius, 0.5)
         if self.labeling not in ("provenance", "raycast"):
             raise SynVAInputError(f"labeling must be 'provenance' or 'raycast', got {self.labeling!r}")
-        if int(self.min_ostium_vertices) != self.min_ostium_vertices or self.min_ostium_vertices < 3:
-            raise SynVAInputError(f"min_ostium_vertices must be an integer >= 3, got {self.min_ostium_vertices!r}")
+        check_int("min_ostium_vertices", self.min_ostium_vertices, 3)
 
 
 @dataclass(frozen=True)

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import interpolate
 
-from ..errors import SynVAInputError, check_interval, check_range
+from ..errors import SynVAInputError, check_int, check_interval, check_range
 
 BRANCH_NAMES = ("parent", "child1", "child2")
 
@@ -90,8 +90,7 @@ class CenterlineParams:
         if self.spline_degree not in (1, 2, 3, 4, 5):
             raise SynVAInputError(f"spline_degree must be in 1..5, got {self.spline_degree!r}")
         check_range("spline_smoothing", self.spline_smoothing, 0.0)
-        if int(self.n_points) != self.n_points or self.n_points < 4:
-            raise SynVAInputError(f"n_points must be an integer >= 4, got {self.n_points!r}")
+        check_int("n_points", self.n_points, 4)
         check_range("direction_memory", self.direction_memory, 0.0, 1.0, hi_open=True)
         check_range("jitter_angle", self.jitter_angle, 0.0)
 

@@ -15,7 +15,7 @@ import trimesh
 from scipy.spatial import cKDTree
 
 from .._rng import stage_rng
-from ..errors import SynVAGenerationError, SynVAInputError
+from ..errors import SynVAGenerationError, SynVAInputError, check_int
 from ..geometry.meshing import clean_mesh, euler_characteristic, marching_cubes
 from ..geometry.noise import NoiseParams, apply_noise
 from ..geometry.remesh import RemeshParams, isotropic_remesh
@@ -44,8 +44,7 @@ class VesselParams:
                           ("remesh", RemeshParams)):
             if not isinstance(getattr(self, name), cls):
                 raise SynVAInputError(f"{name} must be a {cls.__name__}, got {type(getattr(self, name)).__name__}")
-        if int(self.max_attempts) != self.max_attempts or self.max_attempts < 1:
-            raise SynVAInputError(f"max_attempts must be a positive integer, got {self.max_attempts!r}")
+        check_int("max_attempts", self.max_attempts, 1)
 
 
 @dataclass
