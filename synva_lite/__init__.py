@@ -28,9 +28,13 @@ def __getattr__(name):  # lazy: keep `import synva_lite` light
     if name in ("SynVASample", "load_sample"):
         from . import sample
         return getattr(sample, name)
-    if name in ("morphology", "Morphology"):
-        from . import morphology as _m
-        return getattr(_m, name if name == "Morphology" else "compute_morphology")
+    if name == "morphology":  # the module is callable: synva_lite.morphology(sample)
+        import importlib
+
+        return importlib.import_module(".morphology", __name__)
+    if name == "Morphology":
+        from .morphology import Morphology
+        return Morphology
     raise AttributeError(f"module 'synva_lite' has no attribute {name!r}")
 
 

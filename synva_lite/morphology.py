@@ -29,6 +29,9 @@ paper leaves open, and ours:
 
 from __future__ import annotations
 
+import sys
+import types
+
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -292,3 +295,13 @@ def compute_morphology(sample_or_vertices, faces=None, labels=None) -> Morpholog
 
 
 __all__ = ["Morphology", "compute_morphology", "morphology_of_open_surface", "PARAMETERS"]
+
+
+class _CallableModule(types.ModuleType):
+    """Lets ``synva_lite.morphology(...)`` be called like the function while staying the module."""
+
+    def __call__(self, *args, **kwargs) -> Morphology:
+        return compute_morphology(*args, **kwargs)
+
+
+sys.modules[__name__].__class__ = _CallableModule

@@ -65,7 +65,8 @@ def test_rigid_motion_and_scaling(sample):
 
 
 def test_sample_morphology_consistent(sample):
-    m = compute_morphology(sample)
+    m = synva_lite.morphology(sample)
+    assert m.values() == compute_morphology(sample).values()
     assert 0 <= m.NSI < 1 and 0 <= m.UI < 1 and 0 <= m.EI < 1
     assert m.V_A <= m.V_CH and m.A_O2 <= m.A_O1 + 1e-12
     assert m.H_ortho <= m.H_max + 1e-12 and m.N_avg <= m.N_max + 1e-12 and m.H_max <= m.D_max + 1e-12
