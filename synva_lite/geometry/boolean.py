@@ -54,4 +54,26 @@ def union_with_provenance(meshes) -> tuple[trimesh.Trimesh, np.ndarray]:
     source = np.array([lookup[int(o)] for o in per_run], dtype=np.int64) if len(per_run) else np.zeros(0, int)
     if len(source) != len(tri):
         raise SynVAGenerationError("boolean union: provenance does not cover every triangle")
+    verts, tri, source = canonical_order(verts, tri, source)
     return as_mesh(verts, tri), source
+
+
+def canonical_order(vertices, faces, face_data=None):
+    """Sort vertices lexicographically and faces by their (rotated) vertex ids.
+
+    manifold3d runs in parallel, so the order of its output can change from run to run; a canonical
+    order makes everything downstream (remeshing, labels, files) byte-identical for the same seed.
+    Face orientation is kept (faces are only rotated).
+    """
+    v = np.asarray(vertices)
+    f = np.asarray(faces, np.int64)
+    order = np.lexsort((v[:, 2], v[:, 1], v[:, 0]))
+    inv = np.empty_like(order)
+    inv[order] = np.arange(len(order))
+    f = inv[f]
+    r = np.argmin(f, axis=1)
+    rows = np.arange(len(f))
+    f = np.stack([f[rows, (r + k) % 3] for k in range(3)], axis=1)
+    forder = np.lexsort((f[:, 2], f[:, 1], f[:, 0]))
+    out = (v[order], f[forder])
+    return out + ((np.asarray(face_data)[forder],) if face_data is not None else ())
