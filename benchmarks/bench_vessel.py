@@ -15,7 +15,8 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 import numpy as np  # noqa: E402
 
 from synva_lite import generate_vessel  # noqa: E402
-from synva_lite.geometry.sdf import SDFParams, dense_sdf, narrow_band_sdf  # noqa: E402
+from synva_lite.geometry.sdf import SDFParams, narrow_band_sdf  # noqa: E402
+from _timing import dense_sdf_seconds, time_stages  # noqa: E402
 
 
 def main():
@@ -24,27 +25,13 @@ def main():
     ap.add_argument("--dense-fraction", type=float, default=0.02)
     args = ap.parse_args()
     generate_vessel(seed=10_000)  # warm-up: numba compilation, imports
-    stages: dict = {}
-    totals = []
-    for seed in range(args.n):
-        t = time.perf_counter()
-        v = generate_vessel(seed=seed)
-        totals.append(time.perf_counter() - t)
-        for k, x in v.timings.items():
-            stages.setdefault(k, []).append(x)
-    print(f"generate_vessel over {args.n} seeds (one core):")
-    for k, xs in stages.items():
-        print(f"  {k:15s} mean {np.mean(xs):7.3f} s   max {np.max(xs):7.3f} s")
-    mean_total = float(np.mean(totals))
-    print(f"  {'wall':15s} mean {mean_total:7.3f} s   max {np.max(totals):7.3f} s")
+    v, stages, mean_total = time_stages(lambda seed: generate_vessel(seed=seed), lambda v: v.timings,
+                                        range(args.n), "generate_vessel")
 
     p = SDFParams()
     cl = v.centerlines
     nz = max(1, int(round(p.resolution * args.dense_fraction)))
-    t = time.perf_counter()
-    dense_sdf(cl.points, cl.radii, p, window=((0, 0, p.resolution // 2), (p.resolution, p.resolution, nz)))
-    dense_part = time.perf_counter() - t
-    dense_full = dense_part * p.resolution / nz
+    dense_full = dense_sdf_seconds(cl.points, cl.radii, p, nz)
     t = time.perf_counter()
     narrow_band_sdf(cl.points, cl.radii, p)
     nb = time.perf_counter() - t

@@ -39,8 +39,9 @@ def write_bytes_atomic(path, data: bytes) -> Path:
     return path
 
 
-def write_json_atomic(path, obj) -> Path:
-    return write_bytes_atomic(path, (json.dumps(obj, indent=2, sort_keys=True, default=_json_default) + "\n").encode())
+def json_bytes(obj) -> bytes:
+    """Deterministic JSON (sorted keys, NumPy scalars and arrays as numbers and lists)."""
+    return (json.dumps(obj, indent=2, sort_keys=True, default=_json_default) + "\n").encode()
 
 
 def _json_default(o):

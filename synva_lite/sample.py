@@ -35,7 +35,7 @@ import trimesh
 from .errors import SynVAFormatError, SynVAInputError
 from .geometry.meshing import as_mesh
 from .geometry.topology import boundary_loops, check_labels
-from .io import npy_bytes, ply_bytes, ply_xyz, read_ply
+from .io import json_bytes, npy_bytes, ply_bytes, ply_xyz, read_ply
 from .render import label_rgb
 
 FILES = ("mesh.ply", "labels.npy", "pointcloud.ply", "vessel.ply", "vessel_labels.npy", "aneurysm.ply",
@@ -207,10 +207,10 @@ class SynVASample:
             "vessel_labels.npy": npy_bytes(self.labels[vids].astype(np.int8)),
             "aneurysm.ply": ply_bytes(av, af, normals=normals[aids]),
             "aneurysm_labels.npy": npy_bytes(self.labels[aids].astype(np.int8)),
-            "ostium.json": _json_bytes(self.ostium),
+            "ostium.json": json_bytes(self.ostium),
             "centerlines.npz": buf.getvalue(),
-            "morphology.json": _json_bytes(self.morphology),
-            "meta.json": _json_bytes(self.meta),
+            "morphology.json": json_bytes(self.morphology),
+            "meta.json": json_bytes(self.meta),
         }
         return out
 
@@ -238,12 +238,6 @@ class SynVASample:
             shutil.rmtree(tmp, ignore_errors=True)
             raise
         return path
-
-
-def _json_bytes(obj) -> bytes:
-    from .io import _json_default
-
-    return (json.dumps(obj, indent=2, sort_keys=True, default=_json_default) + "\n").encode()
 
 
 def _load_json(path: Path):

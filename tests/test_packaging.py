@@ -31,26 +31,17 @@ def test_readme_shows_the_two_commands_first():
     assert "make test" in (ROOT / ".ci" / "run").read_text()
 
 
-def test_missing_extra_names_the_fix():
-    with pytest.raises(ImportError, match=r"pip install .*synva_lite\[cfd\]"):
-        require_missing("pytetwild")
-
-
-def require_missing(module):
-    import importlib
+def test_missing_extra_names_the_fix(monkeypatch):
     import synva_lite._optional as opt
-    real = importlib.import_module
 
     def fake(name, *a, **k):
-        if name == module:
-            raise ImportError(name)
-        return real(name, *a, **k)
+        raise ImportError(name)
 
-    opt.importlib.import_module = fake
-    try:
-        return opt.require(module)
-    finally:
-        opt.importlib.import_module = real
+    monkeypatch.setattr(opt.importlib, "import_module", fake)
+    with pytest.raises(ImportError, match=r"pip install .*synva_lite\[cfd\]"):
+        opt.require("pytetwild")
+    with pytest.raises(ImportError, match=r"torch==2.13.0"):
+        opt.require("torch")
 
 
 def test_cli_sample_and_vessel(tmp_path):

@@ -97,7 +97,7 @@ def test_forced_strategy_and_manual_ostium():
     s = generate_sample(seed=4, strategy="bifurcation", morphology=False)
     assert s.meta["strategy"] == "bifurcation"
     v = synva_lite.generate_vessel(seed=4)
-    i = int(np.argmax(v.mesh.vertices[:, 2] * 0 + v.mesh.vertex_normals[:, 0]))
+    i = int(np.argmax(v.mesh.vertex_normals[:, 0]))
     ost = Ostium(point=v.mesh.vertices[i], normal=v.mesh.vertex_normals[i], radius=float(v.radii[0]))
     m = generate_sample(seed=4, ostium=ost, morphology=False)
     assert m.meta["strategy"] == "manual" and m.validate()["ok"]

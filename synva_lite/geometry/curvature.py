@@ -4,6 +4,11 @@ pymeshlab's APSS 'Mean' is ``k1 + k2`` (twice the mean curvature); we return ``H
 positive where the surface is convex for outward normals (a sphere of radius R gives 1/R). Its
 'K1'/'K2' types crash the process, and the default ``filterscale=2`` is noisy on fine meshes, so
 we use 4.
+
+pymeshlab's APSS is not bit-reproducible: the same mesh gave values differing by up to 1e-4
+(relative) between processes running side by side (measured with ``OMP_NUM_THREADS=1``). The
+generator therefore uses curvature only to rank vertices (the chosen vertex was the same in 30 seeds
+x 2 concurrent processes) and never stores the raw values.
 """
 
 from __future__ import annotations

@@ -27,7 +27,7 @@ from ..geometry.curvature import apss_mean_curvature
 from ..geometry.meshing import as_mesh, clean_mesh
 from ..geometry.noise import taubin
 from ..geometry.remesh import isotropic_remesh
-from ..geometry.topology import boundary_loops, k_ring, vertex_adjacency
+from ..geometry.topology import boundary_edges, boundary_loops, k_ring, vertex_adjacency
 from ..params import to_dict
 from ..sample import SynVASample, submeshes
 from .aneurysm import AneurysmParams, generate_sac
@@ -288,8 +288,6 @@ def assemble_sample(vessel: HealthyVessel, ostium: Ostium | None, sac_mesh, para
     if sac_mesh is not None and params.assemble.neck_iterations > 0:
         A = vertex_adjacency(f, len(v))
         mask = k_ring(A, np.flatnonzero(labels == 2), params.assemble.neck_rings)
-        from ..geometry.topology import boundary_edges
-
         mask[np.unique(boundary_edges(f))] = False  # never move the openings
         taubin(out, iterations=params.assemble.neck_iterations, mask=mask)
     vn, center, scale = normalize(out.vertices)
@@ -298,12 +296,11 @@ def assemble_sample(vessel: HealthyVessel, ostium: Ostium | None, sac_mesh, para
 
 
 def _check_ostium_tuple(ostium):
-    """Validate a manual ostium argument before any generation work."""
+    """Parse a manual ``(point, normal[, radius])`` ostium; a clear error before any generation work."""
     try:
-        for x in ostium[:2]:
-            np.asarray(x, dtype=float).reshape(3)
         if len(ostium) < 2:
             raise ValueError
+        return tuple(np.asarray(x, dtype=float).reshape(3) for x in ostium[:2])
     except (TypeError, ValueError, IndexError):
         raise SynVAInputError("ostium must be an Ostium or a (point (3,), normal (3,)[, radius]) tuple, "
                               f"got {ostium!r}") from None
@@ -312,11 +309,7 @@ def _check_ostium_tuple(ostium):
 def _ostium_from_arg(ostium, vessel: HealthyVessel) -> Ostium:
     if isinstance(ostium, Ostium):
         return ostium
-    try:
-        point, normal = (np.asarray(x, dtype=float).reshape(3) for x in ostium[:2])
-    except (TypeError, ValueError, IndexError):
-        raise SynVAInputError("ostium must be an Ostium or a (point (3,), normal (3,)[, radius]) tuple, "
-                              f"got {ostium!r}") from None
+    point, normal = _check_ostium_tuple(ostium)
     if len(ostium) > 2:
         radius = float(ostium[2])
     else:  # local radius: the nearest branch

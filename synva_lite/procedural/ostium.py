@@ -120,7 +120,7 @@ def bifurcation_ostium(mesh, centerlines: Centerlines, curv: np.ndarray, params:
     normal = v[i] - j
     # local radius at the carina: the mean of the two child radii
     return Ostium(point=v[i], normal=normal, radius=float(np.mean(centerlines.radii[1:])),
-                  strategy="bifurcation", info=dict(vertex=i, curvature=float(curv[i])))
+                  strategy="bifurcation", info=dict(vertex=i))
 
 
 def curvature_ostium(mesh, centerlines: Centerlines, curv: np.ndarray, params: OstiumParams, rng) -> Ostium:
@@ -160,7 +160,7 @@ def curvature_ostium(mesh, centerlines: Centerlines, curv: np.ndarray, params: O
     outward = bool(np.random.default_rng(rng).random() < params.p_outward)
     i = int(idx[np.argmax(curv[idx])] if outward else idx[np.argmin(curv[idx])])
     return Ostium(point=v[i], normal=v[i] - c, radius=r, strategy="curvature",
-                  info=dict(vertex=i, curvature=float(curv[i]), outward=outward, branch=int(b),
+                  info=dict(vertex=i, outward=outward, branch=int(b),
                             centerline_index=k, score=best[0]))
 
 
