@@ -53,6 +53,29 @@ def submeshes(faces, labels):
     return vessel, ~vessel
 
 
+def ostium_ring(faces, labels, *, min_vertices: int = 3):
+    """The ordered ostium ring: the single boundary loop of the aneurysm part, all labeled 2.
+
+    Returns ``(ring, problems)``; ``ring`` is ``None`` when there are problems (no aneurysm vertex,
+    several or open loops, a loop with non-ostium vertices, fewer than ``min_vertices``).
+    """
+    labels = np.asarray(labels)
+    if not (labels == 1).any():
+        return None, ["no aneurysm vertex"]
+    _, amask = submeshes(faces, labels)
+    try:
+        loops = boundary_loops(np.asarray(faces)[amask])
+    except SynVAInputError as exc:
+        return None, [f"aneurysm boundary: {exc}"]
+    if len(loops) != 1:
+        return None, [f"{len(loops)} ostium rings (expected 1)"]
+    if not np.all(labels[loops[0]] == 2):
+        return None, ["the ostium ring holds vertices not labeled ostium"]
+    if len(loops[0]) < min_vertices:
+        return None, [f"only {len(loops[0])} ostium vertices (< {min_vertices})"]
+    return loops[0], []
+
+
 def extract_submesh(vertices, faces, face_mask):
     """Sub-mesh of the masked faces; returns ``(vertices, faces, original_vertex_ids)``."""
     f = np.asarray(faces)[face_mask]
@@ -166,17 +189,9 @@ class SynVASample:
             rep["faces_touching_0_and_1"] = int(((lf == 0).any(axis=1) & (lf == 1).any(axis=1)).sum())
             if rep["faces_touching_0_and_1"]:
                 problems.append(f"{rep['faces_touching_0_and_1']} faces touch both vessel and aneurysm")
-            _, amask = submeshes(self.faces, self.labels)
-            try:
-                rings = boundary_loops(self.faces[amask])
-            except SynVAInputError as exc:
-                rings = []
-                problems.append(f"aneurysm boundary: {exc}")
-            rep["ostium_rings"] = len(rings)
-            if len(rings) != 1:
-                problems.append(f"{len(rings)} ostium rings (expected 1)")
-            elif not np.all(self.labels[rings[0]] == 2):
-                problems.append("the aneurysm boundary holds vertices not labeled ostium")
+            ring, ring_problems = ostium_ring(self.faces, self.labels)
+            rep["ostium_ring_vertices"] = 0 if ring is None else int(len(ring))
+            problems += ring_problems
             for k in (1, 2):
                 if rep["label_counts"][str(k)] == 0:
                     problems.append(f"no vertex labeled {k}")

@@ -29,7 +29,7 @@ from ..geometry.noise import taubin
 from ..geometry.remesh import isotropic_remesh
 from ..geometry.topology import boundary_edges, boundary_loops, k_ring, vertex_adjacency
 from ..params import to_dict
-from ..sample import SynVASample, submeshes
+from ..sample import SynVASample, ostium_ring
 from .aneurysm import AneurysmParams, generate_sac
 from .centerlines import Centerlines
 from .labeling import make_consistent, raycast_labels, transfer_face_labels
@@ -209,25 +209,6 @@ def ostium_frame(vertices, labels, ring=None):
     return c, nrm / np.linalg.norm(nrm)
 
 
-def check_ostium(faces, labels, min_vertices: int):
-    """The ordered ostium ring, or a list of problems."""
-    if not (labels == 1).any():
-        return None, ["no aneurysm vertex"]
-    _, amask = submeshes(faces, labels)
-    try:
-        loops = boundary_loops(np.asarray(faces)[amask])
-    except SynVAInputError as exc:
-        return None, [f"aneurysm boundary: {exc}"]
-    problems = []
-    if len(loops) != 1:
-        problems.append(f"{len(loops)} ostium rings")
-    elif not np.all(labels[loops[0]] == 2):
-        problems.append("ostium ring holds non-ostium vertices")
-    elif len(loops[0]) < min_vertices:
-        problems.append(f"only {len(loops[0])} ostium vertices (< {min_vertices})")
-    return (loops[0] if not problems else None), problems
-
-
 def stitch(vessel: HealthyVessel, sac_mesh: trimesh.Trimesh, params: SampleParams, timings: dict):
     """Union, remeshing, label transfer and smoothing of vessel + sac (closed, physical units).
 
@@ -255,8 +236,7 @@ def stitch(vessel: HealthyVessel, sac_mesh: trimesh.Trimesh, params: SampleParam
     return mesh, labels
 
 
-def assemble_sample(vessel: HealthyVessel, ostium: Ostium | None, sac_mesh, params: SampleParams, *,
-                    timings: dict):
+def assemble_sample(vessel: HealthyVessel, sac_mesh, params: SampleParams, *, timings: dict):
     """Stitch (when a sac is given), cut openings, label, validate, smooth the neck, normalise.
 
     Returns ``(SynVASample-ready dict, problems)``; problems is empty when the sample is valid.
@@ -280,7 +260,7 @@ def assemble_sample(vessel: HealthyVessel, ostium: Ostium | None, sac_mesh, para
         problems.append(f"{nloops} boundary loops after the cuts (expected 3)")
     ring = None
     if sac_mesh is not None:
-        ring, p2 = check_ostium(f, labels, params.assemble.min_ostium_vertices)
+        ring, p2 = ostium_ring(f, labels, min_vertices=params.assemble.min_ostium_vertices)
         problems += p2
     if problems:
         return None, problems
@@ -384,7 +364,7 @@ def generate_sample(seed: int = 0, params: SampleParams | None = None, *, aneury
                                        edge_length=params.vessel.remesh.relative_edge_length
                                        * float(vessel.centerlines.radii[0]))
                     timings["aneurysm"] = time.perf_counter() - t
-                built, problems = assemble_sample(vessel, ost, sac.mesh if sac else None, params, timings=timings)
+                built, problems = assemble_sample(vessel, sac.mesh if sac else None, params, timings=timings)
             except SynVAGenerationError as exc:
                 built, problems = None, [str(exc)]
             history.append(dict(vessel_attempt=va, aneurysm_attempt=aa, problems=problems))
