@@ -154,3 +154,27 @@ def test_bad_arguments():
         generate_sample(seed=0, strategy="random")
     with pytest.raises(SynVAInputError, match="ostium"):
         generate_sample(seed=0, ostium="here")
+
+
+_HASH_SCRIPT = """
+import hashlib, json, sys
+import synva_lite
+for seed in range(4):
+    files = synva_lite.generate_sample(seed=seed).file_bytes()
+    meta = json.loads(files.pop("meta.json"))
+    meta.pop("timings_seconds")
+    files["meta.json"] = json.dumps(meta, sort_keys=True).encode()
+    print(seed, hashlib.sha256(b"".join(files[k] for k in sorted(files))).hexdigest())
+"""
+
+
+def test_same_bytes_across_concurrent_processes():
+    # libraries with internal threads (pymeshlab's APSS, manifold3d) once made runs differ under load
+    import subprocess
+    import sys
+    procs = [subprocess.Popen([sys.executable, "-c", _HASH_SCRIPT], stdout=subprocess.PIPE, text=True)
+             for _ in range(3)]
+    outs = [p.communicate(timeout=600)[0] for p in procs]
+    assert all(p.returncode == 0 for p in procs)
+    assert len(outs[0].splitlines()) == 4
+    assert outs[0] == outs[1] == outs[2]

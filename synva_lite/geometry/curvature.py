@@ -6,9 +6,10 @@ positive where the surface is convex for outward normals (a sphere of radius R g
 we use 4.
 
 pymeshlab's APSS is not bit-reproducible: the same mesh gave values differing by up to 1e-4
-(relative) between processes running side by side (measured with ``OMP_NUM_THREADS=1``). The
-generator therefore uses curvature only to rank vertices (the chosen vertex was the same in 30 seeds
-x 2 concurrent processes) and never stores the raw values.
+(relative) between processes running side by side, whatever ``OMP_NUM_THREADS`` and
+``OMP_THREAD_LIMIT`` say, and that flipped the chosen ostium vertex of some samples between runs.
+:func:`measure_mean_curvature` (trimesh's discrete mean-curvature measure) is reproducible and is the
+default of the ostium strategies; APSS stays available as ``OstiumParams(curvature_method="apss")``.
 """
 
 from __future__ import annotations
@@ -43,3 +44,30 @@ def apss_mean_curvature(mesh: trimesh.Trimesh, *, filter_scale: float = 4.0) -> 
             q[i] = np.median(vals) if len(vals) else 0.0
     return q
 
+
+
+def measure_mean_curvature(mesh: trimesh.Trimesh, *, radius: float) -> np.ndarray:
+    """Mean curvature ``H`` (n,) per vertex from trimesh's discrete mean-curvature measure.
+
+    The measure integrates the mean curvature over a ball of ``radius`` around each vertex
+    (Cohen-Steiner and Morvan); dividing by the disc area ``pi radius^2`` gives ``H`` (a sphere of
+    radius R gives 1/R; it agrees with APSS to a correlation of 0.97 on our vessels). Unlike APSS it
+    is bit-reproducible, which is why the ostium strategies use it by default.
+    """
+    check_range("radius", radius, 0.0, lo_open=True)
+    v = np.asarray(mesh.vertices)
+    return trimesh.curvature.discrete_mean_curvature_measure(mesh, v, float(radius)) / (np.pi * radius**2)
+
+
+def mean_curvature(mesh: trimesh.Trimesh, *, method: str = "measure", radius: float | None = None,
+                   filter_scale: float = 4.0) -> np.ndarray:
+    """Per-vertex mean curvature by ``"measure"`` (reproducible, default) or ``"apss"`` (the paper's)."""
+    from ..errors import SynVAInputError
+
+    if method == "apss":
+        return apss_mean_curvature(mesh, filter_scale=filter_scale)
+    if method == "measure":
+        if radius is None:
+            raise SynVAInputError("radius is required for method='measure'")
+        return measure_mean_curvature(mesh, radius=radius)
+    raise SynVAInputError(f"method must be 'measure' or 'apss', got {method!r}")

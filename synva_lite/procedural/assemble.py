@@ -23,7 +23,6 @@ from .. import __version__
 from .._rng import stage_rng
 from ..errors import SynVAGenerationError, SynVAInputError, check_int, check_range
 from ..geometry.boolean import union_with_provenance
-from ..geometry.curvature import apss_mean_curvature
 from ..geometry.meshing import as_mesh, clean_mesh
 from ..geometry.noise import taubin
 from ..geometry.remesh import isotropic_remesh
@@ -33,7 +32,7 @@ from ..sample import SynVASample, ostium_ring
 from .aneurysm import AneurysmParams, generate_sac
 from .centerlines import Centerlines
 from .labeling import make_consistent, raycast_labels, transfer_face_labels
-from .ostium import Ostium, OstiumParams, select_ostium
+from .ostium import Ostium, OstiumParams, select_ostium, vessel_curvature
 from .vessel import HealthyVessel, VesselParams, check_closed_surface, generate_vessel
 
 log = logging.getLogger(__name__)
@@ -354,7 +353,7 @@ def generate_sample(seed: int = 0, params: SampleParams | None = None, *, aneury
                         ost = _ostium_from_arg(ostium, vessel)
                     else:
                         if curv is None:
-                            curv = apss_mean_curvature(vessel.mesh, filter_scale=params.ostium.filter_scale)
+                            curv = vessel_curvature(vessel.mesh, vessel.centerlines, params.ostium)
                         ost = select_ostium(vessel.mesh, vessel.centerlines, params.ostium,
                                             rng=stage_rng(seed, "ostium", attempt=attempt), curv=curv)
                     timings["ostium"] = time.perf_counter() - t

@@ -12,7 +12,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ..errors import SynVAGenerationError, SynVAInputError, check_range
-from ..geometry.curvature import apss_mean_curvature
+from ..geometry.curvature import mean_curvature
 from .centerlines import Centerlines, curvature
 
 STRATEGIES = ("bifurcation", "curvature")
@@ -42,6 +42,11 @@ class OstiumParams:
     curvature_search : float
         Curvature strategy: vertices within this many local radii of the chosen centerline point
         and within half a radius of its cross-section plane are candidates (1.6).
+    curvature_method : str
+        ``"measure"`` (default: trimesh's discrete mean-curvature measure, bit-reproducible) or
+        ``"apss"`` (the paper's APSS through pymeshlab, which is not reproducible run to run).
+    curvature_radius : float
+        Ball radius of the ``"measure"`` method, in parent radii (0.4).
     filter_scale : float
         APSS filter scale (4).
     """
@@ -54,6 +59,8 @@ class OstiumParams:
     p_outward: float = 0.9
     end_margin: float = 3.0
     curvature_search: float = 1.6
+    curvature_method: str = "measure"
+    curvature_radius: float = 0.4
     filter_scale: float = 4.0
 
     def __post_init__(self):
@@ -65,6 +72,9 @@ class OstiumParams:
         check_range("p_outward", self.p_outward, 0.0, 1.0)
         check_range("end_margin", self.end_margin, 0.0)
         check_range("curvature_search", self.curvature_search, 0.0, lo_open=True)
+        if self.curvature_method not in ("measure", "apss"):
+            raise SynVAInputError(f"curvature_method must be 'measure' or 'apss', got {self.curvature_method!r}")
+        check_range("curvature_radius", self.curvature_radius, 0.0, lo_open=True)
 
 
 @dataclass
@@ -164,6 +174,13 @@ def curvature_ostium(mesh, centerlines: Centerlines, curv: np.ndarray, params: O
                             centerline_index=k, score=best[0]))
 
 
+def vessel_curvature(mesh, centerlines: Centerlines, params: OstiumParams = OstiumParams()) -> np.ndarray:
+    """Per-vertex mean curvature of a vessel with the method and scale of ``params``."""
+    return mean_curvature(mesh, method=params.curvature_method,
+                          radius=params.curvature_radius * float(centerlines.radii[0]),
+                          filter_scale=params.filter_scale)
+
+
 def select_ostium(mesh, centerlines: Centerlines, params: OstiumParams = OstiumParams(), *, rng=None,
                   curv=None) -> Ostium:
     """Choose the ostium of a healthy vessel by the bifurcation or the curvature strategy.
@@ -177,13 +194,13 @@ def select_ostium(mesh, centerlines: Centerlines, params: OstiumParams = OstiumP
     rng : numpy.random.Generator or int, optional
         Draws the strategy (unless forced) and the inward/outward choice.
     curv : (n,) float, optional
-        Precomputed APSS mean curvature.
+        Precomputed mean curvature (see :func:`vessel_curvature`).
     """
     rng = np.random.default_rng(rng)
     u_strategy, u_side = rng.random(), rng.integers(0, 2**31 - 1)
     strategy = params.strategy or ("bifurcation" if u_strategy < params.p_bifurcation else "curvature")
     if curv is None:
-        curv = apss_mean_curvature(mesh, filter_scale=params.filter_scale)
+        curv = vessel_curvature(mesh, centerlines, params)
     if strategy == "bifurcation":
         return bifurcation_ostium(mesh, centerlines, curv, params)
     return curvature_ostium(mesh, centerlines, curv, params, u_side)
