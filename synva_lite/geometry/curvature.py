@@ -46,8 +46,9 @@ def apss_mean_curvature(mesh: trimesh.Trimesh, *, filter_scale: float = 4.0) -> 
 
 
 
-def measure_mean_curvature(mesh: trimesh.Trimesh, *, radius: float) -> np.ndarray:
-    """Mean curvature ``H`` (n,) per vertex from trimesh's discrete mean-curvature measure.
+def measure_mean_curvature(mesh: trimesh.Trimesh, *, radius: float, points=None) -> np.ndarray:
+    """Mean curvature ``H`` per vertex (or at ``points`` on the surface) from trimesh's discrete
+    mean-curvature measure.
 
     The measure integrates the mean curvature over a ball of ``radius`` around each vertex
     (Cohen-Steiner and Morvan); dividing by the disc area ``pi radius^2`` gives ``H`` (a sphere of
@@ -55,7 +56,7 @@ def measure_mean_curvature(mesh: trimesh.Trimesh, *, radius: float) -> np.ndarra
     is bit-reproducible, which is why the ostium strategies use it by default.
     """
     check_range("radius", radius, 0.0, lo_open=True)
-    v = np.asarray(mesh.vertices)
+    v = np.asarray(mesh.vertices) if points is None else np.asarray(points, dtype=float).reshape(-1, 3)
     return trimesh.curvature.discrete_mean_curvature_measure(mesh, v, float(radius)) / (np.pi * radius**2)
 
 

@@ -12,7 +12,7 @@ import numpy as np
 from scipy.spatial import cKDTree
 
 from ..errors import SynVAGenerationError, SynVAInputError, check_range
-from ..geometry.curvature import mean_curvature
+from ..geometry.curvature import mean_curvature, measure_mean_curvature
 from .centerlines import Centerlines, curvature
 
 STRATEGIES = ("bifurcation", "curvature")
@@ -113,7 +113,7 @@ class Ostium:
         check_range("ostium radius", self.radius, 0.0, lo_open=True)
 
 
-def bifurcation_ostium(mesh, centerlines: Centerlines, curv: np.ndarray, params: OstiumParams) -> Ostium:
+def bifurcation_ostium(mesh, centerlines: Centerlines, curv, params: OstiumParams) -> Ostium:
     """Minimal-curvature vertex near the junction within ``max_deviation_deg`` of the flow direction."""
     j = centerlines.junction
     flow = centerlines.flow_direction(params.flow_points)
@@ -133,7 +133,7 @@ def bifurcation_ostium(mesh, centerlines: Centerlines, curv: np.ndarray, params:
                   strategy="bifurcation", info=dict(vertex=i))
 
 
-def curvature_ostium(mesh, centerlines: Centerlines, curv: np.ndarray, params: OstiumParams, rng) -> Ostium:
+def curvature_ostium(mesh, centerlines: Centerlines, curv, params: OstiumParams, rng) -> Ostium:
     """Vertex of maximal (p_outward) or minimal curvature at the most curved centerline point."""
     best = (-np.inf, None, None)
     for b, (p, r) in enumerate(zip(centerlines.points, centerlines.radii)):
@@ -174,11 +174,36 @@ def curvature_ostium(mesh, centerlines: Centerlines, curv: np.ndarray, params: O
                             centerline_index=k, score=best[0]))
 
 
-def vessel_curvature(mesh, centerlines: Centerlines, params: OstiumParams = OstiumParams()) -> np.ndarray:
-    """Per-vertex mean curvature of a vessel with the method and scale of ``params``."""
-    return mean_curvature(mesh, method=params.curvature_method,
-                          radius=params.curvature_radius * float(centerlines.radii[0]),
-                          filter_scale=params.filter_scale)
+class CurvatureField:
+    """Per-vertex mean curvature of a vessel, computed on first use and only where it is read.
+
+    ``field[idx]`` returns the curvature of the vertices ``idx``. The ``"measure"`` method is local,
+    so only the candidate vertices of a strategy are evaluated (a few hundred of a few thousand);
+    ``"apss"`` is computed for the whole mesh once.
+    """
+
+    def __init__(self, mesh, centerlines: Centerlines, params: OstiumParams = OstiumParams()):
+        self.mesh = mesh
+        self.params = params
+        self.radius = params.curvature_radius * float(centerlines.radii[0])
+        self.values = np.full(len(mesh.vertices), np.nan)
+
+    def __getitem__(self, idx):
+        idx = np.atleast_1d(np.asarray(idx, dtype=np.int64))
+        missing = idx[np.isnan(self.values[idx])]
+        if len(missing):
+            if self.params.curvature_method == "apss":
+                self.values[:] = mean_curvature(self.mesh, method="apss", filter_scale=self.params.filter_scale)
+            else:
+                missing = np.unique(missing)
+                self.values[missing] = measure_mean_curvature(self.mesh, radius=self.radius,
+                                                              points=np.asarray(self.mesh.vertices)[missing])
+        return self.values[idx]
+
+
+def vessel_curvature(mesh, centerlines: Centerlines, params: OstiumParams = OstiumParams()) -> CurvatureField:
+    """Lazy per-vertex mean curvature of a vessel with the method and scale of ``params``."""
+    return CurvatureField(mesh, centerlines, params)
 
 
 def select_ostium(mesh, centerlines: Centerlines, params: OstiumParams = OstiumParams(), *, rng=None,
@@ -193,8 +218,9 @@ def select_ostium(mesh, centerlines: Centerlines, params: OstiumParams = OstiumP
     params : OstiumParams
     rng : numpy.random.Generator or int, optional
         Draws the strategy (unless forced) and the inward/outward choice.
-    curv : (n,) float, optional
-        Precomputed mean curvature (see :func:`vessel_curvature`).
+    curv : CurvatureField or (n,) float, optional
+        Mean curvature, indexable by vertex ids (see :func:`vessel_curvature`); reuse one field
+        across retries on the same vessel.
     """
     rng = np.random.default_rng(rng)
     u_strategy, u_side = rng.random(), rng.integers(0, 2**31 - 1)
