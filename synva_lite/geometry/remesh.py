@@ -67,6 +67,10 @@ def isotropic_remesh(mesh: trimesh.Trimesh, target_length: float, *, iterations:
     if iterations == 0:
         return mesh.copy()
     ms = to_meshset(mesh)
+    # checksurfdist=False: with the surface-distance check on, pymeshlab 2025.7 gave different meshes
+    # for identical input in different processes (1738 vs 1747 vertices); with it off the result
+    # is the same everywhere. Reprojection onto the input surface still keeps the shape.
     ms.meshing_isotropic_explicit_remeshing(targetlen=pymeshlab.PureValue(float(target_length)),
-                                            iterations=int(iterations), featuredeg=float(feature_angle))
+                                            iterations=int(iterations), featuredeg=float(feature_angle),
+                                            checksurfdist=False)
     return from_meshset(ms)
