@@ -58,6 +58,12 @@ def ostium_ring(faces, labels, *, min_vertices: int = 3):
 
     Returns ``(ring, problems)``; ``ring`` is ``None`` when there are problems (no aneurysm vertex,
     several or open loops, a loop with non-ostium vertices, fewer than ``min_vertices``).
+
+    The ring holds exactly the ostium vertices that have a vessel neighbour. Generated samples have
+    no other ostium vertices (:func:`~synva_lite.procedural.labeling.make_consistent`), but a human
+    annotation can mark a few more one step inside the aneurysm (IntrA AN157, AN185, AN19 and AN55
+    each have one): they keep label 2 and are not on the ring, so ``len(ring)`` can be smaller than
+    the number of label-2 vertices.
     """
     labels = np.asarray(labels)
     if not (labels == 1).any():

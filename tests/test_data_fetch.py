@@ -21,6 +21,7 @@ from data_fetch import DownloadError, convert, download, extract, fetch
 from data_fetch import registry
 from data_fetch.layouts import write_ad, write_cmha_case, write_obj
 from synva_lite import SynVAInputError, generate_sample, load_sample
+from synva_lite.geometry.topology import vertex_adjacency
 from synva_lite.morphology import PARAMETERS
 
 
@@ -236,14 +237,31 @@ def test_real_intra_cases(realdata, tmp_path):
         pytest.skip("IntrA cases not present")
     s = convert("intra", src, tmp_path, progress=False)
     assert s["counts"]["ok"] >= 2 and not s["failed"]
-    for obj in sorted((src / "annotated" / "obj").glob("*_full.obj")):
-        key = obj.stem[: -len("_full")]
+    idx = pd.read_parquet(tmp_path / s["index"])
+    inner = {}
+    for row in idx[idx.status == "ok"].itertuples():
+        key = row.case_id[len("annotated_"):]
         ad = np.loadtxt(src / "annotated" / "ad" / f"{key}-_norm.ad")
-        smp = load_sample(tmp_path / "samples" / f"intra_annotated_{key}")
-        assert np.array_equal(smp.labels, ad[:, 6].astype(np.int8))
-        assert len(smp.ostium["ring"]) == int((ad[:, 6] == 2).sum())
+        smp = load_sample(tmp_path / row.sample)
+        lab = smp.labels
+        assert np.array_equal(lab, ad[:, 6].astype(np.int8))  # the annotation is kept as it is
+        # The ring is the closed curve where the aneurysm part meets the vessel: exactly the ostium
+        # vertices with a vessel neighbour, consecutive ones joined by a mesh edge. A human
+        # annotation may mark a few more ostium vertices one step inside the aneurysm (no vessel
+        # neighbour): they keep label 2 but are not on the ring (AN157, AN185, AN19, AN55).
+        A = vertex_adjacency(smp.faces, len(lab))
+        ring = np.asarray(smp.ostium["ring"])
+        touches_vessel = (A @ (lab == 0).astype(np.int64)) > 0
+        assert set(ring.tolist()) == set(np.flatnonzero((lab == 2) & touches_vessel).tolist()), key
+        assert len(set(ring.tolist())) == len(ring)
+        assert all(A[a, b] for a, b in zip(ring, np.roll(ring, -1))), key
+        n_inner = int((lab == 2).sum()) - len(ring)
+        if n_inner:
+            inner[key] = n_inner
         m = smp.morphology
-        assert all(np.isfinite(m[k]) for k in PARAMETERS) and 0 <= m["NSI"] < 1 and 0 <= m["UI"] < 1
+        assert all(np.isfinite(m[k]) for k in PARAMETERS) and 0 <= m["NSI"] < 1 and 0 <= m["UI"] < 1, key
+    if len(idx) >= 80:  # the 80-case folder: the four cases with one inner ostium vertex each
+        assert inner == {"AN157": 1, "AN185": 1, "AN19": 1, "AN55": 1}
 
 
 def test_converter_bad_input(tmp_path):
