@@ -7,7 +7,7 @@ export VTK_DEFAULT_OPENGL_WINDOW := vtkEGLRenderWindow
 export PYVISTA_OFF_SCREEN := true
 export OMP_NUM_THREADS ?= 1
 
-.PHONY: demo test test-unit test-notebooks figures bench venv clean
+.PHONY: demo test test-unit test-notebooks test-emulated-cpu notebooks figures tables bench venv clean
 
 venv: $(STAMP)
 
@@ -22,11 +22,26 @@ $(STAMP): pyproject.toml
 demo: $(STAMP)
 	$(VENV)/bin/synva demo --n 4 --out out/demo --seed 0
 
+NBVAL := --nbval-lax notebooks --nbval-sanitize-with notebooks/sanitize.cfg
+
+# the unit tests and nbval on the default CPU, then nbval again under an emulated CPU without AVX-512
+# (tools/cross_cpu.py), so that no guarded notebook number depends on the processor
 test: $(STAMP)
-	$(PY) -m pytest -q tests $(if $(wildcard notebooks/*.ipynb),--nbval-lax notebooks --nbval-sanitize-with notebooks/sanitize.cfg,) -p no:cacheprovider
+	$(PY) -m pytest -q tests $(if $(wildcard notebooks/*.ipynb),$(NBVAL),) -p no:cacheprovider
+	$(MAKE) --no-print-directory test-emulated-cpu
+
+test-emulated-cpu: $(STAMP)
+	$(PY) tools/cross_cpu.py run -- $(PY) -m pytest -q $(NBVAL) -p no:cacheprovider
 
 test-unit: $(STAMP)
 	$(PY) -m pytest -q tests -p no:cacheprovider
+
+# rebuild every notebook from its script in notebooks/build/ and execute it in place
+notebooks: $(STAMP)
+	cd notebooks && for f in build/[0-9]*.py; do \
+	  n=$$(basename $$f .py); ../$(PY) $$f && ../$(VENV)/bin/jupyter nbconvert --to notebook --execute --inplace \
+	    $$n.ipynb || exit 1; done
+	$(PY) tools/strip_widget_state.py notebooks/*.ipynb
 
 figures: $(STAMP)
 	$(PY) -m figures.make_all

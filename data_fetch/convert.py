@@ -88,26 +88,14 @@ def read_ad(path):
 
 
 def read_surface(path):
-    """Vertices and triangles of a surface file through pyvista.
+    """Vertices and triangles of a surface file: :func:`synva_lite.io.read_surface` (one reader for all).
 
-    The file's vertex order is kept, except where points are duplicated (STL), which are merged.
+    Several pieces are allowed here: the converters apply the paper's filters (more than one
+    aneurysm, more than one ostium ring) themselves and record them as exclusions.
     """
-    import pyvista as pv
+    from synva_lite.io import read_surface as _read
 
-    try:
-        m = pv.read(path)
-    except Exception as exc:  # vtk readers raise various errors
-        raise SynVAFormatError(f"{path}: cannot read ({exc})") from exc
-    if not isinstance(m, pv.PolyData):
-        m = m.extract_surface(algorithm=None)
-    m = m.triangulate()
-    pts = np.asarray(m.points)
-    if len(np.unique(pts, axis=0)) < len(pts):  # STL-like: one copy of a point per triangle
-        m = m.clean()
-    f = np.asarray(m.faces).reshape(-1, 4)[:, 1:]
-    if len(f) == 0:
-        raise SynVAFormatError(f"{path}: no triangles")
-    return np.asarray(m.points, float), f
+    return _read(path, name="surface", single_piece=False)
 
 
 def label_by_dome(vertices, faces, dome_vertices, dome_faces, *, tolerance: float | None = None):

@@ -24,8 +24,10 @@ Units: a SynVA sample is exported in physical units (``sample.to_physical``); a 
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import os
+import tempfile
 import time
 from dataclasses import dataclass
 from pathlib import Path
@@ -351,20 +353,19 @@ def _surface_of(source):
         elif not p.is_file():
             raise SynVAInputError(f"source: {p} is neither a sample folder nor a mesh file")
         else:
-            import pyvista as pv
+            from .io import read_surface
 
-            try:
-                mesh = pv.read(p).extract_surface(algorithm=None).triangulate().clean()
-            except Exception as exc:  # pyvista/vtk raise a variety of errors on foreign files
-                raise SynVAInputError(f"source: cannot read {p} as a surface mesh ({exc})") from exc
-            faces = np.asarray(mesh.faces).reshape(-1, 4)[:, 1:]
-            return np.asarray(mesh.points, float), faces, None, None, str(p)
+            v, f = read_surface(p, name="source")
+            return v, f, None, None, str(p)
     if isinstance(source, SynVASample):
         v = source.to_physical(source.vertices)
         start = source.to_physical(np.asarray(source.centerlines[0])[-1]) if source.centerlines else None
         return v, source.faces, source.labels, start, f"SynVA sample seed {source.meta.get('seed')}"
     if hasattr(source, "vertices") and hasattr(source, "faces"):
-        return np.asarray(source.vertices, float), np.asarray(source.faces), None, None, type(source).__name__
+        from .geometry.surface import prepare_surface
+
+        v, f, _ = prepare_surface(source.vertices, source.faces, name="source")
+        return v, f, None, None, type(source).__name__
     raise SynVAInputError(f"source must be a SynVASample, a sample folder, a mesh file or a trimesh, got "
                           f"{type(source).__name__}")
 
@@ -418,10 +419,14 @@ def tetrahedralize(source, params: TetParams | None = None, *, inlet: int | None
             raise SynVAGenerationError("remeshing the closed surface broke it; use remesh_surface=None")
         tv, tf = np.asarray(rm.vertices), np.asarray(rm.faces)
     try:
-        pts, tets = pytetwild.tetrahedralize(tv, tf.astype(np.int32), edge_length_abs=float(h),
-                                             optimize=params.optimize, epsilon=params.epsilon,
-                                             num_opt_iter=params.num_opt_iter, num_threads=params.threads,
-                                             quiet=True)
+        # fTetWild writes "<prefix>__tracked_surface.stl" into the current directory and has no option
+        # for another folder: run it in a temporary one (the working directory is process-wide, so
+        # do not tetrahedralize from several threads of one process at once)
+        with tempfile.TemporaryDirectory(prefix="synva_tet_") as work, contextlib.chdir(work):
+            pts, tets = pytetwild.tetrahedralize(tv, tf.astype(np.int32), edge_length_abs=float(h),
+                                                 optimize=params.optimize, epsilon=params.epsilon,
+                                                 num_opt_iter=params.num_opt_iter, num_threads=params.threads,
+                                                 quiet=True)
     except Exception as exc:  # the C++ wrapper raises RuntimeError or ValueError
         raise SynVAGenerationError(f"pytetwild could not tetrahedralize the closed surface: {exc}") from exc
     pts = np.asarray(pts, float)

@@ -78,25 +78,25 @@ class EditOstium:
                       info={"vertex": self.vertex, "contour_radius": self.radius})
 
 
-def _as_arrays(mesh):
+def _as_arrays(mesh, *, name: str = "mesh", report: bool = False):
+    """Vertices and faces of a trimesh, a SynVASample or a (vertices, faces) pair, checked and with
+    duplicate vertices merged (:func:`synva_lite.geometry.surface.prepare_surface`); with ``report``,
+    also the vertex map from the given to the merged ids (``None`` when nothing was merged)."""
+    from .geometry.surface import prepare_surface
     from .sample import SynVASample
 
     if isinstance(mesh, SynVASample):
-        return np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int64)
+        out = np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int64)
+        return out + (None,) if report else out
     if isinstance(mesh, tuple) and len(mesh) == 2:
         v, f = mesh
     elif hasattr(mesh, "vertices") and hasattr(mesh, "faces"):
         v, f = mesh.vertices, mesh.faces
     else:
-        raise SynVAInputError(f"mesh must be a trimesh, a SynVASample or a (vertices, faces) pair, got "
+        raise SynVAInputError(f"{name} must be a trimesh, a SynVASample or a (vertices, faces) pair, got "
                               f"{type(mesh).__name__}")
-    v = np.asarray(v, float)
-    f = np.asarray(f, np.int64)
-    if v.ndim != 2 or v.shape[1] != 3 or f.ndim != 2 or f.shape[1] != 3 or len(f) == 0:
-        raise SynVAInputError(f"mesh must have (n, 3) vertices and (m, 3) triangle faces, got {v.shape} and {f.shape}")
-    if not np.all(np.isfinite(v)):
-        raise SynVAInputError("mesh vertices must be finite")
-    return v, f
+    v, f, rep = prepare_surface(v, f, name=name)
+    return (v, f, rep.vertex_map if rep.merged_vertices else None) if report else (v, f)
 
 
 def _capped_as_given(vertices, faces) -> trimesh.Trimesh:
@@ -153,7 +153,10 @@ def place_ostium(mesh, vertex_or_point, radius: float | None = None, *, radius_f
     mesh : trimesh.Trimesh, SynVASample or (vertices, faces)
         A vessel surface (open ends allowed), consistently oriented.
     vertex_or_point : int or (3,) float
-        A vertex index, or a point (snapped to the nearest vertex of its closest face).
+        A vertex index of ``mesh`` as given, or a point (snapped to the nearest vertex of its
+        closest face). When ``mesh`` has duplicate vertices (a triangle soup) they are merged first,
+        and ``EditOstium.vertex`` is the id in the merged surface, which :func:`add_aneurysm`
+        rebuilds the same way from the same mesh.
     radius : float, optional
         Contour radius in mesh units; by default ``radius_factor`` times the local vessel radius.
     radius_factor : float
@@ -166,11 +169,13 @@ def place_ostium(mesh, vertex_or_point, radius: float | None = None, *, radius_f
     -------
     EditOstium
     """
-    v, f = _as_arrays(mesh)
+    v, f, vmap = _as_arrays(mesh, report=True)
     check_range("radius_factor", radius_factor, 0.0, 2.0, lo_open=True)
     check_range("normal_radius", normal_radius, 0.0, 5.0, lo_open=True)
     if isinstance(vertex_or_point, (int, np.integer)) and not isinstance(vertex_or_point, bool):
-        vid = check_int("vertex_or_point", vertex_or_point, lo=0, hi=len(v) - 1)
+        n_given = len(v) if vmap is None else len(vmap)
+        vid = check_int("vertex_or_point", vertex_or_point, lo=0, hi=n_given - 1)
+        vid = vid if vmap is None else int(vmap[vid])  # an id of the given mesh -> of the merged one
     else:
         p = np.asarray(vertex_or_point, float)
         if p.shape != (3,) or not np.all(np.isfinite(p)):
@@ -412,9 +417,10 @@ def stitch(vessel_vertices, vessel_faces, vessel_loop, an_vertices, an_faces, an
     AV = vertex_adjacency(F, len(V))
     region = k_ring(AV, vl, smooth_hops)
     try:
-        other = np.unique(np.concatenate([lp for lp in boundary_loops(F)]))
+        loops = boundary_loops(F)
     except SynVAInputError as exc:
         raise SynVAGenerationError(f"the stitched mesh has a non-manifold boundary: {exc}") from exc
+    other = np.unique(np.concatenate(loops)) if loops else np.zeros(0, np.int64)  # none on a closed vessel
     region[other] = False
     deg = np.asarray(AV.sum(axis=1)).ravel()
     for _ in range(3):
@@ -477,7 +483,7 @@ def p1_aneurysm(vessel_vertices, vessel_faces, ostium: EditOstium, rng, params=N
     lo, hi = params.radius_factor
     lo = max(lo, 1.0, 1.05 * ostium.radius / ostium.local_radius)
     pr = replace(params, radius_factor=(lo, max(hi, lo)),
-                 neck_fraction=float(np.clip(ostium.radius / ostium.local_radius, 0.05, 0.95)))
+                 placement="neck", neck_fraction=float(np.clip(ostium.radius / ostium.local_radius, 0.05, 0.95)))
     vessel_closed = capped(v, f)
     before = len(boundary_loops(f))
     problems = []

@@ -237,23 +237,14 @@ class OstiumEditor:
 
 
 def _read_surface(path):
-    import pyvista as pv
+    from .io import read_surface
 
     p = Path(path)
     if p.is_dir():
         from .sample import load_sample
 
         return load_sample(p)
-    if not p.is_file():
-        raise SynVAInputError(f"mesh: {p} does not exist")
-    try:
-        m = pv.read(p)
-        if not isinstance(m, pv.PolyData):
-            m = m.extract_surface(algorithm=None)
-        m = m.triangulate()  # keeps the file's vertex order, so vertex ids mean what they say
-    except Exception as exc:  # vtk readers raise various errors
-        raise SynVAInputError(f"mesh: cannot read {p} ({exc})") from exc
-    return np.asarray(m.points, float), np.asarray(m.faces).reshape(-1, 4)[:, 1:]
+    return read_surface(p)
 
 
 __all__ = ["OstiumEditor"]

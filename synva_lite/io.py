@@ -155,3 +155,49 @@ def read_ply(path) -> dict:
 
 def ply_xyz(rec) -> np.ndarray:
     return np.stack([rec["x"], rec["y"], rec["z"]], axis=1).astype(np.float64)
+
+
+def read_surface(path, *, name: str = "mesh", single_piece: bool = True):
+    """Vertices and triangles of a surface file (PLY, STL, OBJ, VTP, VTK ... through pyvista), checked.
+
+    The one surface reader of synva_lite: the file's vertex order is kept, except that exact
+    duplicate vertices (an STL stores one copy per triangle) are merged, and the surface goes
+    through :func:`synva_lite.geometry.surface.prepare_surface` (clear errors for non-finite
+    coordinates, several pieces, non-manifold edges).
+
+    Parameters
+    ----------
+    path : str or Path
+    name : str
+        The argument name used in error messages.
+    single_piece : bool
+        Refuse a surface in several disconnected pieces (``False`` for parts such as a dome
+        surface, whose pieces a caller checks itself).
+
+    Returns
+    -------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+    """
+    import pyvista as pv
+
+    from .errors import SynVAInputError
+    from .geometry.surface import prepare_surface
+
+    p = Path(path)
+    if not p.is_file():
+        raise SynVAInputError(f"{name}: {p} does not exist or is not a file")
+    try:
+        m = pv.read(p)
+        if not isinstance(m, pv.PolyData):
+            m = m.extract_surface(algorithm=None)
+        m = m.triangulate()
+    except Exception as exc:  # vtk readers raise various errors
+        raise SynVAFormatError(f"{name}: cannot read {p} as a surface ({exc})") from exc
+    faces = np.asarray(m.faces)
+    if faces.size == 0:
+        raise SynVAFormatError(f"{name}: {p} holds no triangles")
+    v, f, _ = prepare_surface(np.asarray(m.points, float), faces.reshape(-1, 4)[:, 1:], name=f"{name} ({p.name})",
+                              single_piece=single_piece)
+    return v, f
+

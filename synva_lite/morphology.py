@@ -13,7 +13,10 @@ paper leaves open, and ours:
   always succeeds for a single boundary loop); the volume is the divergence-theorem sum, in which
   the fan triangles contribute nothing because they contain ``C_O``. If the open surface is not a
   disc with a single boundary loop (no watertight closure), the convex-hull volume is used and
-  ``volume_fallback`` is set, as in the paper (``UI`` is then 0).
+  ``volume_fallback`` is set, as in the paper. The indices then use the quantities the fallback
+  implies, so that they stay in their closed-surface ranges: the closed surface is the hull, so
+  ``UI = 1 - V_CH / V_CH = 0`` and ``NSI = 1 - C V_CH^(2/3) / A_CH`` (equal to ``EI``; with the open
+  surface's ``A_A`` it could come out negative, which no closed surface allows).
 - ``A_O1`` is that fan's area; ``A_O2`` the area of the ring projected onto the plane through
   ``C_O``. vmtk4aneurysms instead caps the ostium with a smooth surface for its ostium area, which
   is larger on saddle-shaped necks; we keep the paper's fan, which is exact for planar necks.
@@ -361,7 +364,7 @@ def morphology_of_open_surface(vertices, faces) -> Morphology:
     return Morphology(
         A_A=A_A, V_A=V_A, A_O1=A_O1, A_O2=A_O2, D_max=D_max, H_max=H_max, W_max=W_max, H_ortho=H_ortho,
         W_ortho=W_ortho, N_max=N_max, N_avg=N_avg, AR1=H_ortho / N_max, AR2=H_ortho / N_avg, A_CH=A_CH,
-        V_CH=V_CH, EI=1.0 - _C * V_CH ** (2 / 3) / A_CH, NSI=1.0 - _C * V_A ** (2 / 3) / A_A,
+        V_CH=V_CH, EI=1.0 - _C * V_CH ** (2 / 3) / A_CH, NSI=1.0 - _C * V_A ** (2 / 3) / (A_CH if fallback else A_A),
         UI=1.0 - V_A / V_CH, ostium_centroid=c, ostium_normal=n, volume_fallback=fallback,
         n_aneurysm_vertices=int(len(used)), n_ring_vertices=int(len(ring)))
 
@@ -404,15 +407,55 @@ def compute_morphology(sample_or_vertices, faces=None, labels=None) -> Morpholog
         if not s.has_aneurysm:
             raise SynVAInputError("the sample has no aneurysm (no vertex labeled 1)")
         return morphology_of_open_surface(s.vertices, _aneurysm_surface(s.vertices, s.faces, s.labels))
-    v = _check_vertices(sample_or_vertices)
     if faces is None:
         raise SynVAInputError("faces are required when vertices are given")
+    from .geometry.surface import prepare_surface
+
+    # the labels are per given vertex, so duplicates are refused rather than merged
+    v, faces, _ = prepare_surface(sample_or_vertices, faces, name="vertices/faces", merge=False, single_piece=False)
     if labels is None:
         return morphology_of_open_surface(v, faces)
     return morphology_of_open_surface(v, _aneurysm_surface(v, faces, labels))
 
 
-__all__ = ["Morphology", "compute_morphology", "morphology_of_open_surface", "PARAMETERS"]
+def shape_summary(table) -> dict:
+    """The shape statistics the paper states for its P1 dataset (Appendix "Dataset").
+
+    Parameters
+    ----------
+    table : pandas.DataFrame or sequence of dict
+        One row per aneurysm with the 18 parameters (any consistent units).
+
+    Returns
+    -------
+    dict
+        ``n``; ``share_H_max_lt_W_max`` and ``share_H_ortho_lt_W_ortho`` (fractions of rows);
+        ``median_N_avg_over_D_max`` and ``median_V_A_over_V_CH``; ``iqr_EI``, ``iqr_NSI``,
+        ``iqr_UI`` (interquartile ranges).
+    """
+    import pandas as pd
+
+    df = pd.DataFrame(table)
+    if len(df) == 0:
+        raise SynVAInputError("table: no rows")
+    missing = [k for k in ("H_max", "W_max", "H_ortho", "W_ortho", "N_avg", "D_max", "V_A", "V_CH", "EI", "NSI", "UI")
+               if k not in df.columns]
+    if missing:
+        raise SynVAInputError(f"table: missing columns {missing}")
+
+    def iqr(c):
+        q = df[c].quantile([0.25, 0.75])
+        return float(q.iloc[1] - q.iloc[0])
+
+    return {"n": int(len(df)),
+            "share_H_max_lt_W_max": float((df.H_max < df.W_max).mean()),
+            "share_H_ortho_lt_W_ortho": float((df.H_ortho < df.W_ortho).mean()),
+            "median_N_avg_over_D_max": float((df.N_avg / df.D_max).median()),
+            "median_V_A_over_V_CH": float((df.V_A / df.V_CH).median()),
+            "iqr_EI": iqr("EI"), "iqr_NSI": iqr("NSI"), "iqr_UI": iqr("UI")}
+
+
+__all__ = ["Morphology", "compute_morphology", "morphology_of_open_surface", "shape_summary", "PARAMETERS"]
 
 
 class _CallableModule(types.ModuleType):

@@ -124,3 +124,31 @@ def test_cvae_trains_repeats_and_generates(prepared, trained, tmp_path):
     assert not np.allclose(gen(o, 3)[0], gen(o, 4)[0])
     with pytest.raises(SynVAInputError, match="at least 2"):
         a1.prepare_cases([], FAST, progress=False)
+
+
+class _Payload:
+    """Stands for any object a malicious checkpoint could carry (unpickling it could run code)."""
+
+    def __reduce__(self):
+        return (print, ("this ran during loading",))
+
+
+def test_checkpoints_refuse_pickled_objects(tmp_path):
+    import torch
+
+    from synva_lite.checkpoint import load_checkpoint, save_checkpoint
+    from synva_lite.segmentation.train import load_model
+
+    bad = tmp_path / "bad.pt"
+    torch.save({"format": "synva-a1-1", "params": {}, "extra": _Payload()}, bad)
+    with pytest.raises(SynVAInputError, match="pickled objects"):
+        a1.A1Generator.load(bad)
+    torch.save({"format": "synva-segnet-1", "extra": _Payload()}, bad)
+    with pytest.raises(SynVAInputError, match="pickled objects"):
+        load_model(bad)
+    # plain data round-trips, numpy arrays included, and the file loads with weights_only=True
+    good = save_checkpoint(tmp_path / "good.pt", {"a": np.arange(3.0), "b": {"c": [1, "x"]}}, format="t")
+    assert torch.load(good, weights_only=True)["b"] == {"c": [1, "x"]}
+    assert load_checkpoint(good, format="t")["a"].tolist() == [0.0, 1.0, 2.0]
+    with pytest.raises(SynVAInputError, match="'other'"):
+        load_checkpoint(good, format="other")

@@ -31,6 +31,14 @@ def tet(sample):
     return cfd.tetrahedralize(sample, cfd.COARSE, progress=False)
 
 
+def test_export_leaves_the_working_directory_unchanged(sample, tmp_path, monkeypatch):
+    """fTetWild writes <prefix>__tracked_surface.stl into the current directory; the export must not."""
+    monkeypatch.chdir(tmp_path)
+    before = sorted(p.name for p in tmp_path.iterdir())
+    cfd.tetrahedralize(sample, cfd.COARSE, progress=False)
+    assert sorted(p.name for p in tmp_path.iterdir()) == before
+
+
 def test_volume_orientation_and_closed_boundary(tet):
     vol = cfd.tet_volumes(tet.points, tet.tets)
     assert (vol > 0).all()
@@ -62,15 +70,47 @@ def test_tags_cover_the_surface(tet, sample):
     radii = sample.radii * scale
     assert r["inlet"]["radius"] == pytest.approx(radii[0], rel=0.1)
     assert r["inlet"]["area"] == pytest.approx(np.pi * r["inlet"]["radius"] ** 2, rel=0.1)
-    assert np.dot(r["inlet"]["normal_into_domain"], r["inlet"]["outward_normal"]) == pytest.approx(-1)
+    # the inlet normal points into the fluid: towards the tet centroid, along the parent centerline
+    n_in = np.asarray(r["inlet"]["normal_into_domain"])
+    c_in = np.asarray(r["inlet"]["center"])
+    assert np.linalg.norm(n_in) == pytest.approx(1.0)
+    assert np.dot(n_in, tet.points.mean(axis=0) - c_in) > 0
+    cl = sample.to_physical(np.asarray(sample.centerlines[0]))
+    tangent = (cl[-6] - cl[-1]) / np.linalg.norm(cl[-6] - cl[-1])  # from the inlet end inwards
+    assert np.dot(n_in, tangent) > 0.9
 
 
 def test_quality_figures(tet):
     q = tet.report["quality"]
-    assert q["tets"] == len(tet.tets) and q["nonpositive_tets"] == 0
+    assert q["nonpositive_tets"] == 0
     assert 0 < q["min_dihedral_deg"] < 70.6 < q["max_dihedral_deg"] < 180
     assert 0 < q["radius_ratio"]["min"] <= q["radius_ratio"]["median"] <= 1
-    assert sum(q["radius_ratio_histogram"]) == q["tets"]
+    # an independent computation: dihedral angles from edge-orthogonal vectors, the circumradius from
+    # the Cayley-Menger-free formula |a|^2 (b x c) + |b|^2 (c x a) + |c|^2 (a x b) / (12 V)
+    p = tet.points[tet.tets]
+    a, b, c = p[:, 1] - p[:, 0], p[:, 2] - p[:, 0], p[:, 3] - p[:, 0]
+    vol6 = np.abs(np.einsum("ij,ij->i", a, np.cross(b, c)))
+    num = (np.sum(a * a, 1)[:, None] * np.cross(b, c) + np.sum(b * b, 1)[:, None] * np.cross(c, a)
+           + np.sum(c * c, 1)[:, None] * np.cross(a, b))
+    r_circ = np.linalg.norm(num, axis=1) / (2 * vol6)
+    area = sum(0.5 * np.linalg.norm(np.cross(p[:, j] - p[:, i], p[:, k] - p[:, i]), axis=1)
+               for i, j, k in ((1, 2, 3), (0, 2, 3), (0, 1, 3), (0, 1, 2)))
+    rr = 3 * (vol6 / 2 / area) / r_circ
+    assert q["radius_ratio"]["min"] == pytest.approx(rr.min(), rel=1e-6)
+    assert q["radius_ratio"]["median"] == pytest.approx(np.median(rr), rel=1e-6)
+    assert q["radius_ratio_histogram"] == np.histogram(rr, bins=10, range=(0, 1))[0].tolist()
+    dih = []
+    for (i, j), (k, m) in (((0, 1), (2, 3)), ((0, 2), (1, 3)), ((0, 3), (1, 2)), ((1, 2), (0, 3)), ((1, 3), (0, 2)),
+                           ((2, 3), (0, 1))):
+        e = p[:, j] - p[:, i]
+        e /= np.linalg.norm(e, axis=1, keepdims=True)
+        u = p[:, k] - p[:, i] - np.sum((p[:, k] - p[:, i]) * e, 1)[:, None] * e
+        w = p[:, m] - p[:, i] - np.sum((p[:, m] - p[:, i]) * e, 1)[:, None] * e
+        cosang = np.sum(u * w, 1) / (np.linalg.norm(u, axis=1) * np.linalg.norm(w, axis=1))
+        dih.append(np.degrees(np.arccos(np.clip(cosang, -1, 1))))
+    dih = np.concatenate(dih)
+    assert q["min_dihedral_deg"] == pytest.approx(dih.min(), abs=1e-6)
+    assert q["max_dihedral_deg"] == pytest.approx(dih.max(), abs=1e-6)
 
 
 def test_files_read_back_with_tags(tet, tmp_path):

@@ -201,7 +201,10 @@ def test_convert_intra(intra_src, p1, tmp_path):
     assert smp.validate()["ok"]
     healthy = load_sample(tmp_path / "samples" / "intra_generated_vessel_ArteryObjAN7-0")
     assert not healthy.labels.any() and healthy.meta["healthy"]
-    json.loads((tmp_path / "convert_intra.json").read_text())
+    summary = json.loads((tmp_path / "convert_intra.json").read_text())
+    assert summary["counts"] == {"ok": int((df.status == "ok").sum()), "excluded": int((df.status == "excluded").sum()),
+                                 "failed": int((df.status == "failed").sum())}
+    assert set(summary["failed"]) == set(df.case_id[df.status == "failed"])
 
 
 def test_convert_aneux_labels_from_the_dome_and_published_join(aneux_src, p1, tmp_path):

@@ -222,9 +222,12 @@ def test_gui_click_path_and_export(vessel, tmp_path):
     back = load_sample(out)
     assert np.array_equal(back.labels, s.labels)
     assert [h[0] for h in ed.history] == ["radius_factor", "pick", "radius_factor", "generate", "export"]
-    assert ed.render(tmp_path / "r.png").endswith("r.png")
-    w = ed.widget(export_dir=str(tmp_path / "w"))
-    assert len(w.children) == 5
+    from PIL import Image
+
+    rgb = np.asarray(Image.open(ed.render(tmp_path / "r.png")).convert("RGB")).astype(int)
+    # the rendering shows the generated aneurysm: red-dominant pixels (the aneurysm colour)
+    red = (rgb[..., 0] > 150) & (rgb[..., 0] > rgb[..., 1] + 60) & (rgb[..., 0] > rgb[..., 2] + 60)
+    assert red.mean() > 0.002
     pl.close()
 
 

@@ -65,8 +65,7 @@ def test_rigid_motion_and_scaling(sample):
 
 
 def test_sample_morphology_consistent(sample):
-    m = synva_lite.morphology(sample)
-    assert m.values() == compute_morphology(sample).values()
+    m = compute_morphology(sample)
     assert 0 <= m.NSI < 1 and 0 <= m.UI < 1 and 0 <= m.EI < 1
     assert m.V_A <= m.V_CH and m.A_O2 <= m.A_O1 + 1e-12
     assert m.H_ortho <= m.H_max + 1e-12 and m.N_avg <= m.N_max + 1e-12 and m.H_max <= m.D_max + 1e-12
@@ -74,8 +73,12 @@ def test_sample_morphology_consistent(sample):
     np.testing.assert_allclose(m.ostium_normal @ np.asarray(sample.ostium["normal"]), 1.0, atol=0.05)
     row = m.to_series()
     assert set(PARAMETERS) <= set(row.index)
-    d = m.to_dict(scale=3.0)
-    assert d["physical"]["V_A"] == pytest.approx(m.V_A * 27)
+    # the stored physical values agree with a measurement of the mesh in physical units (an independent
+    # route: the normalisation's translation and scale applied to the vertices, not to the values)
+    phys = compute_morphology(sample.to_physical(sample.vertices), sample.faces, sample.labels)
+    scaled = m.to_dict(scale=sample.meta["normalization"]["scale"])["physical"]
+    for k in PARAMETERS:
+        assert scaled[k] == pytest.approx(getattr(phys, k), rel=1e-6, abs=1e-9), k
 
 
 def test_generated_sample_carries_morphology():

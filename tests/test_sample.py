@@ -13,8 +13,9 @@ from synva_lite.sample import FILES, submeshes
 N_SEEDS = 200
 
 
-def _summary(seed):
-    s = generate_sample(seed=seed, morphology=False)
+def _summary(seed, placement="paper"):
+    params = synva_lite.override(synva_lite.SampleParams(), **{"aneurysm.placement": placement})
+    s = generate_sample(seed=seed, params=params)
     lab = s.labels
     vmask, amask = submeshes(s.faces, lab)
     rings = boundary_loops(s.faces[amask])
@@ -22,7 +23,12 @@ def _summary(seed):
                 loops=len(boundary_loops(s.faces)), maxabs=float(np.abs(s.vertices).max()),
                 rings=len(rings), ring_closed=bool(len(rings) == 1 and np.all(lab[rings[0]] == 2)),
                 cover=bool(np.all(vmask | amask)), strategy=s.meta["strategy"], bleb=s.meta["bleb"],
-                outward=s.meta["ostium_info"].get("outward"), attempts=s.meta["attempts"]["total"])
+                outward=s.meta["ostium_info"].get("outward"), attempts=s.meta["attempts"]["total"],
+                morphology=s.morphology["physical"])
+
+
+def _summary_neck(seed):
+    return _summary(seed, "neck")
 
 
 @pytest.fixture(scope="module")
@@ -40,6 +46,31 @@ def test_two_hundred_seeds_all_valid(many):
         assert r["maxabs"] <= 1.0 + 1e-12, r
         assert r["rings"] == 1 and r["ring_closed"], r
         assert r["cover"], r
+
+
+def _paper_statements(summary) -> dict:
+    """The paper's statements about its P1 dataset (Appendix "Dataset"), measured."""
+    from synva_lite.morphology import shape_summary
+
+    m = shape_summary([r["morphology"] for r in summary])
+    return {"heights below widths": m["share_H_max_lt_W_max"] >= 0.85 and m["share_H_ortho_lt_W_ortho"] >= 0.85,
+            "broad necks": m["median_N_avg_over_D_max"] >= 0.7,
+            "EI narrower than NSI and UI": m["iqr_EI"] < min(m["iqr_NSI"], m["iqr_UI"])}
+
+
+def test_default_placement_has_the_papers_shapes(many):
+    """Wide, broad-necked sacs (the paper's dataset) with the sac sphere centred at the ostium."""
+    assert synva_lite.SampleParams().aneurysm.placement == "paper"
+    assert _paper_statements(many) == dict.fromkeys(_paper_statements(many), True)
+
+
+def test_neck_placement_does_not():
+    """The earlier default (the sac pushed out to a 0.7 neck) gives tall narrow-necked sacs: the same
+    check fails, so it can fail."""
+    with mp.get_context("fork").Pool(2) as pool:
+        neck = pool.map(_summary_neck, range(100), chunksize=4)
+    st = _paper_statements(neck)
+    assert not st["heights below widths"] and not st["broad necks"]
 
 
 def test_strategy_and_bleb_probabilities(many):
@@ -71,12 +102,16 @@ def test_raycast_labeling_oversegments_and_provenance_is_default():
     vessel, sac = s.parts["vessel"].mesh, s.parts["sac"]
     union, source = union_with_provenance([vessel, sac.mesh])
     phys = s.to_physical(s.vertices)
-    truth = transfer_face_labels(phys, union.vertices, union.faces, source)
+    # independent truth: a vertex of the sac side lies outside the healthy vessel
+    truth = ~vessel.contains(phys)
     ray = raycast_labels(phys, s.faces, sac.mesh, tolerance=0.05 * sac.radius)
     # it sees the sac ...
-    assert ray[truth == 1].mean() > 0.9
+    assert ray[truth].mean() > 0.9
     # ... and the vessel wall across the neck as well
     assert ray.sum() > 2 * truth.sum()
+    # the default (provenance) labels agree with the truth away from the seam
+    prov = transfer_face_labels(phys, union.vertices, union.faces, source) == 1
+    assert (prov == truth).mean() > 0.97
     assert synva_lite.SampleParams().assemble.labeling == "provenance"
 
 

@@ -36,7 +36,8 @@ code("""# NBVAL_CHECK_OUTPUT
 d0 = rng.uniform(2, 4); a = rng.uniform(0.1, 0.9)
 d1, d2 = murray_diameters(d0, a)
 print(f"d0 = {d0:.4f}, a = {a:.4f} -> d1 = {d1:.4f}, d2 = {d2:.4f}")
-print(f"Murray residual d0^3 - d1^3 - d2^3 = {abs(d0**3 - d1**3 - d2**3):.1e}")""")
+# the residual is rounding noise (about 1e-15, and CPU-dependent), so check it against a bound
+print(f"Murray residual |d0^3 - d1^3 - d2^3| below 1e-12: {abs(d0**3 - d1**3 - d2**3) < 1e-12}")""")
 md("""## ... and for the angles
 
 With the same cost functional, force balance at the junction gives the optimal angles between each

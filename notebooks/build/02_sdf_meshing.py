@@ -62,7 +62,7 @@ t = time.perf_counter(); dense = dense_sdf(cl.points, cl.radii, small, window=(l
 same_sign = np.array_equal(band.values < 0, dense.values < 0)
 in_band = np.abs(dense.values) < small.band * small.voxel
 print("grid", band.values.shape, "| same signs:", same_sign,
-      "| max difference in the band:", f"{np.abs(band.values - dense.values)[in_band].max():.1e}")
+      "| max difference in the band below 1e-12:", bool(np.abs(band.values - dense.values)[in_band].max() < 1e-12))
 m_band, m_dense = marching_cubes(band), marching_cubes(dense)
 print("same mesh:", len(m_band.vertices) == len(m_dense.vertices) and np.allclose(m_band.vertices, m_dense.vertices))""")
 code("""print(f"narrow band {1000 * t_band:.1f} ms, dense (tight window only) {1000 * t_dense:.1f} ms")

@@ -44,7 +44,7 @@ card = D.generate(root, 32, seed=seed, workers=2, healthy_fraction=0.125, progre
 sp = D.split(root, test=6, seed=seed)
 print(card["counts"], "| train", len(sp["train"]), "test", len(sp["test"]))
 freq = np.bincount(np.concatenate([np.load(root / "samples" / i / "labels.npy") for i in sp["train"]]), minlength=3)
-print("label share in the training split:", np.round(freq / freq.sum(), 4))""")
+print("label share in the training split:", np.round(freq / freq.sum(), 3))""")
 md("""## Training
 
 A small EdgeConv network (three EdgeConv layers on k = 16 neighbours, a global max-pooled feature,

@@ -18,7 +18,6 @@ Here, so that it trains on 2 CPU cores in a minute:
 
 from __future__ import annotations
 
-import io
 import time
 from dataclasses import asdict, dataclass
 
@@ -33,6 +32,7 @@ nn = torch.nn
 
 CONDITION = ("A_A", "V_A", "A_CH", "V_CH", "D_max", "H_max", "W_max", "H_ortho", "W_ortho")
 _DIM = {"A_A": 2, "V_A": 3, "A_CH": 2, "V_CH": 3, "D_max": 1, "H_max": 1, "W_max": 1, "H_ortho": 1, "W_ortho": 1}
+
 
 
 @dataclass(frozen=True)
@@ -228,20 +228,24 @@ class A1Generator:
         return (v * ostium.radius) @ R + ostium.centroid, self.canonical_faces.copy()
 
     def save(self, path):
-        from ..io import write_bytes_atomic
+        """Write the model to ``path`` atomically, as tensors, numbers, strings, lists and dicts only,
+        so that ``torch.load(path, weights_only=True)`` reads it (no pickled objects, no code)."""
+        from ..checkpoint import save_checkpoint
 
-        buf = io.BytesIO()
-        torch.save({"format": "synva-a1-1", "state_dict": self.model.state_dict(), "params": asdict(self.params),
-                    "canonical_vertices": self.canonical_vertices, "canonical_faces": self.canonical_faces,
-                    "rim": self.rim, "basis": self.basis, "stats": self.stats, "conditions": self.conditions,
-                    "dims": [self.model.dec[-1].out_features, self.model.cond[0].in_features]}, buf)
-        return write_bytes_atomic(path, buf.getvalue())
+        return save_checkpoint(path, {"state_dict": self.model.state_dict(), "params": asdict(self.params),
+                                      "canonical_vertices": self.canonical_vertices,
+                                      "canonical_faces": self.canonical_faces, "rim": self.rim, "basis": self.basis,
+                                      "stats": self.stats, "conditions": self.conditions,
+                                      "dims": [self.model.dec[-1].out_features, self.model.cond[0].in_features]},
+                               format="synva-a1-1")
 
     @classmethod
     def load(cls, path):
-        ck = torch.load(path, map_location="cpu", weights_only=False)
-        if not isinstance(ck, dict) or ck.get("format") != "synva-a1-1":
-            raise SynVAInputError(f"path: {path} is not a synva_lite A1 model")
+        """Read a model written by :meth:`save`; a file that needs anything beyond plain data is refused."""
+        from ..checkpoint import load_checkpoint, to_arrays
+
+        ck = load_checkpoint(path, format="synva-a1-1")
+        ck = {k: (v if k == "state_dict" else to_arrays(v)) for k, v in ck.items()}
         p = A1Params(**ck["params"])
         m = CondGHDVAE(ck["dims"][0], ck["dims"][1], latent=p.latent, hidden=p.hidden, cond_embed=p.cond_embed)
         m.load_state_dict(ck["state_dict"])

@@ -91,6 +91,7 @@ def make_one(root: str, plan: dict, params_dict: dict) -> dict:
         s.save(folder)
         rec.update(strategy=s.meta.get("strategy"), bleb=bool(s.meta.get("bleb")),
                    attempts=int(s.meta["attempts"]["total"]), n_vertices=int(len(s.vertices)),
+                   rejected=["; ".join(h["problems"]) for h in s.meta["attempts"]["rejected"]],
                    morphology=(s.morphology.get("physical") if s.morphology else None),
                    files=folder_hashes(folder))
         missing = sorted(set(FILES) - set(rec["files"]))
@@ -368,6 +369,29 @@ def records_frame(records):
                       "healthy": "bool", "bleb": "bool", "seconds": "float64"})
 
 
+def wilson_interval(k: int, n: int, *, z: float = 1.96) -> tuple[float, float]:
+    """Wilson score interval for a binomial share ``k / n`` (``(0, 1)`` when ``n`` is 0)."""
+    if n <= 0:
+        return 0.0, 1.0
+    p = k / n
+    den = 1.0 + z * z / n
+    mid = (p + z * z / (2 * n)) / den
+    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
+    return float(max(0.0, mid - half)), float(min(1.0, mid + half))
+
+
+def _sac_elsewhere(problem: str) -> bool:
+    """Whether a rejection means the sac surfaced away from the ostium: out of the opposite wall or onto
+    another branch (a second sac region), or around the whole vessel (an aneurysm region with several
+    ostium rings)."""
+    return "sac regions" in problem or "ostium rings (expected 1)" in problem
+
+
+def _share(k: int, n: int) -> dict:
+    lo, hi = wilson_interval(k, n)
+    return {"count": int(k), "share": float(k / n) if n else 0.0, "ci95": [round(lo, 4), round(hi, 4)]}
+
+
 def write_index(root, *, config: dict | None = None, n: int | None = None, seconds: float = 0.0) -> dict:
     """Rebuild ``index.parquet`` and ``dataset.json`` from the records of ``root``."""
 
@@ -390,6 +414,8 @@ def write_index(root, *, config: dict | None = None, n: int | None = None, secon
                           "min": float(q[0]), "q25": float(q[1]), "median": float(q[2]), "q75": float(q[3]),
                           "max": float(q[4])}
     indices = set(df["index"].tolist())
+    rejected = [p for r in read_records(root) for p in (r.get("rejected") or [])]
+    far = sum(_sac_elsewhere(p) for p in rejected)
     card = {
         "name": "SynVA-P1 dataset",
         "synva_lite_version": __version__,
@@ -401,6 +427,17 @@ def write_index(root, *, config: dict | None = None, n: int | None = None, secon
                    "bifurcation": int((an.strategy == "bifurcation").sum()),
                    "curvature": int((an.strategy == "curvature").sum()), "bleb": int(an.bleb.sum())},
         "failure_rate": float((df.status == "failed").mean()) if len(df) else 0.0,
+        "retries": {"samples_retried": int((an.attempts > 1).sum()),
+                    "retry_rate": float((an.attempts > 1).mean()) if len(an) else 0.0,
+                    "mean_attempts": float(an.attempts.mean()) if len(an) else 0.0,
+                    "rejected_attempts": len(rejected),
+                    "rejected_sac_through_or_around_vessel": int(far),
+                    "rejected_other": int(len(rejected) - far)},
+        "realised": {"note": "shares among the aneurysm samples with Wilson 95 % intervals; the paper draws "
+                             "both strategies with probability 0.5 and a bleb with probability 0.3",
+                     "bifurcation": _share(int((an.strategy == "bifurcation").sum()), len(an)),
+                     "curvature": _share(int((an.strategy == "curvature").sum()), len(an)),
+                     "bleb": _share(int(an.bleb.sum()), len(an))},
         "morphology_units": "physical (generator units, millimetre-like); normalised values in each "
                             "sample's morphology.json",
         "morphology_summary": summary,
@@ -452,5 +489,5 @@ def split(root_or_index, *, test: int | float = 0.2, seed: int = 0, write: bool 
     return out
 
 
-__all__ = ["generate", "make_one", "sample_plan", "sample_id", "read_records", "read_index", "write_index",
+__all__ = ["generate", "make_one", "wilson_interval", "sample_plan", "sample_id", "read_records", "read_index", "write_index",
            "split", "record_is_complete", "folder_hashes", "content_digest"]

@@ -10,6 +10,7 @@ import trimesh
 
 from ..errors import check_int, check_range
 from .meshing import as_mesh
+from .precision import grid_exponent, snap
 
 
 @dataclass(frozen=True)
@@ -37,9 +38,13 @@ class RemeshParams:
         check_range("feature_angle", self.feature_angle, 0.0, 180.0)
 
 
-def to_meshset(mesh: trimesh.Trimesh) -> pymeshlab.MeshSet:
+def to_meshset(mesh: trimesh.Trimesh, *, snap_exponent: int | None = None) -> pymeshlab.MeshSet:
+    """A pymeshlab MeshSet holding ``mesh`` (vertices rounded to ``2**snap_exponent`` when given)."""
+    v = np.asarray(mesh.vertices, dtype=np.float64)
+    if snap_exponent is not None:
+        v = snap(v, snap_exponent)
     ms = pymeshlab.MeshSet()
-    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=np.asarray(mesh.vertices, dtype=np.float64),
+    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=v,
                                face_matrix=np.asarray(mesh.faces, dtype=np.int32)))
     return ms
 
@@ -62,11 +67,18 @@ def isotropic_remesh(mesh: trimesh.Trimesh, target_length: float, *, iterations:
         pymeshlab ``iterations``.
     feature_angle : float
         pymeshlab ``featuredeg``.
+
+    Notes
+    -----
+    The input vertices are rounded onto a grid of about ``target_length / 2**20``
+    (:mod:`synva_lite.geometry.precision`) before pymeshlab sees them: the remeshing decides splits,
+    collapses and flips by comparing lengths and angles, so inputs that differ in their last bits
+    (another CPU's rounding) could otherwise give a different mesh.
     """
     check_range("target_length", target_length, 0.0, lo_open=True)
     if iterations == 0:
         return mesh.copy()
-    ms = to_meshset(mesh)
+    ms = to_meshset(mesh, snap_exponent=grid_exponent(float(target_length)))
     # checksurfdist=False: with the surface-distance check on, pymeshlab 2025.7 gave different meshes
     # for identical input in different processes (1738 vs 1747 vertices); with it off the result
     # is the same everywhere. Reprojection onto the input surface still keeps the shape.

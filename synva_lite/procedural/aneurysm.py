@@ -45,12 +45,18 @@ class AneurysmParams:
         (0.35; "a predefined local search region" in the paper).
     bleb_stretch : (2,) float
         Stretch of the bleb along its normal (as the sac, ``[0, 0.7]``).
+    placement : {"paper", "neck"}
+        Where the sac sphere sits along the ostium normal. ``"paper"`` (default): centred at the
+        ostium point, as the paper describes it; half of the stretched sphere lies inside the
+        vessel and disappears in the union, which gives the broad necks and the sacs wider than
+        tall that the paper's dataset shows. A large stretched sac can then reach through the lumen
+        and out of the opposite wall: validation detects the second sac region this leaves and the
+        sample is regenerated (the paper's regenerate-and-retry rule). ``"neck"`` (synva_lite's
+        earlier default): the centre moves outwards until the sac meets the vessel wall plane in a
+        circle of radius ``neck_fraction * min(R, r_local)``, so the sac never reaches more than
+        about one vessel radius into the lumen, at the price of narrow necks and tall sacs.
     neck_fraction : float
-        Placement of the sac along the normal (not in the paper, which centres the sphere at the
-        ostium point): the sac centre is moved outwards until the sac meets the vessel wall plane in a
-        circle of radius ``neck_fraction * min(R, r_local)``. With the paper's centring a sac of
-        radius 2 r stretched by 1.7 crosses the opposite vessel wall; with 0.7 it reaches at most
-        about one vessel radius into the lumen.
+        Neck radius over ``min(R, r_local)`` for ``placement="neck"`` (0.7).
     relative_edge_length : float
         Remeshing target after the bleb union, in sac radii (0.12).
     smooth_iterations : int
@@ -65,6 +71,7 @@ class AneurysmParams:
     bleb_radius_factor: tuple = (0.2, 0.4)
     bleb_search: float = 0.35
     bleb_stretch: tuple = (0.0, 0.7)
+    placement: str = "paper"
     neck_fraction: float = 0.7
     relative_edge_length: float = 0.12
     smooth_iterations: int = 5
@@ -77,6 +84,8 @@ class AneurysmParams:
         check_interval("bleb_radius_factor", self.bleb_radius_factor, 0.0, 1.0, lo_open=True)
         check_range("bleb_search", self.bleb_search, 0.0, lo_open=True)
         check_interval("bleb_stretch", self.bleb_stretch, 0.0, 5.0)
+        if self.placement not in ("paper", "neck"):
+            raise SynVAInputError(f"placement must be 'paper' or 'neck', got {self.placement!r}")
         check_range("neck_fraction", self.neck_fraction, 0.0, 1.0, lo_open=True, hi_open=True)
         check_range("relative_edge_length", self.relative_edge_length, 0.0, lo_open=True)
         if not isinstance(self.noise, NoiseParams):
@@ -118,8 +127,15 @@ def stretched_sphere(center, radius: float, normal, stretch: float, *, subdivisi
     return as_mesh(v + np.asarray(center, float), s.faces)
 
 
-def sac_offset(radius: float, stretch: float, local_radius: float, neck_fraction: float) -> float:
-    """Distance from the ostium point to the sac centre along the normal (see ``neck_fraction``)."""
+def sac_offset(radius: float, stretch: float, local_radius: float, neck_fraction: float, *,
+               placement: str = "neck") -> float:
+    """Distance from the ostium point to the sac centre along the normal (see ``AneurysmParams.placement``).
+
+    0 for ``placement="paper"``; for ``"neck"``, the offset at which the stretched sphere cuts the
+    plane through the ostium point in a circle of radius ``neck_fraction * min(radius, local_radius)``.
+    """
+    if placement == "paper":
+        return 0.0
     rho = neck_fraction * min(radius, local_radius)
     a = radius * (1.0 + stretch)
     return a * np.sqrt(max(0.0, 1.0 - (rho / radius) ** 2))
@@ -155,7 +171,7 @@ def generate_sac(ostium: Ostium, rng, params: AneurysmParams = AneurysmParams(),
     R = float(ostium.radius * rng.uniform(*params.radius_factor))
     s = float(rng.uniform(*params.stretch))
     noise_rng = np.random.default_rng(rng.integers(0, 2**63 - 1))
-    offset = sac_offset(R, s, ostium.radius, params.neck_fraction)
+    offset = sac_offset(R, s, ostium.radius, params.neck_fraction, placement=params.placement)
     center = ostium.point + offset * n
     mesh = stretched_sphere(center, R, n, s, subdivisions=params.subdivisions)
     rec: list = []

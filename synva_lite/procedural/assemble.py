@@ -27,7 +27,7 @@ from ..geometry.cut import cut_levelset
 from ..geometry.meshing import as_mesh, clean_mesh
 from ..geometry.noise import taubin
 from ..geometry.remesh import isotropic_remesh
-from ..geometry.topology import boundary_edges, boundary_loops, k_ring, vertex_adjacency
+from ..geometry.topology import boundary_edges, boundary_loops, k_ring, region_components, vertex_adjacency
 from ..params import to_dict
 from ..sample import SynVASample, ostium_ring
 from .aneurysm import AneurysmParams, generate_sac
@@ -83,13 +83,23 @@ class AssembleParams:
 
 @dataclass(frozen=True)
 class SampleParams:
-    """Everything that defines a P1 sample; defaults are the paper's."""
+    """Everything that defines a P1 sample; defaults are the paper's.
+
+    Attributes
+    ----------
+    aneurysm_attempts : int
+        Ostium and sac draws per vessel before the vessel is redrawn (8). With the paper's sac
+        placement about a third of the draws are rejected (mostly sacs large enough to swallow the
+        vessel or reach out of its far wall), and the paper regenerates until a sample is valid.
+    vessel_attempts : int
+        Vessels drawn before the seed is given up (3).
+    """
 
     vessel: VesselParams = VesselParams()
     ostium: OstiumParams = OstiumParams()
     aneurysm: AneurysmParams = AneurysmParams()
     assemble: AssembleParams = AssembleParams()
-    aneurysm_attempts: int = 3
+    aneurysm_attempts: int = 8
     vessel_attempts: int = 3
 
     def __post_init__(self):
@@ -201,8 +211,16 @@ def assemble_sample(vessel: HealthyVessel, sac_mesh, params: SampleParams, *, ti
     t = time.perf_counter()
     v, f, lab01 = cut_openings(mesh.vertices, mesh.faces, lab01, vessel.centerlines, params.assemble)
     timings["openings"] = time.perf_counter() - t
-    labels = make_consistent(f, lab01) if sac_mesh is not None else lab01.astype(np.int8)
     problems = [f"before cuts: {p}" for p in closed_problems]
+    if sac_mesh is not None:
+        # One sac region, around the ostium. A second one means the sac also surfaces elsewhere:
+        # through the lumen and out of the opposite wall, or onto another branch. make_consistent
+        # would quietly relabel it as vessel; the sample is rejected and regenerated instead.
+        n_sac, _ = region_components(vertex_adjacency(f, len(v)), np.asarray(lab01) == 1)
+        if n_sac != 1:
+            problems.append(f"{n_sac} sac regions on the surface (expected 1): the sac reaches the vessel wall "
+                            "away from the ostium (through the opposite wall or onto another branch)")
+    labels = make_consistent(f, lab01) if sac_mesh is not None else lab01.astype(np.int8)
     try:
         nloops = len(boundary_loops(f))
     except SynVAInputError as exc:
@@ -213,7 +231,8 @@ def assemble_sample(vessel: HealthyVessel, sac_mesh, params: SampleParams, *, ti
     ring = None
     if sac_mesh is not None:
         ring, p2 = ostium_ring(f, labels, min_vertices=params.assemble.min_ostium_vertices)
-        problems += p2
+        problems += [p + (": the sac surrounds the vessel (it reaches around the lumen and out of the far wall)"
+                          if "ostium rings (expected 1)" in p else "") for p in p2]
     if problems:
         return None, problems
     out = as_mesh(v, f)

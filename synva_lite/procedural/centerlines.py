@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy import interpolate
 
+from ..geometry.precision import grid_exponent, snap
 from ..errors import SynVAInputError, check_int, check_interval, check_range
 
 BRANCH_NAMES = ("parent", "child1", "child2")
@@ -280,7 +281,11 @@ def sample_centerlines(rng_factory, params: CenterlineParams = CenterlineParams(
         points.append(fit_spline(ctrl, params=params))
         draws["branches"][name] = dict(n_control=n_control, jitter=jitter, length=length)
     radii = np.array([d0, d1, d2]) / 2.0
-    return Centerlines(points=tuple(points), radii=radii, draws=draws)
+    # Round the points onto a grid of about r_parent / 2**20: the spline fit and the rotations round
+    # differently on different CPUs, and everything downstream (SDF, openings, ostium search) reads
+    # them. The radii come from Python float arithmetic, the same on every CPU, and keep Murray's law exact.
+    e = grid_exponent(radii[0])
+    return Centerlines(points=tuple(snap(p, e) for p in points), radii=radii, draws=draws)
 
 
 def curvature(points: np.ndarray) -> np.ndarray:

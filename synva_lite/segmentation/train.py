@@ -7,7 +7,6 @@ same seed and thread count give the same weights).
 
 from __future__ import annotations
 
-import io
 import logging
 import time
 from dataclasses import asdict, dataclass
@@ -234,22 +233,18 @@ def evaluate(model, root, *, split: str | None = "test", ids=None, progress: boo
 
 def save_model(model, path) -> Path:
     """Weights and settings in one file, written atomically (``torch.load(..., weights_only=True)`` safe)."""
-    from ..io import write_bytes_atomic
+    from ..checkpoint import save_checkpoint
 
-    buf = io.BytesIO()
-    torch.save({"state_dict": model.state_dict(), "params": asdict(model.synva_params), "format": "synva-segnet-1"}, buf)
-    return write_bytes_atomic(path, buf.getvalue())
+    return save_checkpoint(path, {"state_dict": model.state_dict(), "params": asdict(model.synva_params)},
+                           format="synva-segnet-1")
 
 
 def load_model(path):
     from .model import SegNet
 
-    path = Path(path)
-    if not path.is_file():
-        raise SynVAInputError(f"path: {path} does not exist")
-    ck = torch.load(path, map_location="cpu", weights_only=True)
-    if not isinstance(ck, dict) or ck.get("format") != "synva-segnet-1":
-        raise SynVAInputError(f"path: {path} is not a synva_lite segmentation model")
+    from ..checkpoint import load_checkpoint
+
+    ck = load_checkpoint(path, format="synva-segnet-1")
     p = TrainParams(**ck["params"])
     m = SegNet(k=p.k, width=p.width, n_classes=N_CLASSES)
     m.load_state_dict(ck["state_dict"])

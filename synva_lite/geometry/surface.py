@@ -1,0 +1,154 @@
+"""Checking and repairing a user's surface before any work is done on it.
+
+Every entry point that takes a surface from outside (editing, ``synva edit``, ``export-tet``,
+the converters, morphology on raw arrays) goes through :func:`prepare_surface`, so bad input fails
+the same way everywhere: with a :class:`~synva_lite.errors.SynVAInputError` that says what is
+wrong and how to fix it, before any geometry is computed.
+
+What it repairs without asking: exact duplicate vertices (an STL, or ``trimesh.load(...,
+process=False)``, gives one copy of a vertex per triangle: a triangle soup) are merged, keeping
+the first copy's position in the vertex order; faces that repeat a vertex, and repeated faces, are
+dropped. What it refuses: non-finite coordinates, indices out of range, several disconnected
+pieces, edges shared by more than two faces.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from scipy.sparse.csgraph import connected_components
+
+from ..errors import SynVAInputError
+from .topology import edge_use_counts, vertex_adjacency
+
+
+@dataclass
+class SurfaceReport:
+    """What :func:`prepare_surface` changed.
+
+    Attributes
+    ----------
+    merged_vertices : int
+        Duplicate vertices merged into an earlier copy.
+    dropped_faces : int
+        Faces removed (a repeated corner, or a repeated face).
+    vertex_map : (n_input,) int
+        New index of every input vertex.
+    """
+
+    merged_vertices: int
+    dropped_faces: int
+    vertex_map: np.ndarray
+
+    @property
+    def changed(self) -> bool:
+        return bool(self.merged_vertices or self.dropped_faces)
+
+
+def check_arrays(vertices, faces, *, name: str = "mesh") -> tuple[np.ndarray, np.ndarray]:
+    """``(vertices (n, 3) float64, faces (m, 3) int64)`` or a SynVAInputError naming ``name``."""
+    try:
+        v = np.asarray(vertices, dtype=np.float64)
+        f = np.asarray(faces)
+    except (TypeError, ValueError) as exc:
+        raise SynVAInputError(f"{name}: vertices and faces must be numeric arrays ({exc})") from None
+    if v.ndim != 2 or v.shape[1] != 3:
+        raise SynVAInputError(f"{name}: vertices must have shape (n, 3), got {v.shape}")
+    if f.ndim != 2 or f.shape[1] != 3 or len(f) == 0:
+        raise SynVAInputError(f"{name}: faces must have shape (m > 0, 3) (triangles), got {f.shape}")
+    if not np.issubdtype(f.dtype, np.integer):
+        if not np.all(np.isfinite(f)) or not np.all(f == np.round(f)):
+            raise SynVAInputError(f"{name}: faces must hold integer vertex indices")
+    f = f.astype(np.int64)
+    if f.min() < 0 or f.max() >= len(v):
+        raise SynVAInputError(f"{name}: faces index vertices 0..{len(v) - 1}, got indices {f.min()}..{f.max()}")
+    bad = ~np.all(np.isfinite(v), axis=1)
+    if bad.any():
+        raise SynVAInputError(f"{name}: {int(bad.sum())} vertices are not finite (NaN or inf), e.g. vertex "
+                              f"{int(np.flatnonzero(bad)[0])}; remove them and the faces that use them")
+    return v, f
+
+
+def merge_duplicates(vertices, faces) -> tuple[np.ndarray, np.ndarray, SurfaceReport]:
+    """Merge exactly coincident vertices (first copy kept, vertex order otherwise unchanged), drop faces
+    that repeat a corner and repeated faces."""
+    v = np.asarray(vertices, float)
+    f = np.asarray(faces, np.int64)
+    _, first, inv = np.unique(v, axis=0, return_index=True, return_inverse=True)
+    inv = inv.reshape(-1)
+    rep = first[inv]  # the first copy of each vertex
+    keep = rep == np.arange(len(v))
+    new = np.cumsum(keep) - 1
+    vmap = new[rep]
+    f2 = vmap[f]
+    ok = (f2[:, 0] != f2[:, 1]) & (f2[:, 1] != f2[:, 2]) & (f2[:, 0] != f2[:, 2])
+    f2 = f2[ok]
+    _, uniq = np.unique(np.sort(f2, axis=1), axis=0, return_index=True)
+    f2 = f2[np.sort(uniq)]
+    report = SurfaceReport(merged_vertices=int((~keep).sum()), dropped_faces=int(len(f) - len(f2)), vertex_map=vmap)
+    return v[keep], f2, report
+
+
+def prepare_surface(vertices, faces, *, name: str = "mesh", merge: bool = True, single_piece: bool = True):
+    """Check a surface and repair what can be repaired safely; see the module docstring.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+    name : str
+        The argument name used in error messages.
+    merge : bool
+        Merge duplicate vertices; with ``False`` a surface that has any is refused instead (for
+        callers whose per-vertex data, such as labels, would no longer line up).
+    single_piece : bool
+        Refuse a surface in several disconnected pieces.
+
+    Returns
+    -------
+    vertices : (n', 3) float
+    faces : (m', 3) int
+    report : SurfaceReport
+    """
+    v, f = check_arrays(vertices, faces, name=name)
+    v2, f2, rep = merge_duplicates(v, f)
+    if rep.changed and not merge:
+        raise SynVAInputError(f"{name}: {rep.merged_vertices} duplicate vertices and {rep.dropped_faces} degenerate or "
+                              "repeated faces; merge them first (synva_lite.geometry.surface.prepare_surface, or "
+                              "trimesh's merge_vertices) and carry per-vertex data with report.vertex_map")
+    if len(f2) == 0:
+        raise SynVAInputError(f"{name}: no face is left after removing degenerate faces")
+    cnt = edge_use_counts(np.concatenate([f2[:, [0, 1]], f2[:, [1, 2]], f2[:, [2, 0]]]))
+    if cnt.max() > 2:
+        raise SynVAInputError(f"{name}: {int((cnt > 2).sum())} edges are shared by more than two faces "
+                              "(non-manifold); repair the surface (for example pymeshlab's "
+                              "meshing_repair_non_manifold_edges) first")
+    if single_piece:
+        used = np.unique(f2)
+        A = vertex_adjacency(f2, len(v2))[used][:, used]
+        k, comp = connected_components(A, directed=False)
+        if k > 1:
+            sizes = np.sort(np.bincount(comp))[::-1]
+            hint = (" (it looks like a triangle soup whose duplicate vertices are not exactly equal: merge "
+                    "them with a tolerance, e.g. trimesh's merge_vertices)" if k > len(f2) // 4 else
+                    "; keep the vessel piece (largest_piece) or join them in a mesh tool")
+            raise SynVAInputError(f"{name}: the surface has {k} disconnected pieces (vertex counts "
+                                  f"{', '.join(str(int(s)) for s in sizes[:3])}{', ...' if k > 3 else ''}){hint}")
+    return v2, f2, rep
+
+
+def largest_piece(vertices, faces) -> tuple[np.ndarray, np.ndarray]:
+    """The connected piece with the most faces (unused vertices dropped, order otherwise kept)."""
+    v, f = check_arrays(vertices, faces)
+    k, comp = connected_components(vertex_adjacency(f, len(v)), directed=False)
+    fc = comp[f[:, 0]]
+    big = int(np.argmax(np.bincount(fc)))
+    f = f[fc == big]
+    used = np.zeros(len(v), bool)
+    used[f.ravel()] = True
+    remap = np.cumsum(used) - 1
+    return v[used], remap[f]
+
+
+__all__ = ["prepare_surface", "check_arrays", "merge_duplicates", "largest_piece", "SurfaceReport"]
