@@ -297,10 +297,11 @@ CONVERTERS = {"intra": intra_cases, "aneux": aneux_cases, "cmha": cmha_cases}
 # ---- the unified preprocessing ---------------------------------------------------------------------
 
 def to_sample(vertices, faces, labels, *, dataset: str, case_id: str, meta: dict | None = None):
-    """A :class:`SynVASample` from a labeled real mesh (labels kept exactly as given)."""
-    from synva_lite.geometry.topology import boundary_loops, check_labels
-    from synva_lite.morphology import compute_morphology
-    from synva_lite.procedural.assemble import normalize, ostium_frame
+    """A :class:`SynVASample` from a labeled real mesh (labels kept exactly as given).
+
+    A case whose aneurysm has several ostium rings is :class:`Excluded` (the paper's filter).
+    """
+    from synva_lite.geometry.topology import check_labels
     from synva_lite.sample import SynVASample, ostium_ring
 
     v = np.asarray(vertices, float)
@@ -308,27 +309,17 @@ def to_sample(vertices, faces, labels, *, dataset: str, case_id: str, meta: dict
     if not np.all(np.isfinite(v)):
         raise SynVAInputError("non-finite vertex coordinates")
     lab = check_labels(labels, len(v))
-    vn, center, scale = normalize(v)
-    norm = {"center": center.tolist(), "scale": scale, "note": "x_physical = x * scale + center"}
-    base = {"dataset": dataset, "case_id": case_id, "generator": f"real/{dataset}", "normalization": norm,
-            "expected_openings": len(boundary_loops(f)), "source": meta or {}}
-    if not (lab >= 1).any():  # a healthy vessel: same format, no ostium, no morphology
-        s = SynVASample(vertices=vn, faces=f, labels=lab, ostium={}, centerlines=[], radii=np.zeros(0),
-                        meta={**base, "healthy": True})
-        s.meta["validation"] = s.validate()
-        return s
-    ring, problems = ostium_ring(f, lab)
-    if ring is None:
-        if any("ostium rings" in p for p in problems):
-            raise Excluded(problems[0])
-        raise SynVAInputError("no ostium ring: " + "; ".join(problems))
-    c, nrm = ostium_frame(vn, lab, ring)
-    s = SynVASample(vertices=vn, faces=f, labels=lab,
-                    ostium={"centroid": c.tolist(), "normal": nrm.tolist(), "ring": [int(i) for i in ring]},
-                    centerlines=[], radii=np.zeros(0), meta={**base, "healthy": False})
-    s.morphology = compute_morphology(s).to_dict(scale=scale)
-    s.meta["validation"] = s.validate()
-    return s
+    healthy = not (lab >= 1).any()
+    ring = None
+    if not healthy:
+        ring, problems = ostium_ring(f, lab)
+        if ring is None:
+            if any("ostium rings" in p for p in problems):
+                raise Excluded(problems[0])
+            raise SynVAInputError("no ostium ring: " + "; ".join(problems))
+    return SynVASample.from_labeled_mesh(v, f, lab, generator=f"real/{dataset}", ring=ring,
+                                         meta={"dataset": dataset, "case_id": case_id, "source": meta or {},
+                                               "healthy": healthy})
 
 
 def convert(name: str, src, out, *, progress: bool = True, include_generated: bool = False, exclude=()) -> dict:

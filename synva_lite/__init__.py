@@ -5,7 +5,7 @@ The main entry points:
 - :func:`generate_vessel` -- a SynVA-P1 healthy bifurcation;
 - :func:`generate_sample` -- a complete labeled sample (vessel + aneurysm);
 - :func:`load_sample` -- read a sample folder;
-- :func:`morphology` -- the 18 morphological parameters.
+- :func:`compute_morphology` -- the 18 morphological parameters (module :mod:`synva_lite.morphology`).
 """
 
 from __future__ import annotations
@@ -28,16 +28,12 @@ def __getattr__(name):  # lazy: keep `import synva_lite` light
     if name in ("SynVASample", "load_sample"):
         from . import sample
         return getattr(sample, name)
-    if name == "morphology":  # the module is callable: synva_lite.morphology(sample)
-        import importlib
-
-        return importlib.import_module(".morphology", __name__)
-    if name == "Morphology":
-        from .morphology import Morphology
-        return Morphology
+    if name in ("compute_morphology", "Morphology"):
+        from . import morphology
+        return getattr(morphology, name)
     raise AttributeError(f"module 'synva_lite' has no attribute {name!r}")
 
 
 __all__ = ["__version__", "generate_vessel", "VesselParams", "HealthyVessel", "override", "SynVAError",
            "SynVAInputError", "SynVAGenerationError", "SynVAFormatError", "generate_sample", "SampleParams",
-           "SynVASample", "load_sample", "morphology", "Morphology"]
+           "SynVASample", "load_sample", "compute_morphology", "Morphology"]

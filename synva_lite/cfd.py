@@ -40,8 +40,18 @@ from .geometry.topology import boundary_loops, edge_use_counts
 
 log = logging.getLogger(__name__)
 
-#: fixed tag ids (gmsh physical group ids); outlets are OUTLET0 + k for outlet_k
-FLUID, WALL, ANEURYSM, INLET, OUTLET0 = 1, 2, 3, 4, 4
+#: Fixed tag ids (gmsh physical group ids). ``outlet_k`` (k = 1, 2, ...) gets ``OUTLET_BASE + k``, so
+#: the outlets follow the inlet without clashing: 5, 6, ...
+TAG_IDS = {"fluid": 1, "wall": 2, "aneurysm": 3, "inlet": 4}
+OUTLET_BASE = 4
+FLUID, WALL, ANEURYSM, INLET = (TAG_IDS[k] for k in ("fluid", "wall", "aneurysm", "inlet"))
+
+
+def outlet_tag(k: int) -> int:
+    """The tag id of ``outlet_k`` (k >= 1)."""
+    if k < 1:
+        raise SynVAInputError(f"k must be >= 1 (outlets are numbered from 1), got {k}")
+    return OUTLET_BASE + int(k)
 
 
 @dataclass(frozen=True)
@@ -264,7 +274,7 @@ def close_surface(vertices, faces, face_tags, openings, *, spacing: float, flow_
     F = [np.asarray(faces, np.int64)]
     T = [np.asarray(face_tags, np.int64)]
     for op in openings:
-        tag = INLET if op.name == "inlet" else OUTLET0 + int(op.name.split("_")[1])
+        tag = INLET if op.name == "inlet" else outlet_tag(int(op.name.split("_")[1]))
         allv = np.concatenate(V)
         end, end_center = op.loop, op.center
         if flow_extensions > 0:
@@ -412,9 +422,9 @@ def tetrahedralize(source, params: TetParams | None = None, *, inlet: int | None
     diag = float(np.linalg.norm(sv.max(0) - sv.min(0)))
     tv, tf = sv, sf
     if params.remesh_surface is not None:
-        from .geometry.remesh import isotropic_remesh
+        from .geometry.remesh import RemeshParams, isotropic_remesh
 
-        rm = isotropic_remesh(closed, params.remesh_surface * h, feature_angle=45.0)
+        rm = isotropic_remesh(closed, params.remesh_surface * h, RemeshParams(feature_angle=45.0))
         if not rm.is_watertight:
             raise SynVAGenerationError("remeshing the closed surface broke it; use remesh_surface=None")
         tv, tf = np.asarray(rm.vertices), np.asarray(rm.faces)
@@ -448,7 +458,7 @@ def tetrahedralize(source, params: TetParams | None = None, *, inlet: int | None
     if (btags == ANEURYSM).any() or (st == ANEURYSM).any():
         tag_ids["aneurysm"] = ANEURYSM
     for op in openings:
-        tag_ids[op.name] = INLET if op.name == "inlet" else OUTLET0 + int(op.name.split("_")[1])
+        tag_ids[op.name] = INLET if op.name == "inlet" else outlet_tag(int(op.name.split("_")[1]))
     bareas = 0.5 * np.linalg.norm(np.cross(pts[bf[:, 1]] - pts[bf[:, 0]], pts[bf[:, 2]] - pts[bf[:, 0]]), axis=1)
     sareas = closed.area_faces
     tags_report = {}
@@ -555,7 +565,7 @@ def export_tet(source, out, params: TetParams | None = None, *, inlet: int | Non
 
 
 #: tag colours of :func:`render_tet` (RGB 0-255)
-TAG_COLORS = {"wall": (170, 185, 205), "aneurysm": (215, 60, 50), "inlet": (40, 160, 70), "outlet": (60, 110, 220)}
+from .palette import TAG_COLORS  # noqa: E402  (one palette with the label colours)
 
 
 def render_tet(tm: TetMesh, path, *, window_size=(1100, 480), view=(1.0, -1.0, 0.6)):
@@ -594,6 +604,6 @@ def render_tet(tm: TetMesh, path, *, window_size=(1100, 480), view=(1.0, -1.0, 0
     return finish(pl, path)
 
 
-__all__ = ["TetParams", "render_tet", "TAG_COLORS", "COARSE", "TetMesh", "Opening", "find_openings", "close_surface", "cap_loop",
+__all__ = ["TetParams", "render_tet", "TAG_COLORS", "TAG_IDS", "outlet_tag", "COARSE", "TetMesh", "Opening", "find_openings", "close_surface", "cap_loop",
            "extend_opening", "tetrahedralize", "write_tet", "export_tet", "tet_quality", "tet_volumes",
            "boundary_of_tets"]

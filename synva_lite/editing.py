@@ -473,7 +473,7 @@ def p1_aneurysm(vessel_vertices, vessel_faces, ostium: EditOstium, rng, params=N
     """
     from dataclasses import replace
 
-    from .geometry.remesh import isotropic_remesh
+    from .geometry.remesh import RemeshParams, isotropic_remesh
     from .procedural.aneurysm import AneurysmParams, generate_sac
 
     params = AneurysmParams() if params is None else params
@@ -495,7 +495,7 @@ def p1_aneurysm(vessel_vertices, vessel_faces, ostium: EditOstium, rng, params=N
         except SynVAGenerationError as exc:
             problems.append(str(exc))
             continue
-        sac_mesh = isotropic_remesh(sac.mesh, ostium.edge_length, iterations=3)
+        sac_mesh = isotropic_remesh(sac.mesh, ostium.edge_length, RemeshParams(iterations=3))
         if not sac_mesh.is_watertight:
             problems.append("remeshed sac not watertight")
             continue
@@ -537,7 +537,7 @@ def p1_aneurysm(vessel_vertices, vessel_faces, ostium: EditOstium, rng, params=N
     raise SynVAGenerationError(f"no valid sac for this ostium in {attempts} draws: {problems}")
 
 
-def add_aneurysm(mesh, ostium: EditOstium, generator="p1", rng=None, *, params=None, smooth_hops=None,
+def add_aneurysm(mesh, ostium: EditOstium, generator="p1", rng=0, *, params=None, smooth_hops=None,
                  morphology: bool = True):
     """Grow an aneurysm at ``ostium`` on ``mesh`` and return a labeled :class:`SynVASample`.
 
@@ -553,9 +553,8 @@ def add_aneurysm(mesh, ostium: EditOstium, generator="p1", rng=None, *, params=N
         (vertices, faces)`` must return an open aneurysm surface whose boundary is (near) the
         ostium contour; the vessel is opened along the contour (:func:`clip_ostium`).
     rng : int or numpy.random.Generator
-        Seeds the generator.
+        Seeds the generator (default 0: the same aneurysm every call; never fresh OS entropy).
     """
-    from .procedural.assemble import normalize, ostium_frame
     from .sample import SynVASample
 
     if not isinstance(ostium, EditOstium):
@@ -572,27 +571,15 @@ def add_aneurysm(mesh, ostium: EditOstium, generator="p1", rng=None, *, params=N
     else:
         raise SynVAInputError(f"generator must be 'p1' or a callable(ostium, rng) -> (vertices, faces), got {generator!r}")
     st = stitch(ov, of, loop, av, af, smooth_hops=smooth_hops)
-    V, F, labels = st["vertices"], st["faces"], st["labels"]
-    vn, center, scale = normalize(V)
-    c, nrm = ostium_frame(vn, labels, st["ring"])
-    n_open = len(boundary_loops(F))
-    meta = {"generator": "edit/" + (generator if isinstance(generator, str) else "callable"),
-            "normalization": {"center": center.tolist(), "scale": scale, "note": "x_physical = x * scale + center"},
-            "edit": {"vertex": ostium.vertex, "centroid": ostium.centroid.tolist(), "normal": ostium.normal.tolist(),
+    meta = {"edit": {"vertex": ostium.vertex, "centroid": ostium.centroid.tolist(), "normal": ostium.normal.tolist(),
                      "contour_radius": ostium.radius, "local_radius": ostium.local_radius,
                      "match": {k: st["match"][k] for k in ("reversed", "shift", "hungarian_agreement")},
                      "snap": st["snap"], "sac": {k: info[k] for k in info if k != "draws"}},
-            "expected_openings": n_open, "strategy": "manual", "bleb": bool(info.get("draws", {}).get("bleb", False))}
-    s = SynVASample(vertices=vn, faces=F, labels=labels, ostium={"centroid": c.tolist(), "normal": nrm.tolist(),
-                                                                 "ring": [int(i) for i in st["ring"]],
-                                                                 "strategy": "manual"},
-                    centerlines=[], radii=np.zeros(0), meta=meta)
-    if morphology:
-        from .morphology import compute_morphology
-
-        s.morphology = compute_morphology(s).to_dict(scale=scale)
-    s.meta["validation"] = s.validate()
-    return s
+            "strategy": "manual", "bleb": bool(info.get("draws", {}).get("bleb", False))}
+    return SynVASample.from_labeled_mesh(st["vertices"], st["faces"], st["labels"],
+                                         generator="edit/" + (generator if isinstance(generator, str) else "callable"),
+                                         meta=meta, ring=st["ring"], ostium={"strategy": "manual"},
+                                         morphology=morphology)
 
 
 def self_intersections(vertices, faces) -> int:

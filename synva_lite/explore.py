@@ -17,9 +17,11 @@ VESSEL_SWEEPS = {
     "length": (6.0, 10.0, 14.0),
 }
 
-#: the paper's Figure PSEAneurysm: sac radius factor, stretch, noise iterations, bleb
+#: the paper's Figure PSEAneurysm: sac radius factor, stretch, noise iterations, bleb. The radius
+#: sweep stops at 1.8: with the paper's placement (the sphere centred on the wall) a sac of exactly
+#: 2 local radii always reaches the far wall, so every draw of it is rejected.
 ANEURYSM_SWEEPS = {
-    "radius_factor": (0.8, 1.4, 2.0),
+    "radius_factor": (0.8, 1.3, 1.8),
     "stretch": (0.0, 0.35, 0.7),
     "noise.iterations": (0, 2, 4),
     "p_bleb": (0.0, 1.0),

@@ -32,9 +32,6 @@ paper leaves open, and ours:
 
 from __future__ import annotations
 
-import sys
-import types
-
 from dataclasses import asdict, dataclass, field
 
 import numpy as np
@@ -396,7 +393,7 @@ def compute_morphology(sample_or_vertices, faces=None, labels=None) -> Morpholog
     --------
     >>> import synva_lite
     >>> s = synva_lite.generate_sample(seed=0, morphology=False)
-    >>> m = synva_lite.morphology(s)
+    >>> m = synva_lite.compute_morphology(s)
     >>> m.V_A <= m.V_CH
     True
     """
@@ -457,12 +454,3 @@ def shape_summary(table) -> dict:
 
 __all__ = ["Morphology", "compute_morphology", "morphology_of_open_surface", "shape_summary", "PARAMETERS"]
 
-
-class _CallableModule(types.ModuleType):
-    """Lets ``synva_lite.morphology(...)`` be called like the function while staying the module."""
-
-    def __call__(self, *args, **kwargs) -> Morphology:
-        return compute_morphology(*args, **kwargs)
-
-
-sys.modules[__name__].__class__ = _CallableModule

@@ -12,9 +12,7 @@ os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
 
 import numpy as np  # noqa: E402
 
-#: Label colours (RGB 0-255): vessel grey-blue, aneurysm red, ostium yellow.
-LABEL_COLORS = np.array([[170, 185, 205], [215, 60, 50], [250, 210, 40]], dtype=np.uint8)
-LABEL_NAMES = ("vessel", "aneurysm", "ostium")
+from .palette import LABEL_COLORS, LABEL_NAMES, label_rgb  # noqa: E402,F401  (re-exported)
 
 
 def _pv():
@@ -49,11 +47,6 @@ def finish(pl, path):
     img = pl.screenshot(return_img=True)
     pl.close()
     return img
-
-
-def label_rgb(labels) -> np.ndarray:
-    """Per-vertex RGB (n, 3) uint8 from labels 0/1/2."""
-    return LABEL_COLORS[np.asarray(labels, dtype=int)]
 
 
 def render_scalars(mesh, values, path=None, *, window_size=(700, 500), view=(1.0, -1.0, 0.6), cmap="coolwarm",

@@ -36,7 +36,7 @@ from .errors import SynVAFormatError, SynVAInputError
 from .geometry.meshing import as_mesh
 from .geometry.topology import boundary_loops, check_labels
 from .io import json_bytes, npy_bytes, ply_bytes, ply_xyz, read_ply
-from .render import label_rgb
+from .palette import label_rgb
 
 FILES = ("mesh.ply", "labels.npy", "pointcloud.ply", "vessel.ply", "vessel_labels.npy", "aneurysm.ply",
          "aneurysm_labels.npy", "ostium.json", "centerlines.npz", "morphology.json", "meta.json")
@@ -91,6 +91,72 @@ def extract_submesh(vertices, faces, face_mask):
     return np.asarray(vertices)[ids], remap[f], ids
 
 
+def normalize(vertices):
+    """Centre the bounding box and scale its largest half-extent to 1.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+
+    Returns
+    -------
+    vertices : (n, 3) float
+        In [-1, 1].
+    center : (3,) float
+    scale : float
+        ``x_physical = x * scale + center``.
+    """
+    v = np.asarray(vertices, float)
+    lo, hi = v.min(axis=0), v.max(axis=0)
+    center = (lo + hi) / 2.0
+    scale = float((hi - lo).max() / 2.0)
+    return (v - center) / scale, center, scale
+
+
+def ostium_frame(vertices, labels, ring=None):
+    """Ostium centroid and normal.
+
+    The centroid is the centre of mass of the ring vertices (of every label-2 vertex without a
+    ring); the normal is the least-squares plane normal, oriented towards the aneurysm.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    labels : (n,) int
+    ring : (k,) int, optional
+
+    Returns
+    -------
+    centroid : (3,) float
+    normal : (3,) float
+        Unit length.
+    """
+    v = np.asarray(vertices, float)
+    lab = np.asarray(labels)
+    idx = np.flatnonzero(lab == 2) if ring is None else np.asarray(ring, np.int64)
+    p = v[idx]
+    c = p.mean(axis=0)
+    _, _, vt = np.linalg.svd(p - c, full_matrices=False)
+    nrm = vt[-1]
+    an = v[lab == 1]
+    ref = (an.mean(axis=0) if len(an) else v[lab == 2].mean(axis=0)) - c
+    if nrm @ ref < 0:
+        nrm = -nrm
+    return c, nrm / np.linalg.norm(nrm)
+
+
+#: The metadata contract: keys every sample's ``meta`` holds, whoever wrote it (checked by
+#: :meth:`SynVASample.validate`), with their meaning. Writers add their own keys beside these
+#: (P1: ``seed``, ``params``, ``strategy``, ``bleb``, ``attempts``, draws, ``timings_seconds``;
+#: editing: ``edit``; converters: ``dataset``, ``case_id``, ``source``).
+META_KEYS = {
+    "synva_lite_version": "the version that wrote the sample",
+    "generator": "what made it: 'SynVA-P1', 'edit/p1', 'edit/callable', 'real/<dataset>', ...",
+    "normalization": "{'center': (3,), 'scale': float}: x_physical = x * scale + center",
+    "expected_openings": "the number of boundary loops the mesh must have (3 for P1, the vessel's own for others)",
+}
+
+
 @dataclass
 class SynVASample:
     """A labeled vessel (optionally with an aneurysm) in normalised coordinates.
@@ -136,6 +202,91 @@ class SynVASample:
         self.radii = np.asarray(self.radii, dtype=np.float64)
 
     # ---- views -------------------------------------------------------------------------------
+    @classmethod
+    def from_labeled_mesh(cls, vertices, faces, labels, *, generator: str, meta: dict | None = None,
+                          ring=None, ostium: dict | None = None, centerlines=(), radii=(),
+                          expected_openings: int | None = None, morphology: bool = True,
+                          normalized: tuple | None = None, frame: str = "ring") -> "SynVASample":
+        """The one way every writer (P1, editing, the converters) builds a sample.
+
+        Normalises the coordinates, finds the ostium ring and frame, fills the metadata contract
+        (:data:`META_KEYS`), computes the morphology and stores the validation report.
+
+        Parameters
+        ----------
+        vertices : (n, 3) float
+            Physical coordinates (or already normalised ones, see ``normalized``).
+        faces : (m, 3) int
+        labels : (n,) int
+            0 vessel, 1 aneurysm, 2 ostium.
+        generator : str
+            ``meta["generator"]``.
+        meta : dict, optional
+            The writer's own keys.
+        ring : (k,) int, optional
+            The ordered ostium ring; found from the labels when omitted.
+        ostium : dict, optional
+            Extra keys for ``ostium.json`` (the P1 strategy's initial point, ...).
+        centerlines : sequence of (k, 3) float, radii : (b,) float
+            In physical units; normalised here.
+        expected_openings : int, optional
+            Defaults to the boundary loops the mesh has.
+        morphology : bool
+            Compute the 18 parameters (aneurysm samples only).
+        normalized : (center, scale), optional
+            ``vertices`` are already normalised with this transform.
+        frame : {"ring", "labels"}
+            The ostium frame from the ring vertices, or from every label-2 vertex (P1's choice, the
+            paper's "centre of mass of the ostium vertices"; the two differ when a few ostium
+            vertices lie off the ring).
+
+        Returns
+        -------
+        SynVASample
+
+        Raises
+        ------
+        SynVAInputError
+            Non-finite coordinates, or an aneurysm without a single closed ostium ring.
+        """
+        v = np.asarray(vertices, float)
+        f = np.asarray(faces, np.int64)
+        if frame not in ("ring", "labels"):
+            raise SynVAInputError(f"frame must be 'ring' or 'labels', got {frame!r}")
+        if not np.all(np.isfinite(v)):
+            raise SynVAInputError("vertices: non-finite coordinates")
+        lab = check_labels(labels, len(v))
+        if normalized is None:
+            vn, center, scale = normalize(v)
+        else:
+            vn, (center, scale) = v, (np.asarray(normalized[0], float), float(normalized[1]))
+        healthy = not (lab >= 1).any()
+        if expected_openings is None:
+            expected_openings = len(boundary_loops(f))
+        from . import __version__
+
+        full_meta = {**(meta or {}), "synva_lite_version": __version__, "generator": generator,
+                     "normalization": {"center": center.tolist(), "scale": scale,
+                                       "note": "x_physical = x * scale + center"},
+                     "expected_openings": int(expected_openings)}
+        ost: dict = {}
+        if not healthy:
+            if ring is None:
+                ring, problems = ostium_ring(f, lab)
+                if ring is None:
+                    raise SynVAInputError("labels: no ostium ring: " + "; ".join(problems))
+            c, nrm = ostium_frame(vn, lab, ring if frame == "ring" else None)
+            ost = {"centroid": c.tolist(), "normal": nrm.tolist(), "ring": [int(i) for i in ring], **(ostium or {})}
+        s = cls(vertices=vn, faces=f, labels=lab, ostium=ost,
+                centerlines=[(np.asarray(p, float) - center) / scale for p in centerlines],
+                radii=np.asarray(radii, float) / scale, meta=full_meta)
+        if morphology and not healthy:
+            from .morphology import compute_morphology
+
+            s.morphology = compute_morphology(s).to_dict(scale=scale)
+        s.meta["validation"] = s.validate()
+        return s
+
     @property
     def mesh(self) -> trimesh.Trimesh:
         return as_mesh(self.vertices, self.faces)
@@ -177,6 +328,9 @@ class SynVASample:
         rep["in_unit_box"] = bool(np.all(np.abs(self.vertices) <= 1.0 + 1e-9))
         if not rep["in_unit_box"]:
             problems.append("coordinates outside [-1, 1]")
+        missing = [k for k in META_KEYS if k not in self.meta]
+        if missing:
+            problems.append(f"meta lacks {missing} (see synva_lite.sample.META_KEYS)")
         rep["label_counts"] = {str(k): int((self.labels == k).sum()) for k in (0, 1, 2)}
         try:
             loops = boundary_loops(self.faces)
@@ -328,4 +482,5 @@ def read_point_cloud(folder):
     return ply_xyz(rec), nrm, np.asarray(rec["label"], dtype=np.int64)
 
 
-__all__ = ["SynVASample", "load_sample", "read_point_cloud", "FILES", "submeshes", "extract_submesh"]
+__all__ = ["SynVASample", "load_sample", "read_point_cloud", "FILES", "META_KEYS", "submeshes", "extract_submesh",
+           "normalize", "ostium_frame", "ostium_ring"]

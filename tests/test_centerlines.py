@@ -5,13 +5,12 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from synva_lite import SynVAInputError
-from synva_lite._rng import stage_rng
 from synva_lite.procedural.centerlines import (CenterlineParams, branch_directions, curvature, murray_angles,
                                                murray_diameters, rotation_matrix, sample_centerlines)
 
 
 def _cl(seed, params=CenterlineParams()):
-    return sample_centerlines(lambda sub: stage_rng(seed, "centerlines", sub=sub), params)
+    return sample_centerlines(seed, params)
 
 
 @pytest.mark.parametrize("seed", range(20))

@@ -4,7 +4,6 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from synva_lite import SynVAInputError
-from synva_lite._rng import stage_rng
 from synva_lite.geometry.meshing import clean_mesh, marching_cubes
 from synva_lite.geometry.sdf import SDFParams, capsule_sdf, dense_sdf, narrow_band_sdf, segment_distance, tight_box
 from synva_lite.procedural.centerlines import sample_centerlines
@@ -39,7 +38,7 @@ def test_capsule_sdf_analytic_single_segment():
 
 
 def _centerlines(seed=4):
-    return sample_centerlines(lambda sub: stage_rng(seed, "centerlines", sub=sub))
+    return sample_centerlines(seed)
 
 
 @pytest.mark.parametrize("resolution", [80, 120])

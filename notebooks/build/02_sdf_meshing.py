@@ -31,14 +31,14 @@ from synva_lite import VesselParams, generate_vessel, override
 from synva_lite._rng import stage_rng
 from synva_lite.geometry.meshing import clean_mesh, euler_characteristic, marching_cubes
 from synva_lite.geometry.noise import apply_noise
-from synva_lite.geometry.remesh import isotropic_remesh
+from synva_lite.geometry.remesh import RemeshParams, isotropic_remesh
 from synva_lite.geometry.sdf import SDFParams, capsule_sdf, dense_sdf, narrow_band_sdf, tight_box
 from synva_lite.procedural.centerlines import sample_centerlines
 from synva_lite.procedural.vessel import local_radius
 from synva_lite.render import render_meshes
 
 seed = 0
-cl = sample_centerlines(lambda sub: stage_rng(seed, "centerlines", sub=sub))""")
+cl = sample_centerlines(seed)""")
 md("""## The capsule-union SDF
 
 A capsule around segment `ab` with radius `r` has the signed distance `dist(x, ab) - r`; the
@@ -101,7 +101,7 @@ isotropic explicit remeshing brings the edges to a target length (0.25 parent ra
 default of `RemeshParams`).""")
 code("""# NBVAL_CHECK_OUTPUT
 target = VesselParams().remesh.relative_edge_length * float(cl.radii[0])
-rm = isotropic_remesh(meshes[-1], target, iterations=3)
+rm = isotropic_remesh(meshes[-1], target, RemeshParams(iterations=3))
 def edge_lengths(m):
     return np.linalg.norm(m.vertices[m.edges_unique[:, 0]] - m.vertices[m.edges_unique[:, 1]], axis=1)
 e0, e1 = edge_lengths(meshes[-1]), edge_lengths(rm)

@@ -45,15 +45,20 @@ for s in (0.0, 0.35, 0.7):
           f"height {np.ptp(e.vertices[:, 2]) / 2:.4f}")""")
 md("""## Placement
 
-With the paper's centring (the sphere centred on the ostium point), a large, stretched sac reaches
-across the lumen into the opposite wall. We move the centre out along the normal until the sac
-meets the wall's tangent plane in a circle of radius `0.7 min(R, r)` (`neck_fraction`).""")
+The paper centres the sphere on the ostium point (`AneurysmParams.placement="paper"`, the default):
+half of the stretched sphere lies inside the vessel and disappears in the union, so the neck is as
+wide as the sac. A large stretched sac then reaches across the lumen; when it comes out of the far
+wall (or swallows the whole vessel) validation sees a second sac region or a second ostium ring and
+the sample is regenerated. The alternative `placement="neck"` moves the centre out until the sac
+meets the wall's tangent plane in a circle of radius `0.7 min(R, r)`: it never crosses the lumen,
+but gives tall, narrow-necked sacs, unlike the paper's dataset.""")
 code("""# NBVAL_CHECK_OUTPUT
 r = ostium.radius
 for R, s in ((0.8 * r, 0.0), (2.0 * r, 0.7)):
-    off = sac_offset(R, s, r, 0.7)
-    print(f"R = {R:.2f}, stretch {s}: centre {off:.2f} out from the ostium; reaches {R * (1 + s) - off:.2f} "
-          f"into the lumen (vessel diameter {2 * r:.2f})")""")
+    for placement in ("paper", "neck"):
+        off = sac_offset(R, s, r, 0.7, placement=placement)
+        print(f"R = {R:.2f}, stretch {s}, {placement:5s}: centre {off:.2f} out from the ostium; reaches "
+              f"{R * (1 + s) - off:.2f} into the lumen (vessel diameter {2 * r:.2f})")""")
 md("""## Noise and the bleb
 
 The sac's noise is the vessel's (OpenSimplex along normals, Taubin smoothing) with the sac radius as
@@ -92,11 +97,11 @@ view = np.cross(n, [0, 0, 1.0]) + 0.4 * n
 display(Image(render_meshes(items, "pse_aneurysm.png", shape=(2, 3), window_size=(900, 560), titles=titles, view=view)))""")
 md("""## Summary
 - The sac is an ellipsoid of revolution along the ostium normal, sized relative to the local radius.
-- Its centre is moved out so that it never crosses the lumen; the neck has a known radius.
+- It is centred at the ostium point as in the paper; sacs that come out of the far wall are redrawn.
 - Sac and bleb draw from separate streams: parameter sweeps change one thing at a time.
 
 ## Exercises
-1. Set `neck_fraction` to 0.95 and 0.3 and compare the neck sizes (`N_avg`) of the samples.
+1. Compare `placement="paper"` and `placement="neck"` on ten seeds: which gives `H_max < W_max`?
 2. Sweep `noise.iterations` from 0 to 6 and plot the sac's NSI.
 3. Force a bleb on ten seeds and check where it lands relative to the normal.""")
 nb["cells"] = C

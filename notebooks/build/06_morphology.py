@@ -48,7 +48,7 @@ Heights are measured from `C_O` (`H_max`) and from the ostium plane (`H_ortho`);
 rays through the height axis.""")
 code("""# NBVAL_CHECK_OUTPUT
 s = synva_lite.generate_sample(seed=seed)
-m = synva_lite.morphology(s)
+m = synva_lite.compute_morphology(s)
 scale = s.meta["normalization"]["scale"]
 phys = m.scaled(scale)
 for k, dim in PARAMETERS.items():
@@ -63,7 +63,7 @@ display(Image(render_meshes([(an, lab)], "aneurysm_only.png", window_size=(500, 
 md("""## Over a small dataset""")
 code("""# NBVAL_CHECK_OUTPUT
 # normalised units (each sample scaled into [-1, 1])
-table = pd.DataFrame([synva_lite.morphology(synva_lite.generate_sample(seed=sd, morphology=False)).scaled(1.0)
+table = pd.DataFrame([synva_lite.compute_morphology(synva_lite.generate_sample(seed=sd, morphology=False)).scaled(1.0)
                       for sd in range(8)])
 print(table[["D_max", "H_ortho", "N_avg", "AR1", "EI", "NSI", "UI"]].describe().loc[["mean", "min", "max"]].round(3).to_string())""")
 md("""## Summary

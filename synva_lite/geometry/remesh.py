@@ -8,7 +8,7 @@ import numpy as np
 import pymeshlab
 import trimesh
 
-from ..errors import check_int, check_range
+from ..errors import SynVAInputError, check_int, check_range
 from .meshing import as_mesh
 from .precision import grid_exponent, snap
 
@@ -54,19 +54,21 @@ def from_meshset(ms: pymeshlab.MeshSet) -> trimesh.Trimesh:
     return as_mesh(m.vertex_matrix(), m.face_matrix())
 
 
-def isotropic_remesh(mesh: trimesh.Trimesh, target_length: float, *, iterations: int = 3,
-                     feature_angle: float = 30.0) -> trimesh.Trimesh:
+def isotropic_remesh(mesh: trimesh.Trimesh, target_length: float, params: RemeshParams | None = None) -> trimesh.Trimesh:
     """Remesh towards edges of ``target_length`` (absolute units); returns a new mesh.
 
     Parameters
     ----------
     mesh : trimesh.Trimesh
     target_length : float
-        Target edge length, > 0.
-    iterations : int
-        pymeshlab ``iterations``.
-    feature_angle : float
-        pymeshlab ``featuredeg``.
+        Target edge length (absolute units), > 0.
+    params : RemeshParams, optional
+        ``iterations`` and ``feature_angle`` (pymeshlab ``featuredeg``); ``relative_edge_length`` is
+        the caller's business (it turns a radius into ``target_length``).
+
+    Returns
+    -------
+    trimesh.Trimesh
 
     Notes
     -----
@@ -76,6 +78,10 @@ def isotropic_remesh(mesh: trimesh.Trimesh, target_length: float, *, iterations:
     (another CPU's rounding) could otherwise give a different mesh.
     """
     check_range("target_length", target_length, 0.0, lo_open=True)
+    params = RemeshParams() if params is None else params
+    if not isinstance(params, RemeshParams):
+        raise SynVAInputError(f"params must be a RemeshParams, got {type(params).__name__}")
+    iterations, feature_angle = params.iterations, params.feature_angle
     if iterations == 0:
         return mesh.copy()
     ms = to_meshset(mesh, snap_exponent=grid_exponent(float(target_length)))

@@ -18,7 +18,7 @@ from ..errors import SynVAGenerationError, SynVAInputError, check_int, check_int
 from ..geometry.boolean import union_with_provenance
 from ..geometry.meshing import as_mesh, clean_mesh
 from ..geometry.noise import NoiseParams, apply_noise, taubin
-from ..geometry.remesh import isotropic_remesh
+from ..geometry.remesh import RemeshParams, isotropic_remesh
 from .ostium import Ostium
 
 
@@ -197,7 +197,7 @@ def generate_sac(ostium: Ostium, rng, params: AneurysmParams = AneurysmParams(),
                     reference_radius=br, record=brec)
         merged, _ = union_with_provenance([clean_mesh(mesh), clean_mesh(bleb)])
         L = params.relative_edge_length * R if edge_length is None else float(edge_length)
-        merged = isotropic_remesh(merged, min(L, 0.5 * br), iterations=3)
+        merged = isotropic_remesh(merged, min(L, 0.5 * br), RemeshParams(iterations=3))
         mesh = clean_mesh(merged, merge_tol=1e-9 * R)
         taubin(mesh, iterations=params.smooth_iterations)
         draws.update(bleb=True, bleb_center=bc.tolist(), bleb_normal=bn.tolist(), bleb_radius=br,

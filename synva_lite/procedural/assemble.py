@@ -19,7 +19,6 @@ from dataclasses import dataclass
 import numpy as np
 import trimesh
 
-from .. import __version__
 from .._rng import stage_rng
 from ..errors import SynVAGenerationError, SynVAInputError, check_int, check_range
 from ..geometry.boolean import union_with_provenance
@@ -29,7 +28,7 @@ from ..geometry.noise import taubin
 from ..geometry.remesh import isotropic_remesh
 from ..geometry.topology import boundary_edges, boundary_loops, k_ring, region_components, vertex_adjacency
 from ..params import to_dict
-from ..sample import SynVASample, ostium_ring
+from ..sample import SynVASample, normalize, ostium_frame, ostium_ring  # noqa: F401 (re-exported)
 from .aneurysm import AneurysmParams, generate_sac
 from .centerlines import Centerlines
 from .labeling import make_consistent, raycast_labels, transfer_face_labels
@@ -146,32 +145,7 @@ def cut_openings(vertices, faces, labels, centerlines: Centerlines, params: Asse
 # assembly
 # ---------------------------------------------------------------------------------------------
 
-def normalize(vertices):
-    """Centre the bounding box and scale its largest half-extent to 1; returns ``(v, center, scale)``."""
-    v = np.asarray(vertices, float)
-    lo, hi = v.min(axis=0), v.max(axis=0)
-    center = (lo + hi) / 2.0
-    scale = float((hi - lo).max() / 2.0)
-    return (v - center) / scale, center, scale
-
-
-def ostium_frame(vertices, labels, ring=None):
-    """Ostium centroid (centre of mass of the ostium vertices) and plane-fit normal, oriented
-    towards the aneurysm."""
-    v = np.asarray(vertices, float)
-    idx = np.flatnonzero(np.asarray(labels) == 2) if ring is None else np.asarray(ring)
-    p = v[idx]
-    c = p.mean(axis=0)
-    _, _, vt = np.linalg.svd(p - c, full_matrices=False)
-    nrm = vt[-1]
-    an = v[np.asarray(labels) == 1]
-    ref = (an.mean(axis=0) if len(an) else v[np.asarray(labels) == 2].mean(axis=0)) - c
-    if nrm @ ref < 0:
-        nrm = -nrm
-    return c, nrm / np.linalg.norm(nrm)
-
-
-def stitch(vessel: HealthyVessel, sac_mesh: trimesh.Trimesh, params: SampleParams, timings: dict):
+def union_and_remesh(vessel: HealthyVessel, sac_mesh: trimesh.Trimesh, params: SampleParams, timings: dict):
     """Union, remeshing, label transfer and smoothing of vessel + sac (closed, physical units).
 
     Returns ``(mesh, labels01)``.
@@ -182,8 +156,7 @@ def stitch(vessel: HealthyVessel, sac_mesh: trimesh.Trimesh, params: SampleParam
     t = time.perf_counter()
     r0 = float(vessel.centerlines.radii[0])
     L = params.vessel.remesh.relative_edge_length * r0
-    mesh = isotropic_remesh(union, L, iterations=params.vessel.remesh.iterations,
-                            feature_angle=params.vessel.remesh.feature_angle)
+    mesh = isotropic_remesh(union, L, params.vessel.remesh)
     mesh = clean_mesh(mesh, merge_tol=1e-9 * r0)
     timings["remesh_union"] = time.perf_counter() - t
     t = time.perf_counter()
@@ -204,7 +177,7 @@ def assemble_sample(vessel: HealthyVessel, sac_mesh, params: SampleParams, *, ti
     Returns ``(SynVASample-ready dict, problems)``; problems is empty when the sample is valid.
     """
     if sac_mesh is not None:
-        mesh, lab01 = stitch(vessel, sac_mesh, params, timings)
+        mesh, lab01 = union_and_remesh(vessel, sac_mesh, params, timings)
     else:
         mesh, lab01 = vessel.mesh.copy(), np.zeros(len(vessel.mesh.vertices), np.int8)
     closed_problems = check_closed_surface(mesh)
@@ -352,20 +325,9 @@ def generate_sample(seed: int = 0, params: SampleParams | None = None, *, aneury
 
 def _finish(seed, params, vessel, ost, sac, built, history, timings, t_all, want_morphology, aneurysm):
     center, scale = built["center"], built["scale"]
-    v, labels = built["vertices"], built["labels"]
-    ost_json: dict = {}
-    if aneurysm:
-        c, nrm = ostium_frame(v, labels)
-        ost_json = dict(centroid=c.tolist(), normal=nrm.tolist(), ring=[int(i) for i in built["ring"]],
-                        initial_point=((ost.point - center) / scale).tolist(), initial_normal=ost.normal.tolist(),
-                        strategy=ost.strategy)
     meta = dict(
-        synva_lite_version=__version__,
-        generator="SynVA-P1",
         seed=int(seed),
         params=to_dict(params),
-        normalization=dict(center=center.tolist(), scale=scale,
-                           note="x_physical = x * scale + center"),
         strategy=(ost.strategy if ost is not None else None),
         ostium_info=(ost.info if ost is not None else {}),
         bleb=bool(sac.draws.get("bleb")) if sac is not None else False,
@@ -374,24 +336,19 @@ def _finish(seed, params, vessel, ost, sac, built, history, timings, t_all, want
         attempts=dict(total=len(history), vessel=history[-1]["vessel_attempt"] + 1,
                       aneurysm=history[-1]["aneurysm_attempt"] + 1, rejected=[h for h in history[:-1]]),
         watertight_before_cuts=built["watertight_before_cuts"],
-        expected_openings=3,
     )
-    s = SynVASample(vertices=v, faces=built["faces"], labels=labels, ostium=ost_json,
-                    centerlines=[(np.asarray(p) - center) / scale for p in vessel.centerlines.points],
-                    radii=vessel.centerlines.radii / scale, meta=meta)
+    extra = (dict(initial_point=((ost.point - center) / scale).tolist(), initial_normal=ost.normal.tolist(),
+                  strategy=ost.strategy) if aneurysm else None)
+    t = time.perf_counter()
+    s = SynVASample.from_labeled_mesh(built["vertices"], built["faces"], built["labels"], generator="SynVA-P1",
+                                      meta=meta, ring=built["ring"] if aneurysm else None, ostium=extra,
+                                      centerlines=vessel.centerlines.points, radii=vessel.centerlines.radii,
+                                      expected_openings=3, morphology=want_morphology,
+                                      normalized=(center, scale), frame="labels")
     if want_morphology and aneurysm:
-        t = time.perf_counter()
-        try:
-            from ..morphology import compute_morphology
-        except ImportError:  # morphology module not available
-            compute_morphology = None
-        if compute_morphology is not None:
-            m = compute_morphology(s)
-            s.morphology = m.to_dict(scale=scale)
         timings["morphology"] = time.perf_counter() - t
     timings["total"] = time.perf_counter() - t_all
     s.meta["timings_seconds"] = {k: round(float(x), 4) for k, x in timings.items()}
-    s.meta["validation"] = s.validate()
     return s
 
 

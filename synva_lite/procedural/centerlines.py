@@ -244,20 +244,33 @@ def _uniform(rng, interval):
     return float(rng.uniform(lo, hi))
 
 
-def sample_centerlines(rng_factory, params: CenterlineParams = CenterlineParams()) -> Centerlines:
+def sample_centerlines(seed: int = 0, params: CenterlineParams | None = None, *, attempt: int = 0) -> Centerlines:
     """Sample the three centerlines of one bifurcation.
 
     Parameters
     ----------
-    rng_factory : callable
-        ``rng_factory(sub)`` returns the generator of sub-stream ``sub``: 0 for the global draws,
-        1 + i for branch i. Keeping branches on their own streams means that changing, say,
-        ``n_control`` of one range does not shift the draws of the global parameters.
-    params : CenterlineParams
-        Sampling intervals and spline settings.
+    seed : int
+        The sample seed (the same convention as :func:`~synva_lite.generate_vessel`).
+    params : CenterlineParams, optional
+        Sampling intervals and spline settings (the paper's by default).
+    attempt : int
+        Retry number. The draws come from the ``"centerlines"`` stage stream of ``(seed, attempt)``,
+        sub-stream 0 for the global draws and 1 + i for branch i: changing, say, ``n_control`` of
+        one range does not shift the draws of the global parameters.
+
+    Returns
+    -------
+    Centerlines
     """
+    from .._rng import stage_rng
+
+    params = CenterlineParams() if params is None else params
     if not isinstance(params, CenterlineParams):
         raise SynVAInputError(f"params must be a CenterlineParams, got {type(params).__name__}")
+
+    def rng_factory(sub):
+        return stage_rng(seed, "centerlines", attempt=attempt, sub=sub)
+
     g = rng_factory(0)
     d0 = _uniform(g, params.d0)
     a = _uniform(g, params.a)

@@ -206,7 +206,7 @@ def vessel_curvature(mesh, centerlines: Centerlines, params: OstiumParams = Osti
     return CurvatureField(mesh, centerlines, params)
 
 
-def select_ostium(mesh, centerlines: Centerlines, params: OstiumParams = OstiumParams(), *, rng=None,
+def select_ostium(mesh, centerlines: Centerlines, params: OstiumParams = OstiumParams(), *, rng=0,
                   curv=None) -> Ostium:
     """Choose the ostium of a healthy vessel by the bifurcation or the curvature strategy.
 
@@ -216,8 +216,9 @@ def select_ostium(mesh, centerlines: Centerlines, params: OstiumParams = OstiumP
         The closed healthy vessel.
     centerlines : Centerlines
     params : OstiumParams
-    rng : numpy.random.Generator or int, optional
-        Draws the strategy (unless forced) and the inward/outward choice.
+    rng : numpy.random.Generator or int
+        Draws the strategy (unless forced) and the inward/outward choice (default 0: the same
+        ostium every call; never fresh OS entropy).
     curv : CurvatureField or (n,) float, optional
         Mean curvature, indexable by vertex ids (see :func:`vessel_curvature`); reuse one field
         across retries on the same vessel.

@@ -126,8 +126,7 @@ def mesh_centerlines(centerlines: Centerlines, params: VesselParams, noise_rng, 
     draws["noise"] = rec
     timings["noise"] = time.perf_counter() - t
     t = time.perf_counter()
-    mesh = isotropic_remesh(mesh, params.remesh.relative_edge_length * r0, iterations=params.remesh.iterations,
-                            feature_angle=params.remesh.feature_angle)
+    mesh = isotropic_remesh(mesh, params.remesh.relative_edge_length * r0, params.remesh)
     mesh = clean_mesh(mesh, merge_tol=1e-9 * r0)
     timings["remesh"] = time.perf_counter() - t
     return mesh
@@ -169,8 +168,7 @@ def generate_vessel(seed: int = 0, params: VesselParams | None = None, *, attemp
         attempt = attempt_offset + k
         timings: dict = {}
         t = time.perf_counter()
-        cl = sample_centerlines(lambda sub: stage_rng(seed, "centerlines", attempt=attempt, sub=sub),
-                                params.centerlines)
+        cl = sample_centerlines(seed, params.centerlines, attempt=attempt)
         timings["centerlines"] = time.perf_counter() - t
         draws = dict(cl.draws)
         mesh = mesh_centerlines(cl, params, stage_rng(seed, "vessel_noise", attempt=attempt), timings, draws)
