@@ -34,6 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
+from .geometry.caps import cap_loop, plane_basis  # noqa: F401 (cap_loop re-exported)
+from .geometry.tets import boundary_of_tets, tet_quality, tet_volumes  # noqa: F401 (re-exported)
 from .errors import SynVAError, SynVAGenerationError, SynVAInputError, check_int, check_range
 from .geometry.proximity import closest_faces
 from .geometry.topology import boundary_loops, edge_use_counts
@@ -179,13 +181,6 @@ def find_openings(vertices, faces, *, inlet_point=None, inlet: int | None = None
 
 # ---- extensions and caps -----------------------------------------------------------------------
 
-def _plane_basis(n):
-    a = np.array([1.0, 0, 0]) if abs(n[0]) < 0.9 else np.array([0, 1.0, 0])
-    e1 = np.cross(n, a)
-    e1 /= np.linalg.norm(e1)
-    return e1, np.cross(n, e1)
-
-
 def extend_opening(points, op: Opening, length: float, spacing: float):
     """Rings of an extrusion of ``op`` along its normal; returns ``(new_points, faces, end_loop)``.
 
@@ -213,57 +208,6 @@ def extend_opening(points, op: Opening, length: float, spacing: float):
         faces.append(np.column_stack([prev, ids[nxt], ids]))
         prev = ids
     return np.concatenate(rings), np.concatenate(faces), prev
-
-
-def cap_loop(points, loop, center, normal):
-    """A flat cap over a loop: ``(new_points, faces)`` with new ids from ``len(points)``.
-
-    Delaunay triangulation of the loop (projected onto its plane) and lattice points inside it;
-    falls back to a fan around the centre when the loop is not convex enough for that.
-    """
-    from scipy.spatial import Delaunay
-
-    e1, e2 = _plane_basis(normal)
-    p = points[loop] - center
-    uv = np.column_stack([p @ e1, p @ e2])
-    k = len(loop)
-    h = float(np.linalg.norm(np.diff(np.vstack([uv, uv[:1]]), axis=0), axis=1).mean())
-    R = float(np.linalg.norm(uv, axis=1).max())
-    gx = np.arange(-R, R + h, h)
-    gy = np.arange(-R, R + h, h * np.sqrt(3) / 2)
-    X, Y = np.meshgrid(gx, gy)
-    X = X + (np.arange(len(gy))[:, None] % 2) * h / 2
-    grid = np.column_stack([X.ravel(), Y.ravel()])
-    from matplotlib.path import Path as MPath
-
-    poly = MPath(uv)
-    inside = poly.contains_points(grid)
-    # keep lattice points at least 0.6 h from the boundary
-    seg_a, seg_b = uv, np.roll(uv, -1, axis=0)
-    g = grid[inside]
-    if len(g):
-        ab = seg_b - seg_a
-        t = np.clip(((g[:, None] - seg_a[None]) * ab[None]).sum(-1) / (ab * ab).sum(-1)[None], 0, 1)
-        d = np.linalg.norm(g[:, None] - (seg_a[None] + t[..., None] * ab[None]), axis=-1).min(1)
-        g = g[d > 0.6 * h]
-    allp = np.vstack([uv, g])
-    ok = False
-    if len(g):
-        tri = Delaunay(allp).simplices
-        cent = allp[tri].mean(axis=1)
-        tri = tri[poly.contains_points(cent)]
-        edges = np.sort(np.column_stack([np.arange(k), np.roll(np.arange(k), -1)]), axis=1)
-        te = np.sort(np.vstack([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]]), axis=1)
-        te_set = {tuple(e) for e in te}
-        ok = all(tuple(e) in te_set for e in edges) and len(np.unique(tri)) == len(allp)
-    base = len(points)
-    if ok:
-        ids = np.concatenate([np.asarray(loop), base + np.arange(len(g))])
-        new3 = center + g[:, :1] * e1 + g[:, 1:] * e2
-        return new3, ids[tri]
-    nxt = np.roll(np.arange(k), -1)
-    faces = np.column_stack([np.asarray(loop), np.asarray(loop)[nxt], np.full(k, base)])
-    return center[None].copy(), faces
 
 
 def close_surface(vertices, faces, face_tags, openings, *, spacing: float, flow_extensions: float = 0.0):
@@ -299,55 +243,6 @@ def close_surface(vertices, faces, face_tags, openings, *, spacing: float, flow_
     if m.volume < 0:
         f2 = f2[:, ::-1]
     return v, np.ascontiguousarray(f2), t
-
-
-# ---- quality -----------------------------------------------------------------------------------
-
-def tet_volumes(points, tets):
-    p = points[tets]
-    return np.einsum("ij,ij->i", p[:, 1] - p[:, 0], np.cross(p[:, 2] - p[:, 0], p[:, 3] - p[:, 0])) / 6.0
-
-
-def tet_quality(points, tets) -> dict:
-    """Dihedral angles (degrees) and the radius ratio 3 r_in / r_circ (1 for a regular tet)."""
-    p = points[tets].astype(float)
-    vol = np.abs(tet_volumes(points, tets))
-    faces = [(1, 2, 3), (0, 2, 3), (0, 1, 3), (0, 1, 2)]
-    normals, areas = [], []
-    for a, b, c in faces:
-        nrm = np.cross(p[:, b] - p[:, a], p[:, c] - p[:, a])
-        areas.append(0.5 * np.linalg.norm(nrm, axis=1))
-        normals.append(nrm / np.maximum(np.linalg.norm(nrm, axis=1, keepdims=True), 1e-300))
-    # orient face normals outward: away from the opposite vertex
-    for i, (a, b, c) in enumerate(faces):
-        s = np.sign(np.einsum("ij,ij->i", normals[i], p[:, i] - p[:, a]))
-        normals[i] = normals[i] * -s[:, None]
-    dih = []
-    for i in range(4):
-        for j in range(i + 1, 4):
-            dih.append(180 - np.degrees(np.arccos(np.clip(np.einsum("ij,ij->i", normals[i], normals[j]), -1, 1))))
-    dih = np.stack(dih, axis=1)
-    r_in = 3 * vol / np.maximum(np.sum(areas, axis=0), 1e-300)
-    # circumradius: solve |x - p0| = |x - pi|
-    A = 2 * (p[:, 1:] - p[:, :1])
-    b = (p[:, 1:] ** 2).sum(-1) - (p[:, :1] ** 2).sum(-1)
-    x = np.linalg.solve(A, b[..., None])[..., 0]
-    r_circ = np.linalg.norm(x - p[:, 0], axis=1)
-    rr = 3 * r_in / np.maximum(r_circ, 1e-300)
-    q = np.quantile(rr, [0.0, 0.01, 0.05, 0.5])
-    return {"min_dihedral_deg": float(dih.min()), "max_dihedral_deg": float(dih.max()),
-            "radius_ratio": {"min": float(q[0]), "q01": float(q[1]), "q05": float(q[2]), "median": float(q[3]),
-                             "mean": float(rr.mean())},
-            "radius_ratio_histogram": np.histogram(rr, bins=10, range=(0, 1))[0].tolist()}
-
-
-def boundary_of_tets(tets):
-    """Boundary triangles of a tet mesh, oriented outward for positively oriented tets."""
-    t = np.asarray(tets, np.int64)
-    f = np.concatenate([t[:, [1, 2, 3]], t[:, [0, 3, 2]], t[:, [0, 1, 3]], t[:, [0, 2, 1]]])
-    key = np.sort(f, axis=1)
-    _, inv, cnt = np.unique(key, axis=0, return_inverse=True, return_counts=True)
-    return f[cnt[inv.ravel()] == 1]
 
 
 # ---- the pipeline ------------------------------------------------------------------------------
@@ -569,39 +464,11 @@ from .palette import TAG_COLORS  # noqa: E402  (one palette with the label colou
 
 
 def render_tet(tm: TetMesh, path, *, window_size=(1100, 480), view=(1.0, -1.0, 0.6)):
-    """Two panels: the tagged boundary (legend), and the tets cut by a plane through the inlet axis."""
-    from .render import _pv
+    """Two panels: the tagged boundary (legend), and the tets cut by a plane through the inlet axis
+    (:func:`synva_lite.render.render_tet_mesh`)."""
+    from .render import render_tet_mesh
 
-    pv = _pv()
-    pl = pv.Plotter(off_screen=True, shape=(1, 2), window_size=list(window_size), border=False)
-    pl.set_background("white")
-    names = {i: n for n, i in tm.tag_ids.items()}
-    colors = np.array([TAG_COLORS["outlet" if names[t].startswith("outlet") else names[t]]
-                       for t in tm.boundary_tags], dtype=np.uint8)
-    f = tm.boundary_faces
-    surf = pv.PolyData(tm.points, np.hstack([np.full((len(f), 1), 3), f]).ravel())
-    surf.cell_data["rgb"] = colors
-    pl.subplot(0, 0)
-    pl.add_mesh(surf, scalars="rgb", rgb=True)
-    pl.add_legend([[n, np.asarray(TAG_COLORS[n]) / 255] for n in ("wall", "aneurysm", "inlet", "outlet")
-                   if any(k.startswith(n) for k in tm.tag_ids)], bcolor="white", size=(0.22, 0.22))
-    pl.add_text("boundary tags", font_size=9, color="black")
-    pl.subplot(0, 1)
-    cells = np.hstack([np.full((len(tm.tets), 1), 4), tm.tets]).ravel()
-    grid = pv.UnstructuredGrid(cells, np.full(len(tm.tets), 10, dtype=np.uint8), tm.points)
-    inlet = tm.report["inlet"]
-    axis = np.asarray(inlet["outward_normal"])
-    side = np.cross(axis, [0.0, 0.0, 1.0] if abs(axis[2]) < 0.9 else [1.0, 0.0, 0.0])
-    cut = grid.clip(normal=side, origin=tm.points.mean(axis=0), crinkle=True)
-    pl.add_mesh(cut, color="#c8d2e0", show_edges=True, edge_color="#333333", line_width=0.4)
-    pl.add_text(f"{len(tm.tets)} tets (clipped)", font_size=9, color="black")
-    from .render import finish, look
-
-    for i in range(2):
-        pl.subplot(0, i)
-        # the tag panel looks at the inlet's cap, the cut panel from ``view``
-        look(pl, np.asarray(inlet["outward_normal"]) + 0.8 * np.asarray(view) if i == 0 else view)
-    return finish(pl, path)
+    return render_tet_mesh(tm, path, window_size=window_size, view=view)
 
 
 __all__ = ["TetParams", "render_tet", "TAG_COLORS", "TAG_IDS", "outlet_tag", "COARSE", "TetMesh", "Opening", "find_openings", "close_surface", "cap_loop",

@@ -27,12 +27,13 @@ from dataclasses import dataclass, field
 
 import numpy as np
 import trimesh
-from scipy.optimize import linear_sum_assignment
 from scipy.spatial import cKDTree
 
 from .errors import SynVAGenerationError, SynVAInputError, check_int, check_range
 from .geometry.cut import cut_levelset
+from .geometry.loops import match_loops, resample_loop
 from .geometry.proximity import closest_faces
+from .geometry.surface import capped, keep_component, outward_sign, self_intersections, signed_distance  # noqa: F401
 from .geometry.topology import boundary_loops, k_ring, region_components, vertex_adjacency
 
 log = logging.getLogger(__name__)
@@ -99,28 +100,6 @@ def _as_arrays(mesh, *, name: str = "mesh", report: bool = False):
     return (v, f, rep.vertex_map if rep.merged_vertices else None) if report else (v, f)
 
 
-def _capped_as_given(vertices, faces) -> trimesh.Trimesh:
-    """The surface with each boundary loop closed by a centroid fan, in the faces' own orientation."""
-    v = np.asarray(vertices, float)
-    f = np.asarray(faces, np.int64)
-    vv, ff = [v], [f]
-    n = len(v)
-    try:
-        loops = boundary_loops(f)
-    except SynVAInputError:
-        loops = []
-    for loop in loops:
-        vv.append(v[loop].mean(axis=0)[None])
-        ff.append(np.column_stack([np.roll(loop, -1), loop, np.full(len(loop), n)]))
-        n += 1
-    return trimesh.Trimesh(np.concatenate(vv), np.concatenate(ff), process=False)
-
-
-def _outward_sign(v, f) -> float:
-    """+1 when the faces wind outward (positive signed volume, capping holes by their centroids)."""
-    return 1.0 if _capped_as_given(v, f).volume >= 0 else -1.0
-
-
 def local_vessel_radius(mesh: trimesh.Trimesh, point, inward, *, n_rays: int = 9, cone_deg: float = 10.0) -> float:
     """Half the median distance from ``point`` to the opposite wall along rays around ``inward``."""
     d = np.asarray(inward, float)
@@ -184,7 +163,7 @@ def place_ostium(mesh, vertex_or_point, radius: float | None = None, *, radius_f
         tri = f[fi[0]]
         vid = int(tri[np.argmin(np.linalg.norm(v[tri] - p, axis=1))])
     tm = trimesh.Trimesh(v, f, process=False)
-    sign = _outward_sign(v, f)
+    sign = outward_sign(v, f)
     fn = np.asarray(tm.face_normals) * sign
     fa = np.asarray(tm.area_faces)
     A = vertex_adjacency(f, len(v))
@@ -251,91 +230,6 @@ def clip_ostium(mesh, ostium: EditOstium, *, labels=None):
 
 
 # ---- stitching ---------------------------------------------------------------------------------
-
-def _boundary_adjacent_face(f, a, b):
-    hit = np.flatnonzero(((f == a).any(axis=1)) & ((f == b).any(axis=1)))
-    return int(hit[0])
-
-
-def resample_loop(vertices, faces, loop, n: int):
-    """Bring a boundary loop to ``n`` vertices by splitting its longest / collapsing its shortest edges.
-
-    Returns ``(vertices, faces, loop)`` of the modified mesh (interior untouched except the faces
-    on the split or collapsed edges).
-    """
-    v = np.asarray(vertices, float).copy()
-    f = np.asarray(faces, np.int64).copy()
-    loop = [int(x) for x in loop]
-    n = check_int("n", n, lo=3)
-    while len(loop) < n:
-        p = v[loop]
-        L = np.linalg.norm(p - np.roll(p, -1, axis=0), axis=1)
-        i = int(np.argmax(L))
-        a, b = loop[i], loop[(i + 1) % len(loop)]
-        fi = _boundary_adjacent_face(f, a, b)
-        tri = list(f[fi])
-        c = [x for x in tri if x not in (a, b)][0]
-        m = len(v)
-        v = np.vstack([v, 0.5 * (v[a] + v[b])])
-        # keep the winding: replace the face (.., a, b, ..) by two
-        k = tri.index(a)
-        if tri[(k + 1) % 3] == b:
-            f[fi] = [a, m, c]
-            f = np.vstack([f, [m, b, c]])
-        else:
-            f[fi] = [m, a, c]
-            f = np.vstack([f, [b, m, c]])
-        loop.insert(i + 1, m)
-    while len(loop) > n:
-        p = v[loop]
-        L = np.linalg.norm(p - np.roll(p, -1, axis=0), axis=1)
-        i = int(np.argmin(L))
-        a, b = loop[i], loop[(i + 1) % len(loop)]
-        v[a] = 0.5 * (v[a] + v[b])
-        f[f == b] = a
-        f = f[(f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])]
-        loop.pop((i + 1) % len(loop))
-    used = np.zeros(len(v), bool)
-    used[f.ravel()] = True
-    remap = np.cumsum(used) - 1
-    return v[used], remap[f], remap[np.asarray(loop)]
-
-
-def match_loops(a_points, b_points) -> dict:
-    """Cyclic correspondence between two loops of equal length.
-
-    A Hungarian assignment on the KD-tree-pruned distances gives a first matching; the direction
-    and rotation are taken from it (the most common index offset), then fixed so that the match is
-    cyclic (which a manifold seam needs). Returns ``{"order": b indices for each a vertex,
-    "reversed": bool, "shift": int, "hungarian_agreement": fraction of Hungarian pairs kept}``.
-    """
-    a = np.asarray(a_points, float)
-    b = np.asarray(b_points, float)
-    n = len(a)
-    if len(b) != n:
-        raise SynVAInputError(f"loops must have the same vertex count, got {n} and {len(b)}")
-    k = min(n, 16)
-    tree = cKDTree(b)
-    dist, nb = tree.query(a, k=k)
-    big = 1e6 * (dist.max() + 1.0)
-    cost = np.full((n, n), big)
-    cost[np.repeat(np.arange(n), k), nb.ravel()] = dist.ravel()
-    rows, cols = linear_sum_assignment(cost)
-    best = None
-    for rev in (False, True):
-        bb = b[::-1] if rev else b
-        cols_r = (n - 1 - cols) if rev else cols
-        off = np.bincount((cols_r - rows) % n, minlength=n)
-        # refine around the most common offset by the exact cyclic cost
-        cand = {int(np.argmax(off))} | {int((np.argmax(off) + d) % n) for d in (-2, -1, 1, 2)}
-        for sh in cand:
-            c = float(np.linalg.norm(a - np.roll(bb, -sh, axis=0), axis=1).sum())
-            if best is None or c < best[0]:
-                best = (c, rev, sh, off[sh] / n)
-    _, rev, sh, agree = best
-    idx = np.arange(n)[::-1] if rev else np.arange(n)
-    return {"order": np.roll(idx, -sh), "reversed": bool(rev), "shift": int(sh), "hungarian_agreement": float(agree)}
-
 
 def stitch(vessel_vertices, vessel_faces, vessel_loop, an_vertices, an_faces, an_loop=None, *,
            smooth_hops: int | None = None, snap_hops: int | None = None):
@@ -433,30 +327,6 @@ def stitch(vessel_vertices, vessel_faces, vessel_loop, an_vertices, an_faces, an
 
 # ---- generators of open aneurysm surfaces ---------------------------------------------------------
 
-def capped(vertices, faces) -> trimesh.Trimesh:
-    """The surface with each boundary loop closed by a centroid fan, oriented outward (for inside tests)."""
-    m = _capped_as_given(vertices, faces)
-    if m.volume < 0:
-        m.invert()
-    return m
-
-
-def signed_distance(points, closed: trimesh.Trimesh) -> np.ndarray:
-    """Distance to a closed surface, positive inside (embree ray parity for the sign)."""
-    _, d = closest_faces(points, closed.vertices, closed.faces)
-    return np.where(closed.contains(np.asarray(points, float)), d, -d)
-
-
-def _keep_component(v, f, seed_vertex):
-    A = vertex_adjacency(f, len(v))
-    _, comp = region_components(A, np.ones(len(v), bool))
-    fmask = (comp == comp[seed_vertex])[f].all(axis=1)
-    used = np.zeros(len(v), bool)
-    used[f[fmask].ravel()] = True
-    remap = np.cumsum(used) - 1
-    return v[used], remap[f[fmask]], remap
-
-
 def p1_aneurysm(vessel_vertices, vessel_faces, ostium: EditOstium, rng, params=None, *, attempts: int = 5):
     """The procedural sac for an edited ostium, and the vessel opened where the sac enters it.
 
@@ -523,7 +393,7 @@ def p1_aneurysm(vessel_vertices, vessel_faces, ostium: EditOstium, rng, params=N
         sa = signed_distance(av, vessel_closed)
         cv, cf, _ = cut_levelset(av, af, np.zeros(len(av), np.int8), sa, eps=eps)
         top = int(np.argmax((cv - ostium.centroid) @ ostium.normal))
-        cv, cf, _ = _keep_component(cv, cf, top)
+        cv, cf, _ = keep_component(cv, cf, top)
         try:
             aloops = boundary_loops(cf)
         except SynVAInputError as exc:
@@ -580,16 +450,6 @@ def add_aneurysm(mesh, ostium: EditOstium, generator="p1", rng=0, *, params=None
                                          generator="edit/" + (generator if isinstance(generator, str) else "callable"),
                                          meta=meta, ring=st["ring"], ostium={"strategy": "manual"},
                                          morphology=morphology)
-
-
-def self_intersections(vertices, faces) -> int:
-    """Number of faces that intersect another face (pymeshlab's self-intersection selection)."""
-    import pymeshlab
-
-    ms = pymeshlab.MeshSet()
-    ms.add_mesh(pymeshlab.Mesh(np.asarray(vertices, float), np.asarray(faces, np.int32)))
-    ms.compute_selection_by_self_intersections_per_face()
-    return int(ms.current_mesh().selected_face_number())
 
 
 __all__ = ["EditOstium", "place_ostium", "clip_ostium", "stitch", "match_loops", "resample_loop", "add_aneurysm",

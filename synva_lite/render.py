@@ -13,6 +13,7 @@ os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
 import numpy as np  # noqa: E402
 
 from .palette import LABEL_COLORS, LABEL_NAMES, label_rgb  # noqa: E402,F401  (re-exported)
+from .palette import TAG_COLORS as _TAG_COLORS  # noqa: E402
 
 
 def _pv():
@@ -114,3 +115,38 @@ def render_meshes(items, path=None, *, shape=None, window_size=(900, 600), view=
         look(pl, view if views is None else views[i])
         pl.camera.zoom(zoom)
     return finish(pl, path)
+
+
+def render_tet_mesh(tm, path, *, window_size=(1100, 480), view=(1.0, -1.0, 0.6)):
+    """Two panels: the tagged boundary (legend), and the tets cut by a plane through the inlet axis."""
+    pv = _pv()
+    pl = pv.Plotter(off_screen=True, shape=(1, 2), window_size=list(window_size), border=False)
+    pl.set_background("white")
+    names = {i: n for n, i in tm.tag_ids.items()}
+    colors = np.array([_TAG_COLORS["outlet" if names[t].startswith("outlet") else names[t]]
+                       for t in tm.boundary_tags], dtype=np.uint8)
+    f = tm.boundary_faces
+    surf = pv.PolyData(tm.points, np.hstack([np.full((len(f), 1), 3), f]).ravel())
+    surf.cell_data["rgb"] = colors
+    pl.subplot(0, 0)
+    pl.add_mesh(surf, scalars="rgb", rgb=True)
+    pl.add_legend([[n, np.asarray(_TAG_COLORS[n]) / 255] for n in ("wall", "aneurysm", "inlet", "outlet")
+                   if any(k.startswith(n) for k in tm.tag_ids)], bcolor="white", size=(0.22, 0.22))
+    pl.add_text("boundary tags", font_size=9, color="black")
+    pl.subplot(0, 1)
+    cells = np.hstack([np.full((len(tm.tets), 1), 4), tm.tets]).ravel()
+    grid = pv.UnstructuredGrid(cells, np.full(len(tm.tets), 10, dtype=np.uint8), tm.points)
+    inlet = tm.report["inlet"]
+    axis = np.asarray(inlet["outward_normal"])
+    side = np.cross(axis, [0.0, 0.0, 1.0] if abs(axis[2]) < 0.9 else [1.0, 0.0, 0.0])
+    cut = grid.clip(normal=side, origin=tm.points.mean(axis=0), crinkle=True)
+    pl.add_mesh(cut, color="#c8d2e0", show_edges=True, edge_color="#333333", line_width=0.4)
+    pl.add_text(f"{len(tm.tets)} tets (clipped)", font_size=9, color="black")
+
+    for i in range(2):
+        pl.subplot(0, i)
+        # the tag panel looks at the inlet's cap, the cut panel from ``view``
+        look(pl, np.asarray(inlet["outward_normal"]) + 0.8 * np.asarray(view) if i == 0 else view)
+    return finish(pl, path)
+
+

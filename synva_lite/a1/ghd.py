@@ -173,7 +173,7 @@ def fit_ghd(canonical_vertices, basis, rim, target: Aligned, *, iterations: int 
     dict with ``coeffs``, ``scale``, ``chamfer`` (final mean distance) and ``rim`` (final rim error).
     """
     torch = require("torch")
-    from ..editing import match_loops
+    from ..geometry.loops import match_loops
 
     w = {"chamfer": 1.5, "rim": 8.0, "laplacian": 0.12, **(weights or {})}
     torch.manual_seed(seed)

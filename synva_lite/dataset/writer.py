@@ -199,6 +199,10 @@ def _run_dask(tasks, root, params_dict, workers, scheduler):
     from distributed import Client, LocalCluster, as_completed as das_completed
 
     cluster = None
+    # distributed logs warnings such as "event loop was unresponsive" on a loaded machine; they are
+    # not errors and would land on stderr (breaking nbval), so only errors are shown
+    for name in ("distributed", "distributed.core", "distributed.scheduler", "distributed.worker", "distributed.nanny"):
+        logging.getLogger(name).setLevel(logging.ERROR)
     if scheduler == "local":
         cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None,
                                silence_logs=logging.ERROR)

@@ -19,8 +19,11 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.sparse.csgraph import connected_components
 
+import trimesh
+
 from ..errors import SynVAInputError
-from .topology import edge_use_counts, vertex_adjacency
+from .proximity import closest_faces
+from .topology import boundary_loops, edge_use_counts, region_components, vertex_adjacency
 
 
 @dataclass
@@ -151,4 +154,65 @@ def largest_piece(vertices, faces) -> tuple[np.ndarray, np.ndarray]:
     return v[used], remap[f]
 
 
-__all__ = ["prepare_surface", "check_arrays", "merge_duplicates", "largest_piece", "SurfaceReport"]
+# ---- capping, inside tests, self-intersections ---------------------------------------------------
+
+def _capped_as_given(vertices, faces) -> trimesh.Trimesh:
+    """The surface with each boundary loop closed by a centroid fan, in the faces' own orientation."""
+    v = np.asarray(vertices, float)
+    f = np.asarray(faces, np.int64)
+    vv, ff = [v], [f]
+    n = len(v)
+    try:
+        loops = boundary_loops(f)
+    except SynVAInputError:
+        loops = []
+    for loop in loops:
+        vv.append(v[loop].mean(axis=0)[None])
+        ff.append(np.column_stack([np.roll(loop, -1), loop, np.full(len(loop), n)]))
+        n += 1
+    return trimesh.Trimesh(np.concatenate(vv), np.concatenate(ff), process=False)
+
+
+def outward_sign(v, f) -> float:
+    """+1 when the faces wind outward (positive signed volume, capping holes by their centroids)."""
+    return 1.0 if _capped_as_given(v, f).volume >= 0 else -1.0
+
+
+def capped(vertices, faces) -> trimesh.Trimesh:
+    """The surface with each boundary loop closed by a centroid fan, oriented outward (for inside tests)."""
+    m = _capped_as_given(vertices, faces)
+    if m.volume < 0:
+        m.invert()
+    return m
+
+
+def signed_distance(points, closed: trimesh.Trimesh) -> np.ndarray:
+    """Distance to a closed surface, positive inside (embree ray parity for the sign)."""
+    _, d = closest_faces(points, closed.vertices, closed.faces)
+    return np.where(closed.contains(np.asarray(points, float)), d, -d)
+
+
+def keep_component(v, f, seed_vertex):
+    """The connected piece that holds ``seed_vertex``: ``(vertices, faces, old -> new vertex map)``."""
+    A = vertex_adjacency(f, len(v))
+    _, comp = region_components(A, np.ones(len(v), bool))
+    fmask = (comp == comp[seed_vertex])[f].all(axis=1)
+    used = np.zeros(len(v), bool)
+    used[f[fmask].ravel()] = True
+    remap = np.cumsum(used) - 1
+    return v[used], remap[f[fmask]], remap
+
+
+def self_intersections(vertices, faces) -> int:
+    """Number of faces that intersect another face (pymeshlab's self-intersection selection)."""
+    import pymeshlab
+
+    ms = pymeshlab.MeshSet()
+    ms.add_mesh(pymeshlab.Mesh(np.asarray(vertices, float), np.asarray(faces, np.int32)))
+    ms.compute_selection_by_self_intersections_per_face()
+    return int(ms.current_mesh().selected_face_number())
+
+
+
+__all__ = ["prepare_surface", "check_arrays", "merge_duplicates", "largest_piece", "SurfaceReport", "capped",
+           "outward_sign", "signed_distance", "keep_component", "self_intersections"]

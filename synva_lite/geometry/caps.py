@@ -1,0 +1,67 @@
+"""Flat caps over boundary loops (for closing a vessel's openings before tetrahedralisation)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def plane_basis(n):
+    """Two unit vectors spanning the plane orthogonal to the unit vector ``n``."""
+    a = np.array([1.0, 0, 0]) if abs(n[0]) < 0.9 else np.array([0, 1.0, 0])
+    e1 = np.cross(n, a)
+    e1 /= np.linalg.norm(e1)
+    return e1, np.cross(n, e1)
+
+
+def cap_loop(points, loop, center, normal):
+    """A flat cap over a loop: ``(new_points, faces)`` with new ids from ``len(points)``.
+
+    Delaunay triangulation of the loop (projected onto its plane) and lattice points inside it;
+    falls back to a fan around the centre when the loop is not convex enough for that.
+    """
+    from scipy.spatial import Delaunay
+
+    e1, e2 = plane_basis(normal)
+    p = points[loop] - center
+    uv = np.column_stack([p @ e1, p @ e2])
+    k = len(loop)
+    h = float(np.linalg.norm(np.diff(np.vstack([uv, uv[:1]]), axis=0), axis=1).mean())
+    R = float(np.linalg.norm(uv, axis=1).max())
+    gx = np.arange(-R, R + h, h)
+    gy = np.arange(-R, R + h, h * np.sqrt(3) / 2)
+    X, Y = np.meshgrid(gx, gy)
+    X = X + (np.arange(len(gy))[:, None] % 2) * h / 2
+    grid = np.column_stack([X.ravel(), Y.ravel()])
+    from matplotlib.path import Path as MPath
+
+    poly = MPath(uv)
+    inside = poly.contains_points(grid)
+    # keep lattice points at least 0.6 h from the boundary
+    seg_a, seg_b = uv, np.roll(uv, -1, axis=0)
+    g = grid[inside]
+    if len(g):
+        ab = seg_b - seg_a
+        t = np.clip(((g[:, None] - seg_a[None]) * ab[None]).sum(-1) / (ab * ab).sum(-1)[None], 0, 1)
+        d = np.linalg.norm(g[:, None] - (seg_a[None] + t[..., None] * ab[None]), axis=-1).min(1)
+        g = g[d > 0.6 * h]
+    allp = np.vstack([uv, g])
+    ok = False
+    if len(g):
+        tri = Delaunay(allp).simplices
+        cent = allp[tri].mean(axis=1)
+        tri = tri[poly.contains_points(cent)]
+        edges = np.sort(np.column_stack([np.arange(k), np.roll(np.arange(k), -1)]), axis=1)
+        te = np.sort(np.vstack([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]]), axis=1)
+        te_set = {tuple(e) for e in te}
+        ok = all(tuple(e) in te_set for e in edges) and len(np.unique(tri)) == len(allp)
+    base = len(points)
+    if ok:
+        ids = np.concatenate([np.asarray(loop), base + np.arange(len(g))])
+        new3 = center + g[:, :1] * e1 + g[:, 1:] * e2
+        return new3, ids[tri]
+    nxt = np.roll(np.arange(k), -1)
+    faces = np.column_stack([np.asarray(loop), np.asarray(loop)[nxt], np.full(k, base)])
+    return center[None].copy(), faces
+
+
+__all__ = ["cap_loop", "plane_basis"]
