@@ -46,6 +46,10 @@ notebooks: $(STAMP)
 figures: $(STAMP)
 	$(PY) -m figures.make_all
 
+# the tables behind the paper's statements (outputs committed under figures/tables/ with their command)
+tables: $(STAMP)
+	$(PY) -m figures.fig_morphology_boxplot --n 200
+
 bench: $(STAMP)
 	for f in benchmarks/bench_*.py; do $(PY) $$f || exit 1; done
 

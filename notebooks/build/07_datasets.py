@@ -103,8 +103,10 @@ md("""## The same run on Dask
 
 `scheduler="local"` starts a `LocalCluster`; pass `"tcp://host:8786"` to use a running cluster
 (its workers must see the output folder). The content digest leaves out only the timing fields.""")
+code("""# Dask's worker processes may log a warning on a loaded machine (a slow event loop); this cell's
+# output is not compared, the next one checks the result
+card = D.generate("out/07_dask", 8, seed=seed, workers=2, scheduler="local", healthy_fraction=0.25, progress=False)""")
 code("""# NBVAL_CHECK_OUTPUT
-D.generate("out/07_dask", 8, seed=seed, workers=2, scheduler="local", healthy_fraction=0.25, progress=False)
 print("same samples as the process pool:", D.content_digest("out/07_dask") == D.content_digest(root))""")
 md("""## Morphology over the dataset
 

@@ -1,0 +1,125 @@
+"""Vessel trees: the ring spline basis, the tree representation and its files, trees from P1
+centerlines, the 13 features."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from synva_lite import SynVAFormatError, SynVAInputError, generate_vessel
+from synva_lite.trees import (FEATURE_NAMES, N_CHANNELS, TreeStats, VesselTree, fit_ring, from_centerlines, load_tree,
+                              ring_points, ring_radius, tree_features, tree_from_graph)
+from synva_lite.trees.build import circle_ring
+from synva_lite.trees.rings import N_FREE
+
+
+def test_ring_fit_of_a_circle_and_an_ellipse():
+    c = np.array([1.0, -2.0, 0.5])
+    pts = circle_ring(c, [0.3, 0.2, 1.0], 2.0, 48)
+    ctrl, knots = fit_ring(pts, center=c)
+    assert ctrl.shape == (8, 3) and knots.shape == (12,)
+    np.testing.assert_array_equal(ctrl[N_FREE:], ctrl[:3])  # the periodic redundancy
+    back = ring_points(ctrl, knots, 200, center=c)
+    rad = np.linalg.norm(back - c, axis=1)
+    # 5 free cubic control points approximate a circle within about 1 % of its radius
+    assert np.abs(rad / 2.0 - 1).max() < 0.015
+    assert ring_radius(ctrl, knots) == pytest.approx(2.0, rel=0.01)
+    # an ellipse of aspect 2 keeps its semi-axes within 10 % (5 free control points: a coarse basis;
+    # measured 2.79 for 3.0 and 1.62 for 1.5)
+    a = 2 * np.pi * np.arange(64) / 64
+    ell = np.stack([3 * np.cos(a), 1.5 * np.sin(a), np.zeros(64)], axis=1)
+    e = ring_points(*fit_ring(ell), 400)
+    assert np.ptp(e[:, 0]) / 2 == pytest.approx(3.0, rel=0.1) and np.ptp(e[:, 1]) / 2 == pytest.approx(1.5, rel=0.1)
+    assert np.ptp(e[:, 0]) > 1.7 * np.ptp(e[:, 1])
+    with pytest.raises(SynVAInputError, match="contour"):
+        fit_ring(ell[:3])
+
+
+@pytest.fixture(scope="module")
+def p1_trees():
+    return [(v, from_centerlines(v.centerlines)) for v in (generate_vessel(seed=s) for s in range(3))]
+
+
+def test_tree_from_p1_centerlines(p1_trees):
+    for v, t in p1_trees:
+        assert t.validate() == []
+        k = t.child_count
+        # one bifurcation (the junction) plus the root, which splits the longest path in two
+        assert int((k == 2).sum()) == 2 and int((k == 0).sum()) == 3
+        assert k[0] == 2
+        # radii: the rings carry the branch radii
+        radii = set(np.round(v.centerlines.radii, 6))
+        assert all(min(abs(r - x) for x in radii) < 0.02 * max(radii) for r in t.radii)
+        # pre-order: every parent precedes its children, depth and slot consistent
+        assert np.all(t.parent[1:] < np.arange(1, len(t)))
+        assert np.all(t.depth[1:] == t.depth[t.parent[1:]] + 1)
+        assert set(t.child_slot[1:]) <= {1, 2}
+
+
+def test_node_vectors_round_trip_and_files(p1_trees, tmp_path):
+    _, t = p1_trees[0]
+    x = t.node_vectors()
+    assert x.shape == (len(t), N_CHANNELS) == (len(t), 39)
+    back = VesselTree.from_node_vectors(t.parent, x)
+    np.testing.assert_allclose(back.position, t.position, atol=1e-9)
+    np.testing.assert_array_equal(back.control, t.control)
+    path = t.save(tmp_path / "t.npz")
+    u = load_tree(path)
+    np.testing.assert_array_equal(u.position, t.position)
+    assert u.meta == t.meta
+    with np.load(path, allow_pickle=False) as z:  # readable without synva_lite
+        assert set(z.files) == {"header", "parent", "position", "control", "knots"}
+    (tmp_path / "bad.npz").write_bytes(b"nope")
+    with pytest.raises(SynVAFormatError):
+        load_tree(tmp_path / "bad.npz")
+
+
+def test_validate_catches_broken_trees(p1_trees):
+    _, t = p1_trees[0]
+    bad = VesselTree(parent=t.parent.copy(), position=t.position, control=t.control, knots=t.knots)
+    bad.parent[5] = 7  # a parent after its child
+    assert any("pre-order" in p for p in bad.validate())
+    tri = VesselTree(parent=[-1, 0, 0, 0], position=np.zeros((4, 3)), control=np.zeros((4, 8, 3)),
+                     knots=np.tile(np.arange(12.0), (4, 1)))
+    assert any("more than two children" in p for p in tri.validate())
+    jump = VesselTree(parent=[-1, 0, 1, 0, 2], position=np.zeros((5, 3)), control=np.zeros((5, 8, 3)),
+                      knots=np.tile(np.arange(12.0), (5, 1)))
+    assert any("breaks the pre-order" in p for p in jump.validate())
+    with pytest.raises(SynVAInputError, match="invalid tree"):
+        tri.save("/tmp/never.npz")
+
+
+def test_binarisation_of_a_star():
+    # a node with four neighbours: binarised by zero-length copies
+    pos = np.array([[0, 0, 0], [1, 0, 0], [-1, 0, 0], [0, 1, 0], [0, -2, 0], [2, 0, 0], [-2.5, 0, 0]], float)
+    edges = [(0, 1), (0, 2), (0, 3), (0, 4), (1, 5), (2, 6)]
+    rings = [circle_ring(p, [0, 0, 1], 0.2, 16) for p in pos]
+    t = tree_from_graph(pos, edges, rings)
+    assert t.validate() == [] and t.child_count.max() <= 2
+    # the root (the longest path's midpoint) has four children: c0 + copy(c1 + copy(c2, c3)), two copies
+    assert t.child_count[0] == 2 and len(t) == len(pos) + 2
+    assert np.sum(np.all(t.position == 0, axis=1)) == 3  # the root and its two zero-length copies
+
+
+def test_stats_normalise_and_clip(p1_trees):
+    trees = [t for _, t in p1_trees]
+    st = TreeStats.fit(trees)
+    z = st.normalize(trees[0].node_vectors())
+    assert np.abs(z).max() <= 3.0
+    np.testing.assert_allclose(st.denormalize(st.normalize(trees[1].node_vectors())), trees[1].node_vectors(),
+                               atol=1e-9 + 1e-9 * np.abs(trees[1].node_vectors()).max())
+    back = TreeStats.from_dict(st.to_dict())
+    np.testing.assert_array_equal(back.scale, st.scale)
+
+
+def test_features_of_p1_trees(p1_trees):
+    f = np.array([tree_features(t) for _, t in p1_trees])
+    assert f.shape == (3, len(FEATURE_NAMES)) and np.all(np.isfinite(f))
+    for (v, t), row in zip(p1_trees, f):
+        d = dict(zip(FEATURE_NAMES, row))
+        r0, r1, r2 = v.centerlines.radii
+        # P1 radii follow Murray's law at the junction; the root's split is a continuation (same radius)
+        assert d["radius_max"] == pytest.approx(r0, rel=0.02) and d["radius_min"] == pytest.approx(min(r1, r2), rel=0.02)
+        assert d["total_length"] == pytest.approx(sum(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()
+                                                      for p in v.centerlines.points), rel=0.02)
+        assert d["tortuosity"] >= 1.0 and 0 < d["compactness"] <= 1.0
