@@ -19,15 +19,15 @@ NumPy alone, no pickles.
 
 from __future__ import annotations
 
+import io
 import json
-import os
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import SynVAFormatError, SynVAInputError
+from ..io import write_bytes_atomic
 from .rings import N_CONTROL, N_KNOTS, ring_radius
 
 N_CHANNELS = 3 + 3 * N_CONTROL + N_KNOTS  # 39
@@ -165,19 +165,12 @@ class VesselTree:
         problems = self.validate()
         if problems:
             raise SynVAInputError("refusing to save an invalid tree: " + "; ".join(problems))
-        path.parent.mkdir(parents=True, exist_ok=True)
         header = json.dumps({"format": FORMAT, "nodes": len(self), "channels": N_CHANNELS, "meta": self.meta},
                             sort_keys=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp.npz", dir=path.parent)
-        os.close(fd)
-        try:
-            np.savez(tmp, header=np.array(header), parent=self.parent, position=self.position, control=self.control,
-                     knots=self.knots)
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
+        buf = io.BytesIO()
+        np.savez(buf, header=np.array(header), parent=self.parent, position=self.position, control=self.control,
+                 knots=self.knots)
+        write_bytes_atomic(path, buf.getvalue())
         return path
 
 
