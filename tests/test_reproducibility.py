@@ -104,3 +104,26 @@ def test_same_discrete_content_under_an_emulated_cpu():
                        capture_output=True, text=True, timeout=900, cwd=ROOT)
     assert r.returncode == 0, r.stdout + r.stderr
     assert "discrete or tolerance differences 0" in r.stdout
+
+
+def test_default_arguments_never_draw_fresh_entropy():
+    """Every public function that draws, called twice with its default arguments, gives the same result."""
+    from synva_lite import editing, generate_sample, generate_vessel
+    from synva_lite.procedural.aneurysm import generate_sac
+    from synva_lite.procedural.centerlines import sample_centerlines
+    from synva_lite.procedural.ostium import select_ostium
+
+    a, b = sample_centerlines(), sample_centerlines()
+    assert all(np.array_equal(p, q) for p, q in zip(a.points, b.points))
+    v1, v2 = generate_vessel(), generate_vessel()
+    assert np.array_equal(v1.mesh.vertices, v2.mesh.vertices)
+    o1, o2 = select_ostium(v1.mesh, v1.centerlines), select_ostium(v1.mesh, v1.centerlines)
+    assert np.array_equal(o1.point, o2.point) and o1.strategy == o2.strategy
+    s1, s2 = generate_sac(o1, 0), generate_sac(o1, 0)
+    assert np.array_equal(s1.mesh.vertices, s2.mesh.vertices)
+    g1, g2 = generate_sample(morphology=False), generate_sample(morphology=False)
+    assert np.array_equal(g1.vertices, g2.vertices) and np.array_equal(g1.labels, g2.labels)
+    m = (np.asarray(v1.mesh.vertices), np.asarray(v1.mesh.faces))
+    ost = editing.place_ostium(m, len(m[0]) // 3)
+    e1, e2 = editing.add_aneurysm(m, ost, morphology=False), editing.add_aneurysm(m, ost, morphology=False)
+    assert np.array_equal(e1.vertices, e2.vertices) and np.array_equal(e1.labels, e2.labels)
