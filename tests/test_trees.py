@@ -123,3 +123,11 @@ def test_features_of_p1_trees(p1_trees):
         assert d["total_length"] == pytest.approx(sum(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()
                                                       for p in v.centerlines.points), rel=0.02)
         assert d["tortuosity"] >= 1.0 and 0 < d["compactness"] <= 1.0
+        assert d["mean_branch_length"] == pytest.approx(d["total_length"] / 3)  # three branches
+        # one bifurcation (the root's split is not one): Murray's law holds there, and the angle is
+        # the angle between the two child branches' first segments
+        assert d["murray_deviation"] < 0.05
+        assert d["symmetry"] == pytest.approx(min(r1, r2) / max(r1, r2), rel=0.03)
+        d1, d2 = (np.asarray(p[1] - p[0]) for p in v.centerlines.points[1:])
+        expect = np.degrees(np.arccos(d1 @ d2 / np.linalg.norm(d1) / np.linalg.norm(d2)))
+        assert d["bifurcation_angle"] == pytest.approx(expect, abs=15)
