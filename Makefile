@@ -7,7 +7,7 @@ export VTK_DEFAULT_OPENGL_WINDOW := vtkEGLRenderWindow
 export PYVISTA_OFF_SCREEN := true
 export OMP_NUM_THREADS ?= 1
 
-.PHONY: demo test test-unit test-notebooks test-emulated-cpu notebooks figures tables bench venv clean
+.PHONY: demo test test-unit test-notebooks test-emulated-cpu notebooks figures tables docs bench venv clean
 
 venv: $(STAMP)
 
@@ -45,6 +45,10 @@ notebooks: $(STAMP)
 
 figures: $(STAMP)
 	$(PY) -m figures.make_all
+
+# the API reference (autodoc + numpydoc; warnings, an undocumented public object included, are errors)
+docs: $(STAMP)
+	$(PY) -m sphinx -W --keep-going -q -b html docs docs/_build/html
 
 # the tables behind the paper's statements (outputs committed under figures/tables/ with their command)
 tables: $(STAMP)

@@ -33,3 +33,5 @@ dependencies:
       - pytest>=7.4
       - hypothesis>=6.80
       - nbval>=0.11
+      - sphinx>=7.0
+      - numpydoc>=1.6

@@ -14,6 +14,7 @@ from synva_lite.geometry.topology import check_labels
 
 
 def write_obj(path, vertices, faces):
+    """Write vertices and triangles as a minimal OBJ (1-based indices), the layout IntrA uses."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     v = np.asarray(vertices, float)

@@ -179,6 +179,7 @@ def _cmd_segment_eval(args):
 
 
 def build_parser() -> argparse.ArgumentParser:
+    """The ``synva`` argument parser (every sub-command wraps one library function)."""
     ap = argparse.ArgumentParser(prog="synva", description="synva_lite: synthetic vessels with aneurysms")
     ap.add_argument("-v", "--verbose", action="store_true", help="log progress messages")
     sub = ap.add_subparsers(dest="command", required=True)
@@ -289,6 +290,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
+    """Entry point of the ``synva`` command; returns the exit status."""
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(levelname)s %(message)s")
     from .errors import SynVAError
@@ -303,3 +305,6 @@ def main(argv=None) -> int:
 
 if __name__ == "__main__":
     sys.exit(main())
+
+
+__all__ = ["build_parser", "main"]

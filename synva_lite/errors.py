@@ -66,3 +66,7 @@ def check_interval(name: str, interval, lo=None, hi=None, *, lo_open=False, hi_o
         raise SynVAInputError(f"{name} must have low <= high, got {interval!r}")
     check_range(name, (a, b), lo, hi, lo_open=lo_open, hi_open=hi_open)
     return (a, b)
+
+
+__all__ = ["SynVAError", "SynVAInputError", "SynVAGenerationError", "SynVAFormatError", "check_range",
+           "check_int", "check_interval"]

@@ -57,6 +57,7 @@ def _json_default(o):
 
 
 def npy_bytes(arr) -> bytes:
+    """The bytes of ``arr`` in NumPy's ``.npy`` format (no pickles)."""
     import io
 
     buf = io.BytesIO()
@@ -98,6 +99,7 @@ def ply_bytes(vertices, faces=None, *, normals=None, colors=None, scalars=None) 
 
 
 def write_ply_atomic(path, vertices, faces=None, **kw) -> Path:
+    """Write a binary PLY (see :func:`ply_bytes`) atomically; returns the path."""
     return write_bytes_atomic(path, ply_bytes(vertices, faces, **kw))
 
 
@@ -154,6 +156,7 @@ def read_ply(path) -> dict:
 
 
 def ply_xyz(rec) -> np.ndarray:
+    """The (n, 3) float64 coordinates of a PLY vertex record array."""
     return np.stack([rec["x"], rec["y"], rec["z"]], axis=1).astype(np.float64)
 
 
@@ -201,3 +204,6 @@ def read_surface(path, *, name: str = "mesh", single_piece: bool = True):
                               single_piece=single_piece)
     return v, f
 
+
+__all__ = ["write_bytes_atomic", "json_bytes", "npy_bytes", "ply_bytes", "write_ply_atomic", "read_ply",
+           "ply_xyz", "read_surface"]

@@ -62,3 +62,6 @@ def override(params, **changes):
             value = override(getattr(params, head), **{rest: value})
         params = dataclasses.replace(params, **{head: value})
     return params
+
+
+__all__ = ["to_dict", "from_dict", "override"]

@@ -150,3 +150,4 @@ def render_tet_mesh(tm, path, *, window_size=(1100, 480), view=(1.0, -1.0, 0.6))
     return finish(pl, path)
 
 
+__all__ = ["to_polydata", "look", "finish", "render_scalars", "render_meshes", "render_tet_mesh"]

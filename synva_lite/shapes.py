@@ -85,3 +85,6 @@ def analytic_sac(kind: str, *, n_rings: int = 40, scale: float = 1.0):
     k = KINDS[kind]
     v, f = spheroid_sac(k["a"] * scale, k["c"] * scale, k["phi0"], n_rings=n_rings)
     return v, f, spheroid_reference(k["a"] * scale, k["c"] * scale, k["phi0"])
+
+
+__all__ = ["KINDS", "spheroid_sac", "spheroid_reference", "analytic_sac"]

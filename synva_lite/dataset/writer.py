@@ -51,6 +51,7 @@ INDEX_COLUMNS = ("id", "index", "seed", "status", "healthy", "strategy", "bleb",
 
 
 def sample_id(index: int) -> str:
+    """The folder and record name of dataset index ``index`` (``sample_000042``)."""
     return f"sample_{int(index):06d}"
 
 
@@ -71,6 +72,7 @@ def _sha256(path: Path) -> str:
 
 
 def folder_hashes(folder: Path) -> dict:
+    """``{file name: SHA-256}`` of every file of a sample folder."""
     return {p.name: _sha256(p) for p in sorted(Path(folder).iterdir()) if p.is_file()}
 
 
@@ -358,6 +360,7 @@ def content_digest(root) -> dict:
 
 
 def read_records(root) -> list:
+    """Every readable ``records/<id>.json`` of a dataset folder, sorted by index."""
     root = Path(root)
     recs = [_read_record(p) for p in sorted((root / "records").glob("sample_*.json"))]
     return sorted((r for r in recs if r is not None), key=lambda r: r["index"])

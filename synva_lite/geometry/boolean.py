@@ -77,3 +77,6 @@ def canonical_order(vertices, faces, face_data=None):
     forder = np.lexsort((f[:, 2], f[:, 1], f[:, 0]))
     out = (v[order], f[forder])
     return out + ((np.asarray(face_data)[forder],) if face_data is not None else ())
+
+
+__all__ = ["union_with_provenance", "canonical_order"]

@@ -72,3 +72,6 @@ def mean_curvature(mesh: trimesh.Trimesh, *, method: str = "measure", radius: fl
             raise SynVAInputError("radius is required for method='measure'")
         return measure_mean_curvature(mesh, radius=radius)
     raise SynVAInputError(f"method must be 'measure' or 'apss', got {method!r}")
+
+
+__all__ = ["apss_mean_curvature", "measure_mean_curvature", "mean_curvature"]

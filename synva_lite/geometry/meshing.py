@@ -97,3 +97,6 @@ def clean_mesh(mesh: trimesh.Trimesh, *, merge_tol: float = 1e-6) -> trimesh.Tri
 def euler_characteristic(mesh: trimesh.Trimesh) -> int:
     """``V - E + F`` counting unique edges."""
     return int(len(mesh.vertices) - len(mesh.edges_unique) + len(mesh.faces))
+
+
+__all__ = ["as_mesh", "marching_cubes", "clean_mesh", "euler_characteristic"]

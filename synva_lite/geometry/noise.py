@@ -134,3 +134,6 @@ def apply_noise(mesh: trimesh.Trimesh, rng, params: NoiseParams = NoiseParams(),
         if record is not None:
             record.append(dict(seed=seed, frequency=freq, amplitude=amp, reduction=a_r))
     return mesh
+
+
+__all__ = ["simplex_noise", "NoiseParams", "taubin", "apply_noise"]

@@ -50,6 +50,7 @@ def to_meshset(mesh: trimesh.Trimesh, *, snap_exponent: int | None = None) -> py
 
 
 def from_meshset(ms: pymeshlab.MeshSet) -> trimesh.Trimesh:
+    """The current mesh of a pymeshlab MeshSet as a trimesh (vertex order kept)."""
     m = ms.current_mesh()
     return as_mesh(m.vertex_matrix(), m.face_matrix())
 
@@ -92,3 +93,6 @@ def isotropic_remesh(mesh: trimesh.Trimesh, target_length: float, params: Remesh
                                             iterations=int(iterations), featuredeg=float(feature_angle),
                                             checksurfdist=False)
     return from_meshset(ms)
+
+
+__all__ = ["RemeshParams", "to_meshset", "from_meshset", "isotropic_remesh"]

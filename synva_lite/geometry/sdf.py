@@ -202,3 +202,6 @@ def dense_sdf(polylines, radii, params: SDFParams = SDFParams(), *, window=None)
     g = Grid(values=np.empty(tuple(shape)), origin=origin, voxel=h)
     g.values[...] = capsule_sdf(g.coordinates().reshape(-1, 3), polylines, radii).reshape(tuple(shape))
     return g
+
+
+__all__ = ["SDFParams", "Grid", "segment_distance", "capsule_sdf", "tight_box", "narrow_band_sdf", "dense_sdf"]

@@ -6,6 +6,7 @@ import numpy as np
 
 
 def tet_volumes(points, tets):
+    """Signed volumes (t,) of tetrahedra ``tets`` (t, 4) over ``points`` (n, 3); positive for right-handed order."""
     p = points[tets]
     return np.einsum("ij,ij->i", p[:, 1] - p[:, 0], np.cross(p[:, 2] - p[:, 0], p[:, 3] - p[:, 0])) / 6.0
 

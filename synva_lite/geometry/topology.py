@@ -92,6 +92,7 @@ def k_ring(adjacency: sp.csr_matrix, seeds, k: int) -> np.ndarray:
 
 
 def check_labels(labels, n_vertices: int, *, name: str = "labels") -> np.ndarray:
+    """Labels as an (n,) int8 array of 0/1/2, or a SynVAInputError naming ``name``."""
     lab = np.asarray(labels)
     if lab.shape != (n_vertices,):
         raise SynVAInputError(f"{name} must have one entry per vertex ({n_vertices}), got shape {lab.shape}")
@@ -101,3 +102,7 @@ def check_labels(labels, n_vertices: int, *, name: str = "labels") -> np.ndarray
     if bad.any():
         raise SynVAInputError(f"{name} must be in {{0, 1, 2}}, got values {sorted(set(lab[bad].tolist()))[:5]}")
     return lab.astype(np.int8)
+
+
+__all__ = ["boundary_edges", "edge_use_counts", "boundary_loops", "vertex_adjacency", "region_components",
+           "k_ring", "check_labels"]

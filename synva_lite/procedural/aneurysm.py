@@ -206,3 +206,6 @@ def generate_sac(ostium: Ostium, rng, params: AneurysmParams = AneurysmParams(),
     if not mesh.is_watertight:
         raise SynVAGenerationError("the aneurysm sac is not watertight")
     return Sac(mesh=mesh, center=center, radius=R, draws=draws)
+
+
+__all__ = ["AneurysmParams", "Sac", "stretched_sphere", "sac_offset", "generate_sac"]

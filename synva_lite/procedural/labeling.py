@@ -81,3 +81,6 @@ def make_consistent(faces, labels01) -> np.ndarray:
     touches = (A @ vessel) > 0
     lab[(lab == 1) & touches] = 2
     return lab
+
+
+__all__ = ["transfer_face_labels", "raycast_labels", "make_consistent"]

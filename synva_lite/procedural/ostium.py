@@ -231,3 +231,7 @@ def select_ostium(mesh, centerlines: Centerlines, params: OstiumParams = OstiumP
     if strategy == "bifurcation":
         return bifurcation_ostium(mesh, centerlines, curv, params)
     return curvature_ostium(mesh, centerlines, curv, params, u_side)
+
+
+__all__ = ["STRATEGIES", "OstiumParams", "Ostium", "bifurcation_ostium", "curvature_ostium", "CurvatureField",
+           "vessel_curvature", "select_ostium"]

@@ -179,3 +179,7 @@ def generate_vessel(seed: int = 0, params: VesselParams | None = None, *, attemp
         log.info("seed %s attempt %s: vessel rejected (%s)", seed, attempt, "; ".join(problems))
     raise SynVAGenerationError(
         f"no valid vessel for seed={seed} after {params.max_attempts} attempts; last problems: {problems}")
+
+
+__all__ = ["VesselParams", "HealthyVessel", "local_radius", "check_closed_surface", "mesh_centerlines",
+           "generate_vessel"]

@@ -35,11 +35,13 @@ def edge_features(x, idx):
 
 
 class EdgeConv(nn.Module):
+    """One EdgeConv layer: an MLP over (x_i, x_j - x_i) for the k nearest neighbours j, max-pooled."""
     def __init__(self, c_in: int, c_out: int):
         super().__init__()
         self.mlp = nn.Sequential(nn.Conv2d(2 * c_in, c_out, 1, bias=False), nn.BatchNorm2d(c_out), nn.LeakyReLU(0.2))
 
     def forward(self, x, idx):
+        """(B, C, N) features and (B, N, k) neighbour ids -> (B, C_out, N)."""
         return self.mlp(edge_features(x, idx)).max(dim=-1)[0]
 
 
@@ -61,6 +63,7 @@ class SegNet(nn.Module):
                                   nn.Conv1d(4 * w, n_classes, 1))
 
     def forward(self, x):
+        """(B, 6, N) coordinates and normals -> (B, 3, N) class logits."""
         N = x.shape[-1]
         idx = knn(x[:, :3], self.k)
         f1 = self.e1(x, idx)
