@@ -59,11 +59,12 @@ def ostium_ring(faces, labels, *, min_vertices: int = 3):
     Returns ``(ring, problems)``; ``ring`` is ``None`` when there are problems (no aneurysm vertex,
     several or open loops, a loop with non-ostium vertices, fewer than ``min_vertices``).
 
-    The ring holds exactly the ostium vertices that have a vessel neighbour. Generated samples have
-    no other ostium vertices (:func:`~synva_lite.procedural.labeling.make_consistent`), but a human
-    annotation can mark a few more one step inside the aneurysm (IntrA AN157, AN185, AN19 and AN55
-    each have one): they keep label 2 and are not on the ring, so ``len(ring)`` can be smaller than
-    the number of label-2 vertices.
+    The ring holds exactly the ostium vertices that have a vessel neighbour on an aneurysm face.
+    Other ostium vertices can exist: a human annotation may mark a few one step inside the
+    aneurysm (IntrA AN157, AN185, AN19 and AN55 each have one), and some P1 samples (10 of the 50 of
+    ``generate(root, 50, seed=0, healthy_fraction=0.1)``) have label-2 vertices off the boundary loop.
+    They keep label 2 and are not on the ring, so ``len(ring)`` can be smaller than the number of
+    label-2 vertices (P1's ostium frame uses every label-2 vertex, ``frame="labels"``).
     """
     labels = np.asarray(labels)
     if not (labels == 1).any():

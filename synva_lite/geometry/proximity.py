@@ -107,7 +107,8 @@ def closest_faces(points, vertices, faces, *, rtol: float = 1e-9) -> tuple[np.nd
     dv, _ = cKDTree(v[used]).query(p)
     cent = (v[f[:, 0]] + v[f[:, 1]] + v[f[:, 2]]) / 3.0
     rad = np.sqrt(np.max(np.stack([_dot(v[f[:, k]] - cent, v[f[:, k]] - cent) for k in range(3)], axis=1), axis=1))
-    slack = 1e-12 * float(np.ptp(v[used], axis=0).max() or 1.0)
+    extent = float(np.ptp(v[used], axis=0).max() or 1.0)
+    slack = 1e-12 * extent
     lists = cKDTree(cent).query_ball_point(p, dv + rad.max() + slack)
     counts = np.fromiter((len(x) for x in lists), np.int64, len(p))
     cand = np.fromiter((i for x in lists for i in x), np.int64, int(counts.sum()))
@@ -118,7 +119,7 @@ def closest_faces(points, vertices, faces, *, rtol: float = 1e-9) -> tuple[np.nd
     d2 = point_triangle_sqdist(p[owner], v[f[cand, 0]], v[f[cand, 1]], v[f[cand, 2]])
     best = np.full(len(p), np.inf)
     np.minimum.at(best, owner, d2)
-    tol = rtol * float(np.ptp(v[used], axis=0).max() or 1.0)
+    tol = rtol * extent
     tied = np.sqrt(d2) <= np.sqrt(best[owner]) + tol
     cand, owner, d2 = cand[tied], owner[tied], d2[tied]
     n = _cross(v[f[cand, 1]] - v[f[cand, 0]], v[f[cand, 2]] - v[f[cand, 0]])

@@ -185,11 +185,12 @@ def assemble_sample(vessel: HealthyVessel, sac_mesh, params: SampleParams, *, ti
     v, f, lab01 = cut_openings(mesh.vertices, mesh.faces, lab01, vessel.centerlines, params.assemble)
     timings["openings"] = time.perf_counter() - t
     problems = [f"before cuts: {p}" for p in closed_problems]
+    A = vertex_adjacency(f, len(v)) if sac_mesh is not None else None
     if sac_mesh is not None:
         # One sac region, around the ostium. A second one means the sac also surfaces elsewhere:
         # through the lumen and out of the opposite wall, or onto another branch. make_consistent
         # would quietly relabel it as vessel; the sample is rejected and regenerated instead.
-        n_sac, _ = region_components(vertex_adjacency(f, len(v)), np.asarray(lab01) == 1)
+        n_sac, _ = region_components(A, np.asarray(lab01) == 1)
         if n_sac != 1:
             problems.append(f"{n_sac} sac regions on the surface (expected 1): the sac reaches the vessel wall "
                             "away from the ostium (through the opposite wall or onto another branch)")
@@ -210,7 +211,6 @@ def assemble_sample(vessel: HealthyVessel, sac_mesh, params: SampleParams, *, ti
         return None, problems
     out = as_mesh(v, f)
     if sac_mesh is not None and params.assemble.neck_iterations > 0:
-        A = vertex_adjacency(f, len(v))
         mask = k_ring(A, np.flatnonzero(labels == 2), params.assemble.neck_rings)
         mask[np.unique(boundary_edges(f))] = False  # never move the openings
         taubin(out, iterations=params.assemble.neck_iterations, mask=mask)
