@@ -20,6 +20,7 @@ STAGES = {
     "bleb": 5,
     "assemble": 6,
     "sample": 7,
+    "tree": 8,
 }
 
 

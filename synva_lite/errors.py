@@ -21,6 +21,10 @@ class SynVAGenerationError(SynVAError, RuntimeError):
     """A procedural generation that failed after all of its retries."""
 
 
+class TreeExtractionError(SynVAError, RuntimeError):
+    """A vessel surface that could not be converted into a spline tree (the message says why)."""
+
+
 class SynVAFormatError(SynVAError, ValueError):
     """A sample folder (or file in it) that is missing or damaged."""
 
@@ -68,5 +72,5 @@ def check_interval(name: str, interval, lo=None, hi=None, *, lo_open=False, hi_o
     return (a, b)
 
 
-__all__ = ["SynVAError", "SynVAInputError", "SynVAGenerationError", "SynVAFormatError", "check_range",
+__all__ = ["SynVAError", "SynVAInputError", "SynVAGenerationError", "SynVAFormatError", "TreeExtractionError", "check_range",
            "check_int", "check_interval"]

@@ -160,7 +160,7 @@ def ply_xyz(rec) -> np.ndarray:
     return np.stack([rec["x"], rec["y"], rec["z"]], axis=1).astype(np.float64)
 
 
-def read_surface(path, *, name: str = "mesh", single_piece: bool = True):
+def read_surface(path, *, name: str = "mesh", single_piece: bool = True, repair: bool = False):
     """Vertices and triangles of a surface file (PLY, STL, OBJ, VTP, VTK ... through pyvista), checked.
 
     The one surface reader of synva_lite: the file's vertex order is kept, except that exact
@@ -176,6 +176,10 @@ def read_surface(path, *, name: str = "mesh", single_piece: bool = True):
     single_piece : bool
         Refuse a surface in several disconnected pieces (``False`` for parts such as a dome
         surface, whose pieces a caller checks itself).
+    repair : bool
+        Repair non-manifold edges and vertices first
+        (:func:`synva_lite.geometry.surface.repair_manifold`; it removes faces, so the vertex order
+        is not kept); by default such a surface is refused with an error.
 
     Returns
     -------
@@ -200,8 +204,12 @@ def read_surface(path, *, name: str = "mesh", single_piece: bool = True):
     faces = np.asarray(m.faces)
     if faces.size == 0:
         raise SynVAFormatError(f"{name}: {p} holds no triangles")
-    v, f, _ = prepare_surface(np.asarray(m.points, float), faces.reshape(-1, 4)[:, 1:], name=f"{name} ({p.name})",
-                              single_piece=single_piece)
+    v, f = np.asarray(m.points, float), faces.reshape(-1, 4)[:, 1:]
+    if repair:
+        from .geometry.surface import repair_manifold
+
+        v, f, _ = repair_manifold(v, f)
+    v, f, _ = prepare_surface(v, f, name=f"{name} ({p.name})", single_piece=single_piece)
     return v, f
 
 

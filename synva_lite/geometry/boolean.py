@@ -23,6 +23,35 @@ def _to_manifold(mesh: trimesh.Trimesh, name: str) -> manifold3d.Manifold:
     return m
 
 
+def hull_sweep(rings) -> trimesh.Trimesh:
+    """Union of the convex hulls of consecutive point sets: a swept solid through ``rings``.
+
+    Parameters
+    ----------
+    rings : sequence of ((m, 3) float, (k, 3) float) pairs
+        Each pair's convex hull is one piece (for a vessel: two consecutive cross-section rings).
+
+    Returns
+    -------
+    trimesh.Trimesh
+        The union (manifold3d), closed and outward-oriented, vertices in canonical order. Unlike a
+        loft through the rings it cannot self-intersect, whatever the rings' tilt; a concave ring
+        is filled to its hull over one step.
+    """
+    parts = [manifold3d.Manifold.hull_points(np.vstack([np.asarray(a, np.float32), np.asarray(b, np.float32)]))
+             for a, b in rings]
+    if not parts:
+        raise SynVAGenerationError("hull_sweep: no ring pairs")
+    out = manifold3d.Manifold.batch_boolean(parts, manifold3d.OpType.Add) if len(parts) > 1 else parts[0]
+    if out.is_empty():
+        raise SynVAGenerationError("hull_sweep: the union is empty")
+    mg = out.to_mesh()
+    verts = np.asarray(mg.vert_properties, dtype=np.float64)[:, :3]
+    tri = np.asarray(mg.tri_verts, dtype=np.int64)
+    verts, tri, _ = canonical_order(verts, tri, np.zeros(len(tri), np.int64))
+    return as_mesh(verts, tri)
+
+
 def union_with_provenance(meshes) -> tuple[trimesh.Trimesh, np.ndarray]:
     """Union of closed meshes; returns the mesh and, per face, the index of its source mesh.
 
@@ -79,4 +108,4 @@ def canonical_order(vertices, faces, face_data=None):
     return out + ((np.asarray(face_data)[forder],) if face_data is not None else ())
 
 
-__all__ = ["union_with_provenance", "canonical_order"]
+__all__ = ["hull_sweep", "union_with_provenance", "canonical_order"]

@@ -141,6 +141,40 @@ def prepare_surface(vertices, faces, *, name: str = "mesh", merge: bool = True, 
     return v2, f2, rep
 
 
+def repair_manifold(vertices, faces, *, passes: int = 3) -> tuple[np.ndarray, np.ndarray, int]:
+    """Remove non-manifold edges and split non-manifold vertices (pymeshlab), repeated until
+    :func:`prepare_surface` accepts the surface or ``passes`` are spent.
+
+    Real segments cut out of whole models (IntrA's generated vessels) often have a few edges shared
+    by three or four faces at their ragged cut ends; removing the fewest faces there (pymeshlab's
+    ``meshing_repair_non_manifold_edges``) leaves small holes that capping closes.
+
+    Returns
+    -------
+    vertices : (n', 3) float
+    faces : (m', 3) int
+    removed_faces : int
+        How many faces the repair removed.
+    """
+    import pymeshlab
+
+    v, f = check_arrays(vertices, faces)
+    v, f, _ = merge_duplicates(v, f)
+    ms = pymeshlab.MeshSet()
+    ms.add_mesh(pymeshlab.Mesh(v, f.astype(np.int32)))
+    for _ in range(passes):
+        cnt = edge_use_counts(np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]]))
+        if cnt.max() <= 2:
+            break
+        ms.meshing_repair_non_manifold_edges(method=0)
+        ms.meshing_repair_non_manifold_vertices(vertdispratio=0)
+        ms.meshing_remove_unreferenced_vertices()
+        ms.meshing_re_orient_faces_coherently()
+        m = ms.current_mesh()
+        v, f = m.vertex_matrix().astype(float), m.face_matrix().astype(np.int64)
+    return v, f, int(len(np.asarray(faces)) - len(f))
+
+
 def largest_piece(vertices, faces) -> tuple[np.ndarray, np.ndarray]:
     """The connected piece with the most faces (unused vertices dropped, order otherwise kept)."""
     v, f = check_arrays(vertices, faces)
@@ -163,7 +197,7 @@ def _capped_as_given(vertices, faces) -> trimesh.Trimesh:
     vv, ff = [v], [f]
     n = len(v)
     try:
-        loops = boundary_loops(f)
+        loops = boundary_loops(f, pinched=True)
     except SynVAInputError:
         loops = []
     for loop in loops:
@@ -214,5 +248,5 @@ def self_intersections(vertices, faces) -> int:
 
 
 
-__all__ = ["prepare_surface", "check_arrays", "merge_duplicates", "largest_piece", "SurfaceReport", "capped",
+__all__ = ["prepare_surface", "repair_manifold", "check_arrays", "merge_duplicates", "largest_piece", "SurfaceReport", "capped",
            "outward_sign", "signed_distance", "keep_component", "self_intersections"]

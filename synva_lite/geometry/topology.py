@@ -28,17 +28,83 @@ def edge_use_counts(edges) -> np.ndarray:
     return cnt[inv]
 
 
-def boundary_loops(faces) -> list[np.ndarray]:
+def _split_pinched_loops(be) -> list[np.ndarray]:
+    """Closed loops from boundary edges, each edge used once (pinch vertices allowed).
+
+    The directed edges are followed where they chain; where the faces' orientation is not
+    consistent (a directed chain ends), the walk continues along any unused boundary edge."""
+    out: dict = {}
+    both: dict = {}
+    for a, b in be:
+        a, b = int(a), int(b)
+        out.setdefault(a, []).append(b)
+        both.setdefault(a, []).append(b)
+        both.setdefault(b, []).append(a)
+    used: set = set()
+
+    def take(v):
+        for w in out.get(v, []) + both[v]:
+            key = (min(v, w), max(v, w))
+            if key not in used:
+                used.add(key)
+                return w
+        return None
+
+    loops = []
+    for start in sorted(both):
+        while True:
+            v = take(start)
+            if v is None:
+                break
+            loop = [start]
+            while v != start:
+                loop.append(v)
+                v = take(v)
+                if v is None:
+                    raise SynVAInputError("open boundary chain (boundary edges do not close into loops)")
+            # a walk through a pinch vertex twice is split into simple loops there
+            stack: list = []
+            where: dict = {}
+            for x in loop:
+                if x in where:
+                    k = where[x]
+                    sub = stack[k:]
+                    for y in sub[1:]:
+                        del where[y]
+                    del stack[k + 1:]
+                    if len(sub) >= 3:
+                        loops.append(np.array(sub, dtype=np.int64))
+                else:
+                    where[x] = len(stack)
+                    stack.append(x)
+            if len(stack) >= 3:
+                loops.append(np.array(stack, dtype=np.int64))
+    loops.sort(key=len, reverse=True)
+    return loops
+
+
+def boundary_loops(faces, *, pinched: bool = False) -> list[np.ndarray]:
     """Ordered boundary loops (list of vertex-id arrays), longest first.
+
+    Parameters
+    ----------
+    faces : (m, 3) int
+    pinched : bool
+        Accept boundary vertices where loops touch (more than one outgoing boundary edge, as on
+        raggedly cut real segments): the boundary is then split into closed loops by walking the
+        directed boundary edges, each used once, and a pinch vertex appears in several loops.
 
     Raises
     ------
     SynVAInputError
-        When a boundary vertex has more than one outgoing boundary edge (non-manifold boundary).
+        When a boundary vertex has more than one outgoing boundary edge and ``pinched`` is False,
+        or when the boundary edges do not close into loops.
     """
     be = boundary_edges(faces)
     if len(be) == 0:
         return []
+    if pinched:
+        return _split_pinched_loops(be)
     nxt = {}
     for a, b in be:
         if a in nxt:

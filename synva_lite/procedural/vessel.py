@@ -110,8 +110,11 @@ def check_closed_surface(mesh: trimesh.Trimesh) -> list[str]:
 
 
 def mesh_centerlines(centerlines: Centerlines, params: VesselParams, noise_rng, timings: dict,
-                     draws: dict) -> trimesh.Trimesh:
-    """Mesh given centerlines: SDF, marching cubes, cleaning, noise, remeshing (stages timed)."""
+                     draws: dict, *, reference_radius: float | None = None) -> trimesh.Trimesh:
+    """Mesh given centerlines: SDF, marching cubes, cleaning, noise, remeshing (stages timed).
+
+    ``reference_radius`` (default: the first branch's radius) sets the noise frequency and the
+    remeshing edge length; trees with thin distal branches pass a smaller one."""
     t = time.perf_counter()
     grid = narrow_band_sdf(centerlines.points, centerlines.radii, params.sdf)
     timings["sdf"] = time.perf_counter() - t
@@ -120,7 +123,7 @@ def mesh_centerlines(centerlines: Centerlines, params: VesselParams, noise_rng, 
     timings["marching_cubes"] = time.perf_counter() - t
     t = time.perf_counter()
     rec: list = []
-    r0 = float(centerlines.radii[0])
+    r0 = float(centerlines.radii[0]) if reference_radius is None else float(reference_radius)
     apply_noise(mesh, noise_rng, params.noise, reference_radius=r0,
                 local_radius=local_radius(mesh.vertices, centerlines), record=rec)
     draws["noise"] = rec

@@ -1,13 +1,21 @@
-"""Vessel trees: rooted binary spline trees (the representation SynVA-V1 learns), built from
-centerline graphs, with the per-tree features the metrics compare.
+"""Vessel trees: rooted binary spline trees (the representation SynVA-V1 learns), their conversions
+from and to surfaces, and the per-tree features the metrics compare.
 
-Mesh-to-tree extraction and tree-to-mesh reconstruction are not built yet (issue "Vessel trees").
+- :func:`from_mesh`: surface to tree without VMTK (voxel skeleton, the paper's pruning, cut-plane
+  rings), :mod:`synva_lite.trees.extract`;
+- :func:`to_mesh`: tree to surface (rings, hull sweep, union, local smoothing, screened Poisson),
+  :mod:`synva_lite.trees.mesh`;
+- :func:`from_centerlines`: the ground-truth tree of a P1 vessel; procedural multi-bifurcation trees
+  are :func:`synva_lite.procedural.tree.generate_tree`.
 """
 
 from .build import from_centerlines, tree_from_graph
+from .extract import ExtractParams, TreeExtractionError, from_mesh
 from .features import FEATURE_NAMES, tree_features
+from .mesh import MeshParams, to_mesh
 from .rings import fit_ring, ring_points, ring_radius
 from .tree import N_CHANNELS, TreeStats, VesselTree, load_tree
 
 __all__ = ["VesselTree", "TreeStats", "load_tree", "N_CHANNELS", "from_centerlines", "tree_from_graph",
+           "from_mesh", "ExtractParams", "TreeExtractionError", "to_mesh", "MeshParams",
            "tree_features", "FEATURE_NAMES", "fit_ring", "ring_points", "ring_radius"]

@@ -1,0 +1,455 @@
+"""Mesh to spline tree without VMTK (paper, Appendix "SynVA-V1", "Data Pre-processing").
+
+The paper extracts centerlines with VMTK's ``vmtknetworkextraction`` (it failed on 40 of its 100
+test vessels and does not install on our Python). :func:`from_mesh` replaces it by a voxel
+skeleton (:mod:`synva_lite.geometry.skeleton`) and then follows the paper's steps:
+
+1. **Voxelise** the surface with open ends capped, at ``pitch = r_min / voxels_per_radius``; the
+   smallest radius is estimated from the openings (their loop radius) and from ``2 V / A`` (exact
+   for a long tube), so thin branches get enough voxels; the grid is capped at ``max_voxels``.
+2. **Skeletonise** (scikit-image) and take radii from the distance transform; keep the largest
+   connected skeleton piece.
+3. **Prune** spurious branches with the paper's length filter. A terminal branch (an end to a
+   junction) is kept when its *reach* beyond the parent wall, ``length + r_tip - r_junction``,
+   exceeds ``prune_terminal`` (1.0) local radii: a wall bump's skeleton spur runs from the centre to
+   the wall and has reach about 0. Junction-to-junction branches shorter than ``prune_internal``
+   (0.30) local radii are contracted (the paper's bifurcation-point merging). Cycles (touching
+   vessels) are broken at their thinnest branch.
+4. **Resample** each smoothed branch with node spacing ``spacing`` local radii, ``dense_spacing``
+   within ``dense_zone`` radii of a junction and where the radius changes faster than
+   ``radius_change`` per unit length.
+5. **Cross-sections**: cut the surface with the plane through each node orthogonal to the local
+   tangent (:func:`trimesh.intersections.mesh_plane`), keep the contour component closest to the
+   node, order its points by angle in the plane's own basis, drop radial outliers (``outlier_mad``
+   scaled MADs), resample to ``ring_points`` at equal arc length and fit the periodic cubic
+   B-spline. The node moves to the contour's area centroid and the cut is repeated
+   (``refine_iterations``): that puts the centerline at sub-voxel accuracy. Where no sensible
+   contour exists (junction nodes, where the plane cuts several branches) the ring is the circle of
+   the distance-transform radius; their number is recorded in ``meta["circle_rings"]``.
+6. **Open ends**: an end node near an opening is extended to the opening's centre, whose ring is
+   the opening's boundary loop.
+7. **The tree**: :func:`synva_lite.trees.build.tree_from_graph` (nodes with more than two children
+   binarised, the root at the midpoint of the longest path, pre-order).
+
+A case that cannot be converted raises :class:`TreeExtractionError` with the reason.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+import trimesh
+from scipy.ndimage import gaussian_filter1d
+from scipy.spatial import cKDTree
+
+from ..errors import SynVAInputError, TreeExtractionError, check_int, check_range
+from ..geometry.skeleton import inside_voxels, skeleton_graph
+from ..geometry.surface import capped, largest_piece
+from .build import circle_ring, tree_from_graph
+from .network import openings_of, path_length, prune_skeleton, voxel_pitch
+from .sections import area_centroid, cross_section, resample_closed
+from .tree import VesselTree
+
+
+@dataclass(frozen=True)
+class ExtractParams:
+    """Settings of :func:`from_mesh` (see the module docstring for each step).
+
+    Attributes
+    ----------
+    voxels_per_radius : float
+        Voxels across the smallest radius (4).
+    max_voxels : int
+        Largest grid (bounding box) in voxels; the pitch grows to stay under it.
+    prune_terminal : float
+        Terminal branches need a reach above this many local radii (paper: 1.0).
+    prune_internal : float
+        Junction-to-junction branches shorter than this many local radii are contracted (paper: 0.30).
+    spacing, dense_spacing : float
+        Node spacing in local radii, normal and near junctions or radius changes.
+    dense_zone : float
+        Radii from a junction within which ``dense_spacing`` applies.
+    radius_change : float
+        ``|dr/ds|`` above which ``dense_spacing`` applies.
+    smoothing : float
+        Gaussian smoothing of the voxel path, sigma in local radii.
+    ring_points : int
+        Contour points per cross-section before the spline fit.
+    outlier_mad : float
+        Contour points further than this many scaled MADs from the median radius are dropped.
+    refine_iterations : int
+        Re-centring passes (node to contour centroid, then re-cut).
+    open_end_snap : float
+        An end node within this many radii of an opening's centre is extended to it.
+    """
+
+    voxels_per_radius: float = 4.0
+    max_voxels: int = 8_000_000
+    prune_terminal: float = 1.0
+    prune_internal: float = 0.30
+    spacing: float = 1.0
+    dense_spacing: float = 0.5
+    dense_zone: float = 1.5
+    radius_change: float = 0.1
+    smoothing: float = 0.5
+    ring_points: int = 48
+    outlier_mad: float = 3.0
+    refine_iterations: int = 2
+    open_end_snap: float = 2.5
+
+    def __post_init__(self):
+        check_range("voxels_per_radius", self.voxels_per_radius, 1.0)
+        check_int("max_voxels", self.max_voxels, 1000)
+        check_range("prune_terminal", self.prune_terminal, 0.0)
+        check_range("prune_internal", self.prune_internal, 0.0)
+        check_range("spacing", self.spacing, 0.0, lo_open=True)
+        check_range("dense_spacing", self.dense_spacing, 0.0, lo_open=True)
+        check_range("dense_zone", self.dense_zone, 0.0)
+        check_range("radius_change", self.radius_change, 0.0, lo_open=True)
+        check_range("smoothing", self.smoothing, 0.0)
+        check_int("ring_points", self.ring_points, 8)
+        check_range("outlier_mad", self.outlier_mad, 0.0, lo_open=True)
+        check_int("refine_iterations", self.refine_iterations, 0)
+        check_range("open_end_snap", self.open_end_snap, 0.0)
+
+
+# ---- nodes along the branches ---------------------------------------------------------------------
+
+def _resample_branch(points, radius, params: ExtractParams, dense_a: bool, dense_b: bool):
+    """Arc-length positions of the nodes along one branch (both ends included)."""
+    s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))]
+    L = s[-1]
+    if L <= 0:
+        return np.array([0.0])
+    drds = np.abs(np.gradient(radius, s)) if len(s) > 2 else np.zeros(len(s))
+    steps, pos = [], 0.0
+    while pos < L:
+        r = float(np.interp(pos, s, radius))
+        near = (dense_a and pos < params.dense_zone * r) or (dense_b and L - pos < params.dense_zone * r)
+        fast = float(np.interp(pos, s, drds)) > params.radius_change
+        h = (params.dense_spacing if (near or fast) else params.spacing) * r
+        steps.append(max(h, 1e-9))
+        pos += steps[-1]
+    cum = np.r_[0.0, np.cumsum(steps)]  # cum[-1] >= L
+    if len(cum) > 2 and abs(L / cum[-2] - 1) < abs(L / cum[-1] - 1):
+        cum = cum[:-1]  # stretching the last full step beats shrinking all of them
+    q = cum * (L / cum[-1])
+    return np.clip(q, 0.0, L)
+
+
+# ---- the whole pipeline ---------------------------------------------------------------------------
+
+def from_mesh(mesh, params: ExtractParams | None = None, *, name: str = "mesh") -> VesselTree:
+    """The spline tree of a vessel surface.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh, (vertices, faces) or path
+        Closed or open (open ends are capped for voxelisation); the largest connected piece is used.
+    params : ExtractParams, optional
+    name : str
+        Used in messages and stored as ``meta["source"]``.
+
+    Returns
+    -------
+    VesselTree
+        ``meta`` holds the pitch, pruning counts, the circle-ring count and per-stage ``timings``.
+
+    Raises
+    ------
+    TreeExtractionError
+        With the reason, when the surface cannot be converted.
+    """
+    params = ExtractParams() if params is None else params
+    if not isinstance(params, ExtractParams):
+        raise SynVAInputError(f"params must be an ExtractParams, got {type(params).__name__}")
+    timings: dict = {}
+    t0 = time.perf_counter()
+    if isinstance(mesh, trimesh.Trimesh):
+        v, f = np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int64)
+    elif isinstance(mesh, (tuple, list)) and len(mesh) == 2:
+        v, f = np.asarray(mesh[0], float), np.asarray(mesh[1], np.int64)
+    else:
+        from ..io import read_surface
+
+        v, f = read_surface(mesh, name=name, single_piece=False, repair=True)
+        name = str(mesh) if name == "mesh" else name
+    from ..geometry.surface import prepare_surface, repair_manifold
+
+    v, f, removed = repair_manifold(v, f)
+    v, f, _ = prepare_surface(v, f, name=name, single_piece=False)
+    v, f = largest_piece(v, f)
+    surface = trimesh.Trimesh(v, f, process=False)
+    closed = capped(v, f)
+    openings = openings_of(v, f, 2.0 * abs(closed.volume) / closed.area)
+    if not closed.is_watertight:
+        raise TreeExtractionError(f"{name}: not watertight after capping its {len(openings)} openings")
+    pitch, r_min = voxel_pitch(closed, openings, params)
+    timings["prepare"] = time.perf_counter() - t0
+
+    t = time.perf_counter()
+    grid = inside_voxels(closed, pitch)
+    timings["voxelise"] = time.perf_counter() - t
+    t = time.perf_counter()
+    skel = skeleton_graph(grid)
+    timings["skeleton"] = time.perf_counter() - t
+    if len(skel.points) < 3:
+        raise TreeExtractionError(f"{name}: the skeleton has {len(skel.points)} voxels (pitch {pitch:.3g} too coarse?)")
+
+    t = time.perf_counter()
+    report: dict = {}
+    bg = prune_skeleton(skel, params, report)
+    deg = bg.degree()
+    node_pos = np.array([skel.points[vox].mean(axis=0) for vox in bg.node_voxels])
+    node_r = np.array([skel.radius[vox].max() for vox in bg.node_voxels])
+    # contract short junction-to-junction branches (union-find over event nodes)
+    uf = list(range(len(node_pos)))
+
+    def find(i):
+        while uf[i] != i:
+            uf[i] = uf[uf[i]]
+            i = uf[i]
+        return i
+
+    branches = []
+    for a, b, path in bg.branches:
+        L = path_length(skel.points[path])
+        if deg[a] >= 3 and deg[b] >= 3 and L < params.prune_internal * max(node_r[a], node_r[b]):
+            uf[find(a)] = find(b)
+            report["junctions_merged"] = report.get("junctions_merged", 0) + 1
+        else:
+            branches.append((a, b, path))
+    roots = sorted({find(i) for i in range(len(node_pos))})
+    for rt in roots:
+        members = [i for i in range(len(node_pos)) if find(i) == rt]
+        node_pos[rt] = node_pos[members].mean(axis=0)
+    branches = [(find(a), find(b), p) for a, b, p in branches]
+    if not branches:
+        raise TreeExtractionError(f"{name}: the skeleton reduced to a single point (a blob, not a vessel)")
+    deg2 = np.zeros(len(node_pos), int)
+    for a, b, _ in branches:
+        deg2[a] += 1
+        deg2[b] += 1
+    timings["graph"] = time.perf_counter() - t
+
+    # nodes: event nodes first, then the interior nodes of each branch
+    t = time.perf_counter()
+    positions = [node_pos[i] for i in range(len(node_pos))]
+    radius = [float(node_r[i]) for i in range(len(node_pos))]
+    kind = ["junction" if deg2[i] >= 3 else "end" for i in range(len(node_pos))]
+    tangent = [None] * len(node_pos)
+    edges = []
+    chains = []
+    used_nodes = set()
+    for a, b, path in branches:
+        used_nodes.update((a, b))
+        pts = skel.points[path].copy()
+        pts[0], pts[-1] = node_pos[a], node_pos[b]
+        rr = skel.radius[path]
+        sig = params.smoothing * float(np.median(rr)) / pitch
+        if sig > 0 and len(pts) > 4:
+            sm = gaussian_filter1d(pts, sig, axis=0, mode="nearest")
+            w = np.minimum(np.arange(len(pts)), np.arange(len(pts))[::-1]) / max(sig, 1e-9)
+            w = np.clip(w, 0, 1)[:, None]
+            pts = w * sm + (1 - w) * pts
+            rr = gaussian_filter1d(rr, sig, mode="nearest")
+        s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))]
+        q = _resample_branch(pts, rr, params, deg2[a] >= 3, deg2[b] >= 3)
+        qp = np.stack([np.interp(q, s, pts[:, d]) for d in range(3)], axis=1)
+        qr = np.interp(q, s, rr)
+        ids = [a]
+        for j in range(1, len(q) - 1):
+            positions.append(qp[j])
+            radius.append(float(qr[j]))
+            kind.append("chain")
+            tangent.append(None)
+            ids.append(len(positions) - 1)
+        ids.append(b)
+        for i, j in zip(ids[:-1], ids[1:]):
+            edges.append((i, j))
+        # the junction zone: nodes within dense_zone radii (by arc length) of a junction
+        zone = np.array([(deg2[a] >= 3 and q[k] < params.dense_zone * node_r[a])
+                         or (deg2[b] >= 3 and q[-1] - q[k] < params.dense_zone * node_r[b]) for k in range(len(q))])
+        chains.append((a, b, ids, q, zone))
+        for k, i in enumerate(ids):  # end tangents point along the branch away from the node
+            if tangent[i] is None or kind[i] == "end":
+                nb = ids[1] if k == 0 else ids[-2] if k == len(ids) - 1 else None
+                if nb is not None and kind[i] == "end":
+                    tangent[i] = positions[i] - positions[nb]
+    positions = np.asarray(positions, float)
+    # open ends: extend an end node to a nearby opening's centre
+    ring_override = {}
+    for o in openings:
+        ends = [i for i in range(len(node_pos)) if kind[i] == "end" and i in used_nodes]
+        if not ends:
+            break
+        d = np.array([np.linalg.norm(positions[i] - o["center"]) for i in ends])
+        i = ends[int(np.argmin(d))]
+        if d.min() <= params.open_end_snap * max(radius[i], o["radius"]):
+            gap = o["center"] - positions[i]
+            L = float(np.linalg.norm(gap))
+            nstep = int(np.floor(L / (params.spacing * o["radius"])))
+            new = []
+            for k in range(1, nstep + 1):
+                fr = k / (nstep + 1)
+                positions = np.vstack([positions, positions[i] + fr * gap])
+                radius.append(float((1 - fr) * radius[i] + fr * o["radius"]))
+                kind.append("chain")
+                tangent.append(None)
+                new.append(len(positions) - 1)
+            # re-wire: the old end becomes a chain node, the opening centre the new end
+            positions = np.vstack([positions, o["center"]])
+            radius.append(o["radius"])
+            kind.append("end")
+            tangent.append(o["normal"])
+            ring_override[len(positions) - 1] = o["points"]
+            chain = [i] + new + [len(positions) - 1]
+            for x, y in zip(chain[:-1], chain[1:]):
+                edges.append((x, y))
+            kind[i] = "chain"
+            report["openings_joined"] = report.get("openings_joined", 0) + 1
+    n = len(positions)
+    nbrs = [[] for _ in range(n)]
+    for a, b in edges:
+        nbrs[a].append(b)
+        nbrs[b].append(a)
+    keep = np.array([len(nb) > 0 for nb in nbrs])
+    timings["nodes"] = time.perf_counter() - t
+
+    # cross-sections, with re-centring
+    t = time.perf_counter()
+    kd = cKDTree(surface.vertices)
+    radius = np.asarray(radius)
+    rings = [None] * n
+    circle = 0
+
+    def node_tangent(i):
+        nb = nbrs[i]
+        if kind[i] == "end" and tangent[i] is not None:
+            tt = np.asarray(tangent[i], float)
+        elif len(nb) == 2:
+            tt = positions[nb[0]] - positions[nb[1]]
+            # orient consistently along the chain (either direction is the same plane)
+        elif len(nb) == 1:
+            tt = positions[i] - positions[nb[0]]
+        else:  # junction: the widest neighbour's direction
+            w = max(nb, key=lambda j: (radius[j], -j))
+            tt = positions[w] - positions[i]
+        nrm = np.linalg.norm(tt)
+        return tt / nrm if nrm > 0 else np.array([0.0, 0.0, 1.0])
+
+    in_zone = np.zeros(n, bool)
+    for _, _, ids, _, zone in chains:
+        in_zone[np.asarray(ids)[1:-1][zone[1:-1]]] = True
+
+    def cut(i, strict):
+        tt = node_tangent(i)
+        c = cross_section(surface, kd, positions[i], tt, radius[i], params)
+        if c is None:
+            return None, None
+        ctr, area = area_centroid(c, tt)
+        r_eq = np.sqrt(area / np.pi)
+        lo, hi = (0.6, 1.5) if strict else (0.5, 2.0)
+        if not (lo * radius[i] <= r_eq <= hi * radius[i] + 2 * pitch):
+            return None, None
+        if np.linalg.norm(ctr - positions[i]) > (0.5 if strict else 1.0) * radius[i]:
+            return None, None
+        return c, ctr
+
+    for _ in range(params.refine_iterations):  # re-centre the nodes outside junction zones
+        new_pos = positions.copy()
+        for i in range(n):
+            if keep[i] and kind[i] == "chain" and not in_zone[i]:
+                _, ctr = cut(i, False)
+                if ctr is not None:
+                    new_pos[i] = ctr
+        positions = new_pos
+    # bifurcation points: where the incident branches' reliable directions meet (least squares)
+    for j in np.flatnonzero(deg2 >= 3):
+        rows, rhs = [], []
+        for a, b, ids, q, zone in chains:
+            for end, seq in ((a, ids), (b, ids[::-1])):
+                if end != j:
+                    continue
+                zs = zone if seq is ids else zone[::-1]
+                rel = [seq[k] for k in range(1, len(seq) - 1) if not zs[k]][:2]
+                if len(rel) < 2:
+                    continue
+                d = positions[rel[0]] - positions[rel[-1]]
+                d /= np.linalg.norm(d)
+                P = np.eye(3) - np.outer(d, d)
+                rows.append(P)
+                rhs.append(P @ positions[rel[0]])
+        if len(rows) >= 2:
+            M = np.sum(rows, axis=0) + 1e-3 * np.eye(3)
+            x = np.linalg.solve(M, np.sum(rhs, axis=0) + 1e-3 * positions[j])
+            if np.linalg.norm(x - positions[j]) <= 2.0 * radius[j]:
+                positions[j] = x
+                report["junctions_refitted"] = report.get("junctions_refitted", 0) + 1
+    # junction-zone nodes on the straight line from the junction to the first reliable node
+    for a, b, ids, q, zone in chains:
+        for end, seq, qs, zs in ((a, ids, q, zone), (b, ids[::-1], q[-1] - q[::-1], zone[::-1])):
+            if deg2[end] < 3:
+                continue
+            rel = [k for k in range(1, len(seq) - 1) if not zs[k]]
+            if not rel:
+                continue
+            k1 = rel[0]
+            p0, p1 = positions[end], positions[seq[k1]]
+            # a quadratic Bezier from the junction that meets the first reliable node along its tangent
+            nxt = positions[seq[rel[1]]] if len(rel) > 1 else p1 + (p1 - p0)
+            d = p1 - nxt
+            d = d / max(np.linalg.norm(d), 1e-12)
+            ctrl = p1 + 0.5 * np.linalg.norm(p1 - p0) * d
+            for k in range(1, k1):
+                u = qs[k] / qs[k1]
+                positions[seq[k]] = (1 - u) ** 2 * p0 + 2 * u * (1 - u) * ctrl + u ** 2 * p1
+    for i in range(n):
+        if keep[i] and kind[i] != "junction" and i not in ring_override:
+            c, _ = cut(i, bool(in_zone[i]))
+            if c is not None:
+                rings[i] = c
+    for i, pts in ring_override.items():
+        rings[i] = resample_closed(pts, params.ring_points)
+    for i in range(n):
+        if keep[i] and rings[i] is None:
+            rings[i] = circle_ring(positions[i], node_tangent(i), radius[i], params.ring_points)
+            circle += 1
+    timings["sections"] = time.perf_counter() - t
+
+    t = time.perf_counter()
+    idx = np.flatnonzero(keep)
+    remap = -np.ones(n, int)
+    remap[idx] = np.arange(len(idx))
+    e = np.array([(remap[a], remap[b]) for a, b in edges])
+    e = np.unique(np.sort(e[e[:, 0] != e[:, 1]], axis=1), axis=0)
+    if len(e) != len(idx) - 1:  # a parallel pair of short branches left a cycle: keep the shortest tree
+        import networkx as nx
+
+        G = nx.Graph()
+        G.add_nodes_from(range(len(idx)))
+        G.add_weighted_edges_from((int(a), int(b), float(np.linalg.norm(positions[idx[a]] - positions[idx[b]])))
+                                  for a, b in e)
+        if not nx.is_connected(G):
+            raise TreeExtractionError(f"{name}: the centerline graph fell apart into pieces")
+        e = np.array(sorted(nx.minimum_spanning_tree(G).edges()))
+        report["cycles_broken"] = report.get("cycles_broken", 0) + 1
+    meta = {"source": name, "extractor": "voxel skeleton", "repair_removed_faces": removed, "pitch": float(pitch), "r_min_estimate": float(r_min),
+            "voxels": int(grid.inside.size), "openings": len(openings), "circle_rings": circle,
+            "bifurcations": int((deg2 >= 3).sum()), **report}
+    try:
+        tree = tree_from_graph(positions[idx], e, [rings[i] for i in idx], meta=meta)
+    except SynVAInputError as exc:
+        raise TreeExtractionError(f"{name}: {exc}") from None
+    timings["tree"] = time.perf_counter() - t
+    timings["total"] = time.perf_counter() - t0
+    tree.meta["timings"] = {k: round(float(x), 4) for k, x in timings.items()}
+    problems = tree.validate()
+    if problems:
+        raise TreeExtractionError(f"{name}: invalid tree: " + "; ".join(problems))
+    return tree
+
+
+__all__ = ["from_mesh", "ExtractParams", "TreeExtractionError"]

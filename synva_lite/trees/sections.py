@@ -1,0 +1,107 @@
+"""Cross-sections of a vessel surface by planes orthogonal to its centerline (the rings of the
+spline tree, paper "Data Pre-processing": cut, keep the component closest to the centerline point,
+order in the plane's own basis, remove radial outliers).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import trimesh
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+
+
+def plane_basis_along(t):
+    """``(e1, e2)`` spanning the plane orthogonal to the unit vector ``t``; ``e1`` is the projection
+    of +z (of +x when ``t`` is along z), so neighbouring cuts share their start direction."""
+    ref = np.array([0.0, 0.0, 1.0])
+    e1 = ref - (ref @ t) * t
+    if np.linalg.norm(e1) < 1e-6:
+        e1 = np.cross(t, [1.0, 0.0, 0.0])
+    e1 /= np.linalg.norm(e1)
+    return e1, np.cross(t, e1)
+
+
+def cross_section(mesh, kd, center, tangent, r_guess, params):
+    """The contour of the plane cut through ``center`` orthogonal to ``tangent``, or None.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+    kd : scipy.spatial.cKDTree
+        Of ``mesh.vertices`` (only faces within ``3 r_guess`` of ``center`` are cut).
+    center, tangent : (3,) float
+    r_guess : float
+        The local radius.
+    params : ExtractParams
+        ``outlier_mad`` and ``ring_points``.
+
+    Returns
+    -------
+    (ring_points, 3) float or None
+        The component closest to ``center``, ordered by angle, radial outliers removed, resampled
+        at equal arc length.
+    """
+    idx = kd.query_ball_point(center, 3.0 * r_guess)
+    if len(idx) < 3:
+        return None
+    vmask = np.zeros(len(mesh.vertices), bool)
+    vmask[idx] = True
+    fmask = vmask[mesh.faces].any(axis=1)
+    sub = trimesh.Trimesh(mesh.vertices, mesh.faces[fmask], process=False)
+    seg = trimesh.intersections.mesh_plane(sub, tangent, center)
+    if len(seg) < 3:
+        return None
+    # connected components of the segments (shared end points)
+    ends = seg.reshape(-1, 3)
+    key = np.round(ends / (1e-7 * r_guess)).astype(np.int64)
+    _, inv = np.unique(key, axis=0, return_inverse=True)
+    inv = inv.reshape(-1, 2)
+    m = int(inv.max()) + 1
+    k, lab = connected_components(coo_matrix((np.ones(len(inv)), (inv[:, 0], inv[:, 1])), shape=(m, m)),
+                                  directed=False)
+    pts_of = [ends.reshape(-1, 2, 3)[lab[inv[:, 0]] == c].reshape(-1, 3) for c in range(k)]
+    dist = [np.linalg.norm(p.mean(axis=0) - center) for p in pts_of]
+    p = pts_of[int(np.argmin(dist))]
+    p = p[np.unique(np.round(p / (1e-7 * r_guess)).astype(np.int64), axis=0, return_index=True)[1]]
+    if len(p) < 6:
+        return None
+    e1, e2 = plane_basis_along(tangent)
+    c = p.mean(axis=0)
+    rel = p - c
+    ang = np.arctan2(rel @ e2, rel @ e1)
+    p = p[np.argsort(ang, kind="stable")]
+    rad = np.linalg.norm(p - c, axis=1)
+    med = np.median(rad)
+    mad = 1.4826 * np.median(np.abs(rad - med)) + 1e-3 * med
+    p = p[np.abs(rad - med) <= params.outlier_mad * mad]
+    if len(p) < 6:
+        return None
+    return resample_closed(p, params.ring_points)
+
+
+def resample_closed(p, n):
+    """``n`` points at equal arc length along the closed polygon ``p`` (m, 3)."""
+    q = np.vstack([p, p[:1]])
+    s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(q, axis=0), axis=1))]
+    u = np.arange(n) / n * s[-1]
+    return np.stack([np.interp(u, s, q[:, d]) for d in range(3)], axis=1)
+
+
+def area_centroid(p, tangent):
+    """Area centroid of a closed planar polygon (3-D points, plane normal ``tangent``) and its area."""
+    e1, e2 = plane_basis_along(tangent)
+    o = p.mean(axis=0)
+    x, y = (p - o) @ e1, (p - o) @ e2
+    xn, yn = np.roll(x, -1), np.roll(y, -1)
+    cross = x * yn - xn * y
+    A = cross.sum() / 2.0
+    if abs(A) < 1e-12:
+        return o, 0.0
+    cx = ((x + xn) * cross).sum() / (6 * A)
+    cy = ((y + yn) * cross).sum() / (6 * A)
+    return o + cx * e1 + cy * e2, abs(A)
+
+
+
+__all__ = ["cross_section", "area_centroid", "resample_closed", "plane_basis_along"]
