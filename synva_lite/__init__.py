@@ -14,7 +14,7 @@ import logging
 
 __version__ = "0.1.0"
 
-from .errors import SynVAError, SynVAFormatError, SynVAGenerationError, SynVAInputError  # noqa: E402
+from .errors import SynVAError, SynVAFormatError, SynVAGenerationError, SynVAInputError, TreeExtractionError  # noqa: E402
 from .params import override  # noqa: E402
 from .procedural.vessel import HealthyVessel, VesselParams, generate_vessel  # noqa: E402
 
@@ -35,5 +35,5 @@ def __getattr__(name):  # lazy: keep `import synva_lite` light
 
 
 __all__ = ["__version__", "generate_vessel", "VesselParams", "HealthyVessel", "override", "SynVAError",
-           "SynVAInputError", "SynVAGenerationError", "SynVAFormatError", "generate_sample", "SampleParams",
+           "SynVAInputError", "SynVAGenerationError", "SynVAFormatError", "TreeExtractionError", "generate_sample", "SampleParams",
            "SynVASample", "load_sample", "compute_morphology", "Morphology"]

@@ -178,6 +178,39 @@ def _cmd_segment_eval(args):
     print(json.dumps({k: rep[k] for k in ("iou", "miou", "accuracy", "samples")}, indent=2))
 
 
+def _cmd_trees_extract(args):
+    from .trees.batch import extract_directory
+
+    r = extract_directory(args.src, args.out)
+    print(f"trees: {r['ok']} converted, {r['failed']} failed -> {r['index']}")
+    if r["failed"]:
+        import pandas as pd
+
+        idx = pd.read_parquet(r["index"])
+        for _, row in idx[idx.status != "ok"].iterrows():
+            print(f"  {row.case}: {row.reason}")
+    return 0 if r["ok"] else 1
+
+
+def _cmd_trees_mesh(args):
+    from .io import write_ply_atomic
+    from .trees import load_tree, to_mesh
+
+    rep: dict = {}
+    m = to_mesh(load_tree(args.tree), cut_ends=args.cut_ends, report=rep)
+    write_ply_atomic(args.out, m.vertices, m.faces)
+    stages = ", ".join(f"{k} {v:.2f} s" for k, v in rep["timings"].items())
+    print(f"wrote {args.out}: {len(m.vertices)} vertices, {len(m.faces)} faces ({stages})")
+
+
+def _cmd_trees_generate(args):
+    from .trees.batch import generate_directory
+
+    r = generate_directory(args.n, args.out, seed=args.seed, meshes=not args.no_meshes)
+    print(f"trees: {r['ok']} generated, {r['failed']} failed -> {r['index']}")
+    return 0 if r["ok"] else 1
+
+
 def build_parser() -> argparse.ArgumentParser:
     """The ``synva`` argument parser (every sub-command wraps one library function)."""
     ap = argparse.ArgumentParser(prog="synva", description="synva_lite: synthetic vessels with aneurysms")
@@ -271,6 +304,24 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--generated", action="store_true", help="IntrA: also the automatically generated segments")
     p.add_argument("--exclude", nargs="*", default=None, help="AneuX: case ids to exclude")
     p.set_defaults(func=_cmd_convert)
+
+    p = sub.add_parser("trees", help="vessel trees: extract from meshes, mesh a tree, generate procedural trees")
+    tsub = p.add_subparsers(dest="action", required=True)
+    e = tsub.add_parser("extract", help="spline trees of a surface file or of every surface in a folder")
+    e.add_argument("src", help="surface file or folder (.ply .stl .obj .vtp .vtk, searched recursively)")
+    e.add_argument("--out", required=True, help="folder for <case>.npz and index.parquet (status, reason)")
+    e.set_defaults(func=_cmd_trees_extract)
+    e = tsub.add_parser("mesh", help="reconstruct the surface of a tree file")
+    e.add_argument("tree", help="a .npz tree")
+    e.add_argument("--out", required=True, help="output PLY")
+    e.add_argument("--cut-ends", action="store_true", help="cut the open ends flat (one opening per end)")
+    e.set_defaults(func=_cmd_trees_mesh)
+    e = tsub.add_parser("generate", help="procedural multi-bifurcation trees with ground truth")
+    e.add_argument("--n", type=int, required=True)
+    e.add_argument("--out", required=True)
+    e.add_argument("--seed", type=int, default=0)
+    e.add_argument("--no-meshes", action="store_true", help="write the trees only, not their surfaces")
+    e.set_defaults(func=_cmd_trees_generate)
 
     p = sub.add_parser("segment", help="train or evaluate the vertex-label segmentation (EdgeConv, CPU)")
     ssub = p.add_subparsers(dest="action", required=True)

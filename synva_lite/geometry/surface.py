@@ -197,9 +197,12 @@ def _capped_as_given(vertices, faces) -> trimesh.Trimesh:
     vv, ff = [v], [f]
     n = len(v)
     try:
-        loops = boundary_loops(f, pinched=True)
-    except SynVAInputError:
-        loops = []
+        loops = boundary_loops(f)
+    except SynVAInputError:  # loops touching at a vertex (raggedly cut real segments)
+        try:
+            loops = boundary_loops(f, pinched=True)
+        except SynVAInputError:
+            loops = []
     for loop in loops:
         vv.append(v[loop].mean(axis=0)[None])
         ff.append(np.column_stack([np.roll(loop, -1), loop, np.full(len(loop), n)]))

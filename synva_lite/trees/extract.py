@@ -42,14 +42,13 @@ from dataclasses import dataclass
 import numpy as np
 import trimesh
 from scipy.ndimage import gaussian_filter1d
-from scipy.spatial import cKDTree
 
 from ..errors import SynVAInputError, TreeExtractionError, check_int, check_range
 from ..geometry.skeleton import inside_voxels, skeleton_graph
 from ..geometry.surface import capped, largest_piece
 from .build import circle_ring, tree_from_graph
 from .network import openings_of, path_length, prune_skeleton, voxel_pitch
-from .sections import area_centroid, cross_section, resample_closed
+from .sections import FaceIndex, area_centroid, cross_section, resample_closed
 from .tree import VesselTree
 
 
@@ -320,7 +319,7 @@ def from_mesh(mesh, params: ExtractParams | None = None, *, name: str = "mesh") 
 
     # cross-sections, with re-centring
     t = time.perf_counter()
-    kd = cKDTree(surface.vertices)
+    kd = FaceIndex(surface)
     radius = np.asarray(radius)
     rings = [None] * n
     circle = 0

@@ -22,14 +22,34 @@ def plane_basis_along(t):
     return e1, np.cross(t, e1)
 
 
+class FaceIndex:
+    """Faces near a point: a KD-tree of face centroids, searched with the largest face's
+    circumradius added, so long thin triangles (a CAD cylinder's) are found too."""
+
+    def __init__(self, mesh: trimesh.Trimesh):
+        from scipy.spatial import cKDTree
+
+        tri = np.asarray(mesh.vertices)[np.asarray(mesh.faces)]
+        self.centroids = tri.mean(axis=1)
+        self.extent = np.linalg.norm(tri - self.centroids[:, None], axis=2).max(axis=1)
+        self.reach = float(self.extent.max()) if len(tri) else 0.0
+        self.tree = cKDTree(self.centroids)
+
+    def faces_near(self, point, radius: float) -> np.ndarray:
+        """Indices (sorted) of the faces that may come within ``radius`` of ``point``."""
+        idx = np.asarray(self.tree.query_ball_point(point, radius + self.reach), dtype=np.int64)
+        d = np.linalg.norm(self.centroids[idx] - point, axis=1)
+        return np.sort(idx[d <= radius + self.extent[idx]])
+
+
 def cross_section(mesh, kd, center, tangent, r_guess, params):
     """The contour of the plane cut through ``center`` orthogonal to ``tangent``, or None.
 
     Parameters
     ----------
     mesh : trimesh.Trimesh
-    kd : scipy.spatial.cKDTree
-        Of ``mesh.vertices`` (only faces within ``3 r_guess`` of ``center`` are cut).
+    kd : FaceIndex
+        Of ``mesh`` (only faces within ``3 r_guess`` of ``center`` are cut).
     center, tangent : (3,) float
     r_guess : float
         The local radius.
@@ -42,13 +62,10 @@ def cross_section(mesh, kd, center, tangent, r_guess, params):
         The component closest to ``center``, ordered by angle, radial outliers removed, resampled
         at equal arc length.
     """
-    idx = kd.query_ball_point(center, 3.0 * r_guess)
+    idx = kd.faces_near(center, 3.0 * r_guess)
     if len(idx) < 3:
         return None
-    vmask = np.zeros(len(mesh.vertices), bool)
-    vmask[idx] = True
-    fmask = vmask[mesh.faces].any(axis=1)
-    sub = trimesh.Trimesh(mesh.vertices, mesh.faces[fmask], process=False)
+    sub = trimesh.Trimesh(mesh.vertices, mesh.faces[idx], process=False)
     seg = trimesh.intersections.mesh_plane(sub, tangent, center)
     if len(seg) < 3:
         return None
@@ -104,4 +121,4 @@ def area_centroid(p, tangent):
 
 
 
-__all__ = ["cross_section", "area_centroid", "resample_closed", "plane_basis_along"]
+__all__ = ["FaceIndex", "cross_section", "area_centroid", "resample_closed", "plane_basis_along"]

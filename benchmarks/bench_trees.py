@@ -1,0 +1,159 @@
+"""Vessel trees: extraction accuracy and speed against ground truth, reconstruction round trips,
+real IntrA conversion rate, and the ray-parity voxeliser against a point-by-point inside test.
+
+    python benchmarks/bench_trees.py [--p1 50] [--trees 20] [--intra]
+
+Accuracy is in local radii: per extracted node, the distance to the nearest true centerline over
+that centerline's radius, leaving out nodes within one radius of an open end; "outside junctions"
+also leaves out nodes within 1.5 radii of a bifurcation point (where a centerline is ill-defined).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from collections import Counter
+from pathlib import Path
+
+import numpy as np
+import trimesh
+from scipy.spatial import cKDTree
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from synva_lite import generate_vessel  # noqa: E402
+from synva_lite.geometry.skeleton import inside_voxels  # noqa: E402
+from synva_lite.procedural.tree import generate_tree  # noqa: E402
+from synva_lite.trees import from_mesh, to_mesh  # noqa: E402
+
+REAL = Path(__file__).resolve().parents[2] / "shared" / "realdata" / "intra" / "generated" / "vessel" / "obj"
+
+
+def truth_of_vessel(v):
+    cl = v.centerlines
+    pts, rad = [], []
+    for p, r in zip(cl.points, cl.radii):
+        s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(p, axis=0), axis=1))]
+        q = np.arange(0.0, s[-1], 0.02)
+        pts.append(np.stack([np.interp(q, s, p[:, d]) for d in range(3)], axis=1))
+        rad.append(np.full(len(q), r))
+    ends = [(p[-1], r) for p, r in zip(cl.points, cl.radii)]
+    return np.concatenate(pts), np.concatenate(rad), ends, np.asarray([cl.junction])
+
+
+def truth_of_tree(t):
+    P, R = t.true_centerline(0.02)
+    return P, R, [(e[0], e[2]) for e in t.ends()], t.junctions
+
+
+def node_errors(tree, P, R, ends, junctions):
+    d, i = cKDTree(P).query(tree.position)
+    r = R[i]
+    far_end = np.min([np.linalg.norm(tree.position - e, axis=1) / re for e, re in ends], axis=0) > 1.0
+    far_j = np.min(np.linalg.norm(tree.position[:, None] - junctions[None], axis=2), axis=1) / r > 1.5
+    return d / r, np.abs(tree.radii - r) / r, far_end, far_end & far_j
+
+
+def surface_errors(a_mesh, b_mesh, P, R, ends, n=20000):
+    a = trimesh.sample.sample_surface(a_mesh, n, seed=0)[0]
+    b = trimesh.sample.sample_surface(b_mesh, n, seed=0)[0]
+    out = []
+    for x, y in ((a, b), (b, a)):
+        d = cKDTree(y).query(x)[0] / R[cKDTree(P).query(x)[1]]
+        keep = np.min([np.linalg.norm(x - e, axis=1) / re for e, re in ends], axis=0) > 1.5
+        out.append(d[keep])
+    e = np.concatenate(out)
+    return float(e.mean()), float(e.max())
+
+
+def run_set(name, items, truth):
+    print(f"\n== {name}: {len(items)} surfaces ==")
+    stats = {k: [] for k in ("mean", "max", "max_out", "rad", "bif_ok", "ext_s", "rt_mean", "rt_haus", "rec_s")}
+    stages: dict = {}
+    rstages: dict = {}
+    for obj in items:
+        P, R, ends, junc = truth(obj)
+        t0 = time.perf_counter()
+        tree = from_mesh(obj.mesh)
+        stats["ext_s"].append(time.perf_counter() - t0)
+        for k, x in tree.meta["timings"].items():
+            stages.setdefault(k, []).append(x)
+        e, rad, far, far_out = node_errors(tree, P, R, ends, junc)
+        stats["mean"].append(e[far].mean())
+        stats["max"].append(e[far].max())
+        stats["max_out"].append(e[far_out].max() if far_out.any() else 0.0)
+        stats["rad"].append(np.median(rad[far]))
+        stats["bif_ok"].append(tree.meta["bifurcations"] == len(junc))
+        rep: dict = {}
+        t0 = time.perf_counter()
+        m = to_mesh(tree, report=rep)
+        stats["rec_s"].append(time.perf_counter() - t0)
+        for k, x in rep["timings"].items():
+            rstages.setdefault(k, []).append(x)
+        mu, h = surface_errors(obj.mesh, m, P, R, ends)
+        stats["rt_mean"].append(mu)
+        stats["rt_haus"].append(h)
+    s = {k: np.asarray(v, float) for k, v in stats.items()}
+    print(f"centerline error / local radius: mean {s['mean'].mean():.3f} (worst case {s['mean'].max():.3f}); "
+          f"max {np.median(s['max']):.3f} median, {s['max'].max():.3f} worst; cases with max <= 0.3: "
+          f"{int((s['max'] <= 0.3).sum())}/{len(items)}")
+    print(f"  outside 1.5 r of bifurcations: max {np.median(s['max_out']):.3f} median, {s['max_out'].max():.3f} worst; "
+          f"cases <= 0.3: {int((s['max_out'] <= 0.3).sum())}/{len(items)}")
+    print(f"radius error: median {np.median(s['rad']):.3f} (worst case median {s['rad'].max():.3f})")
+    print(f"bifurcation count exact: {int(s['bif_ok'].sum())}/{len(items)}")
+    print(f"round trip surface distance / local radius: mean {s['rt_mean'].mean():.3f} (worst {s['rt_mean'].max():.3f}); "
+          f"Hausdorff median {np.median(s['rt_haus']):.3f}, worst {s['rt_haus'].max():.3f}; "
+          f"cases with Hausdorff <= 0.3: {int((s['rt_haus'] <= 0.3).sum())}/{len(items)}")
+    print("extraction stages (s): " + ", ".join(f"{k} {np.mean(v):.3f}" for k, v in stages.items()))
+    print(f"  extraction wall: mean {s['ext_s'].mean():.2f} s, max {s['ext_s'].max():.2f} s")
+    print("reconstruction stages (s): " + ", ".join(f"{k} {np.mean(v):.3f}" for k, v in rstages.items()))
+    print(f"  reconstruction wall: mean {s['rec_s'].mean():.2f} s, max {s['rec_s'].max():.2f} s")
+
+
+def naive_voxels(mesh, pitch):
+    """The baseline: trimesh's point-by-point inside test over every voxel centre."""
+    g = inside_voxels(mesh, pitch)  # for the same grid
+    ijk = np.argwhere(np.ones(g.inside.shape, bool))
+    return mesh.contains(g.centers(ijk)).reshape(g.inside.shape), g
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--p1", type=int, default=50)
+    ap.add_argument("--trees", type=int, default=20)
+    ap.add_argument("--intra", action="store_true", help="also convert every real IntrA segment")
+    a = ap.parse_args()
+    v = generate_vessel(seed=0)
+    pitch = 0.1
+    t0 = time.perf_counter()
+    g = inside_voxels(v.mesh, pitch)
+    fast = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    ref, _ = naive_voxels(v.mesh, pitch)
+    slow = time.perf_counter() - t0 - fast
+    print(f"voxelise P1 seed 0 at pitch {pitch} ({g.inside.size} voxels): ray parity {fast:.3f} s, "
+          f"point-by-point contains {slow:.2f} s (x{slow / fast:.0f}); agreement {(ref == g.inside).mean():.5f}")
+    run_set("P1 vessels (noise on)", [generate_vessel(seed=s) for s in range(a.p1)], truth_of_vessel)
+    run_set("procedural trees (noise on)", [generate_tree(seed=s) for s in range(a.trees)], truth_of_tree)
+    if a.intra:
+        files = sorted(REAL.glob("*.obj"))
+        ok, reasons, secs, bifs = 0, Counter(), [], Counter()
+        for f in files:
+            t0 = time.perf_counter()
+            try:
+                tr = from_mesh(f)
+                ok += 1
+                bifs[tr.meta["bifurcations"]] += 1
+            except Exception as exc:  # noqa: BLE001 - the benchmark reports every reason
+                reasons[f"{type(exc).__name__}: {str(exc)[:100]}"] += 1
+            secs.append(time.perf_counter() - t0)
+        print(f"\n== real IntrA segments: {ok}/{len(files)} converted ({100 * ok / max(len(files), 1):.1f} %), "
+              f"extraction mean {np.mean(secs):.2f} s, max {np.max(secs):.2f} s ==")
+        print("bifurcations per converted segment: " + ", ".join(f"{k}: {c}" for k, c in sorted(bifs.items())))
+        for r, c in reasons.most_common():
+            print(f"  {c} x {r}")
+
+
+if __name__ == "__main__":
+    main()

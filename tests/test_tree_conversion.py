@@ -1,0 +1,166 @@
+"""Vessel trees from and to surfaces: the voxel inside test, pinched boundary loops, extraction on
+analytic tubes, P1 vessels, procedural trees and real IntrA segments, reconstruction, the CLI."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import trimesh
+from scipy.spatial import cKDTree
+
+from synva_lite import SynVAInputError, TreeExtractionError, generate_vessel
+from synva_lite.geometry.sdf import segment_distance
+from synva_lite.geometry.skeleton import inside_voxels
+from synva_lite.geometry.topology import boundary_loops
+from synva_lite.procedural.tree import TreeParams, generate_tree
+from synva_lite.trees import from_mesh, load_tree, to_mesh
+from synva_lite.trees.mesh import MeshParams
+
+
+def _truth_error(tree, polylines, radii):
+    """Per node: distance to the nearest true centerline in its radius, and the radius error."""
+    best = np.full(len(tree), np.inf)
+    r = np.zeros(len(tree))
+    for p, rr in zip(polylines, radii):
+        d = segment_distance(tree.position, p[:-1], p[1:]).min(axis=1)
+        b = d < best
+        best[b], r[b] = d[b], rr
+    return best / r, np.abs(tree.radii - r) / r
+
+
+def test_inside_voxels_agree_with_trimesh_contains():
+    m = generate_vessel(seed=1).mesh
+    g = inside_voxels(m, 0.25)
+    rng = np.random.default_rng(0)
+    ijk = np.column_stack([rng.integers(0, s, 4000) for s in g.inside.shape])
+    want = m.contains(g.centers(ijk))
+    got = g.inside[tuple(ijk.T)]
+    assert want.sum() > 200  # the sample hits the inside
+    assert (want == got).mean() > 0.999
+
+
+def test_pinched_boundary_loops():
+    # two triangles touching at vertex 0: a bowtie boundary
+    f = np.array([[0, 1, 2], [0, 3, 4]])
+    with pytest.raises(SynVAInputError, match="non-manifold boundary"):
+        boundary_loops(f)
+    loops = boundary_loops(f, pinched=True)
+    assert sorted(len(x) for x in loops) == [3, 3]
+    assert sorted(map(sorted, (x.tolist() for x in loops))) == [[0, 1, 2], [0, 3, 4]]
+
+
+def test_cylinder_gives_one_straight_branch():
+    m = trimesh.creation.cylinder(radius=1.0, height=12.0, sections=64)
+    t = from_mesh(m)
+    assert t.meta["bifurcations"] == 0
+    inner = np.abs(t.position[:, 2]) < 4.0  # away from the flat ends
+    assert inner.sum() >= 5
+    np.testing.assert_allclose(t.position[inner, :2], 0.0, atol=0.05)
+    np.testing.assert_allclose(t.radii[inner], 1.0, rtol=0.03)
+    assert t.validate() == []
+
+
+def test_a_blob_is_refused_with_a_reason():
+    with pytest.raises(TreeExtractionError, match="blob|skeleton"):
+        from_mesh(trimesh.creation.icosphere(subdivisions=3, radius=2.0))
+
+
+@pytest.fixture(scope="module")
+def p1_extracted():
+    out = []
+    for s in range(3):
+        v = generate_vessel(seed=s)
+        out.append((v, from_mesh(v.mesh)))
+    return out
+
+
+def test_p1_vessels_extract_within_tolerance(p1_extracted):
+    for v, t in p1_extracted:
+        cl = v.centerlines
+        assert t.meta["bifurcations"] == 1
+        err, rad = _truth_error(t, cl.points, cl.radii)
+        far = np.min([np.linalg.norm(t.position - p[-1], axis=1) / r for p, r in zip(cl.points, cl.radii)], axis=0) > 1
+        assert err[far].mean() < 0.1, err[far].mean()
+        assert err[far].max() < 0.5, err[far].max()
+        assert np.median(rad[far]) < 0.05
+        assert sum(t.meta["timings"][k] for k in ("voxelise", "skeleton", "sections")) < 5.0
+
+
+def test_round_trip_mesh_tree_mesh(p1_extracted):
+    v, t = p1_extracted[0]
+    rep = {}
+    m = to_mesh(t, report=rep)
+    assert m.is_watertight and m.is_winding_consistent and m.volume > 0
+    assert rep["poisson"] is True
+    a = trimesh.sample.sample_surface(v.mesh, 8000, seed=0)[0]
+    b = trimesh.sample.sample_surface(m, 8000, seed=0)[0]
+    cl = v.centerlines
+    P = np.concatenate(cl.points)
+    R = np.concatenate([np.full(len(p), r) for p, r in zip(cl.points, cl.radii)])
+    ends = [(p[-1], r) for p, r in zip(cl.points, cl.radii)]
+
+    def rel(x, y):
+        d = cKDTree(y).query(x)[0]
+        r = R[cKDTree(P).query(x)[1]]
+        keep = np.min([np.linalg.norm(x - e, axis=1) / re for e, re in ends], axis=0) > 1.5
+        return (d / r)[keep]
+
+    e = np.r_[rel(a, b), rel(b, a)]
+    assert e.mean() < 0.08, e.mean()  # measured 0.056
+    assert e.max() < 0.6, e.max()  # measured 0.33
+
+
+def test_cut_ends_gives_one_opening_per_end(p1_extracted):
+    _, t = p1_extracted[1]
+    m = to_mesh(t, MeshParams(poisson_depth=0), cut_ends=True)
+    ends = int((t.child_count == 0).sum()) + int(t.child_count[0] == 1)
+    assert len(boundary_loops(m.faces)) == ends
+
+
+def test_procedural_trees_are_deterministic_and_extract_exactly():
+    p = TreeParams(generations=(2, 3))
+    a, b = generate_tree(5, p), generate_tree(5, p)
+    np.testing.assert_array_equal(a.mesh.vertices, b.mesh.vertices)
+    assert a.n_bifurcations >= 2
+    # Murray's law at every bifurcation of the true tree (end radius of the parent branch)
+    for k, br in enumerate(a.branches):
+        kids = [c for c in a.branches if c.parent == k]
+        if kids:
+            assert br.r_end ** 3 == pytest.approx(sum(c.r_start ** 3 for c in kids), rel=1e-9)
+    t = from_mesh(a.mesh)
+    assert t.meta["bifurcations"] == a.n_bifurcations
+    truth = a.to_tree()
+    assert truth.validate() == [] and int((truth.child_count == 2).sum()) >= a.n_bifurcations
+    P, R = a.true_centerline()
+    d, i = cKDTree(P).query(t.position)
+    assert np.mean(d / R[i]) < 0.15
+
+
+def test_real_intra_segments_convert(realdata):
+    files = sorted((realdata / "intra" / "generated" / "vessel" / "obj").glob("*.obj"))[::15]
+    assert len(files) >= 10
+    ok = 0
+    for f in files:
+        t = from_mesh(f)
+        ok += t.validate() == []
+        assert t.meta["timings"]["total"] < 10
+    assert ok == len(files)
+
+
+def test_cli_extract_writes_an_index_with_reasons(tmp_path):
+    import pandas as pd
+
+    from synva_lite.cli import main
+
+    src = tmp_path / "src"
+    src.mkdir()
+    v = generate_vessel(seed=0)
+    v.mesh.export(src / "good.ply")
+    trimesh.creation.icosphere(subdivisions=2).export(src / "blob.ply")
+    assert main(["trees", "extract", str(src), "--out", str(tmp_path / "out")]) == 0
+    idx = pd.read_parquet(tmp_path / "out" / "index.parquet").set_index("case")
+    assert idx.loc["good", "status"] == "ok" and idx.loc["good", "bifurcations"] == 1
+    assert idx.loc["blob", "status"] == "failed" and "TreeExtractionError" in idx.loc["blob", "reason"]
+    assert not (tmp_path / "out" / "blob.npz").exists()
+    t = load_tree(tmp_path / "out" / "good.npz")
+    assert t.validate() == []
