@@ -22,7 +22,7 @@ from scipy.spatial import cKDTree
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
-from synva_lite import generate_vessel  # noqa: E402
+from synva_lite import SynVAError, generate_vessel  # noqa: E402
 from synva_lite.geometry.skeleton import inside_voxels  # noqa: E402
 from synva_lite.procedural.tree import generate_tree  # noqa: E402
 from synva_lite.trees import from_mesh, to_mesh  # noqa: E402
@@ -72,6 +72,8 @@ def run_set(name, items, truth):
     stats = {k: [] for k in ("mean", "max", "max_out", "rad", "bif_ok", "ext_s", "rt_mean", "rt_haus", "rec_s")}
     stages: dict = {}
     rstages: dict = {}
+    failures: list = []
+    fillers = 0
     for obj in items:
         P, R, ends, junc = truth(obj)
         t0 = time.perf_counter()
@@ -87,7 +89,12 @@ def run_set(name, items, truth):
         stats["bif_ok"].append(tree.meta["bifurcations"] == len(junc))
         rep: dict = {}
         t0 = time.perf_counter()
-        m = to_mesh(tree, report=rep)
+        try:
+            m = to_mesh(tree, report=rep)
+        except SynVAError as exc:
+            failures.append(f"{type(exc).__name__}: {exc}")
+            continue
+        fillers += bool(rep.get("junction_fillers"))
         stats["rec_s"].append(time.perf_counter() - t0)
         for k, x in rep["timings"].items():
             rstages.setdefault(k, []).append(x)
@@ -95,6 +102,8 @@ def run_set(name, items, truth):
         stats["rt_mean"].append(mu)
         stats["rt_haus"].append(h)
     s = {k: np.asarray(v, float) for k, v in stats.items()}
+    print(f"reconstruction: {len(items) - len(failures)}/{len(items)} closed genus-0 surfaces "
+          f"({fillers} needed junction fillers)" + "".join(f"\n  failed: {f}" for f in failures))
     print(f"centerline error / local radius: mean {s['mean'].mean():.3f} (worst case {s['mean'].max():.3f}); "
           f"max {np.median(s['max']):.3f} median, {s['max'].max():.3f} worst; cases with max <= 0.3: "
           f"{int((s['max'] <= 0.3).sum())}/{len(items)}")

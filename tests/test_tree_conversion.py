@@ -164,3 +164,26 @@ def test_cli_extract_writes_an_index_with_reasons(tmp_path):
     assert not (tmp_path / "out" / "blob.npz").exists()
     t = load_tree(tmp_path / "out" / "good.npz")
     assert t.validate() == []
+
+
+def test_labeled_samples_on_procedural_trees():
+    from synva_lite import generate_sample
+    from synva_lite.procedural.tree import generate_tree
+
+    for seed in (0, 1):
+        s = generate_sample(seed, vessel="tree", morphology=False)
+        rep = s.validate()
+        assert rep["ok"], rep["problems"]
+        d = s.meta["vessel_draws"]
+        tree = generate_tree(seed, attempt_offset=0)
+        if s.meta["attempts"]["vessel"] == 1:
+            assert d["n_bifurcations"] == tree.n_bifurcations
+            assert rep["boundary_loops"] == len(tree.ends())  # one opening per tree end
+        assert 0 <= d["bifurcation"] < d["n_bifurcations"]
+        assert set(np.unique(s.labels)) == {0, 1, 2}
+    a = generate_sample(0, vessel="tree", morphology=False)
+    b = generate_sample(0, vessel="tree", morphology=False)
+    np.testing.assert_array_equal(a.vertices, b.vertices)
+    np.testing.assert_array_equal(a.labels, b.labels)
+    with pytest.raises(SynVAInputError, match="vessel must be"):
+        generate_sample(0, vessel="vmtk")

@@ -134,7 +134,7 @@ def cut_plane(vertices, faces, labels, *, origin, normal, local_center, local_ra
 def cut_openings(vertices, faces, labels, centerlines: Centerlines, params: AssembleParams):
     """One opening per centerline end: plane along the end tangent, local to ``2 r`` of the end."""
     v, f, lab = vertices, faces, labels
-    for (end, tangent), r in zip(centerlines.end_tangents(), centerlines.radii):
+    for end, tangent, r in centerlines.open_ends():
         origin = end - params.cut_offset * r * tangent
         v, f, lab = cut_plane(v, f, lab, origin=origin, normal=tangent, local_center=end,
                               local_radius=params.local_cut_radius * r)
@@ -154,7 +154,7 @@ def union_and_remesh(vessel: HealthyVessel, sac_mesh: trimesh.Trimesh, params: S
     union, source = union_with_provenance([vessel.mesh, sac_mesh])
     timings["union"] = time.perf_counter() - t
     t = time.perf_counter()
-    r0 = float(vessel.centerlines.radii[0])
+    r0 = vessel.centerlines.reference_radius
     L = params.vessel.remesh.relative_edge_length * r0
     mesh = isotropic_remesh(union, L, params.vessel.remesh)
     mesh = clean_mesh(mesh, merge_tol=1e-9 * r0)
@@ -200,8 +200,9 @@ def assemble_sample(vessel: HealthyVessel, sac_mesh, params: SampleParams, *, ti
     except SynVAInputError as exc:
         nloops = -1
         problems.append(str(exc))
-    if nloops != 3:
-        problems.append(f"{nloops} boundary loops after the cuts (expected 3)")
+    n_ends = len(vessel.centerlines.open_ends())
+    if nloops != n_ends:
+        problems.append(f"{nloops} boundary loops after the cuts (expected {n_ends})")
     ring = None
     if sac_mesh is not None:
         ring, p2 = ostium_ring(f, labels, min_vertices=params.assemble.min_ostium_vertices)
@@ -244,7 +245,7 @@ def _ostium_from_arg(ostium, vessel: HealthyVessel) -> Ostium:
 
 def generate_sample(seed: int = 0, params: SampleParams | None = None, *, aneurysm: bool = True,
                     ostium=None, strategy: str | None = None, morphology: bool = True,
-                    keep_parts: bool = False) -> SynVASample:
+                    keep_parts: bool = False, vessel: str = "p1", tree_params=None) -> SynVASample:
     """Generate one complete labeled SynVA-P1 sample.
 
     Parameters
@@ -264,6 +265,12 @@ def generate_sample(seed: int = 0, params: SampleParams | None = None, *, aneury
     keep_parts : bool
         Attach the intermediate parts as ``sample.parts`` (healthy vessel, ostium, sac; physical
         units; not saved to disk), for teaching and for tests.
+    vessel : {"p1", "tree"}
+        ``"tree"`` grows a multi-bifurcation tree (:func:`synva_lite.procedural.tree.generate_tree`)
+        instead of P1's single bifurcation; the bifurcation strategy then works at one of its
+        bifurcations, drawn uniformly per vessel attempt, and every tree end gets an opening.
+    tree_params : TreeParams, optional
+        With ``vessel="tree"``; by default ``TreeParams(vessel=params.vessel)``.
 
     Raises
     ------
@@ -280,11 +287,27 @@ def generate_sample(seed: int = 0, params: SampleParams | None = None, *, aneury
         params = override(params, **{"ostium.strategy": strategy})
     if ostium is not None and not isinstance(ostium, Ostium):
         _check_ostium_tuple(ostium)
+    if vessel not in ("p1", "tree"):
+        raise SynVAInputError(f"vessel must be 'p1' or 'tree', got {vessel!r}")
+    kind = vessel
+    if kind == "tree":
+        from .tree import TreeParams
+
+        tree_params = TreeParams(vessel=params.vessel) if tree_params is None else tree_params
+        if not isinstance(tree_params, TreeParams):
+            raise SynVAInputError(f"tree_params must be a TreeParams, got {type(tree_params).__name__}")
     t_all = time.perf_counter()
     history = []
     for va in range(params.vessel_attempts):
         timings: dict = {}
-        vessel = generate_vessel(seed, params.vessel, attempt_offset=va * params.vessel.max_attempts)
+        if kind == "tree":
+            from .tree import generate_tree
+
+            tree = generate_tree(seed, tree_params, attempt_offset=va * tree_params.max_attempts)
+            pick = stage_rng(seed, "tree", attempt=tree.attempt, sub=1_000_000)
+            vessel = tree.as_vessel(int(pick.integers(tree.n_bifurcations)))
+        else:
+            vessel = generate_vessel(seed, params.vessel, attempt_offset=va * params.vessel.max_attempts)
         timings.update({f"vessel_{k}": x for k, x in vessel.timings.items()})
         curv = None
         n_an = params.aneurysm_attempts if aneurysm else 1
@@ -306,7 +329,7 @@ def generate_sample(seed: int = 0, params: SampleParams | None = None, *, aneury
                     sac = generate_sac(ost, stage_rng(seed, "aneurysm", attempt=attempt), params.aneurysm,
                                        bleb_rng=stage_rng(seed, "bleb", attempt=attempt),
                                        edge_length=params.vessel.remesh.relative_edge_length
-                                       * float(vessel.centerlines.radii[0]))
+                                       * vessel.centerlines.reference_radius)
                     timings["aneurysm"] = time.perf_counter() - t
                 built, problems = assemble_sample(vessel, sac.mesh if sac else None, params, timings=timings)
             except SynVAGenerationError as exc:
@@ -316,6 +339,8 @@ def generate_sample(seed: int = 0, params: SampleParams | None = None, *, aneury
                 log.info("seed %s: attempt %s/%s rejected: %s", seed, va, aa, "; ".join(problems))
                 continue
             s = _finish(seed, params, vessel, ost, sac, built, history, timings, t_all, morphology, aneurysm)
+            if kind == "tree":
+                s.meta["tree_params"] = to_dict(tree_params)
             if keep_parts:
                 s.parts = dict(vessel=vessel, ostium=ost, sac=sac)
             return s
@@ -343,7 +368,7 @@ def _finish(seed, params, vessel, ost, sac, built, history, timings, t_all, want
     s = SynVASample.from_labeled_mesh(built["vertices"], built["faces"], built["labels"], generator="SynVA-P1",
                                       meta=meta, ring=built["ring"] if aneurysm else None, ostium=extra,
                                       centerlines=vessel.centerlines.points, radii=vessel.centerlines.radii,
-                                      expected_openings=3, morphology=want_morphology,
+                                      expected_openings=len(vessel.centerlines.open_ends()), morphology=want_morphology,
                                       normalized=(center, scale), frame="labels")
     if want_morphology and aneurysm:
         timings["morphology"] = time.perf_counter() - t

@@ -132,6 +132,15 @@ class Centerlines:
         v = -d.mean(axis=0)
         return v / np.linalg.norm(v)
 
+    @property
+    def reference_radius(self) -> float:
+        """The radius that scales remeshing and sac edge lengths (P1: the parent's)."""
+        return float(self.radii[0])
+
+    def open_ends(self) -> list:
+        """``(end point, outward unit tangent, radius)`` of every vessel end that gets an opening."""
+        return [(e, t, float(r)) for (e, t), r in zip(self.end_tangents(), self.radii)]
+
     def end_tangents(self) -> list:
         """Outward unit tangent at the far end of each branch, with the end point."""
         out = []

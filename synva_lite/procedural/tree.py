@@ -220,11 +220,65 @@ class ProceduralTree:
         return tree_from_graph(pos, edges, rings, meta={"source": "procedural tree", "seed": self.seed,
                                                          "spacing": h})
 
+    def view(self, bifurcation: int = 0) -> TreeCenterlines:
+        """The tree's centerlines seen from bifurcation ``bifurcation`` (see :class:`TreeCenterlines`)."""
+        k = int(bifurcation)
+        if not 0 <= k < self.n_bifurcations:
+            raise SynVAInputError(f"bifurcation must be in 0..{self.n_bifurcations - 1}, got {bifurcation!r}")
+        j = self.junctions[k]
+        starts = [i for i, b in enumerate(self.branches) if np.allclose(b.points[0], j)]
+        if k == 0:
+            parent = 0
+            kids = [i for i in starts if i != 0]
+            first = [self.branches[0].points]
+        else:
+            parent = next(i for i, b in enumerate(self.branches) if i and np.allclose(b.points[-1], j)
+                          and any(c.parent == i for c in self.branches))
+            kids = starts
+            first = [self.branches[parent].points[::-1].copy()]
+        order = [parent] + kids + [i for i in range(len(self.branches)) if i != parent and i not in kids]
+        pts = first + [self.branches[i].points for i in order[1:]]
+        radii = np.array([(self.branches[i].r_start + self.branches[i].r_end) / 2 for i in order])
+        r_ref = max(min(b.r_end for b in self.branches), 0.5 * self.branches[0].r_start)
+        return TreeCenterlines(points=tuple(pts), radii=radii, draws=self.draws, ends=tuple(self.ends()),
+                               meshing_radius=r_ref, bifurcation=k)
+
+    def as_vessel(self, bifurcation: int = 0):
+        """A :class:`~synva_lite.procedural.vessel.HealthyVessel` for the P1 sample stages, its
+        centerlines seen from ``bifurcation``."""
+        from .vessel import HealthyVessel
+
+        draws = dict(self.draws, vessel="tree", bifurcation=int(bifurcation), n_bifurcations=self.n_bifurcations)
+        return HealthyVessel(mesh=self.mesh, centerlines=self.view(bifurcation), seed=self.seed,
+                             attempt=self.attempt, draws=draws, timings=dict(self.timings))
+
     def _junction_index(self, point) -> int:
         return int(np.argmin(np.linalg.norm(self.junctions - np.asarray(point), axis=1)))
 
     def _start_nodes(self) -> list:
         return [self._junction_index(b.points[0]) for b in self.branches]
+
+
+@dataclass(frozen=True)
+class TreeCenterlines(Centerlines):
+    """A tree seen from one of its bifurcations, for the P1 sample stages.
+
+    ``points[0]`` is the parent branch of the chosen bifurcation running from it upstream,
+    ``points[1:3]`` its two children, then the other branches; ``radii`` their mean radii.
+    :meth:`open_ends` lists the tree's true ends (leaves and the root inlet), not the branch ends,
+    and :attr:`reference_radius` is the tree's meshing radius.
+    """
+
+    ends: tuple = ()
+    meshing_radius: float = 1.0
+    bifurcation: int = 0
+
+    @property
+    def reference_radius(self) -> float:
+        return float(self.meshing_radius)
+
+    def open_ends(self) -> list:
+        return [(np.asarray(p, float), np.asarray(t, float), float(r)) for p, t, r in self.ends]
 
 
 def _grow(seed: int, attempt: int, params: TreeParams):
@@ -324,7 +378,7 @@ def _pieces(branches, n_pieces: int):
     return polys, np.asarray(radii)
 
 
-def generate_tree(seed: int = 0, params: TreeParams | None = None) -> ProceduralTree:
+def generate_tree(seed: int = 0, params: TreeParams | None = None, *, attempt_offset: int = 0) -> ProceduralTree:
     """Generate one closed multi-bifurcation vessel tree.
 
     Parameters
@@ -332,6 +386,8 @@ def generate_tree(seed: int = 0, params: TreeParams | None = None) -> Procedural
     seed : int
         Non-negative seed; the same seed and parameters give identical arrays.
     params : TreeParams, optional
+    attempt_offset : int
+        First attempt number (the sample generator passes its vessel retries here).
 
     Returns
     -------
@@ -346,7 +402,7 @@ def generate_tree(seed: int = 0, params: TreeParams | None = None) -> Procedural
     if not isinstance(params, TreeParams):
         raise SynVAInputError(f"params must be a TreeParams, got {type(params).__name__}")
     problems = []
-    for attempt in range(params.max_attempts):
+    for attempt in range(attempt_offset, attempt_offset + params.max_attempts):
         timings: dict = {}
         t = time.perf_counter()
         branches, draws, why = _grow(seed, attempt, params)
@@ -375,4 +431,4 @@ def generate_tree(seed: int = 0, params: TreeParams | None = None) -> Procedural
                                f"last problems: {problems[-1] if problems else '?'}")
 
 
-__all__ = ["TreeParams", "Branch", "ProceduralTree", "generate_tree"]
+__all__ = ["TreeParams", "TreeCenterlines", "Branch", "ProceduralTree", "generate_tree"]

@@ -102,6 +102,18 @@ def ring_pairs(tree: VesselTree, params: MeshParams | None = None) -> list:
     return pairs
 
 
+def junction_hulls(tree: VesselTree, params: MeshParams | None = None) -> list:
+    """Per bifurcation (a node with two children), its ring with its parent's and children's rings
+    as one point set (the convex filler :func:`to_mesh` adds when the sweep leaves a tunnel)."""
+    params = MeshParams() if params is None else params
+    out = []
+    for j in np.flatnonzero(tree.child_count == 2):
+        nb = [c for c in range(1, len(tree)) if tree.parent[c] == j] + ([tree.parent[j]] if j else [])
+        pts = [ring_points(tree.control[i], tree.knots[i], params.ring_points) + tree.position[i] for i in [j, *nb]]
+        out.append((np.vstack(pts[:1]), np.vstack(pts[1:])))
+    return out
+
+
 def to_mesh(tree: VesselTree, params: MeshParams | None = None, *, cut_ends: bool = False,
             report: dict | None = None) -> trimesh.Trimesh:
     """Reconstruct a vessel surface from a spline tree (see the module docstring).
@@ -126,6 +138,7 @@ def to_mesh(tree: VesselTree, params: MeshParams | None = None, *, cut_ends: boo
         When the union or the remeshing does not give one closed piece.
     """
     from ..geometry.boolean import hull_sweep
+    from ..geometry.meshing import euler_characteristic
     from ..geometry.meshing import clean_mesh
     from ..geometry.noise import taubin
     from ..geometry.remesh import RemeshParams, isotropic_remesh
@@ -143,6 +156,13 @@ def to_mesh(tree: VesselTree, params: MeshParams | None = None, *, cut_ends: boo
     timings["rings"] = time.perf_counter() - t
     t = time.perf_counter()
     mesh = hull_sweep(pairs)
+    rep["junction_fillers"] = False
+    if euler_characteristic(mesh) != 2:
+        # overlapping pieces around a bifurcation can leave a small tunnel (three convex pieces that
+        # meet pairwise but not all together): fill each bifurcation with the hull of its own ring
+        # and its neighbours' rings
+        mesh = hull_sweep(pairs + junction_hulls(tree, params))
+        rep["junction_fillers"] = True
     timings["union"] = time.perf_counter() - t
     radii = tree.radii
     r_ref = float(max(np.min(radii), 0.25 * np.max(radii)))
@@ -225,4 +245,4 @@ def _cut_ends(mesh: trimesh.Trimesh, tree: VesselTree, params: MeshParams) -> tr
     return trimesh.Trimesh(v, f, process=False)
 
 
-__all__ = ["to_mesh", "ring_pairs", "MeshParams"]
+__all__ = ["to_mesh", "ring_pairs", "junction_hulls", "MeshParams"]
