@@ -23,6 +23,7 @@ from scipy.spatial import cKDTree
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from synva_lite import SynVAError, generate_vessel  # noqa: E402
+from synva_lite.geometry.proximity import closest_faces  # noqa: E402
 from synva_lite.geometry.skeleton import inside_voxels  # noqa: E402
 from synva_lite.procedural.tree import generate_tree  # noqa: E402
 from synva_lite.trees import from_mesh, to_mesh  # noqa: E402
@@ -59,8 +60,8 @@ def surface_errors(a_mesh, b_mesh, P, R, ends, n=20000):
     a = trimesh.sample.sample_surface(a_mesh, n, seed=0)[0]
     b = trimesh.sample.sample_surface(b_mesh, n, seed=0)[0]
     out = []
-    for x, y in ((a, b), (b, a)):
-        d = cKDTree(y).query(x)[0] / R[cKDTree(P).query(x)[1]]
+    for x, y in ((a, b_mesh), (b, a_mesh)):  # point to surface (exact), both ways
+        d = closest_faces(x, y.vertices, y.faces)[1] / R[cKDTree(P).query(x)[1]]
         keep = np.min([np.linalg.norm(x - e, axis=1) / re for e, re in ends], axis=0) > 1.5
         out.append(d[keep])
     e = np.concatenate(out)

@@ -117,6 +117,47 @@ def render_meshes(items, path=None, *, shape=None, window_size=(900, 600), view=
     return finish(pl, path)
 
 
+def render_trees(panels, path=None, *, shape=None, window_size=(1000, 500), view=(1.0, -1.0, 0.6), titles=None,
+                 rings: bool = True, ring_every: int = 2):
+    """Spline trees over translucent surfaces, one panel each.
+
+    Parameters
+    ----------
+    panels : sequence of (tree, mesh) pairs
+        ``tree`` a :class:`synva_lite.trees.VesselTree` or None, ``mesh`` a surface or None.
+    rings : bool
+        Draw the cross-section rings (every ``ring_every``-th node) as well as the centerline.
+    """
+    from .trees.rings import ring_points
+
+    pv = _pv()
+    panels = list(panels)
+    shape = shape or (1, len(panels))
+    pl = pv.Plotter(off_screen=True, shape=shape, window_size=list(window_size), border=False)
+    pl.set_background("white")
+    for i, (tree, mesh) in enumerate(panels):
+        pl.subplot(i // shape[1], i % shape[1])
+        if mesh is not None:
+            pl.add_mesh(to_polydata(mesh.vertices, mesh.faces), color="#c8d2e0", opacity=0.35, smooth_shading=True)
+        if tree is not None and len(tree) > 1:
+            e = tree.edges
+            lines = np.hstack([np.full((len(e), 1), 2), e]).ravel()
+            pl.add_mesh(pv.PolyData(tree.position, lines=lines), color="#b2182b", line_width=3)
+            bif = tree.position[tree.child_count + (tree.parent >= 0) >= 3]  # graph junctions
+            if len(bif):
+                pl.add_mesh(pv.PolyData(bif), color="#2166ac", point_size=9, render_points_as_spheres=True)
+            if rings:
+                for k in range(0, len(tree), max(1, int(ring_every))):
+                    r = ring_points(tree.control[k], tree.knots[k], 48) + tree.position[k]
+                    n = len(r)
+                    seg = np.hstack([np.full((n, 1), 2), np.column_stack([np.arange(n), (np.arange(n) + 1) % n])]).ravel()
+                    pl.add_mesh(pv.PolyData(r, lines=seg), color="#1a9850", line_width=1.5)
+        if titles is not None:
+            pl.add_text(str(titles[i]), font_size=9, color="black")
+        look(pl, view)
+    return finish(pl, path)
+
+
 def render_tet_mesh(tm, path, *, window_size=(1100, 480), view=(1.0, -1.0, 0.6)):
     """Two panels: the tagged boundary (legend), and the tets cut by a plane through the inlet axis."""
     pv = _pv()
@@ -150,4 +191,4 @@ def render_tet_mesh(tm, path, *, window_size=(1100, 480), view=(1.0, -1.0, 0.6))
     return finish(pl, path)
 
 
-__all__ = ["to_polydata", "look", "finish", "render_scalars", "render_meshes", "render_tet_mesh"]
+__all__ = ["render_trees", "to_polydata", "look", "finish", "render_scalars", "render_meshes", "render_tet_mesh"]

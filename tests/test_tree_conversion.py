@@ -9,6 +9,7 @@ import trimesh
 from scipy.spatial import cKDTree
 
 from synva_lite import SynVAInputError, TreeExtractionError, generate_vessel
+from synva_lite.geometry.proximity import closest_faces
 from synva_lite.geometry.sdf import segment_distance
 from synva_lite.geometry.skeleton import inside_voxels
 from synva_lite.geometry.topology import boundary_loops
@@ -100,14 +101,14 @@ def test_round_trip_mesh_tree_mesh(p1_extracted):
     ends = [(p[-1], r) for p, r in zip(cl.points, cl.radii)]
 
     def rel(x, y):
-        d = cKDTree(y).query(x)[0]
+        d = closest_faces(x, y.vertices, y.faces)[1]  # point to surface, exact
         r = R[cKDTree(P).query(x)[1]]
         keep = np.min([np.linalg.norm(x - e, axis=1) / re for e, re in ends], axis=0) > 1.5
         return (d / r)[keep]
 
-    e = np.r_[rel(a, b), rel(b, a)]
-    assert e.mean() < 0.08, e.mean()  # measured 0.056
-    assert e.max() < 0.6, e.max()  # measured 0.33
+    e = np.r_[rel(a, m), rel(b, v.mesh)]
+    assert e.mean() < 0.05, e.mean()
+    assert e.max() < 0.5, e.max()
 
 
 def test_cut_ends_gives_one_opening_per_end(p1_extracted):

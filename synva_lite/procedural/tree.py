@@ -275,9 +275,11 @@ class TreeCenterlines(Centerlines):
 
     @property
     def reference_radius(self) -> float:
+        """The tree's meshing radius (remeshing and sac edge lengths scale with it)."""
         return float(self.meshing_radius)
 
     def open_ends(self) -> list:
+        """``(point, outward unit tangent, radius)`` of the tree's ends: its leaves and the root inlet."""
         return [(np.asarray(p, float), np.asarray(t, float), float(r)) for p, t, r in self.ends]
 
 

@@ -1,5 +1,7 @@
-"""Directories of trees: extract every surface of a folder (``synva trees extract``), or generate
-procedural trees with their ground truth (``synva trees generate``), each with an ``index.parquet``.
+"""Directories of trees with an index file: every surface of a folder extracted, or procedural trees
+generated with their ground truth.
+
+``synva trees extract`` and ``synva trees generate`` call these functions; each writes ``index.parquet``.
 
 The index has one row per case: ``case``, ``status`` (``ok`` or ``failed``), ``reason`` (empty when
 ok), ``nodes``, ``bifurcations``, ``seconds`` and the ``tree`` file name. A case that fails never
@@ -79,8 +81,18 @@ def extract_directory(src, out, params=None, *, progress: bool = True) -> dict:
 
 def generate_directory(n: int, out, *, seed: int = 0, params=None, meshes: bool = True,
                        progress: bool = True) -> dict:
-    """Generate ``n`` procedural trees (seeds ``seed .. seed + n - 1``): ground-truth trees
-    ``<case>.npz`` and, with ``meshes``, their closed surfaces ``<case>.ply``, plus ``index.parquet``."""
+    """Generate ``n`` procedural trees with their ground truth into ``out``.
+
+    The seeds run from ``seed`` to ``seed + n - 1``; each case writes its ground-truth tree
+    ``<case>.npz`` and, with ``meshes``, its closed surface ``<case>.ply``; ``index.parquet`` lists
+    them (see the module docstring). ``params`` is a
+    :class:`~synva_lite.procedural.tree.TreeParams`; ``progress`` shows a progress bar.
+
+    Returns
+    -------
+    dict
+        ``{"ok": int, "failed": int, "index": Path}``.
+    """
     from tqdm.auto import tqdm
 
     from ..procedural.tree import generate_tree

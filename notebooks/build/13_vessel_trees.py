@@ -1,0 +1,191 @@
+import nbformat as nbf
+nb = nbf.v4.new_notebook()
+C = []
+md = lambda s: C.append(nbf.v4.new_markdown_cell(s))
+code = lambda s: C.append(nbf.v4.new_code_cell(s))
+md("""# 13 — Vessel trees: from a surface to a spline tree and back, procedural trees, the tree metrics
+
+**Goal.** SynVA-V1 learns vessels as rooted binary trees whose nodes carry a position and a
+cross-section ring (a periodic cubic B-spline). Before any model can learn, we need that
+representation, the conversions mesh -> tree and tree -> mesh, data, and the metrics the paper
+reports (Appendix "SynVA-V1", "Data Pre-processing" and the mesh reconstruction paragraph).
+
+**You will learn**
+- how a centerline network is extracted without VMTK: a voxel skeleton, the paper's pruning rule,
+  cross-sections cut orthogonal to the centerline and fitted with splines;
+- how the tree is turned back into a surface (rings, a convex-hull sweep, union, local smoothing,
+  screened Poisson);
+- how to grow multi-bifurcation procedural trees (beyond the paper's single bifurcation) and put an
+  aneurysm on them;
+- MMD, COV and 1-NNA on per-tree features.
+
+**Prerequisites:** notebooks 01 and 02. **Runtime:** about 2 minutes on 2 cores.
+
+Where this differs from the paper: the paper extracts centerlines with VMTK (which failed on 40 of
+its 100 test vessels); here a voxel skeleton replaces it. Per-segment surfaces are convex-hull sweeps
+through the rings rather than per-segment Poisson fits (see `synva_lite.trees.mesh`).""")
+code("""import os
+os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
+from pathlib import Path
+
+import matplotlib.pyplot as plt
+import numpy as np
+import trimesh
+from IPython.display import Image, display
+from scipy.spatial import cKDTree
+
+import synva_lite
+from synva_lite import metrics, trees
+from synva_lite.geometry.proximity import closest_faces
+from synva_lite.geometry.sdf import segment_distance
+from synva_lite.geometry.skeleton import inside_voxels, skeleton_graph
+from synva_lite.procedural.tree import generate_tree
+from synva_lite.render import render_meshes, render_trees
+
+REAL = Path("../../shared/realdata/intra/generated/vessel/obj")""")
+md("""## 1. A P1 vessel: voxels, skeleton, tree
+
+The surface (open ends capped) is rasterised by ray parity at a quarter of its smallest radius;
+scikit-image thins the inside voxels to a one-voxel skeleton and the distance transform gives a
+radius at each skeleton voxel. The skeleton becomes a graph; spurs whose *reach* beyond the parent
+wall is below one local radius are pruned (the paper's length filter), each branch is smoothed and
+resampled (denser near bifurcations), and at every node the surface is cut orthogonally to the
+centerline. The node moves to the cut's area centroid and the cut is repeated, which puts the
+centerline well inside one voxel of the truth.""")
+code("""# NBVAL_CHECK_OUTPUT
+v = synva_lite.generate_vessel(seed=3)
+tree = trees.from_mesh(v.mesh)
+grid = inside_voxels(trimesh.Trimesh(v.mesh.vertices, v.mesh.faces), tree.meta["pitch"])
+skel = skeleton_graph(grid)
+print("grid", grid.inside.shape, "| inside voxels > 10,000:", grid.inside.sum() > 10_000,
+      "| skeleton voxels > 100:", len(skel.points) > 100)
+print("tree nodes > 20:", len(tree) > 20, "| bifurcations:", tree.meta["bifurcations"],
+      "| valid:", tree.validate() == [])""")
+code("""display(Image(render_meshes([(skel.points, np.zeros(len(skel.points), int)), v.mesh], "trees_skeleton.png",
+                            titles=["voxel skeleton", "surface"], window_size=(900, 420), point_size=5)))
+display(Image(render_trees([(tree, v.mesh)], "trees_p1.png", window_size=(700, 480),
+                           titles=["spline tree: centerline (red), bifurcation (blue), rings (green)"])))""")
+md("""How close is the extracted centerline to the true one (P1 keeps its centerlines and radii)? The
+error is the distance to the nearest true centerline in units of that branch's radius; nodes within
+one radius of a closed end are left out (the skeleton stops one radius short of a rounded tip).""")
+code("""# NBVAL_CHECK_OUTPUT
+cl = v.centerlines
+best, r = np.full(len(tree), np.inf), np.zeros(len(tree))
+for p, rr in zip(cl.points, cl.radii):
+    d = segment_distance(tree.position, p[:-1], p[1:]).min(axis=1)
+    b = d < best
+    best[b], r[b] = d[b], rr
+far = np.min([np.linalg.norm(tree.position - p[-1], axis=1) / rr for p, rr in zip(cl.points, cl.radii)], axis=0) > 1
+err = best / r
+print("mean centerline error below 0.1 radius:", err[far].mean() < 0.1)
+print("median radius error below 10 %:", np.median(np.abs(tree.radii - r)[far] / r[far]) < 0.10)""")
+md("""## 2. Cross-sections and their splines
+
+A ring is a closed periodic cubic B-spline: 8 control points and 12 knots in the paper's 39-channel
+node vector, of which 5 control points and 4 knots are free (the rest repeat by periodicity). Below,
+the cut contour at a few nodes (points) and the fitted spline (line), in each ring's own plane.""")
+code("""from synva_lite.trees.rings import ring_points
+from synva_lite.trees.sections import FaceIndex, cross_section, plane_basis_along
+from synva_lite.trees.extract import ExtractParams
+fi = FaceIndex(v.mesh)
+fig, axes = plt.subplots(1, 4, figsize=(11, 3))
+chain = [i for i in range(len(tree)) if tree.child_count[i] == 1][3::7][:4]
+for ax, i in zip(axes, chain):
+    t = tree.position[i] - tree.position[tree.parent[i]]
+    t /= np.linalg.norm(t)
+    e1, e2 = plane_basis_along(t)
+    c = cross_section(v.mesh, fi, tree.position[i], t, tree.radii[i], ExtractParams())
+    s = ring_points(tree.control[i], tree.knots[i], 100)
+    if c is not None:
+        ax.plot((c - tree.position[i]) @ e1, (c - tree.position[i]) @ e2, ".", ms=3, label="cut")
+    ax.plot(np.r_[s @ e1, s[:1] @ e1], np.r_[s @ e2, s[:1] @ e2], "-", label="spline")
+    ax.set_aspect("equal"); ax.set_title(f"node {i}"); ax.axis("off")
+axes[0].legend(fontsize=7)
+plt.tight_layout(); plt.savefig("trees_rings.png", dpi=80); plt.show()""")
+md("""## 3. A real vessel and its reconstruction
+
+IntrA's healthy segments are cut out of whole models: ragged open ends, a few non-manifold edges
+(repaired by removing the fewest faces), loops touching at a vertex. The extraction caps the ends,
+joins each end node to its opening's centre and keeps the opening's contour as the end ring.
+The reconstruction interpolates 64-point rings, sweeps convex hulls between consecutive rings
+(manifold3d unions them), smooths around bifurcations, runs a screened Poisson pass and remeshes;
+`cut_ends=True` cuts the open ends flat, as P1 does. (This cell runs when `../shared/realdata` is
+present.)""")
+code("""if REAL.is_dir():
+    f = REAL / "ArteryObjAN144-12.obj"
+    vv, ff = synva_lite.io.read_surface(f, single_piece=False, repair=True)
+    real = trimesh.Trimesh(vv, ff, process=False)
+    rt = trees.from_mesh(f)
+    rec = trees.to_mesh(rt, cut_ends=True)
+    print(f.name, "->", len(rt), "nodes,", rt.meta["bifurcations"], "bifurcations,",
+          rt.meta["openings_joined"], "openings joined")
+    display(Image(render_trees([(rt, real), (None, rec)], "trees_real.png", window_size=(1000, 450),
+                               titles=["real segment and its tree", "reconstructed from the tree"])))
+else:
+    print("../shared/realdata is not present: skipped")""")
+md("""The same round trip on the P1 vessel, where the truth is known: the surface distance between the
+original and the reconstruction, in local radii (leaving out 1.5 radii at the rounded ends).""")
+code("""# NBVAL_CHECK_OUTPUT
+rep = {}
+back = trees.to_mesh(tree, report=rep)
+a = trimesh.sample.sample_surface(v.mesh, 8000, seed=0)[0]
+b = trimesh.sample.sample_surface(back, 8000, seed=0)[0]
+P = np.concatenate(cl.points); R = np.concatenate([np.full(len(p), rr) for p, rr in zip(cl.points, cl.radii)])
+def rel(x, y):  # exact point-to-surface distance over the local radius
+    d = closest_faces(x, y.vertices, y.faces)[1] / R[cKDTree(P).query(x)[1]]
+    keep = np.min([np.linalg.norm(x - p[-1], axis=1) / rr for p, rr in zip(cl.points, cl.radii)], axis=0) > 1.5
+    return d[keep]
+e = np.r_[rel(a, back), rel(b, v.mesh)]
+print("closed:", back.is_watertight, "| Poisson pass used:", rep["poisson"])
+print("mean distance below 0.05 radius:", e.mean() < 0.05, "| Hausdorff below 0.6 radius:", e.max() < 0.6)""")
+code("""display(Image(render_meshes([v.mesh, back], "trees_roundtrip.png", titles=["P1 vessel", "mesh -> tree -> mesh"],
+                            window_size=(900, 420))))""")
+md("""## 4. Multi-bifurcation procedural trees
+
+The paper's P1 has one bifurcation. `generate_tree` keeps P1's first bifurcation and grows up to four
+generations: each later bifurcation splits a child's end diameter by Murray's law with a new flow
+fraction, at the paper's angles from the child's end tangent, in a randomly turned plane; branches
+taper; non-adjacent branches must keep clear of each other; the mesh is P1's SDF, noise and
+remeshing. The true centerlines are kept, so extraction can be checked on them too.""")
+code("""# NBVAL_CHECK_OUTPUT
+ptrees = [generate_tree(seed=s) for s in range(4)]
+ext = [trees.from_mesh(t.mesh) for t in ptrees]
+print("bifurcations (true):     ", [t.n_bifurcations for t in ptrees])
+print("bifurcations (extracted):", [e.meta["bifurcations"] for e in ext])""")
+code("""display(Image(render_trees(list(zip(ext, [t.mesh for t in ptrees])), "trees_procedural.png", shape=(1, 4),
+                           window_size=(1200, 360), rings=False, titles=[f"seed {s}" for s in range(4)])))""")
+md("""An aneurysm on a tree: `generate_sample(..., vessel="tree")` runs the ostium strategies (the
+bifurcation strategy at one of the tree's bifurcations, drawn per vessel), the sac, stitching,
+labeling and one opening per tree end, into the standard sample format.""")
+code("""# NBVAL_CHECK_OUTPUT
+s = synva_lite.generate_sample(seed=0, vessel="tree", morphology=False)
+rep = s.validate()
+print("valid:", rep["ok"], "| openings:", rep["boundary_loops"], "| strategy:", s.meta["strategy"],
+      "| at bifurcation", s.meta["vessel_draws"]["bifurcation"], "of", s.meta["vessel_draws"]["n_bifurcations"])
+display(Image(render_meshes([(trimesh.Trimesh(s.vertices, s.faces, process=False), s.labels)], "trees_sample.png",
+                            window_size=(600, 420))))""")
+md("""## 5. Tree metrics
+
+Each tree becomes 13 geometry features (lengths, radius statistics, bifurcation angle, Murray
+deviation, tapering, symmetry, span, compactness, tortuosity; `synva_lite.trees.features`). MMD,
+COV and 1-NNA compare two sets of such vectors. Two halves of one distribution should give 1-NNA
+near 0.5; P1 vessels against multi-bifurcation trees should be told apart (1-NNA near 1). The
+sets are small (ground-truth trees of 12 + 12 vessels), so the numbers are noisy.""")
+code("""# NBVAL_CHECK_OUTPUT
+p1 = [trees.from_centerlines(synva_lite.generate_vessel(seed=s).centerlines) for s in range(10, 34)]
+pt = [generate_tree(seed=s).to_tree() for s in range(10, 22)]
+F1 = np.array([trees.tree_features(t) for t in p1]); F2 = np.array([trees.tree_features(t) for t in pt])
+same = metrics.feature_metrics(F1[:12], F1[12:])
+diff = metrics.feature_metrics(F2, F1[12:])
+print("P1 half vs P1 half:      1-NNA", round(same["1-NNA"], 1), "| COV", round(same["COV"], 1))
+print("trees vs P1:             1-NNA", round(diff["1-NNA"], 1), "| COV", round(diff["COV"], 1))
+print("MMD larger for trees vs P1:", diff["MMD"] > same["MMD"])""")
+md("""**Take-aways.** The skeleton-based extraction converts every P1 vessel and procedural tree with
+the exact number of bifurcations, and all 151 healthy IntrA segments (the paper's VMTK pipeline:
+60 %); `benchmarks/bench_trees.py` measures accuracy and speed on 50 P1 vessels, 20 trees and the real
+segments. The weakest place is the bifurcation itself, where "the" centerline is ill-defined: nodes
+within about one radius of a bifurcation sit up to half a radius from P1's construction lines.
+Notebook 14 trains SynVA-V1 on such trees.""")
+nb["cells"] = C
+nb["metadata"]["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
+nbf.write(nb, "13_vessel_trees.ipynb")
