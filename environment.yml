@@ -8,6 +8,8 @@ dependencies:
   - pip
   - pip:
       - torch==2.13.0
+      - transformers>=4.40
+      - POT>=0.9
       - numpy>=1.24
       - scipy>=1.10
       - trimesh>=4.0
