@@ -95,3 +95,80 @@ def test_ten_thousand_draws_are_valid_trees(tiny_model):
     a = T.sample_topologies(model, 300, seed=5, max_events=24, batch_size=100)
     b = T.sample_topologies(model, 300, seed=5, max_events=24, batch_size=100)
     assert all(np.array_equal(x, y) for x, y in zip(a, b))
+
+
+@pytest.fixture(scope="module")
+def small_v1():
+    from synva_lite import generate_vessel
+    from synva_lite.trees import from_centerlines
+    from synva_lite.v1 import FlowParams, V1Generator, train_flow
+
+    trees = [from_centerlines(generate_vessel(seed=s).centerlines, spacing=1.5) for s in range(12)]
+    tp = T.TopologyParams(n_layer=2, n_embd=32, n_head=2, epochs=60, batch_size=8, lr=3e-3)
+    topo, _ = T.train_topology([t.parent for t in trees], tp, progress=False)
+    fp = FlowParams(width=48, layers=4, epochs=100, lr=2e-3, warmup_steps=20, batch_trees=4, group_size=4)
+    flow, stats, hist = train_flow(trees, fp, progress=False)
+    return trees, fp, hist, V1Generator(topo, tp, flow, fp, stats)
+
+
+def test_flow_loss_falls_and_training_repeats(small_v1):
+    from synva_lite.v1 import FlowParams, train_flow
+
+    trees, _, hist, _ = small_v1
+    assert hist["fm"][-1] < 0.5 * hist["fm"][0]
+    p = FlowParams(width=16, layers=3, epochs=2, batch_trees=4, group_size=2, seed=7)
+    m1, s1, h1 = train_flow(trees[:4], p, progress=False)
+    m2, s2, h2 = train_flow(trees[:4], p, progress=False)
+    assert h1 == h2
+    np.testing.assert_array_equal(s1.scale, s2.scale)
+    for a, b in zip(m1.state_dict().values(), m2.state_dict().values()):
+        assert torch.equal(a, b)
+
+
+def test_ot_pairing_lowers_the_transport_cost():
+    from synva_lite.v1.flow import _ot_pair
+
+    g = torch.Generator().manual_seed(0)
+    x = torch.randn(4 * 10, 39, generator=g) + 3.0
+    idx = torch.arange(4).repeat_interleave(10)
+    z = torch.randn(x.shape, generator=g)
+    zp = _ot_pair(z, x, idx, 4, 4)
+    assert ((zp - x) ** 2).sum() <= ((z - x) ** 2).sum()
+    # the noise rows are only regrouped per tree, never changed
+    assert sorted(map(tuple, zp.reshape(4, -1).round(decimals=5).tolist())) == sorted(
+        map(tuple, z.reshape(4, -1).round(decimals=5).tolist()))
+
+
+def test_v1_samples_mesh_and_the_checkpoint_round_trips(small_v1, tmp_path):
+    from synva_lite.trees import to_mesh
+    from synva_lite.v1 import V1Generator
+
+    *_, gen = small_v1
+    trees = gen.sample(8, rng=1)
+    assert all(t.validate() == [] for t in trees)
+    ok = 0
+    for t in trees:
+        try:
+            m = to_mesh(t)
+            ok += m.is_watertight
+        except Exception:  # noqa: BLE001 - counted below
+            pass
+    assert ok >= 3, ok  # a 12-tree, 100-epoch model; V1Generator.vessels redraws the rest
+    path = gen.save(tmp_path / "v1.pt")
+    again = V1Generator.load(path)
+    for a, b in zip(gen.sample(2, rng=3), again.sample(2, rng=3)):
+        np.testing.assert_array_equal(a.position, b.position)
+    import pickle
+    with open(tmp_path / "evil.pt", "wb") as fh:
+        pickle.dump({"format": "synva-v1-1", "x": object()}, fh)
+    with pytest.raises(Exception):
+        V1Generator.load(tmp_path / "evil.pt")
+
+
+def test_a_labeled_sample_on_a_v1_vessel(small_v1):
+    *_, gen = small_v1
+    s = gen.labeled_sample(rng=0)
+    rep = s.validate()
+    assert rep["ok"], rep["problems"]
+    assert s.meta["generator"] == "SynVA-V1"
+    assert set(np.unique(s.labels)) == {0, 1, 2}

@@ -309,46 +309,83 @@ def generate_sample(seed: int = 0, params: SampleParams | None = None, *, aneury
         else:
             vessel = generate_vessel(seed, params.vessel, attempt_offset=va * params.vessel.max_attempts)
         timings.update({f"vessel_{k}": x for k, x in vessel.timings.items()})
-        curv = None
-        n_an = params.aneurysm_attempts if aneurysm else 1
-        for aa in range(n_an):
-            attempt = va * params.aneurysm_attempts + aa
-            ost, sac = None, None
-            try:
-                if aneurysm:
-                    t = time.perf_counter()
-                    if ostium is not None:
-                        ost = _ostium_from_arg(ostium, vessel)
-                    else:
-                        if curv is None:
-                            curv = vessel_curvature(vessel.mesh, vessel.centerlines, params.ostium)
-                        ost = select_ostium(vessel.mesh, vessel.centerlines, params.ostium,
-                                            rng=stage_rng(seed, "ostium", attempt=attempt), curv=curv)
-                    timings["ostium"] = time.perf_counter() - t
-                    t = time.perf_counter()
-                    sac = generate_sac(ost, stage_rng(seed, "aneurysm", attempt=attempt), params.aneurysm,
-                                       bleb_rng=stage_rng(seed, "bleb", attempt=attempt),
-                                       edge_length=params.vessel.remesh.relative_edge_length
-                                       * vessel.centerlines.reference_radius)
-                    timings["aneurysm"] = time.perf_counter() - t
-                built, problems = assemble_sample(vessel, sac.mesh if sac else None, params, timings=timings)
-            except SynVAGenerationError as exc:
-                built, problems = None, [str(exc)]
-            history.append(dict(vessel_attempt=va, aneurysm_attempt=aa, problems=problems))
-            if built is None:
-                log.info("seed %s: attempt %s/%s rejected: %s", seed, va, aa, "; ".join(problems))
-                continue
-            s = _finish(seed, params, vessel, ost, sac, built, history, timings, t_all, morphology, aneurysm)
-            if kind == "tree":
-                s.meta["tree_params"] = to_dict(tree_params)
-            if keep_parts:
-                s.parts = dict(vessel=vessel, ostium=ost, sac=sac)
-            return s
+        got = _aneurysm_attempts(seed, params, vessel, va, history, timings, t_all, aneurysm=aneurysm,
+                                 ostium=ostium, morphology=morphology)
+        if got is None:
+            continue
+        s, ost, sac = got
+        if kind == "tree":
+            s.meta["tree_params"] = to_dict(tree_params)
+        if keep_parts:
+            s.parts = dict(vessel=vessel, ostium=ost, sac=sac)
+        return s
     raise SynVAGenerationError(f"no valid sample for seed={seed} after {len(history)} attempts; last problems: "
                                f"{history[-1]['problems']}")
 
 
-def _finish(seed, params, vessel, ost, sac, built, history, timings, t_all, want_morphology, aneurysm):
+def _aneurysm_attempts(seed, params, vessel, va, history, timings, t_all, *, aneurysm=True, ostium=None,
+                       morphology=True, generator="SynVA-P1"):
+    """Up to ``params.aneurysm_attempts`` ostia and sacs on one vessel: ``(sample, ostium, sac)`` or None."""
+    curv = None
+    n_an = params.aneurysm_attempts if aneurysm else 1
+    for aa in range(n_an):
+        attempt = va * params.aneurysm_attempts + aa
+        ost, sac = None, None
+        try:
+            if aneurysm:
+                t = time.perf_counter()
+                if ostium is not None:
+                    ost = _ostium_from_arg(ostium, vessel)
+                else:
+                    if curv is None:
+                        curv = vessel_curvature(vessel.mesh, vessel.centerlines, params.ostium)
+                    ost = select_ostium(vessel.mesh, vessel.centerlines, params.ostium,
+                                        rng=stage_rng(seed, "ostium", attempt=attempt), curv=curv)
+                timings["ostium"] = time.perf_counter() - t
+                t = time.perf_counter()
+                sac = generate_sac(ost, stage_rng(seed, "aneurysm", attempt=attempt), params.aneurysm,
+                                   bleb_rng=stage_rng(seed, "bleb", attempt=attempt),
+                                   edge_length=params.vessel.remesh.relative_edge_length
+                                   * vessel.centerlines.reference_radius)
+                timings["aneurysm"] = time.perf_counter() - t
+            built, problems = assemble_sample(vessel, sac.mesh if sac else None, params, timings=timings)
+        except SynVAGenerationError as exc:
+            built, problems = None, [str(exc)]
+        history.append(dict(vessel_attempt=va, aneurysm_attempt=aa, problems=problems))
+        if built is None:
+            log.info("seed %s: attempt %s/%s rejected: %s", seed, va, aa, "; ".join(problems))
+            continue
+        s = _finish(seed, params, vessel, ost, sac, built, history, timings, t_all, morphology, aneurysm,
+                    generator=generator)
+        return s, ost, sac
+    return None
+
+
+def generate_sample_on(vessel, params: SampleParams | None = None, *, seed: int = 0, aneurysm: bool = True,
+                       morphology: bool = True, generator: str = "SynVA-P1") -> SynVASample:
+    """A labeled sample on a given healthy vessel (a HealthyVessel: closed mesh and centerlines).
+
+    The same stages as :func:`generate_sample` after the vessel: ostium strategy, sac, stitching,
+    openings (``vessel.centerlines.open_ends()``), labels, validation, with up to
+    ``params.aneurysm_attempts`` ostia. Learned vessel generators (SynVA-V1) use it.
+
+    Raises
+    ------
+    SynVAGenerationError
+        When no attempt gives a valid sample.
+    """
+    params = SampleParams() if params is None else params
+    history: list = []
+    got = _aneurysm_attempts(seed, params, vessel, 0, history, {}, time.perf_counter(), aneurysm=aneurysm,
+                             morphology=morphology, generator=generator)
+    if got is None:
+        raise SynVAGenerationError(f"no valid sample on this vessel after {len(history)} attempts; last problems: "
+                                   f"{history[-1]['problems']}")
+    return got[0]
+
+
+def _finish(seed, params, vessel, ost, sac, built, history, timings, t_all, want_morphology, aneurysm, *,
+            generator="SynVA-P1"):
     center, scale = built["center"], built["scale"]
     meta = dict(
         seed=int(seed),
@@ -365,7 +402,7 @@ def _finish(seed, params, vessel, ost, sac, built, history, timings, t_all, want
     extra = (dict(initial_point=((ost.point - center) / scale).tolist(), initial_normal=ost.normal.tolist(),
                   strategy=ost.strategy) if aneurysm else None)
     t = time.perf_counter()
-    s = SynVASample.from_labeled_mesh(built["vertices"], built["faces"], built["labels"], generator="SynVA-P1",
+    s = SynVASample.from_labeled_mesh(built["vertices"], built["faces"], built["labels"], generator=generator,
                                       meta=meta, ring=built["ring"] if aneurysm else None, ostium=extra,
                                       centerlines=vessel.centerlines.points, radii=vessel.centerlines.radii,
                                       expected_openings=len(vessel.centerlines.open_ends()), morphology=want_morphology,
@@ -377,5 +414,5 @@ def _finish(seed, params, vessel, ost, sac, built, history, timings, t_all, want
     return s
 
 
-__all__ = ["SampleParams", "AssembleParams", "generate_sample", "cut_plane", "cut_openings", "normalize",
+__all__ = ["SampleParams", "AssembleParams", "generate_sample", "generate_sample_on", "cut_plane", "cut_openings", "normalize",
            "ostium_frame"]

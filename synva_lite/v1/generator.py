@@ -1,0 +1,171 @@
+"""SynVA-V1 as one generator: sampled topologies, TreeFlowNet geometry, meshes, labeled samples.
+
+:class:`V1Generator` holds the topology GPT, TreeFlowNet and the z-normalisation statistics, is
+saved and loaded as one checkpoint (plain data, ``weights_only=True``), and turns draws into
+
+- spline trees (:meth:`V1Generator.sample`),
+- healthy closed vessels (:meth:`V1Generator.vessels`, through :func:`synva_lite.trees.to_mesh`),
+- labeled samples with an aneurysm (:meth:`V1Generator.labeled_sample`): the vessel goes through the
+  P1 ostium strategies, the P1 sac, stitching, openings (one per tree end) and labeling, exactly as
+  a procedural tree does in ``generate_sample(vessel="tree")``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import asdict
+
+import numpy as np
+
+from ..errors import SynVAError, SynVAGenerationError, check_int
+from ..trees.tree import TreeStats, VesselTree
+from .flow import FlowParams, build_flow_model, sample_geometry
+from .topology import TopologyParams, build_model, sample_topologies
+
+FORMAT = "synva-v1-1"
+
+
+class V1Generator:
+    """The topology model, the geometry model and the statistics of one training run."""
+
+    def __init__(self, topology_model, topology_params: TopologyParams, flow_model, flow_params: FlowParams,
+                 stats: TreeStats, *, meta: dict | None = None):
+        self.topology_model = topology_model
+        self.topology_params = topology_params
+        self.flow_model = flow_model
+        self.flow_params = flow_params
+        self.stats = stats
+        self.meta = dict(meta or {})
+
+    # ---- drawing ----------------------------------------------------------------------------------
+    def sample(self, n: int, rng: int = 0, *, max_events: int = 48, min_nodes: int = 4) -> list:
+        """``n`` spline trees: topologies from the GPT, geometry from TreeFlowNet (seeded by ``rng``).
+
+        Topologies with fewer than ``min_nodes`` nodes are redrawn (a vessel needs a few nodes)."""
+        check_int("n", n, 1)
+        seed = int(np.random.default_rng(rng).integers(2**31 - 1))
+        parents: list = []
+        k = 0
+        while len(parents) < n:
+            draws = sample_topologies(self.topology_model, max(n - len(parents), 8), seed=seed + k,
+                                      max_events=max_events)
+            parents += [p for p in draws if len(p) >= min_nodes][: n - len(parents)]
+            k += 1
+            if k > 50:
+                raise SynVAGenerationError(f"the topology model gives no tree of >= {min_nodes} nodes in 50 tries")
+        return sample_geometry(self.flow_model, self.stats, parents, self.flow_params, seed=seed)
+
+    def vessels(self, n: int, rng: int = 0, *, max_tries: int = 4) -> list:
+        """``n`` ``(tree, closed mesh)`` pairs; trees whose reconstruction is not one closed genus-0
+        surface are replaced by new draws (up to ``max_tries`` rounds)."""
+        from ..trees.mesh import to_mesh
+
+        out: list = []
+        g = np.random.default_rng(rng)
+        for _ in range(max_tries):
+            for t in self.sample(n - len(out), int(g.integers(2**31 - 1))):
+                try:
+                    out.append((t, to_mesh(t)))
+                except (SynVAError, ValueError):
+                    continue
+            if len(out) == n:
+                return out
+        raise SynVAGenerationError(f"only {len(out)} of {n} V1 trees gave closed surfaces in {max_tries} rounds")
+
+    def labeled_sample(self, rng: int = 0, params=None, *, max_tries: int = 6):
+        """One labeled sample (standard format) on a V1 vessel with a P1 sac.
+
+        The vessel is meshed, seen from one of its bifurcations (drawn) when it has any, and goes
+        through :func:`synva_lite.procedural.assemble` 's ostium, sac, stitching, openings and labels.
+        """
+        from ..procedural.assemble import SampleParams, generate_sample_on
+
+        params = SampleParams() if params is None else params
+        g = np.random.default_rng(rng)
+        last = None
+        for _ in range(max_tries):
+            tree, mesh = self.vessels(1, int(g.integers(2**31 - 1)))[0]
+            try:
+                return generate_sample_on(_tree_vessel(tree, mesh, int(g.integers(2**31 - 1))), params,
+                                          seed=int(g.integers(2**31 - 1)), generator="SynVA-V1")
+            except SynVAGenerationError as exc:
+                last = exc
+        raise SynVAGenerationError(f"no valid labeled V1 sample in {max_tries} vessels: {last}")
+
+    # ---- files ------------------------------------------------------------------------------------
+    def save(self, path):
+        """Write one checkpoint with both models and the statistics (plain data)."""
+        from ..checkpoint import save_checkpoint
+
+        payload = {"topology_params": asdict(self.topology_params), "flow_params": asdict(self.flow_params),
+                   "topology_state": self.topology_model.state_dict(), "flow_state": self.flow_model.state_dict(),
+                   "stats": self.stats.to_dict(), "meta": self.meta}
+        return save_checkpoint(path, payload, format=FORMAT)
+
+    @classmethod
+    def load(cls, path) -> "V1Generator":
+        """Read a checkpoint written by :meth:`save` (``weights_only=True``)."""
+        from ..checkpoint import load_checkpoint
+
+        d = load_checkpoint(path, format=FORMAT)
+        tp = TopologyParams(**d["topology_params"])
+        fp_d = dict(d["flow_params"])
+        fp_d["block_weights"] = tuple(fp_d["block_weights"])
+        fp = FlowParams(**fp_d)
+        topo = build_model(tp)
+        topo.load_state_dict(d["topology_state"])
+        topo.eval()
+        flow = build_flow_model(fp)
+        flow.load_state_dict(d["flow_state"])
+        flow.eval()
+        st = d["stats"]
+        stats = TreeStats.from_dict({k: (np.asarray(v) if k != "clip" else v) for k, v in st.items()})
+        return cls(topo, tp, flow, fp, stats, meta=d.get("meta", {}))
+
+
+def _tree_vessel(tree: VesselTree, mesh, seed: int):
+    """A HealthyVessel of a V1 tree for the P1 sample stages (centerlines seen from a bifurcation)."""
+    from ..procedural.tree import TreeCenterlines
+    from ..procedural.vessel import HealthyVessel
+
+    pos = tree.position
+    radii = tree.radii
+    kids = [[] for _ in range(len(tree))]
+    for i in range(1, len(tree)):
+        kids[tree.parent[i]].append(i)
+    deg = np.array([len(k) + (tree.parent[i] >= 0) for i, k in enumerate(kids)])
+    junctions = [i for i in range(len(tree)) if deg[i] >= 3]
+    if not junctions:
+        raise SynVAGenerationError("a V1 tree without bifurcation")
+    j = junctions[int(np.random.default_rng(seed).integers(len(junctions)))]
+
+    def walk(a, b):  # from node a through b until an end or junction
+        path = [a, b]
+        while deg[path[-1]] == 2:
+            nxt = [x for x in kids[path[-1]] + [tree.parent[path[-1]]] if x >= 0 and x != path[-2]]
+            path.append(nxt[0])
+        return path
+
+    nbs = kids[j] + ([tree.parent[j]] if tree.parent[j] >= 0 else [])
+    branches = [walk(j, b) for b in nbs]
+    branches.sort(key=lambda p: -radii[p[1]])  # the widest is the parent
+    seen = {(min(a, b), max(a, b)) for p in branches for a, b in zip(p[:-1], p[1:])}
+    for i in range(1, len(tree)):  # the other branches, from every junction or end outward
+        e = (min(i, tree.parent[i]), max(i, tree.parent[i]))
+        if e not in seen:
+            p = walk(tree.parent[i], i)
+            seen |= {(min(a, b), max(a, b)) for a, b in zip(p[:-1], p[1:])}
+            branches.append(p)
+    ends = []
+    for i in range(len(tree)):
+        if deg[i] == 1:
+            nb = kids[i][0] if kids[i] else tree.parent[i]
+            t = pos[i] - pos[nb]
+            ends.append((pos[i], t / np.linalg.norm(t), float(radii[i])))
+    pts = [pos[p] for p in branches]
+    br = np.array([radii[p].mean() for p in branches])
+    cl = TreeCenterlines(points=tuple(pts), radii=br, draws={}, ends=tuple(ends),
+                         meshing_radius=float(max(radii.min(), 0.25 * radii.max())), bifurcation=0)
+    return HealthyVessel(mesh=mesh, centerlines=cl, seed=seed, draws={"vessel": "V1"})
+
+
+__all__ = ["V1Generator", "FORMAT"]
