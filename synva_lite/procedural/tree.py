@@ -29,7 +29,6 @@ import time
 from dataclasses import dataclass, field
 
 import numpy as np
-import trimesh
 
 from .._rng import stage_rng
 from ..errors import SynVAGenerationError, SynVAInputError, check_int, check_interval, check_range
@@ -37,7 +36,7 @@ from ..geometry.precision import grid_exponent, snap
 from ..geometry.sdf import segment_distance
 from .centerlines import (CenterlineParams, Centerlines, branch_directions, control_points, fit_spline,
                           murray_angles, murray_diameters, rotation_matrix)
-from .vessel import VesselParams, check_closed_surface, mesh_centerlines
+from .vessel import HealthyVessel, VesselParams, check_closed_surface, mesh_centerlines
 
 
 @dataclass(frozen=True)
@@ -125,32 +124,19 @@ class Branch:
 
 
 @dataclass
-class ProceduralTree:
-    """A closed multi-bifurcation vessel with its true centerlines.
+class ProceduralTree(HealthyVessel):
+    """A closed multi-bifurcation vessel with its true centerlines (a :class:`HealthyVessel` whose
+    ``centerlines`` are the capsule chains that were meshed, ``taper_pieces`` per branch).
 
     Attributes
     ----------
-    mesh : trimesh.Trimesh
-        Watertight, genus-0, outward surface.
     branches : list of Branch
     junctions : (b, 3) float
         The bifurcation points.
-    centerlines : Centerlines
-        The capsule chains that were meshed (``taper_pieces`` per branch), for the noise's local
-        radius and for stages that take P1 centerlines.
-    seed, attempt : int
-    draws : dict
-    timings : dict
     """
 
-    mesh: trimesh.Trimesh
-    branches: list
-    junctions: np.ndarray
-    centerlines: Centerlines
-    seed: int
-    attempt: int = 0
-    draws: dict = field(default_factory=dict)
-    timings: dict = field(default_factory=dict)
+    branches: list = field(default_factory=list)
+    junctions: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))
 
     @property
     def n_bifurcations(self) -> int:
@@ -246,8 +232,6 @@ class ProceduralTree:
     def as_vessel(self, bifurcation: int = 0):
         """A :class:`~synva_lite.procedural.vessel.HealthyVessel` for the P1 sample stages, its
         centerlines seen from ``bifurcation``."""
-        from .vessel import HealthyVessel
-
         draws = dict(self.draws, vessel="tree", bifurcation=int(bifurcation), n_bifurcations=self.n_bifurcations)
         return HealthyVessel(mesh=self.mesh, centerlines=self.view(bifurcation), seed=self.seed,
                              attempt=self.attempt, draws=draws, timings=dict(self.timings))

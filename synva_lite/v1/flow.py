@@ -289,7 +289,8 @@ def flow_loss(model, p: FlowParams, stats_t, x1, struct, edges, tree_index, n_tr
 
 
 def _ot_pair(z, x1, tree_index, n_trees, group):
-    """Reorder the noise of each group of equal-topology trees by exact OT (POT) to their data."""
+    """Reorder the noise of each group of ``group`` consecutive trees (rotated copies of one tree, so
+    one topology) by exact OT (POT) to their data; a group whose trees differ in size is left as drawn."""
     import ot
     import torch
 
@@ -298,8 +299,8 @@ def _ot_pair(z, x1, tree_index, n_trees, group):
     starts = np.r_[0, np.cumsum(counts)]
     for g0 in range(0, n_trees, group):
         members = list(range(g0, min(g0 + group, n_trees)))
-        if len(members) < 2:
-            continue
+        if len(members) < 2 or len({counts[k] for k in members}) > 1:
+            continue  # OT needs one shape: a group that mixes topologies keeps independent noise
         n = counts[members[0]]
         X = torch.stack([x1[starts[k]:starts[k] + n].reshape(-1) for k in members]).numpy()
         Z = torch.stack([z[starts[k]:starts[k] + n].reshape(-1) for k in members]).numpy()

@@ -1,0 +1,204 @@
+"""``make tables``: the paper's Table "SynVA-V1 vs published vessel-generation methods" at CPU scale.
+
+Run: python -m figures.table_v1 [--seeds 2] [--topo-epochs 40] [--flow-epochs 30] [--source both]
+
+Two training sources, each with a fixed held-out split (every fourth case, by seed or by sorted
+file name): procedural multi-bifurcation trees (``generate_tree``, nodes every 1.0 length unit) and
+the spline trees extracted from the 151 healthy IntrA segments in ``../shared/realdata`` (when
+present). Rows: the three TreeFlowNet variants on the held-out ground-truth topologies (Base, Depth,
+Align), the full V1 (topologies sampled from the GPT, Align geometry), and two baselines the paper
+does not have: P1 single-bifurcation trees (a model-free generator) and the training set itself
+(the memorisation bound: what 1-NNA can reach). Columns: MMD, COV and 1-NNA on the 13 tree
+features, cos_radius, KL_degree and Spec. Mean and spread over the seeds.
+
+Writes figures/tables/v1.md and v1.csv, and models/v1_real.pt (the seed-0 models trained on the real
+trees, for notebook 14) with its command and SHA-256 in models/README.md.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import time
+from pathlib import Path
+
+import numpy as np
+
+from figures._common import HERE, parse
+
+REAL = HERE.parent.parent / "shared" / "realdata" / "intra" / "generated" / "vessel" / "obj"
+MODELS = HERE.parent / "models"
+
+
+def limit_chains(tree, max_run: int = 63):
+    """The tree with every chain of more than ``max_run`` single-child nodes thinned (every other node
+    dropped, its child re-attached to the dropped node's parent) until the grammar's 64 length tokens
+    fit. In pre-order, a chain is a run of consecutive single-child nodes, each the parent of the next."""
+    from synva_lite.trees.tree import VesselTree
+    from synva_lite.v1.topology import child_counts_from_parent
+
+    t = tree
+    while True:
+        cc = child_counts_from_parent(t.parent)
+        drop = np.zeros(len(t), bool)
+        i = 1
+        while i < len(t):
+            j = i
+            while cc[i] == 1 and j + 1 < len(t) and cc[j + 1] == 1:
+                j += 1
+            if cc[i] == 1 and j - i + 1 > max_run:
+                drop[i:j + 1:2] = True
+            i = j + 1
+        if not drop.any():
+            return t
+        par = t.parent.copy()
+        for k in range(1, len(t)):
+            while par[k] >= 0 and drop[par[k]]:
+                par[k] = par[par[k]]
+        keep = np.flatnonzero(~drop)
+        new = -np.ones(len(t), int)
+        new[keep] = np.arange(len(keep))
+        parent = np.array([new[par[k]] if par[k] >= 0 else -1 for k in keep])
+        t = VesselTree(parent=parent, position=t.position[keep], control=t.control[keep], knots=t.knots[keep],
+                       meta=t.meta)
+
+
+def procedural_trees(n: int):
+    from synva_lite.procedural.tree import generate_tree
+
+    trees = [limit_chains(generate_tree(seed=s).to_tree(spacing=1.0)) for s in range(n)]
+    test = [t for s, t in enumerate(trees) if s % 4 == 3]
+    train = [t for s, t in enumerate(trees) if s % 4 != 3]
+    return train, test
+
+
+def real_trees(cache: Path):
+    from synva_lite import SynVAError
+    from synva_lite.trees import from_mesh, load_tree
+
+    files = sorted(REAL.glob("*.obj"))
+    train, test = [], []
+    cache.mkdir(parents=True, exist_ok=True)
+    for k, f in enumerate(files):
+        c = cache / f"{f.stem}.npz"
+        try:
+            t = load_tree(c) if c.exists() else from_mesh(f)
+            if not c.exists():
+                t.save(c)
+        except SynVAError:
+            continue
+        (test if k % 4 == 3 else train).append(limit_chains(t))
+    return train, test
+
+
+def evaluate(gen, ref) -> dict:
+    from synva_lite import metrics
+    from synva_lite.trees import tree_features
+
+    Fg = np.array([tree_features(t) for t in gen])
+    Fr = np.array([tree_features(t) for t in ref])
+    ok = np.all(np.isfinite(Fg), axis=1)
+    fm = metrics.feature_metrics(Fg[ok], Fr)
+    deg = lambda ts: np.concatenate([t.child_count + (t.parent >= 0) for t in ts])  # noqa: E731
+    return {"MMD": fm["MMD"], "COV": fm["COV"], "1-NNA": fm["1-NNA"],
+            "cos_radius": metrics.histogram_cosine(np.concatenate([t.radii for t in gen]),
+                                                   np.concatenate([t.radii for t in ref])),
+            "KL_degree": metrics.kl_degree(deg(gen), deg(ref)),
+            "Spec": metrics.spectrum_distance([(len(t), t.edges) for t in gen], [(len(t), t.edges) for t in ref])}
+
+
+def run_source(name, train, test, seeds, topo_epochs, flow_epochs, log):
+    from synva_lite import generate_vessel
+    from synva_lite.trees import from_centerlines
+    from synva_lite.v1 import FlowParams, TopologyParams, V1Generator, sample_geometry, train_flow, train_topology
+    from synva_lite.v1.topology import sample_topologies
+
+    rows: dict = {}
+    gt = [t.parent for t in test]
+    saved = None
+    for seed in seeds:
+        t0 = time.perf_counter()
+        tp = TopologyParams(epochs=topo_epochs, seed=seed)
+        topo, th = train_topology([t.parent for t in train], tp, progress=False)
+        log(f"[{name} seed {seed}] topology: {topo_epochs} epochs, loss {th['loss'][0]:.2f} -> {th['loss'][-1]:.2f} "
+            f"({time.perf_counter() - t0:.0f} s)")
+        for variant in ("base", "depth", "align"):
+            t0 = time.perf_counter()
+            fp = FlowParams(width=48, layers=4, epochs=flow_epochs, variant=variant, seed=seed, lr=1e-3,
+                            warmup_steps=50, batch_trees=4, group_size=4)
+            flow, stats, fh = train_flow(train, fp, progress=False)
+            gen = sample_geometry(flow, stats, gt, fp, seed=seed)
+            rows.setdefault(variant.capitalize(), []).append(evaluate(gen, test))
+            log(f"[{name} seed {seed}] {variant}: FM loss {fh['fm'][0]:.2f} -> {fh['fm'][-1]:.2f} "
+                f"({time.perf_counter() - t0:.0f} s)")
+            if variant == "align":
+                tops = [p for p in sample_topologies(topo, 4 * len(test), seed=seed, max_events=48) if len(p) >= 4]
+                full = sample_geometry(flow, stats, tops[:len(test)], fp, seed=seed + 1)
+                rows.setdefault("V1 (sampled topology + Align)", []).append(evaluate(full, test))
+                if seed == seeds[0]:
+                    saved = V1Generator(topo, tp, flow, fp, stats, meta={"source": name, "train_trees": len(train)})
+    p1 = [from_centerlines(generate_vessel(seed=1000 + s).centerlines, spacing=1.0) for s in range(len(test))]
+    rows["P1 trees (model-free)"] = [evaluate(p1, test)]
+    rows["training set (memorisation bound)"] = [evaluate(train, test)]
+    return rows, saved
+
+
+def write(all_rows, out: Path, header: str):
+    cols = ["MMD", "COV", "1-NNA", "cos_radius", "KL_degree", "Spec"]
+    md = [header, "", "| source | row | seeds | " + " | ".join(cols) + " |", "|" + "---|" * (len(cols) + 3)]
+    csv = ["source,row,seeds," + ",".join(f"{c}_mean,{c}_std" for c in cols)]
+    for src, rows in all_rows.items():
+        for row, vals in rows.items():
+            a = np.array([[v[c] for c in cols] for v in vals])
+            mu, sd = a.mean(axis=0), a.std(axis=0)
+            cell = [f"{m:.3f} ± {s:.3f}" if len(vals) > 1 else f"{m:.3f}" for m, s in zip(mu, sd)]
+            md.append(f"| {src} | {row} | {len(vals)} | " + " | ".join(cell) + " |")
+            csv.append(f"{src},{row},{len(vals)}," + ",".join(f"{m:.5f},{s:.5f}" for m, s in zip(mu, sd)))
+    out.mkdir(parents=True, exist_ok=True)
+    (out / "v1.md").write_text("\n".join(md) + "\n")
+    (out / "v1.csv").write_text("\n".join(csv) + "\n")
+    return out / "v1.md"
+
+
+def main():
+    a = parse(__doc__.splitlines()[0], seeds=(int, 2, "training seeds"), **{
+        "topo-epochs": (int, 40, "topology GPT epochs"), "flow-epochs": (int, 30, "TreeFlowNet epochs"),
+        "source": (str, "both", "procedural, real or both"), "n-procedural": (int, 64, "procedural trees")})
+    t_all = time.perf_counter()
+    lines = []
+
+    def log(s):
+        print(s, flush=True)
+        lines.append(s)
+
+    seeds = list(range(a.seeds))
+    all_rows, saved = {}, None
+    if a.source in ("procedural", "both"):
+        t0 = time.perf_counter()
+        train, test = procedural_trees(a.n_procedural)
+        log(f"procedural trees: {len(train)} train, {len(test)} test ({time.perf_counter() - t0:.0f} s)")
+        all_rows["procedural"], _ = run_source("procedural", train, test, seeds, a.topo_epochs, a.flow_epochs, log)
+    if a.source in ("real", "both") and REAL.is_dir():
+        t0 = time.perf_counter()
+        train, test = real_trees(HERE.parent / "out" / "v1_real_trees")
+        log(f"real IntrA trees: {len(train)} train, {len(test)} test ({time.perf_counter() - t0:.0f} s)")
+        all_rows["IntrA"], saved = run_source("IntrA", train, test, seeds, a.topo_epochs, a.flow_epochs, log)
+    minutes = (time.perf_counter() - t_all) / 60
+    cmd = (f"python -m figures.table_v1 --seeds {a.seeds} --topo-epochs {a.topo_epochs} --flow-epochs "
+           f"{a.flow_epochs} --source {a.source} --n-procedural {a.n_procedural}")
+    header = (f"# SynVA-V1 at CPU scale (small data, small models: see figures/table_v1.py)\n\n"
+              f"Command: `{cmd}`; {minutes:.1f} min on this machine (2 cores). Lower is better for MMD, "
+              f"KL_degree and Spec; higher for COV and cos_radius; 1-NNA best at 0.5.")
+    p = write(all_rows, Path(a.out) / "tables", header + "\n\n" + "\n".join(f"    {x}" for x in lines))
+    print(p)
+    if saved is not None:
+        MODELS.mkdir(exist_ok=True)
+        path = saved.save(MODELS / "v1_real.pt")
+        digest = hashlib.sha256(path.read_bytes()).hexdigest()
+        (MODELS / "README.md").write_text(
+            "# Small checkpoints the notebooks load\n\n"
+            f"- `v1_real.pt` ({path.stat().st_size / 1e6:.1f} MB): SynVA-V1 (topology GPT + TreeFlowNet Align) "
+            f"trained on the IntrA training trees, seed 0. Made by `{cmd}`. SHA-256 `{digest}`.\n")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,116 @@
+import nbformat as nbf
+nb = nbf.v4.new_notebook()
+C = []
+md = lambda s: C.append(nbf.v4.new_markdown_cell(s))
+code = lambda s: C.append(nbf.v4.new_code_cell(s))
+md("""# 14 — SynVA-V1: a topology GPT and TreeFlowNet flow matching
+
+**Goal.** Generate healthy vessel trees the way SynVA-V1 does (Appendix "SynVA-V1"): first the
+discrete branching structure, as a token sequence from a small GPT under a hard grammar mask; then,
+with that topology fixed, the continuous geometry of every node (position, cross-section ring) by
+flow matching with a tree message-passing network. Then turn a generated vessel into a labeled
+sample with an aneurysm.
+
+**You will learn**
+- the paper's 70-token event grammar and why a masked decoder always yields a valid binary tree;
+- what TreeFlowNet passes along parent, child and sibling edges, and what flow matching learns;
+- how V1, the spline-tree reconstruction and the P1 aneurysm stages fit together.
+
+**Prerequisites:** notebook 13. **Runtime:** about 2 minutes on 2 cores.
+
+Scale: the models here are trained for seconds on 12 trees; the checkpoint `models/v1_real.pt`
+(made by `figures/table_v1.py`, see `models/README.md`) was trained on about 113 real IntrA trees
+for 40 epochs. The paper trains far larger models on thousands of trees.""")
+code("""import os
+os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
+from pathlib import Path
+
+import numpy as np
+import torch
+import trimesh
+from IPython.display import Image, Markdown, display
+
+import synva_lite
+from synva_lite import trees
+from synva_lite.render import render_meshes, render_trees
+from synva_lite.v1 import FlowParams, TopologyParams, V1Generator, sample_geometry, train_flow, train_topology
+from synva_lite.v1 import topology as T""")
+md("""## 1. A tree as tokens
+
+Walk the tree in pre-order. An *event* is the root or any node whose child count is not 1; between
+two events lie `l` single-child nodes. Each event becomes two tokens: the length `l` (ids 0..63) and
+the degree `d` (ids 64 + d: 64 leaf, 65 a root with one child, 66 bifurcation), framed by BOS (67)
+and EOS (68). The open-slot count starts at 1 and changes by `d - 1` per event; it reaches 0 exactly
+at the last event.""")
+code("""# NBVAL_CHECK_OUTPUT
+v = synva_lite.generate_vessel(seed=0)
+tree = trees.from_centerlines(v.centerlines, spacing=2.0)
+tok = T.encode(tree.parent)
+print("nodes:", len(tree), "| child counts:", "".join(map(str, T.child_counts_from_parent(tree.parent))))
+print("events (l, d):", T.events_from_child_counts(T.child_counts_from_parent(tree.parent)))
+print("tokens:", tok)
+print("decodes back exactly:", np.array_equal(T.decode(tok), tree.parent))""")
+md("""The grammar mask sets every forbidden logit to minus infinity before sampling. Here is what it
+allows after each prefix of that sequence: a length must follow a degree and vice versa, the first
+length is 0, degree 1 only at the root, EOS only when no slot is open.""")
+code("""# NBVAL_CHECK_OUTPUT
+def show(ids):
+    a = T.allowed_mask(torch.tensor([ids]), max_events=32)[0].nonzero().flatten().tolist()
+    name = lambda x: {64: "leaf", 65: "single", 66: "bif", 67: "BOS", 68: "EOS", 69: "PAD"}.get(x, str(x))
+    return ", ".join(name(x) for x in a) if len(a) < 6 else f"lengths 0..{max(a)}" + (" (no EOS)" if 68 not in a else "")
+for k in range(1, len(tok)):
+    print(f"after {tok[:k]!s:40s} allowed: {show(tok[:k])}")""")
+md("""## 2. Training both models on a small set
+
+Twelve P1 vessels as spline trees. The topology GPT (2 layers here, 4 in the paper) learns the
+token sequences by next-token cross-entropy. TreeFlowNet learns a velocity field that carries
+Gaussian noise to the z-normalised 39-channel node vectors on a fixed topology; each tree is seen as
+four randomly rotated copies whose noise draws are paired with them by optimal transport.""")
+code("""train = [trees.from_centerlines(synva_lite.generate_vessel(seed=s).centerlines, spacing=1.5) for s in range(12)]
+tp = TopologyParams(n_layer=2, n_embd=32, n_head=2, epochs=60, batch_size=8, lr=3e-3)
+topo, th = train_topology([t.parent for t in train], tp, progress=False)
+fp = FlowParams(width=48, layers=4, epochs=100, lr=2e-3, warmup_steps=20, batch_trees=4, group_size=4)
+flow, stats, fh = train_flow(train, fp, progress=False)""")
+code("""# NBVAL_CHECK_OUTPUT
+print("topology loss fell below half:", th["loss"][-1] < 0.5 * th["loss"][0])
+print("flow-matching loss fell below half:", fh["fm"][-1] < 0.5 * fh["fm"][0])
+small = V1Generator(topo, tp, flow, fp, stats)
+draws = small.sample(6, rng=0)
+print("sampled trees valid:", all(t.validate() == [] for t in draws))""")
+md("""## 3. The trained checkpoint: sampled vessels beside real ones
+
+`models/v1_real.pt` holds both models and the normalisation statistics of the run behind
+`figures/tables/v1.md`, loaded with `weights_only=True`. Topologies come from the GPT, geometry
+from TreeFlowNet (Align variant), surfaces from the spline-tree reconstruction of notebook 13.""")
+code("""# NBVAL_CHECK_OUTPUT
+ckpt = Path("../models/v1_real.pt")
+gen = V1Generator.load(ckpt)
+print("trained on", gen.meta["train_trees"], "real trees | TreeFlowNet variant:", gen.flow_params.variant)
+pairs = gen.vessels(3, rng=0)
+print("closed surfaces:", all(m.is_watertight for _, m in pairs))""")
+code("""real = [trees.load_tree(p) for p in sorted(Path("../out/v1_real_trees").glob("*.npz"))[:3]] \\
+    if Path("../out/v1_real_trees").is_dir() else []
+panels = [(t, m) for t, m in pairs] + [(t, None) for t in real]
+titles = ["V1 sample"] * len(pairs) + ["real (IntrA)"] * len(real)
+display(Image(render_trees(panels, "v1_samples.png", shape=(1, len(panels)), window_size=(300 * len(panels), 320),
+                           rings=False, titles=titles)))""")
+md("""## 4. From a generated vessel to a labeled sample
+
+The V1 vessel is seen from one of its bifurcations, and the P1 stages run unchanged: ostium
+strategy, sac with optional bleb, stitching, one opening per vessel end, labels 0 / 1 / 2.""")
+code("""# NBVAL_CHECK_OUTPUT
+s = gen.labeled_sample(rng=1)
+rep = s.validate()
+print("valid:", rep["ok"], "| generator:", s.meta["generator"], "| labels:", sorted(set(np.unique(s.labels).tolist())))
+display(Image(render_meshes([(trimesh.Trimesh(s.vertices, s.faces, process=False), s.labels)], "v1_sample.png",
+                            window_size=(600, 420))))""")
+md("""## 5. The table
+
+`python -m figures.table_v1` (part of `make tables`) trains the topology model and the three
+TreeFlowNet variants on procedural trees and on the IntrA trees, with two seeds, and compares
+generated sets with held-out ones. The training set itself is the memorisation bound (how low
+1-NNA can go at this set size); P1's single-bifurcation trees are a model-free baseline.""")
+code("""display(Markdown(Path("../figures/tables/v1.md").read_text()))""")
+nb["cells"] = C
+nb["metadata"]["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
+nbf.write(nb, "14_v1_topology_flow.ipynb")
