@@ -53,7 +53,8 @@ docs: $(STAMP)
 # the tables behind the paper's statements (outputs committed under figures/tables/ with their command)
 tables: $(STAMP)
 	$(PY) -m figures.fig_morphology_boxplot --n 200
-	$(PY) -m figures.table_v1 --seeds 2 --topo-epochs 40 --flow-epochs 40 --source both
+	$(PY) -m figures.table_v1 --seeds 2 --topo-epochs 40 --flow-epochs 40 --source procedural
+	$(PY) -m figures.table_v1 --seeds 2 --topo-epochs 40 --flow-epochs 40 --source real
 
 bench: $(STAMP)
 	for f in benchmarks/bench_*.py; do $(PY) $$f || exit 1; done

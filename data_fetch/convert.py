@@ -375,5 +375,25 @@ def convert(name: str, src, out, *, progress: bool = True, include_generated: bo
     return summary
 
 
-__all__ = ["convert", "to_sample", "label_by_dome", "read_obj", "read_ad", "read_surface", "intra_cases",
+def convert_trees(name: str, src, out, *, progress: bool = True) -> dict:
+    """Spline trees of a fetched dataset's healthy vessel segments (IntrA's
+    ``generated/vessel/obj/*.obj``), the same extraction as ``synva trees extract``: ``out`` gets one
+    ``.npz`` per segment and ``index.parquet`` with status and reason per case.
+
+    Returns
+    -------
+    dict
+        ``{"ok", "failed", "index"}`` of :func:`synva_lite.trees.batch.extract_directory`.
+    """
+    from synva_lite.trees.batch import extract_directory
+
+    if name != "intra":
+        raise SynVAInputError(f"dataset: trees are converted from IntrA's healthy segments only, got {name!r}")
+    folders = sorted({p.parent for p in _find(Path(src), "generated/vessel/obj/*.obj")})
+    if not folders:
+        raise SynVAInputError(f"src: no IntrA generated/vessel/obj/*.obj under {src}")
+    return extract_directory(folders[0], out, progress=progress)
+
+
+__all__ = ["convert", "convert_trees", "to_sample", "label_by_dome", "read_obj", "read_ad", "read_surface", "intra_cases",
            "aneux_cases", "cmha_cases", "read_aneux_morphology", "read_cmha_table", "CONVERTERS", "Excluded"]

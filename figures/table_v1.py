@@ -62,6 +62,32 @@ def limit_chains(tree, max_run: int = 63):
                        meta=t.meta)
 
 
+def thin(tree, every: int = 2):
+    """Keep every ``every``-th node of each single-child chain (node spacing x ``every``): the
+    extracted real trees have a node per local radius, twice what the small models need."""
+    from synva_lite.trees.tree import VesselTree
+    from synva_lite.v1.topology import child_counts_from_parent
+
+    if every <= 1:
+        return tree
+    cc = child_counts_from_parent(tree.parent)
+    drop = np.zeros(len(tree), bool)
+    run = 0
+    for i in range(1, len(tree)):
+        run = run + 1 if (cc[i] == 1 and cc[tree.parent[i]] == 1) else 0
+        drop[i] = cc[i] == 1 and run % every == 1
+    par = tree.parent.copy()
+    for k in range(1, len(tree)):
+        while par[k] >= 0 and drop[par[k]]:
+            par[k] = par[par[k]]
+    keep = np.flatnonzero(~drop)
+    new = -np.ones(len(tree), int)
+    new[keep] = np.arange(len(keep))
+    return VesselTree(parent=np.array([new[par[k]] if par[k] >= 0 else -1 for k in keep]),
+                      position=tree.position[keep], control=tree.control[keep], knots=tree.knots[keep],
+                      meta=tree.meta)
+
+
 def procedural_trees(n: int):
     from synva_lite.procedural.tree import generate_tree
 
@@ -86,7 +112,7 @@ def real_trees(cache: Path):
                 t.save(c)
         except SynVAError:
             continue
-        (test if k % 4 == 3 else train).append(limit_chains(t))
+        (test if k % 4 == 3 else train).append(limit_chains(thin(t)))
     return train, test
 
 
@@ -142,6 +168,26 @@ def run_source(name, train, test, seeds, topo_epochs, flow_epochs, log):
     return rows, saved
 
 
+def save_rows(rows, out: Path, source: str, meta: dict):
+    import json
+
+    out.mkdir(parents=True, exist_ok=True)
+    (out / f"v1_{source}.json").write_text(json.dumps({"meta": meta, "rows": rows}, indent=1))
+
+
+def load_rows(out: Path) -> tuple:
+    import json
+
+    rows, metas = {}, []
+    for name in ("procedural", "IntrA"):
+        f = out / f"v1_{name}.json"
+        if f.exists():
+            d = json.loads(f.read_text())
+            rows[name] = d["rows"]
+            metas.append(d["meta"])
+    return rows, metas
+
+
 def write(all_rows, out: Path, header: str):
     cols = ["MMD", "COV", "1-NNA", "cos_radius", "KL_degree", "Spec"]
     md = [header, "", "| source | row | seeds | " + " | ".join(cols) + " |", "|" + "---|" * (len(cols) + 3)]
@@ -163,33 +209,46 @@ def main():
     a = parse(__doc__.splitlines()[0], seeds=(int, 2, "training seeds"), **{
         "topo-epochs": (int, 40, "topology GPT epochs"), "flow-epochs": (int, 30, "TreeFlowNet epochs"),
         "source": (str, "both", "procedural, real or both"), "n-procedural": (int, 64, "procedural trees")})
-    t_all = time.perf_counter()
-    lines = []
+    lines: list = []
 
     def log(s):
         print(s, flush=True)
         lines.append(s)
 
     seeds = list(range(a.seeds))
-    all_rows, saved = {}, None
-    if a.source in ("procedural", "both"):
-        t0 = time.perf_counter()
-        train, test = procedural_trees(a.n_procedural)
-        log(f"procedural trees: {len(train)} train, {len(test)} test ({time.perf_counter() - t0:.0f} s)")
-        all_rows["procedural"], _ = run_source("procedural", train, test, seeds, a.topo_epochs, a.flow_epochs, log)
-    if a.source in ("real", "both") and REAL.is_dir():
-        t0 = time.perf_counter()
-        train, test = real_trees(HERE.parent / "out" / "v1_real_trees")
-        log(f"real IntrA trees: {len(train)} train, {len(test)} test ({time.perf_counter() - t0:.0f} s)")
-        all_rows["IntrA"], saved = run_source("IntrA", train, test, seeds, a.topo_epochs, a.flow_epochs, log)
-    minutes = (time.perf_counter() - t_all) / 60
-    cmd = (f"python -m figures.table_v1 --seeds {a.seeds} --topo-epochs {a.topo_epochs} --flow-epochs "
-           f"{a.flow_epochs} --source {a.source} --n-procedural {a.n_procedural}")
-    header = (f"# SynVA-V1 at CPU scale (small data, small models: see figures/table_v1.py)\n\n"
-              f"Command: `{cmd}`; {minutes:.1f} min on this machine (2 cores). Lower is better for MMD, "
-              f"KL_degree and Spec; higher for COV and cos_radius; 1-NNA best at 0.5.")
-    p = write(all_rows, Path(a.out) / "tables", header + "\n\n" + "\n".join(f"    {x}" for x in lines))
+    saved = None
+    tables = Path(a.out) / "tables"
+    for name in ("procedural", "IntrA"):
+        if a.source not in (name.lower() if name == "procedural" else "real", "both"):
+            continue
+        if name == "IntrA" and not REAL.is_dir():
+            log("../shared/realdata is not present: the IntrA rows are skipped")
+            continue
+        t_src = time.perf_counter()
+        lines.clear()
+        if name == "procedural":
+            train, test = procedural_trees(a.n_procedural)
+        else:
+            train, test = real_trees(HERE.parent / "out" / "v1_real_trees")
+        log(f"{name} trees: {len(train)} train, {len(test)} test, median {int(np.median([len(t) for t in train]))} "
+            f"nodes ({time.perf_counter() - t_src:.0f} s)")
+        rows, sv = run_source(name, train, test, seeds, a.topo_epochs, a.flow_epochs, log)
+        saved = sv if name == "IntrA" else saved
+        cmd = (f"python -m figures.table_v1 --seeds {a.seeds} --topo-epochs {a.topo_epochs} --flow-epochs "
+               f"{a.flow_epochs} --source {'procedural' if name == 'procedural' else 'real'}"
+               + (f" --n-procedural {a.n_procedural}" if name == "procedural" else ""))
+        save_rows(rows, tables, name, {"command": cmd, "minutes": (time.perf_counter() - t_src) / 60,
+                                       "log": list(lines)})
+    all_rows, metas = load_rows(tables)
+    header = ("# SynVA-V1 at CPU scale (small data, small models: see figures/table_v1.py)\n\n"
+              "Lower is better for MMD, KL_degree and Spec; higher for COV and cos_radius; 1-NNA is best at 0.5 "
+              "(the training-set row shows how low it gets with these set sizes). Every generated set has as "
+              "many trees as its held-out set.\n\n" + "\n".join(
+                  f"- `{m['command']}`: {m['minutes']:.1f} min on 2 cores (one process per source)\n"
+                  + "\n".join(f"    - {x}" for x in m["log"]) for m in metas))
+    p = write(all_rows, tables, header)
     print(p)
+    cmd = next((m["command"] for m in metas if "real" in m["command"]), "")
     if saved is not None:
         MODELS.mkdir(exist_ok=True)
         path = saved.save(MODELS / "v1_real.pt")

@@ -153,6 +153,12 @@ def _cmd_fetch(args):
 def _cmd_convert(args):
     from data_fetch import convert
 
+    if args.trees:
+        from data_fetch.convert import convert_trees
+
+        r = convert_trees(args.name, args.src, Path(args.out) / "trees")
+        print(f"{args.name}: {r['ok']} trees, {r['failed']} failed -> {r['index']}")
+        return 0 if r["ok"] else 1
     s = convert(args.name, args.src, args.out, include_generated=args.generated, exclude=args.exclude or ())
     c = s["counts"]
     print(f"{args.name}: {c['ok']} converted, {c['excluded']} excluded, {c['failed']} failed -> {args.out}/{s['index']}")
@@ -303,6 +309,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("out", help="output folder (samples/, index_NAME.parquet, convert_NAME.json)")
     p.add_argument("--generated", action="store_true", help="IntrA: also the automatically generated segments")
     p.add_argument("--exclude", nargs="*", default=None, help="AneuX: case ids to exclude")
+    p.add_argument("--trees", action="store_true",
+                   help="IntrA: spline trees of the healthy segments into OUT/trees/ instead of samples")
     p.set_defaults(func=_cmd_convert)
 
     p = sub.add_parser("trees", help="vessel trees: extract from meshes, mesh a tree, generate procedural trees")

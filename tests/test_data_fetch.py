@@ -362,3 +362,23 @@ def test_fetch_manual_datasets_need_an_archive(intra_src, tmp_path):
     s = convert("intra", root, tmp_path / "conv", progress=False)
     assert s["counts"]["ok"] == 1
     assert data_fetch.DATASETS["intra"]["manual"]
+
+
+def test_intra_healthy_segments_convert_into_trees(tmp_path):
+    import pandas as pd
+
+    from data_fetch.convert import convert_trees
+    from synva_lite import generate_vessel
+    from synva_lite.cli import main
+
+    seg = tmp_path / "IntrA" / "generated" / "vessel" / "obj"
+    seg.mkdir(parents=True)
+    generate_vessel(seed=2).mesh.export(seg / "ArteryObjAN1-1.obj")
+    (seg / "ArteryObjAN1-2.obj").write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")  # a single triangle
+    r = convert_trees("intra", tmp_path, tmp_path / "out")
+    assert (r["ok"], r["failed"]) == (1, 1)
+    idx = pd.read_parquet(r["index"]).set_index("case")
+    assert idx.loc["ArteryObjAN1-1", "bifurcations"] == 1
+    assert idx.loc["ArteryObjAN1-2", "status"] == "failed" and idx.loc["ArteryObjAN1-2", "reason"]
+    assert main(["convert", "intra", str(tmp_path), str(tmp_path / "cli"), "--trees"]) == 0
+    assert (tmp_path / "cli" / "trees" / "ArteryObjAN1-1.npz").exists()

@@ -172,3 +172,29 @@ def test_a_labeled_sample_on_a_v1_vessel(small_v1):
     assert rep["ok"], rep["problems"]
     assert s.meta["generator"] == "SynVA-V1"
     assert set(np.unique(s.labels)) == {0, 1, 2}
+
+
+def test_chain_limits_for_the_grammar():
+    from figures.table_v1 import limit_chains, thin
+    from synva_lite.trees.build import circle_ring, tree_from_graph
+
+    # a long straight vessel with one side branch: chains of 150 and 40 nodes
+    pos = [np.array([0.0, 0.0, z]) for z in np.arange(151.0)]
+    edges = [(i, i + 1) for i in range(150)]
+    for k in range(1, 41):
+        pos.append(np.array([k * 1.0, 0.0, 75.0]))
+        edges.append((75 if k == 1 else len(pos) - 2, len(pos) - 1))
+    pos = np.array(pos)
+    rings = [circle_ring(p, [0, 0, 1.0], 1.0, 16) for p in pos]
+    tree = tree_from_graph(pos, edges, rings)
+    with pytest.raises(SynVAInputError, match="exceeds"):
+        T.encode(tree.parent)
+    t2 = limit_chains(tree)
+    assert t2.validate() == []
+    tok = T.encode(t2.parent)  # fits now
+    ev = T.events_from_child_counts(T.child_counts_from_parent(t2.parent))
+    assert int((t2.child_count == 2).sum()) == int((tree.child_count == 2).sum())
+    assert max(l for l, _ in ev) <= 63 and len(tok) > 4
+    t3 = thin(tree)
+    assert t3.validate() == [] and len(t3) < 0.6 * len(tree)
+    assert int((t3.child_count == 2).sum()) == int((tree.child_count == 2).sum())
