@@ -97,9 +97,15 @@ display(Image(render_trees(panels, "v1_samples.png", shape=(1, len(panels)), win
 md("""## 4. From a generated vessel to a labeled sample
 
 The V1 vessel is seen from one of its bifurcations, and the P1 stages run unchanged: ostium
-strategy, sac with optional bleb, stitching, one opening per vessel end, labels 0 / 1 / 2.""")
+strategy, sac with optional bleb, stitching, one opening per vessel end, labels 0 / 1 / 2.
+
+Here with the small model trained above on P1 trees. The 40-epoch real-data checkpoint does not get
+there yet: in three tries of 20 vessels each, none of its vessels passed the ostium stage (its
+junctions are too rough for the bifurcation strategy, and a third of its draws have no bifurcation,
+like a third of the IntrA segments, which `labeled_sample` does not handle yet). More training is the
+open item (see `figures/tables/v1.md`).""")
 code("""# NBVAL_CHECK_OUTPUT
-s = gen.labeled_sample(rng=1)
+s = small.labeled_sample(rng=0)
 rep = s.validate()
 print("valid:", rep["ok"], "| generator:", s.meta["generator"], "| labels:", sorted(set(np.unique(s.labels).tolist())))
 display(Image(render_meshes([(trimesh.Trimesh(s.vertices, s.faces, process=False), s.labels)], "v1_sample.png",

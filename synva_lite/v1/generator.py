@@ -22,6 +22,9 @@ from .flow import FlowParams, build_flow_model, sample_geometry
 from .topology import TopologyParams, build_model, sample_topologies
 
 FORMAT = "synva-v1-1"
+#: V1 vessels with more faces than this are redrawn before the sample stages (whose remeshing scales
+#: with the smallest radius): an undertrained model can give a few huge rings.
+MAX_FACES = 60_000
 
 
 class V1Generator:
@@ -71,7 +74,7 @@ class V1Generator:
                 return out
         raise SynVAGenerationError(f"only {len(out)} of {n} V1 trees gave closed surfaces in {max_tries} rounds")
 
-    def labeled_sample(self, rng: int = 0, params=None, *, max_tries: int = 6):
+    def labeled_sample(self, rng: int = 0, params=None, *, max_tries: int = 20):
         """One labeled sample (standard format) on a V1 vessel with a P1 sac.
 
         The vessel is meshed, seen from one of its bifurcations (drawn) when it has any, and goes
@@ -163,8 +166,12 @@ def _tree_vessel(tree: VesselTree, mesh, seed: int):
             ends.append((pos[i], t / np.linalg.norm(t), float(radii[i])))
     pts = [pos[p] for p in branches]
     br = np.array([radii[p].mean() for p in branches])
-    cl = TreeCenterlines(points=tuple(pts), radii=br, draws={}, ends=tuple(ends),
-                         meshing_radius=float(max(radii.min(), 0.25 * radii.max())), bifurcation=0)
+    r_ref = float(max(radii.min(), 0.5 * np.median(radii)))
+    if radii.max() > 12 * r_ref or len(mesh.faces) > MAX_FACES:
+        raise SynVAGenerationError(f"an implausible V1 vessel (radii {radii.min():.2g} to {radii.max():.2g}, "
+                                   f"{len(mesh.faces)} faces)")
+    cl = TreeCenterlines(points=tuple(pts), radii=br, draws={}, ends=tuple(ends), meshing_radius=r_ref,
+                         bifurcation=0)
     return HealthyVessel(mesh=mesh, centerlines=cl, seed=seed, draws={"vessel": "V1"})
 
 

@@ -216,6 +216,23 @@ class TopologyParams:
         check_int("seed", self.seed, 0)
 
 
+class _quiet_transformers:
+    """Silence transformers' advisory log lines (a padding hint that does not apply to our
+    BOS-only prompts, a loss-type notice) so that notebooks print the same output every run."""
+
+    def __enter__(self):
+        from transformers.utils import logging as tl
+
+        self._level = tl.get_verbosity()
+        tl.set_verbosity_error()
+
+    def __exit__(self, *exc):
+        from transformers.utils import logging as tl
+
+        tl.set_verbosity(self._level)
+        return False
+
+
 def build_model(params: TopologyParams | None = None):
     """A freshly initialised ``GPT2LMHeadModel`` over the 70-token grammar."""
     import torch
@@ -265,7 +282,7 @@ def train_topology(parents, params: TopologyParams | None = None, *, progress: b
     sched = get_cosine_schedule_with_warmup(opt, num_warmup_steps=min(100, steps // 10), num_training_steps=steps)
     g = torch.Generator().manual_seed(p.seed)
     hist = {"loss": []}
-    with torch.random.fork_rng():
+    with torch.random.fork_rng(), _quiet_transformers():
         torch.manual_seed(p.seed)
         model.train()
         for _ in tqdm(range(p.epochs), desc="topology", unit="epoch", disable=not progress):
@@ -301,7 +318,7 @@ def sample_topologies(model, n: int, *, seed: int = 0, top_p: float = 0.95, temp
                               f"{model.config.n_positions}")
     out = []
     proc = LogitsProcessorList([GrammarMask(max_events)])
-    with torch.random.fork_rng(), torch.no_grad():
+    with torch.random.fork_rng(), torch.no_grad(), _quiet_transformers():
         torch.manual_seed(int(seed))
         for s in range(0, n, batch_size):
             b = min(batch_size, n - s)
