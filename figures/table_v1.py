@@ -29,11 +29,27 @@ REAL = HERE.parent.parent / "shared" / "realdata" / "intra" / "generated" / "ves
 MODELS = HERE.parent / "models"
 
 
+def drop_nodes(tree, drop):
+    """The tree without the single-child nodes marked in ``drop``: each dropped node's child is
+    re-attached to its nearest kept ancestor (pre-order kept)."""
+    from synva_lite.trees.tree import VesselTree
+
+    par = tree.parent.copy()
+    for k in range(1, len(tree)):
+        while par[k] >= 0 and drop[par[k]]:
+            par[k] = par[par[k]]
+    keep = np.flatnonzero(~np.asarray(drop, bool))
+    new = -np.ones(len(tree), int)
+    new[keep] = np.arange(len(keep))
+    return VesselTree(parent=np.array([new[par[k]] if par[k] >= 0 else -1 for k in keep]),
+                      position=tree.position[keep], control=tree.control[keep], knots=tree.knots[keep],
+                      meta=tree.meta)
+
+
 def limit_chains(tree, max_run: int = 63):
     """The tree with every chain of more than ``max_run`` single-child nodes thinned (every other node
     dropped, its child re-attached to the dropped node's parent) until the grammar's 64 length tokens
     fit. In pre-order, a chain is a run of consecutive single-child nodes, each the parent of the next."""
-    from synva_lite.trees.tree import VesselTree
     from synva_lite.v1.topology import child_counts_from_parent
 
     t = tree
@@ -50,22 +66,12 @@ def limit_chains(tree, max_run: int = 63):
             i = j + 1
         if not drop.any():
             return t
-        par = t.parent.copy()
-        for k in range(1, len(t)):
-            while par[k] >= 0 and drop[par[k]]:
-                par[k] = par[par[k]]
-        keep = np.flatnonzero(~drop)
-        new = -np.ones(len(t), int)
-        new[keep] = np.arange(len(keep))
-        parent = np.array([new[par[k]] if par[k] >= 0 else -1 for k in keep])
-        t = VesselTree(parent=parent, position=t.position[keep], control=t.control[keep], knots=t.knots[keep],
-                       meta=t.meta)
+        t = drop_nodes(t, drop)
 
 
 def thin(tree, every: int = 2):
     """Keep every ``every``-th node of each single-child chain (node spacing x ``every``): the
     extracted real trees have a node per local radius, twice what the small models need."""
-    from synva_lite.trees.tree import VesselTree
     from synva_lite.v1.topology import child_counts_from_parent
 
     if every <= 1:
@@ -76,16 +82,7 @@ def thin(tree, every: int = 2):
     for i in range(1, len(tree)):
         run = run + 1 if (cc[i] == 1 and cc[tree.parent[i]] == 1) else 0
         drop[i] = cc[i] == 1 and run % every == 1
-    par = tree.parent.copy()
-    for k in range(1, len(tree)):
-        while par[k] >= 0 and drop[par[k]]:
-            par[k] = par[par[k]]
-    keep = np.flatnonzero(~drop)
-    new = -np.ones(len(tree), int)
-    new[keep] = np.arange(len(keep))
-    return VesselTree(parent=np.array([new[par[k]] if par[k] >= 0 else -1 for k in keep]),
-                      position=tree.position[keep], control=tree.control[keep], knots=tree.knots[keep],
-                      meta=tree.meta)
+    return drop_nodes(tree, drop)
 
 
 def procedural_trees(n: int):
