@@ -1,21 +1,22 @@
 """Spline tree to surface (paper, Appendix "SynVA-V1", mesh reconstruction): five stages.
 
-1. **Ring interpolation**: each node's ring is sampled at ``ring_points`` (64) points; between
-   consecutive nodes of a chain the centred rings are blended linearly in arc length (after a cyclic
-   shift that best aligns each ring with the previous one and a common orientation), about every
-   ``ring_spacing`` local radii.
-2. **Per-segment surfaces**: each chain (root, bifurcation or leaf to the next) is lofted through its
-   rings into a closed tube (triangle strips, flat end fans). A child chain starts one node after its
-   bifurcation and is extended back to the bifurcation point with its own first ring shape, so no end
-   cap sits inside a bifurcation. The paper fits a screened-Poisson surface per segment instead; the
-   loft passes through the rings exactly, is closed by construction and takes milliseconds.
-3. **Boolean union** of the tubes (manifold3d, :func:`synva_lite.geometry.boolean.union_with_provenance`).
+1. **Rings**: each node's ring is sampled at ``ring_points`` (64) points. (Linear blends between two
+   rings lie inside the hull of the pair, so the paper's arc-length interpolation of rings adds
+   nothing to a hull sweep.)
+2. **Per-segment surfaces**: the convex hull of each edge's two rings; an edge that leaves a
+   bifurcation starts with the child's own ring shape moved to the bifurcation point, so no end cap
+   of another branch sits inside it (:func:`ring_pairs`). The paper fits a screened-Poisson surface
+   per segment instead; a loft through the rings self-intersected where consecutive rings tilt,
+   convex pieces cannot, and their union is closed by construction.
+3. **Boolean union** of the pieces (manifold3d, :func:`synva_lite.geometry.boolean.hull_sweep`);
+   where it leaves a small tunnel at a bifurcation, a convex filler per bifurcation is added
+   (:func:`junction_hulls`).
 4. **Local smoothing**: Laplacian then Taubin smoothing of the vertices within ``smooth_radii`` (3)
    local radii of each bifurcation, which rounds the union's creases.
 5. **Global pass**: screened Poisson reconstruction (pymeshlab) from the smoothed surface's points
-   and normals, then isotropic remeshing at ``edge_length`` local radii (P1's remesher); if the
-   Poisson surface is not a closed genus-0 piece, the union is remeshed instead (counted in
-   ``meta``-like ``report``).
+   and normals, then isotropic remeshing (P1's remesher, see ``MeshParams.edge_length``); if the
+   Poisson surface is not a closed genus-0 piece, the union is remeshed instead
+   (``report["poisson"]`` says which).
 
 With ``cut_ends=True`` every open end (leaves and the root) is cut flat ``cut_offset`` radii before
 the end node, as P1 cuts its openings, so the result can go into the ostium strategies, sac
@@ -43,8 +44,6 @@ class MeshParams:
     ----------
     ring_points : int
         Points per ring (the paper: 64).
-    ring_spacing : float
-        Interpolated ring spacing in local radii.
     smooth_radii : float
         Radius of the smoothing balls around bifurcations, in local radii (paper: 3).
     laplacian_iterations, taubin_iterations : int
@@ -52,14 +51,13 @@ class MeshParams:
     poisson_depth : int
         Octree depth of the global screened-Poisson pass (0 switches the pass off).
     edge_length : float
-        Target edge length of the final remeshing, in units of the smallest node radius... times
-        this factor (0.3).
+        Target edge length of the final remeshing, as a fraction (0.3) of the reference radius
+        ``max(smallest node radius, a quarter of the largest)``.
     cut_offset : float
         Open ends are cut this many end radii before the end node (only with ``cut_ends``).
     """
 
     ring_points: int = 64
-    ring_spacing: float = 0.3
     smooth_radii: float = 3.0
     laplacian_iterations: int = 3
     taubin_iterations: int = 10
@@ -69,7 +67,6 @@ class MeshParams:
 
     def __post_init__(self):
         check_int("ring_points", self.ring_points, 8)
-        check_range("ring_spacing", self.ring_spacing, 0.0, lo_open=True)
         check_range("smooth_radii", self.smooth_radii, 0.0)
         check_int("laplacian_iterations", self.laplacian_iterations, 0)
         check_int("taubin_iterations", self.taubin_iterations, 0)
