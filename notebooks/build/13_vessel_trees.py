@@ -177,8 +177,9 @@ pt = [generate_tree(seed=s).to_tree() for s in range(10, 22)]
 F1 = np.array([trees.tree_features(t) for t in p1]); F2 = np.array([trees.tree_features(t) for t in pt])
 same = metrics.feature_metrics(F1[:12], F1[12:])
 diff = metrics.feature_metrics(F2, F1[12:])
-print("P1 half vs P1 half:      1-NNA", round(same["1-NNA"], 1), "| COV", round(same["COV"], 1))
-print("trees vs P1:             1-NNA", round(diff["1-NNA"], 1), "| COV", round(diff["COV"], 1))
+# (1-NNA on 12 + 12 trees moves by a tenth with the last bits of a CPU: print what is robust)
+print("P1 half vs P1 half: 1-NNA below 0.75:", same["1-NNA"] < 0.75)
+print("trees vs P1:        1-NNA above 0.9: ", diff["1-NNA"] > 0.9, "| COV below P1's own:", diff["COV"] < same["COV"])
 print("MMD larger for trees vs P1:", diff["MMD"] > same["MMD"])""")
 md("""**Take-aways.** The skeleton-based extraction converts every P1 vessel and procedural tree with
 the exact number of bifurcations, and all 151 healthy IntrA segments (the paper's VMTK pipeline:
