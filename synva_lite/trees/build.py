@@ -15,6 +15,7 @@ from scipy.sparse.csgraph import dijkstra
 
 from ..errors import SynVAInputError
 from .rings import fit_ring, plane_frame
+from .sections import plane_basis_along
 from .tree import VesselTree
 
 
@@ -34,13 +35,7 @@ def circle_ring(center, tangent, radius: float, n: int = 32, *, reference=(0.0, 
     """``n`` points of a circle of ``radius`` around ``center`` orthogonal to ``tangent``, starting at the
     direction of ``reference`` projected into the ring plane (so neighbouring rings start alike)."""
     t = np.asarray(tangent, float)
-    t = t / np.linalg.norm(t)
-    ref = np.asarray(reference, float)
-    e1 = ref - (ref @ t) * t
-    if np.linalg.norm(e1) < 1e-6:
-        e1 = np.cross(t, [1.0, 0.0, 0.0] if abs(t[0]) < 0.9 else [0.0, 1.0, 0.0])
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(t, e1)
+    e1, e2 = plane_basis_along(t / np.linalg.norm(t), reference)
     a = 2 * np.pi * np.arange(n) / n
     return np.asarray(center, float) + radius * (np.outer(np.cos(a), e1) + np.outer(np.sin(a), e2))
 

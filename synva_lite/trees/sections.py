@@ -11,13 +11,15 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 
-def plane_basis_along(t):
+def plane_basis_along(t, reference=(0.0, 0.0, 1.0)):
     """``(e1, e2)`` spanning the plane orthogonal to the unit vector ``t``; ``e1`` is the projection
-    of +z (of +x when ``t`` is along z), so neighbouring cuts share their start direction."""
-    ref = np.array([0.0, 0.0, 1.0])
+    of ``reference`` (+z; a fixed axis when ``t`` is along it), so neighbouring cuts and rings share
+    their start direction."""
+    t = np.asarray(t, float)
+    ref = np.asarray(reference, float)
     e1 = ref - (ref @ t) * t
     if np.linalg.norm(e1) < 1e-6:
-        e1 = np.cross(t, [1.0, 0.0, 0.0])
+        e1 = np.cross(t, [1.0, 0.0, 0.0] if abs(t[0]) < 0.9 else [0.0, 1.0, 0.0])
     e1 /= np.linalg.norm(e1)
     return e1, np.cross(t, e1)
 

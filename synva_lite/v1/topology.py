@@ -122,14 +122,6 @@ def decode(tokens) -> np.ndarray:
     return parent_from_child_counts(child_counts_from_events(ev))
 
 
-def grammar_state(tokens):
-    """``(expect_length, first_event, slots)`` after a BOS-prefixed token list."""
-    t = [int(x) for x in tokens]
-    n = len(t) - 1
-    degs = [x - DEG0 for x in t[1:] if DEG0 <= x <= DEG0 + 2]
-    return n % 2 == 0, len(degs) == 0, 1 + sum(d - 1 for d in degs)
-
-
 # ---- the mask -------------------------------------------------------------------------------------
 
 def allowed_mask(input_ids, *, max_events: int):
@@ -331,5 +323,5 @@ def sample_topologies(model, n: int, *, seed: int = 0, top_p: float = 0.95, temp
 
 
 __all__ = ["encode", "decode", "events_from_child_counts", "child_counts_from_events", "child_counts_from_parent",
-           "parent_from_child_counts", "grammar_state", "allowed_mask", "GrammarMask", "TopologyParams",
+           "parent_from_child_counts", "allowed_mask", "GrammarMask", "TopologyParams",
            "build_model", "train_topology", "sample_topologies", "BOS", "EOS", "PAD", "VOCAB", "DEG0", "N_LENGTH"]
