@@ -70,7 +70,7 @@ def _cmd_generate(args):
 
     card = generate(args.out, args.n, seed=args.seed, workers=args.workers, scheduler=args.scheduler,
                     healthy_fraction=args.healthy_fraction, params=_load_params(args.params),
-                    verify=args.verify, max_new=args.max_new)
+                    verify=args.verify, max_new=args.max_new, vessel=args.vessel)
     c = card["counts"]
     print(f"{args.out}: {c['ok']} ok ({c['aneurysm']} with aneurysm, {c['healthy']} healthy), {c['failed']} failed, "
           f"complete={card['complete']}")
@@ -98,8 +98,13 @@ def _cmd_split(args):
 def _cmd_export(args):
     from .dataset import export_pointcept
 
-    s = export_pointcept(args.dir, args.out)
-    print(f"{args.out}: {s['train']} train and {s['test']} test samples, {s['points']} points")
+    split = None
+    if args.split:
+        import json
+
+        split = json.loads(Path(args.split).read_text())
+    s = export_pointcept(args.dir, args.out, split=split)
+    print(f"{args.out}: {s['train']} train, {s['val']} val and {s['test']} test samples, {s['points']} points")
 
 
 def _cmd_export_tet(args):
@@ -172,7 +177,8 @@ def _cmd_segment_train(args):
 
     model, hist = train(args.dir, TrainParams(epochs=args.epochs, n_points=args.n_points, seed=args.seed))
     save_model(model, args.out)
-    print(f"wrote {args.out}: final loss {hist['loss'][-1]:.3f}, point accuracy {hist['accuracy'][-1]:.3f}")
+    print(f"wrote {args.out}: final loss {hist['loss'][-1]:.3f}, point accuracy {hist['accuracy'][-1]:.3f} "
+          f"(best epoch {hist['best_epoch'] + 1} of {len(hist['loss'])})")
 
 
 def _cmd_segment_eval(args):
@@ -180,8 +186,44 @@ def _cmd_segment_eval(args):
 
     from .segmentation import evaluate, load_model
 
-    rep = evaluate(load_model(args.model), args.dir, split=args.split, progress=True)
-    print(json.dumps({k: rep[k] for k in ("iou", "miou", "accuracy", "samples")}, indent=2))
+    if args.split_file:
+        ids = json.loads(Path(args.split_file).read_text())[args.split]
+        rep = evaluate(load_model(args.model), args.dir, ids=ids, progress=True)
+    else:
+        rep = evaluate(load_model(args.model), args.dir, split=args.split, progress=True)
+    print(json.dumps({k: rep[k] for k in ("miou", "macc", "allacc", "iou", "acc", "samples")}, indent=2))
+
+
+def _cmd_segment_protocol(args):
+    import json
+
+    from .dataset import split as make_split
+    from .io import json_bytes, write_bytes_atomic
+    from .segmentation import TrainParams, load_clouds, stratified_split
+    from .segmentation import protocol as P
+
+    out = Path(args.out)
+    if args.split:
+        split = json.loads(Path(args.split).read_text())
+    else:
+        split = stratified_split(load_clouds(args.real), test=args.test_fraction, seed=0)
+        print(f"stratified split: {len(split['train'])} train, {len(split['test'])} test")
+    synthetic = {"p1": args.synthetic, **({"tree": args.trees} if args.trees else {})}
+    for root in synthetic.values():
+        if not (Path(root) / "split.json").is_file():
+            make_split(root, test=0.2, seed=0)
+    pp = P.ProtocolParams(seeds=tuple(range(args.seeds)), real=TrainParams(epochs=args.real_epochs, threads=1),
+                          pretrain=TrainParams(epochs=args.pretrain_epochs, threads=1), workers=args.workers)
+    runs = P.run_protocol(args.real, split, synthetic, out, pp)
+    table = P.summarise(runs)
+    table.to_csv(out / "summary.csv", index=False, float_format="%.3f")
+    runs.to_csv(out / "runs.csv", index=False, float_format="%.5f")
+    write_bytes_atomic(out / "summary.json", json_bytes(table.to_dict(orient="records")))
+    cols = list(P.METRICS)
+    print("| config | " + " | ".join(cols) + " |")
+    for _, r in table.iterrows():
+        print(f"| {r.config} | " + " | ".join(f"{r[m]:.1f} ± {r[m + '_std']:.1f}" for m in cols) + " |")
+    print(f"-> {out}/summary.csv, runs.csv")
 
 
 def _cmd_trees_extract(args):
@@ -252,6 +294,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--verify", choices=("hash", "size"), default="hash",
                    help="how a rerun checks existing samples")
     p.add_argument("--max-new", type=int, default=None, help="stop after this many new samples")
+    p.add_argument("--vessel", choices=("p1", "tree"), default="p1",
+                   help="P1's single bifurcation or multi-bifurcation procedural trees")
     p.set_defaults(func=_cmd_generate)
 
     p = sub.add_parser("validate", help="check every sample of a dataset folder")
@@ -268,8 +312,9 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("export", help="export a dataset for another framework")
     esub = p.add_subparsers(dest="format", required=True)
     e = esub.add_parser("pointcept", help="Pointcept DefaultDataset layout (coord/normal/segment.npy)")
-    e.add_argument("dir")
+    e.add_argument("dir", help="a dataset folder or converted real cases")
     e.add_argument("out")
+    e.add_argument("--split", default=None, help="JSON file with train/val/test id lists (default: DIR/split.json)")
     e.set_defaults(func=_cmd_export)
 
     p = sub.add_parser("export-tet", help="tetrahedral mesh for CFD with tagged inlet/outlets/walls (pytetwild)")
@@ -340,11 +385,25 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("--n-points", type=int, default=1024)
     e.add_argument("--seed", type=int, default=0)
     e.set_defaults(func=_cmd_segment_train)
-    e = ssub.add_parser("eval", help="per-class IoU on a dataset folder's test split")
+    e = ssub.add_parser("eval", help="mIoU, mAcc, allAcc and per-class IoU on a split of a dataset or real cases")
     e.add_argument("model")
-    e.add_argument("dir")
-    e.add_argument("--split", default="test")
+    e.add_argument("dir", help="a dataset folder or converted real cases")
+    e.add_argument("--split", default="test", help="the part to evaluate")
+    e.add_argument("--split-file", default=None, help="JSON with the id lists (default: DIR/split.json)")
     e.set_defaults(func=_cmd_segment_eval)
+    e = ssub.add_parser("protocol", help="the paper's eleven training configurations on real test cases")
+    e.add_argument("real", help="converted real cases (synva convert NAME SRC OUT)")
+    e.add_argument("--synthetic", required=True, help="SynVA-P1 dataset folder (split 80/20 if it has none)")
+    e.add_argument("--trees", default=None, help="optional dataset on procedural trees (synva generate --vessel tree)")
+    e.add_argument("--split", default=None, help="JSON with train (ordered) and test ids; default: a stratified "
+                   "split (test 25 %%, seed 0) written to OUT/split.json")
+    e.add_argument("--test-fraction", type=float, default=0.25)
+    e.add_argument("--out", required=True, help="work folder (resumable): runs/, models/, summary.csv")
+    e.add_argument("--seeds", type=int, default=3)
+    e.add_argument("--real-epochs", type=int, default=20)
+    e.add_argument("--pretrain-epochs", type=int, default=6)
+    e.add_argument("--workers", type=int, default=2)
+    e.set_defaults(func=_cmd_segment_protocol)
     return ap
 
 

@@ -137,13 +137,13 @@ def test_checkpoints_refuse_pickled_objects(tmp_path):
     import torch
 
     from synva_lite.checkpoint import load_checkpoint, save_checkpoint
-    from synva_lite.segmentation.train import load_model
+    from synva_lite.segmentation.train import FORMAT, load_model
 
     bad = tmp_path / "bad.pt"
     torch.save({"format": "synva-a1-1", "params": {}, "extra": _Payload()}, bad)
     with pytest.raises(SynVAInputError, match="pickled objects"):
         a1.A1Generator.load(bad)
-    torch.save({"format": "synva-segnet-1", "extra": _Payload()}, bad)
+    torch.save({"format": FORMAT, "extra": _Payload()}, bad)
     with pytest.raises(SynVAInputError, match="pickled objects"):
         load_model(bad)
     # plain data round-trips, numpy arrays included, and the file loads with weights_only=True

@@ -9,7 +9,7 @@
 
 from .check import validate_dataset
 from .pointcept import export_pointcept
-from .writer import content_digest, generate, read_index, read_records, sample_plan, split, write_index
+from .writer import content_digest, generate, read_index, read_records, sample_folders, sample_plan, split, write_index
 
 
 def __getattr__(name):  # torch is optional and heavy: import it only when asked for
@@ -21,4 +21,4 @@ def __getattr__(name):  # torch is optional and heavy: import it only when asked
 
 
 __all__ = ["generate", "validate_dataset", "split", "read_index", "read_records", "sample_plan", "write_index", "content_digest",
-           "SynVADataset", "collate", "export_pointcept"]
+           "SynVADataset", "collate", "export_pointcept", "sample_folders"]

@@ -23,46 +23,64 @@ from ..sample import read_point_cloud
 CLASSES = ("vessel", "aneurysm", "ostium")
 
 
-def export_pointcept(root, out, *, split: dict | None = None, progress: bool = True) -> dict:
-    """Write the ok samples of dataset ``root`` to ``out/{train,test}/<id>/{coord,normal,segment}.npy``.
+SPLITS = ("train", "val", "test")
 
-    ``split`` is a ``{"train": ids, "test": ids}`` dict; by default ``root/split.json``, or every
-    sample under ``train`` when the dataset has no split. The export is built in a temporary
-    folder and renamed to ``out`` when complete; an existing ``out`` is an error (never mixed).
-    Returns a summary ``{"train": n, "test": n, "points": n, "class_counts": [...]}``.
+
+def export_pointcept(root, out, *, split: dict | None = None, progress: bool = True) -> dict:
+    """Write the ok samples of ``root`` to ``out/{train,val,test}/<id>/{coord,normal,segment}.npy``.
+
+    Parameters
+    ----------
+    root : path
+        A dataset folder, or converted real cases (``synva convert``; their ``index_<name>.parquet``).
+    out : path
+        New folder (an existing one is an error: exports are never merged). Built in a temporary
+        folder and renamed when complete.
+    split : dict, optional
+        ``{"train": ids, "val": ids, "test": ids}`` (``val`` optional; other keys ignored); by
+        default ``root/split.json``, or every sample under ``train`` when there is none.
+
+    Returns
+    -------
+    dict
+        ``{"train": n, "val": n, "test": n, "points": n, "class_counts": [...], ...}`` (also written
+        as ``out/synva_pointcept.json``).
     """
     from tqdm.auto import tqdm
 
-    from .writer import read_index
+    from .writer import sample_folders
 
     root, out = Path(root), Path(out)
     if out.exists():
         raise SynVAInputError(f"out: {out} already exists; choose a new folder (exports are never merged)")
-    df = read_index(root)
-    ok_ids = set(df.loc[df.status == "ok", "id"])
+    folders = sample_folders(root)
     if split is None:
         sp = root / "split.json"
-        split = json.loads(sp.read_text()) if sp.is_file() else {"train": sorted(ok_ids), "test": []}
-    unknown = sorted((set(split.get("train", [])) | set(split.get("test", []))) - ok_ids)
+        split = json.loads(sp.read_text()) if sp.is_file() else {"train": sorted(folders), "test": []}
+    named = [i for k in SPLITS for i in split.get(k, [])]
+    unknown = sorted(set(named) - set(folders))
     if unknown:
         raise SynVAInputError(f"split names ids that are not ok samples of {root}: {unknown[:5]}")
+    if len(named) != len(set(named)):
+        raise SynVAInputError("split: an id appears in more than one part")
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
     counts = np.zeros(len(CLASSES), np.int64)
-    jobs = [(name, sid) for name in ("train", "test") for sid in sorted(split.get(name, []))]
+    jobs = [(name, sid) for name in SPLITS for sid in sorted(split.get(name, []))]
     try:
         for name, sid in tqdm(jobs, desc="pointcept", unit="sample", disable=not progress):
-            pts, nrm, lab = read_point_cloud(root / "samples" / sid)
+            pts, nrm, lab = read_point_cloud(folders[sid])
             d = tmp / name / sid
             d.mkdir(parents=True)
             (d / "coord.npy").write_bytes(npy_bytes(pts.astype(np.float32)))
             (d / "normal.npy").write_bytes(npy_bytes(nrm.astype(np.float32)))
             (d / "segment.npy").write_bytes(npy_bytes(lab.astype(np.int32)))
             counts += np.bincount(lab, minlength=len(CLASSES))[: len(CLASSES)]
-        summary = {"train": len(split.get("train", [])), "test": len(split.get("test", [])),
+        summary = {**{k: len(split.get(k, [])) for k in SPLITS},
                    "points": int(counts.sum()), "class_counts": counts.tolist(), "classes": list(CLASSES),
                    "num_classes": len(CLASSES), "source": str(root.resolve()),
-                   "layout": "<split>/<id>/{coord,normal,segment}.npy (Pointcept DefaultDataset)"}
+                   "layout": "<split>/<id>/{coord,normal,segment}.npy (Pointcept DefaultDataset)",
+                   "config": "configs/pointcept/synva_ptv3.py"}
         write_bytes_atomic(tmp / "synva_pointcept.json", json_bytes(summary))
         os.replace(tmp, out)
     except BaseException:
@@ -71,4 +89,4 @@ def export_pointcept(root, out, *, split: dict | None = None, progress: bool = T
     return summary
 
 
-__all__ = ["export_pointcept", "CLASSES"]
+__all__ = ["export_pointcept", "CLASSES", "SPLITS"]

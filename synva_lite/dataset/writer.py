@@ -89,7 +89,8 @@ def make_one(root: str, plan: dict, params_dict: dict) -> dict:
            "n_vertices": 0, "morphology": None, "files": None}
     try:
         params = from_dict(SampleParams, params_dict)
-        s = generate_sample(seed=plan["seed"], params=params, aneurysm=not plan["healthy"])
+        s = generate_sample(seed=plan["seed"], params=params, aneurysm=not plan["healthy"],
+                            vessel=plan.get("vessel", "p1"))
         s.save(folder)
         rec.update(strategy=s.meta.get("strategy"), bleb=bool(s.meta.get("bleb")),
                    attempts=int(s.meta["attempts"]["total"]), n_vertices=int(len(s.vertices)),
@@ -133,9 +134,12 @@ def record_is_complete(root: Path, rec, *, verify: str = "hash") -> bool:
     return True
 
 
-def _config(seed, healthy_fraction, params_dict) -> dict:
+GENERATORS = {"p1": "SynVA-P1", "tree": "SynVA-P1 on procedural trees"}
+
+
+def _config(seed, healthy_fraction, params_dict, vessel: str = "p1") -> dict:
     return {"seed": int(seed), "healthy_fraction": float(healthy_fraction), "params": params_dict,
-            "generator": "SynVA-P1"}
+            "generator": GENERATORS[vessel]}
 
 
 def _check_config(root: Path, config: dict):
@@ -228,7 +232,7 @@ def _run_dask(tasks, root, params_dict, workers, scheduler):
 
 def generate(out, n: int, *, seed: int = 0, workers: int = 1, scheduler: str | None = None,
              healthy_fraction: float = 0.0, params=None, progress: bool = True, verify: str = "hash",
-             max_new: int | None = None) -> dict:
+             max_new: int | None = None, vessel: str = "p1") -> dict:
     """Generate (or resume, or extend) a dataset of ``n`` SynVA-P1 samples in the folder ``out``.
 
     Parameters
@@ -253,6 +257,9 @@ def generate(out, n: int, *, seed: int = 0, workers: int = 1, scheduler: str | N
         that every recorded file exists (fast for very large datasets).
     max_new : int, optional
         Stop after this many new samples (for demonstrations of resuming).
+    vessel : {"p1", "tree"}
+        P1's single-bifurcation vessels, or multi-bifurcation procedural trees
+        (``generate_sample(vessel="tree")``); part of the dataset's configuration.
 
     Returns
     -------
@@ -267,6 +274,8 @@ def generate(out, n: int, *, seed: int = 0, workers: int = 1, scheduler: str | N
     check_range("healthy_fraction", healthy_fraction, 0.0, 1.0)
     if verify not in ("hash", "size"):
         raise SynVAInputError(f"verify must be 'hash' or 'size', got {verify!r}")
+    if vessel not in GENERATORS:
+        raise SynVAInputError(f"vessel must be one of {sorted(GENERATORS)}, got {vessel!r}")
     params = SampleParams() if params is None else params
     if not isinstance(params, SampleParams):
         raise SynVAInputError(f"params must be a SampleParams, got {type(params).__name__}")
@@ -276,7 +285,7 @@ def generate(out, n: int, *, seed: int = 0, workers: int = 1, scheduler: str | N
     root = Path(out)
     root.mkdir(parents=True, exist_ok=True)
     params_dict = to_dict(params)
-    config = _config(seed, healthy_fraction, params_dict)
+    config = _config(seed, healthy_fraction, params_dict, vessel)
     _check_config(root, config)
     t0 = time.perf_counter()
     # the card is written first, so that a resumed run can check its settings
@@ -300,6 +309,8 @@ def generate(out, n: int, *, seed: int = 0, workers: int = 1, scheduler: str | N
                 p.unlink()
     redone = _clean_strays(root, set(done))
     todo = [sample_plan(seed, i, healthy_fraction) for i in range(n) if sample_id(i) not in done]
+    if vessel != "p1":
+        todo = [{**t, "vessel": vessel} for t in todo]
     if max_new is not None:
         todo = todo[:check_int("max_new", max_new, lo=0)]
     log.info("dataset %s: %d done, %d to generate, %d stray entries removed", root, len(done), len(todo), redone)
@@ -469,6 +480,27 @@ def read_index(root):
     return pd.read_parquet(p)
 
 
+def sample_folders(root) -> dict:
+    """``{id: folder}`` of the ok samples under ``root``: a dataset folder (``index.parquet``) or a
+    converted real dataset (``index_<name>.parquet`` files written by ``synva convert``)."""
+    import pandas as pd
+
+    root = Path(root)
+    if (root / "index.parquet").is_file():
+        df = pd.read_parquet(root / "index.parquet")
+        return {i: root / "samples" / i for i in sorted(df.loc[df.status == "ok", "id"])}
+    idx = sorted(root.glob("index_*.parquet"))
+    if not idx:
+        raise SynVAInputError(f"root: {root} has neither index.parquet (a dataset) nor index_<name>.parquet "
+                              "(a converted real dataset)")
+    out = {}
+    for p in idx:
+        df = pd.read_parquet(p)
+        for rel in df.loc[df.status == "ok", "sample"]:
+            out[Path(rel).name] = root / rel
+    return dict(sorted(out.items()))
+
+
 def split(root_or_index, *, test: int | float = 0.2, seed: int = 0, write: bool = True) -> dict:
     """A deterministic train/test split of the ok samples (the paper holds out 10,000 of 50,000).
 
@@ -500,5 +532,5 @@ def split(root_or_index, *, test: int | float = 0.2, seed: int = 0, write: bool 
     return out
 
 
-__all__ = ["generate", "make_one", "wilson_interval", "sample_plan", "sample_id", "read_records", "read_index", "write_index",
+__all__ = ["generate", "make_one", "sample_folders", "wilson_interval", "sample_plan", "sample_id", "read_records", "read_index", "write_index",
            "split", "record_is_complete", "folder_hashes", "content_digest"]

@@ -1,14 +1,24 @@
 """The segmentation downstream task: vertex labels 0 vessel / 1 aneurysm / 2 ostium (needs ``[learn]``).
 
 - :class:`SegNet` -- a compact EdgeConv (DGCNN) network that trains on 2 CPU cores;
-- :func:`train`, :func:`evaluate`, :func:`predict` -- on dataset folders of SynVA samples;
+- :func:`train`, :func:`evaluate`, :func:`predict` -- the paper's recipe (CE + Lovász, AdamW with
+  a one-cycle schedule, Pointcept's augmentation and grid sampling);
+- :mod:`.metrics` (mIoU, mAcc, allAcc as Pointcept), :mod:`.losses`, :mod:`.transforms`,
+  :mod:`.data` (clouds in memory, the stratified real split), :mod:`.protocol` (the paper's eleven
+  training configurations on real test cases);
 - :func:`save_model` / :func:`load_model` -- one atomic checkpoint file.
 
-For the paper's model (Point Transformer V3 on a GPU), export with ``synva export pointcept``.
+For the paper's model (Point Transformer V3 on a GPU), export with ``synva export pointcept`` and
+use ``configs/pointcept/synva_ptv3.py``.
 """
 
+from .data import Cloud, fraction, holdout, load_clouds, stratified_split
+from .losses import SegLoss, lovasz_softmax
+from .metrics import CLASS_NAMES, confusion, iou_from_confusion, scores
 from .model import SegNet
-from .train import TrainParams, confusion, evaluate, iou_from_confusion, load_model, predict, save_model, train
+from .train import TrainParams, evaluate, load_model, predict, save_model, train
+from .transforms import AugmentParams, augment, grid_sample
 
-__all__ = ["SegNet", "TrainParams", "train", "evaluate", "predict", "save_model", "load_model", "confusion",
-           "iou_from_confusion"]
+__all__ = ["SegNet", "TrainParams", "AugmentParams", "train", "evaluate", "predict", "save_model", "load_model",
+           "confusion", "scores", "iou_from_confusion", "CLASS_NAMES", "SegLoss", "lovasz_softmax", "augment",
+           "grid_sample", "Cloud", "load_clouds", "stratified_split", "fraction", "holdout"]

@@ -1,60 +1,86 @@
 """Training, evaluation and prediction of the vertex-label segmentation (0 vessel, 1 aneurysm, 2 ostium).
 
-The paper's downstream task at small scale: train on SynVA samples (a dataset folder), evaluate
-per-class IoU on held-out samples (or converted real ones). Runs on CPU; seeded end to end (the
-same seed and thread count give the same weights).
+The paper's recipe (Appendix "Downstream Task") on a network small enough for 2 CPU cores:
+cross entropy plus Lovász-softmax with equal weights and ignore index -1, AdamW with a one-cycle
+schedule and cosine annealing, gradients clipped at norm 1.0, coordinates and normals as input,
+grid sampling at 0.01 and centring, Pointcept's augmentation in training only, and the model kept
+from the epoch with the best validation mIoU (Pointcept's ``model_best``). Fine-tuning is the same
+run started from trained weights (``init=``). Seeded end to end: the same seed and thread count
+give the same weights bit for bit.
 """
 
 from __future__ import annotations
 
+import copy
 import logging
 import time
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 
 from .._optional import require
 from ..errors import SynVAInputError, check_int, check_range
+from .metrics import CLASS_NAMES, confusion, scores
+from .transforms import AugmentParams, augment, center, grid_sample
 
 torch = require("torch")
 
 log = logging.getLogger(__name__)
-N_CLASSES = 3
+N_CLASSES = len(CLASS_NAMES)
+FORMAT = "synva-segnet-2"
 
 
 @dataclass(frozen=True)
 class TrainParams:
-    """Settings of :func:`train` (defaults: about a minute for 20 samples on 2 cores).
+    """Settings of :func:`train` (the paper's recipe; sizes for 2 CPU cores).
 
     Attributes
     ----------
-    epochs, batch_size, n_points : int
-        Passes over the training split; samples per step; points drawn per sample per epoch.
+    epochs, batch_size : int
+        Passes over the training clouds; clouds per step (the paper: 100 epochs, batch 4).
+    n_points : int
+        Points per cloud per step after grid sampling (drawn without replacement, with replacement
+        from smaller clouds): the fixed-size stand-in for Pointcept's variable-size batches.
     lr, weight_decay : float
-        Adam settings (the learning rate decays by cosine annealing to 1 % of ``lr``).
-    k, width : int
-        EdgeConv neighbours and base channel width.
+        AdamW peak learning rate of the one-cycle schedule and weight decay (the paper: 5e-4 for
+        PTv3, 0.05; 2e-3 suits this small network, measured in ``benchmarks/bench_segmentation.py``).
+    pct_start, div_factor, final_div_factor : float
+        One-cycle schedule (Pointcept's PTv3 values 0.05, 10, 1000), cosine annealing.
+    grad_clip : float
+        Maximum gradient norm (the paper: 1.0); 0 turns clipping off.
+    ce_weight, lovasz_weight : float
+        Loss weights (the paper: 1 and 1).
     class_weighting : bool
-        Weight the cross entropy by inverse square-root class frequency (the ostium is about 1 % of
-        the points).
-    augment : bool
-        A random rotation about each axis per sample and epoch (up to 180 degrees).
+        Weight the cross entropy by inverse square-root class frequency (not the paper's; off).
+    voxel : float
+        Grid-sampling voxel in normalised units (the paper: 0.01); 0 turns grid sampling off.
+    augment : AugmentParams or None
+        Training augmentation (the paper's by default); ``None`` for none.
+    k, width : int
+        EdgeConv neighbours and base channel width (``SegNet``).
     seed : int
-        Seeds the weights, the point draws, the order and the augmentation.
+        Seeds the weights, the order, the point draws and the augmentation.
     threads : int
-        torch CPU threads (the result depends on it only through floating-point summation order).
+        torch CPU threads (results depend on it only through floating-point summation order).
     """
 
     epochs: int = 30
     batch_size: int = 4
     n_points: int = 1024
     lr: float = 2e-3
-    weight_decay: float = 1e-4
+    weight_decay: float = 0.05
+    pct_start: float = 0.05
+    div_factor: float = 10.0
+    final_div_factor: float = 1000.0
+    grad_clip: float = 1.0
+    ce_weight: float = 1.0
+    lovasz_weight: float = 1.0
+    class_weighting: bool = False
+    voxel: float = 0.01
+    augment: AugmentParams | None = field(default_factory=AugmentParams)
     k: int = 16
     width: int = 32
-    class_weighting: bool = True
-    augment: bool = True
     seed: int = 0
     threads: int = 2
 
@@ -64,188 +90,253 @@ class TrainParams:
         check_int("n_points", self.n_points, lo=32)
         check_range("lr", self.lr, 0.0, 1.0, lo_open=True)
         check_range("weight_decay", self.weight_decay, 0.0, 1.0)
+        check_range("pct_start", self.pct_start, 0.0, 1.0, lo_open=True, hi_open=True)
+        check_range("div_factor", self.div_factor, 1.0, 1e6)
+        check_range("final_div_factor", self.final_div_factor, 1.0, 1e9)
+        check_range("grad_clip", self.grad_clip, 0.0, 1e6)
+        check_range("ce_weight", self.ce_weight, 0.0, 1e3)
+        check_range("lovasz_weight", self.lovasz_weight, 0.0, 1e3)
+        if self.ce_weight == 0 and self.lovasz_weight == 0:
+            raise SynVAInputError("ce_weight and lovasz_weight cannot both be 0")
+        check_range("voxel", self.voxel, 0.0, 1.0)
+        if self.augment is not None and not isinstance(self.augment, AugmentParams):
+            raise SynVAInputError(f"augment must be an AugmentParams or None, got {type(self.augment).__name__}")
         check_int("k", self.k, lo=2, hi=64)
         check_int("width", self.width, lo=4, hi=512)
         check_int("seed", self.seed, lo=0)
         check_int("threads", self.threads, lo=1)
 
+    def to_dict(self) -> dict:
+        """Plain data (JSON and checkpoint safe)."""
+        d = asdict(self)
+        if d["augment"] is not None:
+            d["augment"]["scale"] = list(d["augment"]["scale"])
+        return d
 
-def _rotation(rng):
-    a, b, c = rng.uniform(-np.pi, np.pi, 3)
-    rx = np.array([[1, 0, 0], [0, np.cos(a), -np.sin(a)], [0, np.sin(a), np.cos(a)]])
-    ry = np.array([[np.cos(b), 0, np.sin(b)], [0, 1, 0], [-np.sin(b), 0, np.cos(b)]])
-    rz = np.array([[np.cos(c), -np.sin(c), 0], [np.sin(c), np.cos(c), 0], [0, 0, 1]])
-    return (rz @ ry @ rx).astype(np.float32)
+    @classmethod
+    def from_dict(cls, d: dict) -> "TrainParams":
+        """Inverse of :meth:`to_dict`."""
+        d = dict(d)
+        aug = d.get("augment")
+        if isinstance(aug, dict):
+            d["augment"] = AugmentParams(**{**aug, "scale": tuple(aug.get("scale", (0.9, 1.1)))})
+        return cls(**d)
 
 
 def _features(points, normals):
-    """(6, N) float32 tensor from (N, 3) points and normals."""
+    """(6, N) float32 tensor: coordinates and normals."""
     return torch.from_numpy(np.concatenate([np.asarray(points, np.float32), np.asarray(normals, np.float32)], 1).T.copy())
 
 
-def confusion(pred, target, n_classes: int = N_CLASSES) -> np.ndarray:
-    """Confusion matrix ``C[true, predicted]``."""
-    pred = np.asarray(pred).ravel()
-    target = np.asarray(target).ravel()
-    return np.bincount(target * n_classes + pred, minlength=n_classes ** 2).reshape(n_classes, n_classes)
+def _as_clouds(data, split):
+    from .data import Cloud, load_clouds
+
+    if isinstance(data, (str, Path)):
+        sp = Path(data) / "split.json"
+        return load_clouds(data, split=split if split is not None and sp.is_file() else None)
+    data = list(data)
+    if not all(isinstance(c, Cloud) for c in data):
+        raise SynVAInputError("data must be a dataset folder or a list of segmentation.data.Cloud")
+    return data
 
 
-def iou_from_confusion(c) -> np.ndarray:
-    """Per-class IoU = TP / (TP + FP + FN) (NaN for a class absent from both)."""
-    c = np.asarray(c, float)
-    tp = np.diag(c)
-    denom = c.sum(0) + c.sum(1) - tp
-    with np.errstate(invalid="ignore", divide="ignore"):
-        return np.where(denom > 0, tp / denom, np.nan)
+def training_view(cloud, p: TrainParams, rng: np.random.Generator):
+    """One training draw of a cloud: centre, augment, grid-sample, ``n_points`` points, centre.
+
+    Returns ``(features (6, n_points) float32 tensor, labels (n_points,) int64 tensor)``.
+    """
+    pts, nrm, lab = center(cloud.points, cloud.normals, cloud.labels)
+    if p.augment is not None:
+        pts, nrm, lab = augment(pts, nrm, lab, rng, p.augment)
+    if p.voxel > 0:
+        keep = grid_sample(pts, p.voxel, rng=rng, mode="train")
+        pts, nrm, lab = pts[keep], nrm[keep], lab[keep]
+    sel = rng.choice(len(pts), p.n_points, replace=len(pts) < p.n_points)
+    pts, nrm, lab = center(pts[sel], nrm[sel], lab[sel])
+    return _features(pts, nrm), torch.from_numpy(np.asarray(lab, np.int64))
 
 
-def train(root, params: TrainParams | None = None, *, split: str | None = "train", progress: bool = True):
-    """Train a :class:`SegNet` on the samples of a dataset folder.
+def train(data, params: TrainParams | None = None, *, val=None, init=None, split: str | None = "train",
+          progress: bool = True):
+    """Train (or fine-tune) a :class:`SegNet`.
 
-    Returns ``(model, history)``; ``history`` has the mean loss and the point accuracy per epoch,
-    the class weights and the seconds per epoch.
+    Parameters
+    ----------
+    data : path or list of Cloud
+        Training clouds, or a dataset folder (its ``split`` part of ``split.json``, or all samples
+        when it has no split).
+    params : TrainParams, optional
+    val : list of Cloud, optional
+        Validation clouds: evaluated after every epoch, the weights of the best validation mIoU
+        are returned (the last epoch's without ``val``).
+    init : SegNet, optional
+        Start from these weights (fine-tuning); ``k`` and ``width`` must match ``params``.
+
+    Returns
+    -------
+    (SegNet, dict)
+        The model (eval mode, ``model.synva_params`` set) and the history: ``loss``, ``accuracy``,
+        ``val_miou`` per epoch, ``best_epoch``, ``seconds`` per epoch, ``points_per_second``.
     """
     from tqdm.auto import tqdm
 
-    from ..dataset.torch_dataset import SynVADataset
     from .model import SegNet
 
     p = TrainParams() if params is None else params
     if not isinstance(p, TrainParams):
         raise SynVAInputError(f"params must be a TrainParams, got {type(p).__name__}")
+    clouds = _as_clouds(data, split)
+    if not clouds:
+        raise SynVAInputError("data: no training clouds")
     torch.set_num_threads(p.threads)
     torch.manual_seed(p.seed)
-    if split is not None and not (Path(root) / "split.json").is_file():
-        split = None  # no split yet: every sample trains
-    ds = SynVADataset(root, split=split, n_points=p.n_points, seed=p.seed)
-    if len(ds) == 0:
-        raise SynVAInputError(f"root: no training samples in {root} (split {split!r})")
     model = SegNet(k=p.k, width=p.width, n_classes=N_CLASSES)
+    if init is not None:
+        ip = getattr(init, "synva_params", None)
+        if ip is not None and (ip.k, ip.width) != (p.k, p.width):
+            raise SynVAInputError(f"init: a k={ip.k}, width={ip.width} model cannot start a k={p.k}, "
+                                  f"width={p.width} run")
+        model.load_state_dict(init.state_dict())
     counts = np.zeros(N_CLASSES)
-    for i in range(len(ds)):
-        counts += np.bincount(ds[i]["labels"].numpy(), minlength=N_CLASSES)
+    for c in clouds:
+        counts += np.bincount(c.labels[c.labels >= 0], minlength=N_CLASSES)[:N_CLASSES]
     freq = counts / counts.sum()
     w = 1.0 / np.sqrt(np.maximum(freq, 1e-6)) if p.class_weighting else np.ones(N_CLASSES)
     w = w / w.sum() * N_CLASSES
-    loss_fn = torch.nn.CrossEntropyLoss(weight=torch.tensor(w, dtype=torch.float32))
-    opt = torch.optim.Adam(model.parameters(), lr=p.lr, weight_decay=p.weight_decay)
-    steps = p.epochs * int(np.ceil(len(ds) / p.batch_size))
-    sched = torch.optim.lr_scheduler.CosineAnnealingLR(opt, T_max=steps, eta_min=0.01 * p.lr)
-    rng = np.random.default_rng(p.seed)
-    hist = {"loss": [], "accuracy": [], "seconds": [], "class_weights": w.tolist(), "class_frequency": freq.tolist()}
+    from .losses import SegLoss
+
+    loss_fn = SegLoss(ce_weight=p.ce_weight, lovasz_weight=p.lovasz_weight,
+                      class_weights=w if p.class_weighting else None)
+    opt = torch.optim.AdamW(model.parameters(), lr=p.lr, weight_decay=p.weight_decay)
+    per_epoch = int(np.ceil(len(clouds) / p.batch_size))
+    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=p.lr, total_steps=p.epochs * per_epoch,
+                                                pct_start=p.pct_start, anneal_strategy="cos",
+                                                div_factor=p.div_factor, final_div_factor=p.final_div_factor)
+    hist = {"loss": [], "accuracy": [], "val_miou": [], "seconds": [], "class_weights": w.tolist(),
+            "class_frequency": freq.tolist(), "best_epoch": None, "steps": p.epochs * per_epoch}
+    best, best_state = -1.0, None
+    n_seen, t_train = 0, 0.0
     bar = tqdm(range(p.epochs), desc="train", unit="epoch", disable=not progress)
     for epoch in bar:
         t0 = time.perf_counter()
-        ds.set_epoch(epoch)
+        rng = np.random.default_rng(np.random.SeedSequence(entropy=p.seed, spawn_key=(0x5E9, epoch)))
         model.train()
-        order = rng.permutation(len(ds))
+        order = rng.permutation(len(clouds))
         losses, correct, total = [], 0, 0
-        for b in range(0, len(ds), p.batch_size):
-            items = [ds[int(i)] for i in order[b:b + p.batch_size]]
-            if len(items) == 1 and p.batch_size > 1:
-                items = items + [ds[int(order[0])]]  # BatchNorm needs two samples
-            xs, ys = [], []
-            for it in items:
-                pts, nrm = it["points"].numpy(), it["normals"].numpy()
-                if p.augment:
-                    R = _rotation(rng)
-                    pts, nrm = pts @ R.T, nrm @ R.T
-                xs.append(_features(pts, nrm))
-                ys.append(it["labels"])
-            x, y = torch.stack(xs), torch.stack(ys)
+        for b in range(0, len(clouds), p.batch_size):
+            idx = [int(i) for i in order[b:b + p.batch_size]]
+            if len(idx) == 1 and p.batch_size > 1:
+                idx = idx + [int(order[0])]  # BatchNorm needs two clouds
+            views = [training_view(clouds[i], p, rng) for i in idx]
+            x = torch.stack([v[0] for v in views])
+            y = torch.stack([v[1] for v in views])
             logits = model(x)
             loss = loss_fn(logits, y)
             opt.zero_grad()
             loss.backward()
+            if p.grad_clip > 0:
+                torch.nn.utils.clip_grad_norm_(model.parameters(), p.grad_clip)
             opt.step()
             sched.step()
             losses.append(float(loss.detach()))
             correct += int((logits.argmax(1) == y).sum())
             total += y.numel()
+        t_train += time.perf_counter() - t0
+        n_seen += total
         hist["loss"].append(float(np.mean(losses)))
         hist["accuracy"].append(correct / total)
+        if val:
+            model.synva_params = p
+            m = evaluate(model, val)["miou"]
+            hist["val_miou"].append(m)
+            if m > best:
+                best, best_state, hist["best_epoch"] = m, copy.deepcopy(model.state_dict()), epoch
         hist["seconds"].append(time.perf_counter() - t0)
-        bar.set_postfix(loss=f"{hist['loss'][-1]:.3f}", acc=f"{hist['accuracy'][-1]:.3f}", refresh=False)
+        bar.set_postfix(loss=f"{hist['loss'][-1]:.3f}", refresh=False)
+    if best_state is not None:
+        model.load_state_dict(best_state)
+    else:
+        hist["best_epoch"] = p.epochs - 1
+    hist["points_per_second"] = n_seen / max(t_train, 1e-9)
     model.eval()
     model.synva_params = p
     return model, hist
 
 
 @torch.no_grad()
-def predict(model, points, normals, *, n_points: int | None = None, seed: int = 0) -> np.ndarray:
-    """Labels (N,) of every point of one sample, predicted at the training point density.
+def predict(model, points, normals, *, n_points: int | None = None, seed: int = 0, proba: bool = False):
+    """Labels (N,) of every point of one cloud (or class probabilities (N, 3) with ``proba``).
 
-    EdgeConv neighbourhoods depend on the point density, so the points are split (a seeded random
-    partition) into groups of about ``n_points`` (the training value by default), each a uniform
-    subsample of the surface, and each group is labeled on its own.
+    As at training: centred, grid-sampled at the training voxel (Pointcept's test-mode fragments,
+    which together cover every point), each fragment split into seeded random groups of about
+    ``n_points`` (the training value by default; EdgeConv neighbourhoods depend on density), and
+    the softmax of each point summed over the fragments it is in.
     """
     model.eval()
-    pts = np.asarray(points, np.float32)
+    p = getattr(model, "synva_params", None)
+    pts = center(np.asarray(points, np.float64))[0].astype(np.float32)
     nrm = np.asarray(normals, np.float32)
+    if pts.ndim != 2 or pts.shape[1] != 3 or nrm.shape != pts.shape:
+        raise SynVAInputError(f"points and normals must be (N, 3), got {pts.shape} and {nrm.shape}")
     n = len(pts)
-    n_points = getattr(getattr(model, "synva_params", None), "n_points", n) if n_points is None else n_points
-    groups = max(1, int(round(n / max(int(n_points), 1))))
-    perm = np.random.default_rng(seed).permutation(n)
-    out = np.empty(n, np.int8)
-    for g in np.array_split(perm, groups):
-        if len(g) < 2:
-            g = np.concatenate([g, perm[:2]])[:2]
-        logits = model(_features(pts[g], nrm[g])[None])
-        out[g] = logits.argmax(1)[0].numpy().astype(np.int8)
-    return out
+    n_points = (p.n_points if p is not None else n) if n_points is None else check_int("n_points", n_points, lo=2)
+    voxel = p.voxel if p is not None else 0.0
+    frags = grid_sample(pts, voxel, mode="test") if voxel > 0 else [np.arange(n)]
+    rng = np.random.default_rng(seed)
+    acc = np.zeros((n, N_CLASSES), np.float64)
+    for frag in frags:
+        groups = max(1, int(round(len(frag) / n_points)))
+        for g in np.array_split(frag[rng.permutation(len(frag))], groups):
+            if len(g) < 2:
+                g = np.concatenate([g, frag[:2]])[:2]
+            prob = model(_features(center(pts[g])[0], nrm[g])[None]).softmax(1)[0].T.numpy()
+            acc[g] += prob
+    acc /= acc.sum(1, keepdims=True)
+    return acc if proba else acc.argmax(1).astype(np.int8)
 
 
-def evaluate(model, root, *, split: str | None = "test", ids=None, progress: bool = False) -> dict:
-    """Per-class IoU, mean IoU and accuracy over the full-resolution samples of a dataset folder.
+def evaluate(model, data, *, split: str | None = "test", ids=None, progress: bool = False) -> dict:
+    """Pointcept's metrics (:func:`scores`) over every point of the clouds, plus per-cloud mIoU.
 
-    ``root`` is a dataset folder (``split`` picks ids from ``split.json``) or any folder of sample
-    folders (with ``ids`` naming them, e.g. converted real cases).
+    ``data`` is a list of :class:`~synva_lite.segmentation.data.Cloud`, a dataset folder (its
+    ``split`` part) or a converted real dataset / folder of samples with ``ids``.
     """
     from tqdm.auto import tqdm
 
-    from ..sample import read_point_cloud
+    from .data import load_clouds
 
-    root = Path(root)
-    if ids is None:
-        from ..dataset.torch_dataset import SynVADataset
-
-        if split is not None and not (root / "split.json").is_file():
-            raise SynVAInputError(f"split: {root} has no split.json")
-        ids = SynVADataset(root, split=split).ids
-        folders = [root / "samples" / i for i in ids]
+    if isinstance(data, (str, Path)):
+        clouds = load_clouds(data, ids=ids, split=None if ids is not None else split)
     else:
-        folders = [root / i for i in ids]
-    if not folders:
-        raise SynVAInputError("no samples to evaluate")
+        clouds = list(data)
+    if not clouds:
+        raise SynVAInputError("data: no clouds to evaluate")
     c = np.zeros((N_CLASSES, N_CLASSES), np.int64)
     per = []
-    for fo in tqdm(folders, desc="evaluate", unit="sample", disable=not progress):
-        pts, nrm, lab = read_point_cloud(fo)
-        pred = predict(model, pts, nrm)
-        ci = confusion(pred, lab)
+    for cl in tqdm(clouds, desc="evaluate", unit="cloud", disable=not progress):
+        ci = confusion(predict(model, cl.points, cl.normals), cl.labels)
         c += ci
-        per.append(float(np.nanmean(iou_from_confusion(ci))))
-    iou = iou_from_confusion(c)
-    return {"iou": dict(zip(("vessel", "aneurysm", "ostium"), iou.tolist())), "miou": float(np.nanmean(iou)),
-            "accuracy": float(np.trace(c) / c.sum()), "confusion": c.tolist(), "per_sample_miou": per,
-            "samples": len(folders)}
+        per.append(scores(ci)["miou"])
+    out = scores(c)
+    out.update(confusion=c.tolist(), per_cloud_miou=per, samples=len(clouds))
+    return out
 
 
 def save_model(model, path) -> Path:
     """Weights and settings in one file, written atomically (``torch.load(..., weights_only=True)`` safe)."""
     from ..checkpoint import save_checkpoint
 
-    return save_checkpoint(path, {"state_dict": model.state_dict(), "params": asdict(model.synva_params)},
-                           format="synva-segnet-1")
+    return save_checkpoint(path, {"state_dict": model.state_dict(), "params": model.synva_params.to_dict()},
+                           format=FORMAT)
 
 
 def load_model(path):
+    """The :class:`SegNet` saved by :func:`save_model` (eval mode, ``synva_params`` set)."""
+    from ..checkpoint import load_checkpoint
     from .model import SegNet
 
-    from ..checkpoint import load_checkpoint
-
-    ck = load_checkpoint(path, format="synva-segnet-1")
-    p = TrainParams(**ck["params"])
+    ck = load_checkpoint(path, format=FORMAT)
+    p = TrainParams.from_dict(ck["params"])
     m = SegNet(k=p.k, width=p.width, n_classes=N_CLASSES)
     m.load_state_dict(ck["state_dict"])
     m.eval()
@@ -253,5 +344,4 @@ def load_model(path):
     return m
 
 
-__all__ = ["TrainParams", "train", "evaluate", "predict", "save_model", "load_model", "confusion",
-           "iou_from_confusion"]
+__all__ = ["TrainParams", "train", "evaluate", "predict", "save_model", "load_model", "training_view", "FORMAT"]

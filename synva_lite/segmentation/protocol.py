@@ -1,0 +1,264 @@
+"""The paper's downstream protocol (Appendix "Downstream Task"), at CPU scale, on real test cases.
+
+Eleven training configurations, all evaluated on one fixed real test split:
+
+- real only, on 10, 25, 50, 75 and 100 % of the real training split (nested, stratified prefixes);
+- synthetic pretraining on SynVA-P1 samples, then fine-tuning on each of those fractions;
+- synthetic only (the pretrained model itself).
+
+Each training subset keeps 10 % of its cases for validation (the paper), which picks the epoch
+whose weights are kept; the synthetic dataset's own split gives the synthetic validation part (the
+paper: 40,000 / 10,000). No mixed batches. Optional extra sources (``synthetic={"tree": ...}``,
+multi-bifurcation procedural trees) add their synthetic-only row and fine-tuned rows.
+
+Every run is one job with its own seed and one torch thread, so that a run's result does not depend
+on how many jobs run side by side; finished runs are stored as ``out/runs/<name>.json`` (the
+pretrained weights as ``out/models/<name>.pt``) and a rerun skips them (resumable).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import time
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+
+
+from ..errors import SynVAInputError, check_int, check_range
+from ..io import json_bytes, write_bytes_atomic
+from .metrics import CLASS_NAMES
+from .train import TrainParams
+
+#: the real-data fractions of the paper's table
+FRACTIONS = (0.1, 0.25, 0.5, 0.75, 1.0)
+
+
+@dataclass(frozen=True)
+class ProtocolParams:
+    """Settings of :func:`run_protocol`.
+
+    Attributes
+    ----------
+    fractions : tuple of float
+        Real-data fractions (the paper's five).
+    seeds : tuple of int
+        One run per seed and configuration (mean and spread reported).
+    val_fraction : float
+        Part of each real training subset held out for validation (the paper: 0.1).
+    real, pretrain : TrainParams
+        Recipes of the runs on real data (from scratch and fine-tuning) and of synthetic
+        pretraining; their ``seed`` is replaced by the run's seed and ``threads`` by 1.
+    extra_fractions : tuple of float
+        Fractions fine-tuned from the extra synthetic sources (besides ``"p1"``).
+    workers : int
+        Runs side by side (processes of one thread each).
+    """
+
+    fractions: tuple = FRACTIONS
+    seeds: tuple = (0, 1, 2)
+    val_fraction: float = 0.1
+    real: TrainParams = field(default_factory=lambda: TrainParams(epochs=20, threads=1))
+    pretrain: TrainParams = field(default_factory=lambda: TrainParams(epochs=6, threads=1))
+    extra_fractions: tuple = (0.1,)
+    workers: int = 2
+
+    def __post_init__(self):
+        if not self.fractions or not self.seeds:
+            raise SynVAInputError("fractions and seeds must not be empty")
+        for f in (*self.fractions, *self.extra_fractions):
+            check_range("fractions", f, 0.0, 1.0, lo_open=True)
+        for s in self.seeds:
+            check_int("seeds", s, lo=0)
+        check_range("val_fraction", self.val_fraction, 0.0, 1.0, hi_open=True)
+        check_int("workers", self.workers, lo=1)
+        for k in ("real", "pretrain"):
+            if not isinstance(getattr(self, k), TrainParams):
+                raise SynVAInputError(f"{k} must be a TrainParams")
+
+
+def label(kind: str, source: str | None, fraction: float | None) -> str:
+    """The table's row name of a configuration (the paper's wording)."""
+    pct = None if fraction is None else f"{100 * fraction:g} % real data"
+    src = {"p1": "Synthetic", None: "Synthetic"}.get(source, f"Synthetic ({source})")
+    if kind == "real":
+        return pct
+    if kind == "finetune":
+        return f"{src} pretraining + {pct}"
+    return "100 % synthetic data" if source == "p1" else f"100 % synthetic data ({source})"
+
+
+def jobs(params: ProtocolParams, sources=("p1",)) -> list:
+    """The runs of the protocol: dicts with ``name``, ``kind``, ``source``, ``fraction``, ``seed``, ``requires``."""
+    out = []
+    for src in sources:
+        for s in params.seeds:
+            out.append({"name": f"synthetic_{src}_s{s}", "kind": "synthetic", "source": src, "fraction": None,
+                        "seed": int(s), "requires": None})
+    for s in params.seeds:
+        for f in params.fractions:
+            out.append({"name": f"real_{round(100 * f):03d}_s{s}", "kind": "real", "source": None, "fraction": f,
+                        "seed": int(s), "requires": None})
+    for src in sources:
+        for s in params.seeds:
+            for f in (params.fractions if src == "p1" else params.extra_fractions):
+                out.append({"name": f"finetune_{src}_{round(100 * f):03d}_s{s}", "kind": "finetune", "source": src,
+                            "fraction": f, "seed": int(s), "requires": f"synthetic_{src}_s{s}"})
+    return out
+
+
+def _digest(obj) -> str:
+    return hashlib.sha256(json.dumps(obj, sort_keys=True, default=str).encode()).hexdigest()[:16]
+
+
+def _recipe(job, params: ProtocolParams) -> TrainParams:
+    base = params.pretrain if job["kind"] == "synthetic" else params.real
+    return replace(base, seed=job["seed"], threads=1)
+
+
+def run_job(job: dict, ctx: dict) -> dict:
+    """Train one configuration and evaluate it on the real test split (runs in a worker process).
+
+    ``ctx`` holds ``real_root``, ``split`` (``train``/``test`` ids), ``synthetic`` (source -> dataset
+    folder), ``out``, and ``params`` (:class:`ProtocolParams` as given to :func:`run_protocol`).
+    """
+    import torch
+
+    from .data import fraction, holdout, load_clouds
+    from .train import evaluate, load_model, save_model, train
+
+    torch.set_num_threads(1)
+    params: ProtocolParams = ctx["params"]
+    p = _recipe(job, params)
+    out = Path(ctx["out"])
+    t0 = time.perf_counter()
+    init = None
+    if job["kind"] == "synthetic":
+        root = ctx["synthetic"][job["source"]]
+        tr, va = load_clouds(root, split="train"), load_clouds(root, split="test")
+    else:
+        ids = fraction(ctx["split"]["train"], job["fraction"])
+        tr_ids, va_ids = holdout(ids, params.val_fraction)
+        tr, va = load_clouds(ctx["real_root"], tr_ids), load_clouds(ctx["real_root"], va_ids)
+        if job["kind"] == "finetune":
+            init = load_model(out / "models" / f"{job['requires']}.pt")
+    model, hist = train(tr, p, val=va or None, init=init, progress=False)
+    if job["kind"] == "synthetic":
+        save_model(model, out / "models" / f"{job['name']}.pt")
+    rep = evaluate(model, load_clouds(ctx["real_root"], ctx["split"]["test"]))
+    row = {**{k: job[k] for k in ("name", "kind", "source", "fraction", "seed")},
+           "config": label(job["kind"], job["source"], job["fraction"]), "n_train": len(tr), "n_val": len(va),
+           "epochs": p.epochs, "steps": hist["steps"], "best_epoch": hist["best_epoch"],
+           "seconds": round(time.perf_counter() - t0, 1), "points_per_second": round(hist["points_per_second"]),
+           "miou": rep["miou"], "macc": rep["macc"], "allacc": rep["allacc"],
+           **{f"iou_{c}": rep["iou"][c] for c in CLASS_NAMES}, **{f"acc_{c}": rep["acc"][c] for c in CLASS_NAMES},
+           "test_cases": rep["samples"], "digest": job["digest"]}
+    data = json_bytes(row)
+    write_bytes_atomic(out / "runs" / f"{job['name']}.json", data)
+    return json.loads(data)  # the row exactly as a resumed run reads it
+
+
+def run_protocol(real_root, split: dict, synthetic: dict, out, params: ProtocolParams | None = None, *,
+                 progress: bool = True):
+    """Run (or resume) every configuration; returns the per-run rows as a pandas DataFrame.
+
+    Parameters
+    ----------
+    real_root : path
+        Converted real cases (``synva convert``), the ids of ``split`` among them.
+    split : dict
+        ``{"train": ordered ids, "test": ids}`` (:func:`~synva_lite.segmentation.data.stratified_split`).
+    synthetic : dict
+        ``{source: dataset folder}`` with a ``split.json`` each (train, and test used as
+        validation); ``"p1"`` is required, others (e.g. ``"tree"``) add rows.
+    out : path
+        Working folder: ``runs/*.json``, ``models/*.pt``, ``split.json``.
+    """
+    import multiprocessing as mp
+    from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
+
+    import pandas as pd
+    from tqdm.auto import tqdm
+
+    params = ProtocolParams() if params is None else params
+    if "p1" not in synthetic:
+        raise SynVAInputError("synthetic must name a 'p1' dataset folder")
+    for src, root in synthetic.items():
+        if not (Path(root) / "split.json").is_file():
+            raise SynVAInputError(f"synthetic[{src!r}]: {root} has no split.json (make it with dataset.split)")
+    if not split.get("train") or not split.get("test"):
+        raise SynVAInputError("split must have non-empty 'train' and 'test' id lists")
+    overlap = set(split["train"]) & set(split["test"])
+    if overlap:
+        raise SynVAInputError(f"split: {len(overlap)} ids are in both train and test")
+    out = Path(out)
+    (out / "runs").mkdir(parents=True, exist_ok=True)
+    write_bytes_atomic(out / "split.json", json_bytes({"train": list(split["train"]), "test": list(split["test"])}))
+    ctx = {"real_root": str(real_root), "split": {"train": list(split["train"]), "test": list(split["test"])},
+           "synthetic": {k: str(v) for k, v in synthetic.items()}, "out": str(out), "params": params}
+    todo, rows = {}, {}
+    for j in jobs(params, tuple(synthetic)):
+        j["digest"] = _digest({"job": {k: j[k] for k in ("kind", "source", "fraction", "seed")},
+                               "recipe": _recipe(j, params).to_dict(), "split": ctx["split"],
+                               "val_fraction": params.val_fraction,
+                               "synthetic": ctx["synthetic"].get(j["source"]) if j["source"] else None})
+        f = out / "runs" / f"{j['name']}.json"
+        old = json.loads(f.read_text()) if f.is_file() else None
+        model_ok = j["kind"] != "synthetic" or (out / "models" / f"{j['name']}.pt").is_file()
+        if old is not None and old.get("digest") == j["digest"] and model_ok:
+            rows[j["name"]] = old
+        else:
+            todo[j["name"]] = j
+    bar = tqdm(total=len(todo), desc="protocol runs", unit="run", disable=not progress or not todo)
+
+    def ready(j):
+        return j["requires"] is None or j["requires"] in rows
+
+    if params.workers == 1:
+        while todo:
+            j = next(j for j in todo.values() if ready(j))
+            rows[j["name"]] = run_job(j, ctx)
+            del todo[j["name"]]
+            bar.update(1)
+    else:
+        with ProcessPoolExecutor(max_workers=params.workers, mp_context=mp.get_context("spawn")) as ex:
+            running = {}
+            while todo or running:
+                for j in [j for j in todo.values() if ready(j)]:
+                    running[ex.submit(run_job, j, ctx)] = j["name"]
+                    del todo[j["name"]]
+                if not running:
+                    raise SynVAInputError(f"runs {sorted(todo)} wait for pretraining that never ran")
+                done, _ = wait(running, return_when=FIRST_COMPLETED)
+                for fut in done:
+                    name = running.pop(fut)
+                    rows[name] = fut.result()
+                    bar.update(1)
+    bar.close()
+    order = [j["name"] for j in jobs(params, tuple(synthetic))]
+    return pd.DataFrame([rows[n] for n in order])
+
+
+METRICS = ("miou", "macc", "allacc", "iou_vessel", "iou_aneurysm", "iou_ostium")
+
+
+def summarise(runs):
+    """One row per configuration: mean and standard deviation (over seeds) of each metric, in percent."""
+    import pandas as pd
+
+    df = pd.DataFrame(runs)
+    rank = {"real": 0, "finetune": 1, "synthetic": 2}
+    df = df.assign(_k=df.kind.map(rank), _s=(df.source.fillna("p1") != "p1").astype(int),
+                   _f=df.fraction.fillna(2.0))
+    out = []
+    for cfg, g in df.sort_values(["_s", "_k", "_f"]).groupby("config", sort=False):
+        r = {"config": cfg, "kind": g.kind.iloc[0], "source": g.source.iloc[0], "fraction": g.fraction.iloc[0],
+             "seeds": len(g), "n_train": int(g.n_train.iloc[0]), "seconds": float(g.seconds.mean())}
+        for m in METRICS:
+            r[m] = 100 * float(g[m].mean())
+            r[m + "_std"] = 100 * float(g[m].std(ddof=1)) if len(g) > 1 else float("nan")
+        out.append(r)
+    return pd.DataFrame(out)
+
+
+__all__ = ["ProtocolParams", "FRACTIONS", "METRICS", "jobs", "label", "run_job", "run_protocol", "summarise"]
