@@ -3,7 +3,7 @@
 The three steps, each usable on its own:
 
 - :func:`place_ostium` -- an ostium at a surface point: centroid, outward/inward normals from the
-  local geometry, the local vessel radius (from rays cast inward), and the contour: the points of
+  local geometry, the local vessel radius (the largest inscribed ball touching the wall there), and the contour: the points of
   the surface at distance ``radius`` from the centroid's normal axis, on the near wall;
 - :func:`clip_ostium` -- cut the surface exactly along that contour (a level-set cut, as
   vtkSelectPolyData + vtkClipPolyData do) and return the opening with its ordered boundary loop;
@@ -52,7 +52,7 @@ class EditOstium:
     radius : float
         Contour radius (distance from the normal axis).
     local_radius : float
-        Local vessel radius (half the inward ray distance to the opposite wall).
+        Local vessel radius (:func:`local_vessel_radius`: the largest inscribed ball touching the wall).
     vertex : int
         The mesh vertex nearest the centroid.
     edge_length : float
@@ -100,27 +100,41 @@ def _as_arrays(mesh, *, name: str = "mesh", report: bool = False):
     return (v, f, rep.vertex_map if rep.merged_vertices else None) if report else (v, f)
 
 
-def local_vessel_radius(mesh: trimesh.Trimesh, point, inward, *, n_rays: int = 9, cone_deg: float = 10.0) -> float:
-    """Half the median distance from ``point`` to the opposite wall along rays around ``inward``."""
-    d = np.asarray(inward, float)
-    d /= np.linalg.norm(d)
-    a = np.array([1.0, 0, 0]) if abs(d[0]) < 0.9 else np.array([0, 1.0, 0])
-    e1 = np.cross(d, a)
-    e1 /= np.linalg.norm(e1)
-    e2 = np.cross(d, e1)
-    t = np.tan(np.radians(cone_deg))
-    dirs = [d] + [d + t * (np.cos(th) * e1 + np.sin(th) * e2) for th in np.linspace(0, 2 * np.pi, n_rays - 1,
-                                                                                     endpoint=False)]
-    dirs = np.asarray(dirs)
-    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
-    scale = float(np.linalg.norm(mesh.extents))
-    origins = np.asarray(point, float)[None] + 1e-6 * scale * dirs
-    locs, idx, _ = mesh.ray.intersects_location(origins, dirs, multiple_hits=False)
-    if len(locs) == 0:
-        raise SynVAInputError("no opposite wall found along the inward normal: is the point on a vessel wall, and "
-                              "the mesh a tube?")
-    dist = np.linalg.norm(locs - origins[idx], axis=1)
-    return float(np.median(dist) / 2.0)
+def local_vessel_radius(mesh: trimesh.Trimesh, point, inward, *, exclude: float = 0.0) -> float:
+    """Radius of the largest ball inside the vessel that touches the wall at ``point``.
+
+    The shrinking-ball medial radius (Ma, Bae and Choi, 2012): a ball tangent at ``point`` with its
+    centre along ``inward`` contains no surface point ``q`` as long as its radius stays below
+    ``|q - p|^2 / (2 (q - p) . n)`` for every ``q`` in front of the tangent plane; the minimum over
+    the mesh vertices is the radius. On a tube it is the tube's radius; at a bifurcation apex it is
+    bounded by the branch walls around the point, where a ray along the inward normal runs down the
+    parent vessel (twice the vessel radius and more; issue 19's T-junction: 4.9 against 1.5).
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+    point : (3,) float
+        A point on the wall.
+    inward : (3,) float
+        The inward direction at ``point`` (need not be unit).
+    exclude : float
+        Vertices closer than this to ``point`` are ignored (a few edge lengths: surface noise
+        there would shrink the ball to the noise's curvature).
+
+    Returns
+    -------
+    float
+        The radius, in mesh units.
+    """
+    n = np.asarray(inward, float)
+    n = n / np.linalg.norm(n)
+    d = np.asarray(mesh.vertices, float) - np.asarray(point, float)
+    a = d @ n
+    ok = (a > 1e-12 * float(np.linalg.norm(mesh.extents))) & (np.einsum("ij,ij->i", d, d) > exclude ** 2)
+    if not ok.any():
+        raise SynVAInputError("no wall in front of the point along the inward normal: is the point on a vessel "
+                              "wall, and the mesh a tube?")
+    return float(np.min(np.einsum("ij,ij->i", d[ok], d[ok]) / (2.0 * a[ok])))
 
 
 def place_ostium(mesh, vertex_or_point, radius: float | None = None, *, radius_factor: float = 0.7,
@@ -172,19 +186,19 @@ def place_ostium(mesh, vertex_or_point, radius: float | None = None, *, radius_f
     n0 = (fn[faces1] * fa[faces1, None]).sum(0)
     n0 /= np.linalg.norm(n0)
     c = v[vid]
-    r_loc = local_vessel_radius(tm, c, -n0)
+    edges = f[faces1][:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
+    h = float(np.linalg.norm(v[edges[:, 0]] - v[edges[:, 1]], axis=1).mean())
+    r_loc = local_vessel_radius(tm, c, -n0, exclude=2.0 * h)
     cent = v[f].mean(axis=1)
     near = np.linalg.norm(cent - c, axis=1) < normal_radius * r_loc
     near |= faces1
     n = (fn[near] * fa[near, None]).sum(0)
     n /= np.linalg.norm(n)
-    r_loc = local_vessel_radius(tm, c, -n)
+    r_loc = local_vessel_radius(tm, c, -n, exclude=2.0 * h)
     rad = radius_factor * r_loc if radius is None else check_range("radius", radius, 0.0, lo_open=True)
     if rad >= 1.5 * r_loc:
         raise SynVAInputError(f"radius {rad:.4g} is too large for the local vessel radius {r_loc:.4g} "
                               f"(at most 1.5 times it)")
-    edges = f[faces1][:, [0, 1, 1, 2, 2, 0]].reshape(-1, 2)
-    h = float(np.linalg.norm(v[edges[:, 0]] - v[edges[:, 1]], axis=1).mean())
     return EditOstium(centroid=c.copy(), normal=n, radius=float(rad), local_radius=r_loc, vertex=vid, edge_length=h,
                       info={"orientation_sign": sign})
 

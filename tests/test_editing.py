@@ -57,7 +57,7 @@ def test_clip_ostium_cuts_along_the_contour(vessel):
     assert len(boundary_loops(of)) == len(boundary_loops(f)) + 1
     rel = ov[loop] - o.centroid
     perp = np.linalg.norm(rel - np.outer(rel @ o.normal, o.normal), axis=1)
-    assert np.allclose(perp, o.radius, rtol=0.02)  # linear interpolation along cut edges
+    assert np.abs(perp - o.radius).max() < 0.06 * o.edge_length  # linear interpolation along cut edges
     assert len(lab) == len(ov) and not lab.any()
     # nothing changed away from the ostium
     far = np.linalg.norm(v - o.centroid, axis=1) > 3 * o.radius
@@ -276,3 +276,70 @@ def test_bad_input(vessel):
     o = E.place_ostium((v, f), int(b[0]))
     with pytest.raises(SynVAInputError, match="openings"):
         E.clip_ostium((v, f), o)
+
+
+def _t_junction(R=1.0, r_bar=1.0):
+    """A parent tube along z meeting a bar along x at its top (the vmtk4aneurysms shape), closed."""
+    parent = trimesh.creation.cylinder(radius=R, height=6.0, sections=64)
+    parent.apply_translation([0, 0, -1.0])  # z from -4 to 2
+    bar = trimesh.creation.cylinder(radius=r_bar, height=10.0, sections=64)
+    bar.apply_transform(trimesh.transformations.rotation_matrix(np.pi / 2, [0, 1, 0]))
+    bar.apply_translation([0, 0, 2.0])
+    t = trimesh.boolean.union([parent, bar], engine="manifold")
+    v, f = trimesh.remesh.subdivide_to_size(t.vertices, t.faces, max_edge=0.15)
+    # split edges lie on chords: put the vertices of the bar's upper half back onto the bar
+    up = (v[:, 2] > 2.0 + 0.3 * r_bar) & (np.abs(v[:, 0]) < 4.99)
+    yz = v[up][:, 1:] - [0.0, 2.0]
+    v[up, 1:] = [0.0, 2.0] + yz * (r_bar / np.linalg.norm(yz, axis=1, keepdims=True))
+    return v, f
+
+
+def test_local_radius_is_the_inscribed_ball_on_tubes_spheres_and_at_apexes():
+    sphere = trimesh.creation.icosphere(4, radius=2.0)
+    p = sphere.vertices[0]
+    assert E.local_vessel_radius(sphere, p, -p) == pytest.approx(2.0, rel=0.01)
+    tube = trimesh.creation.cylinder(radius=1.5, height=20.0, sections=128)
+    v, f = trimesh.remesh.subdivide_to_size(tube.vertices, tube.faces, max_edge=0.2)
+    side = np.abs(v[:, 2]) < 9.999
+    v[side, :2] *= 1.5 / np.linalg.norm(v[side, :2], axis=1, keepdims=True)  # every vertex on the cylinder
+    o = E.place_ostium((v, f), np.array([1.5, 0.0, 0.0]))
+    assert o.local_radius == pytest.approx(1.5, rel=0.02)
+    # the top of a T: the inward normal runs down the parent (a ray finds the far end of the parent,
+    # 6 away), while the largest ball touching the wall there has the bar's radius
+    v, f = _t_junction(R=1.0, r_bar=1.2)
+    o = E.place_ostium((v, f), np.array([0.0, 0.0, 3.2]))
+    assert np.dot(o.normal, [0, 0, 1]) > 0.99
+    assert o.local_radius == pytest.approx(1.2, rel=0.1)
+    with pytest.raises(SynVAInputError, match="inward"):
+        E.local_vessel_radius(sphere, p, p)  # outward: nothing in front
+
+
+def test_apex_of_p1_vessels_gets_a_vessel_sized_ostium_and_sac():
+    """At P1's own bifurcation ostium (truth: the mean child radius), the ball radius and the sac."""
+    for seed in (1, 4):
+        s = generate_sample(seed, strategy="bifurcation", keep_parts=True)
+        ost, m = s.parts["ostium"], s.parts["vessel"].mesh
+        o = E.place_ostium(m, int(np.argmin(np.linalg.norm(np.asarray(m.vertices) - ost.point, axis=1))))
+        assert 0.45 * ost.radius < o.local_radius < 1.2 * ost.radius
+        assert o.radius <= 1.2 * o.local_radius
+        e = E.add_aneurysm(m, o, rng=seed)
+        assert e.validate()["ok"]
+        # P1's sacs: D_max between 1.8 and 3.6 vessel radii over 12 bifurcation seeds (note of issue 19)
+        assert 1.0 < e.morphology["physical"]["D_max"] / ost.radius < 5.0
+
+
+def test_apex_of_the_vmtk4aneurysms_t_junction(realdata):
+    d = realdata / "vmtk4aneurysms"
+    healthy = trimesh.load(d / "aneurysm_model_healthy_vasculature.stl")
+    real = trimesh.load(d / "aneurysm_vascular_model.stl")
+    far = cKDTree(healthy.vertices).query(real.vertices)[0] > 0.3
+    sac = np.asarray(real.vertices)[far]
+    d_real = float(np.ptp(sac, axis=0).max())  # about 5.0 across
+    apex = int(cKDTree(healthy.vertices).query(sac.mean(axis=0))[1])
+    o = E.place_ostium(healthy, apex)
+    r_vessel = 0.5 * float(np.ptp(healthy.vertices[:, 1]))  # the bar's radius (its y extent / 2)
+    assert 0.7 * r_vessel < o.local_radius < 1.2 * r_vessel  # the inward ray gave 3.3 vessel radii
+    assert o.radius <= 1.2 * o.local_radius
+    s = E.add_aneurysm(healthy, o, rng=0)
+    assert s.validate()["ok"]
+    assert 0.5 * d_real < s.morphology["physical"]["D_max"] < 2.0 * d_real  # was 16.3, three times the real one

@@ -16,9 +16,11 @@ ostium, open the wall there and stitch an aneurysm on: SynVA's "aneurysm editing
   aneurysm surfaces plugs into the same interface;
 - the ostium picker (`synva edit MESH`), driven here with a picked point.
 
-**Prerequisites:** notebooks 04 and 05. **Runtime:** about 30 s on 2 cores.""")
+**Prerequisites:** notebooks 04 and 05. **Runtime:** about 1 minute on 2 cores.""")
 code("""import os
 os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
+from pathlib import Path
+
 import numpy as np
 import trimesh
 from IPython.display import Image, display
@@ -38,9 +40,10 @@ vid = int(np.argsort(d_end)[-200])""")
 md("""## Placing the ostium
 
 The normal is the area-weighted mean of the face normals around the point (oriented outward from
-the signed volume of the capped surface); the local vessel radius is half the median distance to
-the opposite wall along nine rays in a 10° cone around the inward normal; the contour radius is
-0.7 local radii by default (the P1 neck fraction).""")
+the signed volume of the capped surface); the local vessel radius is the radius of the largest ball
+inside the vessel that touches the wall at the point (the "shrinking ball": the smallest
+`|q - p|^2 / (2 (q - p) . n)` over the surface points q in front of the wall); the contour radius
+is 0.7 local radii by default (the P1 neck fraction).""")
 code("""# NBVAL_CHECK_OUTPUT
 ost = E.place_ostium((v, f), vid)
 print("vertex", ost.vertex, "centroid", np.round(ost.centroid, 3))
@@ -97,6 +100,41 @@ code("""display(Image(render_meshes([(trimesh.Trimesh(st["vertices"], st["faces"
                              (sample.mesh, sample.labels)], "editing.png", window_size=(1000, 450),
                             titles=["a dome stitched on", "a P1 aneurysm"], show_edges=True,
                             view=ost.normal + np.array([0.3, -0.3, 0.4]))))""")
+md("""## At a bifurcation apex
+
+Most intracranial aneurysms sit at bifurcation apexes. There, the inward normal runs down the parent
+vessel: a ray along it measures the parent's length, not the vessel's width (the earlier estimate,
+half that distance, gave 3.3 vessel radii at the top of the T below and a sac three times the real
+one). The largest inscribed ball touching the wall is bounded by the branch walls around the point
+instead. The vmtk4aneurysms example pairs a healthy T-junction with the same vessel carrying a real
+aneurysm at the top of the T (about 5 across on a vessel of radius 1.75).""")
+code("""REAL = Path("../../shared/realdata/vmtk4aneurysms")
+if REAL.is_dir():
+    t_healthy = trimesh.load(REAL / "aneurysm_model_healthy_vasculature.stl")
+    real = trimesh.load(REAL / "aneurysm_vascular_model.stl")
+    real_sac = np.asarray(real.vertices)[cKDTree(t_healthy.vertices).query(real.vertices)[0] > 0.3]
+    d_real = float(np.ptp(real_sac, axis=0).max())
+    apex = int(cKDTree(t_healthy.vertices).query(real_sac.mean(axis=0))[1])
+    o_apex = E.place_ostium(t_healthy, apex)
+    hit = t_healthy.ray.intersects_location([o_apex.centroid - 1e-6 * o_apex.normal], [-o_apex.normal],
+                                          multiple_hits=False)[0]
+    print(f"inward ray: half the distance to the opposite wall {0.5 * np.linalg.norm(hit[0] - o_apex.centroid):.1f}")
+    print(f"inscribed ball: local radius {o_apex.local_radius:.2f}, contour radius {o_apex.radius:.2f}")
+    apex_sample = E.add_aneurysm(t_healthy, o_apex, rng=0)
+    print(f"edited sac D_max {apex_sample.morphology['physical']['D_max']:.1f} | the real aneurysm: {d_real:.1f} across")
+else:
+    print("../shared/realdata is not present: skipped")""")
+code("""# NBVAL_CHECK_OUTPUT
+if REAL.is_dir():
+    r_vessel = 0.5 * float(np.ptp(t_healthy.vertices[:, 1]))
+    print("local radius within 20 % of the vessel radius:", abs(o_apex.local_radius / r_vessel - 1) < 0.2)
+    print("D_max within half to twice the real aneurysm's:",
+          0.5 < apex_sample.morphology["physical"]["D_max"] / d_real < 2.0, "| valid:", apex_sample.validate()["ok"])
+    display(Image(render_meshes([real, (apex_sample.mesh, apex_sample.labels)], "editing_apex.png",
+                                window_size=(900, 380), titles=["the real aneurysm", "edited at the apex (P1 sac)"],
+                                view=np.array([0.2, -1.0, 0.35]))))
+else:
+    print("skipped")""")
 md("""## Your own generator
 
 Anything that returns an open aneurysm surface bounded by the contour plugs in: a learned model

@@ -3,22 +3,27 @@ nb = nbf.v4.new_notebook()
 C = []
 md = lambda s: C.append(nbf.v4.new_markdown_cell(s))
 code = lambda s: C.append(nbf.v4.new_code_cell(s))
-md("""# 11 — The downstream task: segmenting vessel, aneurysm and ostium
+md("""# 11 — The downstream task: does synthetic data help on real vessels?
 
-**Goal.** Train a point-cloud network on SynVA samples to label every vertex 0 vessel / 1 aneurysm /
-2 ostium, the paper's segmentation downstream task, at a scale that runs on 2 CPU cores.
+**Goal.** The paper's point for SynVA-P1 (Appendix "Downstream Task"): a network that labels every
+point of a real vessel 0 vessel / 1 aneurysm / 2 ostium does better when it is first pretrained on
+synthetic P1 samples and then fine-tuned on a few real cases than when it sees only those real cases.
+Here we ask that question on real IntrA cases, at a scale that runs on 2 CPU cores.
 
 **You will learn**
-- how a dataset folder, its split and `SynVADataset` feed a training loop;
-- why EdgeConv (DGCNN) suits the task: the ostium is a local geometric feature (the neck's saddle);
-- class weighting for a 1 % class, and per-class IoU as the metric;
-- where the paper's setting differs (Point Transformer V3 on GPUs via the Pointcept export, 40,000
-  training samples) and how to get there.
+- the paper's recipe: cross entropy plus Lovász-softmax, Pointcept's augmentation and grid sampling,
+  AdamW with a one-cycle schedule, the best validation epoch kept;
+- how mIoU, mAcc and allAcc are computed (Pointcept's way: counts summed over the test set);
+- the fixed, stratified real split and its nested 10 / 25 / 50 / 75 / 100 % training subsets;
+- pretraining on P1, fine-tuning on 5 real cases, and predictions on a real vessel beside its annotation;
+- the eleven-configuration table (`make tables`) and how to run it on your own data.
 
-**Prerequisites:** notebook 07. **Runtime:** about 2 minutes on 2 cores.""")
+**Prerequisites:** notebooks 07 and 10. **Runtime:** about 2 minutes on 2 cores.""")
 code("""import os
 os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
+import json
 import shutil
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -26,76 +31,146 @@ import torch
 import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
-from IPython.display import Image, display
+from IPython.display import Image, Markdown, display
 
-from synva_lite import dataset as D
 from synva_lite import segmentation as S
 from synva_lite.sample import load_sample
 from synva_lite.render import render_meshes
 
-seed = 0
-root = Path("out/11_segmentation"); shutil.rmtree(root, ignore_errors=True)""")
-md("""## The data
+REAL = Path("../../shared/realdata/intra")
+SPLIT = Path("../data_fetch/splits/intra_annotated.json")
+work = Path("out/11_segmentation"); shutil.rmtree(work, ignore_errors=True)
+HAVE_REAL = (REAL / "annotated").is_dir()
+print("real IntrA cases present:", HAVE_REAL)""")
+md("""## The recipe, piece by piece
 
-32 samples (about an eighth of them healthy) and a split of 6 test samples. The paper trains on 40,000; here the
-point is the pipeline, and the numbers show what 26 training samples can and cannot do.""")
+**Metrics.** Pointcept sums, over all points of the test set, the confusion counts: per class the
+intersection I (right predictions), the target T (true points) and the union U = T + predicted − I.
+Then IoU_c = I_c / U_c, acc_c = I_c / T_c, mIoU and mAcc their means over the three classes, and
+allAcc = ΣI / ΣT. Points labeled −1 count nowhere. By hand on eight points:""")
 code("""# NBVAL_CHECK_OUTPUT
-card = D.generate(root, 32, seed=seed, workers=2, healthy_fraction=0.125, progress=False)
-sp = D.split(root, test=6, seed=seed)
-print(card["counts"], "| train", len(sp["train"]), "test", len(sp["test"]))
-freq = np.bincount(np.concatenate([np.load(root / "samples" / i / "labels.npy") for i in sp["train"]]), minlength=3)
-print("label share in the training split:", np.round(freq / freq.sum(), 3))""")
-md("""## Training
-
-A small EdgeConv network (three EdgeConv layers on k = 16 neighbours, a global max-pooled feature,
-a per-point head; 90k parameters). Each epoch draws 1024 points per sample and rotates each sample
-at random; the cross entropy is weighted by inverse square-root class frequency.""")
-code("""params = S.TrainParams(epochs=20, n_points=1024, seed=seed)
-model, hist = S.train(root, params)""")
+target = np.array([0, 0, 0, 1, 1, 2, -1, -1])
+pred = np.array([0, 0, 1, 1, 2, 2, 2, 0])
+s = S.scores(S.confusion(pred, target))
+print("IoU", {k: round(v, 3) for k, v in s["iou"].items()})
+print("mIoU", round(s["miou"], 3), "| mAcc", round(s["macc"], 3), "| allAcc", round(s["allacc"], 3))""")
+md("""**Loss.** Cross entropy plus Lovász-softmax, equal weights. Lovász-softmax is the convex extension
+of the Jaccard loss 1 − IoU to probabilities: at hard (0/1) predictions it *is* 1 − IoU, averaged over
+the classes present, so it optimises the metric directly; that matters for the small aneurysm and
+ostium classes. (The tests check it against its definition as an integral over thresholds.)""")
 code("""# NBVAL_CHECK_OUTPUT
-print("loss fell by more than a third:", hist["loss"][-1] < 0.67 * hist["loss"][0])
-print("class weights:", np.round(hist["class_weights"], 2))""")
-code("""fig, ax = plt.subplots(1, 2, figsize=(8, 2.8))
-ax[0].plot(hist["loss"]); ax[0].set_title("training loss"); ax[0].set_xlabel("epoch")
-ax[1].plot(hist["accuracy"]); ax[1].set_title("point accuracy"); ax[1].set_xlabel("epoch")
-fig.tight_layout(); fig.savefig("seg_training.png", dpi=80); plt.close(fig)
-display(Image("seg_training.png"))
-print(f"{np.mean(hist['seconds']):.1f} s per epoch")""")
-md("""## Evaluation
+labels = torch.tensor([0, 0, 1, 1, 1, 2])
+hard = torch.nn.functional.one_hot(torch.tensor([0, 1, 1, 1, 2, 2]), 3).double()
+iou = S.scores(S.confusion(np.array([0, 1, 1, 1, 2, 2]), labels.numpy()))["iou"]
+print("Lovász at hard predictions:", round(float(S.lovasz_softmax(hard, labels)), 4),
+      "= mean(1 - IoU):", round(float(np.mean([1 - v for v in iou.values()])), 4))""")
+md("""**Input and augmentation.** Each cloud (normalised to [−1, 1]) is centred, grid-sampled at 0.01
+(one point per voxel) and, in training only, augmented as the paper's Pointcept configuration: point
+dropout (20 % of the points, with probability 0.2), rotation about z over the full circle (p 0.5),
+small rotations about x and y (±π/64, p 0.5 each), scaling in [0.9, 1.1], mirror flips of x and y
+(p 0.5 each) and Gaussian jitter (σ 0.005, clipped at 0.02). Every point keeps its normal and its label.""")
+code("""rng = np.random.default_rng(0)
+from synva_lite.segmentation.transforms import augment, center
+t = np.linspace(0, 2 * np.pi, 60)
+demo_p = np.stack([np.cos(t), np.sin(t), 0.3 * t], 1)
+demo_n = np.stack([np.cos(t), np.sin(t), 0 * t], 1)
+demo_l = (t > 4).astype(int) + (t > 5.5)
+fig = plt.figure(figsize=(9, 2.6))
+for k in range(4):
+    p, n, l = (center(demo_p)[0], demo_n, demo_l) if k == 0 else augment(center(demo_p)[0], demo_n, demo_l, rng)
+    ax = fig.add_subplot(1, 4, k + 1, projection="3d")
+    ax.scatter(*p.T, c=np.array(["0.6", "tab:red", "tab:blue"])[l], s=6)
+    ax.set_title("original" if k == 0 else f"draw {k}", fontsize=9); ax.set_axis_off()
+fig.tight_layout(); fig.savefig("seg_augment.png", dpi=80); plt.close(fig)
+display(Image("seg_augment.png"))""")
+md("""## Real cases and the fixed split
 
-Every vertex of each test sample is labeled at the training density (the vertices are split into
-random groups of about 1024, each a uniform subsample) and compared with the truth. The metric is
-the per-class intersection over union; a model that calls everything vessel would score about 0.8,
-0 and 0.""")
+The 80 labeled IntrA aneurysm segments of `../shared/realdata` (IntrA has 116; the paper used 762 real
+cases) are converted with `synva convert intra`. The split in `data_fetch/splits/intra_annotated.json`
+(made by `stratified_split(..., test=0.25, seed=0)`) holds out 20 test cases, stratified by the
+aneurysm's share of the points; its 60 training ids are ordered so that each prefix is stratified too,
+which makes the 10 / 25 / 50 / 75 / 100 % subsets nested. Each subset keeps 10 % for validation.""")
 code("""# NBVAL_CHECK_OUTPUT
-rep = S.evaluate(model, root, split="test")
-print("vessel IoU above 0.8:", rep["iou"]["vessel"] > 0.8, "| aneurysm IoU above the all-vessel baseline (0):",
-      rep["iou"]["aneurysm"] > 0.05)
-print("test samples:", rep["samples"])""")
-code("""print({k: round(v, 3) for k, v in rep["iou"].items()}, "mIoU", round(rep["miou"], 3), "accuracy", round(rep["accuracy"], 3))
-s = load_sample(root / "samples" / sp["test"][0])
-pred = S.predict(model, s.vertices, s.normals)
-display(Image(render_meshes([(s.mesh, s.labels), (s.mesh, pred)], "seg_pred.png", window_size=(900, 400),
-                            titles=["truth", "prediction"])))""")
-md("""## Saving, and the paper's setting
+split = json.loads(SPLIT.read_text())
+print("train", len(split["train"]), "| test", len(split["test"]))
+print("subsets:", {f: len(S.fraction(split["train"], f)) for f in (0.1, 0.25, 0.5, 0.75, 1.0)})
+if HAVE_REAL:
+    from data_fetch import convert
+    summary = convert("intra", REAL, work / "real", progress=False)
+    clouds = {c.id: c for c in S.load_clouds(work / "real")}
+    print("converted:", summary["counts"])
+    train_ids, val_ids = S.holdout(S.fraction(split["train"], 0.1), 0.1)
+    few = [clouds[i] for i in train_ids]; val = [clouds[i] for i in val_ids]
+    test = [clouds[i] for i in split["test"]]
+    print("10 %:", len(few), "training cases and", len(val), "for validation;", len(test), "test cases")
+else:
+    print("../shared/realdata is not present: the real-data cells below are skipped")""")
+md("""## Three models on the same real test cases
 
-`save_model` writes weights and settings in one file; `synva segment train DIR --out m.pt` and
-`synva segment eval m.pt DIR` do the same from a shell. For the paper's model, export the dataset
-with `synva export pointcept DIR OUT` and train Point Transformer V3 with Pointcept on a GPU.
+1. **Synthetic only**: the SegNet pretrained on 320 P1 samples for 6 epochs (the table's seed-0 model,
+   `models/seg_p1_pretrained.pt`; its command and SHA-256 are in `models/README.md`).
+2. **Real only**: trained from scratch on the 5 training cases of the 10 % subset.
+3. **Pretrained + fine-tuned** on the same 5 cases, with the same recipe.
 
-Training is seeded end to end: the same seed and thread count give the same weights, which is
-what the tests check.
+SegNet is a compact EdgeConv network (90k parameters; the paper's PTv3 has 46 M and a GPU): three
+EdgeConv layers on k = 16 neighbours, a global feature, a per-point head. Runs are seeded end to end.""")
+code("""pre = S.load_model("../models/seg_p1_pretrained.pt")
+recipe = replace(pre.synva_params, epochs=20, seed=0, threads=2)
+print({k: getattr(recipe, k) for k in ("epochs", "batch_size", "n_points", "lr", "weight_decay", "grad_clip", "voxel")})
+if HAVE_REAL:
+    scratch, h_scratch = S.train(few, recipe, val=val, progress=False)
+    tuned, h_tuned = S.train(few, recipe, val=val, init=pre, progress=False)
+    reports = {name: S.evaluate(m, test) for name, m in
+               (("synthetic only", pre), ("real only (5 cases)", scratch), ("pretrained + fine-tuned", tuned))}
+    for name, r in reports.items():
+        print(f"{name:24s} mIoU {100 * r['miou']:5.1f}  mAcc {100 * r['macc']:5.1f}  allAcc {100 * r['allacc']:5.1f}  "
+              + "  ".join(f"{k} {100 * v:5.1f}" for k, v in r["iou"].items()))""")
+code("""# NBVAL_CHECK_OUTPUT
+if HAVE_REAL:
+    r = {k: v["miou"] for k, v in reports.items()}
+    print("pretraining then fine-tuning beats real-only training by more than 5 mIoU points:",
+          r["pretrained + fine-tuned"] - r["real only (5 cases)"] > 0.05)
+    print("the real-only model finds aneurysm points:", reports["real only (5 cases)"]["iou"]["aneurysm"] > 0.05)
+else:
+    print("skipped")""")
+md("""Five real cases are too few to learn the aneurysm from scratch; P1 pretraining brings the geometric
+prior (a sac is a round bulge off a tube) that the few real cases then adapt. Below, one real test
+vessel: its annotation and the three predictions (grey vessel, red aneurysm, blue ostium).""")
+code("""if HAVE_REAL:
+    sid = split["test"][3]
+    s = load_sample(work / "real" / "samples" / sid)
+    preds = [S.predict(m, s.vertices, s.normals) for m in (pre, scratch, tuned)]
+    display(Image(render_meshes([(s.mesh, s.labels)] + [(s.mesh, p) for p in preds], "seg_pred.png",
+                                window_size=(1200, 340),
+                                titles=["annotation", "synthetic only", "real only", "pretrained + fine-tuned"])))""")
+md("""## The paper's table at CPU scale
+
+`make tables` runs `figures/table_downstream.py`: the eleven configurations (real only on the five
+fractions; P1 pretraining then fine-tuning on each; synthetic only) with three seeds each, plus
+pretraining on multi-bifurcation procedural trees (the paper blames its synthetic-only gap on
+single-bifurcation anatomy), all evaluated on the same 20 real test cases. The stored result:""")
+code("""text = Path("../figures/tables/downstream.md").read_text()
+display(Markdown(text[text.index("| Training data"):]))
+display(Image("../figures/tables/downstream.png"))""")
+md("""## Your data, and the paper's model
+
+- Any labeled real dataset converted with `synva convert` (the full IntrA, AneuX, CMHA) runs the same
+  protocol with one command: `synva segment protocol REAL --synthetic P1_DIR [--trees TREE_DIR] --out WORK`
+  (a stratified split is made and stored when `--split` is not given; finished runs are reused).
+- For the paper's model, export with `synva export pointcept DIR OUT [--split FILE]` and train Point
+  Transformer V3 in Pointcept with `configs/pointcept/synva_ptv3.py` (the paper's settings; a test
+  checks them against the CPU recipe used here).
 
 ## Summary
-- A dataset folder plus its split is all a training loop needs.
-- EdgeConv sees local geometry; class weighting keeps the 1 % ostium class in play.
-- With 26 training samples the vessel is easy, the aneurysm partly learned, the ostium hard: the
-  paper's scale (40,000 samples) is what closes that gap.
+- The recipe is the paper's: CE + Lovász-softmax, Pointcept's augmentation and grid sampling, AdamW
+  one-cycle, the best validation epoch; only the network and the data sizes are small.
+- With 5 real cases, P1 pretraining is the difference between missing the aneurysm and finding it.
+- Synthetic-only training lags behind real data, as in the paper: the domain gap.
 
 ## Exercises
-1. Train for 40 epochs or on 100 samples and compare the aneurysm IoU.
-2. Turn off `class_weighting` and look at the ostium IoU.
-3. Convert the IntrA cases (notebook 10) and evaluate this model on them with `evaluate(..., ids=...)`.""")
+1. Fine-tune on the 25 % subset (`S.fraction(split["train"], 0.25)`) and compare with the table's row.
+2. Set `lovasz_weight=0` in the recipe and compare the ostium IoU.
+3. Generate 100 samples with `synva generate --vessel tree` and pretrain on them instead of P1.""")
 nb["cells"] = C
 nb["metadata"]["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
 nbf.write(nb, "11_segmentation.ipynb")

@@ -9,7 +9,8 @@
 
 from .check import validate_dataset
 from .pointcept import export_pointcept
-from .writer import content_digest, generate, read_index, read_records, sample_folders, sample_plan, split, write_index
+from .folders import read_index, sample_folders, split
+from .writer import content_digest, generate, read_records, sample_plan, write_index
 
 
 def __getattr__(name):  # torch is optional and heavy: import it only when asked for

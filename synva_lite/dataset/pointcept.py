@@ -48,7 +48,7 @@ def export_pointcept(root, out, *, split: dict | None = None, progress: bool = T
     """
     from tqdm.auto import tqdm
 
-    from .writer import sample_folders
+    from .folders import sample_folders
 
     root, out = Path(root), Path(out)
     if out.exists():

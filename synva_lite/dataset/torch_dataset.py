@@ -43,7 +43,7 @@ class SynVADataset(Dataset):
 
     def __init__(self, root, *, split: str | None = None, n_points: int | None = None, with_mesh: bool = False,
                  with_morphology: bool = False, include_healthy: bool = True, seed: int = 0):
-        from .writer import read_index
+        from .folders import read_index
 
         self.root = Path(root)
         df = read_index(self.root)

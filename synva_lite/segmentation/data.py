@@ -17,13 +17,23 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import SynVAInputError, check_int, check_range
-from ..dataset.writer import sample_folders
+from ..dataset.folders import sample_folders
 from ..sample import read_point_cloud
 
 
 @dataclass(frozen=True, eq=False)
 class Cloud:
-    """One labeled point cloud: ``points`` and ``normals`` float32 (N, 3), ``labels`` int64 (N,)."""
+    """One labeled point cloud.
+
+    Attributes
+    ----------
+    id : str
+        The sample's folder name.
+    points, normals : numpy.ndarray, shape (N, 3), float32
+        Vertices (normalised units) and unit normals.
+    labels : numpy.ndarray, shape (N,), int64
+        0 vessel, 1 aneurysm, 2 ostium (-1 ignored by the loss and the metrics).
+    """
 
     id: str
     points: np.ndarray
@@ -37,7 +47,19 @@ class Cloud:
 
 
 def load_cloud(folder, cid: str | None = None) -> Cloud:
-    """The :class:`Cloud` of one sample folder (only its ``pointcloud.ply`` is read)."""
+    """The :class:`Cloud` of one sample folder (only its ``pointcloud.ply`` is read).
+
+    Parameters
+    ----------
+    folder : path
+        A sample folder.
+    cid : str, optional
+        The cloud's id (the folder name by default).
+
+    Returns
+    -------
+    Cloud
+    """
     pts, nrm, lab = read_point_cloud(folder)
     return Cloud(cid or Path(folder).name, pts.astype(np.float32), nrm.astype(np.float32), lab.astype(np.int64))
 
@@ -124,7 +146,19 @@ def stratified_split(clouds, *, test: float = 0.25, bins: int = 4, seed: int = 0
 
 
 def fraction(train_ids, frac: float) -> list:
-    """The first ``round(frac * n)`` (at least 2) ids of a stratified training order."""
+    """The first ``round(frac * n)`` (at least 2) ids of a stratified training order.
+
+    Parameters
+    ----------
+    train_ids : list of str
+        The ordered training ids of :func:`stratified_split`.
+    frac : float in (0, 1]
+        The real-data fraction.
+
+    Returns
+    -------
+    list of str
+    """
     check_range("frac", frac, 0.0, 1.0, lo_open=True)
     n = max(2, int(round(frac * len(train_ids))))
     if n > len(train_ids):
@@ -133,8 +167,20 @@ def fraction(train_ids, frac: float) -> list:
 
 
 def holdout(ids, val_fraction: float = 0.1) -> tuple:
-    """The paper's validation part of a training subset: the last ``max(1, round(f * n))`` ids
-    (``(train, val)``; no validation when ``val_fraction`` is 0)."""
+    """The paper's validation part of a training subset: its last ``max(1, round(f * n))`` ids.
+
+    Parameters
+    ----------
+    ids : list of str
+        A training subset (e.g. from :func:`fraction`).
+    val_fraction : float in [0, 1)
+        The part held out (the paper: 0.1); 0 holds out nothing.
+
+    Returns
+    -------
+    (list of str, list of str)
+        ``(train, val)``.
+    """
     check_range("val_fraction", val_fraction, 0.0, 1.0, hi_open=True)
     ids = list(ids)
     if val_fraction == 0:

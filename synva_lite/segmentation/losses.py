@@ -20,7 +20,18 @@ torch = require("torch")
 
 
 def lovasz_grad(gt_sorted):
-    """Discrete gradient of the Jaccard loss along a sorted order (``gt_sorted``: 0/1 float (P,))."""
+    """Discrete gradient of the Jaccard loss along a sorted order.
+
+    Parameters
+    ----------
+    gt_sorted : torch.Tensor, shape (P,)
+        0/1 ground truth of one class, in the order of decreasing error.
+
+    Returns
+    -------
+    torch.Tensor, shape (P,)
+        ``J(1..i) - J(1..i-1)``: the weights of the sorted errors.
+    """
     gts = gt_sorted.sum()
     intersection = gts - gt_sorted.cumsum(0)
     union = gts + (1.0 - gt_sorted).cumsum(0)
@@ -67,8 +78,14 @@ def lovasz_softmax(probs, labels, *, ignore_index: int = IGNORE_INDEX, classes: 
 class SegLoss(torch.nn.Module):
     """``ce_weight * CE + lovasz_weight * Lovász-softmax`` on logits ``(B, C, N)`` or ``(P, C)``.
 
-    The paper: both weights 1, ignore index -1. ``class_weights`` (optional, length C) weight the
-    cross entropy only.
+    Parameters
+    ----------
+    ce_weight, lovasz_weight : float
+        The weights of the two terms (the paper: 1 and 1).
+    class_weights : array_like, shape (C,), optional
+        Weights of the cross entropy per class (the Lovász term is unweighted).
+    ignore_index : int
+        Label left out of both terms (the paper: -1).
     """
 
     def __init__(self, *, ce_weight: float = 1.0, lovasz_weight: float = 1.0, class_weights=None,

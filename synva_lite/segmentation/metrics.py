@@ -27,6 +27,12 @@ def confusion(pred, target, n_classes: int = len(CLASS_NAMES), *, ignore_index: 
     ----------
     pred, target : array_like of int, shape (N,)
         Predicted and true labels in ``0 .. n_classes-1`` (``target`` may hold ``ignore_index``).
+    n_classes : int
+    ignore_index : int
+
+    Returns
+    -------
+    numpy.ndarray, shape (n_classes, n_classes), int64
     """
     pred = np.asarray(pred).ravel().astype(np.int64)
     target = np.asarray(target).ravel().astype(np.int64)
@@ -42,6 +48,13 @@ def confusion(pred, target, n_classes: int = len(CLASS_NAMES), *, ignore_index: 
 
 def scores(c, names=CLASS_NAMES) -> dict:
     """Pointcept's metrics from confusion counts ``C[true, predicted]`` (summed over a test set).
+
+    Parameters
+    ----------
+    c : array_like, shape (K, K)
+        Confusion counts (:func:`confusion`), rows the true classes.
+    names : sequence of str
+        The K class names.
 
     Returns
     -------
@@ -65,7 +78,18 @@ def scores(c, names=CLASS_NAMES) -> dict:
 
 
 def iou_from_confusion(c) -> np.ndarray:
-    """Per-class IoU = TP / (TP + FP + FN) (NaN for a class absent from both; see :func:`scores`)."""
+    """Per-class IoU = TP / (TP + FP + FN).
+
+    Parameters
+    ----------
+    c : array_like, shape (K, K)
+        Confusion counts ``C[true, predicted]``.
+
+    Returns
+    -------
+    numpy.ndarray, shape (K,)
+        NaN for a class absent from truth and prediction (:func:`scores` gives 0, as Pointcept).
+    """
     c = np.asarray(c, float)
     tp = np.diag(c)
     denom = c.sum(0) + c.sum(1) - tp

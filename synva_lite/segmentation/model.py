@@ -15,7 +15,18 @@ nn = torch.nn
 
 
 def knn(x, k: int):
-    """Indices (B, N, k) of the k nearest neighbours of each point (x: B, C, N), self included."""
+    """The k nearest neighbours of each point (self included), by a dense distance matrix.
+
+    Parameters
+    ----------
+    x : torch.Tensor, shape (B, C, N)
+        Points or features.
+    k : int
+
+    Returns
+    -------
+    torch.Tensor, shape (B, N, k), int64
+    """
     inner = -2 * torch.matmul(x.transpose(2, 1), x)
     sq = (x ** 2).sum(dim=1, keepdim=True)
     dist = -sq - inner - sq.transpose(2, 1)
@@ -23,7 +34,18 @@ def knn(x, k: int):
 
 
 def edge_features(x, idx):
-    """(B, 2C, N, k): neighbour minus centre, and the centre."""
+    """EdgeConv's edge features: neighbour minus centre, and the centre.
+
+    Parameters
+    ----------
+    x : torch.Tensor, shape (B, C, N)
+    idx : torch.Tensor, shape (B, N, k)
+        Neighbour indices (:func:`knn`).
+
+    Returns
+    -------
+    torch.Tensor, shape (B, 2C, N, k)
+    """
     B, C, N = x.shape
     k = idx.shape[-1]
     base = torch.arange(B, device=x.device).view(-1, 1, 1) * N
@@ -35,7 +57,13 @@ def edge_features(x, idx):
 
 
 class EdgeConv(nn.Module):
-    """One EdgeConv layer: an MLP over (x_i, x_j - x_i) for the k nearest neighbours j, max-pooled."""
+    """One EdgeConv layer: an MLP over (x_i, x_j - x_i) for the k nearest neighbours j, max-pooled.
+
+    Parameters
+    ----------
+    c_in, c_out : int
+        Input and output channels.
+    """
     def __init__(self, c_in: int, c_out: int):
         super().__init__()
         self.mlp = nn.Sequential(nn.Conv2d(2 * c_in, c_out, 1, bias=False), nn.BatchNorm2d(c_out), nn.LeakyReLU(0.2))
@@ -49,6 +77,14 @@ class SegNet(nn.Module):
     """EdgeConv x3 (neighbours from xyz, then from features), a global feature, a per-point head.
 
     Input ``(B, 6, N)``: xyz and normals. Output ``(B, n_classes, N)`` logits.
+
+    Parameters
+    ----------
+    k : int
+        Neighbours per EdgeConv layer.
+    width : int
+        Base channel width (the layers have w, w, 2w channels; 90k parameters at 32).
+    n_classes, in_channels : int
     """
 
     def __init__(self, *, k: int = 16, width: int = 32, n_classes: int = 3, in_channels: int = 6):

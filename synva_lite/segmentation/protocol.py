@@ -78,7 +78,20 @@ class ProtocolParams:
 
 
 def label(kind: str, source: str | None, fraction: float | None) -> str:
-    """The table's row name of a configuration (the paper's wording)."""
+    """The table's row name of a configuration (the paper's wording).
+
+    Parameters
+    ----------
+    kind : {"real", "finetune", "synthetic"}
+    source : str or None
+        The synthetic source (``"p1"``, ``"tree"``); None for real-only runs.
+    fraction : float or None
+        The real-data fraction; None for synthetic-only runs.
+
+    Returns
+    -------
+    str
+    """
     pct = None if fraction is None else f"{100 * fraction:g} % real data"
     src = {"p1": "Synthetic", None: "Synthetic"}.get(source, f"Synthetic ({source})")
     if kind == "real":
@@ -89,7 +102,21 @@ def label(kind: str, source: str | None, fraction: float | None) -> str:
 
 
 def jobs(params: ProtocolParams, sources=("p1",)) -> list:
-    """The runs of the protocol: dicts with ``name``, ``kind``, ``source``, ``fraction``, ``seed``, ``requires``."""
+    """The runs of the protocol, pretraining first.
+
+    Parameters
+    ----------
+    params : ProtocolParams
+    sources : tuple of str
+        Synthetic sources; ``"p1"`` gets every fraction fine-tuned, the others
+        ``params.extra_fractions``.
+
+    Returns
+    -------
+    list of dict
+        ``name``, ``kind``, ``source``, ``fraction``, ``seed`` and ``requires`` (the pretraining
+        run a fine-tuning run starts from).
+    """
     out = []
     for src in sources:
         for s in params.seeds:
@@ -119,8 +146,18 @@ def _recipe(job, params: ProtocolParams) -> TrainParams:
 def run_job(job: dict, ctx: dict) -> dict:
     """Train one configuration and evaluate it on the real test split (runs in a worker process).
 
-    ``ctx`` holds ``real_root``, ``split`` (``train``/``test`` ids), ``synthetic`` (source -> dataset
-    folder), ``out``, and ``params`` (:class:`ProtocolParams` as given to :func:`run_protocol`).
+    Parameters
+    ----------
+    job : dict
+        One entry of :func:`jobs` (with its ``digest``).
+    ctx : dict
+        ``real_root``, ``split`` (``train``/``test`` ids), ``synthetic`` (source -> dataset folder),
+        ``out`` and ``params`` (the :class:`ProtocolParams`).
+
+    Returns
+    -------
+    dict
+        The run's row (also written to ``out/runs/<name>.json``).
     """
     import torch
 
@@ -243,7 +280,20 @@ METRICS = ("miou", "macc", "allacc", "iou_vessel", "iou_aneurysm", "iou_ostium")
 
 
 def summarise(runs):
-    """One row per configuration: mean and standard deviation (over seeds) of each metric, in percent."""
+    """One row per configuration: mean and standard deviation (over seeds) of each metric, in percent.
+
+    Parameters
+    ----------
+    runs : pandas.DataFrame or list of dict
+        The rows of :func:`run_protocol`.
+
+    Returns
+    -------
+    pandas.DataFrame
+        ``config``, ``kind``, ``source``, ``fraction``, ``seeds``, ``n_train``, ``seconds`` and, for
+        each of :data:`METRICS`, its mean and ``<metric>_std``; real-only rows first, then
+        fine-tuned, then synthetic-only, extra sources last.
+    """
     import pandas as pd
 
     df = pd.DataFrame(runs)

@@ -143,7 +143,16 @@ def _as_clouds(data, split):
 def training_view(cloud, p: TrainParams, rng: np.random.Generator):
     """One training draw of a cloud: centre, augment, grid-sample, ``n_points`` points, centre.
 
-    Returns ``(features (6, n_points) float32 tensor, labels (n_points,) int64 tensor)``.
+    Parameters
+    ----------
+    cloud : Cloud
+    p : TrainParams
+    rng : numpy.random.Generator
+
+    Returns
+    -------
+    (torch.Tensor, torch.Tensor)
+        Features (6, n_points) float32 (coordinates and normals) and labels (n_points,) int64.
     """
     pts, nrm, lab = center(cloud.points, cloud.normals, cloud.labels)
     if p.augment is not None:
@@ -271,6 +280,22 @@ def predict(model, points, normals, *, n_points: int | None = None, seed: int = 
     which together cover every point), each fragment split into seeded random groups of about
     ``n_points`` (the training value by default; EdgeConv neighbourhoods depend on density), and
     the softmax of each point summed over the fragments it is in.
+
+    Parameters
+    ----------
+    model : SegNet
+    points, normals : array_like, shape (N, 3)
+    n_points : int, optional
+        Group size (the training ``n_points`` by default).
+    seed : int
+        Seeds the grouping.
+    proba : bool
+        Return the probabilities instead of the labels.
+
+    Returns
+    -------
+    numpy.ndarray
+        (N,) int8 labels, or (N, 3) float probabilities.
     """
     model.eval()
     p = getattr(model, "synva_params", None)
@@ -298,8 +323,20 @@ def predict(model, points, normals, *, n_points: int | None = None, seed: int = 
 def evaluate(model, data, *, split: str | None = "test", ids=None, progress: bool = False) -> dict:
     """Pointcept's metrics (:func:`scores`) over every point of the clouds, plus per-cloud mIoU.
 
-    ``data`` is a list of :class:`~synva_lite.segmentation.data.Cloud`, a dataset folder (its
-    ``split`` part) or a converted real dataset / folder of samples with ``ids``.
+    Parameters
+    ----------
+    model : SegNet
+    data : list of Cloud or path
+        Clouds, a dataset folder (its ``split`` part) or converted real cases (with ``ids``).
+    split : str, optional
+    ids : list of str, optional
+    progress : bool
+
+    Returns
+    -------
+    dict
+        :func:`~synva_lite.segmentation.metrics.scores` plus ``confusion``, ``per_cloud_miou`` and
+        ``samples``.
     """
     from tqdm.auto import tqdm
 
@@ -323,7 +360,18 @@ def evaluate(model, data, *, split: str | None = "test", ids=None, progress: boo
 
 
 def save_model(model, path) -> Path:
-    """Weights and settings in one file, written atomically (``torch.load(..., weights_only=True)`` safe)."""
+    """Weights and settings in one file, written atomically (``torch.load(..., weights_only=True)`` safe).
+
+    Parameters
+    ----------
+    model : SegNet
+        A model from :func:`train` (with ``synva_params``).
+    path : path
+
+    Returns
+    -------
+    pathlib.Path
+    """
     from ..checkpoint import save_checkpoint
 
     return save_checkpoint(path, {"state_dict": model.state_dict(), "params": model.synva_params.to_dict()},
@@ -331,7 +379,16 @@ def save_model(model, path) -> Path:
 
 
 def load_model(path):
-    """The :class:`SegNet` saved by :func:`save_model` (eval mode, ``synva_params`` set)."""
+    """The :class:`SegNet` saved by :func:`save_model` (eval mode, ``synva_params`` set).
+
+    Parameters
+    ----------
+    path : path
+
+    Returns
+    -------
+    SegNet
+    """
     from ..checkpoint import load_checkpoint
     from .model import SegNet
 

@@ -80,7 +80,18 @@ def center(points, normals=None, labels=None):
     """Shift the points so that their bounding-box centre is the origin (CenterShift).
 
     Pointcept's ``apply_z=True`` puts the lowest z at 0 (the floor of an indoor scan); a vessel has
-    no floor, so all three axes are centred. Returns the same triple, points shifted.
+    no floor, so all three axes are centred.
+
+    Parameters
+    ----------
+    points : array_like, shape (N, 3)
+    normals, labels : optional
+        Passed through.
+
+    Returns
+    -------
+    tuple
+        ``(points shifted, normals, labels)``.
     """
     p = np.asarray(points, np.float64)
     return p - 0.5 * (p.min(0) + p.max(0)), normals, labels
@@ -94,8 +105,19 @@ def _rotate(p, n, axis: str, angle: float):
 def augment(points, normals, labels, rng: np.random.Generator, params: AugmentParams | None = None):
     """One random draw of the training augmentation (the order of Pointcept's configuration).
 
-    Rotations and flips act on the normals as well; scaling and jitter move points only. Returns
-    new arrays ``(points, normals, labels)``, the labels of the points kept.
+    Rotations and flips act on the normals as well; scaling and jitter move points only.
+
+    Parameters
+    ----------
+    points, normals : array_like, shape (N, 3)
+    labels : array_like, shape (N,)
+    rng : numpy.random.Generator
+    params : AugmentParams, optional
+
+    Returns
+    -------
+    (numpy.ndarray, numpy.ndarray, numpy.ndarray)
+        New points (M, 3), normals (M, 3) and labels (M,) of the points kept.
     """
     a = AugmentParams() if params is None else params
     p, n, lab = _check(points, normals, labels)

@@ -1,0 +1,137 @@
+"""Segmentation speed on one core: the data path, a training step, an epoch, prediction, and the two
+hand-written pieces against their naive baselines.
+
+    python benchmarks/bench_segmentation.py [--real ../shared/realdata/intra]
+
+Per stage: loading the clouds, one training view (centre, Pointcept augmentation, grid sampling,
+1024 points), a training step (batch 4 x 1024, forward + backward + AdamW) on 1 and 2 threads, an
+epoch over the real training cases (points per second), prediction of a whole real cloud. Baselines:
+grid sampling with a Python dict of voxels (against ``np.unique``) and the Lovász-softmax from its
+definition (an integral over thresholds, O(P^2)) against the sorted form (O(P log P)).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from synva_lite import segmentation as S  # noqa: E402
+from synva_lite.segmentation.train import training_view  # noqa: E402
+
+
+def naive_grid(points, voxel, rng):
+    """One random point per voxel with a Python dict (the baseline of ``grid_sample``)."""
+    cells = {}
+    for i, k in enumerate(map(tuple, np.floor((points - points.min(0)) / voxel).astype(int))):
+        cells.setdefault(k, []).append(i)
+    return np.sort([v[rng.integers(len(v))] for v in cells.values()])
+
+
+def naive_lovasz(probs, labels):
+    """Lovász-softmax as the threshold integral of the Jaccard set function (the definition)."""
+    out = []
+    for c in range(probs.shape[1]):
+        fg = labels == c
+        if not fg.any():
+            continue
+        m = np.abs(fg - probs[:, c])
+        ts = np.unique(np.concatenate([[0.0], m]))
+        tot = 0.0
+        for j in range(1, len(ts)):
+            wrong = m >= ts[j]
+            tot += (ts[j] - ts[j - 1]) * (1 - (fg & ~wrong).sum() / (fg | wrong).sum())
+        out.append(tot)
+    return float(np.mean(out))
+
+
+def clock(f, n=1):
+    t = time.perf_counter()
+    for _ in range(n):
+        r = f()
+    return (time.perf_counter() - t) / n, r
+
+
+def main():
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--real", default=str(ROOT.parent / "shared" / "realdata" / "intra"))
+    a = ap.parse_args()
+    torch.set_num_threads(1)
+    work = Path(tempfile.mkdtemp(prefix="bench_seg_"))
+    if Path(a.real).is_dir():
+        from data_fetch import convert
+
+        dt, _ = clock(lambda: convert("intra", a.real, work / "real", progress=False))
+        print(f"convert the IntrA annotated cases: {dt:.1f} s")
+        split = json.loads((ROOT / "data_fetch" / "splits" / "intra_annotated.json").read_text())
+        dt, clouds = clock(lambda: S.load_clouds(work / "real"))
+        byid = {c.id: c for c in clouds}
+        train = [byid[i] for i in split["train"]]
+        test = [byid[i] for i in split["test"]]
+    else:
+        from synva_lite import dataset as D
+
+        D.generate(work / "p1", 24, seed=0, progress=False)
+        dt, clouds = clock(lambda: S.load_clouds(work / "p1"))
+        train, test = clouds[:18], clouds[18:]
+    print(f"load {len(clouds)} clouds: {dt:.2f} s ({np.median([len(c.points) for c in clouds]):.0f} points median)")
+
+    p = S.TrainParams(threads=1)
+    rng = np.random.default_rng(0)
+    dt, _ = clock(lambda: [training_view(c, p, rng) for c in train], 3)
+    print(f"training view (centre, augment, grid sample, {p.n_points} points): {1e3 * dt / len(train):.2f} ms per cloud")
+    big = np.concatenate([c.points for c in clouds])
+    t_ours, _ = clock(lambda: S.grid_sample(big, 0.01, rng=np.random.default_rng(0)), 3)
+    t_naive, _ = clock(lambda: naive_grid(big, 0.01, np.random.default_rng(0)))
+    print(f"grid sampling {len(big):,} points: {1e3 * t_ours:.1f} ms (python dict: {1e3 * t_naive:.0f} ms, "
+          f"x{t_naive / t_ours:.0f})")
+
+    for n in (1024, 4096):
+        g = np.random.default_rng(1)
+        pr = torch.softmax(torch.tensor(g.normal(size=(n, 3))), 1)
+        lab = torch.tensor(g.integers(0, 3, n))
+        t_ours, v = clock(lambda: float(S.lovasz_softmax(pr, lab)), 5)
+        t_naive, w = clock(lambda: naive_lovasz(pr.numpy(), lab.numpy()))
+        print(f"Lovász-softmax, {n} points: {1e3 * t_ours:.2f} ms (definition: {1e3 * t_naive:.0f} ms, "
+              f"x{t_naive / t_ours:.0f}; equal to {abs(v - w):.1e})")
+
+    for threads in (1, 2):
+        torch.set_num_threads(threads)
+        model = S.SegNet(k=p.k, width=p.width)
+        opt = torch.optim.AdamW(model.parameters(), lr=1e-3)
+        loss = S.SegLoss()
+        views = [training_view(c, p, rng) for c in train[:4]]
+        x, y = torch.stack([v[0] for v in views]), torch.stack([v[1] for v in views])
+
+        def step():
+            opt.zero_grad()
+            out = loss(model(x), y)
+            out.backward()
+            opt.step()
+
+        step()
+        dt, _ = clock(step, 5)
+        print(f"training step, batch 4 x {p.n_points}, {threads} thread(s): {dt:.3f} s "
+              f"({4 * p.n_points / dt:,.0f} points/s)")
+    torch.set_num_threads(1)
+    print(f"SegNet: {sum(q.numel() for q in model.parameters()):,} parameters")
+    t = time.perf_counter()
+    model, hist = S.train(train, S.TrainParams(epochs=1, threads=1), progress=False)
+    print(f"one epoch over {len(train)} clouds (1 thread): {time.perf_counter() - t:.1f} s, "
+          f"{hist['points_per_second']:,.0f} training points/s")
+    dt, _ = clock(lambda: [S.predict(model, c.points, c.normals) for c in test])
+    n_pts = sum(len(c.points) for c in test)
+    print(f"predict {len(test)} whole clouds: {1e3 * dt / len(test):.0f} ms per cloud ({n_pts / dt:,.0f} points/s)")
+
+
+if __name__ == "__main__":
+    main()
