@@ -26,6 +26,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from synva_lite import segmentation as S  # noqa: E402
+from synva_lite.segmentation.losses import lovasz_reference  # noqa: E402
 from synva_lite.segmentation.train import training_view  # noqa: E402
 
 
@@ -35,23 +36,6 @@ def naive_grid(points, voxel, rng):
     for i, k in enumerate(map(tuple, np.floor((points - points.min(0)) / voxel).astype(int))):
         cells.setdefault(k, []).append(i)
     return np.sort([v[rng.integers(len(v))] for v in cells.values()])
-
-
-def naive_lovasz(probs, labels):
-    """Lovász-softmax as the threshold integral of the Jaccard set function (the definition)."""
-    out = []
-    for c in range(probs.shape[1]):
-        fg = labels == c
-        if not fg.any():
-            continue
-        m = np.abs(fg - probs[:, c])
-        ts = np.unique(np.concatenate([[0.0], m]))
-        tot = 0.0
-        for j in range(1, len(ts)):
-            wrong = m >= ts[j]
-            tot += (ts[j] - ts[j - 1]) * (1 - (fg & ~wrong).sum() / (fg | wrong).sum())
-        out.append(tot)
-    return float(np.mean(out))
 
 
 def clock(f, n=1):
@@ -100,7 +84,7 @@ def main():
         pr = torch.softmax(torch.tensor(g.normal(size=(n, 3))), 1)
         lab = torch.tensor(g.integers(0, 3, n))
         t_ours, v = clock(lambda: float(S.lovasz_softmax(pr, lab)), 5)
-        t_naive, w = clock(lambda: naive_lovasz(pr.numpy(), lab.numpy()))
+        t_naive, w = clock(lambda: lovasz_reference(pr.numpy(), lab.numpy()))
         print(f"Lovász-softmax, {n} points: {1e3 * t_ours:.2f} ms (definition: {1e3 * t_naive:.0f} ms, "
               f"x{t_naive / t_ours:.0f}; equal to {abs(v - w):.1e})")
 

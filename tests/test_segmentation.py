@@ -18,6 +18,7 @@ from synva_lite import dataset as D  # noqa: E402
 from synva_lite import segmentation as S  # noqa: E402
 from synva_lite.segmentation import protocol as P  # noqa: E402
 from synva_lite.segmentation.data import Cloud  # noqa: E402
+from synva_lite.segmentation.losses import lovasz_reference  # noqa: E402
 
 FAST = S.TrainParams(epochs=12, batch_size=2, n_points=256, width=16, k=8, lr=5e-3, threads=1, seed=3)
 SPLIT_FILE = Path(__file__).resolve().parents[1] / "data_fetch" / "splits" / "intra_annotated.json"
@@ -68,25 +69,6 @@ def test_confusion_and_pointcept_scores_by_hand():
 
 # ---- Lovász-softmax ----------------------------------------------------------------------------
 
-def _jaccard_loss(fg, wrong):
-    """1 - IoU of class fg when the points in `wrong` are mispredicted (set function on masks)."""
-    union = (fg | wrong).sum()
-    return 0.0 if union == 0 else 1.0 - (fg & ~wrong).sum() / union
-
-
-def _lovasz_by_definition(probs, labels):
-    """The Lovász extension as an integral over thresholds: f(m) = int_0^1 Delta({i: m_i >= t}) dt."""
-    losses = []
-    for c in range(probs.shape[1]):
-        fg = labels == c
-        if not fg.any():
-            continue
-        m = np.abs(fg.astype(float) - probs[:, c])
-        ts = np.unique(np.concatenate([[0.0], m]))
-        losses.append(sum((ts[j] - ts[j - 1]) * _jaccard_loss(fg, m >= ts[j]) for j in range(1, len(ts))))
-    return float(np.mean(losses))
-
-
 @pytest.mark.parametrize("seed", range(6))
 def test_lovasz_softmax_equals_its_definition(seed):
     rng = np.random.default_rng(seed)
@@ -94,7 +76,7 @@ def test_lovasz_softmax_equals_its_definition(seed):
     probs = torch.softmax(torch.tensor(rng.normal(size=(n, 3)) * 2), dim=1)
     labels = torch.tensor(rng.integers(0, 3 if seed % 2 else 2, n))  # odd seeds: a class is absent
     got = float(S.lovasz_softmax(probs, labels))
-    assert got == pytest.approx(_lovasz_by_definition(probs.numpy(), labels.numpy()), abs=1e-10)
+    assert got == pytest.approx(lovasz_reference(probs.numpy(), labels.numpy()), abs=1e-10)
 
 
 def test_lovasz_at_hard_predictions_is_the_jaccard_loss_and_ignores():

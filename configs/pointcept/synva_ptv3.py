@@ -75,6 +75,13 @@ scheduler = dict(type="OneCycleLR", max_lr=[0.0005, 0.00005], pct_start=0.05, an
 param_dicts = [dict(keyword="block", lr=0.00005)]  # the transformer blocks: a tenth of the base rate
 
 _feat = dict(type="Collect", keys=("coord", "grid_coord", "segment"), feat_keys=("coord", "normal"))
+# after the augmentation: one point per voxel, centred again, tensors with coordinates and normals
+_voxelise = [
+    dict(type="GridSample", grid_size=GRID, hash_type="fnv", mode="train", return_grid_coord=True),
+    dict(type="CenterShift", apply_z=False),
+    dict(type="ToTensor"),
+    _feat,
+]
 data = dict(
     num_classes=len(NAMES),
     ignore_index=-1,
@@ -92,10 +99,7 @@ data = dict(
             dict(type="RandomScale", scale=[0.9, 1.1]),
             dict(type="RandomFlip", p=0.5),
             dict(type="RandomJitter", sigma=0.005, clip=0.02),
-            dict(type="GridSample", grid_size=GRID, hash_type="fnv", mode="train", return_grid_coord=True),
-            dict(type="CenterShift", apply_z=False),
-            dict(type="ToTensor"),
-            _feat,
+            *_voxelise,
         ],
         test_mode=False,
     ),
@@ -103,13 +107,7 @@ data = dict(
         type="DefaultDataset",
         split=VAL_SPLIT,
         data_root=DATA_ROOT,
-        transform=[
-            dict(type="CenterShift", apply_z=True),
-            dict(type="GridSample", grid_size=GRID, hash_type="fnv", mode="train", return_grid_coord=True),
-            dict(type="CenterShift", apply_z=False),
-            dict(type="ToTensor"),
-            _feat,
-        ],
+        transform=[dict(type="CenterShift", apply_z=True), *_voxelise],
         test_mode=False,
     ),
     test=dict(

@@ -75,6 +75,42 @@ def lovasz_softmax(probs, labels, *, ignore_index: int = IGNORE_INDEX, classes: 
     return torch.stack(losses).mean() if losses else probs.sum() * 0.0
 
 
+def lovasz_reference(probs, labels) -> float:
+    """Lovász-softmax from its definition, in O(P^2): the slow reference of tests and benchmarks.
+
+    The Lovász extension of a set function at the errors ``m`` is the integral over thresholds
+    ``t`` in [0, 1] of the function at the set ``{i : m_i >= t}``; here the function is the Jaccard
+    loss of one class when the points of that set are mispredicted, averaged over the classes
+    present. Independent of the sorted form in :func:`lovasz_softmax`.
+
+    Parameters
+    ----------
+    probs : array_like, shape (P, C)
+    labels : array_like of int, shape (P,)
+
+    Returns
+    -------
+    float
+    """
+    import numpy as np
+
+    probs = np.asarray(probs, float)
+    labels = np.asarray(labels)
+    losses = []
+    for c in range(probs.shape[1]):
+        fg = labels == c
+        if not fg.any():
+            continue
+        m = np.abs(fg.astype(float) - probs[:, c])
+        ts = np.unique(np.concatenate([[0.0], m]))
+        total = 0.0
+        for j in range(1, len(ts)):
+            wrong = m >= ts[j]
+            total += (ts[j] - ts[j - 1]) * (1.0 - (fg & ~wrong).sum() / (fg | wrong).sum())
+        losses.append(total)
+    return float(np.mean(losses))
+
+
 class SegLoss(torch.nn.Module):
     """``ce_weight * CE + lovasz_weight * Lovász-softmax`` on logits ``(B, C, N)`` or ``(P, C)``.
 
@@ -108,4 +144,4 @@ class SegLoss(torch.nn.Module):
         return loss
 
 
-__all__ = ["lovasz_grad", "lovasz_softmax", "SegLoss"]
+__all__ = ["lovasz_grad", "lovasz_softmax", "lovasz_reference", "SegLoss"]
