@@ -6,8 +6,8 @@ sizes against P1's, and per-stage timings.
 - P1 vessels (``generate_sample(strategy="bifurcation", keep_parts=True)``, seeds 0..): one edit at
   P1's own apex ostium (truth: the mean child radius) and one at a random wall vertex away from the
   open ends; the apex's local radius and D_max are compared with the truth and with P1's own sac.
-- Real IntrA healthy segments (``../shared/realdata/intra/generated/vessel``): one edit at a random
-  wall vertex each.
+- Real IntrA healthy segments (``../shared/realdata/intra/generated/vessel``), read with
+  ``read_surface(repair=True)`` (some have non-manifold edges): one edit at a random wall vertex each.
 
 Prints the valid rate, each failure as its error, the local radius over the truth at the apexes,
 D_max over the vessel radius for the edited and the P1 sacs, and the mean seconds of
@@ -29,6 +29,7 @@ sys.path.insert(0, str(ROOT))
 from synva_lite import editing as E  # noqa: E402
 from synva_lite.errors import SynVAError  # noqa: E402
 from synva_lite.geometry.topology import boundary_edges  # noqa: E402
+from synva_lite.io import read_surface  # noqa: E402
 from synva_lite.procedural.assemble import generate_sample  # noqa: E402
 
 REAL = ROOT.parent / "shared" / "realdata" / "intra" / "generated" / "vessel" / "obj"
@@ -83,9 +84,10 @@ def main():
                 results.append((kind, seed, f"{type(exc).__name__}: {exc}"))
     objs = sorted(REAL.glob("*.obj"))[: a.real] if REAL.is_dir() else []
     for k, p in enumerate(objs):
-        m = trimesh.load(p, process=True)
-        v, f = np.asarray(m.vertices), np.asarray(m.faces)
         try:
+            # as a user reads a patient surface: non-manifold edges repaired (IntrA has some)
+            v, f = read_surface(p, repair=True)
+            m = trimesh.Trimesh(v, f, process=False)
             vid = random_wall_vertex(v, f, rng, 0.15 * float(np.linalg.norm(m.extents)))
             edit(m, vid, k, times)
             results.append(("IntrA wall", p.stem, None))

@@ -103,9 +103,9 @@ code("""display(Image(render_meshes([(trimesh.Trimesh(st["vertices"], st["faces"
 md("""## At a bifurcation apex
 
 Most intracranial aneurysms sit at bifurcation apexes. There, the inward normal runs down the parent
-vessel: a ray along it measures the parent's length, not the vessel's width (the earlier estimate,
-half that distance, gave 3.3 vessel radii at the top of the T below and a sac three times the real
-one). The largest inscribed ball touching the wall is bounded by the branch walls around the point
+vessel: rays along it measure the parent's length, not the vessel's width (the earlier estimate,
+half the median ray distance, gave 2.8 vessel radii at the top of the T below and a sac three times
+the real one). The largest inscribed ball touching the wall is bounded by the branch walls around the point
 instead. The vmtk4aneurysms example pairs a healthy T-junction with the same vessel carrying a real
 aneurysm at the top of the T (about 5 across on a vessel of radius 1.75).""")
 code("""REAL = Path("../../shared/realdata/vmtk4aneurysms")
@@ -116,9 +116,15 @@ if REAL.is_dir():
     d_real = float(np.ptp(real_sac, axis=0).max())
     apex = int(cKDTree(t_healthy.vertices).query(real_sac.mean(axis=0))[1])
     o_apex = E.place_ostium(t_healthy, apex)
-    hit = t_healthy.ray.intersects_location([o_apex.centroid - 1e-6 * o_apex.normal], [-o_apex.normal],
-                                          multiple_hits=False)[0]
-    print(f"inward ray: half the distance to the opposite wall {0.5 * np.linalg.norm(hit[0] - o_apex.centroid):.1f}")
+    # the earlier estimate: half the median distance to the wall along 9 rays in a 10 degree cone
+    t = np.radians(10.0)
+    e1 = np.cross(o_apex.normal, [1.0, 0, 0]); e1 /= np.linalg.norm(e1); e2 = np.cross(o_apex.normal, e1)
+    dirs = np.array([-o_apex.normal] + [-o_apex.normal + np.tan(t) * (np.cos(a) * e1 + np.sin(a) * e2)
+                                        for a in np.linspace(0, 2 * np.pi, 8, endpoint=False)])
+    dirs /= np.linalg.norm(dirs, axis=1, keepdims=True)
+    hits, ray_id, _ = t_healthy.ray.intersects_location(o_apex.centroid + 1e-4 * dirs, dirs, multiple_hits=False)
+    print(f"rays in the cone that hit a wall: {len(hits)} of 9 (the central one leaves through the parent's open end); "
+          f"half their median distance: {0.5 * np.median(np.linalg.norm(hits - o_apex.centroid, axis=1)):.1f}")
     print(f"inscribed ball: local radius {o_apex.local_radius:.2f}, contour radius {o_apex.radius:.2f}")
     apex_sample = E.add_aneurysm(t_healthy, o_apex, rng=0)
     print(f"edited sac D_max {apex_sample.morphology['physical']['D_max']:.1f} | the real aneurysm: {d_real:.1f} across")
