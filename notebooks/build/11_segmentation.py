@@ -130,7 +130,9 @@ if HAVE_REAL:
     r = {k: v["miou"] for k, v in reports.items()}
     print("pretraining then fine-tuning beats real-only training by more than 5 mIoU points:",
           r["pretrained + fine-tuned"] - r["real only (5 cases)"] > 0.05)
-    print("the real-only model finds aneurysm points:", reports["real only (5 cases)"]["iou"]["aneurysm"] > 0.05)
+    print("the real-only model misses the aneurysm (its IoU below 0.05):",
+          reports["real only (5 cases)"]["iou"]["aneurysm"] < 0.05)
+    print("the fine-tuned model finds it (IoU above 0.2):", reports["pretrained + fine-tuned"]["iou"]["aneurysm"] > 0.2)
 else:
     print("skipped")""")
 md("""Five real cases are too few to learn the aneurysm from scratch; P1 pretraining brings the geometric
