@@ -130,7 +130,8 @@ def _aneurysm_regions(faces, labels) -> int:
 # ---- datasets --------------------------------------------------------------------------------------
 
 def _find(root: Path, pattern: str):
-    return sorted(p for p in root.rglob(pattern) if not any(part.startswith(".") for part in p.parts))
+    # hidden files and folders below root are skipped (root itself may be a relative path like ../data)
+    return sorted(p for p in root.rglob(pattern) if not any(part.startswith(".") for part in p.relative_to(root).parts))
 
 
 def intra_cases(src, *, include_generated: bool = False):

@@ -207,6 +207,20 @@ def test_convert_intra(intra_src, p1, tmp_path):
     assert set(summary["failed"]) == set(df.case_id[df.status == "failed"])
 
 
+def test_convert_from_a_relative_path_skips_only_hidden_entries_below_it(intra_src, tmp_path, monkeypatch):
+    import os
+    import shutil
+
+    src = tmp_path / "data" / "IntrA"
+    shutil.copytree(intra_src / "annotated", src / "annotated")
+    shutil.copytree(intra_src / "annotated", src / ".trash" / "annotated")  # hidden: never read
+    (tmp_path / "work").mkdir()
+    monkeypatch.chdir(tmp_path / "work")
+    rel = os.path.relpath(src)  # ../data/IntrA: the ".." is not a hidden folder
+    s = convert("intra", rel, tmp_path / "out", progress=False)
+    assert sum(s["counts"].values()) == 3 and s["counts"]["ok"] == 1
+
+
 def test_convert_aneux_labels_from_the_dome_and_published_join(aneux_src, p1, tmp_path):
     s = convert("aneux", aneux_src, tmp_path, progress=False, exclude=["C002"])
     assert s["counts"] == {"ok": 1, "excluded": 1, "failed": 1}

@@ -135,9 +135,11 @@ if HAVE_REAL:
     print("the fine-tuned model finds it (IoU above 0.2):", reports["pretrained + fine-tuned"]["iou"]["aneurysm"] > 0.2)
 else:
     print("skipped")""")
-md("""Five real cases are too few to learn the aneurysm from scratch; P1 pretraining brings the geometric
-prior (a sac is a round bulge off a tube) that the few real cases then adapt. Below, one real test
-vessel: its annotation and the three predictions (grey vessel, red aneurysm, blue ostium).""")
+md("""Five real cases are too few to learn the aneurysm from scratch (the model calls every point vessel);
+P1 pretraining brings the geometric prior (a sac is a round bulge off a tube) that the few real cases
+then adapt. At this scale the fine-tuned model is still patchy: compare the table's rows with more
+real cases. Below, one real test
+vessel: its annotation and the three predictions (grey vessel, red aneurysm, yellow ostium).""")
 code("""if HAVE_REAL:
     sid = split["test"][3]
     s = load_sample(work / "real" / "samples" / sid)
@@ -166,7 +168,8 @@ md("""## Your data, and the paper's model
 ## Summary
 - The recipe is the paper's: CE + Lovász-softmax, Pointcept's augmentation and grid sampling, AdamW
   one-cycle, the best validation epoch; only the network and the data sizes are small.
-- With 5 real cases, P1 pretraining is the difference between missing the aneurysm and finding it.
+- With 5 real cases, training from scratch misses the aneurysm entirely; P1 pretraining finds about a
+  third of it (aneurysm IoU about 0.35), and more real cases add to that (the table).
 - Synthetic-only training lags behind real data, as in the paper: the domain gap.
 
 ## Exercises

@@ -164,7 +164,12 @@ def grid_sample(points, voxel: float, *, rng: np.random.Generator | None = None,
     if p.ndim != 2 or p.shape[1] != 3 or len(p) == 0:
         raise SynVAInputError(f"points must be a non-empty (N, 3) array, got shape {p.shape}")
     g = np.floor((p - p.min(0)) / voxel).astype(np.int64)
-    _, inv, counts = np.unique(g, axis=0, return_inverse=True, return_counts=True)
+    dims = g.max(0) + 1
+    if np.prod(dims.astype(float)) < 2.0 ** 62:  # one int64 key per voxel, in the same (x, y, z) order
+        key = (g[:, 0] * dims[1] + g[:, 1]) * dims[2] + g[:, 2]
+        _, inv, counts = np.unique(key, return_inverse=True, return_counts=True)
+    else:
+        _, inv, counts = np.unique(g, axis=0, return_inverse=True, return_counts=True)
     inv = inv.ravel()
     if mode == "train":
         if rng is None:
