@@ -78,7 +78,9 @@ dv = np.asarray(dome.vertices) @ R.T + ost.centroid
 dloop = boundary_loops(dome.faces)[0]
 print("rim vertices:", len(dloop), "opening vertices:", len(loop))
 st = E.stitch(ov, of, loop, dv, np.asarray(dome.faces)[:, ::-1])
-print("match:", {k: st["match"][k] for k in ("reversed", "hungarian_agreement")})
+# (the share of vertices where the KD-tree and the Hungarian assignment agree moves with the CPU: 0.94 or 1.0)
+print("match: reversed", st["match"]["reversed"], "| KD-tree and Hungarian agree on at least 90 % of the vertices:",
+      st["match"]["hungarian_agreement"] >= 0.9)
 print(f"snap distance: max {st['snap']['max']:.3f}, mean {st['snap']['mean']:.3f}; smoothing hops {st['snap']['smooth_hops']}")
 print("openings after stitching:", len(boundary_loops(st["faces"])),
       "| self-intersecting faces:", E.self_intersections(st["vertices"], st["faces"]))""")
