@@ -128,12 +128,17 @@ def _features(points, normals):
     return torch.from_numpy(np.concatenate([np.asarray(points, np.float32), np.asarray(normals, np.float32)], 1).T.copy())
 
 
-def _as_clouds(data, split):
+def _as_clouds(data, split=None, ids=None, *, all_without_split=False):
+    """Clouds from a list of :class:`Cloud` or a folder (``ids``, or its ``split`` part of
+    ``split.json``; every sample when it has none and ``all_without_split``)."""
     from .data import Cloud, load_clouds
 
     if isinstance(data, (str, Path)):
-        sp = Path(data) / "split.json"
-        return load_clouds(data, split=split if split is not None and sp.is_file() else None)
+        if ids is not None:
+            return load_clouds(data, ids=ids)
+        if all_without_split and not (Path(data) / "split.json").is_file():
+            split = None
+        return load_clouds(data, split=split)
     data = list(data)
     if not all(isinstance(c, Cloud) for c in data):
         raise SynVAInputError("data must be a dataset folder or a list of segmentation.data.Cloud")
@@ -194,7 +199,7 @@ def train(data, params: TrainParams | None = None, *, val=None, init=None, split
     p = TrainParams() if params is None else params
     if not isinstance(p, TrainParams):
         raise SynVAInputError(f"params must be a TrainParams, got {type(p).__name__}")
-    clouds = _as_clouds(data, split)
+    clouds = _as_clouds(data, split, all_without_split=True)
     if not clouds:
         raise SynVAInputError("data: no training clouds")
     torch.set_num_threads(p.threads)
@@ -340,12 +345,7 @@ def evaluate(model, data, *, split: str | None = "test", ids=None, progress: boo
     """
     from tqdm.auto import tqdm
 
-    from .data import load_clouds
-
-    if isinstance(data, (str, Path)):
-        clouds = load_clouds(data, ids=ids, split=None if ids is not None else split)
-    else:
-        clouds = list(data)
+    clouds = _as_clouds(data, split, ids)
     if not clouds:
         raise SynVAInputError("data: no clouds to evaluate")
     c = np.zeros((N_CLASSES, N_CLASSES), np.int64)
