@@ -115,6 +115,7 @@ def main():
                  "real-epochs": (int, 20, "epochs of the runs on real data"),
                  "pretrain-epochs": (int, 6, "epochs of synthetic pretraining"),
                  "workers": (int, 2, "runs side by side"),
+                 "synthetic-val-max": (int, 16, "synthetic validation clouds predicted per pretraining epoch"),
                  "work": (str, str(HERE.parent / "out" / "downstream"), "work folder (resumable)"),
                  "real": (str, str(REAL), "IntrA folder with annotated/obj and annotated/ad")})
     from data_fetch import convert
@@ -134,13 +135,15 @@ def main():
         synthetic["tree"] = _synthetic(work / "tree", a.n_trees, "tree", a.workers)
     t_data = time.perf_counter() - t0
     pp = P.ProtocolParams(seeds=tuple(range(a.seeds)), real=TrainParams(epochs=a.real_epochs, threads=1),
-                          pretrain=TrainParams(epochs=a.pretrain_epochs, threads=1), workers=a.workers)
+                          pretrain=TrainParams(epochs=a.pretrain_epochs, threads=1), workers=a.workers,
+                          synthetic_val_max=a.synthetic_val_max)
     t1 = time.perf_counter()
     runs = P.run_protocol(real, split, synthetic, work / "protocol", pp)
     t_runs = time.perf_counter() - t1
     table = P.summarise(runs)
     cmd = (f"python -m figures.table_downstream --n-synthetic {a.n_synthetic} --n-trees {a.n_trees} --seeds "
-           f"{a.seeds} --real-epochs {a.real_epochs} --pretrain-epochs {a.pretrain_epochs} --workers {a.workers}")
+           f"{a.seeds} --real-epochs {a.real_epochs} --pretrain-epochs {a.pretrain_epochs} --workers {a.workers} "
+           f"--synthetic-val-max {a.synthetic_val_max}")
     minutes = (time.perf_counter() - t0) / 60
     tp = pp.real
     from synva_lite.segmentation import SegNet
@@ -156,7 +159,8 @@ def main():
         f"{len(split['train'])} train (fractions are nested stratified prefixes: "
         + ", ".join(f"{100 * f:g} % = {max(2, round(f * len(split['train'])))}" for f in pp.fractions)
         + f"; 10 % of each held out for validation), {len(split['test'])} test. Paper: 662 train, 100 test.",
-        f"- Synthetic: {a.n_synthetic} SynVA-P1 samples (80 % train, 20 % validation); "
+        f"- Synthetic: {a.n_synthetic} SynVA-P1 samples (80 % train, 20 % validation, of which "
+        f"{a.synthetic_val_max} evenly spaced clouds are predicted after each pretraining epoch); "
         + (f"{a.n_trees} samples on multi-bifurcation procedural trees. " if a.n_trees else "")
         + "Paper: 40,000 + 10,000.",
         f"- Model: EdgeConv SegNet (k {tp.k}, width {tp.width}; {n_par:,} parameters) instead of PTv3 "

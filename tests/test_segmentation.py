@@ -307,6 +307,17 @@ def test_protocol_lists_the_papers_eleven_configurations():
                                                                            "finetune_tree_010_s0"}
 
 
+def test_synthetic_validation_is_an_evenly_spaced_bounded_subset():
+    items = list(range(30))
+    sub = P.evenly_spaced(items, 16)
+    assert len(sub) == 16 and sub[0] == 0 and sub[-1] == 29 and sub == sorted(set(sub))
+    assert max(np.diff(sub)) - min(np.diff(sub)) <= 1  # evenly spaced up to rounding
+    assert P.evenly_spaced(items[:5], 16) == items[:5] and P.evenly_spaced(items, None) == items
+    assert P.evenly_spaced(items, 1) == [0]
+    with pytest.raises(SynVAInputError, match="synthetic_val_max"):
+        P.ProtocolParams(synthetic_val_max=0)
+
+
 # ---- the Pointcept route -----------------------------------------------------------------------
 
 CONFIG = Path(__file__).resolve().parents[1] / "configs" / "pointcept" / "synva_ptv3.py"

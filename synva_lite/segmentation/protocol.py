@@ -53,6 +53,11 @@ class ProtocolParams:
         Fractions fine-tuned from the extra synthetic sources (besides ``"p1"``).
     workers : int
         Runs side by side (processes of one thread each).
+    synthetic_val_max : int or None
+        At most this many clouds of a synthetic dataset's validation split are predicted after each
+        pretraining epoch (evenly spaced over its sorted ids; None: all). Validation only picks the
+        kept epoch; predicting every full 8-25k-point procedural tree each epoch cost more than the
+        training itself (17-20 min of a 20-min pretraining run at 30 clouds).
     """
 
     fractions: tuple = FRACTIONS
@@ -62,6 +67,7 @@ class ProtocolParams:
     pretrain: TrainParams = field(default_factory=lambda: TrainParams(epochs=6, threads=1))
     extra_fractions: tuple = (0.1,)
     workers: int = 2
+    synthetic_val_max: int | None = 16
 
     def __post_init__(self):
         if not self.fractions or not self.seeds:
@@ -72,9 +78,32 @@ class ProtocolParams:
             check_int("seeds", s, lo=0)
         check_range("val_fraction", self.val_fraction, 0.0, 1.0, hi_open=True)
         check_int("workers", self.workers, lo=1)
+        if self.synthetic_val_max is not None:
+            check_int("synthetic_val_max", self.synthetic_val_max, lo=1)
         for k in ("real", "pretrain"):
             if not isinstance(getattr(self, k), TrainParams):
                 raise SynVAInputError(f"{k} must be a TrainParams")
+
+
+def evenly_spaced(items: list, n: int | None) -> list:
+    """At most ``n`` items of ``items``, evenly spaced (first and last included); all when ``n`` is None.
+
+    Parameters
+    ----------
+    items : list
+    n : int or None
+
+    Returns
+    -------
+    list
+        ``items`` itself when it has at most ``n`` entries.
+    """
+    if n is None or len(items) <= n:
+        return items
+    if n == 1:
+        return [items[0]]
+    idx = sorted({round(i * (len(items) - 1) / (n - 1)) for i in range(n)})
+    return [items[i] for i in idx]
 
 
 def label(kind: str, source: str | None, fraction: float | None) -> str:
@@ -173,6 +202,7 @@ def run_job(job: dict, ctx: dict) -> dict:
     if job["kind"] == "synthetic":
         root = ctx["synthetic"][job["source"]]
         tr, va = load_clouds(root, split="train"), load_clouds(root, split="test")
+        va = evenly_spaced(va, params.synthetic_val_max)
     else:
         ids = fraction(ctx["split"]["train"], job["fraction"])
         tr_ids, va_ids = holdout(ids, params.val_fraction)
@@ -238,6 +268,7 @@ def run_protocol(real_root, split: dict, synthetic: dict, out, params: ProtocolP
         j["digest"] = _digest({"job": {k: j[k] for k in ("kind", "source", "fraction", "seed")},
                                "recipe": _recipe(j, params).to_dict(), "split": ctx["split"],
                                "val_fraction": params.val_fraction,
+                               **({"synthetic_val_max": params.synthetic_val_max} if j["kind"] == "synthetic" else {}),
                                "synthetic": ctx["synthetic"].get(j["source"]) if j["source"] else None})
         f = out / "runs" / f"{j['name']}.json"
         old = json.loads(f.read_text()) if f.is_file() else None
