@@ -435,7 +435,9 @@ def add_aneurysm(mesh, ostium: EditOstium, generator="p1", rng=0, *, params=None
         ``"p1"``: the procedural sac (:func:`p1_aneurysm`) with ``params`` (an ``AneurysmParams``);
         the vessel is opened where the sac enters it. A callable ``generator(ostium, rng) ->
         (vertices, faces)`` must return an open aneurysm surface whose boundary is (near) the
-        ostium contour; the vessel is opened along the contour (:func:`clip_ostium`).
+        ostium contour; the vessel is opened along the contour (:func:`clip_ostium`). A generator
+        with ``needs_vessel = True`` (SynVA-A2) is called as ``generator(ostium, rng,
+        vessel=(vertices, faces, loop))`` with the opened vessel and its opening.
     rng : int or numpy.random.Generator
         Seeds the generator (default 0: the same aneurysm every call; never fresh OS entropy).
     """
@@ -449,7 +451,10 @@ def add_aneurysm(mesh, ostium: EditOstium, generator="p1", rng=0, *, params=None
         ov, of, loop, av, af, info = p1_aneurysm(v, f, ostium, rng, params)
     elif callable(generator):
         ov, of, loop, _ = clip_ostium((v, f), ostium)
-        out = generator(ostium, rng)
+        if getattr(generator, "needs_vessel", False):  # SynVA-A2 conditions on the vessel around the opening
+            out = generator(ostium, rng, vessel=(ov, of, loop))
+        else:
+            out = generator(ostium, rng)
         av, af = _as_arrays((out[0], out[1]))
         info = {"generator": getattr(generator, "__name__", "callable")}
     else:
