@@ -152,3 +152,50 @@ def test_checkpoints_refuse_pickled_objects(tmp_path):
     assert load_checkpoint(good, format="t")["a"].tolist() == [0.0, 1.0, 2.0]
     with pytest.raises(SynVAInputError, match="'other'"):
         load_checkpoint(good, format="other")
+
+
+def test_paper_parts_vessel_branch_and_interface_losses(sacs, tmp_path):
+    """A1Params.paper(): the vessel--ostium branch conditions on the vessel (editing passes it), the
+    interface losses fall, and a sac from a changed vessel patch differs."""
+    from synva_lite.a1.model import _ordered_ring
+
+    full = []
+    for seed in range(5):
+        s = generate_sample(seed=seed)
+        v, f, _, _ = s.submesh("aneurysm")
+        full.append((s.to_physical(v), f, s.morphology["physical"], s.to_physical(s.submesh("vessel")[0])))
+    P = a1.A1Params.paper(k=48, n_lat=6, n_lon=20, fit_iterations=80, epochs=150, kl_warmup=50, seed=1,
+                          latent=16, patch_points=64)
+    assert a1.A1Params.paper().latent == 108
+    data = a1.prepare_cases(full, P, progress=False)
+    assert data["patch"].shape == (5, 64, 3) and data["ring"].shape == (5, 20, 3)
+    # the patch lies around the ostium (frame units: ring radius 1)
+    assert np.linalg.norm(data["patch"], axis=2).max() <= P.patch_radius + 1e-9
+    gen, hist = a1.train_a1(data, P, progress=False)
+    assert hist["geo"][-1] < 0.5 * hist["geo"][0]
+    assert gen.needs_vessel and not a1.train_a1(a1.prepare_cases(sacs, FAST, progress=False), FAST,
+                                                progress=False)[0].needs_vessel
+    with pytest.raises(SynVAInputError, match="vessel_points"):
+        a1.prepare_cases(sacs, P, progress=False)
+    h = generate_sample(seed=0, aneurysm=False)
+    v, f = h.to_physical(h.vertices), h.faces
+    from scipy.spatial import cKDTree
+
+    from synva_lite.geometry.topology import boundary_edges
+
+    vid = int(np.argsort(cKDTree(v[np.unique(boundary_edges(f))]).query(v)[0])[-200])
+    o = E.place_ostium((v, f), vid)
+    s = E.add_aneurysm((v, f), o, generator=gen, rng=0)
+    assert s.validate()["ok"]
+    with pytest.raises(SynVAInputError, match="vessel"):
+        gen(o, 0)
+    back = a1.A1Generator.load(gen.save(tmp_path / "a1p.pt"))
+    ov, of, loop, _ = E.clip_ostium((v, f), o)
+    assert np.allclose(back(o, 3, vessel=(ov, of, loop))[0], gen(o, 3, vessel=(ov, of, loop))[0])
+    moved = ov + 0.5 * o.radius * np.sin(ov)  # a different vessel around the same opening
+    assert not np.allclose(gen(o, 3, vessel=(moved, of, loop))[0], gen(o, 3, vessel=(ov, of, loop))[0])
+    # the canonical ring order: counter-clockwise from +x, whatever the input's start and direction
+    t = np.linspace(0, 2 * np.pi, 30, endpoint=False)
+    ring = np.column_stack([np.cos(t), np.sin(t), 0 * t])
+    a, b = _ordered_ring(np.roll(ring, 7, axis=0), 20), _ordered_ring(ring[::-1], 20)
+    assert np.allclose(a, b, atol=1e-9) and np.allclose(a[0], [1, 0, 0])

@@ -265,3 +265,36 @@ def test_params_and_inputs_are_checked():
         M.A2Params(hidden=100, heads=3)
     with pytest.raises(SynVAInputError, match="A2Case"):
         M.train_a2([1, 2], M.A2Params(**TINY), progress=False)
+
+
+def test_a2_generator_plugs_into_editing_on_a_healthy_vessel(overfit):
+    """Through add_aneurysm the generator sees the opened vessel (prefix and condition) and returns a
+    sac in vessel coordinates; the memorised sac, placed in the new ostium's frame, stitches."""
+    from scipy.spatial import cKDTree
+
+    from synva_lite import editing as E
+    from synva_lite.geometry.topology import boundary_edges
+
+    _, gen, _ = overfit
+    h = generate_sample(seed=0, aneurysm=False)
+    v, f = h.to_physical(h.vertices), h.faces
+    b = np.unique(boundary_edges(f))
+    vid = int(np.argsort(cKDTree(v[b]).query(v)[0])[-200])
+    o = E.place_ostium((v, f), vid)
+    s = E.add_aneurysm((v, f), o, generator=gen, rng=0, morphology=False)
+    rep = s.validate()
+    assert rep["ok"], rep
+    assert s.meta["edit"]["sac"]["generator"] == "SynVA-A2" and gen.last_report["faces"] >= 30
+    with pytest.raises(SynVAInputError, match="opened vessel"):
+        gen(o, 0)
+
+
+def test_farthest_point_sampling_against_brute_force():
+    from synva_lite.geometry.sampling import farthest_points
+
+    pts = np.random.default_rng(3).random((40, 3))
+    idx = farthest_points(pts, 6)
+    assert idx[0] == np.argmin(np.linalg.norm(pts, axis=1)) and len(set(idx)) == 6
+    for i in range(1, 6):  # each pick maximises the distance to the picks before it
+        d = np.min(np.linalg.norm(pts[:, None] - pts[idx[:i]][None], axis=2), axis=1)
+        assert d[idx[i]] == pytest.approx(d.max())

@@ -11,7 +11,12 @@ Here, so that it trains on 2 CPU cores in a minute:
   vertex MSE 250), KL (0.01, warm-up, free bits 0.02), the side term (2: the sac centre must lie
   on the aneurysm side of the ostium plane) and prior-path calibration (Huber 0.25 to the paired
   target, batch mean 0.25 and standard deviation 8 against the targets);
-- the vessel-patch branch and the attachment, sac-centre and opening-centre losses are left out.
+- switchable (``A1Params.paper()`` turns them all on, with the paper's latent size 108): the
+  vessel--ostium condition branch (the local vessel patch of ``patch_points`` points by farthest-point
+  sampling, a PointNet MLP with max pooling; the ostium parameters, log radius and eccentricity, in a
+  small MLP; the ordered ring resampled to 20 points in another; fused to 96 dimensions and joined
+  with the descriptors before the 64-dimensional condition embedding), and the geometric interface
+  losses (attachment 5, sac centre 10, opening centre 10, beside the side term 2).
 
 :class:`A1Generator` plugs into :func:`synva_lite.editing.add_aneurysm` as ``generator=``.
 """
@@ -51,6 +56,13 @@ class A1Params:
         VAE latent size (the paper's 108; 16 for a few dozen cases), hidden width, condition embedding.
     epochs, lr, kl_warmup : int, float, int
         Full-batch VAE epochs, AdamW learning rate, KL warm-up epochs.
+    vessel_branch : bool
+        Condition on the local vessel patch, the ostium parameters and the ordered ring (the
+        training sacs then need their vessel: 4-tuples, see :func:`prepare_cases`).
+    geo_losses : bool
+        The attachment, sac-centre and opening-centre losses (weights 5, 10, 10).
+    patch_points, patch_radius : int, float
+        Vessel-patch size (the paper's 256) and neighbourhood radius in ostium radii.
     seed : int
         Seeds the fits and the VAE.
     threads : int
@@ -68,8 +80,17 @@ class A1Params:
     epochs: int = 600
     lr: float = 1e-3
     kl_warmup: int = 150
+    vessel_branch: bool = False
+    geo_losses: bool = False
+    patch_points: int = 256
+    patch_radius: float = 3.0
     seed: int = 0
     threads: int = 2
+
+    @classmethod
+    def paper(cls, **kw) -> "A1Params":
+        """Every part of the paper's SynVA-A1: vessel branch, geometric losses, latent 108."""
+        return cls(**{"vessel_branch": True, "geo_losses": True, "latent": 108, **kw})
 
     def __post_init__(self):
         check_int("k", self.k, lo=3)
@@ -88,24 +109,58 @@ class _Res(nn.Module):
         return x + self.f(x)
 
 
+RING_POINTS = 20
+
+
+class VesselOstiumNet(nn.Module):
+    """The paper's vessel--ostium feature: PointNet over the patch, MLPs over the ostium parameters
+    and the flattened 20-point ring, fused to 96 dimensions."""
+
+    def __init__(self, out: int = 96):
+        super().__init__()
+        self.patch = nn.Sequential(nn.Linear(3, 64), nn.SiLU(), nn.Linear(64, 128))
+        self.ostium = nn.Sequential(nn.Linear(2, 32), nn.SiLU())
+        self.ring = nn.Sequential(nn.Linear(3 * RING_POINTS, 64), nn.SiLU())
+        self.fuse = nn.Sequential(nn.Linear(128 + 32 + 64, out), nn.SiLU())
+
+    def forward(self, patch, oparams, ring):
+        f = self.patch(patch).amax(dim=1)
+        return self.fuse(torch.cat([f, self.ostium(oparams), self.ring(ring.flatten(1))], 1))
+
+
+class _Cond(nn.Module):
+    def __init__(self, c_dim, cond_embed, vessel: bool):
+        super().__init__()
+        self.vessel = VesselOstiumNet() if vessel else None
+        self.proj = nn.Sequential(nn.Linear(c_dim + (96 if vessel else 0), cond_embed), nn.SiLU())
+
+    def forward(self, c, extra=None):
+        if self.vessel is not None:
+            if extra is None:
+                raise SynVAInputError("this A1 model conditions on the vessel: pass its patch, ostium and ring")
+            c = torch.cat([self.vessel(*extra), c], 1)
+        return self.proj(c)
+
+
 class CondGHDVAE(nn.Module):
     """Encoder and decoder: a linear input projection and one residual MLP block each."""
 
-    def __init__(self, x_dim: int, c_dim: int, *, latent: int = 16, hidden: int = 256, cond_embed: int = 64):
+    def __init__(self, x_dim: int, c_dim: int, *, latent: int = 16, hidden: int = 256, cond_embed: int = 64,
+                 vessel: bool = False):
         super().__init__()
-        self.cond = nn.Sequential(nn.Linear(c_dim, cond_embed), nn.SiLU())
+        self.cond = _Cond(c_dim, cond_embed, vessel)
         self.enc = nn.Sequential(nn.Linear(x_dim + cond_embed, hidden), nn.SiLU(), _Res(hidden), nn.SiLU(),
                                  nn.Linear(hidden, 2 * latent))
         self.dec = nn.Sequential(nn.Linear(latent + cond_embed, hidden), nn.SiLU(), _Res(hidden), nn.SiLU(),
                                  nn.Linear(hidden, x_dim))
         self.latent = latent
 
-    def encode(self, x, c):
-        mu, logvar = self.enc(torch.cat([x, self.cond(c)], 1)).chunk(2, dim=1)
+    def encode(self, x, c, extra=None):
+        mu, logvar = self.enc(torch.cat([x, self.cond(c, extra)], 1)).chunk(2, dim=1)
         return mu, logvar.clamp(-10, 10)
 
-    def decode(self, z, c):
-        return self.dec(torch.cat([z, self.cond(c)], 1))
+    def decode(self, z, c, extra=None):
+        return self.dec(torch.cat([z, self.cond(c, extra)], 1))
 
 
 def sac_condition(aligned, morphology_physical) -> np.ndarray:
@@ -114,25 +169,89 @@ def sac_condition(aligned, morphology_physical) -> np.ndarray:
     return np.array([morphology_physical[k] / s ** _DIM[k] for k in CONDITION] + [np.log(s)], dtype=np.float64)
 
 
+def _ordered_ring(ring_xyz, n: int) -> np.ndarray:
+    """A ring (frame coordinates) resampled by arc length to ``n`` points, counter-clockwise about
+    +z, starting at the point nearest the +x direction (a canonical order for a flattened MLP input)."""
+    r = np.asarray(ring_xyz, float)
+    ang = np.arctan2(r[:, 1], r[:, 0])
+    if np.sum(np.sin(np.diff(np.unwrap(ang)))) < 0:  # clockwise -> reverse
+        r = r[::-1]
+        ang = ang[::-1]
+    r = np.roll(r, -int(np.argmin(np.abs(ang))), axis=0)
+    closed = np.vstack([r, r[:1]])
+    seg = np.linalg.norm(np.diff(closed, axis=0), axis=1)
+    t = np.concatenate([[0], np.cumsum(seg)])
+    q = np.linspace(0, t[-1], n, endpoint=False)
+    return np.column_stack([np.interp(q, t, closed[:, j]) for j in range(3)])
+
+
+def vessel_condition(ring_frame, vessel_frame, params: "A1Params") -> dict:
+    """The vessel--ostium inputs of one case, all in the ostium frame (ring radius 1).
+
+    ``patch`` (patch_points, 3): farthest-point samples of the vessel points within
+    ``patch_radius`` of the ostium centre (all vessel points when fewer than ``patch_points`` lie
+    there; repeated when the vessel has fewer); ``oparams``: log ring radius is 0 in the frame, so
+    the two numbers are the ring's eccentricity and its out-of-plane spread; ``ring``: 20 ordered
+    points; ``attach``: 64 ordered points (the attachment samples of the interface loss).
+    """
+    from ..geometry.sampling import farthest_points
+
+    ring = np.asarray(ring_frame, float)
+    vp = np.asarray(vessel_frame, float)
+    near = vp[np.linalg.norm(vp, axis=1) <= params.patch_radius]
+    pool = near if len(near) >= params.patch_points else vp
+    idx = farthest_points(pool, params.patch_points)
+    patch = pool[np.resize(idx, params.patch_points)]
+    ev = np.sort(np.linalg.eigvalsh(np.cov(ring[:, :2].T)))[::-1]
+    ecc = float(1.0 - np.sqrt(max(ev[1], 0.0) / max(ev[0], 1e-12)))
+    return {"patch": patch, "oparams": np.array([ecc, float(ring[:, 2].std())]),
+            "ring": _ordered_ring(ring, RING_POINTS), "attach": _ordered_ring(ring, 64)}
+
+
 def prepare_cases(sacs, params: A1Params | None = None, *, progress: bool = True):
-    """Align the open sacs ``[(vertices, faces, morphology dict), ...]``, build the canonical sac and
-    its basis, fit GHD to each. Returns a dict with the arrays the VAE trains on."""
+    """Align the open sacs, build the canonical sac and its basis, fit GHD to each.
+
+    Parameters
+    ----------
+    sacs : list of tuples
+        ``(vertices, faces, morphology dict)`` per case, or ``(vertices, faces, morphology,
+        vessel_points)`` with the case's vessel surface points (same units) for
+        ``params.vessel_branch``.
+
+    Returns
+    -------
+    dict
+        The arrays the VAE trains on (``X`` targets, ``C`` conditions, the canonical mesh and basis,
+        fit errors; ``patch``, ``oparams``, ``ring`` with the vessel branch; ``attach`` and
+        ``center`` for the geometric losses).
+    """
     from tqdm.auto import tqdm
 
     p = A1Params() if params is None else params
     torch.set_num_threads(p.threads)
     if len(sacs) < 2:
         raise SynVAInputError(f"sacs: A1 needs at least 2 training sacs, got {len(sacs)}")
-    aligned = [align_sac(v, f) for v, f, _ in sacs]
+    if p.vessel_branch and any(len(t) < 4 for t in sacs):
+        raise SynVAInputError("sacs: vessel_branch needs (vertices, faces, morphology, vessel_points) per case")
+    aligned = [align_sac(t[0], t[1]) for t in sacs]
     cv, cf, rim = canonical_sac(aligned, n_lat=p.n_lat, n_lon=p.n_lon)
     k = min(p.k, len(cv))
     B = laplacian_basis(cv, cf, k)
     fits = [fit_ghd(cv, B, rim, a, iterations=p.fit_iterations, seed=p.seed)
             for a in tqdm(aligned, desc="GHD fits", unit="sac", disable=not progress)]
     X = np.stack([np.concatenate([ft["coeffs"].ravel(), [np.log(ft["scale"])]]) for ft in fits])
-    Cn = np.stack([sac_condition(a, m) for a, (_, _, m) in zip(aligned, sacs)])
-    return {"canonical_vertices": cv, "canonical_faces": cf, "rim": rim, "basis": B, "X": X, "C": Cn,
-            "fit_chamfer": np.array([ft["chamfer"] for ft in fits]), "fit_rim": np.array([ft["rim"] for ft in fits])}
+    Cn = np.stack([sac_condition(a, t[2]) for a, t in zip(aligned, sacs)])
+    out = {"canonical_vertices": cv, "canonical_faces": cf, "rim": rim, "basis": B, "X": X, "C": Cn,
+           "fit_chamfer": np.array([ft["chamfer"] for ft in fits]), "fit_rim": np.array([ft["rim"] for ft in fits])}
+    conds = []
+    for a, t in zip(aligned, sacs):
+        vf = ((np.asarray(t[3], float) - a.t) @ a.R.T) / a.s if len(t) > 3 else np.zeros((1, 3))
+        conds.append(vessel_condition(a.vertices[a.ring], vf, p))
+    for key in ("patch", "oparams", "ring", "attach"):
+        out[key] = np.stack([c[key] for c in conds])
+    inner = [np.setdiff1d(np.unique(a.faces), a.ring) for a in aligned]
+    out["center"] = np.stack([a.vertices[i].mean(axis=0) for a, i in zip(aligned, inner)])
+    return out
 
 
 def train_a1(data: dict, params: A1Params | None = None, *, progress: bool = True):
@@ -157,32 +276,46 @@ def train_a1(data: dict, params: A1Params | None = None, *, progress: bool = Tru
         coeffs = x[:, : 3 * k].view(-1, k, 3)
         return torch.exp(x[:, -1:]).unsqueeze(-1) * (V0 + torch.einsum("nk,bkc->bnc", Phi, coeffs))
 
-    model = CondGHDVAE(Xn.shape[1], Cn.shape[1], latent=p.latent, hidden=p.hidden, cond_embed=p.cond_embed)
+    model = CondGHDVAE(Xn.shape[1], Cn.shape[1], latent=p.latent, hidden=p.hidden, cond_embed=p.cond_embed,
+                       vessel=p.vessel_branch)
+    extra = None
+    if p.vessel_branch:
+        extra = tuple(torch.tensor(data[k], dtype=torch.float32) for k in ("patch", "oparams", "ring"))
+    rim_t = torch.tensor(np.asarray(data["rim"]), dtype=torch.long)
+    inner_t = torch.tensor(np.setdiff1d(np.arange(len(data["canonical_vertices"])), data["rim"]), dtype=torch.long)
+    attach = torch.tensor(data["attach"], dtype=torch.float32)
+    center = torch.tensor(data["center"], dtype=torch.float32)
     opt = torch.optim.AdamW(model.parameters(), lr=p.lr, weight_decay=1e-4)
     Vt = vertices(Xn).detach()
-    hist = {"loss": [], "recon": [], "kl": [], "prior": []}
+    hist = {"loss": [], "recon": [], "kl": [], "prior": [], "geo": []}
     huber = nn.HuberLoss()
     t0 = time.perf_counter()
     for epoch in tqdm(range(p.epochs), desc="A1", unit="epoch", disable=not progress):
         model.train()
-        mu, logvar = model.encode(Xn, Cn)
+        mu, logvar = model.encode(Xn, Cn, extra)
         z = mu + torch.randn_like(mu) * torch.exp(0.5 * logvar)
-        xr = model.decode(z, Cn)
+        xr = model.decode(z, Cn, extra)
         Vr = vertices(xr)
         recon = ((xr[:, :-1] - Xn[:, :-1]) ** 2).mean() + huber(xr[:, -1], Xn[:, -1]) + 250 * ((Vr - Vt) ** 2).mean()
         kl_dim = 0.5 * (mu ** 2 + logvar.exp() - 1 - logvar).mean(0)
         kl = torch.clamp(kl_dim, min=0.02).sum()
         side = torch.relu(-Vr[:, :, 2].mean(1)).mean()
-        xp = model.decode(torch.randn_like(mu), Cn)
+        geo = torch.zeros(())
+        if p.geo_losses:  # the paper's interface terms on the decoded posterior sac (ostium frame)
+            l_attach = torch.cdist(attach, Vr).amin(dim=2).mean()
+            l_center = ((Vr[:, inner_t].mean(1) - center) ** 2).sum(1).mean()
+            l_open = (Vr[:, rim_t].mean(1) ** 2).sum(1).mean()
+            geo = 5.0 * l_attach + 10.0 * l_center + 10.0 * l_open
+        xp = model.decode(torch.randn_like(mu), Cn, extra)
         prior = 0.25 * huber(xp, Xn) + 0.25 * ((xp.mean(0) - Xn.mean(0)) ** 2).mean() + \
             8.0 * ((xp.std(0) - Xn.std(0)) ** 2).mean()
         beta = 0.01 * min(1.0, (epoch + 1) / p.kl_warmup)
-        loss = recon + beta * kl + 2.0 * side + prior
+        loss = recon + beta * kl + 2.0 * side + prior + geo
         opt.zero_grad()
         loss.backward()
         nn.utils.clip_grad_norm_(model.parameters(), 1.0)
         opt.step()
-        for key, val in (("loss", loss), ("recon", recon), ("kl", kl), ("prior", prior)):
+        for key, val in (("loss", loss), ("recon", recon), ("kl", kl), ("prior", prior), ("geo", geo)):
             hist[key].append(float(val.detach()))
     hist["seconds"] = time.perf_counter() - t0
     model.eval()
@@ -197,33 +330,56 @@ class A1Generator:
 
     ``gen(ostium, rng)`` returns ``(vertices, faces)`` in the vessel's coordinates: a latent code
     from the standard normal prior is decoded under the condition (a training case's shape
-    descriptors, drawn with ``rng``, unless ``morphology`` is given, and the ostium's contour
-    radius), and the sac is placed with its rim on the contour.
+    descriptors, drawn with ``rng``, unless ``morphology`` is given: a dict of the nine descriptors
+    in the vessel's units, as :func:`~synva_lite.morphology.morphology_of_open_surface` gives them;
+    and the ostium's contour radius), and the sac is placed with its rim on the contour.
     """
 
     def __init__(self, *, model, canonical_vertices, canonical_faces, rim, basis, stats, conditions, params):
         self.model, self.canonical_vertices, self.canonical_faces = model, canonical_vertices, canonical_faces
         self.rim, self.basis, self.stats, self.conditions, self.params = rim, basis, stats, conditions, params
 
+    @property
+    def needs_vessel(self) -> bool:
+        """With the vessel branch, editing passes the opened vessel (``vessel=(vertices, faces, loop)``)."""
+        return bool(self.params.vessel_branch)
+
     @torch.no_grad()
-    def sample_frame(self, condition, rng) -> np.ndarray:
-        """Vertices in the ostium frame for one condition vector (raw units)."""
+    def sample_frame(self, condition, rng, vessel_inputs=None) -> np.ndarray:
+        """Vertices in the ostium frame for one condition vector (raw units); ``vessel_inputs`` is
+        :func:`vessel_condition`'s dict when the model has the vessel branch."""
         st = self.stats
         c = torch.tensor(((np.asarray(condition) - st["cm"]) / st["cs"])[None], dtype=torch.float32)
         z = torch.tensor(np.random.default_rng(rng).standard_normal((1, self.model.latent)), dtype=torch.float32)
-        x = self.model.decode(z, c)[0].numpy() * st["xs"] + st["xm"]
+        extra = None
+        if self.params.vessel_branch:
+            if vessel_inputs is None:
+                raise SynVAInputError("this A1 model conditions on the vessel: call it with vessel=(vertices, faces, loop)")
+            extra = tuple(torch.tensor(vessel_inputs[k][None], dtype=torch.float32) for k in ("patch", "oparams", "ring"))
+        x = self.model.decode(z, c, extra)[0].numpy() * st["xs"] + st["xm"]
         k = self.basis.shape[1]
         return decode(self.canonical_vertices, self.basis, x[: 3 * k].reshape(k, 3), np.exp(x[-1]))
 
-    def __call__(self, ostium, rng, morphology=None):
+    def __call__(self, ostium, rng, morphology=None, vessel=None):
         rng = np.random.default_rng(rng)
         if morphology is None:
             cond = self.conditions[int(rng.integers(len(self.conditions)))].copy()
-        else:
-            cond = np.array([morphology[k] for k in CONDITION] + [0.0], float)
+        else:  # descriptors in the vessel's units -> ostium-radius units, as the training conditions
+            missing = [k for k in CONDITION if k not in morphology]
+            if missing:
+                raise SynVAInputError(f"morphology lacks {missing}")
+            cond = np.array([morphology[k] / ostium.radius ** _DIM[k] for k in CONDITION] + [0.0], float)
         cond[-1] = np.log(ostium.radius)
-        v = self.sample_frame(cond, rng)
         R = rotation_to_z(ostium.normal)
+        vin = None
+        if self.params.vessel_branch:
+            if vessel is None:
+                raise SynVAInputError("this A1 model conditions on the vessel: call it through editing.add_aneurysm "
+                                      "or with vessel=(vertices, faces, loop)")
+            vv, _, loop = vessel
+            to_frame = lambda x: ((np.asarray(x, float) - ostium.centroid) @ R.T) / ostium.radius  # noqa: E731
+            vin = vessel_condition(to_frame(np.asarray(vv)[np.asarray(loop)]), to_frame(vv), self.params)
+        v = self.sample_frame(cond, rng, vin)
         # the frame's unit ring sits on the contour: scale by the contour radius
         return (v * ostium.radius) @ R + ostium.centroid, self.canonical_faces.copy()
 
@@ -236,26 +392,36 @@ class A1Generator:
                                       "canonical_vertices": self.canonical_vertices,
                                       "canonical_faces": self.canonical_faces, "rim": self.rim, "basis": self.basis,
                                       "stats": self.stats, "conditions": self.conditions,
-                                      "dims": [self.model.dec[-1].out_features, self.model.cond[0].in_features]},
-                               format="synva-a1-1")
+                                      "dims": [self.model.dec[-1].out_features, int(self.stats["cm"].shape[0])]},
+                               format="synva-a1-2")
 
     @classmethod
     def load(cls, path):
         """Read a model written by :meth:`save`; a file that needs anything beyond plain data is refused."""
         from ..checkpoint import load_checkpoint, to_arrays
 
-        ck = load_checkpoint(path, format="synva-a1-1")
+        try:
+            ck = load_checkpoint(path, format="synva-a1-2")
+        except SynVAInputError as exc:
+            try:
+                ck = load_checkpoint(path, format="synva-a1-1")  # before the vessel branch: cond.0 -> cond.proj.0
+            except SynVAInputError:
+                raise exc from None
+            ck["state_dict"] = {k.replace("cond.0.", "cond.proj.0.", 1): v for k, v in ck["state_dict"].items()}
         ck = {k: (v if k == "state_dict" else to_arrays(v)) for k, v in ck.items()}
         p = A1Params(**ck["params"])
-        m = CondGHDVAE(ck["dims"][0], ck["dims"][1], latent=p.latent, hidden=p.hidden, cond_embed=p.cond_embed)
+        m = CondGHDVAE(ck["dims"][0], ck["dims"][1], latent=p.latent, hidden=p.hidden, cond_embed=p.cond_embed,
+                       vessel=p.vessel_branch)
         m.load_state_dict(ck["state_dict"])
         m.eval()
         return cls(model=m, canonical_vertices=ck["canonical_vertices"], canonical_faces=ck["canonical_faces"],
                    rim=ck["rim"], basis=ck["basis"], stats=ck["stats"], conditions=ck["conditions"], params=p)
 
 
-def sacs_from_dataset(root, *, limit: int | None = None):
-    """``[(vertices, faces, physical morphology), ...]`` of the aneurysm sub-meshes of a dataset folder."""
+def sacs_from_dataset(root, *, limit: int | None = None, vessel: bool = False, ids=None):
+    """``[(vertices, faces, physical morphology), ...]`` of the aneurysm sub-meshes of a dataset folder
+    (physical units); with ``vessel`` each tuple also holds the vessel part's vertices (for
+    ``A1Params.vessel_branch``). ``ids`` restricts to those sample ids (a split)."""
     from pathlib import Path
 
     from ..dataset import read_index
@@ -263,14 +429,20 @@ def sacs_from_dataset(root, *, limit: int | None = None):
 
     root = Path(root)
     df = read_index(root)
-    ids = df[(df.status == "ok") & ~df.healthy]["id"].tolist()[:limit]
+    ok = df[(df.status == "ok") & ~df.healthy]["id"].tolist()
+    if ids is not None:
+        keep = set(ids)
+        ok = [i for i in ok if i in keep]
     out = []
-    for sid in ids:
+    for sid in ok[:limit]:
         s = load_sample(root / "samples" / sid)
         v, f, _, _ = s.submesh("aneurysm")
-        out.append((s.to_physical(v), f, s.morphology["physical"]))
+        t = (s.to_physical(v), f, s.morphology["physical"])
+        if vessel:
+            t = t + (s.to_physical(s.submesh("vessel")[0]),)
+        out.append(t)
     return out
 
 
-__all__ = ["A1Params", "CondGHDVAE", "A1Generator", "prepare_cases", "train_a1", "sac_condition", "sacs_from_dataset",
+__all__ = ["A1Params", "CondGHDVAE", "VesselOstiumNet", "vessel_condition", "A1Generator", "prepare_cases", "train_a1", "sac_condition", "sacs_from_dataset",
            "CONDITION"]

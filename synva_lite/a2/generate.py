@@ -5,7 +5,8 @@ Post-processing (Appendix "SynVA-A2", Architecture): detokenise; drop faces that
 generation cube) and overlong ones (an edge over 1.5 ostium diameters); remove duplicates and
 non-manifold edges and vertices; keep the connected piece that holds the ostium; make the winding
 consistent; fill holes of up to 20 edges; then at least 30 faces and exactly one open boundary,
-the ostium, must remain. The sac is mapped back out of the A2 frame and stitched onto the vessel
+the ostium, must remain, its vertices on average within a quarter of the ostium diameter of the
+ring ("at the ostium" means within a tenth of the diameter when pieces and loops are chosen). The sac is mapped back out of the A2 frame and stitched onto the vessel
 with the KD-tree + Hungarian matching of :func:`synva_lite.editing.stitch`.
 """
 
@@ -70,7 +71,8 @@ def postprocess(vertices, faces, case, params, *, min_faces: int = 30, max_hole:
     from scipy.spatial import cKDTree
 
     ring = case.prefix_vertices[case.ring]
-    near = cKDTree(ring).query(v)[0] < 1.5 / r
+    tol = max(1.5 / r, 0.1 * params.n_max)  # "at the ostium": within a tenth of its diameter
+    near = cKDTree(ring).query(v)[0] < tol
     k, comp = connected_components(vertex_adjacency(f, len(v)), directed=False)
     if not near.any():
         raise SynVAGenerationError("the decoded surface does not reach the ostium")
@@ -81,14 +83,18 @@ def postprocess(vertices, faces, case, params, *, min_faces: int = 30, max_hole:
     trimesh.repair.fix_winding(m)
     v, f = np.asarray(m.vertices, float), np.asarray(m.faces, np.int64)
     try:
-        loops = boundary_loops(f)
+        loops = boundary_loops(f, pinched=True)  # a loop through one vertex twice is split in two
     except SynVAInputError as exc:
         raise SynVAGenerationError(f"the sac's boundary is not a set of loops: {exc}") from None
     if not loops:
         raise SynVAGenerationError("the decoded sac is closed (no ostium opening)")
     tree = cKDTree(ring)
-    share = [float((tree.query(v[lp])[0] < 1.5 / r).mean()) for lp in loops]
+    share = [float((tree.query(v[lp])[0] < tol).mean()) for lp in loops]
     main = int(np.argmax(share))
+    gap = float(tree.query(v[loops[main]])[0].mean())
+    if gap > 0.25 * params.n_max:
+        raise SynVAGenerationError(f"the sac's opening lies {gap / params.n_max:.2f} ostium diameters from the ostium "
+                                   "on average (> 0.25)")
     filled = 0
     for i, lp in enumerate(loops):
         if i == main:
@@ -102,6 +108,7 @@ def postprocess(vertices, faces, case, params, *, min_faces: int = 30, max_hole:
         raise SynVAGenerationError(f"{len(f)} faces after repair (< {min_faces})")
     rep["faces"] = int(len(f))
     rep["ostium_share"] = round(share[main], 4)
+    rep["ostium_gap"] = round(gap / params.n_max, 4)
     return v, f, rep
 
 

@@ -125,25 +125,14 @@ class A2Params:
 
 # ---- condition encoder -------------------------------------------------------------------------
 
-def farthest_points(points, m: int) -> np.ndarray:
-    """``m`` farthest-point-sampling indices, starting at the point nearest the origin (deterministic)."""
-    p = np.asarray(points, float)
-    m = min(m, len(p))
-    idx = np.empty(m, np.int64)
-    idx[0] = int(np.argmin((p ** 2).sum(1)))
-    d = ((p - p[idx[0]]) ** 2).sum(1)
-    for i in range(1, m):
-        idx[i] = int(np.argmax(d))
-        d = np.minimum(d, ((p - p[idx[i]]) ** 2).sum(1))
-    return idx
-
-
 def groups(points, m: int, k: int) -> tuple:
     """Centres (FPS) and the ``k`` nearest points of each: ``(centres (m,), members (m, k))``.
 
     Distances do not change under the augmentation's z-rotation, so a case's groups are computed once.
     """
     from scipy.spatial import cKDTree
+
+    from ..geometry.sampling import farthest_points
 
     c = farthest_points(points, m)
     _, nn_ = cKDTree(points).query(np.asarray(points)[c], k=min(k, len(points)))
@@ -599,5 +588,5 @@ class A2Generator:
 
 
 __all__ = ["A2Params", "A2Model", "A2Generator", "PointEncoder", "train_a2", "decode", "evaluate_loss",
-           "encode_case", "collate", "KVDecoder", "masked_loss", "grammar_mask", "GrammarState", "farthest_points", "groups",
+           "encode_case", "collate", "KVDecoder", "masked_loss", "grammar_mask", "GrammarState", "groups",
            "n_parameters", "sac_noise"]
