@@ -193,7 +193,8 @@ def a1_method(generator, *, morphology: bool = True):
 
     def run(case: HeldOutCase, rng):
         m = sac_parameters(case.sac_vertices, case.sac_faces) if morphology else None
-        return generator(case.edit_ostium(), rng, morphology=m)
+        vessel = (case.vessel_vertices, case.vessel_faces, case.ring) if getattr(generator, "needs_vessel", False) else None
+        return generator(case.edit_ostium(), rng, morphology=m, vessel=vessel)
 
     return run
 

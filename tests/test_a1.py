@@ -199,3 +199,16 @@ def test_paper_parts_vessel_branch_and_interface_losses(sacs, tmp_path):
     ring = np.column_stack([np.cos(t), np.sin(t), 0 * t])
     a, b = _ordered_ring(np.roll(ring, 7, axis=0), 20), _ordered_ring(ring[::-1], 20)
     assert np.allclose(a, b, atol=1e-9) and np.allclose(a[0], [1, 0, 0])
+
+
+def test_fine_tuning_starts_from_the_pretrained_model(sacs, trained, prepared):
+    gen, hist = trained
+    again = a1.prepare_cases(sacs[:3], FAST, progress=False, reference=gen)
+    assert np.array_equal(again["basis"], prepared["basis"])
+    ft_params = a1.A1Params(**{**FAST.__dict__, "epochs": 20, "lr": 1e-4})
+    _, ft = a1.train_a1(again, ft_params, progress=False, init=gen)
+    _, scratch = a1.train_a1(again, ft_params, progress=False)
+    assert ft["loss"][0] < 0.5 * scratch["loss"][0]  # it begins where pretraining ended
+    with pytest.raises(SynVAInputError, match="reference=init"):
+        a1.train_a1(a1.prepare_cases(sacs[:3], a1.A1Params(**{**FAST.__dict__, "k": 40}), progress=False),
+                    ft_params, progress=False, init=gen)

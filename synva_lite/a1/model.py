@@ -208,7 +208,7 @@ def vessel_condition(ring_frame, vessel_frame, params: "A1Params") -> dict:
             "ring": _ordered_ring(ring, RING_POINTS), "attach": _ordered_ring(ring, 64)}
 
 
-def prepare_cases(sacs, params: A1Params | None = None, *, progress: bool = True):
+def prepare_cases(sacs, params: A1Params | None = None, *, progress: bool = True, reference=None):
     """Align the open sacs, build the canonical sac and its basis, fit GHD to each.
 
     Parameters
@@ -217,6 +217,9 @@ def prepare_cases(sacs, params: A1Params | None = None, *, progress: bool = True
         ``(vertices, faces, morphology dict)`` per case, or ``(vertices, faces, morphology,
         vessel_points)`` with the case's vessel surface points (same units) for
         ``params.vessel_branch``.
+    reference : A1Generator, optional
+        Fit on this model's canonical sac and basis instead of building new ones (the cases a
+        pretrained model is fine-tuned on, ``train_a1(..., init=reference)``).
 
     Returns
     -------
@@ -234,9 +237,11 @@ def prepare_cases(sacs, params: A1Params | None = None, *, progress: bool = True
     if p.vessel_branch and any(len(t) < 4 for t in sacs):
         raise SynVAInputError("sacs: vessel_branch needs (vertices, faces, morphology, vessel_points) per case")
     aligned = [align_sac(t[0], t[1]) for t in sacs]
-    cv, cf, rim = canonical_sac(aligned, n_lat=p.n_lat, n_lon=p.n_lon)
-    k = min(p.k, len(cv))
-    B = laplacian_basis(cv, cf, k)
+    if reference is None:
+        cv, cf, rim = canonical_sac(aligned, n_lat=p.n_lat, n_lon=p.n_lon)
+        B = laplacian_basis(cv, cf, min(p.k, len(cv)))
+    else:
+        cv, cf, rim, B = (reference.canonical_vertices, reference.canonical_faces, reference.rim, reference.basis)
     fits = [fit_ghd(cv, B, rim, a, iterations=p.fit_iterations, seed=p.seed)
             for a in tqdm(aligned, desc="GHD fits", unit="sac", disable=not progress)]
     X = np.stack([np.concatenate([ft["coeffs"].ravel(), [np.log(ft["scale"])]]) for ft in fits])
@@ -254,16 +259,32 @@ def prepare_cases(sacs, params: A1Params | None = None, *, progress: bool = True
     return out
 
 
-def train_a1(data: dict, params: A1Params | None = None, *, progress: bool = True):
-    """Train the conditional GHD-VAE on prepared cases; returns an :class:`A1Generator` and the history."""
+def train_a1(data: dict, params: A1Params | None = None, *, progress: bool = True, init=None):
+    """Train the conditional GHD-VAE on prepared cases; returns an :class:`A1Generator` and the history.
+
+    ``init`` (an :class:`A1Generator`) fine-tunes it: ``data`` must be prepared with
+    ``prepare_cases(..., reference=init)``; its normalisation statistics are kept and training starts
+    from its weights (pass a lower ``lr`` in ``params``, as the paper does for fine-tuning).
+    """
     from tqdm.auto import tqdm
 
     p = A1Params() if params is None else params
     torch.set_num_threads(p.threads)
     torch.manual_seed(p.seed)
     X, C = data["X"], data["C"]
-    xm, xs = X.mean(0), np.maximum(X.std(0), 1e-3)
-    cm, cs = C.mean(0), np.maximum(C.std(0), 1e-6)
+    if init is None:
+        xm, xs = X.mean(0), np.maximum(X.std(0), 1e-3)
+        cm, cs = C.mean(0), np.maximum(C.std(0), 1e-6)
+    else:
+        if not isinstance(init, A1Generator):
+            raise SynVAInputError(f"init must be an A1Generator, got {type(init).__name__}")
+        if (init.basis.shape != data["basis"].shape or not np.allclose(init.basis, data["basis"])
+                or not np.allclose(init.canonical_vertices, data["canonical_vertices"])):
+            raise SynVAInputError("init: data must be fitted on init's canonical sac (prepare_cases(..., reference=init))")
+        bad = [k for k in ("latent", "hidden", "cond_embed", "vessel_branch") if getattr(init.params, k) != getattr(p, k)]
+        if bad:
+            raise SynVAInputError(f"init differs from params in {bad}: fine-tuning needs the same architecture")
+        xm, xs, cm, cs = (init.stats[k] for k in ("xm", "xs", "cm", "cs"))
     Xn = torch.tensor((X - xm) / xs, dtype=torch.float32)
     Cn = torch.tensor((C - cm) / cs, dtype=torch.float32)
     k = data["basis"].shape[1]
@@ -278,6 +299,8 @@ def train_a1(data: dict, params: A1Params | None = None, *, progress: bool = Tru
 
     model = CondGHDVAE(Xn.shape[1], Cn.shape[1], latent=p.latent, hidden=p.hidden, cond_embed=p.cond_embed,
                        vessel=p.vessel_branch)
+    if init is not None:
+        model.load_state_dict(init.model.state_dict())
     extra = None
     if p.vessel_branch:
         extra = tuple(torch.tensor(data[k], dtype=torch.float32) for k in ("patch", "oparams", "ring"))

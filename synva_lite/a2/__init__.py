@@ -1,5 +1,20 @@
-"""SynVA-A2 at CPU scale: Adjacent Mesh Tokenization with an ostium prefix and a small OPT decoder."""
+"""SynVA-A2 at CPU scale: Adjacent Mesh Tokenization with an ostium prefix and a small OPT decoder.
 
+>>> from synva_lite.a2 import A2Params, case_from_sample, train_a2      # doctest: +SKIP
+>>> cases = [case_from_sample(s) for s in training_samples]              # doctest: +SKIP
+>>> gen, hist = train_a2(cases, A2Params(epochs=12))                     # doctest: +SKIP
+>>> sample = synva_lite.editing.add_aneurysm(vessel, ostium, generator=gen)  # doctest: +SKIP
+
+- :mod:`~synva_lite.a2.tokenizer`: MeshAnything V2's Adjacent Mesh Tokenization and its decoder;
+- :mod:`~synva_lite.a2.data`: the paper's A2 frame, sac simplification, ostium prefix, cropped cloud;
+- :mod:`~synva_lite.a2.model`: the point encoder + OPT, masked training, KV-cache decoding under
+  the AMT grammar, :class:`A2Generator`;
+- :mod:`~synva_lite.a2.generate`: post-processing of decoded sacs.
+"""
+
+from .data import A2Case, OstiumFrame, case_from_labeled, case_from_parts, case_from_sample, sequence
+from .model import A2Generator, A2Model, A2Params, decode, evaluate_loss, train_a2
 from .tokenizer import detokenize, tokenize
 
-__all__ = ["tokenize", "detokenize"]
+__all__ = ["A2Case", "OstiumFrame", "case_from_labeled", "case_from_parts", "case_from_sample", "sequence",
+           "A2Generator", "A2Model", "A2Params", "decode", "evaluate_loss", "train_a2", "tokenize", "detokenize"]

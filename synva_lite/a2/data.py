@@ -10,7 +10,7 @@ the cloud is cropped to ``[-1, 1]^3``.
 
 Sacs under ``min_faces`` faces are dropped (the paper: 80); larger ones are simplified by quadric
 edge collapse (pymeshlab) to at most ``max_faces`` with the boundary, the ostium, kept (the paper:
-1600, the MeshAnything limit; the CPU scale here uses 240, see :class:`A2Params`).
+1600, the MeshAnything limit; the CPU scale here uses 160, see :class:`A2Params`).
 """
 
 from __future__ import annotations

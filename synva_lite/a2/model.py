@@ -10,10 +10,11 @@ an option). What the scale changes:
   downloaded here; a small trainable point encoder (:class:`PointEncoder`: farthest-point centres,
   k-nearest-neighbour groups, a shared MLP with max pooling, one global token) gives ``1 +
   cond_groups`` tokens.
-- **Backbone**: OPT (transformers ``OPTConfig``) with ``layers`` x ``hidden`` (default 4 x 192, 2.0 M
-  parameters with the encoder) instead of OPT-350M.
-- **Sizes**: at most 240 sac faces (the paper: 1600), 1024 cloud points (20,000), a learning rate for
-  a small model (1e-3 peak, cosine to 0.6 of it after a linear warm-up, the paper's ratio).
+- **Backbone**: OPT (transformers ``OPTConfig``) with ``layers`` x ``hidden`` (default 3 x 128, 4 heads,
+  feed-forward 512: 0.97 M parameters with the encoder) instead of OPT-350M.
+- **Sizes**: at most 160 sac faces (the paper: 1600; a sequence of prefix and sac is then about 1,100
+  tokens), 1024 cloud points (20,000), a learning rate for a small model (1e-3 peak, cosine to 0.6 of
+  it after a linear warm-up, the paper's ratio; fine-tuning at a tenth, as the paper's).
 
 Decoding follows the AMT grammar with a hard mask (:func:`grammar_mask`): coordinates come in
 triples, a separator or EOS only after a complete vertex of a strip with at least three vertices.
@@ -45,7 +46,7 @@ class A2Params:
         AMT quantisation levels (the paper's 256).
     min_faces, max_faces : int
         Sacs with fewer faces are dropped (the paper's 80); larger ones are simplified to
-        ``max_faces`` (the paper: 1600; 240 here so that a sequence stays near 1,500 tokens).
+        ``max_faces`` (the paper: 1600; 160 here so that a sequence stays near 1,100 tokens).
     n_points : int
         Conditioning cloud size (the paper: 20,000).
     n_max, z_shift : float
@@ -74,17 +75,17 @@ class A2Params:
 
     resolution: int = 256
     min_faces: int = 80
-    max_faces: int = 240
+    max_faces: int = 160
     n_points: int = 1024
     n_max: float = 0.25
     z_shift: float = -0.3
-    hidden: int = 192
-    layers: int = 4
+    hidden: int = 128
+    layers: int = 3
     heads: int = 4
-    ffn: int = 768
+    ffn: int = 512
     cond_groups: int = 32
     group_size: int = 32
-    max_tokens: int = 2560
+    max_tokens: int = 2048
     epochs: int = 30
     batch_size: int = 4
     lr: float = 1e-3
@@ -98,8 +99,8 @@ class A2Params:
     noise_falloff: float = 0.05
     rotate: bool = True
     use_condition: bool = True
-    min_new_tokens: int = 300
-    max_new_tokens: int = 1800
+    min_new_tokens: int = 150
+    max_new_tokens: int = 1200
     seed: int = 0
     threads: int = 2
 
@@ -459,11 +460,12 @@ class KVDecoder:
 
 @torch.no_grad()
 def decode(model, case, *, sample: bool = False, rng=0, temperature: float = 1.0, top_p: float = 0.95,
-           min_new_tokens: int | None = None, max_new_tokens: int | None = None) -> dict:
+           min_new_tokens: int | None = None, max_new_tokens: int | None = None, prefix: bool = True) -> dict:
     """Generate a sac's tokens for a pre-processed case (its sac, if any, is ignored).
 
     The condition tokens, BOS, the prefix and its separator prime the key-value cache in one forward
     pass; then one token per step under the grammar mask, EOS suppressed for ``min_new_tokens``.
+    ``prefix=False`` primes with BOS alone (to show what the ostium prefix contributes).
 
     Returns a dict with ``tokens`` (the continuation, EOS excluded), ``eos`` (whether EOS was
     chosen), ``seconds`` and ``tokens_per_second``.
@@ -477,7 +479,7 @@ def decode(model, case, *, sample: bool = False, rng=0, temperature: float = 1.0
     head, n_prefix = sequence(A2Case(np.zeros((0, 3)), np.zeros((0, 3), np.int64), case.prefix_vertices,
                                      case.prefix_faces, case.ring, case.cloud, case.cloud_normals, case.frame),
                               p.resolution)
-    head = torch.from_numpy(head[:n_prefix])[None]
+    head = torch.from_numpy(head[:n_prefix] if prefix else head[:1])[None]
     cond = None
     if model.encoder is not None:
         c, m = groups(case.cloud, p.cond_groups, p.group_size)

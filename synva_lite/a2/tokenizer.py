@@ -113,8 +113,11 @@ def sort_mesh(vertices, faces, resolution: int = 256):
     return levels[used], remap[f]
 
 
-def strips(faces) -> list:
-    """Step 3: the emitted vertex ids, ``-1`` for a separator (faces as :func:`sort_mesh` returns them)."""
+def strips(faces, *, return_strip_of_face: bool = False):
+    """Step 3: the emitted vertex ids, ``-1`` for a separator (faces as :func:`sort_mesh` returns them).
+
+    With ``return_strip_of_face``, also the strip number of every face (to draw the strips).
+    """
     f = np.asarray(faces, np.int64)
     index = {tuple(map(int, t)): i for i, t in enumerate(f)}
     neigh: dict = {}
@@ -123,6 +126,8 @@ def strips(faces) -> list:
             neigh.setdefault(x, set()).update((y, z))
     visited = np.zeros(len(f), bool)
     seq: list = []
+    strip_of = np.full(len(f), -1, np.int64)
+    n_strip = -1
     nxt = 0  # first unvisited face (faces are visited in order only at strip starts)
     left = len(f)
     while left:
@@ -130,6 +135,8 @@ def strips(faces) -> list:
             while visited[nxt]:
                 nxt += 1
             visited[nxt] = True
+            n_strip += 1
+            strip_of[nxt] = n_strip
             left -= 1
             seq.extend(int(x) for x in f[nxt])
             continue
@@ -144,9 +151,10 @@ def strips(faces) -> list:
             seq.append(-1)
         else:
             visited[step[1]] = True
+            strip_of[step[1]] = n_strip
             left -= 1
             seq.append(step[0])
-    return seq
+    return (seq, strip_of) if return_strip_of_face else seq
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,217 @@
+import nbformat as nbf
+nb = nbf.v4.new_notebook()
+C = []
+md = lambda s: C.append(nbf.v4.new_markdown_cell(s))
+code = lambda s: C.append(nbf.v4.new_code_cell(s))
+md("""# 15 — SynVA-A2: an aneurysm as a sequence of mesh tokens, grown from its ostium
+
+**Goal.** Follow SynVA-A2 (Appendix "SynVA-A2") end to end at a scale that runs on 2 CPU cores: a sac
+becomes tokens with MeshAnything V2's Adjacent Mesh Tokenization, the ostium becomes a prefix, a
+decoder-only transformer continues the prefix, and the decoded sac is stitched onto the vessel.
+
+**You will learn**
+- the A2 frame (ostium at the origin, normal +z, ostium diameter 0.25, shifted by -0.3 along z);
+- Adjacent Mesh Tokenization: quantise, sort, encode triangle strips (3 tokens per adjacent face
+  instead of 9), and decode it back exactly;
+- the ostium prefix and the point-cloud condition; teacher forcing with the loss masked on both;
+- key-value-cache decoding under the token grammar, post-processing and stitching;
+- how A2 compares with A1 and with P1's own sac law on held-out ostia (the stored table).
+
+**Prerequisites:** notebooks 05, 08 and 12. **Runtime:** about 2 minutes on 2 cores.
+
+Where this differs from the paper: the model is a 1 M-parameter OPT instead of OPT-350M, the point
+encoder is small and trained (the paper's frozen ShapeVAE weights cannot be downloaded here), sacs
+have at most 160 faces (the paper: 1600), and training takes minutes, not 400 GPU epochs. The tiny
+model trained below memorises one sac: it shows the mechanics, not generalisation; the table at the
+end shows what the small models trained by `make tables` do on held-out ostia.""")
+code("""import os
+os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
+from pathlib import Path
+
+import matplotlib
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+import numpy as np
+import torch
+from IPython.display import Image, Markdown, display
+from mpl_toolkits.mplot3d.art3d import Poly3DCollection
+
+import synva_lite
+from synva_lite import a2, editing
+from synva_lite.a2 import model as M
+from synva_lite.a2 import tokenizer as T
+
+torch.set_num_threads(2)
+sample = synva_lite.generate_sample(seed=2)
+case = a2.case_from_sample(sample, params=a2.A2Params())
+ring = case.prefix_vertices[case.ring]
+print("sac faces:", len(case.sac_faces), "| prefix faces:", len(case.prefix_faces), "| ring vertices:", len(case.ring),
+      "| cloud points:", len(case.cloud))""")
+md("""## The A2 frame
+
+Everything is moved into one frame before tokenisation: the ostium centroid goes to the origin, the
+ostium normal to +z, the largest ostium diameter N_max becomes 0.25, and the whole case shifts by
+-0.3 along z, so that the sac grows upwards inside the generation cube [-0.5, 0.5]^3. The vessel
+around the ostium, cropped to [-1, 1]^3, becomes a point cloud with normals: the condition.""")
+code("""# NBVAL_CHECK_OUTPUT
+from scipy.spatial.distance import pdist
+print("ring centroid at (0, 0, -0.3):", bool(np.allclose(ring.mean(axis=0), [0, 0, -0.3], atol=1e-9)))
+print("N_max = 0.25:", bool(abs(pdist(ring).max() - 0.25) < 1e-9))
+print("sac inside the cube:", bool(np.abs(case.sac_vertices).max() <= 0.5))
+print("cloud inside [-1, 1]:", bool(np.abs(case.cloud).max() <= 1.0))""")
+code("""fig = plt.figure(figsize=(9, 4.2))
+ax = fig.add_subplot(1, 2, 1, projection="3d")
+c = case.cloud[::2]
+ax.scatter(*c.T, s=1, c="#9aa7b8", alpha=0.5)
+ax.add_collection3d(Poly3DCollection(case.sac_vertices[case.sac_faces], facecolor="#d6604d", edgecolor="k",
+                                     linewidths=0.1, alpha=0.9))
+ax.add_collection3d(Poly3DCollection(case.prefix_vertices[case.prefix_faces], facecolor="#4393c3", edgecolor="k",
+                                     linewidths=0.1))
+for a_, lim in zip("xyz", ((-1, 1), (-1, 1), (-1, 1))):
+    getattr(ax, f"set_{a_}lim")(*lim)
+ax.set_title("condition (grey), prefix (blue), sac (red)", fontsize=9)
+ax.view_init(15, -60)
+ax = fig.add_subplot(1, 2, 2, projection="3d")
+ax.add_collection3d(Poly3DCollection(case.sac_vertices[case.sac_faces], facecolor="#d6604d", edgecolor="k",
+                                     linewidths=0.2, alpha=0.9))
+ax.add_collection3d(Poly3DCollection(case.prefix_vertices[case.prefix_faces], facecolor="#4393c3", edgecolor="k",
+                                     linewidths=0.2))
+ax.plot(*np.vstack([ring, ring[:1]]).T, color="#fddc5c", lw=2)
+for a_ in "xy":
+    getattr(ax, f"set_{a_}lim")(-0.3, 0.3)
+ax.set_zlim(-0.4, 0.2)
+ax.set_title("the ostium ring (yellow) joins prefix and sac", fontsize=9)
+ax.view_init(20, -60)
+fig.tight_layout(); fig.savefig("a2_frame.png", dpi=100); plt.close(fig)
+display(Image("a2_frame.png"))""")
+md("""## Adjacent Mesh Tokenization
+
+Quantise every coordinate to 256 levels, merge vertices that fall together, sort the vertices by
+(z, y, x) and the faces lexicographically. Then walk strips: a strip starts with the first unvisited
+face (its three vertices: 9 tokens); while an unvisited face shares the last two emitted vertices, only
+its third vertex is emitted (3 tokens); otherwise a separator starts the next strip. Decoding
+rebuilds every face from the two vertices before it.""")
+code("""# NBVAL_CHECK_OUTPUT
+tk = T.tokenize(case.sac_vertices, case.sac_faces, 256)
+seq, strip_of = T.strips(tk.faces, return_strip_of_face=True)
+dv, df = T.detokenize(tk.tokens, 256, strict=True)
+print("tokens per face below 5 (naive: 9):", bool(tk.tokens_per_face < 5))
+print("round trip returns the same faces:", T.face_set(dv, df) == T.face_set_levels(tk.levels, tk.faces))""")
+code("""print("faces:", len(tk.faces), "| strips:", int(strip_of.max()) + 1, "| tokens:", len(tk.tokens),
+      f"({tk.tokens_per_face:.2f} per face)")
+print("first 12 tokens:", tk.tokens[:12].tolist(), "(x, y, z levels + 3)")""")
+code("""v = T.dequantize(tk.levels, 256)
+fig = plt.figure(figsize=(5, 4.2))
+ax = fig.add_subplot(projection="3d")
+cmap = plt.get_cmap("tab20")
+ax.add_collection3d(Poly3DCollection(v[tk.faces], facecolor=[cmap(i % 20) for i in strip_of], edgecolor="k",
+                                     linewidths=0.2))
+for a_ in "xy":
+    getattr(ax, f"set_{a_}lim")(-0.3, 0.3)
+ax.set_zlim(-0.35, 0.25)
+ax.view_init(25, -60)
+ax.set_title(f"{int(strip_of.max()) + 1} strips, one colour each", fontsize=9)
+fig.tight_layout(); fig.savefig("a2_strips.png", dpi=100); plt.close(fig)
+display(Image("a2_strips.png"))""")
+md("""## The sequence: BOS, prefix, separator, sac, EOS
+
+The prefix is the vessel faces that hold an ostium vertex, tokenised the same way and force-fed. The
+sac's first strip starts at its lowest vertices, which are the ring the prefix ends on, so the model
+learns to continue from the boundary. In training the loss counts only the sac tokens and EOS.""")
+code("""# NBVAL_CHECK_OUTPUT
+p = a2.A2Params(hidden=64, layers=2, heads=2, ffn=128, cond_groups=8, group_size=16, batch_size=1, lr=3e-3,
+                warmup_steps=10, noise_amplitude=0.0, rotate=False, min_new_tokens=0, max_new_tokens=900,
+                epochs=120, threads=2, seed=0)
+tokens, n_prefix = a2.sequence(case)
+it = M.encode_case(case, p)
+tok, mask, _ = M.collate([it], [M.groups(case.cloud, p.cond_groups, p.group_size)])
+print("sequence:", len(tokens) > n_prefix > 1, "| prefix share below one half:", bool(n_prefix < len(tokens) / 2))
+print("tokens in the loss = sac + EOS:", int(mask.sum()) == len(tokens) - n_prefix)""")
+md("""## Training a tiny model on this one case
+
+A 2-layer, 64-wide OPT with an 8-group point encoder, 120 steps of AdamW with warm-up and cosine decay.
+It memorises the sac: enough to see the masked loss fall and the decoder reproduce it. (The
+augmentation, one z-rotation of everything and simplex noise on the sac, is off here; it is on by
+default.)""")
+code("""# NBVAL_CHECK_OUTPUT
+gen, hist = a2.train_a2([case], p, progress=False)
+print("parameters:", M.n_parameters(gen.model))
+print("masked loss fell tenfold:", hist["loss"][-1] < 0.1 * hist["loss"][0])
+fig, ax = plt.subplots(figsize=(5, 2.6))
+ax.semilogy(hist["loss"]); ax.set_xlabel("step"); ax.set_ylabel("masked cross entropy"); ax.grid(alpha=0.3)
+fig.tight_layout(); fig.savefig("a2_loss.png", dpi=100); plt.close(fig)
+display(Image("a2_loss.png"))""")
+md("""## Decoding with and without the prefix
+
+The condition, BOS and the prefix prime the key-value cache in one pass; then one token per step
+under a hard grammar mask (coordinates in triples; a separator or EOS only after a whole vertex of a
+strip with three or more), argmax, EOS suppressed for a set number of steps. Without the prefix the
+model has no boundary to continue from.""")
+code("""# NBVAL_CHECK_OUTPUT
+with_prefix = a2.decode(gen.model, case)
+without = a2.decode(gen.model, case, prefix=False, max_new_tokens=len(tokens))
+print("with the prefix, the sac's tokens come back exactly:", np.array_equal(with_prefix["tokens"], tokens[n_prefix:-1]))
+print("grammar kept:", M.grammar_mask(with_prefix["tokens"], 256), M.grammar_mask(without["tokens"], 256))
+try:
+    sv, sf, rep = gen.generate(case)
+    print("post-processed sac: at least 30 faces, one opening:", rep["faces"] >= 30 and rep["holes_filled"] == 0)
+except synva_lite.SynVAError as exc:
+    print("failed:", exc)
+from synva_lite.a2.generate import postprocess
+try:
+    postprocess(*T.detokenize(without["tokens"]), case, gen.params)
+    print("without the prefix: a sac came out")
+except synva_lite.SynVAError as exc:
+    print("without the prefix: rejected by post-processing")""")
+md("""## Back to the vessel: inverse frame and stitching
+
+The sac leaves the A2 frame and is stitched onto the vessel's ostium with the same KD-tree +
+Hungarian matching as every other generator (notebook 05).""")
+code("""# NBVAL_CHECK_OUTPUT
+from synva_lite import sac_eval
+held = sac_eval.HeldOutCase.from_sample(sample, "seed 2")
+stitched = sac_eval.stitched_sample(held, case.frame.from_frame(sv), sf, "SynVA-A2")
+rep = stitched.validate()
+print("valid sample:", rep["ok"], "| ostium ring vertices:", rep["ostium_ring_vertices"] == len(held.ring))
+from synva_lite.render import render_meshes
+render_meshes([(stitched.mesh, stitched.labels), (sample.mesh, sample.labels)], "a2_stitched.png",
+              titles=["A2 sac stitched on", "ground truth"], window_size=(900, 420))
+display(Image("a2_stitched.png"))""")
+md("""## A2 in editing
+
+`A2Generator` plugs into `editing.add_aneurysm(..., generator=gen)`: editing opens the vessel at the
+chosen ostium and hands the generator the opened vessel, whose opening becomes the prefix and whose
+surroundings become the condition. The memorised sac, placed in the new ostium's frame, stitches.""")
+code("""# NBVAL_CHECK_OUTPUT
+from scipy.spatial import cKDTree
+from synva_lite.geometry.topology import boundary_edges
+h = synva_lite.generate_sample(seed=0, aneurysm=False)
+v, f = h.to_physical(h.vertices), h.faces
+b = np.unique(boundary_edges(f))
+o = editing.place_ostium((v, f), int(np.argsort(cKDTree(v[b]).query(v)[0])[-200]))
+try:
+    edited = editing.add_aneurysm((v, f), o, generator=gen, rng=0, morphology=False)
+    print("edited sample valid:", edited.validate()["ok"], "| generator:", edited.meta["edit"]["sac"]["generator"])
+except synva_lite.SynVAError as exc:
+    print("editing failed:", exc)""")
+md("""## A1 against A2 on held-out ostia (the stored table)
+
+`make tables` runs `figures/table_aneurysm.py`: P1 sacs for training, the 60 real IntrA training
+cases for fine-tuning, and every method conditioned on the true ostium and vessel of 20 held-out P1
+and 20 held-out real cases. A success is a sac that stitches into a valid sample. Its command, time
+and settings are in the table's header.""")
+code("""table = Path("../figures/tables/aneurysm.md")
+if table.is_file():
+    display(Markdown(table.read_text()))
+else:
+    print("figures/tables/aneurysm.md is not there yet: run `make tables`")""")
+md("""## Exercises
+
+1. Tokenise the same sac at resolution 128 and 512: how do the tokens per face and the number of
+   merged vertices change?
+2. Train the tiny model with `rotate=True` (the paper's augmentation): does it still memorise the sac
+   in 120 steps? Why is this harder?
+3. Decode with `sample=True` and several seeds: which post-processing check rejects most sacs?""")
+nb["cells"] = C
+nb.metadata["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
+nbf.write(nb, "15_a2_mesh_tokens.ipynb")
