@@ -16,9 +16,11 @@ after AneuG), at a scale that trains on 2 CPU cores, and use it to edit a vessel
 
 **Prerequisites:** notebooks 06 and 08. **Runtime:** about 2 minutes on 2 cores.
 
-Where this differs from the paper: training sacs are P1 samples here (the paper fits 530 real cases);
-the condition omits the vessel-patch branch; three of the interface losses are left out (see the
-`synva_lite.a1.model` docstring).""")
+Where this differs from the paper: training sacs are P1 samples here (the paper fits 530 real cases),
+and this lesson trains the small default model: descriptors and ostium radius as the condition, the
+side term as the only interface loss. The paper's other parts, the vessel--ostium condition branch,
+the attachment, sac-centre and opening-centre losses and latent size 108, are switched on together by
+`a1.A1Params.paper()` (used for the A1-vs-A2 table, notebook 15).""")
 code("""import os
 os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
 import shutil
