@@ -4,7 +4,9 @@ Every method gets the ground-truth ostium and vessel of a labeled case and retur
 the case's coordinates (the normalised units of the sample format: the segment fills [-1, 1]).
 A method **succeeds** on a case when its sac stitches onto the ground-truth vessel (KD-tree +
 Hungarian matching, :func:`synva_lite.editing.stitch`) into a sample that passes
-:meth:`SynVASample.validate`. For every success the table reports the absolute differences of the
+:meth:`SynVASample.validate`, the sac's rim had to move on average at most a quarter of the ostium
+diameter to meet the ring (stitching snaps any rim onto the ring, so a sac elsewhere would
+otherwise count), and the stitched surface does not intersect itself. For every success the table reports the absolute differences of the
 nine independent morphological parameters (the paper's A_A, A_CH, D_max, H_max, H_ortho, V_A, V_CH,
 W_max, W_ortho) against the ground-truth sac, and the Chamfer distance between the two sac surfaces
 (mean of the two one-sided mean nearest-neighbour distances of ``n_points`` surface samples each).
@@ -111,20 +113,24 @@ def sac_parameters(vertices, faces) -> dict:
     return {k: m[k] for k in SAC_PARAMETERS}
 
 
-def stitched_sample(case: HeldOutCase, sac_vertices, sac_faces, generator: str):
-    """The sac stitched onto the case's vessel, as a validated-or-not :class:`SynVASample`."""
+def stitched_sample(case: HeldOutCase, sac_vertices, sac_faces, generator: str, *, info: dict | None = None):
+    """The sac stitched onto the case's vessel, as a validated-or-not :class:`SynVASample`
+    (``info``, when given, receives the stitching's ``snap`` distances)."""
     from .editing import stitch
     from .geometry.topology import boundary_loops
     from .sample import SynVASample
 
     st = stitch(case.vessel_vertices, case.vessel_faces, case.ring, sac_vertices, sac_faces)
+    if info is not None:
+        info["snap"] = st["snap"]
     openings = len(boundary_loops(case.vessel_faces)) - 1
     return SynVASample.from_labeled_mesh(st["vertices"], st["faces"], st["labels"], generator=generator,
                                          ring=st["ring"], expected_openings=openings, morphology=False)
 
 
 def evaluate_case(case: HeldOutCase, method, *, name: str = "method", rng=0, n_points: int = 2000) -> dict:
-    """One row: ``method(case, rng) -> (vertices, faces)`` run, stitched, validated and measured.
+    """One row: ``method(case, rng) -> (vertices, faces)`` run, stitched, validated and measured
+    (a method may return ``(vertices, faces, sample)`` with the sample it made itself).
 
     A method that raises a :class:`SynVAError` (or whose sac does not stitch into a valid sample)
     fails on the case; the row keeps the reason.
@@ -132,11 +138,27 @@ def evaluate_case(case: HeldOutCase, method, *, name: str = "method", rng=0, n_p
     row = {"method": name, "case": case.case_id, "success": False, "error": ""}
     t0 = time.perf_counter()
     try:
-        sv, sf = method(case, rng)
-        sample = stitched_sample(case, sv, sf, name)
+        from scipy.spatial.distance import pdist
+
+        from .geometry.surface import self_intersections
+
+        out = method(case, rng)
+        sv, sf = out[0], out[1]
+        if len(out) > 2:  # the method made its own sample (P1 opens the vessel where its sac enters)
+            sample = out[2]
+        else:
+            info: dict = {}
+            sample = stitched_sample(case, sv, sf, name, info=info)
+            n_max = float(pdist(case.vessel_vertices[case.ring]).max())
+            row["snap_mean"] = info["snap"]["mean"] / n_max
         rep = sample.validate()
         if not rep["ok"]:
             raise SynVAError("; ".join(rep["problems"]))
+        if row.get("snap_mean", 0.0) > 0.25:
+            raise SynVAError(f"the sac's rim lies {row['snap_mean']:.2f} ostium diameters from the ring (> 0.25)")
+        k = self_intersections(sample.vertices, sample.faces)
+        if k:
+            raise SynVAError(f"the stitched surface intersects itself ({k} face pairs)")
         gen = sac_parameters(sv, sf)
         gt = sac_parameters(case.sac_vertices, case.sac_faces)
         row.update({f"d_{k}": abs(gen[k] - gt[k]) for k in SAC_PARAMETERS})
@@ -200,7 +222,10 @@ def a1_method(generator, *, morphology: bool = True):
 
 
 def p1_method(params=None):
-    """The SynVA-P1 sac generator at the true ostium (the vessel's opening capped first)."""
+    """The SynVA-P1 sac generator at the true ostium (the vessel's opening capped first).
+
+    P1 sizes its own neck and opens the vessel where its sac enters it, so its sample is judged as
+    made (the third returned item), not re-stitched onto the true ring."""
     from .editing import add_aneurysm
     from .geometry.caps import cap_loop
     from .sample import extract_submesh, submeshes
@@ -216,7 +241,7 @@ def p1_method(params=None):
         vc, fc = np.asarray(m.vertices), np.asarray(m.faces)
         s = add_aneurysm((vc, fc), case.edit_ostium((vc, fc)), "p1", rng, params=params, morphology=False)
         sv, sf, _ = extract_submesh(s.vertices, s.faces, submeshes(s.faces, s.labels)[1])
-        return s.to_physical(sv), sf
+        return s.to_physical(sv), sf, s
 
     return run
 
