@@ -52,6 +52,7 @@ class HeldOutCase:
 
     @classmethod
     def from_sample(cls, sample, case_id: str = "") -> "HeldOutCase":
+        """The held-out ostium of a labeled sample with an aneurysm (its stored ring and normal)."""
         from .sample import extract_submesh, submeshes
 
         ring = np.asarray(sample.ostium.get("ring", []), np.int64)

@@ -124,6 +124,7 @@ class VesselOstiumNet(nn.Module):
         self.fuse = nn.Sequential(nn.Linear(128 + 32 + 64, out), nn.SiLU())
 
     def forward(self, patch, oparams, ring):
+        """(B, P, 3) patch, (B, 2) ostium parameters, (B, 20, 3) ring -> (B, 96) feature."""
         f = self.patch(patch).amax(dim=1)
         return self.fuse(torch.cat([f, self.ostium(oparams), self.ring(ring.flatten(1))], 1))
 

@@ -53,16 +53,19 @@ class OstiumFrame:
         return cls(p.mean(axis=0), rotation_to_z(nrm), n_max / d, z_shift)
 
     def to_frame(self, x) -> np.ndarray:
+        """Points of the vessel's coordinates in the A2 frame."""
         y = (np.asarray(x, float) - self.centroid) @ self.rotation.T * self.scale
         y[..., 2] += self.z_shift
         return y
 
     def from_frame(self, y) -> np.ndarray:
+        """Points of the A2 frame back in the vessel's coordinates."""
         y = np.array(y, float)
         y[..., 2] -= self.z_shift
         return (y / self.scale) @ self.rotation + self.centroid
 
     def to_dict(self) -> dict:
+        """The frame as plain numbers."""
         return {"centroid": self.centroid.tolist(), "rotation": self.rotation.tolist(), "scale": self.scale,
                 "z_shift": self.z_shift}
 

@@ -121,6 +121,7 @@ class A2Params:
         check_int("max_new_tokens", self.max_new_tokens, lo=1)
 
     def to_dict(self) -> dict:
+        """The settings as a plain dict (checkpoints store it)."""
         return asdict(self)
 
 
@@ -179,6 +180,7 @@ class A2Model(nn.Module):
         self.encoder = PointEncoder(p.hidden) if p.use_condition else None
 
     def embed(self, tokens, cond=None):
+        """Input embeddings: the condition tokens (when the model has them) before the token embeddings."""
         e = self.opt.get_input_embeddings()(tokens)
         if self.encoder is None:
             return e
@@ -191,6 +193,7 @@ class A2Model(nn.Module):
 
 
 def n_parameters(model) -> int:
+    """The number of trainable numbers of a torch module."""
     return sum(x.numel() for x in model.parameters())
 
 
@@ -370,6 +373,7 @@ class GrammarState:
         self.strip = 0   # complete vertices in the current strip
 
     def allowed(self, vocab: int, eos_ok: bool) -> np.ndarray:
+        """The boolean mask of tokens the grammar allows next (EOS only when ``eos_ok``)."""
         ok = np.zeros(vocab, bool)
         ok[T.OFFSET:self.sep] = True
         if self.coords == 0 and self.strip >= 3:
@@ -378,6 +382,7 @@ class GrammarState:
         return ok
 
     def push(self, tok: int):
+        """Advance the state by one emitted token."""
         if tok == self.sep:
             self.strip = 0
         elif tok >= T.OFFSET:

@@ -50,7 +50,7 @@ def separator(resolution: int) -> int:
 
 
 def quantize(vertices, resolution: int = 256) -> np.ndarray:
-    """Coordinates in ``[-0.5, 0.5]`` to integer levels ``0 .. resolution - 1`` (MeshAnything V2's rule)."""
+    """Coordinates in ``[-0.5, 0.5]`` to integer levels from 0 to ``resolution - 1`` (MeshAnything V2's rule)."""
     check_int("resolution", resolution, lo=2)
     v = np.asarray(vertices, float)
     if v.ndim != 2 or v.shape[1] != 3:
@@ -183,6 +183,7 @@ class Tokenized:
 
     @property
     def tokens_per_face(self) -> float:
+        """Sequence length per face."""
         return len(self.tokens) / max(1, len(self.faces))
 
     @property
