@@ -84,14 +84,18 @@ def main():
     toks = [T.tokenize(v, f, 256) for v, f in sacs]
     t_ours = time.perf_counter() - t
     t = time.perf_counter()
-    for tk in toks[:5]:
+    for tk in toks:
+        T.strips(tk.faces)
+    t_strips = time.perf_counter() - t
+    t = time.perf_counter()
+    for tk in toks:
         brute_force_strips(tk.faces)
-    t_naive = (time.perf_counter() - t) * len(toks) / 5
+    t_naive = time.perf_counter() - t
     ratio = np.mean([tk.ratio_to_naive for tk in toks])
     print(f"AMT tokenize {len(toks)} raw sacs ({nf:,} faces): {1e3 * t_ours:.0f} ms "
-          f"({1e6 * t_ours / nf:.1f} us per face); the literal strip search (first 5, scaled): "
-          f"{1e3 * t_naive:.0f} ms, x{t_naive / t_ours:.0f}; tokens per face {9 * ratio:.2f} "
-          f"({100 * ratio:.0f} % of the naive 9)")
+          f"({1e6 * t_ours / nf:.1f} us per face; the strip walk {1e3 * t_strips:.0f} ms of it); the literal "
+          f"strip search (a linear scan of the unvisited faces per step): {1e3 * t_naive:.0f} ms, "
+          f"x{t_naive / t_strips:.0f} the strip walk; tokens per face {9 * ratio:.2f} ({100 * ratio:.0f} % of the naive 9)")
     lens = [len(D.sequence(c, p.resolution)[0]) for c in cases]
     print(f"sequence (BOS, prefix, separator, sac, EOS): median {np.median(lens):.0f} tokens, max {max(lens)}")
 
@@ -125,7 +129,7 @@ def main():
     t = time.perf_counter()
     hf_decode(model, cases[0], 100, cache=False)
     t_nocache = (time.perf_counter() - t) * n / 100
-    print(f"decode {n} tokens after a {len(D.sequence(cases[0])[0]) - 0:.0f}-token case's prefix: "
+    print(f"decode {n} tokens after the condition and a {D.sequence(cases[0])[1]}-token prefix: "
           f"{r['tokens_per_second']:,.0f} tokens/s with the KV decoder ({r['seconds']:.2f} s); transformers' cached "
           f"forward {n / t_hf:,.0f} tokens/s (x{t_hf / r['seconds']:.1f} slower); no cache (first 100, scaled) "
           f"{n / t_nocache:,.0f} tokens/s (x{t_nocache / r['seconds']:.0f} slower)")

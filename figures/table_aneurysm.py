@@ -1,8 +1,8 @@
 """``make tables``: the paper's Tables "Quantitative comparison of SynVA-A1 and SynVA-A2" and
 "Comparison of SynVA-A2 training configurations" at CPU scale.
 
-Run: python -m figures.table_aneurysm [--n-p1 220] [--n-p1-test 20] [--seeds 2] [--a2-epochs 20]
-     [--a2-ft-epochs 12] [--workers 2]
+Run: python -m figures.table_aneurysm [--n-p1 220] [--n-p1-test 20] [--seeds 2] [--a2-epochs 40]
+     [--a2-ft-epochs 20] [--workers 2]
 
 - Held-out ostia: ``--n-p1-test`` SynVA-P1 samples (a split of ``--n-p1`` generated ones) and the 20
   real IntrA test cases of ``data_fetch/splits/intra_annotated.json``; every method is conditioned on
@@ -274,8 +274,8 @@ def main():
               **{"n-p1": (int, 220, "SynVA-P1 samples generated (train + test)"),
                  "n-p1-test": (int, 20, "held-out SynVA-P1 ostia"),
                  "seeds": (int, 2, "seeds of every trained method"),
-                 "a2-epochs": (int, 20, "A2 synthetic training epochs"),
-                 "a2-ft-epochs": (int, 12, "A2 real fine-tuning epochs"),
+                 "a2-epochs": (int, 40, "A2 synthetic training epochs"),
+                 "a2-ft-epochs": (int, 20, "A2 real fine-tuning epochs"),
                  "workers": (int, 2, "runs side by side (one thread each)"),
                  "work": (str, str(HERE.parent / "out" / "aneurysm"), "work folder (resumable)"),
                  "real": (str, str(REAL), "IntrA folder with annotated/obj and annotated/ad")})
