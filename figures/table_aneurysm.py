@@ -231,7 +231,7 @@ def summarise(results: list):
     return pd.concat(out, ignore_index=True), df
 
 
-def write(table, cases, tables: Path, header: list) -> Path:
+def write(table, cases, tables: Path, header: list, runs: list) -> Path:
     from synva_lite.sac_eval import SAC_PARAMETERS
 
     order = list(METHODS.values())
@@ -262,6 +262,19 @@ def write(table, cases, tables: Path, header: list) -> Path:
             else:
                 md.append("| cases (all seeds) | " + " | ".join(str(int(r.n)) for _, r in t.iterrows())
                           + (" | 100 | 66 | 66 |" if domain == "real" else " |"))
+    md += ["", "### The training runs", "",
+           "| run | train / validation cases | best epoch | validation loss (nats per sac token) | minutes |",
+           "|---|---|---|---|---|"]
+    for r in runs:
+        i = r["info"]
+        if "val_loss" in i:
+            md.append(f"| {i['name']} | {i['train_cases']} / {i['val_cases']} | {i['best_epoch'] + 1} | "
+                      f"{i['val_loss']:.3f} | {i['seconds'] / 60:.1f} |")
+    a2 = cases[cases.kind.str.startswith("a2") & ~cases.success]
+    if len(a2):
+        reasons = a2.error.str.replace(r"\d+(\.\d+)?", "N", regex=True).str.slice(0, 70).value_counts()
+        md += ["", f"Why SynVA-A2's {len(a2)} failed sacs were rejected (numbers replaced by N):", ""]
+        md += [f"- {n} x `{why}`" for why, n in reasons.items()]
     tables.mkdir(parents=True, exist_ok=True)
     (tables / "aneurysm.md").write_text("\n".join(md) + "\n")
     table.to_csv(tables / "aneurysm.csv", index=False, float_format="%.5f")
@@ -329,7 +342,7 @@ def main():
         "- Mean ± standard deviation over the successes of every seed, in the normalised units of the sample "
         "format (the segment fills [-1, 1]); the paper's columns are its real-data values.",
     ]
-    path = write(table, cases, Path(a.out) / "tables", header)
+    path = write(table, cases, Path(a.out) / "tables", header, results)
     print(path.read_text())
 
 
