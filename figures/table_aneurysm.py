@@ -290,6 +290,7 @@ def main():
                  "a2-epochs": (int, 40, "A2 synthetic training epochs"),
                  "a2-ft-epochs": (int, 20, "A2 real fine-tuning epochs"),
                  "workers": (int, 2, "runs side by side (one thread each)"),
+                 "finished-only": (int, 0, "1: write the table from the runs finished so far, start none"),
                  "work": (str, str(HERE.parent / "out" / "aneurysm"), "work folder (resumable)"),
                  "real": (str, str(REAL), "IntrA folder with annotated/obj and annotated/ad")})
     from data_fetch import convert
@@ -308,7 +309,12 @@ def main():
     ctx = {"work": str(work), "real": str(real), "p1": str(p1), "split": str(SPLIT), "n_p1_test": a.n_p1_test,
            "seeds": a.seeds, "a2_epochs": a.a2_epochs, "a2_ft_epochs": a.a2_ft_epochs}
     t1 = time.perf_counter()
-    results = run_all(ctx, a.workers)
+    if a.finished_only:
+        runs_dir = work / "runs"
+        results = [json.loads((runs_dir / f"{j['name']}.json").read_text()) for j in jobs(a.seeds)
+                   if (runs_dir / f"{j['name']}.json").is_file()]
+    else:
+        results = run_all(ctx, a.workers)
     t_runs = time.perf_counter() - t1
     table, cases = summarise(results)
     from synva_lite.a2 import A2Params
@@ -324,7 +330,9 @@ def main():
         "",
         f"- `{cmd}`: {(time.perf_counter() - t0) / 60:.1f} min on 2 cores (data {t_data / 60:.1f} min; "
         f"{len(results)} runs {t_runs / 60:.1f} min, {a.workers} side by side, one thread each). Finished runs "
-        "are reused, so the minutes count only this call.",
+        "are reused, so the minutes count only this call"
+        + (f"; written from the {len(results)} of {len(jobs(a.seeds))} runs finished so far." if a.finished_only
+           else "."),
         f"- Held out: {a.n_p1_test} SynVA-P1 ostia and the 20 real IntrA test ostia of "
         "`data_fetch/splits/intra_annotated.json` (paper: 100 real). Every method gets the true ostium and "
         "vessel; a success is a sac that stitches into a sample passing `validate()`.",
