@@ -263,13 +263,16 @@ def write(table, cases, tables: Path, header: list, runs: list) -> Path:
                 md.append("| cases (all seeds) | " + " | ".join(str(int(r.n)) for _, r in t.iterrows())
                           + (" | 100 | 66 | 66 |" if domain == "real" else " |"))
     md += ["", "### The training runs", "",
-           "| run | train / validation cases | best epoch | validation loss (nats per sac token) | minutes |",
+           "| run | train / validation cases | best epoch | validation loss (nats per sac token) | minutes (training and evaluation) |",
            "|---|---|---|---|---|"]
     for r in runs:
         i = r["info"]
         if "val_loss" in i:
             md.append(f"| {i['name']} | {i['train_cases']} / {i['val_cases']} | {i['best_epoch'] + 1} | "
                       f"{i['val_loss']:.3f} | {i['seconds'] / 60:.1f} |")
+        else:
+            md.append(f"| {i['name']} | – | – | – | {i['seconds'] / 60:.1f} |")
+    md.append(f"| all runs (one thread each) | | | | {sum(r['info']['seconds'] for r in runs) / 60:.1f} |")
     a2 = cases[cases.kind.str.startswith("a2") & ~cases.success]
     if len(a2):
         reasons = a2.error.str.replace(r"\d+(\.\d+)?", "N", regex=True).str.slice(0, 70).value_counts()
