@@ -222,11 +222,15 @@ def summarise(results: list):
     out = []
     for domain in ("real", "p1"):
         d = df[df.domain == domain]
-        common = set.intersection(*[set(c for (m, dm, c), ok in per_case_ok.items() if ok and m == k and dm == domain)
-                                    for k in keys])
-        for subset, name in ((None, "all"), (common, "common")):
+
+        def both(ks):
+            return set.intersection(*[set(c for (m, dm, c), ok in per_case_ok.items() if ok and m == k and dm == domain)
+                                      for k in ks])
+
+        common, common2 = both(keys), both(keys[::2])
+        for subset, name, n in ((None, "all", 0), (common, "common", len(common)), (common2, "common_a1_p1", len(common2))):
             t = E.summarise(d.to_dict("records"), subset=subset)
-            t["domain"], t["subset"], t["common_cases"] = domain, name, len(common)
+            t["domain"], t["subset"], t["common_cases"] = domain, name, n
             out.append(t.reset_index().rename(columns={"index": "method"}))
     return pd.concat(out, ignore_index=True), df
 
@@ -237,14 +241,17 @@ def write(table, cases, tables: Path, header: list, runs: list) -> Path:
     order = list(METHODS.values())
     md = list(header)
     for domain, title in (("real", "real IntrA test cases"), ("p1", "SynVA-P1 test cases")):
-        for subset in ("all", "common"):
+        for subset in ("all", "common", "common_a1_p1"):
             t = table[(table.domain == domain) & (table.subset == subset)].set_index("method")
             t = t.loc[[m for m in order if m in t.index]]
             if subset == "all":
                 head = f"### {title}: every success of each method"
-            else:
+            elif subset == "common":
                 head = (f"### {title}: the {int(t.common_cases.iloc[0])} cases where SynVA-P1, SynVA-A1 (syn + real) "
                         "and SynVA-A2 (syn + real) all succeeded")
+            else:
+                head = (f"### {title}: the {int(t.common_cases.iloc[0])} cases where SynVA-P1 and SynVA-A1 "
+                        "(syn + real) both succeeded")
             md += ["", head, "", "| Mean absolute difference | " + " | ".join(t.index) +
                    (" | paper A1 (N=100) | paper A1 (n=66) | paper A2 (n=66) |" if domain == "real" else " |"),
                    "|---|" + "---|" * (len(t) + (3 if domain == "real" else 0))]
