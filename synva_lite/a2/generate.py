@@ -78,6 +78,8 @@ def postprocess(vertices, faces, case, params, *, min_faces: int = 30, max_hole:
         raise SynVAGenerationError("the decoded surface does not reach the ostium")
     best = int(np.bincount(comp[near], minlength=k).argmax())
     keep = comp[f[:, 0]] == best
+    if keep.sum() < min_faces:
+        raise SynVAGenerationError(f"the piece at the ostium has {int(keep.sum())} faces (< {min_faces})")
     v, f = largest_piece(v, f[keep])
     m = trimesh.Trimesh(v, f, process=False)
     trimesh.repair.fix_winding(m)
