@@ -53,17 +53,13 @@ class HeldOutCase:
     @classmethod
     def from_sample(cls, sample, case_id: str = "") -> "HeldOutCase":
         """The held-out ostium of a labeled sample with an aneurysm (its stored ring and normal)."""
-        from .sample import extract_submesh, submeshes
+        from .sample import split_at_ostium
 
         ring = np.asarray(sample.ostium.get("ring", []), np.int64)
         if len(ring) < 3:
             raise SynVAInputError("sample: no ostium ring (a healthy sample cannot be a held-out ostium)")
-        vmask, amask = submeshes(sample.faces, sample.labels)
-        vv, vf, vids = extract_submesh(sample.vertices, sample.faces, vmask)
-        sv, sf, _ = extract_submesh(sample.vertices, sample.faces, amask)
-        where = np.full(len(sample.vertices), -1, np.int64)
-        where[vids] = np.arange(len(vids))
-        return cls(vv, vf, where[ring], np.asarray(sample.ostium["normal"], float), sv, sf, case_id)
+        vv, vf, vring, sv, sf = split_at_ostium(sample.vertices, sample.faces, sample.labels, ring)
+        return cls(vv, vf, vring, np.asarray(sample.ostium["normal"], float), sv, sf, case_id)
 
     def edit_ostium(self, surface=None):
         """The ostium as editing describes it (centroid, normal, contour radius, local radius).

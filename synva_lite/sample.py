@@ -92,6 +92,22 @@ def extract_submesh(vertices, faces, face_mask):
     return np.asarray(vertices)[ids], remap[f], ids
 
 
+def split_at_ostium(vertices, faces, labels, ring):
+    """The vessel part, the ring as ids into it, and the aneurysm part of a labeled mesh.
+
+    Returns ``(vessel_vertices, vessel_faces, ring_in_vessel, sac_vertices, sac_faces)``.
+    """
+    vmask, amask = submeshes(faces, labels)
+    vv, vf, vids = extract_submesh(vertices, faces, vmask)
+    sv, sf, _ = extract_submesh(vertices, faces, amask)
+    where = np.full(len(vertices), -1, np.int64)
+    where[vids] = np.arange(len(vids))
+    r = where[np.asarray(ring, np.int64)]
+    if (r < 0).any():
+        raise SynVAInputError("ostium ring vertices are missing from the vessel part")
+    return vv, vf, r, sv, sf
+
+
 def normalize(vertices):
     """Centre the bounding box and scale its largest half-extent to 1.
 

@@ -21,7 +21,7 @@ import numpy as np
 
 from ..errors import SynVAInputError
 from ..geometry.topology import boundary_loops
-from ..sample import extract_submesh, submeshes
+from ..sample import extract_submesh, split_at_ostium
 from . import tokenizer as T
 
 
@@ -222,17 +222,11 @@ def case_from_labeled(vertices, faces, labels, *, ring=None, normal=None, params
         raise SynVAInputError("the ostium ring has fewer than 3 vertices (healthy sample?)")
     if normal is None:
         normal = ostium_frame(v, lab, ring)[1]
-    vmask, amask = submeshes(f, lab)
-    vv, vf, vids = extract_submesh(v, f, vmask)
-    sv, sf, _ = extract_submesh(v, f, amask)
-    where = np.full(len(v), -1, np.int64)
-    where[vids] = np.arange(len(vids))
-    if (where[ring] < 0).any():
-        raise SynVAInputError("ostium ring vertices are missing from the vessel part")
+    vv, vf, vring, sv, sf = split_at_ostium(v, f, lab, ring)
     loops = boundary_loops(sf)
     if len(loops) != 1:
         raise SynVAInputError(f"the sac has {len(loops)} boundary loops (expected 1, the ostium)")
-    return case_from_parts(vv, vf, where[ring], np.asarray(normal, float), sv, sf, params=params, rng=rng,
+    return case_from_parts(vv, vf, vring, np.asarray(normal, float), sv, sf, params=params, rng=rng,
                            case_id=case_id)
 
 
