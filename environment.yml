@@ -32,8 +32,13 @@ dependencies:
       - ipykernel>=6.0
       - matplotlib>=3.7
       - dask[distributed]>=2023.1
+      - trame>=3.6
+      - trame-vtk>=2.8
+      - trame-vuetify>=2.7
+      - trame-pyvista>=0.2
       - pytest>=7.4
       - hypothesis>=6.80
       - nbval>=0.11
       - sphinx>=7.0
       - numpydoc>=1.6
+      - selenium>=4.20

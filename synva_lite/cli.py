@@ -131,6 +131,13 @@ def _cmd_edit(args):
     from .gui import OstiumEditor
 
     ed = OstiumEditor(args.mesh, radius_factor=args.radius_factor, seed=args.seed)
+    if args.web:
+        if args.vertex is not None or args.point is not None:
+            from .errors import SynVAInputError
+
+            raise SynVAInputError("--web picks the ostium in the browser: drop --vertex/--point")
+        ed.web(export_dir=args.out).serve(host=args.host, port=args.port, open_browser=args.open_browser)
+        return 0
     if args.vertex is None and args.point is None:
         ed.show(export_dir=args.out)
         return 0
@@ -338,6 +345,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--seed", type=int, default=0, help="seed of the aneurysm generator")
     p.add_argument("--out", default="edited_sample", help="output sample folder")
     p.add_argument("--png", default=None, help="also write a picture of the result")
+    p.add_argument("--web", action="store_true", help="serve the picker as a web page (trame) instead of a window")
+    p.add_argument("--host", default="127.0.0.1", help="with --web: the address to listen on")
+    p.add_argument("--port", type=int, default=8080, help="with --web: the port (0 picks a free one)")
+    p.add_argument("--open-browser", action="store_true", help="with --web: open the page in the default browser")
     p.set_defaults(func=_cmd_edit)
 
     p = sub.add_parser("fetch", help="download (or take a local archive of) aneux, intra or cmha")

@@ -5,9 +5,11 @@ One class, :class:`OstiumEditor`, holds the state and does the work; three front
 - a desktop window (``synva edit MESH`` or ``OstiumEditor(mesh).show()``): a pyvista window with
   point picking (press ``P`` or right-click over the surface), a radius slider, and the keys
   ``g`` (generate the aneurysm), ``e`` (export the sample), ``c`` (clear);
-- JupyterLab (``OstiumEditor(mesh).widget()``): ipywidgets controls (vertex id or x/y/z, radius
-  slider, buttons) around an off-screen rendering. Without a browser-side VTK backend (trame)
-  the picture is static, so the point is entered rather than clicked;
+- a web page (``synva edit MESH --web`` or ``OstiumEditor(mesh).web().serve()``) and the same page in a
+  JupyterLab cell (``app = OstiumEditor(mesh).web(); await app.ready; app.ui``): trame renders the
+  scene on the server and a click on the surface places the ostium (:mod:`synva_lite.web`);
+- JupyterLab without trame (``OstiumEditor(mesh).widget()``): ipywidgets controls (vertex id, radius
+  slider, buttons) around a static off-screen rendering, so the point is entered rather than clicked;
 - code and tests: :meth:`OstiumEditor.on_pick` is the very callback a click triggers.
 """
 
@@ -51,6 +53,7 @@ class OstiumEditor:
         self.sample = None
         self.plotter = None
         self.history: list = []
+        self.status_in_scene = True  # the web page shows the status beside the view instead
 
     # ---- the actions (what clicks, sliders and keys call) ----------------------------------------
     def on_pick(self, point, *args):
@@ -130,7 +133,8 @@ class OstiumEditor:
         else:
             pl.add_mesh(to_polydata(self.vertices, self.faces), color="#c8d2e0", smooth_shading=True, name="surface",
                         pickable=True)
-        pl.add_text(self.status(), font_size=9, color="black", name="status")
+        if self.status_in_scene:
+            pl.add_text(self.status(), font_size=9, color="black", name="status")
 
     def status(self) -> str:
         if self.ostium is None:
@@ -195,6 +199,16 @@ class OstiumEditor:
         pl = self.build_plotter(off_screen=False, export_dir=export_dir)
         pl.show()
         self.plotter = None
+
+    def web(self, export_dir="edited_sample", **kwargs):
+        """The picker as a trame web application (:class:`synva_lite.web.WebPicker`).
+
+        ``.serve(port=...)`` serves it to a browser; in JupyterLab ``await app.ready`` then ``app.ui``
+        shows it in the cell, with click-picking on the surface.
+        """
+        from .web import WebPicker
+
+        return WebPicker(self, export_dir=export_dir, **kwargs)
 
     def widget(self, export_dir="edited_sample"):
         """An ipywidgets editor for JupyterLab: vertex or point entry, radius slider, buttons, picture."""

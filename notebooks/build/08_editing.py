@@ -14,7 +14,7 @@ ostium, open the wall there and stitch an aneurysm on: SynVA's "aneurysm editing
 - how two boundary loops are stitched: resampling, KD-tree + Hungarian matching, snapping, seam smoothing;
 - how the P1 sac is cut along its intersection with the vessel, and how any generator of open
   aneurysm surfaces plugs into the same interface;
-- the ostium picker (`synva edit MESH`), driven here with a picked point.
+- the ostium picker (`synva edit MESH`, `--web` for the browser page), driven here with a picked point.
 
 **Prerequisites:** notebooks 04 and 05. **Runtime:** about 1 minute on 2 cores.""")
 code("""import os
@@ -169,6 +169,30 @@ ed.set_radius_factor(0.5)     # what the slider calls
 ed.generate()                 # key "g"
 print(ed.status())
 display(Image(ed.render("editor.png", window_size=(600, 420))))""")
+md("""## The picker in a browser and in a JupyterLab cell
+
+`synva edit vessel.ply --web --out edited` serves the same editor as a web page on 127.0.0.1 (trame,
+pyvista's web framework). The scene is rendered on the server. A click on the surface is picked
+there, at the clicked pixel, and places the ostium. The slider sets the contour radius; the buttons
+generate the aneurysm and export the sample folder. In JupyterLab the page sits under a cell, with
+the same click-picking:
+
+```python
+app = OstiumEditor(mesh).web(export_dir="edited")
+await app.ready      # starts the trame server inside the kernel's event loop
+app.ui               # the page, in the cell
+```
+
+This notebook runs under nbval without a browser, so the cell below builds the page, drives it as a
+click would (`pick_display`: a pixel of the server's view) and shows a screenshot of the page in
+headless Chromium, written by `python tools/web_picker_screenshot.py`. `tests/test_web.py` does the
+same in a real browser.""")
+code("""# NBVAL_CHECK_OUTPUT
+app = OstiumEditor((v, f), seed=seed).web(export_dir="out/web_edited")
+w, h = app.plotter.window_size
+hit = app.pick_display(w / 2, h / 2)   # what a click at the view centre does
+print("picked the vessel:", hit is not None, "| ostium placed:", app.server.state.ostium is not None)
+display(Image("images/web_picker.png", width=640))""")
 md("""## Summary
 - An ostium is one surface point plus what the local geometry says: normal, local radius, contour.
 - Stitching is loop resampling, KD-tree + Hungarian matching made cyclic, snapping and seam smoothing.
@@ -178,7 +202,8 @@ md("""## Summary
 ## Exercises
 1. Move the ostium to the bifurcation's outer wall (look for the vertex of largest curvature) and compare.
 2. Stitch the dome with `smooth_hops=0` and look at the seam.
-3. Open `OstiumEditor(sample).widget()` in JupyterLab and export a sample.""")
+3. In JupyterLab, open `app = OstiumEditor(sample).web()`, `await app.ready`, `app.ui`; click an apex
+   and export a sample.""")
 nb["cells"] = C
 nb["metadata"]["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
 nbf.write(nb, "08_editing.ipynb")

@@ -1,0 +1,354 @@
+"""The ostium picker in a web page: trame (pyvista's web framework) around one :class:`~synva_lite.gui.OstiumEditor`.
+
+``synva edit MESH --web`` serves it on 127.0.0.1; in JupyterLab the same page sits in a cell::
+
+    app = OstiumEditor("vessel.stl").web()
+    await app.ready     # starts the trame server inside the kernel's event loop
+    app.ui              # the page, in an iframe under the cell
+
+The scene is rendered on the server (a trame ``VtkRemoteView`` of an off-screen pyvista plotter): the
+browser sends mouse events and receives pictures, so nothing but a browser is needed on the client.
+A click on the surface is picked on the server with VTK's cell picker at the clicked pixel, then
+goes to :meth:`OstiumEditor.on_pick` as a desktop pick would; dragging turns the camera. A slider sets
+the contour radius, and buttons generate the aneurysm, export the sample folder, clear and reset
+the view. Every state change is also in ``app.server.state`` (``status``, ``last_pick``, ``exported``),
+which is what the browser test reads.
+"""
+
+from __future__ import annotations
+
+import logging
+from pathlib import Path
+
+import numpy as np
+
+from .errors import SynVAError, SynVAInputError
+
+log = logging.getLogger(__name__)
+
+
+def _camera(pl) -> dict:
+    c = pl.camera
+    return {"position": [float(x) for x in c.position], "focal_point": [float(x) for x in c.focal_point],
+            "view_up": [float(x) for x in c.up], "view_angle": float(c.view_angle),
+            "parallel": bool(c.GetParallelProjection())}
+
+
+class WebPicker:
+    """A trame application that drives an :class:`~synva_lite.gui.OstiumEditor` from a browser.
+
+    Parameters
+    ----------
+    editor : OstiumEditor
+        The editor whose state the page shows and changes.
+    export_dir : str or path
+        Where the Export button saves the sample folder (replaced atomically on each export).
+    server : trame server, str or None
+        A trame server or its name; None makes a new one, so that several pickers can live in one
+        Jupyter kernel.
+    window_size : (int, int)
+        Initial size of the server-side render window in pixels; the page resizes it to the view.
+    """
+
+    def __init__(self, editor, *, export_dir="edited_sample", server=None, window_size=(900, 640)):
+        from trame.app import get_server
+        from trame_pyvista.widgets import PyVistaRemoteView  # noqa: F401  (fails early when trame is missing)
+
+        from .render import _pv
+
+        pv = _pv()
+        self.editor = editor
+        self.export_dir = Path(export_dir)
+        self._picks = 0
+        if server is None:
+            server = f"synva_picker_{id(self)}"
+        self.server = get_server(server, client_type="vue3")
+        self.plotter = pv.Plotter(off_screen=True, window_size=list(window_size))
+        self.plotter.set_background("white")
+        editor.plotter = self.plotter  # the editor's actions redraw this scene
+        editor.status_in_scene = False
+        editor._add_actors(self.plotter)
+        self._reset_view()
+        st = self.server.state
+        st.setdefault("radius_factor", float(editor.radius_factor))
+        st.update({"status": editor.status(), "last_pick": None, "exported": None, "error": "",
+                   "aneurysm_vertices": 0, "valid": None, "ostium": None, "actions": 0})
+        st.change("radius_factor")(self._on_radius)
+        self.ui = self._build_ui()
+
+    # ---- actions -----------------------------------------------------------------------------------
+    def _reset_view(self):
+        from .render import look
+
+        look(self.plotter, self.editor._view())
+
+    def _push(self, error: str = ""):
+        st, ed = self.server.state, self.editor
+        st.status = ed.status()
+        st.error = error
+        st.actions = int(st.actions or 0) + 1
+        o = ed.ostium
+        st.ostium = None if o is None else {
+            "vertex": int(o.vertex), "centroid": [float(x) for x in o.centroid], "radius": float(o.radius),
+            "local_radius": float(o.local_radius), "edge_length": float(o.edge_length)}
+        if ed.sample is not None:
+            rep = ed.sample.validate()
+            st.aneurysm_vertices, st.valid = int(rep["label_counts"]["1"]), bool(rep["ok"])
+        else:
+            st.aneurysm_vertices, st.valid = 0, None
+        self.view.update()
+
+    def _guard(self, fn, *args):
+        try:
+            fn(*args)
+        except (SynVAError, ValueError) as exc:  # a clear message on the page, the server goes on
+            log.warning("picker: %s", exc)
+            self._push(f"{type(exc).__name__}: {exc}")
+            return False
+        self._push()
+        return True
+
+    def pick_display(self, x: float, y: float, size=None):
+        """Place the ostium at the surface under display pixel (x, y) (VTK convention: origin bottom left).
+
+        ``size`` is the browser canvas size the coordinates refer to; they are rescaled to the render
+        window's size. Returns the picked world point, or None when the pixel shows no surface.
+        """
+        import vtk
+
+        w, h = self.plotter.window_size
+        if size is not None and size[0] and size[1]:
+            x, y = x * w / float(size[0]), y * h / float(size[1])
+        camera = _camera(self.plotter)
+        picker = vtk.vtkCellPicker()
+        picker.SetTolerance(1e-4)
+        picker.Pick(float(x), float(y), 0.0, self.plotter.renderer)
+        actor = picker.GetActor()
+        surface = self.plotter.actors.get("surface")
+        hit = picker.GetCellId() >= 0 and actor is not None and (surface is None or actor is surface)
+        point = [float(v) for v in picker.GetPickPosition()] if hit else None
+        self._picks += 1
+        self.server.state.last_pick = {"n": self._picks, "display": [float(x), float(y)], "window": [int(w), int(h)],
+                                       "camera": camera, "point": point}
+        if point is None:
+            self._push("no vessel surface under that point: click on the vessel")
+            return None
+        self._guard(self.editor.on_pick, np.asarray(point))
+        return point
+
+    def _on_click(self, event):
+        if not event or "position" not in event:
+            return
+        p = event["position"]
+        self.pick_display(float(p["x"]), float(p["y"]), event.get("size"))
+
+    def _on_radius(self, radius_factor, **_):
+        if radius_factor is None or abs(float(radius_factor) - self.editor.radius_factor) < 1e-12:
+            return
+        self._guard(self.editor.set_radius_factor, float(radius_factor))
+
+    def generate(self):
+        """The Generate button."""
+        self._guard(self.editor.generate)
+
+    def export(self):
+        """The Export button: save the sample folder and record its path in the state."""
+        def run():
+            self.server.state.exported = str(self.editor.export(self.export_dir))
+        self._guard(run)
+
+    def clear(self):
+        """The Clear button."""
+        self._guard(self.editor.clear)
+
+    def reset_view(self):
+        """The Reset view button."""
+        self._reset_view()
+        self._push()
+
+    # ---- page --------------------------------------------------------------------------------------
+    def _build_ui(self):
+        from trame.ui.vuetify3 import SinglePageLayout
+        from trame.widgets import html
+        from trame.widgets import vuetify3 as v3
+        from trame_pyvista.widgets import PyVistaRemoteView
+
+        with SinglePageLayout(self.server) as layout:
+            layout.title.set_text("synva_lite ostium picker")
+            with layout.toolbar:
+                v3.VSpacer()
+                html.Span("contour radius / local radius: {{ Number(radius_factor).toFixed(2) }}",
+                          classes="text-body-2 mr-3")
+                v3.VSlider(v_model=("radius_factor", float(self.editor.radius_factor)), min=0.2, max=1.2, step=0.05,
+                           hide_details=True, density="compact", style="max-width: 240px;", id="radius")
+                v3.VBtn("Generate", click=self.generate, id="generate", color="primary", classes="mx-1")
+                v3.VBtn("Export", click=self.export, id="export", classes="mx-1")
+                v3.VBtn("Clear", click=self.clear, id="clear", classes="mx-1")
+                v3.VBtn("Reset view", click=self.reset_view, id="reset", classes="mx-1")
+            with layout.content:
+                with v3.VContainer(fluid=True, classes="pa-0 fill-height", style="position: relative;"):
+                    self.view = PyVistaRemoteView(self.plotter, picking_modes=("picking_modes", ["click"]),
+                                                  click=(self._on_click, "[$event]"), interactive_ratio=1,
+                                                  still_ratio=1, id="view")
+                    # machine-readable state for scripts and the browser test
+                    html.Pre("{{ JSON.stringify({actions, last_pick, ostium, exported, valid, aneurysm_vertices, error}) }}",
+                             id="state", style="display: none;")
+                    html.Div("{{ status }}", id="status",
+                             style="position: absolute; left: 12px; bottom: 12px; white-space: pre; "
+                                   "background: rgba(255,255,255,0.8); padding: 4px 8px; font: 13px monospace;")
+                    html.Div("{{ error }}", id="error", v_show="error",
+                             style="position: absolute; left: 12px; top: 12px; color: #b00020; "
+                                   "background: rgba(255,255,255,0.9); padding: 4px 8px;")
+                    html.Div("{{ exported ? 'saved ' + exported : '' }}", id="exported",
+                             style="position: absolute; right: 12px; bottom: 12px; font: 13px monospace;")
+        return layout
+
+    # ---- running -----------------------------------------------------------------------------------
+    @property
+    def ready(self):
+        """Start the server inside a running event loop (JupyterLab) and return its readiness future."""
+        return self.ui.ready
+
+    def serve(self, *, host: str = "127.0.0.1", port: int = 8080, open_browser: bool = False):
+        """Serve the page until interrupted (blocking); ``port=0`` picks a free port."""
+        if not isinstance(port, int) or not 0 <= port < 65536:
+            raise SynVAInputError(f"port must be an integer in [0, 65535], got {port!r}")
+        print(f"synva picker: http://{host}:{port or '<free port>'}/  (Ctrl+C stops it; exports go to "
+              f"{self.export_dir})", flush=True)
+        self.server.start(host=host, port=port, open_browser=open_browser, show_connection_info=True)
+
+
+def headless_chromium(*, window_size=(1200, 900)):
+    """A selenium driver of headless Chromium (Debian's ``chromium`` and ``chromium-driver`` packages).
+
+    Raises
+    ------
+    SynVAInputError
+        When selenium, the browser or its driver is missing, naming what to install.
+    """
+    import shutil
+
+    try:
+        from selenium import webdriver
+        from selenium.webdriver.chrome.options import Options
+        from selenium.webdriver.chrome.service import Service
+    except ImportError as exc:
+        raise SynVAInputError("selenium is not installed: pip install selenium") from exc
+    binary = next((b for b in ("chromium", "chromium-browser", "google-chrome") if shutil.which(b)), None)
+    driver = shutil.which("chromedriver")
+    if binary is None or driver is None:
+        raise SynVAInputError("no headless browser: install Chromium and its driver (Debian: apt-get install "
+                              "chromium chromium-driver)")
+    opts = Options()
+    opts.binary_location = shutil.which(binary)
+    for a in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
+              f"--window-size={int(window_size[0])},{int(window_size[1])}", "--force-device-scale-factor=1"):
+        opts.add_argument(a)
+    return webdriver.Chrome(service=Service(driver), options=opts)
+
+
+class PickerPage:
+    """Drive a served picker page in a browser: read its state, click a pixel of the view, press buttons.
+
+    Parameters
+    ----------
+    url : str
+        The page (``http://127.0.0.1:PORT/``).
+    driver : selenium WebDriver or None
+        None starts :func:`headless_chromium`; :meth:`close` quits it.
+    timeout : float
+        Seconds to wait for the page, a pick or a button's effect.
+    """
+
+    def __init__(self, url: str, driver=None, *, timeout: float = 60.0):
+        from selenium.webdriver.common.by import By
+        from selenium.webdriver.support.ui import WebDriverWait
+
+        self._by, self.timeout = By, float(timeout)
+        self._own = driver is None
+        self.driver = headless_chromium() if driver is None else driver
+        self.driver.get(url)
+        self._wait_image(None)
+
+    def _image(self):
+        return self.driver.execute_script(
+            "const i = document.querySelector('#view img');"
+            "return i && i.complete && i.naturalWidth > 0 ? i.src : null;")
+
+    def _wait_image(self, before):
+        """Wait until the view shows a picture other than ``before`` (None: any picture)."""
+        from selenium.webdriver.support.ui import WebDriverWait
+
+        WebDriverWait(self.driver, self.timeout).until(lambda d: (self._image() or before) != before)
+
+    def state(self) -> dict:
+        """The page's machine-readable state.
+
+        Keys: ``actions`` (a counter of handled events), ``last_pick``, ``ostium``, ``exported``, ``valid``,
+        ``aneurysm_vertices``, ``error``.
+        """
+        import json
+
+        txt = self.driver.execute_script("return document.getElementById('state').textContent")
+        return json.loads(txt)
+
+    def text(self, element_id: str) -> str:
+        """The text of the element with this id (``status``, ``error``, ``exported``)."""
+        return self.driver.execute_script(f"return document.getElementById('{element_id}').textContent").strip()
+
+    def view_rect(self):
+        """The view's (left, top, width, height) in CSS pixels."""
+        return tuple(self.driver.execute_script(
+            "const b = document.getElementById('view').getBoundingClientRect(); return [b.left, b.top, b.width, b.height];"))
+
+    def click_view(self, x: int, y: int) -> dict:
+        """Click the view at (x, y) CSS pixels from its top-left corner; returns the new ``last_pick``."""
+        from selenium.webdriver.common.action_chains import ActionChains
+        from selenium.webdriver.support.ui import WebDriverWait
+
+        el = self.driver.find_element(self._by.ID, "view")
+        _, _, w, h = self.view_rect()
+        before, img = self.state()["last_pick"], self._image()
+        # selenium offsets count from the element's centre, in whole pixels
+        ActionChains(self.driver).move_to_element_with_offset(el, int(x - w // 2), int(y - h // 2)).click().perform()
+        WebDriverWait(self.driver, self.timeout).until(lambda d: self.state()["last_pick"] != before)
+        if self.state()["last_pick"]["point"] is not None:
+            self._wait_image(img)
+        return self.state()["last_pick"]
+
+    def press(self, button_id: str, until=None) -> dict:
+        """Press a toolbar button (generate, export, clear, reset) and wait for the server to handle it.
+
+        Then, unless the page reports an error, wait until ``until(state)`` holds and a new picture arrives.
+        """
+        from selenium.webdriver.support.ui import WebDriverWait
+
+        img, n = self._image(), self.state()["actions"]
+        self.driver.find_element(self._by.ID, button_id).click()
+        WebDriverWait(self.driver, self.timeout).until(lambda d: self.state()["actions"] > n)
+        st = self.state()
+        if until is not None and not st["error"]:
+            WebDriverWait(self.driver, self.timeout).until(lambda d: until(self.state()))
+        if not st["error"] and button_id not in ("export", "reset"):
+            self._wait_image(img)
+        return self.state()
+
+    def screenshot(self, path=None):
+        """The page as a PNG file (path) or as an (H, W, 3) uint8 array."""
+        png = self.driver.get_screenshot_as_png()
+        if path is not None:
+            Path(path).write_bytes(png)
+            return str(path)
+        import io
+
+        from PIL import Image
+
+        return np.asarray(Image.open(io.BytesIO(png)).convert("RGB"))
+
+    def close(self):
+        """Quit the browser when this page started it."""
+        if self._own:
+            self.driver.quit()
+
+
+__all__ = ["WebPicker", "PickerPage", "headless_chromium"]
