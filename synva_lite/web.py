@@ -262,7 +262,6 @@ class PickerPage:
 
     def __init__(self, url: str, driver=None, *, timeout: float = 60.0):
         from selenium.webdriver.common.by import By
-        from selenium.webdriver.support.ui import WebDriverWait
 
         self._by, self.timeout = By, float(timeout)
         self._own = driver is None
