@@ -24,7 +24,20 @@ _PLY_NAMES.update({"float64": np.dtype("<f8"), "float32": np.dtype("<f4"), "uint
 
 
 def write_bytes_atomic(path, data: bytes) -> Path:
-    """Write ``data`` to ``path`` through a temporary file and an atomic rename."""
+    """Write ``data`` to ``path`` through a temporary file and an atomic rename.
+
+    A reader never sees a half-written file, and an existing file is replaced only once the new
+    bytes are complete on disk.
+
+    Parameters
+    ----------
+    path : str or Path
+    data : bytes
+
+    Returns
+    -------
+    Path
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
@@ -40,7 +53,18 @@ def write_bytes_atomic(path, data: bytes) -> Path:
 
 
 def json_bytes(obj) -> bytes:
-    """Deterministic JSON (sorted keys, NumPy scalars and arrays as numbers and lists)."""
+    """Deterministic JSON (sorted keys, NumPy scalars and arrays as numbers and lists).
+
+    Parameters
+    ----------
+    obj : JSON-like
+        Dicts, lists, numbers, strings, NumPy scalars and arrays.
+
+    Returns
+    -------
+    bytes
+        UTF-8, indented by 2, with a final newline.
+    """
     return (json.dumps(obj, indent=2, sort_keys=True, default=_json_default) + "\n").encode()
 
 
@@ -57,7 +81,16 @@ def _json_default(o):
 
 
 def npy_bytes(arr) -> bytes:
-    """The bytes of ``arr`` in NumPy's ``.npy`` format (no pickles)."""
+    """The bytes of ``arr`` in NumPy's ``.npy`` format (no pickles).
+
+    Parameters
+    ----------
+    arr : array_like
+
+    Returns
+    -------
+    bytes
+    """
     import io
 
     buf = io.BytesIO()
@@ -66,8 +99,25 @@ def npy_bytes(arr) -> bytes:
 
 
 def ply_bytes(vertices, faces=None, *, normals=None, colors=None, scalars=None) -> bytes:
-    """Binary PLY: float64 ``x y z``, optional ``nx ny nz``, ``red green blue`` (uchar), named
-    scalars (dict name -> array), and optional triangle faces (``vertex_indices``, int32)."""
+    """A binary little-endian PLY file's bytes.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+        Written as float64 ``x y z``.
+    faces : (m, 3) int, optional
+        Triangles (``vertex_indices``, int32); None for a point cloud.
+    normals : (n, 3) float, optional
+        ``nx ny nz`` (float64).
+    colors : (n, 3) uint8, optional
+        ``red green blue``.
+    scalars : dict of str to (n,) array, optional
+        Extra per-vertex properties, in their own dtypes.
+
+    Returns
+    -------
+    bytes
+    """
     v = np.asarray(vertices, dtype="<f8")
     cols = [("x", v[:, 0]), ("y", v[:, 1]), ("z", v[:, 2])]
     if normals is not None:
@@ -99,15 +149,40 @@ def ply_bytes(vertices, faces=None, *, normals=None, colors=None, scalars=None) 
 
 
 def write_ply_atomic(path, vertices, faces=None, **kw) -> Path:
-    """Write a binary PLY (see :func:`ply_bytes`) atomically; returns the path."""
+    """Write a binary PLY atomically.
+
+    Parameters
+    ----------
+    path : str or Path
+    vertices, faces
+        As in :func:`ply_bytes`.
+    **kw
+        ``normals``, ``colors``, ``scalars`` of :func:`ply_bytes`.
+
+    Returns
+    -------
+    Path
+    """
     return write_bytes_atomic(path, ply_bytes(vertices, faces, **kw))
 
 
 def read_ply(path) -> dict:
     """Read a PLY written by :func:`ply_bytes` (binary little endian, triangles).
 
-    Returns a dict with ``vertex`` (structured array) and ``faces`` ((m, 3) int64 or None).
-    Raises :class:`SynVAFormatError` naming the file when it is missing, truncated or foreign.
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    dict
+        ``vertex`` (a structured array of the vertex properties) and ``faces`` ((m, 3) int64, or
+        None for a point cloud).
+
+    Raises
+    ------
+    SynVAFormatError
+        Naming the file, when it is missing, truncated or not such a PLY.
     """
     path = Path(path)
     if not path.is_file():
@@ -156,7 +231,17 @@ def read_ply(path) -> dict:
 
 
 def ply_xyz(rec) -> np.ndarray:
-    """The (n, 3) float64 coordinates of a PLY vertex record array."""
+    """The coordinates of a PLY vertex record array.
+
+    Parameters
+    ----------
+    rec : structured array
+        With fields ``x``, ``y``, ``z`` (the ``vertex`` of :func:`read_ply`).
+
+    Returns
+    -------
+    (n, 3) float64
+    """
     return np.stack([rec["x"], rec["y"], rec["z"]], axis=1).astype(np.float64)
 
 

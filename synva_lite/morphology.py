@@ -56,6 +56,29 @@ class Morphology:
 
     Lengths, areas and volumes are in the units of the input coordinates; ``to_dict(scale=s)``
     adds the values for coordinates multiplied by ``s``.
+
+    Attributes
+    ----------
+    A_A, V_A : float
+        Aneurysm surface area and volume (the ostium closed by a fan from ``C_O``).
+    A_O1, A_O2 : float
+        Ostium area: the fan's, and the ring projected onto its plane.
+    D_max, H_max, W_max, H_ortho, W_ortho : float
+        Maximal diameter, height from ``C_O`` and its width, height orthogonal to the ostium
+        plane and its width.
+    N_max, N_avg : float
+        Maximal and mean neck diameter.
+    AR1, AR2 : float
+        Aspect ratios ``H_ortho / N_max`` and ``H_ortho / N_avg``.
+    A_CH, V_CH : float
+        Convex-hull area and volume.
+    EI, NSI, UI : float
+        Ellipticity, non-sphericity and undulation indices.
+    ostium_centroid, ostium_normal : (3,) float
+        ``C_O`` and the least-squares ostium plane normal, towards the aneurysm.
+    volume_fallback : bool
+        True when the surface was no disc and the hull volume stood in for ``V_A``.
+    n_aneurysm_vertices, n_ring_vertices : int
     """
 
     A_A: float
@@ -86,7 +109,19 @@ class Morphology:
         return {k: float(getattr(self, k)) for k in PARAMETERS}
 
     def scaled(self, s: float) -> dict:
-        """Parameter values for the input coordinates multiplied by ``s``."""
+        """Parameter values for the input coordinates multiplied by ``s``.
+
+        Each parameter scales with ``s`` to its dimension (lengths 1, areas 2, volumes 3, ratios 0).
+
+        Parameters
+        ----------
+        s : float
+
+        Returns
+        -------
+        dict
+            Parameter name to value.
+        """
         return {k: float(getattr(self, k)) * s ** PARAMETERS[k] for k in PARAMETERS}
 
     def to_dict(self, scale: float | None = None) -> dict:
@@ -99,7 +134,13 @@ class Morphology:
         return d
 
     def to_series(self):
-        """A pandas Series (one row of a table) of the 18 parameters and the fallback flag."""
+        """One row of a table.
+
+        Returns
+        -------
+        pandas.Series
+            The 18 parameters and ``volume_fallback``.
+        """
         import pandas as pd
 
         return pd.Series({**self.values(), "volume_fallback": self.volume_fallback})
@@ -309,6 +350,10 @@ def morphology_of_open_surface(vertices, faces) -> Morphology:
     vertices : (n, 3) float
     faces : (m, 3) int
         The aneurysm faces; their boundary (edges used once) must form the ostium loop.
+
+    Returns
+    -------
+    Morphology
     """
     v = _check_vertices(vertices)
     f = np.asarray(faces, np.int64)

@@ -45,8 +45,18 @@ FILES = ("mesh.ply", "labels.npy", "pointcloud.ply", "vessel.ply", "vessel_label
 def submeshes(faces, labels):
     """Split into the vessel part (faces with a 0 vertex) and the aneurysm part (the rest).
 
-    Returns ``(vessel_faces_mask, aneurysm_faces_mask)``. A face never holds both 0 and 1 in a
-    consistent labeling, so the two parts meet exactly at ostium (2) vertices.
+    A face never holds both 0 and 1 in a consistent labeling, so the two parts meet exactly at
+    ostium (2) vertices.
+
+    Parameters
+    ----------
+    faces : (m, 3) int
+    labels : (n,) int
+        Per-vertex labels 0 vessel / 1 aneurysm / 2 ostium.
+
+    Returns
+    -------
+    vessel_faces_mask, aneurysm_faces_mask : (m,) bool
     """
     lab = np.asarray(labels)[np.asarray(faces)]
     vessel = (lab == 0).any(axis=1)
@@ -56,8 +66,19 @@ def submeshes(faces, labels):
 def ostium_ring(faces, labels, *, min_vertices: int = 3):
     """The ordered ostium ring: the single boundary loop of the aneurysm part, all labeled 2.
 
-    Returns ``(ring, problems)``; ``ring`` is ``None`` when there are problems (no aneurysm vertex,
-    several or open loops, a loop with non-ostium vertices, fewer than ``min_vertices``).
+    Parameters
+    ----------
+    faces : (m, 3) int
+    labels : (n,) int
+    min_vertices : int
+        Fewer ring vertices than this is a problem.
+
+    Returns
+    -------
+    ring : (k,) int or None
+        Ordered vertex ids of the loop; None when there are problems (no aneurysm vertex, several
+        or open loops, a loop with non-ostium vertices, fewer than ``min_vertices``).
+    problems : list of str
 
     The ring holds exactly the ostium vertices that have a vessel neighbour on an aneurysm face.
     Other ostium vertices can exist: a human annotation may mark a few one step inside the
@@ -84,7 +105,23 @@ def ostium_ring(faces, labels, *, min_vertices: int = 3):
 
 
 def extract_submesh(vertices, faces, face_mask):
-    """Sub-mesh of the masked faces; returns ``(vertices, faces, original_vertex_ids)``."""
+    """Sub-mesh of the masked faces.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+    face_mask : (m,) bool
+
+    Returns
+    -------
+    vertices : (k, 3) float
+        The vertices the kept faces use.
+    faces : (j, 3) int
+        The kept faces, re-indexed into ``vertices``.
+    original_vertex_ids : (k,) int
+        Each kept vertex's id in the input.
+    """
     f = np.asarray(faces)[face_mask]
     ids = np.unique(f)
     remap = np.full(len(vertices), -1, np.int64)
@@ -317,12 +354,35 @@ class SynVASample:
         return bool((self.labels == 1).any())
 
     def point_cloud(self, label=None):
-        """Vertices (and normals) of the whole sample or of one class."""
+        """Vertices and normals of the whole sample or of one class.
+
+        Parameters
+        ----------
+        label : int or None
+            0, 1 or 2 for one class; None for every vertex.
+
+        Returns
+        -------
+        points, normals : (k, 3) float
+        """
         m = np.ones(len(self.labels), bool) if label is None else self.labels == label
         return self.vertices[m], self.normals[m]
 
     def submesh(self, part: str):
-        """``(vertices, faces, labels, original_ids)`` of ``"vessel"`` or ``"aneurysm"``."""
+        """One part of the sample (see :func:`submeshes`).
+
+        Parameters
+        ----------
+        part : {"vessel", "aneurysm"}
+
+        Returns
+        -------
+        vertices : (k, 3) float
+        faces : (j, 3) int
+        labels : (k,) int8
+        original_ids : (k,) int
+            Vertex ids in the whole sample.
+        """
         vmask, amask = submeshes(self.faces, self.labels)
         if part not in ("vessel", "aneurysm"):
             raise SynVAInputError(f"part must be 'vessel' or 'aneurysm', got {part!r}")
@@ -330,13 +390,31 @@ class SynVASample:
         return v, f, self.labels[ids], ids
 
     def to_physical(self, points) -> np.ndarray:
-        """Normalised coordinates -> physical units (the generator's millimetre-like units)."""
+        """Normalised coordinates to physical units (the generator's millimetre-like units).
+
+        Parameters
+        ----------
+        points : (..., 3) float
+            Points in the sample's normalised frame.
+
+        Returns
+        -------
+        (..., 3) float
+        """
         n = self.meta.get("normalization", {"center": [0, 0, 0], "scale": 1.0})
         return np.asarray(points) * float(n["scale"]) + np.asarray(n["center"])
 
     # ---- checks ------------------------------------------------------------------------------
     def validate(self) -> dict:
-        """A report: ``ok`` plus the checks (boundary loops, ostium ring, label counts, finiteness)."""
+        """Check the sample against the format's invariants.
+
+        Returns
+        -------
+        dict
+            ``ok`` (bool), ``problems`` (list of str) and the individual checks: finiteness, the
+            unit box, boundary loops against ``meta["expected_openings"]``, the ostium ring,
+            ``label_counts`` and the metadata contract (:data:`META_KEYS`).
+        """
         rep: dict = {}
         problems = []
         rep["finite"] = bool(np.all(np.isfinite(self.vertices)))
@@ -380,7 +458,13 @@ class SynVASample:
 
     # ---- disk --------------------------------------------------------------------------------
     def file_bytes(self) -> dict:
-        """The bytes of every file of the folder format (deterministic for the same sample)."""
+        """The bytes of every file of the folder format (deterministic for the same sample).
+
+        Returns
+        -------
+        dict
+            File name (:data:`FILES`) to its bytes.
+        """
         normals = self.normals
         vmask, amask = submeshes(self.faces, self.labels)
         vv, vf, vids = extract_submesh(self.vertices, self.faces, vmask)
@@ -410,6 +494,16 @@ class SynVASample:
         """Write the folder atomically: into a temporary sibling folder, then renamed into place.
 
         An existing folder at ``path`` is replaced only once the new one is complete.
+
+        Parameters
+        ----------
+        path : str or Path
+            The sample folder.
+
+        Returns
+        -------
+        Path
+            ``path``.
         """
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -453,6 +547,15 @@ def _load_npy(path: Path):
 def load_sample(path) -> SynVASample:
     """Read a sample folder written by :meth:`SynVASample.save`.
 
+    Parameters
+    ----------
+    path : str or Path
+        The sample folder.
+
+    Returns
+    -------
+    SynVASample
+
     Raises
     ------
     SynVAFormatError
@@ -491,7 +594,17 @@ def load_sample(path) -> SynVASample:
 
 
 def read_point_cloud(folder):
-    """``(points, normals, labels)`` of one sample folder, reading only ``pointcloud.ply`` (fast)."""
+    """The point cloud of one sample folder, reading only ``pointcloud.ply`` (fast).
+
+    Parameters
+    ----------
+    folder : str or Path
+
+    Returns
+    -------
+    points, normals : (n, 3) float
+    labels : (n,) int64
+    """
     rec = read_ply(Path(folder) / "pointcloud.ply")["vertex"]
     if "label" not in rec.dtype.names:
         raise SynVAFormatError(f"{Path(folder) / 'pointcloud.ply'}: no 'label' property")

@@ -121,7 +121,23 @@ def cut_plane(vertices, faces, labels, *, origin, normal, local_center, local_ra
 
     Faces with a vertex within ``local_radius`` of ``local_center`` are clipped against the plane
     (``(x - origin) . normal > 0`` is removed); other faces are left untouched. New vertices on
-    cut edges take the label of the kept end. Returns ``(vertices, faces, labels)``.
+    cut edges take the label of the kept end.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+    labels : (n,) int
+    origin, normal : (3,) float
+        The plane; the side ``normal`` points to is removed.
+    local_center : (3,) float
+    local_radius : float
+        Only faces with a vertex within this distance of ``local_center`` are cut.
+
+    Returns
+    -------
+    vertices, faces, labels
+        The cut surface.
     """
     v = np.asarray(vertices, float)
     f = np.asarray(faces, np.int64)
@@ -132,7 +148,22 @@ def cut_plane(vertices, faces, labels, *, origin, normal, local_center, local_ra
 
 
 def cut_openings(vertices, faces, labels, centerlines: Centerlines, params: AssembleParams):
-    """One opening per centerline end: plane along the end tangent, local to ``2 r`` of the end."""
+    """One opening per centerline end: a plane along the end tangent, local to ``2 r`` of the end.
+
+    Parameters
+    ----------
+    vertices, faces, labels
+        The closed labeled surface.
+    centerlines : Centerlines
+        Their ``open_ends()`` give the end point, tangent and radius of each opening.
+    params : AssembleParams
+        ``cut_offset`` (plane behind the end, in radii) and ``local_cut_radius``.
+
+    Returns
+    -------
+    vertices, faces, labels
+        The opened surface.
+    """
     v, f, lab = vertices, faces, labels
     for end, tangent, r in centerlines.open_ends():
         origin = end - params.cut_offset * r * tangent
@@ -272,6 +303,12 @@ def generate_sample(seed: int = 0, params: SampleParams | None = None, *, aneury
     tree_params : TreeParams, optional
         With ``vessel="tree"``; by default ``TreeParams(vessel=params.vessel)``.
 
+    Returns
+    -------
+    SynVASample
+        Normalised, labeled and validated; ``meta`` records the seed, parameters, draws, attempts
+        and timings.
+
     Raises
     ------
     SynVAGenerationError
@@ -368,6 +405,23 @@ def generate_sample_on(vessel, params: SampleParams | None = None, *, seed: int 
     The same stages as :func:`generate_sample` after the vessel: ostium strategy, sac, stitching,
     openings (``vessel.centerlines.open_ends()``), labels, validation, with up to
     ``params.aneurysm_attempts`` ostia. Learned vessel generators (SynVA-V1) use it.
+
+    Parameters
+    ----------
+    vessel : HealthyVessel
+    params : SampleParams, optional
+    seed : int
+        Seeds the ostium and sac draws.
+    aneurysm : bool
+        False gives a healthy sample.
+    morphology : bool
+        Compute the morphological parameters.
+    generator : str
+        Recorded as the sample's generator.
+
+    Returns
+    -------
+    SynVASample
 
     Raises
     ------

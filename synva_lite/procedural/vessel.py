@@ -31,6 +31,19 @@ class VesselParams:
 
     Override one field with :func:`synva_lite.params.override`, e.g.
     ``override(VesselParams(), **{"noise.iterations": 0})``.
+
+    Attributes
+    ----------
+    centerlines : CenterlineParams
+        The Murray's-law bifurcation draws.
+    sdf : SDFParams
+        The capsule SDF grid.
+    noise : NoiseParams
+        Simplex noise along the normals.
+    remesh : RemeshParams
+        Isotropic remeshing.
+    max_attempts : int
+        Vessel draws before giving up.
     """
 
     centerlines: CenterlineParams = CenterlineParams()
@@ -83,6 +96,17 @@ def local_radius(vertices, centerlines: Centerlines, *, softness: float = 0.5) -
 
     Weights ``exp(-(d_k - d_min) / (softness * r_parent))`` over the distances ``d_k`` to the
     branches avoid a jump of the noise amplitude where the children meet the parent.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    centerlines : Centerlines
+    softness : float
+        The blend's length scale, in parent radii.
+
+    Returns
+    -------
+    (n,) float
     """
     v = np.asarray(vertices, float)
     d = np.stack([cKDTree(p).query(v)[0] for p in centerlines.points], axis=1)
@@ -91,7 +115,17 @@ def local_radius(vertices, centerlines: Centerlines, *, softness: float = 0.5) -
 
 
 def check_closed_surface(mesh: trimesh.Trimesh) -> list[str]:
-    """Problems that make a vessel unusable (empty list when it is watertight, one genus-0 piece)."""
+    """Problems that make a vessel unusable.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+
+    Returns
+    -------
+    list of str
+        Empty when the mesh is watertight, consistently wound, one piece and genus 0.
+    """
     problems = []
     if not mesh.is_watertight:
         problems.append("not watertight")
@@ -113,8 +147,25 @@ def mesh_centerlines(centerlines: Centerlines, params: VesselParams, noise_rng, 
                      draws: dict, *, reference_radius: float | None = None) -> trimesh.Trimesh:
     """Mesh given centerlines: SDF, marching cubes, cleaning, noise, remeshing (stages timed).
 
-    ``reference_radius`` (default: the first branch's radius) sets the noise frequency and the
-    remeshing edge length; trees with thin distal branches pass a smaller one."""
+    Parameters
+    ----------
+    centerlines : Centerlines
+    params : VesselParams
+    noise_rng : numpy.random.Generator
+        Draws the noise field.
+    timings : dict
+        Seconds per stage are added to it.
+    draws : dict
+        The noise draws are recorded in it.
+    reference_radius : float, optional
+        Sets the noise frequency and the remeshing edge length (default: the first branch's
+        radius); trees with thin distal branches pass a smaller one.
+
+    Returns
+    -------
+    trimesh.Trimesh
+        Closed, outward oriented.
+    """
     t = time.perf_counter()
     grid = narrow_band_sdf(centerlines.points, centerlines.radii, params.sdf)
     timings["sdf"] = time.perf_counter() - t
