@@ -45,9 +45,9 @@ def random_wall_vertex(v, f, rng, keep_off: float):
     return int(rng.choice(cand))
 
 
-def edit(mesh, vid, seed, times):
+def edit(mesh, vid, seed, times, centerline="auto"):
     t = time.perf_counter()
-    o = E.place_ostium(mesh, vid)
+    o = E.place_ostium(mesh, vid, centerline=centerline)
     times["place_ostium"].append(time.perf_counter() - t)
     t = time.perf_counter()
     s = E.add_aneurysm(mesh, o, rng=seed)
@@ -58,28 +58,59 @@ def edit(mesh, vid, seed, times):
     return o, s
 
 
+def p1_range(vessel, draws: int):
+    """D_max over the ostium radius of P1's own bifurcation sacs on this vessel (``draws`` seeds)."""
+    from synva_lite.procedural.assemble import SampleParams, generate_sample_on
+    from synva_lite.procedural.ostium import OstiumParams
+
+    pb = SampleParams(ostium=OstiumParams(strategy="bifurcation"))
+    out = []
+    for k in range(draws):
+        try:
+            s = generate_sample_on(vessel, pb, seed=1000 + k)
+        except SynVAError:
+            continue
+        d = s.meta["aneurysm_draws"]  # radius = radius_factor x the ostium's (vessel) radius
+        out.append(s.morphology["physical"]["D_max"] * d["radius_factor"] / d["radius"])
+    return np.array(out)
+
+
 def main():
     import trimesh
 
     ap = argparse.ArgumentParser()
-    ap.add_argument("--vessels", type=int, default=10)
-    ap.add_argument("--real", type=int, default=10)
+    ap.add_argument("--vessels", type=int, default=10, help="P1 vessels (apex + random wall point each)")
+    ap.add_argument("--trees", type=int, default=0, help="procedural trees (an apex each)")
+    ap.add_argument("--real", type=int, default=10, help="IntrA healthy segments (a random wall point each)")
+    ap.add_argument("--p1-draws", type=int, default=0,
+                    help="P1's own sacs per vessel for its D_max range at the apex (0: one, the sample's)")
+    ap.add_argument("--centerline", choices=("auto", "none"), default="auto",
+                    help="local radius from the centerline (auto) or the inscribed ball alone (none)")
     a = ap.parse_args()
+    cl = None if a.centerline == "none" else "auto"
     rng = np.random.default_rng(0)
     times = {"place_ostium": [], "add_aneurysm": []}
     results, apex = [], []
-    for seed in range(a.vessels):
-        s = generate_sample(seed, strategy="bifurcation", keep_parts=True)
+    jobs = [("p1", seed) for seed in range(a.vessels)] + [("tree", seed) for seed in range(a.trees)]
+    for vkind, seed in jobs:
+        s = generate_sample(seed, strategy="bifurcation", keep_parts=True, vessel=vkind)
         ost, m = s.parts["ostium"], s.parts["vessel"].mesh
         v, f = np.asarray(m.vertices), np.asarray(m.faces)
         vid_apex = int(np.argmin(np.linalg.norm(v - ost.point, axis=1)))
-        for kind, vid in (("P1 apex", vid_apex), ("P1 wall", random_wall_vertex(v, f, rng, 3 * ost.radius))):
+        label = "P1" if vkind == "p1" else "tree"
+        todo = [(f"{label} apex", vid_apex)]
+        if vkind == "p1":
+            todo.append((f"{label} wall", random_wall_vertex(v, f, rng, 3 * ost.radius)))
+        for kind, vid in todo:
             try:
-                o, e = edit(m, vid, seed, times)
+                o, e = edit(m, vid, seed, times, cl)
                 results.append((kind, seed, None))
-                if kind == "P1 apex":
-                    apex.append((o.local_radius / ost.radius, e.morphology["physical"]["D_max"] / ost.radius,
-                                 s.morphology["physical"]["D_max"] / ost.radius))
+                if kind.endswith("apex"):
+                    own = s.morphology["physical"]["D_max"] / ost.radius
+                    rng_p1 = p1_range(s.parts["vessel"], a.p1_draws) if a.p1_draws else np.array([own])
+                    apex.append((label, o.local_radius / ost.radius, o.radius / ost.radius,
+                                 e.morphology["physical"]["D_max"] / ost.radius, rng_p1.min(), rng_p1.max(),
+                                 o.info["radius"]["method"]))
             except SynVAError as exc:
                 results.append((kind, seed, f"{type(exc).__name__}: {exc}"))
     objs = sorted(REAL.glob("*.obj"))[: a.real] if REAL.is_dir() else []
@@ -89,11 +120,11 @@ def main():
             v, f = read_surface(p, repair=True)
             m = trimesh.Trimesh(v, f, process=False)
             vid = random_wall_vertex(v, f, rng, 0.15 * float(np.linalg.norm(m.extents)))
-            edit(m, vid, k, times)
+            o, _ = edit(m, vid, k, times, cl)
             results.append(("IntrA wall", p.stem, None))
         except (SynVAError, ValueError) as exc:
             results.append(("IntrA wall", p.stem, f"{type(exc).__name__}: {exc}"))
-    for kind in ("P1 apex", "P1 wall", "IntrA wall"):
+    for kind in ("P1 apex", "P1 wall", "tree apex", "IntrA wall"):
         rows = [r for r in results if r[0] == kind]
         if rows:
             ok = sum(r[2] is None for r in rows)
@@ -101,11 +132,19 @@ def main():
             for r in rows:
                 if r[2] is not None:
                     print(f"    {r[1]}: {r[2][:160]}")
-    if apex:
-        q = np.array(apex)
-        print(f"apex local radius / truth: median {np.median(q[:, 0]):.2f}, range {q[:, 0].min():.2f}-{q[:, 0].max():.2f}")
-        print(f"D_max / vessel radius: edited {q[:, 1].min():.2f}-{q[:, 1].max():.2f} (median {np.median(q[:, 1]):.2f}); "
-              f"P1's own sacs {q[:, 2].min():.2f}-{q[:, 2].max():.2f} (median {np.median(q[:, 2]):.2f})")
+    for label in ("P1", "tree"):
+        q = [r for r in apex if r[0] == label]
+        if not q:
+            continue
+        loc, cont, dm, lo, hi = (np.array([r[i] for r in q]) for i in range(1, 6))
+        methods = {m_: sum(r[6] == m_ for r in q) for m_ in ("centerline", "ball")}
+        inside = int(np.sum((dm >= lo) & (dm <= hi)))
+        print(f"{label} apexes ({len(q)}; radius from {methods}):")
+        print(f"  local radius / truth: median {np.median(loc):.2f}, range {loc.min():.2f}-{loc.max():.2f}")
+        print(f"  contour radius / truth: max {cont.max():.2f} (target <= 1.2)")
+        print(f"  D_max / truth: edited {dm.min():.2f}-{dm.max():.2f} (median {np.median(dm):.2f}); "
+              f"P1's own range per vessel: {lo.min():.2f}-{hi.max():.2f}; edited inside its vessel's P1 range: "
+              f"{inside} of {len(q)}")
     for k, xs in times.items():
         print(f"{k:13s} mean {np.mean(xs):6.2f} s   max {np.max(xs):6.2f} s   ({len(xs)} calls)")
 

@@ -3,8 +3,10 @@
 The three steps, each usable on its own:
 
 - :func:`place_ostium` -- an ostium at a surface point: centroid, outward/inward normals from the
-  local geometry, the local vessel radius (the largest inscribed ball touching the wall there), and the contour: the points of
-  the surface at distance ``radius`` from the centroid's normal axis, on the near wall;
+  local geometry, the local vessel radius (the distance to the vessel's centerline, checked against
+  the largest inscribed ball touching the wall there: :mod:`synva_lite.vessel_radius`), and the
+  contour: the points of the surface at distance ``radius`` from the centroid's normal axis, on the
+  near wall;
 - :func:`clip_ostium` -- cut the surface exactly along that contour (a level-set cut, as
   vtkSelectPolyData + vtkClipPolyData do) and return the opening with its ordered boundary loop;
 - :func:`stitch` -- join an open aneurysm surface to the opened vessel: the two boundary loops are
@@ -35,6 +37,7 @@ from .geometry.loops import match_loops, resample_loop
 from .geometry.proximity import closest_faces
 from .geometry.surface import capped, keep_component, outward_sign, self_intersections, signed_distance  # noqa: F401
 from .geometry.topology import boundary_loops, k_ring, region_components, vertex_adjacency
+from .vessel_radius import local_vessel_radius, vessel_radius_at
 
 log = logging.getLogger(__name__)
 
@@ -52,7 +55,8 @@ class EditOstium:
     radius : float
         Contour radius (distance from the normal axis).
     local_radius : float
-        Local vessel radius (:func:`local_vessel_radius`: the largest inscribed ball touching the wall).
+        Local vessel radius (:func:`synva_lite.vessel_radius.vessel_radius_at`: the centerline distance, or the
+        largest inscribed ball touching the wall where no consistent centerline exists).
     vertex : int
         The mesh vertex nearest the centroid.
     edge_length : float
@@ -72,7 +76,14 @@ class EditOstium:
         return -self.normal
 
     def as_p1(self):
-        """The procedural generator's :class:`~synva_lite.procedural.ostium.Ostium`."""
+        """The procedural generator's view of this ostium.
+
+        Returns
+        -------
+        synva_lite.procedural.ostium.Ostium
+            Its radius is the local vessel radius (what P1's sac law scales with); the contour
+            radius goes into ``info``.
+        """
         from .procedural.ostium import Ostium
 
         return Ostium(point=self.centroid, normal=self.normal, radius=self.local_radius, strategy="manual",
@@ -100,45 +111,8 @@ def _as_arrays(mesh, *, name: str = "mesh", report: bool = False):
     return (v, f, rep.vertex_map if rep.merged_vertices else None) if report else (v, f)
 
 
-def local_vessel_radius(mesh: trimesh.Trimesh, point, inward, *, exclude: float = 0.0) -> float:
-    """Radius of the largest ball inside the vessel that touches the wall at ``point``.
-
-    The shrinking-ball medial radius (Ma, Bae and Choi, 2012): a ball tangent at ``point`` with its
-    centre along ``inward`` contains no surface point ``q`` as long as its radius stays below
-    ``|q - p|^2 / (2 (q - p) . n)`` for every ``q`` in front of the tangent plane; the minimum over
-    the mesh vertices is the radius. On a tube it is the tube's radius; at a bifurcation apex it is
-    bounded by the branch walls around the point, where a ray along the inward normal runs down the
-    parent vessel (twice the vessel radius and more; issue 19's T-junction: 4.9 against 1.5).
-
-    Parameters
-    ----------
-    mesh : trimesh.Trimesh
-    point : (3,) float
-        A point on the wall.
-    inward : (3,) float
-        The inward direction at ``point`` (need not be unit).
-    exclude : float
-        Vertices closer than this to ``point`` are ignored (a few edge lengths: surface noise
-        there would shrink the ball to the noise's curvature).
-
-    Returns
-    -------
-    float
-        The radius, in mesh units.
-    """
-    n = np.asarray(inward, float)
-    n = n / np.linalg.norm(n)
-    d = np.asarray(mesh.vertices, float) - np.asarray(point, float)
-    a = d @ n
-    ok = (a > 1e-12 * float(np.linalg.norm(mesh.extents))) & (np.einsum("ij,ij->i", d, d) > exclude ** 2)
-    if not ok.any():
-        raise SynVAInputError("no wall in front of the point along the inward normal: is the point on a vessel "
-                              "wall, and the mesh a tube?")
-    return float(np.min(np.einsum("ij,ij->i", d[ok], d[ok]) / (2.0 * a[ok])))
-
-
 def place_ostium(mesh, vertex_or_point, radius: float | None = None, *, radius_factor: float = 0.7,
-                 normal_radius: float = 0.5) -> EditOstium:
+                 normal_radius: float = 0.5, centerline="auto") -> EditOstium:
     """Place an ostium on a vessel surface.
 
     Parameters
@@ -157,10 +131,15 @@ def place_ostium(mesh, vertex_or_point, radius: float | None = None, *, radius_f
     normal_radius : float
         The normal is the area-weighted mean of the face normals within this many local radii
         (estimated from a first, one-ring normal).
+    centerline : "auto", None, VesselTree or (starts, ends)
+        The local vessel radius is the distance to this centerline, checked against the inscribed
+        ball (:func:`synva_lite.vessel_radius.vessel_radius_at`); ``"auto"`` extracts it from the
+        mesh (0.2 to 1 s; pass a tree to edit many points of one mesh), None uses the ball alone.
 
     Returns
     -------
     EditOstium
+        ``info["radius"]`` says which radius estimate was used and why.
     """
     v, f, vmap = _as_arrays(mesh, report=True)
     check_range("radius_factor", radius_factor, 0.0, 2.0, lo_open=True)
@@ -194,13 +173,13 @@ def place_ostium(mesh, vertex_or_point, radius: float | None = None, *, radius_f
     near |= faces1
     n = (fn[near] * fa[near, None]).sum(0)
     n /= np.linalg.norm(n)
-    r_loc = local_vessel_radius(tm, c, -n, exclude=2.0 * h)
+    r_loc, rinfo = vessel_radius_at(tm, c, -n, exclude=2.0 * h, centerline=centerline)
     rad = radius_factor * r_loc if radius is None else check_range("radius", radius, 0.0, lo_open=True)
     if rad >= 1.5 * r_loc:
         raise SynVAInputError(f"radius {rad:.4g} is too large for the local vessel radius {r_loc:.4g} "
                               f"(at most 1.5 times it)")
     return EditOstium(centroid=c.copy(), normal=n, radius=float(rad), local_radius=r_loc, vertex=vid, edge_length=h,
-                      info={"orientation_sign": sign})
+                      info={"orientation_sign": sign, "radius": rinfo})
 
 
 def _contour_function(v, f, ost: EditOstium):
@@ -220,10 +199,28 @@ def _contour_function(v, f, ost: EditOstium):
 def clip_ostium(mesh, ostium: EditOstium, *, labels=None):
     """Remove the surface patch inside the ostium contour.
 
-    Returns ``(vertices, faces, loop, labels)``: the opened mesh, the ordered vertex ids of the new
-    boundary loop (the opening), and the carried labels (zeros when none were given). Raises
-    :class:`SynVAInputError` when the contour does not give exactly one new opening (a radius that
-    reaches another opening or wraps around the vessel).
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh, SynVASample or (vertices, faces)
+    ostium : EditOstium
+    labels : (n,) int, optional
+        Per-vertex labels carried through the cut (new vertices take their edge's label).
+
+    Returns
+    -------
+    vertices : (k, 3) float
+    faces : (j, 3) int
+        The opened mesh.
+    loop : (l,) int
+        Ordered vertex ids of the new boundary loop (the opening).
+    labels : (k,) int
+        The carried labels (zeros when none were given).
+
+    Raises
+    ------
+    SynVAInputError
+        When the contour does not give exactly one new opening (a radius that reaches another
+        opening or wraps around the vessel).
     """
     v, f = _as_arrays(mesh)
     lab = np.zeros(len(v), np.int8) if labels is None else np.asarray(labels)
@@ -256,8 +253,10 @@ def stitch(vessel_vertices, vessel_faces, vessel_loop, an_vertices, an_faces, an
     vessel_loop : (k,) int
         Ordered vertex ids of the opening.
     an_vertices, an_faces : arrays
-        The open aneurysm surface; its boundary loop (``an_loop``, found when omitted: the loop
-        nearest the opening) is brought to ``k`` vertices, matched and snapped onto the opening.
+        The open aneurysm surface; its boundary loop is brought to ``k`` vertices, matched and
+        snapped onto the opening.
+    an_loop : (l,) int, optional
+        The aneurysm's boundary loop; by default the boundary loop nearest the opening.
     smooth_hops, snap_hops : int, optional
         Rings around the seam averaged (default: about 0.15 contour radii in edges, at least 2), and
         rings of the aneurysm over which the snap displacement fades (default twice that).
@@ -344,16 +343,39 @@ def stitch(vessel_vertices, vessel_faces, vessel_loop, an_vertices, an_faces, an
 def p1_aneurysm(vessel_vertices, vessel_faces, ostium: EditOstium, rng, params=None, *, attempts: int = 5):
     """The procedural sac for an edited ostium, and the vessel opened where the sac enters it.
 
-    The sac is drawn as in P1 with ``params`` (an ``AneurysmParams``), its radius factor clipped
-    below at 1 (and at 1.05 contour radii), its centre on the normal axis so that it meets the
-    wall's tangent plane in a circle of the contour radius. It is remeshed to the vessel's local
+    The sac is drawn with P1's law (``params``, an ``AneurysmParams``: radius factor times the local
+    vessel radius, clipped below at 1.05 contour radii, stretch, noise, bleb) and placed with
+    ``placement="dome"``: it rises as high above the wall as P1's sac of the same draws and meets
+    the wall's tangent plane in a circle of the contour radius. It is remeshed to the vessel's local
     edge length; then the vessel is cut along its intersection with the sac (the patch inside the
     sac around the ostium vertex is removed) and the sac along its intersection with the vessel
     (the part inside the lumen is removed), both by level sets of signed distances. The two
     boundary loops then lie on the same curve, so the stitch moves vertices by a fraction of an
     edge. A draw that meets the vessel elsewhere too is redrawn (``attempts`` times).
 
-    Returns ``(opened_vertices, opened_faces, loop, sac_vertices, sac_faces, info)``.
+    Parameters
+    ----------
+    vessel_vertices : (n, 3) float
+    vessel_faces : (m, 3) int
+    ostium : EditOstium
+    rng : int or numpy.random.Generator
+    params : AneurysmParams, optional
+    attempts : int
+        Sac draws before giving up.
+
+    Returns
+    -------
+    opened_vertices, opened_faces, loop
+        The vessel opened where the sac enters it, and the ordered opening.
+    sac_vertices, sac_faces
+        The sac with the part inside the lumen removed.
+    info : dict
+        The sac's draws and the attempt that succeeded.
+
+    Raises
+    ------
+    SynVAGenerationError
+        When no draw within ``attempts`` meets the vessel in one clean curve.
     """
     from dataclasses import replace
 
@@ -365,9 +387,9 @@ def p1_aneurysm(vessel_vertices, vessel_faces, ostium: EditOstium, rng, params=N
     v = np.asarray(vessel_vertices, float)
     f = np.asarray(vessel_faces, np.int64)
     lo, hi = params.radius_factor
-    lo = max(lo, 1.0, 1.05 * ostium.radius / ostium.local_radius)
+    lo = max(lo, 1.05 * ostium.radius / ostium.local_radius)
     pr = replace(params, radius_factor=(lo, max(hi, lo)),
-                 placement="neck", neck_fraction=float(np.clip(ostium.radius / ostium.local_radius, 0.05, 0.95)))
+                 placement="dome", neck_fraction=float(np.clip(ostium.radius / ostium.local_radius, 0.05, 0.95)))
     vessel_closed = capped(v, f)
     before = len(boundary_loops(f))
     problems = []
@@ -440,6 +462,18 @@ def add_aneurysm(mesh, ostium: EditOstium, generator="p1", rng=0, *, params=None
         vessel=(vertices, faces, loop))`` with the opened vessel and its opening.
     rng : int or numpy.random.Generator
         Seeds the generator (default 0: the same aneurysm every call; never fresh OS entropy).
+    params : AneurysmParams, optional
+        P1's sac law for ``generator="p1"``.
+    smooth_hops : int, optional
+        Seam smoothing rings (see :func:`stitch`).
+    morphology : bool
+        Compute the morphological parameters of the new sample.
+
+    Returns
+    -------
+    SynVASample
+        Labeled, normalised and validated; ``meta["edit"]`` records the ostium, the match and the
+        snap distances.
     """
     from .sample import SynVASample
 

@@ -39,6 +39,8 @@ class OstiumEditor:
         Seed of the aneurysm generator; :meth:`generate` with no seed uses it and then increments it.
     generator : "p1" or callable
         As in :func:`synva_lite.editing.add_aneurysm`.
+    params : AneurysmParams, optional
+        P1's sac law, passed to :func:`~synva_lite.editing.add_aneurysm`.
     """
 
     def __init__(self, mesh, *, radius_factor: float = 0.7, seed: int = 0, generator="p1", params=None):
@@ -54,12 +56,25 @@ class OstiumEditor:
         self.plotter = None
         self.history: list = []
         self.status_in_scene = True  # the web page shows the status beside the view instead
+        self._centerline = "unset"  # extracted once, on the first pick (synva_lite.vessel_radius)
 
     # ---- the actions (what clicks, sliders and keys call) ----------------------------------------
     def on_pick(self, point, *args):
-        """Place the ostium at a picked point (the pyvista picking callback) and preview the cut."""
+        """Place the ostium at a picked point (the pyvista picking callback) and preview the cut.
+
+        Parameters
+        ----------
+        point : (3,) float
+            A point on (or near) the surface, in mesh coordinates.
+        *args
+            Ignored (pyvista passes the picked mesh too).
+
+        Returns
+        -------
+        EditOstium
+        """
         self.ostium = place_ostium((self.vertices, self.faces), np.asarray(point, float)[:3],
-                                   radius_factor=self.radius_factor)
+                                   radius_factor=self.radius_factor, centerline=self.centerline())
         self._clip()
         self.history.append(("pick", self.ostium.vertex))
         self._refresh()
@@ -68,22 +83,63 @@ class OstiumEditor:
             self.plotter.reset_camera()
         return self.ostium
 
+    def centerline(self):
+        """The vessel's centerline segments, extracted on first use.
+
+        Returns
+        -------
+        (starts, ends) : two (m, 3) float arrays, or None
+            None where extraction failed; the local radius then is the inscribed ball's.
+        """
+        if isinstance(self._centerline, str):
+            from .vessel_radius import vessel_centerline
+
+            self._centerline, reason = vessel_centerline((self.vertices, self.faces))
+            if reason:
+                log.warning("%s: the local radius falls back to the inscribed ball", reason)
+        return self._centerline
+
     def pick_vertex(self, vertex: int):
-        """Place the ostium at a vertex id."""
+        """Place the ostium at a vertex id.
+
+        Parameters
+        ----------
+        vertex : int
+
+        Returns
+        -------
+        EditOstium
+        """
         return self.on_pick(self.vertices[int(vertex)])
 
     def set_radius_factor(self, value: float):
-        """The slider callback: a new contour radius (relative to the local vessel radius)."""
+        """The slider callback: a new contour radius, relative to the local vessel radius.
+
+        Parameters
+        ----------
+        value : float
+            In (0, 1.5].
+        """
         self.radius_factor = check_range("radius_factor", float(value), 0.0, 1.5, lo_open=True)
         if self.ostium is not None:
             self.ostium = place_ostium((self.vertices, self.faces), self.ostium.vertex,
-                                       radius_factor=self.radius_factor)
+                                       radius_factor=self.radius_factor, centerline=self.centerline())
             self._clip()
         self.history.append(("radius_factor", self.radius_factor))
         self._refresh()
 
     def generate(self, seed: int | None = None):
-        """Generate and stitch the aneurysm for the current ostium; returns the sample."""
+        """Generate and stitch the aneurysm for the current ostium.
+
+        Parameters
+        ----------
+        seed : int, optional
+            The generator's seed; by default the editor's seed, which then moves on by one.
+
+        Returns
+        -------
+        SynVASample
+        """
         if self.ostium is None:
             raise SynVAInputError("pick an ostium point first")
         s = self.seed if seed is None else int(seed)
@@ -96,7 +152,16 @@ class OstiumEditor:
         return self.sample
 
     def export(self, path):
-        """Save the generated sample folder (atomically) and return its path."""
+        """Save the generated sample folder (atomically).
+
+        Parameters
+        ----------
+        path : str or Path
+
+        Returns
+        -------
+        Path
+        """
         if self.sample is None:
             raise SynVAInputError("generate an aneurysm before exporting")
         out = self.sample.save(path)
@@ -154,7 +219,19 @@ class OstiumEditor:
         return np.array([1.0, -1.0, 0.6]) / np.linalg.norm([1.0, -1.0, 0.6])
 
     def render(self, path=None, *, window_size=(700, 520)):
-        """An off-screen picture of the current state (PNG path, or the image array)."""
+        """An off-screen picture of the current state.
+
+        Parameters
+        ----------
+        path : str or Path, optional
+            Where to write the PNG.
+        window_size : (int, int)
+
+        Returns
+        -------
+        str or (h, w, 3) uint8
+            The path, or the image when no path is given.
+        """
         from .render import _pv, finish, look
 
         pl = _pv().Plotter(off_screen=True, window_size=list(window_size))
@@ -170,7 +247,18 @@ class OstiumEditor:
 
     # ---- front ends ------------------------------------------------------------------------------
     def build_plotter(self, *, off_screen: bool = False, export_dir="edited_sample"):
-        """The desktop scene: picking, the radius slider and the keys (off-screen for tests)."""
+        """The desktop scene: picking, the radius slider and the keys (off-screen for tests).
+
+        Parameters
+        ----------
+        off_screen : bool
+        export_dir : str or Path
+            Where the ``e`` key saves the sample.
+
+        Returns
+        -------
+        pyvista.Plotter
+        """
         import pyvista as pv
 
         pl = pv.Plotter(off_screen=off_screen, window_size=[1000, 760])
@@ -190,7 +278,13 @@ class OstiumEditor:
         return pl
 
     def show(self, export_dir="edited_sample"):
-        """Open the desktop window (needs a display)."""
+        """Open the desktop window (needs a display).
+
+        Parameters
+        ----------
+        export_dir : str or Path
+            Where the ``e`` key saves the sample.
+        """
         import os
 
         if not os.environ.get("DISPLAY") and not os.environ.get("WAYLAND_DISPLAY"):
@@ -201,17 +295,38 @@ class OstiumEditor:
         self.plotter = None
 
     def web(self, export_dir="edited_sample", **kwargs):
-        """The picker as a trame web application (:class:`synva_lite.web.WebPicker`).
+        """The picker as a trame web application.
 
         ``.serve(port=...)`` serves it to a browser; in JupyterLab ``await app.ready`` then ``app.ui``
         shows it in the cell, with click-picking on the surface.
+
+        Parameters
+        ----------
+        export_dir : str or Path
+            Where the Export button saves the sample.
+        **kwargs
+            Passed to :class:`synva_lite.web.WebPicker` (``server``, ``window_size``).
+
+        Returns
+        -------
+        synva_lite.web.WebPicker
         """
         from .web import WebPicker
 
         return WebPicker(self, export_dir=export_dir, **kwargs)
 
     def widget(self, export_dir="edited_sample"):
-        """An ipywidgets editor for JupyterLab: vertex or point entry, radius slider, buttons, picture."""
+        """An ipywidgets editor for JupyterLab: vertex entry, radius slider, buttons, a static picture.
+
+        Parameters
+        ----------
+        export_dir : str or Path
+            Where the export button saves the sample.
+
+        Returns
+        -------
+        ipywidgets.VBox
+        """
         import ipywidgets as W
 
         img = W.Image(format="png", width=640)

@@ -109,10 +109,21 @@ class WebPicker:
         return True
 
     def pick_display(self, x: float, y: float, size=None):
-        """Place the ostium at the surface under display pixel (x, y) (VTK convention: origin bottom left).
+        """Place the ostium at the surface under a display pixel (what a click on the view does).
 
-        ``size`` is the browser canvas size the coordinates refer to; they are rescaled to the render
-        window's size. Returns the picked world point, or None when the pixel shows no surface.
+        Parameters
+        ----------
+        x, y : float
+            The pixel, VTK's convention (origin at the bottom left).
+        size : (int, int), optional
+            The browser canvas size the coordinates refer to; they are rescaled to the render
+            window's size.
+
+        Returns
+        -------
+        list of 3 float or None
+            The picked world point, or None when the pixel shows no vessel surface (the page then
+            says so).
         """
         import vtk
 
@@ -210,7 +221,17 @@ class WebPicker:
         return self.ui.ready
 
     def serve(self, *, host: str = "127.0.0.1", port: int = 8080, open_browser: bool = False):
-        """Serve the page until interrupted (blocking); ``port=0`` picks a free port."""
+        """Serve the page until interrupted (blocking).
+
+        Parameters
+        ----------
+        host : str
+            The address to listen on (127.0.0.1: this machine only).
+        port : int
+            0 picks a free port.
+        open_browser : bool
+            Open the page in the default browser.
+        """
         if not isinstance(port, int) or not 0 <= port < 65536:
             raise SynVAInputError(f"port must be an integer in [0, 65535], got {port!r}")
         print(f"synva picker: http://{host}:{port or '<free port>'}/  (Ctrl+C stops it; exports go to "
@@ -220,6 +241,15 @@ class WebPicker:
 
 def headless_chromium(*, window_size=(1200, 900)):
     """A selenium driver of headless Chromium (Debian's ``chromium`` and ``chromium-driver`` packages).
+
+    Parameters
+    ----------
+    window_size : (int, int)
+        The browser window in CSS pixels (device scale factor 1).
+
+    Returns
+    -------
+    selenium.webdriver.Chrome
 
     Raises
     ------
@@ -283,8 +313,12 @@ class PickerPage:
     def state(self) -> dict:
         """The page's machine-readable state.
 
-        Keys: ``actions`` (a counter of handled events), ``last_pick``, ``ostium``, ``exported``, ``valid``,
-        ``aneurysm_vertices``, ``error``.
+        Returns
+        -------
+        dict
+            ``actions`` (a counter of handled events), ``last_pick`` (display pixel, window size,
+            camera and picked point of the last click), ``ostium``, ``exported``, ``valid``,
+            ``aneurysm_vertices``, ``error``.
         """
         import json
 
@@ -292,16 +326,42 @@ class PickerPage:
         return json.loads(txt)
 
     def text(self, element_id: str) -> str:
-        """The text of the element with this id (``status``, ``error``, ``exported``)."""
+        """The text of one element of the page.
+
+        Parameters
+        ----------
+        element_id : str
+            ``status``, ``error`` or ``exported``.
+
+        Returns
+        -------
+        str
+        """
         return self.driver.execute_script(f"return document.getElementById('{element_id}').textContent").strip()
 
     def view_rect(self):
-        """The view's (left, top, width, height) in CSS pixels."""
+        """Where the view is on the page.
+
+        Returns
+        -------
+        (left, top, width, height) : floats, CSS pixels
+        """
         return tuple(self.driver.execute_script(
             "const b = document.getElementById('view').getBoundingClientRect(); return [b.left, b.top, b.width, b.height];"))
 
     def click_view(self, x: int, y: int) -> dict:
-        """Click the view at (x, y) CSS pixels from its top-left corner; returns the new ``last_pick``."""
+        """Click the view and wait for the server to handle the click.
+
+        Parameters
+        ----------
+        x, y : int
+            CSS pixels from the view's top-left corner.
+
+        Returns
+        -------
+        dict
+            The new ``last_pick`` (its ``point`` is None for a click beside the vessel).
+        """
         from selenium.webdriver.common.action_chains import ActionChains
         from selenium.webdriver.support.ui import WebDriverWait
 
@@ -319,6 +379,17 @@ class PickerPage:
         """Press a toolbar button (generate, export, clear, reset) and wait for the server to handle it.
 
         Then, unless the page reports an error, wait until ``until(state)`` holds and a new picture arrives.
+
+        Parameters
+        ----------
+        button_id : {"generate", "export", "clear", "reset"}
+        until : callable, optional
+            A condition on :meth:`state`.
+
+        Returns
+        -------
+        dict
+            The state afterwards.
         """
         from selenium.webdriver.support.ui import WebDriverWait
 
@@ -333,7 +404,17 @@ class PickerPage:
         return self.state()
 
     def screenshot(self, path=None):
-        """The page as a PNG file (path) or as an (H, W, 3) uint8 array."""
+        """A screenshot of the page.
+
+        Parameters
+        ----------
+        path : str or Path, optional
+
+        Returns
+        -------
+        str or (h, w, 3) uint8
+            The path of the PNG written, or the image when no path is given.
+        """
         png = self.driver.get_screenshot_as_png()
         if path is not None:
             Path(path).write_bytes(png)

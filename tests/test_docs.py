@@ -21,3 +21,41 @@ def test_api_reference_builds_without_warnings(tmp_path):
     assert r.returncode == 0, r.stderr[-3000:]
     html = (tmp_path / "html" / "api" / "synva_lite.sample.html").read_text()
     assert "from_labeled_mesh" in html and "META_KEYS" in html
+
+
+# the modules a user meets first (samples, editing and its pickers, file IO, morphology, P1's
+# entry points): every public function and method documents each parameter and what it returns
+CORE_MODULES = ("synva_lite.sample", "synva_lite.editing", "synva_lite.gui", "synva_lite.web",
+                "synva_lite.vessel_radius", "synva_lite.io", "synva_lite.morphology",
+                "synva_lite.procedural.assemble", "synva_lite.procedural.vessel")
+
+
+def _public_callables(modname):
+    import importlib
+    import inspect
+
+    mod = importlib.import_module(modname)
+    for name in mod.__all__:
+        obj = getattr(mod, name)
+        if getattr(obj, "__module__", None) != modname or not (inspect.isfunction(obj) or inspect.isclass(obj)):
+            continue
+        yield f"{modname}.{name}", obj
+        if inspect.isclass(obj):
+            for k, v in vars(obj).items():
+                if not k.startswith("_") and inspect.isfunction(v):
+                    yield f"{modname}.{name}.{k}", v
+
+
+def test_core_modules_document_parameters_and_returns():
+    pytest.importorskip("numpydoc")
+    from numpydoc.validate import validate
+
+    missing = []
+    for modname in CORE_MODULES:
+        for full, obj in _public_callables(modname):
+            errors = {code: msg for code, msg in validate(full)["errors"]}
+            # a dataclass documents its fields (the constructor's parameters) as Attributes
+            if isinstance(obj, type) and "Attributes\n" in (obj.__doc__ or ""):
+                errors.pop("PR01", None)
+            missing += [f"{full}: {errors[c]}" for c in ("PR01", "PR02", "RT01") if c in errors]
+    assert not missing, "\n".join(missing)

@@ -315,17 +315,17 @@ def test_local_radius_is_the_inscribed_ball_on_tubes_spheres_and_at_apexes():
 
 
 def test_apex_of_p1_vessels_gets_a_vessel_sized_ostium_and_sac():
-    """At P1's own bifurcation ostium (truth: the mean child radius), the ball radius and the sac."""
+    """At P1's own bifurcation ostium (truth: the mean child radius), the local radius and the sac."""
     for seed in (1, 4):
         s = generate_sample(seed, strategy="bifurcation", keep_parts=True)
         ost, m = s.parts["ostium"], s.parts["vessel"].mesh
         o = E.place_ostium(m, int(np.argmin(np.linalg.norm(np.asarray(m.vertices) - ost.point, axis=1))))
-        assert 0.45 * ost.radius < o.local_radius < 1.2 * ost.radius
-        assert o.radius <= 1.2 * o.local_radius
+        assert 0.7 * ost.radius < o.local_radius < 1.15 * ost.radius
+        assert o.radius <= 1.2 * ost.radius
         e = E.add_aneurysm(m, o, rng=seed)
         assert e.validate()["ok"]
-        # P1's sacs: D_max between 1.8 and 3.6 vessel radii over 12 bifurcation seeds (note of issue 19)
-        assert 1.0 < e.morphology["physical"]["D_max"] / ost.radius < 5.0
+        # P1's own sacs on 20 such vessels: D_max 1.87 to 4.64 vessel radii (bench_editing.py --p1-draws 8)
+        assert 1.5 < e.morphology["physical"]["D_max"] / ost.radius < 4.8
 
 
 def test_apex_of_the_vmtk4aneurysms_t_junction(realdata):

@@ -213,3 +213,27 @@ def test_same_bytes_across_concurrent_processes():
     assert all(p.returncode == 0 for p in procs)
     assert len(outs[0].splitlines()) == 4
     assert outs[0] == outs[1] == outs[2]
+
+
+def test_dome_placement_keeps_p1s_height_on_a_narrower_neck():
+    """Editing's "dome": from the same draws as "paper", the sac rises as high above the ostium
+    plane (R (1 + stretch)), is as wide (R), and meets the plane in the neck circle."""
+    from synva_lite.procedural.aneurysm import AneurysmParams, generate_sac
+    from synva_lite.procedural.ostium import Ostium
+
+    quiet = synva_lite.override(AneurysmParams(), **{"noise.iterations": 0, "p_bleb": 0.0})
+    o = Ostium(point=np.zeros(3), normal=np.array([0.0, 0.0, 1.0]), radius=1.0, strategy="manual")
+    for seed in range(5):
+        paper = generate_sac(o, seed, quiet)
+        dome = generate_sac(o, seed, synva_lite.override(quiet, placement="dome", neck_fraction=0.6))
+        R, s = paper.draws["radius"], paper.draws["stretch"]
+        assert dome.draws["radius"] == R and dome.draws["stretch"] == s
+        top = np.asarray(dome.mesh.vertices)[:, 2].max()
+        assert top == pytest.approx(np.asarray(paper.mesh.vertices)[:, 2].max(), rel=1e-3)
+        assert top == pytest.approx(R * (1 + s), rel=2e-3)
+        # the section by the ostium plane z = 0 is the neck circle (slice the mesh there)
+        sec = dome.mesh.section(plane_origin=[0, 0, 0], plane_normal=[0, 0, 1])
+        rad = np.linalg.norm(np.asarray(sec.vertices)[:, :2], axis=1)
+        assert rad.mean() == pytest.approx(0.6 * min(R, 1.0), rel=0.01)
+        lateral = np.linalg.norm(np.asarray(dome.mesh.vertices)[:, :2], axis=1).max()
+        assert lateral == pytest.approx(R, rel=2e-3)

@@ -40,15 +40,18 @@ vid = int(np.argsort(d_end)[-200])""")
 md("""## Placing the ostium
 
 The normal is the area-weighted mean of the face normals around the point (oriented outward from
-the signed volume of the capped surface); the local vessel radius is the radius of the largest ball
-inside the vessel that touches the wall at the point (the "shrinking ball": the smallest
-`|q - p|^2 / (2 (q - p) . n)` over the surface points q in front of the wall); the contour radius
-is 0.7 local radii by default (the P1 neck fraction).""")
+the signed volume of the capped surface). The local vessel radius is the distance from the point
+to the vessel's centerline (extracted with `synva_lite.trees.from_mesh`), checked against the
+largest ball inside the vessel that touches the wall at the point (the "shrinking ball": the
+smallest `|q - p|^2 / (2 (q - p) . n)` over the surface points q in front of the wall); the larger
+of the two is taken while the centerline lies within 2.5 ball radii (`synva_lite.vessel_radius`).
+The contour radius is 0.7 local radii by default (the P1 neck fraction).""")
 code("""# NBVAL_CHECK_OUTPUT
 ost = E.place_ostium((v, f), vid)
 print("vertex", ost.vertex, "centroid", np.round(ost.centroid, 3))
 print("outward normal", np.round(ost.normal, 3))
-print(f"local radius {ost.local_radius:.3f}, contour radius {ost.radius:.3f}, edge length {ost.edge_length:.3f}")""")
+print(f"local radius {ost.local_radius:.3f}, contour radius {ost.radius:.3f}, edge length {ost.edge_length:.3f}")
+print("local radius from the", ost.info["radius"]["method"], "| inscribed ball", round(ost.info["radius"]["ball_radius"], 3))""")
 md("""## Opening the wall
 
 The contour is the zero level of `radius - distance to the normal axis` on the near wall's patch;
@@ -108,7 +111,10 @@ Most intracranial aneurysms sit at bifurcation apexes. There, the inward normal 
 vessel: rays along it measure the parent's length, not the vessel's width (the earlier estimate,
 half the median ray distance, gave 2.8 vessel radii at the top of the T below and a sac three times
 the real one). The largest inscribed ball touching the wall is bounded by the branch walls around the point
-instead. The vmtk4aneurysms example pairs a healthy T-junction with the same vessel carrying a real
+instead, and the distance to the centerline is the branch radius (at P1 apexes the ball gives 0.49
+to 0.96 of the true radius, the centerline 0.74 to 1.06: `benchmarks/bench_editing.py`). The sac
+is drawn with P1's law relative to that radius and rises as high as P1's sac would, on the chosen
+neck (`placement="dome"`). The vmtk4aneurysms example pairs a healthy T-junction with the same vessel carrying a real
 aneurysm at the top of the T (about 5 across on a vessel of radius 1.75).""")
 code("""REAL = Path("../../shared/realdata/vmtk4aneurysms")
 if REAL.is_dir():
@@ -127,7 +133,8 @@ if REAL.is_dir():
     hits, ray_id, _ = t_healthy.ray.intersects_location(o_apex.centroid + 1e-4 * dirs, dirs, multiple_hits=False)
     print(f"rays in the cone that hit a wall: {len(hits)} of 9 (the central one leaves through the parent's open end); "
           f"half their median distance: {0.5 * np.median(np.linalg.norm(hits - o_apex.centroid, axis=1)):.1f}")
-    print(f"inscribed ball: local radius {o_apex.local_radius:.2f}, contour radius {o_apex.radius:.2f}")
+    print(f"local radius {o_apex.local_radius:.2f} (from the {o_apex.info['radius']['method']}; inscribed ball "
+          f"{o_apex.info['radius']['ball_radius']:.2f}), contour radius {o_apex.radius:.2f}")
     apex_sample = E.add_aneurysm(t_healthy, o_apex, rng=0)
     print(f"edited sac D_max {apex_sample.morphology['physical']['D_max']:.1f} | the real aneurysm: {d_real:.1f} across")
 else:

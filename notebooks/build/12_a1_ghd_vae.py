@@ -90,9 +90,13 @@ v, f = healthy.to_physical(healthy.vertices), healthy.faces
 vid = int(np.argsort(cKDTree(v[np.unique(boundary_edges(f))]).query(v)[0])[-200])
 ost = editing.place_ostium((v, f), vid)
 samples = [editing.add_aneurysm((v, f), ost, generator=gen, rng=k) for k in range(3)]
+# the count of self-intersecting face pairs moves with the CPU (4 here, 9 without AVX-512 for draw 0):
+# the model's weights differ in their last bits, so a guarded cell prints a bound
 for k, s in enumerate(samples):
-    print(f"draw {k}: valid {s.validate()['ok']}, self-intersections {editing.self_intersections(s.vertices, s.faces)}")""")
+    print(f"draw {k}: valid {s.validate()['ok']}, fewer than 30 self-intersecting face pairs: "
+          f"{editing.self_intersections(s.vertices, s.faces) < 30}")""")
 code("""for k, s in enumerate(samples):
+    print(f"draw {k}: {editing.self_intersections(s.vertices, s.faces)} self-intersecting face pairs")
     m = s.morphology["physical"]
     print(f"draw {k}: D_max {m['D_max']:.2f}, H_ortho {m['H_ortho']:.2f}, AR1 {s.morphology['AR1']:.2f}")
 display(Image(render_meshes([(s.mesh, s.labels) for s in samples], "a1_samples.png", window_size=(1050, 380),

@@ -181,14 +181,20 @@ md("""## A2 in editing
 
 `A2Generator` plugs into `editing.add_aneurysm(..., generator=gen)`: editing opens the vessel at the
 chosen ostium and hands the generator the opened vessel, whose opening becomes the prefix and whose
-surroundings become the condition. The memorised sac, placed in the new ostium's frame, stitches.""")
+surroundings become the condition. The memorised sac, placed in the new ostium's frame, stitches.
+A model that memorised one sequence reproduces its sac only for an opening close to the prefix it
+was trained with: at another vertex of this vessel, a contour 0.6 % wider already changed the
+prefix tokens enough for the decode to fail the post-processing. Here the contour comes from the
+inscribed-ball radius alone (`centerline=None`); the default centerline radius gives one 12 %
+wider at this vertex, and the memorised sac then misses the ring. A model trained on many sacs
+(the table below) is what has to cope with new openings.""")
 code("""# NBVAL_CHECK_OUTPUT
 from scipy.spatial import cKDTree
 from synva_lite.geometry.topology import boundary_edges
 h = synva_lite.generate_sample(seed=0, aneurysm=False)
 v, f = h.to_physical(h.vertices), h.faces
 b = np.unique(boundary_edges(f))
-o = editing.place_ostium((v, f), int(np.argsort(cKDTree(v[b]).query(v)[0])[-200]))
+o = editing.place_ostium((v, f), int(np.argsort(cKDTree(v[b]).query(v)[0])[-200]), centerline=None)
 try:
     edited = editing.add_aneurysm((v, f), o, generator=gen, rng=0, morphology=False)
     print("edited sample valid:", edited.validate()["ok"], "| generator:", edited.meta["edit"]["sac"]["generator"])

@@ -45,7 +45,7 @@ class AneurysmParams:
         (0.35; "a predefined local search region" in the paper).
     bleb_stretch : (2,) float
         Stretch of the bleb along its normal (as the sac, ``[0, 0.7]``).
-    placement : {"paper", "neck"}
+    placement : {"paper", "neck", "dome"}
         Where the sac sphere sits along the ostium normal. ``"paper"`` (default): centred at the
         ostium point, as the paper describes it; half of the stretched sphere lies inside the
         vessel and disappears in the union, which gives the broad necks and the sacs wider than
@@ -55,8 +55,13 @@ class AneurysmParams:
         earlier default): the centre moves outwards until the sac meets the vessel wall plane in a
         circle of radius ``neck_fraction * min(R, r_local)``, so the sac never reaches more than
         about one vessel radius into the lumen, at the price of narrow necks and tall sacs.
+        ``"dome"`` (what editing uses): the same neck circle, with the sphere's extent along the
+        normal shrunk so that the sac rises ``R (1 + stretch)`` above the ostium plane, as the
+        visible half of a ``"paper"`` sac does: P1's lateral radius and height, on a neck of the
+        chosen size (the sphere is oblate, semi-axis ``R (1 + stretch) / (1 + k)`` along the
+        normal, ``k = sqrt(1 - (neck / R)^2)``).
     neck_fraction : float
-        Neck radius over ``min(R, r_local)`` for ``placement="neck"`` (0.7).
+        Neck radius over ``min(R, r_local)`` for ``placement="neck"`` and ``"dome"`` (0.7).
     relative_edge_length : float
         Remeshing target after the bleb union, in sac radii (0.12).
     smooth_iterations : int
@@ -84,8 +89,8 @@ class AneurysmParams:
         check_interval("bleb_radius_factor", self.bleb_radius_factor, 0.0, 1.0, lo_open=True)
         check_range("bleb_search", self.bleb_search, 0.0, lo_open=True)
         check_interval("bleb_stretch", self.bleb_stretch, 0.0, 5.0)
-        if self.placement not in ("paper", "neck"):
-            raise SynVAInputError(f"placement must be 'paper' or 'neck', got {self.placement!r}")
+        if self.placement not in ("paper", "neck", "dome"):
+            raise SynVAInputError(f"placement must be 'paper', 'neck' or 'dome', got {self.placement!r}")
         check_range("neck_fraction", self.neck_fraction, 0.0, 1.0, lo_open=True, hi_open=True)
         check_range("relative_edge_length", self.relative_edge_length, 0.0, lo_open=True)
         if not isinstance(self.noise, NoiseParams):
@@ -171,12 +176,20 @@ def generate_sac(ostium: Ostium, rng, params: AneurysmParams = AneurysmParams(),
     R = float(ostium.radius * rng.uniform(*params.radius_factor))
     s = float(rng.uniform(*params.stretch))
     noise_rng = np.random.default_rng(rng.integers(0, 2**63 - 1))
-    offset = sac_offset(R, s, ostium.radius, params.neck_fraction, placement=params.placement)
+    shape = s
+    if params.placement == "dome":  # P1's dome (lateral radius R, height R (1 + s)) on a narrower neck
+        k = float(np.sqrt(max(0.0, 1.0 - (params.neck_fraction * min(R, ostium.radius) / R) ** 2)))
+        shape = (1.0 + s) / (1.0 + k) - 1.0
+        offset = R * (1.0 + shape) * k
+    else:
+        offset = sac_offset(R, s, ostium.radius, params.neck_fraction, placement=params.placement)
     center = ostium.point + offset * n
-    mesh = stretched_sphere(center, R, n, s, subdivisions=params.subdivisions)
+    mesh = stretched_sphere(center, R, n, shape, subdivisions=params.subdivisions)
     rec: list = []
     apply_noise(mesh, noise_rng, params.noise, reference_radius=R, record=rec)
     draws = dict(radius=R, radius_factor=R / ostium.radius, stretch=s, offset=offset, noise=rec, bleb=False)
+    if params.placement == "dome":
+        draws["shape_stretch"] = shape
 
     u_bleb = bleb_rng.random()
     if u_bleb < params.p_bleb:
