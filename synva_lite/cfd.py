@@ -50,7 +50,18 @@ FLUID, WALL, ANEURYSM, INLET = (TAG_IDS[k] for k in ("fluid", "wall", "aneurysm"
 
 
 def outlet_tag(k: int) -> int:
-    """The tag id of ``outlet_k`` (k >= 1)."""
+    """The tag id of ``outlet_k``.
+
+    Parameters
+    ----------
+    k : int
+        The outlet's number, from 1.
+
+    Returns
+    -------
+    int
+        ``OUTLET_BASE + k`` (distinct from every other tag in :data:`TAG_IDS`).
+    """
     if k < 1:
         raise SynVAInputError(f"k must be >= 1 (outlets are numbered from 1), got {k}")
     return OUTLET_BASE + int(k)
@@ -112,7 +123,20 @@ COARSE = TetParams(edge_length=0.8, epsilon=2e-3, num_opt_iter=10)
 
 @dataclass
 class Opening:
-    """One boundary loop: ordered vertex ids, centre, outward unit normal, mean radius, area."""
+    """One boundary loop of the vessel surface.
+
+    Attributes
+    ----------
+    loop : (k,) int
+        Ordered vertex ids.
+    center : (3,) float
+    normal : (3,) float
+        Outward unit normal of the loop's least-squares plane.
+    radius : float
+        Mean distance of the loop from its centre, in that plane.
+    name : str
+        ``inlet`` or ``outlet_k``.
+    """
 
     loop: np.ndarray
     center: np.ndarray
@@ -123,7 +147,23 @@ class Opening:
 
 @dataclass
 class TetMesh:
-    """The result: tets, tagged boundary triangles, the closed surface and the report."""
+    """The result of :func:`tetrahedralize`.
+
+    Attributes
+    ----------
+    points : (p, 3) float
+    tets : (t, 4) int
+    boundary_faces : (b, 3) int
+        The tet mesh's boundary triangles.
+    boundary_tags : (b,) int
+        Their tags (:data:`TAG_IDS`: wall, aneurysm, inlet, outlets).
+    tag_ids : dict
+        Tag name to id.
+    surface_vertices, surface_faces, surface_tags
+        The closed, tagged surface that was tetrahedralised.
+    report : dict
+        Quality (dihedral angles, tet count), volumes, openings and timings.
+    """
 
     points: np.ndarray
     tets: np.ndarray
@@ -139,7 +179,22 @@ class TetMesh:
 # ---- openings ----------------------------------------------------------------------------------
 
 def find_openings(vertices, faces, *, inlet_point=None, inlet: int | None = None) -> list[Opening]:
-    """The openings of an open surface, inlet first, then outlets by decreasing radius."""
+    """The openings of an open surface, inlet first, then outlets by decreasing radius.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+    inlet_point : (3,) float, optional
+        The inlet is the opening nearest this point.
+    inlet : int, optional
+        Or the inlet's index among the boundary loops (default: the largest opening).
+
+    Returns
+    -------
+    list of Opening
+        Named ``inlet``, ``outlet_1``, ``outlet_2`` ...
+    """
     v = np.asarray(vertices, float)
     f = np.asarray(faces, np.int64)
     try:
@@ -182,10 +237,26 @@ def find_openings(vertices, faces, *, inlet_point=None, inlet: int | None = None
 # ---- extensions and caps -----------------------------------------------------------------------
 
 def extend_opening(points, op: Opening, length: float, spacing: float):
-    """Rings of an extrusion of ``op`` along its normal; returns ``(new_points, faces, end_loop)``.
+    """Rings of an extrusion of an opening along its normal (a flow extension).
 
-    ``points`` are the surface vertices (the loop's coordinates are read from them); new vertex
-    ids start at ``len(points)``. Faces join consecutive rings (winding fixed later).
+    Parameters
+    ----------
+    points : (n, 3) float
+        The surface vertices (the loop's coordinates are read from them).
+    op : Opening
+    length : float
+        Extension length.
+    spacing : float
+        Distance between rings.
+
+    Returns
+    -------
+    new_points : (k, 3) float
+        New vertices, numbered from ``len(points)``.
+    faces : (j, 3) int
+        Faces joining consecutive rings (winding fixed later).
+    end_loop : (l,) int
+        The last ring, to be capped.
     """
     loop = op.loop
     m = max(1, int(np.ceil(length / spacing)))
@@ -211,7 +282,24 @@ def extend_opening(points, op: Opening, length: float, spacing: float):
 
 
 def close_surface(vertices, faces, face_tags, openings, *, spacing: float, flow_extensions: float = 0.0):
-    """Extend and cap every opening; returns ``(vertices, faces, tags)`` of a closed surface."""
+    """Extend and cap every opening.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+    face_tags : (m,) int
+    openings : list of Opening
+    spacing : float
+        Ring spacing of the flow extensions.
+    flow_extensions : float
+        Extension length in local diameters (0: caps only).
+
+    Returns
+    -------
+    vertices, faces, tags
+        A closed, outward-oriented surface; caps carry the inlet and outlet tags, extensions the wall's.
+    """
     import trimesh
 
     V = [np.asarray(vertices, float)]
@@ -277,7 +365,22 @@ def _surface_of(source):
 
 def tetrahedralize(source, params: TetParams | None = None, *, inlet: int | None = None,
                    progress: bool = True) -> TetMesh:
-    """Cap, extend, tetrahedralize and tag; see the module docstring. Returns a :class:`TetMesh`."""
+    """Cap, extend, tetrahedralize and tag (see the module docstring).
+
+    Parameters
+    ----------
+    source : SynVASample, sample folder, mesh file or trimesh
+        An open vessel surface.
+    params : TetParams, optional
+    inlet : int, optional
+        Index of the inlet among the boundary loops.
+    progress : bool
+        Show the stages.
+
+    Returns
+    -------
+    TetMesh
+    """
     from tqdm.auto import tqdm
 
     from ._optional import require
@@ -401,7 +504,17 @@ def tetrahedralize(source, params: TetParams | None = None, *, inlet: int | None
 def write_tet(tm: TetMesh, out) -> dict:
     """Write ``out`` through meshio (``.msh``: gmsh 2.2 with physical groups) and ``<out>.json``.
 
-    Both are written to temporary names and renamed. Returns ``{"mesh": path, "sidecar": path}``.
+    Both are written to temporary names and renamed.
+
+    Parameters
+    ----------
+    tm : TetMesh
+    out : str or Path
+
+    Returns
+    -------
+    dict
+        ``{"mesh": path, "sidecar": path}``.
     """
     import meshio
 
@@ -453,6 +566,12 @@ def export_tet(source, out, params: TetParams | None = None, *, inlet: int | Non
     inlet : int, optional
         Index of the inlet among the boundary loops (default: the parent vessel end for a SynVA
         sample, the largest opening otherwise).
+    progress : bool
+        Show the stages.
+
+    Returns
+    -------
+    TetMesh
     """
     tm = tetrahedralize(source, params, inlet=inlet, progress=progress)
     write_tet(tm, out)
@@ -464,8 +583,22 @@ from .palette import TAG_COLORS  # noqa: E402  (one palette with the label colou
 
 
 def render_tet(tm: TetMesh, path, *, window_size=(1100, 480), view=(1.0, -1.0, 0.6)):
-    """Two panels: the tagged boundary (legend), and the tets cut by a plane through the inlet axis
-    (:func:`synva_lite.render.render_tet_mesh`)."""
+    """Two panels: the tagged boundary (legend), and the tets cut by a plane through the inlet axis.
+
+    Parameters
+    ----------
+    tm : TetMesh
+    path : str or Path
+        The PNG (:func:`synva_lite.render.render_tet_mesh`).
+    window_size : (int, int)
+    view : (3,) float
+        Camera direction.
+
+    Returns
+    -------
+    str
+        The path.
+    """
     from .render import render_tet_mesh
 
     return render_tet_mesh(tm, path, window_size=window_size, view=view)

@@ -169,6 +169,7 @@ class OstiumEditor:
         return out
 
     def clear(self):
+        """Forget the ostium, the cut and the sample (the ``c`` key, the Clear button)."""
         self.ostium, self.opened, self.sample = None, None, None
         self._refresh()
 
@@ -202,6 +203,14 @@ class OstiumEditor:
             pl.add_text(self.status(), font_size=9, color="black", name="status")
 
     def status(self) -> str:
+        """One or two lines on the current state.
+
+        Returns
+        -------
+        str
+            The ostium (vertex, contour and local radius) and, after generation, the aneurysm's
+            vertex count, ring size and validity.
+        """
         if self.ostium is None:
             return f"pick a point (radius factor {self.radius_factor:.2f})"
         o = self.ostium

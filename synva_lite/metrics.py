@@ -49,7 +49,18 @@ def _pair(generated, reference):
 
 
 def median_bandwidth(generated, reference) -> float:
-    """The median pairwise Euclidean distance of the pooled sets (the Gaussian kernel's width)."""
+    """The median pairwise Euclidean distance of the pooled sets (the Gaussian kernel's width).
+
+    Parameters
+    ----------
+    generated : (n, d) float
+    reference : (m, d) float
+
+    Returns
+    -------
+    float
+        1.0 when every distance is 0.
+    """
     g, r = _pair(generated, reference)
     d = pdist(np.vstack([g, r]))
     d = d[d > 0]
@@ -86,7 +97,17 @@ def mmd(generated, reference, *, bandwidth: float | None = None) -> float:
 
 
 def coverage(generated, reference) -> float:
-    """COV: the share of reference items that are some generated item's nearest reference item."""
+    """COV: the share of reference items that are some generated item's nearest reference item.
+
+    Parameters
+    ----------
+    generated : (n, d) float
+    reference : (m, d) float
+
+    Returns
+    -------
+    float in [0, 1]
+    """
     g, r = _pair(generated, reference)
     _, nn = cKDTree(r).query(g)
     return float(len(np.unique(nn)) / len(r))
@@ -96,6 +117,16 @@ def one_nna(generated, reference) -> float:
     """1-NNA: leave-one-out 1-nearest-neighbour accuracy over the pooled sets (0.5 is ideal).
 
     Ties in distance are broken towards the lower pooled index (generated items first).
+
+    Parameters
+    ----------
+    generated : (n, d) float
+    reference : (m, d) float
+
+    Returns
+    -------
+    float in [0, 1]
+        Near 0.5 when the two sets are draws of one distribution, near 1 when they are apart.
     """
     g, r = _pair(generated, reference)
     x = np.vstack([g, r])
@@ -107,7 +138,20 @@ def one_nna(generated, reference) -> float:
 
 
 def feature_metrics(generated, reference, *, standardize: bool = True) -> dict:
-    """``{"MMD", "COV", "1-NNA"}`` on feature vectors, z-normalised with the reference's mean and std."""
+    """MMD, COV and 1-NNA on feature vectors.
+
+    Parameters
+    ----------
+    generated : (n, d) float
+    reference : (m, d) float
+    standardize : bool
+        z-normalise both with the reference's mean and standard deviation first.
+
+    Returns
+    -------
+    dict
+        ``{"MMD": ..., "COV": ..., "1-NNA": ...}``.
+    """
     g, r = _pair(generated, reference)
     if standardize:
         mu, sd = r.mean(axis=0), r.std(axis=0)
@@ -126,6 +170,10 @@ def histogram_cosine(a, b, *, bins: int = 32, range: tuple | None = None) -> flo
     bins : int
     range : (lo, hi), optional
         Default: the pooled minimum and maximum.
+
+    Returns
+    -------
+    float in [0, 1]
     """
     x, y = np.ravel(np.asarray(a, float)), np.ravel(np.asarray(b, float))
     if len(x) == 0 or len(y) == 0:
@@ -144,6 +192,17 @@ def kl_degree(generated_degrees, reference_degrees, *, eps: float = 1e-6) -> flo
 
     ``eps`` is added to every probability before renormalising, so a degree the generator never
     produces costs a large but finite amount.
+
+    Parameters
+    ----------
+    generated_degrees, reference_degrees : sequence of int
+        Node degrees (child counts) pooled over each set of trees.
+    eps : float
+
+    Returns
+    -------
+    float
+        0 for equal distributions.
     """
     g = np.ravel(np.asarray(generated_degrees)).astype(np.int64)
     r = np.ravel(np.asarray(reference_degrees)).astype(np.int64)
@@ -164,6 +223,10 @@ def laplacian_spectrum(n_nodes: int, edges) -> np.ndarray:
     n_nodes : int
     edges : (e, 2) int
         Undirected edges (a tree: child-parent pairs).
+
+    Returns
+    -------
+    (n_nodes,) float
     """
     e = np.asarray(edges, np.int64).reshape(-1, 2)
     if n_nodes < 1 or (len(e) and (e.min() < 0 or e.max() >= n_nodes)):
@@ -184,6 +247,8 @@ def spectrum_distance(generated_graphs, reference_graphs, *, bins: int = 50) -> 
     Parameters
     ----------
     generated_graphs, reference_graphs : sequence of (n_nodes, edges)
+    bins : int
+        Histogram bins on [0, 2].
 
     Returns
     -------

@@ -106,6 +106,13 @@ class Morphology:
     n_ring_vertices: int = 0
 
     def values(self) -> dict:
+        """The 18 parameters.
+
+        Returns
+        -------
+        dict
+            Parameter name to value, in the input's units.
+        """
         return {k: float(getattr(self, k)) for k in PARAMETERS}
 
     def scaled(self, s: float) -> dict:
@@ -125,6 +132,18 @@ class Morphology:
         return {k: float(getattr(self, k)) * s ** PARAMETERS[k] for k in PARAMETERS}
 
     def to_dict(self, scale: float | None = None) -> dict:
+        """Every field, JSON-ready.
+
+        Parameters
+        ----------
+        scale : float, optional
+            Also add ``physical``: the values for the coordinates multiplied by ``scale`` (a sample's
+            normalisation scale gives physical units).
+
+        Returns
+        -------
+        dict
+        """
         d = asdict(self)
         d["ostium_centroid"] = np.asarray(self.ostium_centroid).tolist()
         d["ostium_normal"] = np.asarray(self.ostium_normal).tolist()

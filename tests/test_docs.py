@@ -27,7 +27,8 @@ def test_api_reference_builds_without_warnings(tmp_path):
 # entry points): every public function and method documents each parameter and what it returns
 CORE_MODULES = ("synva_lite.sample", "synva_lite.editing", "synva_lite.gui", "synva_lite.web",
                 "synva_lite.vessel_radius", "synva_lite.io", "synva_lite.morphology",
-                "synva_lite.procedural.assemble", "synva_lite.procedural.vessel")
+                "synva_lite.procedural.assemble", "synva_lite.procedural.vessel", "synva_lite.dataset.writer",
+                "synva_lite.metrics", "synva_lite.cfd", "synva_lite.trees.tree")
 
 
 def _public_callables(modname):
@@ -57,5 +58,5 @@ def test_core_modules_document_parameters_and_returns():
             # a dataclass documents its fields (the constructor's parameters) as Attributes
             if isinstance(obj, type) and "Attributes\n" in (obj.__doc__ or ""):
                 errors.pop("PR01", None)
-            missing += [f"{full}: {errors[c]}" for c in ("PR01", "PR02", "RT01") if c in errors]
+            missing += [f"{full}: {errors[c]}" for c in ("GL08", "PR01", "PR02", "RT01") if c in errors]
     assert not missing, "\n".join(missing)

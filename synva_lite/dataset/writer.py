@@ -51,12 +51,35 @@ INDEX_COLUMNS = ("id", "index", "seed", "status", "healthy", "strategy", "bleb",
 
 
 def sample_id(index: int) -> str:
-    """The folder and record name of dataset index ``index`` (``sample_000042``)."""
+    """The folder and record name of a dataset index.
+
+    Parameters
+    ----------
+    index : int
+
+    Returns
+    -------
+    str
+        ``sample_000042`` for 42.
+    """
     return f"sample_{int(index):06d}"
 
 
 def sample_plan(seed: int, index: int, healthy_fraction: float) -> dict:
-    """The per-index choices: the sample seed and whether it is healthy (depends on seed and index only)."""
+    """The per-index choices, which depend on the master seed and the index only.
+
+    Parameters
+    ----------
+    seed : int
+        The dataset's master seed.
+    index : int
+    healthy_fraction : float
+
+    Returns
+    -------
+    dict
+        ``index``, ``id``, the sample ``seed`` and ``healthy``.
+    """
     s = derive_seed(seed, index)
     ss = np.random.SeedSequence(entropy=_entropy(seed), spawn_key=(int(index), 1))
     healthy = bool(np.random.default_rng(ss).random() < healthy_fraction)
@@ -72,12 +95,38 @@ def _sha256(path: Path) -> str:
 
 
 def folder_hashes(folder: Path) -> dict:
-    """``{file name: SHA-256}`` of every file of a sample folder."""
+    """The SHA-256 of every file of a sample folder.
+
+    Parameters
+    ----------
+    folder : Path
+
+    Returns
+    -------
+    dict
+        File name to hex digest.
+    """
     return {p.name: _sha256(p) for p in sorted(Path(folder).iterdir()) if p.is_file()}
 
 
 def make_one(root: str, plan: dict, params_dict: dict) -> dict:
-    """Generate, save and record one sample (runs in a worker). Returns the record."""
+    """Generate, save and record one sample (runs in a worker).
+
+    Parameters
+    ----------
+    root : str
+        The dataset folder.
+    plan : dict
+        From :func:`sample_plan`.
+    params_dict : dict
+        ``SampleParams`` as a dict (picklable across processes).
+
+    Returns
+    -------
+    dict
+        The record written to ``records/<id>.json``: status (``ok`` or ``failed`` with its error),
+        strategy, bleb, attempts, physical morphology and the files' SHA-256.
+    """
     from ..params import from_dict
     from ..procedural.assemble import SampleParams, generate_sample
     from ..sample import FILES
@@ -116,7 +165,19 @@ def _read_record(path: Path):
 
 
 def record_is_complete(root: Path, rec, *, verify: str = "hash") -> bool:
-    """Whether a record proves a finished index (for an ok sample: its folder intact)."""
+    """Whether a record proves a finished index.
+
+    Parameters
+    ----------
+    root : Path
+    rec : dict or None
+    verify : {"hash", "size"}
+        For an ok sample: every file's SHA-256 matches, or every file exists.
+
+    Returns
+    -------
+    bool
+    """
     if not isinstance(rec, dict) or rec.get("status") not in ("ok", "failed"):
         return False
     if rec["status"] == "failed":
@@ -255,6 +316,8 @@ def generate(out, n: int, *, seed: int = 0, workers: int = 1, scheduler: str | N
     verify : {"hash", "size"}
         How a rerun checks the samples already on disk: SHA-256 of every file (default) or only
         that every recorded file exists (fast for very large datasets).
+    progress : bool
+        Show a progress bar.
     max_new : int, optional
         Stop after this many new samples (for demonstrations of resuming).
     vessel : {"p1", "tree"}
@@ -353,6 +416,16 @@ def content_digest(root) -> dict:
 
     Two dataset folders hold the same samples exactly when their digests are equal; this is how the
     tests compare runs with different worker counts, schedulers or interruptions.
+
+    Parameters
+    ----------
+    root : str or Path
+        A dataset folder.
+
+    Returns
+    -------
+    dict
+        Sample id to hex digest.
     """
     root = Path(root)
     out = {}
@@ -371,7 +444,17 @@ def content_digest(root) -> dict:
 
 
 def read_records(root) -> list:
-    """Every readable ``records/<id>.json`` of a dataset folder, sorted by index."""
+    """Every readable ``records/<id>.json`` of a dataset folder.
+
+    Parameters
+    ----------
+    root : str or Path
+
+    Returns
+    -------
+    list of dict
+        Sorted by index; unreadable (half-written) records are skipped.
+    """
     root = Path(root)
     recs = [_read_record(p) for p in sorted((root / "records").glob("sample_*.json"))]
     return sorted((r for r in recs if r is not None), key=lambda r: r["index"])
@@ -392,7 +475,20 @@ def records_frame(records):
 
 
 def wilson_interval(k: int, n: int, *, z: float = 1.96) -> tuple[float, float]:
-    """Wilson score interval for a binomial share ``k / n`` (``(0, 1)`` when ``n`` is 0)."""
+    """Wilson score interval for a binomial share ``k / n``.
+
+    Parameters
+    ----------
+    k, n : int
+        Successes and trials.
+    z : float
+        Normal quantile (1.96: 95 %).
+
+    Returns
+    -------
+    (lo, hi) : floats
+        ``(0, 1)`` when ``n`` is 0.
+    """
     if n <= 0:
         return 0.0, 1.0
     p = k / n
@@ -415,7 +511,23 @@ def _share(k: int, n: int) -> dict:
 
 
 def write_index(root, *, config: dict | None = None, n: int | None = None, seconds: float = 0.0) -> dict:
-    """Rebuild ``index.parquet`` and ``dataset.json`` from the records of ``root``."""
+    """Rebuild ``index.parquet`` and ``dataset.json`` from the records of ``root``.
+
+    Parameters
+    ----------
+    root : str or Path
+    config : dict, optional
+        The dataset's configuration (default: the one in the existing card).
+    n : int, optional
+        Number of indices (default: the existing card's).
+    seconds : float
+        Wall time of the run, recorded in the card.
+
+    Returns
+    -------
+    dict
+        The dataset card.
+    """
 
     root = Path(root)
     old = _read_record(root / "dataset.json") or {}

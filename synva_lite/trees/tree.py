@@ -107,7 +107,14 @@ class VesselTree:
         return np.array([ring_radius(c, t) for c, t in zip(self.control, self.knots)])
 
     def validate(self) -> list[str]:
-        """Problems (empty when valid): binary, connected, pre-order, finite, knots increasing."""
+        """Check the tree's invariants.
+
+        Returns
+        -------
+        list of str
+            Problems, empty when the tree is binary, connected, in pre-order, finite and every
+            node's knots increase.
+        """
         problems = []
         n = len(self)
         if n == 0:
@@ -140,7 +147,14 @@ class VesselTree:
 
     # ---- the 39-channel node vectors -------------------------------------------------------------
     def node_vectors(self) -> np.ndarray:
-        """(n, 39) float: parent-relative position, 24 control coordinates, 12 knots."""
+        """The paper's per-node vectors.
+
+        Returns
+        -------
+        (n, 39) float
+            Parent-relative position (3; the root's is absolute), the 24 ring control coordinates
+            and the 12 knots.
+        """
         rel = self.position.copy()
         rel[1:] -= self.position[self.parent[1:]]
         return np.hstack([rel, self.control.reshape(len(self), -1), self.knots])
@@ -160,7 +174,21 @@ class VesselTree:
 
     # ---- files ---------------------------------------------------------------------------------
     def save(self, path) -> Path:
-        """Write ``path`` (.npz) atomically: arrays plus a JSON ``header``."""
+        """Write ``path`` (.npz) atomically: the arrays plus a JSON ``header``, readable with NumPy alone.
+
+        Parameters
+        ----------
+        path : str or Path
+
+        Returns
+        -------
+        Path
+
+        Raises
+        ------
+        SynVAInputError
+            For a tree that does not pass :meth:`validate`.
+        """
         path = Path(path)
         problems = self.validate()
         if problems:
@@ -175,7 +203,21 @@ class VesselTree:
 
 
 def load_tree(path) -> VesselTree:
-    """Read a tree written by :meth:`VesselTree.save`."""
+    """Read a tree written by :meth:`VesselTree.save`.
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    VesselTree
+
+    Raises
+    ------
+    SynVAFormatError
+        For a file that is not such a tree, of another format version, or invalid.
+    """
     path = Path(path)
     try:
         with np.load(path, allow_pickle=False) as z:
@@ -198,6 +240,12 @@ class TreeStats:
 
     ``scale`` is the 99.9th percentile of ``|x - mean|`` over the training nodes (the paper's choice,
     robust to outliers); channels that never vary get scale 1.
+
+    Attributes
+    ----------
+    mean, scale : (39,) float
+    clip : float
+        The normalised values are clipped to ``[-clip, clip]`` (3).
     """
 
     mean: np.ndarray
@@ -206,22 +254,71 @@ class TreeStats:
 
     @classmethod
     def fit(cls, trees, *, percentile: float = 99.9) -> "TreeStats":
+        """The statistics of a training set of trees.
+
+        Parameters
+        ----------
+        trees : sequence of VesselTree
+        percentile : float
+            Of ``|x - mean|`` per channel, for the scale.
+
+        Returns
+        -------
+        TreeStats
+        """
         x = np.vstack([t.node_vectors() for t in trees])
         mean = x.mean(axis=0)
         scale = np.percentile(np.abs(x - mean), percentile, axis=0)
         return cls(mean=mean, scale=np.where(scale > 0, scale, 1.0))
 
     def normalize(self, vectors) -> np.ndarray:
+        """Node vectors to normalised, clipped values.
+
+        Parameters
+        ----------
+        vectors : (..., 39) float
+
+        Returns
+        -------
+        (..., 39) float
+        """
         return np.clip((np.asarray(vectors, float) - self.mean) / self.scale, -self.clip, self.clip)
 
     def denormalize(self, z) -> np.ndarray:
+        """Normalised values back to node vectors (the inverse of :meth:`normalize` inside the clip).
+
+        Parameters
+        ----------
+        z : (..., 39) float
+
+        Returns
+        -------
+        (..., 39) float
+        """
         return np.asarray(z, float) * self.scale + self.mean
 
     def to_dict(self) -> dict:
+        """JSON-ready lists.
+
+        Returns
+        -------
+        dict
+            ``mean``, ``scale``, ``clip``.
+        """
         return {"mean": self.mean.tolist(), "scale": self.scale.tolist(), "clip": self.clip}
 
     @classmethod
     def from_dict(cls, d) -> "TreeStats":
+        """The inverse of :meth:`to_dict`.
+
+        Parameters
+        ----------
+        d : dict
+
+        Returns
+        -------
+        TreeStats
+        """
         return cls(mean=np.asarray(d["mean"], float), scale=np.asarray(d["scale"], float), clip=float(d["clip"]))
 
 
