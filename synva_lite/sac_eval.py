@@ -64,8 +64,15 @@ class HeldOutCase:
     def edit_ostium(self, surface=None):
         """The ostium as editing describes it (centroid, normal, contour radius, local radius).
 
-        ``surface`` (vertices, faces): a capped copy of the vessel on which ``vertex`` is the
-        vertex nearest the centroid (default: the first ring vertex of the open vessel part).
+        Parameters
+        ----------
+        surface : (vertices, faces), optional
+            A capped copy of the vessel on which ``vertex`` is the vertex nearest the centroid
+            (default: the first ring vertex of the open vessel part).
+
+        Returns
+        -------
+        EditOstium
         """
         from .editing import EditOstium, local_vessel_radius
 
@@ -90,7 +97,20 @@ class HeldOutCase:
 
 
 def chamfer(a_vertices, a_faces, b_vertices, b_faces, *, n_points: int = 2000, rng=0) -> float:
-    """Symmetric Chamfer distance: the mean of the two one-sided mean nearest distances."""
+    """Symmetric Chamfer distance: the mean of the two one-sided mean nearest distances.
+
+    Parameters
+    ----------
+    a_vertices, a_faces, b_vertices, b_faces : arrays
+        The two surfaces.
+    n_points : int
+        Samples per surface.
+    rng : int or numpy.random.Generator
+
+    Returns
+    -------
+    float
+    """
     import trimesh
     from scipy.spatial import cKDTree
 
@@ -103,7 +123,19 @@ def chamfer(a_vertices, a_faces, b_vertices, b_faces, *, n_points: int = 2000, r
 
 
 def sac_parameters(vertices, faces) -> dict:
-    """The nine independent parameters of an open sac."""
+    """The nine independent parameters of an open sac.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+        Open at the ostium (one boundary loop).
+
+    Returns
+    -------
+    dict
+        :data:`SAC_PARAMETERS` to values.
+    """
     from .morphology import morphology_of_open_surface
 
     m = morphology_of_open_surface(vertices, faces).values()
@@ -111,8 +143,22 @@ def sac_parameters(vertices, faces) -> dict:
 
 
 def stitched_sample(case: HeldOutCase, sac_vertices, sac_faces, generator: str, *, info: dict | None = None):
-    """The sac stitched onto the case's vessel, as a validated-or-not :class:`SynVASample`
-    (``info``, when given, receives the stitching's ``snap`` distances)."""
+    """The sac stitched onto the case's vessel.
+
+    Parameters
+    ----------
+    case : HeldOutCase
+    sac_vertices, sac_faces : arrays
+    generator : str
+        Recorded as the sample's generator.
+    info : dict, optional
+        Receives the stitching's ``snap`` distances.
+
+    Returns
+    -------
+    SynVASample
+        Validated or not: the caller reads ``validate()``.
+    """
     from .editing import stitch
     from .geometry.topology import boundary_loops
     from .sample import SynVASample
@@ -131,6 +177,22 @@ def evaluate_case(case: HeldOutCase, method, *, name: str = "method", rng=0, n_p
 
     A method that raises a :class:`SynVAError` (or whose sac does not stitch into a valid sample)
     fails on the case; the row keeps the reason.
+
+    Parameters
+    ----------
+    case : HeldOutCase
+    method : callable
+    name : str
+        The row's method name.
+    rng : int or numpy.random.Generator
+    n_points : int
+        Chamfer samples per surface.
+
+    Returns
+    -------
+    dict
+        ``method``, ``case``, ``success``, ``error``, the nine differences, ``chamfer``,
+        ``snap_mean`` and ``seconds``.
     """
     row = {"method": name, "case": case.case_id, "success": False, "error": ""}
     t0 = time.perf_counter()
@@ -170,7 +232,19 @@ def evaluate_case(case: HeldOutCase, method, *, name: str = "method", rng=0, n_p
 def summarise(rows, *, subset=None):
     """Mean and standard deviation per method of the differences and Chamfer distance over its
     successes (or over ``subset``, a set of case ids, e.g. where every method succeeded), and the
-    success rate over all its cases. Returns a pandas DataFrame indexed by method."""
+    success rate over all its cases.
+
+    Parameters
+    ----------
+    rows : list of dict
+        From :func:`evaluate_case`.
+    subset : set of str, optional
+
+    Returns
+    -------
+    pandas.DataFrame
+        Indexed by method.
+    """
     import pandas as pd
 
     df = pd.DataFrame(rows)
@@ -186,7 +260,17 @@ def summarise(rows, *, subset=None):
 
 
 def common_successes(rows, methods) -> set:
-    """Case ids on which every one of ``methods`` succeeded."""
+    """Case ids on which every one of ``methods`` succeeded.
+
+    Parameters
+    ----------
+    rows : list of dict
+    methods : sequence of str
+
+    Returns
+    -------
+    set of str
+    """
     sets = [{r["case"] for r in rows if r["method"] == m and r["success"]} for m in methods]
     return set.intersection(*sets) if sets else set()
 
@@ -194,7 +278,19 @@ def common_successes(rows, methods) -> set:
 # ---- the methods ------------------------------------------------------------------------------
 
 def a2_method(generator, *, sample: bool = False):
-    """SynVA-A2 on a held-out case: its pre-processing with the true vessel and ring."""
+    """SynVA-A2 on a held-out case: its pre-processing with the true vessel and ring.
+
+    Parameters
+    ----------
+    generator : A2Generator
+    sample : bool
+        Nucleus sampling instead of argmax.
+
+    Returns
+    -------
+    callable
+        ``method(case, rng) -> (vertices, faces)``.
+    """
     from .a2.data import case_from_parts
 
     def run(case: HeldOutCase, rng):
@@ -208,7 +304,18 @@ def a2_method(generator, *, sample: bool = False):
 
 def a1_method(generator, *, morphology: bool = True):
     """SynVA-A1 on a held-out case; with ``morphology`` conditioned on the true sac's descriptors
-    (the paper's paired evaluation), otherwise on a training case's drawn at random."""
+    (the paper's paired evaluation), otherwise on a training case's drawn at random.
+
+    Parameters
+    ----------
+    generator : A1Generator
+    morphology : bool
+
+    Returns
+    -------
+    callable
+        ``method(case, rng) -> (vertices, faces)``.
+    """
 
     def run(case: HeldOutCase, rng):
         m = sac_parameters(case.sac_vertices, case.sac_faces) if morphology else None
@@ -222,7 +329,17 @@ def p1_method(params=None):
     """The SynVA-P1 sac generator at the true ostium (the vessel's opening capped first).
 
     P1 sizes its own neck and opens the vessel where its sac enters it, so its sample is judged as
-    made (the third returned item), not re-stitched onto the true ring."""
+    made (the third returned item), not re-stitched onto the true ring.
+
+    Parameters
+    ----------
+    params : AneurysmParams, optional
+
+    Returns
+    -------
+    callable
+        ``method(case, rng) -> (vertices, faces, sample)``.
+    """
     from .editing import add_aneurysm
     from .geometry.caps import cap_loop
     from .sample import extract_submesh, submeshes

@@ -28,7 +28,8 @@ def test_api_reference_builds_without_warnings(tmp_path):
 CORE_MODULES = ("synva_lite.sample", "synva_lite.editing", "synva_lite.gui", "synva_lite.web",
                 "synva_lite.vessel_radius", "synva_lite.io", "synva_lite.morphology",
                 "synva_lite.procedural.assemble", "synva_lite.procedural.vessel", "synva_lite.dataset.writer",
-                "synva_lite.metrics", "synva_lite.cfd", "synva_lite.trees.tree")
+                "synva_lite.metrics", "synva_lite.cfd", "synva_lite.trees.tree", "synva_lite.a2.tokenizer",
+                "synva_lite.a2.data", "synva_lite.a2.generate", "synva_lite.sac_eval")
 
 
 def _public_callables(modname):

@@ -27,7 +27,18 @@ from . import tokenizer as T
 
 @dataclass(frozen=True)
 class OstiumFrame:
-    """The A2 frame: ``x_frame = ((x - centroid) @ rotation.T) * scale + (0, 0, z_shift)``."""
+    """The A2 frame: ``x_frame = ((x - centroid) @ rotation.T) * scale + (0, 0, z_shift)``.
+
+    Attributes
+    ----------
+    centroid : (3,) float
+        The ring's centroid.
+    rotation : (3, 3) float
+        Takes the ostium normal to +z.
+    scale : float
+        Makes N_max (the farthest ring pair) ``n_max``.
+    z_shift : float
+    """
 
     centroid: np.ndarray
     rotation: np.ndarray
@@ -53,19 +64,43 @@ class OstiumFrame:
         return cls(p.mean(axis=0), rotation_to_z(nrm), n_max / d, z_shift)
 
     def to_frame(self, x) -> np.ndarray:
-        """Points of the vessel's coordinates in the A2 frame."""
+        """Points of the vessel's coordinates in the A2 frame.
+
+        Parameters
+        ----------
+        x : (..., 3) float
+
+        Returns
+        -------
+        (..., 3) float
+        """
         y = (np.asarray(x, float) - self.centroid) @ self.rotation.T * self.scale
         y[..., 2] += self.z_shift
         return y
 
     def from_frame(self, y) -> np.ndarray:
-        """Points of the A2 frame back in the vessel's coordinates."""
+        """Points of the A2 frame back in the vessel's coordinates.
+
+        Parameters
+        ----------
+        y : (..., 3) float
+
+        Returns
+        -------
+        (..., 3) float
+        """
         y = np.array(y, float)
         y[..., 2] -= self.z_shift
         return (y / self.scale) @ self.rotation + self.centroid
 
     def to_dict(self) -> dict:
-        """The frame as plain numbers."""
+        """The frame as plain numbers.
+
+        Returns
+        -------
+        dict
+            ``centroid``, ``rotation``, ``scale``, ``z_shift``.
+        """
         return {"centroid": self.centroid.tolist(), "rotation": self.rotation.tolist(), "scale": self.scale,
                 "z_shift": self.z_shift}
 
@@ -104,6 +139,17 @@ def simplify_keep_boundary(vertices, faces, target_faces: int):
 
     pymeshlab's ``preserveboundary`` keeps boundary vertices fixed; topology and normals are
     preserved (``preservetopology``, ``preservenormal``), as the paper asks.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+    target_faces : int
+
+    Returns
+    -------
+    vertices, faces
+        The simplified mesh (unchanged when it already has at most ``target_faces``).
     """
     import pymeshlab
 
@@ -121,7 +167,20 @@ def simplify_keep_boundary(vertices, faces, target_faces: int):
 
 
 def crop_cloud(vertices, faces, n_points: int, rng, *, half: float = 1.0):
-    """Surface samples (with face normals) of the faces wholly inside ``[-half, half]^3``."""
+    """Surface samples (with face normals) of the faces wholly inside ``[-half, half]^3``.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+    n_points : int
+    rng : int or numpy.random.Generator
+    half : float
+
+    Returns
+    -------
+    points, normals : (n_points, 3) float
+    """
     import trimesh
 
     v = np.asarray(vertices, float)
@@ -136,7 +195,22 @@ def crop_cloud(vertices, faces, n_points: int, rng, *, half: float = 1.0):
 
 
 def prefix_mesh(vertices, faces, ring):
-    """The vessel faces holding at least one ring vertex; returns ``(vertices, faces, ring_ids)``."""
+    """The ostium prefix: the vessel faces holding at least one ring vertex.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+    ring : (k,) int
+        Ordered ring vertex ids.
+
+    Returns
+    -------
+    vertices, faces
+        The prefix mesh.
+    ring_ids : (k,) int
+        The ring as ids into the prefix's vertices.
+    """
     f = np.asarray(faces, np.int64)
     ring = np.asarray(ring, np.int64)
     on = np.zeros(len(vertices), bool)
@@ -170,6 +244,11 @@ def case_from_parts(vessel_vertices, vessel_faces, ring, normal, sac_vertices=No
     params : A2Params, optional
     rng : int or numpy.random.Generator
         Seeds the point sampling.
+    case_id : str
+
+    Returns
+    -------
+    A2Case
 
     Raises
     ------
@@ -207,6 +286,21 @@ def case_from_labeled(vertices, faces, labels, *, ring=None, normal=None, params
 
     ``ring`` (ordered ostium ids) and ``normal`` default to :func:`~synva_lite.sample.ostium_ring` and
     :func:`~synva_lite.sample.ostium_frame` of the labels.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+    labels : (n,) int
+    ring : (k,) int, optional
+    normal : (3,) float, optional
+    params : A2Params, optional
+    rng : int or numpy.random.Generator
+    case_id : str
+
+    Returns
+    -------
+    A2Case
     """
     from ..sample import ostium_frame, ostium_ring
 
@@ -231,8 +325,20 @@ def case_from_labeled(vertices, faces, labels, *, ring=None, normal=None, params
 
 
 def case_from_sample(sample, *, params=None, rng=0, case_id: str = "") -> A2Case:
-    """:func:`case_from_labeled` of a :class:`~synva_lite.sample.SynVASample` with an aneurysm
-    (its stored ring and normal)."""
+    """:func:`case_from_labeled` of a :class:`~synva_lite.sample.SynVASample` with an aneurysm.
+
+    Parameters
+    ----------
+    sample : SynVASample
+        Its stored ring and normal are used.
+    params : A2Params, optional
+    rng : int or numpy.random.Generator
+    case_id : str
+
+    Returns
+    -------
+    A2Case
+    """
     ring = sample.ostium.get("ring", [])
     if len(ring) < 3:
         raise SynVAInputError("the sample has no ostium ring (healthy, or the ring failed validation)")
@@ -243,8 +349,17 @@ def case_from_sample(sample, *, params=None, rng=0, case_id: str = "") -> A2Case
 def sequence(case: A2Case, resolution: int = 256):
     """``(tokens, n_prefix)``: BOS, the prefix's AMT tokens, a separator, the sac's tokens, EOS.
 
-    ``n_prefix`` counts BOS, the prefix and its separator: the tokens that are force-fed and not
-    learned (the loss starts at the sac's first token).
+    Parameters
+    ----------
+    case : A2Case
+    resolution : int
+
+    Returns
+    -------
+    tokens : (t,) int64
+    n_prefix : int
+        BOS, the prefix and its separator: the tokens that are force-fed and not learned (the loss
+        starts at the sac's first token).
     """
     pre = T.tokenize(case.prefix_vertices, case.prefix_faces, resolution).tokens
     sac = T.tokenize(case.sac_vertices, case.sac_faces, resolution).tokens if len(case.sac_faces) else np.zeros(0, int)

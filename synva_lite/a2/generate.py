@@ -32,8 +32,33 @@ def _fan_fill(v, f, loop):
 
 
 def postprocess(vertices, faces, case, params, *, min_faces: int = 30, max_hole: int = 20):
-    """Clean a decoded sac (A2 frame); returns ``(vertices, faces, report)`` or raises
-    :class:`SynVAGenerationError` naming the check that failed."""
+    """Clean a decoded sac (A2 frame), the paper's post-processing.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+        The detokenised sac.
+    case : A2Case
+        Its prefix and ring.
+    params : A2Params
+    min_faces : int
+        Fewer faces left is a failure (30).
+    max_hole : int
+        Holes of at most this many edges are filled (20).
+
+    Returns
+    -------
+    vertices, faces
+        The cleaned sac, open at the ostium.
+    report : dict
+        Face counts after each step.
+
+    Raises
+    ------
+    SynVAGenerationError
+        Naming the check that failed.
+    """
     import trimesh
 
     from ..geometry.surface import largest_piece, merge_duplicates, repair_manifold
@@ -115,8 +140,27 @@ def postprocess(vertices, faces, case, params, *, min_faces: int = 30, max_hole:
 
 
 def generate_case(generator, case, *, rng=0, sample: bool = False):
-    """Decode, detokenise and post-process one case; returns ``(vertices, faces, report)`` in the A2
-    frame, or raises :class:`SynVAGenerationError`."""
+    """Decode, detokenise and post-process one case.
+
+    Parameters
+    ----------
+    generator : A2Generator
+    case : A2Case
+    rng : int or numpy.random.Generator
+        Seeds sampling (argmax ignores it).
+    sample : bool
+        Nucleus sampling instead of argmax.
+
+    Returns
+    -------
+    vertices, faces
+        The sac in the A2 frame.
+    report : dict
+
+    Raises
+    ------
+    SynVAGenerationError
+    """
     from .model import decode
 
     p = generator.params

@@ -40,17 +40,46 @@ OFFSET = 3
 
 
 def vocab_size(resolution: int) -> int:
-    """``resolution`` coordinate levels, the separator and the three special tokens."""
+    """The vocabulary size: ``resolution`` coordinate levels, the separator and the three special tokens.
+
+    Parameters
+    ----------
+    resolution : int
+
+    Returns
+    -------
+    int
+    """
     return resolution + 1 + OFFSET
 
 
 def separator(resolution: int) -> int:
-    """The (shifted) strip separator token."""
+    """The (shifted) strip separator token.
+
+    Parameters
+    ----------
+    resolution : int
+
+    Returns
+    -------
+    int
+    """
     return resolution + OFFSET
 
 
 def quantize(vertices, resolution: int = 256) -> np.ndarray:
-    """Coordinates in ``[-0.5, 0.5]`` to integer levels from 0 to ``resolution - 1`` (MeshAnything V2's rule)."""
+    """Coordinates in ``[-0.5, 0.5]`` to integer levels from 0 to ``resolution - 1`` (MeshAnything V2's rule).
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    resolution : int
+
+    Returns
+    -------
+    (n, 3) int64
+        ``clip(round((x + 0.5) r - 0.5), 0, r - 1)``.
+    """
     check_int("resolution", resolution, lo=2)
     v = np.asarray(vertices, float)
     if v.ndim != 2 or v.shape[1] != 3:
@@ -69,6 +98,15 @@ def dequantize(q, resolution: int = 256) -> np.ndarray:
     This is the exact inverse of :func:`quantize` (``quantize(dequantize(q)) == q``). MeshAnything
     V2's ``undiscretize`` returns ``q / r - 0.5``, half a bin low on every axis (and round-half-even
     then maps it back to ``q`` or ``q - 1``); the token sequences are the same either way.
+
+    Parameters
+    ----------
+    q : (n, 3) int
+    resolution : int
+
+    Returns
+    -------
+    (n, 3) float
     """
     return (np.asarray(q, float) + 0.5) / resolution - 0.5
 
@@ -76,7 +114,17 @@ def dequantize(q, resolution: int = 256) -> np.ndarray:
 def normalize_unit_cube(vertices):
     """Centre the bounding box and scale its largest extent to 1 (into ``[-0.5, 0.5]``).
 
-    Returns ``(vertices, center, scale)`` with ``x = x_unit * scale + center``.
+    Parameters
+    ----------
+    vertices : (n, 3) float
+
+    Returns
+    -------
+    vertices : (n, 3) float
+        In the unit cube.
+    center : (3,) float
+    scale : float
+        ``x = x_unit * scale + center``.
     """
     v = np.asarray(vertices, float)
     lo, hi = v.min(axis=0), v.max(axis=0)
@@ -87,6 +135,13 @@ def normalize_unit_cube(vertices):
 
 def sort_mesh(vertices, faces, resolution: int = 256):
     """Quantise, clean and sort a mesh as AMT needs it (steps 1 and 2 of the module doc).
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+        In ``[-0.5, 0.5]``.
+    faces : (m, 3) int
+    resolution : int
 
     Returns
     -------
@@ -114,9 +169,21 @@ def sort_mesh(vertices, faces, resolution: int = 256):
 
 
 def strips(faces, *, return_strip_of_face: bool = False):
-    """Step 3: the emitted vertex ids, ``-1`` for a separator (faces as :func:`sort_mesh` returns them).
+    """Step 3 of the module doc: the strips.
 
-    With ``return_strip_of_face``, also the strip number of every face (to draw the strips).
+    Parameters
+    ----------
+    faces : (m, 3) int
+        As :func:`sort_mesh` returns them.
+    return_strip_of_face : bool
+        Also return the strip number of every face (to draw the strips).
+
+    Returns
+    -------
+    emitted : (k,) int64
+        The emitted vertex ids, ``-1`` for a separator.
+    strip_of_face : (m,) int64
+        Only with ``return_strip_of_face``.
     """
     f = np.asarray(faces, np.int64)
     index = {tuple(map(int, t)): i for i, t in enumerate(f)}
@@ -204,6 +271,11 @@ def tokenize(vertices, faces, resolution: int = 256, *, normalize: bool = False)
         Quantisation levels per axis (256 in SynVA-A2, 128 in MeshAnything V2).
     normalize : bool
         Centre the bounding box and scale its largest extent to 1 first.
+
+    Returns
+    -------
+    Tokenized
+        The shifted tokens (without BOS and EOS), the sorted quantised mesh and the normalisation.
     """
     v = np.asarray(vertices, float)
     center, scale = np.zeros(3), 1.0
@@ -230,6 +302,14 @@ def detokenize(tokens, resolution: int = 256, *, strict: bool = False):
     Every vertex after the first two of a strip closes a face with the two before it. A malformed
     sequence (a coordinate triple cut short, a separator before a strip's third vertex) ends the
     decoding there, as MeshAnything V2's decoder does, or raises with ``strict``.
+
+    Parameters
+    ----------
+    tokens : sequence of int
+    resolution : int
+    strict : bool
+        Raise :class:`~synva_lite.errors.SynVAInputError` on a malformed sequence instead of
+        stopping there.
 
     Returns
     -------
@@ -278,13 +358,35 @@ def detokenize(tokens, resolution: int = 256, *, strict: bool = False):
 
 
 def face_set(vertices, faces, resolution: int = 256) -> set:
-    """The faces as unordered triples of quantised vertices (to compare two meshes exactly)."""
+    """The faces as unordered triples of quantised vertices (to compare two meshes exactly).
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+        In ``[-0.5, 0.5]`` (clipped).
+    faces : (m, 3) int
+    resolution : int
+
+    Returns
+    -------
+    set of frozenset
+    """
     q = quantize(np.clip(np.asarray(vertices, float), -0.5, 0.5), resolution)
     return face_set_levels(q, faces)
 
 
 def face_set_levels(levels, faces) -> set:
-    """:func:`face_set` of vertices already quantised."""
+    """:func:`face_set` of vertices already quantised.
+
+    Parameters
+    ----------
+    levels : (n, 3) int
+    faces : (m, 3) int
+
+    Returns
+    -------
+    set of frozenset
+    """
     q = np.asarray(levels, np.int64)
     return {frozenset(map(tuple, q[f])) for f in np.asarray(faces, np.int64)}
 
