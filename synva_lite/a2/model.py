@@ -121,16 +121,33 @@ class A2Params:
         check_int("max_new_tokens", self.max_new_tokens, lo=1)
 
     def to_dict(self) -> dict:
-        """The settings as a plain dict (checkpoints store it)."""
+        """The settings as a plain dict (checkpoints store it).
+
+        Returns
+        -------
+        dict
+        """
         return asdict(self)
 
 
 # ---- condition encoder -------------------------------------------------------------------------
 
 def groups(points, m: int, k: int) -> tuple:
-    """Centres (FPS) and the ``k`` nearest points of each: ``(centres (m,), members (m, k))``.
+    """Centres (farthest-point sampling) and the ``k`` nearest points of each.
 
     Distances do not change under the augmentation's z-rotation, so a case's groups are computed once.
+
+    Parameters
+    ----------
+    points : (n, 3) float
+    m, k : int
+        Groups and members per group.
+
+    Returns
+    -------
+    centres : (m,) int64
+    members : (m, k) int64
+        Indices into ``points``.
     """
     from scipy.spatial import cKDTree
 
@@ -142,7 +159,15 @@ def groups(points, m: int, k: int) -> tuple:
 
 
 class PointEncoder(nn.Module):
-    """Point cloud with normals -> ``1 + m`` condition tokens (one global, one per group)."""
+    """Point cloud with normals -> ``1 + m`` condition tokens (one global, one per group).
+
+    Parameters
+    ----------
+    hidden : int
+        The decoder's width (the tokens' size).
+    width : int
+        The per-group feature width.
+    """
 
     def __init__(self, hidden: int, width: int = 128):
         super().__init__()
@@ -151,7 +176,20 @@ class PointEncoder(nn.Module):
         self.glob = nn.Linear(width, hidden)
 
     def forward(self, cloud, centres, members):
-        """``cloud`` (B, N, 6) points and normals; ``centres`` (B, m), ``members`` (B, m, k) indices."""
+        """The condition tokens of a batch of clouds.
+
+        Parameters
+        ----------
+        cloud : (B, N, 6) tensor
+            Points and normals.
+        centres : (B, m) long tensor
+        members : (B, m, k) long tensor
+            From :func:`groups`.
+
+        Returns
+        -------
+        (B, 1 + m, hidden) tensor
+        """
         b = torch.arange(cloud.shape[0])[:, None, None]
         g = cloud[b, members]  # B, m, k, 6
         c = cloud[torch.arange(cloud.shape[0])[:, None], centres]  # B, m, 6
@@ -162,7 +200,13 @@ class PointEncoder(nn.Module):
 
 
 class A2Model(nn.Module):
-    """Point encoder + OPT causal decoder over AMT tokens."""
+    """Point encoder + OPT causal decoder over AMT tokens.
+
+    Parameters
+    ----------
+    params : A2Params
+        Its sizes, vocabulary (from ``resolution``) and ``use_condition``.
+    """
 
     def __init__(self, params: A2Params):
         super().__init__()
@@ -180,20 +224,49 @@ class A2Model(nn.Module):
         self.encoder = PointEncoder(p.hidden) if p.use_condition else None
 
     def embed(self, tokens, cond=None):
-        """Input embeddings: the condition tokens (when the model has them) before the token embeddings."""
+        """Input embeddings: the condition tokens (when the model has them) before the token embeddings.
+
+        Parameters
+        ----------
+        tokens : (B, L) long tensor
+        cond : (cloud, centres, members), optional
+
+        Returns
+        -------
+        (B, n_cond + L, hidden) tensor
+        """
         e = self.opt.get_input_embeddings()(tokens)
         if self.encoder is None:
             return e
         return torch.cat([self.encoder(*cond), e], 1)
 
     def forward(self, tokens, cond=None):
-        """Logits predicting ``tokens[:, 1:]`` from the condition and ``tokens[:, :-1]``: (B, L-1, V)."""
+        """Logits predicting ``tokens[:, 1:]`` from the condition and ``tokens[:, :-1]``.
+
+        Parameters
+        ----------
+        tokens : (B, L) long tensor
+        cond : (cloud, centres, members), optional
+
+        Returns
+        -------
+        (B, L - 1, V) tensor
+        """
         out = self.opt(inputs_embeds=self.embed(tokens[:, :-1], cond), use_cache=False)
         return out.logits[:, self.n_cond:]
 
 
 def n_parameters(model) -> int:
-    """The number of trainable numbers of a torch module."""
+    """The number of trainable numbers of a torch module.
+
+    Parameters
+    ----------
+    model : torch.nn.Module
+
+    Returns
+    -------
+    int
+    """
     return sum(x.numel() for x in model.parameters())
 
 
@@ -205,7 +278,20 @@ def _rot_z(theta: float) -> np.ndarray:
 
 
 def sac_noise(case, rng, params: A2Params) -> np.ndarray:
-    """The sac's vertices with simplex noise along the normals, fading to zero at the ostium."""
+    """The sac's vertices with simplex noise along the normals, fading to zero at the ostium.
+
+    Parameters
+    ----------
+    case : A2Case
+    rng : numpy.random.Generator
+    params : A2Params
+        ``noise_amplitude``, ``noise_frequency``, ``noise_falloff``.
+
+    Returns
+    -------
+    (n, 3) float
+        Clipped to the frame's cube.
+    """
     import trimesh
     from scipy.spatial import cKDTree
 
@@ -224,7 +310,19 @@ def sac_noise(case, rng, params: A2Params) -> np.ndarray:
 
 def encode_case(case, params: A2Params, rng=None) -> dict:
     """Tokens and condition arrays of one case; with ``rng``, the paper's augmentation first
-    (one z-rotation of cloud, prefix and sac together; noise on the sac only)."""
+    (one z-rotation of cloud, prefix and sac together; noise on the sac only).
+
+    Parameters
+    ----------
+    case : A2Case
+    params : A2Params
+    rng : numpy.random.Generator, optional
+
+    Returns
+    -------
+    dict
+        ``tokens``, ``n_prefix`` and ``cloud`` ((N, 6) float32 points and normals).
+    """
     from .data import A2Case, sequence
 
     cloud, normals = case.cloud, case.cloud_normals
@@ -239,7 +337,21 @@ def encode_case(case, params: A2Params, rng=None) -> dict:
 
 
 def collate(items: list, grouping: list) -> tuple:
-    """Right-padded token batch, loss mask (sac tokens and EOS) and the condition tensors."""
+    """Right-padded token batch, loss mask (sac tokens and EOS) and the condition tensors.
+
+    Parameters
+    ----------
+    items : list of dict
+        From :func:`encode_case`.
+    grouping : list of (centres, members)
+        From :func:`groups`, one per item.
+
+    Returns
+    -------
+    tokens : (B, L) long tensor
+    mask : (B, L - 1) bool tensor
+    cond : (cloud, centres, members) tensors
+    """
     n = max(len(it["tokens"]) for it in items)
     tok = np.full((len(items), n), T.PAD, np.int64)
     mask = np.zeros((len(items), n - 1), bool)
@@ -254,7 +366,19 @@ def collate(items: list, grouping: list) -> tuple:
 
 
 def masked_loss(model, tokens, mask, cond) -> "torch.Tensor":
-    """Mean next-token cross entropy over the sac tokens and EOS (prefix and condition masked)."""
+    """Mean next-token cross entropy over the sac tokens and EOS (prefix and condition masked).
+
+    Parameters
+    ----------
+    model : A2Model
+    tokens, mask, cond
+        From :func:`collate`.
+
+    Returns
+    -------
+    torch.Tensor
+        A scalar.
+    """
     logits = model(tokens, cond)
     return nn.functional.cross_entropy(logits[mask], tokens[:, 1:][mask])
 
@@ -278,7 +402,20 @@ def _check_cases(cases, name):
 
 @torch.no_grad()
 def evaluate_loss(model, cases, params: A2Params | None = None) -> float:
-    """Masked loss over ``cases`` without augmentation (token-weighted mean)."""
+    """Masked loss over ``cases`` without augmentation (token-weighted mean).
+
+    Parameters
+    ----------
+    model : A2Model
+    cases : list of A2Case
+    params : A2Params, optional
+        Default: the model's.
+
+    Returns
+    -------
+    float
+        Nats per sac token.
+    """
     p = params or model.params
     model.eval()
     tot, n = 0.0, 0
@@ -294,9 +431,23 @@ def evaluate_loss(model, cases, params: A2Params | None = None) -> float:
 def train_a2(cases, params: A2Params | None = None, *, val=None, init=None, progress: bool = True):
     """Train (or fine-tune from ``init``, an :class:`A2Generator` or :class:`A2Model`) on ``cases``.
 
-    Returns ``(generator, history)``; the history holds per-epoch ``loss`` and ``val_loss`` (with
-    ``val``), the ``best_epoch`` whose weights are kept (lowest validation loss; the last epoch
-    without ``val``), ``steps``, ``seconds`` and ``tokens_per_second``.
+    Parameters
+    ----------
+    cases : list of A2Case
+        Training cases, with their sacs.
+    params : A2Params, optional
+    val : list of A2Case, optional
+        Validation cases; the epoch with the lowest validation loss is kept.
+    init : A2Generator or A2Model, optional
+        Start from these weights (same architecture).
+    progress : bool
+
+    Returns
+    -------
+    generator : A2Generator
+    history : dict
+        Per-epoch ``loss`` and ``val_loss`` (with ``val``), the ``best_epoch`` whose weights are kept
+        (the last epoch without ``val``), ``steps``, ``seconds`` and ``tokens_per_second``.
     """
     from tqdm.auto import tqdm
 
@@ -365,7 +516,12 @@ def train_a2(cases, params: A2Params | None = None, *, val=None, init=None, prog
 # ---- decoding ----------------------------------------------------------------------------------
 
 class GrammarState:
-    """The AMT grammar of the continuation (after the prefix's separator), step by step."""
+    """The AMT grammar of the continuation (after the prefix's separator), step by step.
+
+    Parameters
+    ----------
+    resolution : int
+    """
 
     def __init__(self, resolution: int):
         self.sep = T.separator(resolution)
@@ -373,7 +529,18 @@ class GrammarState:
         self.strip = 0   # complete vertices in the current strip
 
     def allowed(self, vocab: int, eos_ok: bool) -> np.ndarray:
-        """The boolean mask of tokens the grammar allows next (EOS only when ``eos_ok``)."""
+        """The tokens the grammar allows next.
+
+        Parameters
+        ----------
+        vocab : int
+        eos_ok : bool
+            Whether EOS may be chosen now (it is suppressed for ``min_new_tokens``).
+
+        Returns
+        -------
+        (vocab,) bool
+        """
         ok = np.zeros(vocab, bool)
         ok[T.OFFSET:self.sep] = True
         if self.coords == 0 and self.strip >= 3:
@@ -382,7 +549,12 @@ class GrammarState:
         return ok
 
     def push(self, tok: int):
-        """Advance the state by one emitted token."""
+        """Advance the state by one emitted token.
+
+        Parameters
+        ----------
+        tok : int
+        """
         if tok == self.sep:
             self.strip = 0
         elif tok >= T.OFFSET:
@@ -392,7 +564,18 @@ class GrammarState:
 
 
 def grammar_mask(tokens, resolution: int) -> bool:
-    """Whether a continuation (tokens after the prefix separator, EOS included or not) obeys the grammar."""
+    """Whether a continuation obeys the grammar.
+
+    Parameters
+    ----------
+    tokens : sequence of int
+        The tokens after the prefix separator, EOS included or not.
+    resolution : int
+
+    Returns
+    -------
+    bool
+    """
     st = GrammarState(resolution)
     V = T.vocab_size(resolution)
     for t in np.asarray(tokens).tolist():
@@ -411,6 +594,12 @@ class KVDecoder:
     for this small model (about 200 tokens per second on one core); the same arithmetic on
     preallocated tensors runs at several thousand. Tested against transformers' own forward pass
     (the logits agree to 1e-4, ``tests/test_a2.py``).
+
+    Parameters
+    ----------
+    model : A2Model
+    capacity : int
+        Positions the cache holds (condition, prefix and continuation).
     """
 
     def __init__(self, model: "A2Model", capacity: int):
@@ -455,11 +644,31 @@ class KVDecoder:
         return self.dec.final_layer_norm(x[-1:]).mm(self.lm)[0]
 
     def prime(self, embeds):
-        """Feed (t, hidden) input embeddings; returns the logits after the last one."""
+        """Feed input embeddings into the cache.
+
+        Parameters
+        ----------
+        embeds : (t, hidden) tensor
+
+        Returns
+        -------
+        (V,) tensor
+            The logits after the last one.
+        """
         return self._run(embeds)
 
     def step(self, token: int):
-        """Feed one token; returns the next logits."""
+        """Feed one token.
+
+        Parameters
+        ----------
+        token : int
+
+        Returns
+        -------
+        (V,) tensor
+            The next logits.
+        """
         return self._run(self.dec.embed_tokens.weight[token][None])
 
 
@@ -472,8 +681,23 @@ def decode(model, case, *, sample: bool = False, rng=0, temperature: float = 1.0
     pass; then one token per step under the grammar mask, EOS suppressed for ``min_new_tokens``.
     ``prefix=False`` primes with BOS alone (to show what the ostium prefix contributes).
 
-    Returns a dict with ``tokens`` (the continuation, EOS excluded), ``eos`` (whether EOS was
-    chosen), ``seconds`` and ``tokens_per_second``.
+    Parameters
+    ----------
+    model : A2Model
+    case : A2Case
+    sample : bool
+        Nucleus sampling (``temperature``, ``top_p``) instead of argmax.
+    rng : int or numpy.random.Generator
+    temperature, top_p : float
+    min_new_tokens, max_new_tokens : int, optional
+        Default: the model's parameters.
+    prefix : bool
+
+    Returns
+    -------
+    dict
+        ``tokens`` (the continuation, EOS excluded), ``eos`` (whether EOS was chosen), ``seconds``
+        and ``tokens_per_second``.
     """
     p = model.params
     lo = p.min_new_tokens if min_new_tokens is None else min_new_tokens
@@ -539,6 +763,11 @@ class A2Generator:
     Editing calls ``gen(ostium, rng, vessel=(vertices, faces, loop))`` with the vessel opened at the
     ostium (``needs_vessel``): the opening is the ostium ring, its faces the prefix, the vessel
     around it the condition. The returned sac (vessel coordinates) is open along the ring.
+
+    Parameters
+    ----------
+    model : A2Model
+        Trained (:func:`train_a2`) or loaded (:meth:`load`).
     """
 
     needs_vessel = True
@@ -549,7 +778,20 @@ class A2Generator:
         self.params = model.params
 
     def generate(self, case, *, rng=0, sample: bool = False):
-        """``(vertices, faces, report)`` of a sac for a pre-processed case, in the A2 frame."""
+        """A sac for a pre-processed case (:func:`synva_lite.a2.generate.generate_case`).
+
+        Parameters
+        ----------
+        case : A2Case
+        rng : int or numpy.random.Generator
+        sample : bool
+
+        Returns
+        -------
+        vertices, faces
+            In the A2 frame.
+        report : dict
+        """
         from .generate import generate_case
 
         return generate_case(self, case, rng=rng, sample=sample)
@@ -567,7 +809,16 @@ class A2Generator:
         return case.frame.from_frame(sv), sf
 
     def save(self, path):
-        """Write atomically as plain tensors and numbers (``torch.load(weights_only=True)`` reads it)."""
+        """Write atomically as plain tensors and numbers (``torch.load(weights_only=True)`` reads it).
+
+        Parameters
+        ----------
+        path : str or Path
+
+        Returns
+        -------
+        Path
+        """
         from ..checkpoint import save_checkpoint
 
         return save_checkpoint(path, {"state_dict": self.model.state_dict(), "params": self.params.to_dict()},
@@ -584,7 +835,17 @@ class A2Generator:
         return cls(m)
 
     def with_params(self, **kw) -> "A2Generator":
-        """The same weights with other decoding settings (``min_new_tokens``, ``max_new_tokens``)."""
+        """The same weights with other decoding settings.
+
+        Parameters
+        ----------
+        **kw
+            ``min_new_tokens``, ``max_new_tokens``.
+
+        Returns
+        -------
+        A2Generator
+        """
         allowed = {"min_new_tokens", "max_new_tokens"}
         if set(kw) - allowed:
             raise SynVAInputError(f"with_params takes only {sorted(allowed)}, got {sorted(set(kw) - allowed)}")
