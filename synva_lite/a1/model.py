@@ -114,7 +114,13 @@ RING_POINTS = 20
 
 class VesselOstiumNet(nn.Module):
     """The paper's vessel--ostium feature: PointNet over the patch, MLPs over the ostium parameters
-    and the flattened 20-point ring, fused to 96 dimensions."""
+    and the flattened 20-point ring, fused to 96 dimensions.
+
+    Parameters
+    ----------
+    out : int
+        The fused feature size (96).
+    """
 
     def __init__(self, out: int = 96):
         super().__init__()
@@ -124,7 +130,19 @@ class VesselOstiumNet(nn.Module):
         self.fuse = nn.Sequential(nn.Linear(128 + 32 + 64, out), nn.SiLU())
 
     def forward(self, patch, oparams, ring):
-        """(B, P, 3) patch, (B, 2) ostium parameters, (B, 20, 3) ring -> (B, 96) feature."""
+        """The fused feature of a batch.
+
+        Parameters
+        ----------
+        patch : (B, P, 3) tensor
+        oparams : (B, 2) tensor
+        ring : (B, 20, 3) tensor
+            As :func:`vessel_condition` gives them.
+
+        Returns
+        -------
+        (B, out) tensor
+        """
         f = self.patch(patch).amax(dim=1)
         return self.fuse(torch.cat([f, self.ostium(oparams), self.ring(ring.flatten(1))], 1))
 
@@ -144,7 +162,18 @@ class _Cond(nn.Module):
 
 
 class CondGHDVAE(nn.Module):
-    """Encoder and decoder: a linear input projection and one residual MLP block each."""
+    """Encoder and decoder: a linear input projection and one residual MLP block each.
+
+    Parameters
+    ----------
+    x_dim : int
+        GHD coefficients per case (3 x modes).
+    c_dim : int
+        Condition size (nine descriptors and the log radius).
+    latent, hidden, cond_embed : int
+    vessel : bool
+        Add the :class:`VesselOstiumNet` branch to the condition.
+    """
 
     def __init__(self, x_dim: int, c_dim: int, *, latent: int = 16, hidden: int = 256, cond_embed: int = 64,
                  vessel: bool = False):
@@ -157,15 +186,54 @@ class CondGHDVAE(nn.Module):
         self.latent = latent
 
     def encode(self, x, c, extra=None):
+        """The posterior's mean and log variance.
+
+        Parameters
+        ----------
+        x : (B, x_dim) tensor
+            Normalised GHD coefficients.
+        c : (B, c_dim) tensor
+            Normalised conditions.
+        extra : tuple of tensors, optional
+            The vessel branch's inputs.
+
+        Returns
+        -------
+        mu, logvar : (B, latent) tensors
+        """
         mu, logvar = self.enc(torch.cat([x, self.cond(c, extra)], 1)).chunk(2, dim=1)
         return mu, logvar.clamp(-10, 10)
 
     def decode(self, z, c, extra=None):
+        """Normalised GHD coefficients from latent codes under a condition.
+
+        Parameters
+        ----------
+        z : (B, latent) tensor
+        c : (B, c_dim) tensor
+        extra : tuple of tensors, optional
+
+        Returns
+        -------
+        (B, x_dim) tensor
+        """
         return self.dec(torch.cat([z, self.cond(c, extra)], 1))
 
 
 def sac_condition(aligned, morphology_physical) -> np.ndarray:
-    """The condition vector of one case: nine descriptors in ostium-radius units and log radius."""
+    """The condition vector of one case: nine descriptors in ostium-radius units and log radius.
+
+    Parameters
+    ----------
+    aligned : synva_lite.a1.ghd.Aligned
+        The case in the ostium frame (its scale ``s`` is the ostium radius).
+    morphology_physical : dict
+        The sac's parameters in the vessel's units.
+
+    Returns
+    -------
+    (10,) float
+    """
     s = aligned.s
     return np.array([morphology_physical[k] / s ** _DIM[k] for k in CONDITION] + [np.log(s)], dtype=np.float64)
 
@@ -194,6 +262,20 @@ def vessel_condition(ring_frame, vessel_frame, params: "A1Params") -> dict:
     there; repeated when the vessel has fewer); ``oparams``: log ring radius is 0 in the frame, so
     the two numbers are the ring's eccentricity and its out-of-plane spread; ``ring``: 20 ordered
     points; ``attach``: 64 ordered points (the attachment samples of the interface loss).
+
+    Parameters
+    ----------
+    ring_frame : (k, 3) float
+        The ostium ring in the ostium frame.
+    vessel_frame : (n, 3) float
+        Vessel surface points in the same frame.
+    params : A1Params
+        ``patch_points``, ``patch_radius``.
+
+    Returns
+    -------
+    dict
+        ``patch``, ``oparams``, ``ring``, ``attach``.
     """
     from ..geometry.sampling import farthest_points
 
@@ -218,6 +300,8 @@ def prepare_cases(sacs, params: A1Params | None = None, *, progress: bool = True
         ``(vertices, faces, morphology dict)`` per case, or ``(vertices, faces, morphology,
         vessel_points)`` with the case's vessel surface points (same units) for
         ``params.vessel_branch``.
+    params : A1Params, optional
+    progress : bool
     reference : A1Generator, optional
         Fit on this model's canonical sac and basis instead of building new ones (the cases a
         pretrained model is fine-tuned on, ``train_a1(..., init=reference)``).
@@ -266,6 +350,20 @@ def train_a1(data: dict, params: A1Params | None = None, *, progress: bool = Tru
     ``init`` (an :class:`A1Generator`) fine-tunes it: ``data`` must be prepared with
     ``prepare_cases(..., reference=init)``; its normalisation statistics are kept and training starts
     from its weights (pass a lower ``lr`` in ``params``, as the paper does for fine-tuning).
+
+    Parameters
+    ----------
+    data : dict
+        From :func:`prepare_cases`.
+    params : A1Params, optional
+    progress : bool
+    init : A1Generator, optional
+
+    Returns
+    -------
+    generator : A1Generator
+    history : dict
+        Per-epoch losses and ``seconds``.
     """
     from tqdm.auto import tqdm
 
@@ -357,6 +455,21 @@ class A1Generator:
     descriptors, drawn with ``rng``, unless ``morphology`` is given: a dict of the nine descriptors
     in the vessel's units, as :func:`~synva_lite.morphology.morphology_of_open_surface` gives them;
     and the ostium's contour radius), and the sac is placed with its rim on the contour.
+
+    Parameters
+    ----------
+    model : CondGHDVAE
+    canonical_vertices, canonical_faces : arrays
+        The canonical open sac the GHD basis lives on.
+    rim : (r,) int
+        Its boundary loop.
+    basis : (n, modes) float
+        The graph-harmonic basis.
+    stats : dict
+        Normalisation of coefficients and conditions.
+    conditions : (N, c) float
+        The training cases' conditions (drawn from when no morphology is given).
+    params : A1Params
     """
 
     def __init__(self, *, model, canonical_vertices, canonical_faces, rim, basis, stats, conditions, params):
@@ -370,8 +483,22 @@ class A1Generator:
 
     @torch.no_grad()
     def sample_frame(self, condition, rng, vessel_inputs=None) -> np.ndarray:
-        """Vertices in the ostium frame for one condition vector (raw units); ``vessel_inputs`` is
-        :func:`vessel_condition`'s dict when the model has the vessel branch."""
+        """Vertices in the ostium frame for one condition vector.
+
+        Parameters
+        ----------
+        condition : (c,) float
+            Raw units (:func:`sac_condition`).
+        rng : int or numpy.random.Generator
+            Draws the latent code.
+        vessel_inputs : dict, optional
+            :func:`vessel_condition`'s dict, needed when the model has the vessel branch.
+
+        Returns
+        -------
+        (n, 3) float
+            The canonical sac's vertices, deformed.
+        """
         st = self.stats
         c = torch.tensor(((np.asarray(condition) - st["cm"]) / st["cs"])[None], dtype=torch.float32)
         z = torch.tensor(np.random.default_rng(rng).standard_normal((1, self.model.latent)), dtype=torch.float32)
@@ -409,7 +536,16 @@ class A1Generator:
 
     def save(self, path):
         """Write the model to ``path`` atomically, as tensors, numbers, strings, lists and dicts only,
-        so that ``torch.load(path, weights_only=True)`` reads it (no pickled objects, no code)."""
+        so that ``torch.load(path, weights_only=True)`` reads it (no pickled objects, no code).
+
+        Parameters
+        ----------
+        path : str or Path
+
+        Returns
+        -------
+        Path
+        """
         from ..checkpoint import save_checkpoint
 
         return save_checkpoint(path, {"state_dict": self.model.state_dict(), "params": asdict(self.params),
@@ -445,7 +581,21 @@ class A1Generator:
 def sacs_from_dataset(root, *, limit: int | None = None, vessel: bool = False, ids=None):
     """``[(vertices, faces, physical morphology), ...]`` of the aneurysm sub-meshes of a dataset folder
     (physical units); with ``vessel`` each tuple also holds the vessel part's vertices (for
-    ``A1Params.vessel_branch``). ``ids`` restricts to those sample ids (a split)."""
+    ``A1Params.vessel_branch``). ``ids`` restricts to those sample ids (a split).
+
+    Parameters
+    ----------
+    root : str or Path
+        A dataset folder.
+    limit : int, optional
+        At most this many samples.
+    vessel : bool
+    ids : iterable of str, optional
+
+    Returns
+    -------
+    list of tuple
+    """
     from pathlib import Path
 
     from ..dataset import read_index
