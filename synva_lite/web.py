@@ -239,6 +239,57 @@ class WebPicker:
         self.server.start(host=host, port=port, open_browser=open_browser, show_connection_info=True)
 
 
+def serve_in_subprocess(mesh, out, *, port: int | None = None, timeout: float = 90.0):
+    """Start ``synva edit MESH --web`` in a child process and wait until it listens.
+
+    Parameters
+    ----------
+    mesh : str or Path
+        The vessel surface file.
+    out : str or Path
+        The export folder.
+    port : int, optional
+        Default: a free port of 127.0.0.1.
+    timeout : float
+        Seconds to wait for the server.
+
+    Returns
+    -------
+    proc : subprocess.Popen
+        Terminate it when done (its output is captured in ``proc.stdout``).
+    url : str
+
+    Raises
+    ------
+    SynVAError
+        When the server exits early (with its output) or does not listen in time.
+    """
+    import os
+    import socket
+    import subprocess
+    import sys
+    import time
+
+    if port is None:
+        with socket.socket() as s:
+            s.bind(("127.0.0.1", 0))
+            port = s.getsockname()[1]
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "VTK_DEFAULT_OPENGL_WINDOW": "vtkEGLRenderWindow",
+           "PYVISTA_OFF_SCREEN": "true"}
+    proc = subprocess.Popen([sys.executable, "-m", "synva_lite.cli", "edit", str(mesh), "--web", "--port", str(port),
+                             "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+    t0 = time.time()
+    while time.time() - t0 < timeout:
+        if proc.poll() is not None:
+            raise SynVAError(f"the picker server exited early: {proc.stdout.read()}")
+        with socket.socket() as s:
+            if s.connect_ex(("127.0.0.1", port)) == 0:
+                return proc, f"http://127.0.0.1:{port}/"
+        time.sleep(0.3)
+    proc.terminate()
+    raise SynVAError(f"the picker server did not listen on port {port} within {timeout} s")
+
+
 def headless_chromium(*, window_size=(1200, 900)):
     """A selenium driver of headless Chromium (Debian's ``chromium`` and ``chromium-driver`` packages).
 
@@ -431,4 +482,4 @@ class PickerPage:
             self.driver.quit()
 
 
-__all__ = ["WebPicker", "PickerPage", "headless_chromium"]
+__all__ = ["WebPicker", "PickerPage", "headless_chromium", "serve_in_subprocess"]

@@ -7,10 +7,6 @@ browser fails the test; elsewhere it skips with the reason.
 import asyncio
 import os
 import shutil
-import socket
-import subprocess
-import sys
-import time
 import urllib.request
 
 import numpy as np
@@ -36,24 +32,6 @@ def _need_trame():
         import trame_pyvista  # noqa: F401
     except ImportError as exc:
         _need(False, f"the web picker needs trame and trame-pyvista ({exc})")
-
-
-def _free_port() -> int:
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        return s.getsockname()[1]
-
-
-def _wait_port(port: int, proc, timeout: float = 90.0):
-    t0 = time.time()
-    while time.time() - t0 < timeout:
-        if proc.poll() is not None:
-            raise AssertionError(f"the picker server exited early: {proc.stdout.read()}")
-        with socket.socket() as s:
-            if s.connect_ex(("127.0.0.1", port)) == 0:
-                return
-        time.sleep(0.3)
-    raise AssertionError(f"the picker server did not listen on {port} within {timeout} s")
 
 
 def camera_ray(camera: dict, window, x: float, y: float):
@@ -90,21 +68,16 @@ def test_web_picker_in_headless_chromium(tmp_path):
         _need(False, "the browser test needs selenium (pip install selenium)")
     _need(bool(shutil.which("chromium") and shutil.which("chromedriver")),
           "no Chromium for the browser test (Debian: apt-get install chromium chromium-driver)")
-    from synva_lite.web import PickerPage
+    from synva_lite.web import PickerPage, serve_in_subprocess
 
     hv = generate_vessel(seed=0)
     mesh = trimesh.Trimesh(hv.mesh.vertices, hv.mesh.faces, process=False)
     ply = tmp_path / "vessel.ply"
     mesh.export(ply)
-    port, out = _free_port(), tmp_path / "edited"
-    env = {**os.environ, "OMP_NUM_THREADS": "1", "VTK_DEFAULT_OPENGL_WINDOW": "vtkEGLRenderWindow",
-           "PYVISTA_OFF_SCREEN": "true"}
-    proc = subprocess.Popen([sys.executable, "-m", "synva_lite.cli", "edit", str(ply), "--web", "--port", str(port),
-                             "--out", str(out)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env)
+    proc, url = serve_in_subprocess(ply, tmp_path / "edited")
     page = None
     try:
-        _wait_port(port, proc)
-        page = PickerPage(f"http://127.0.0.1:{port}/")
+        page = PickerPage(url)
         # a corner of the view is background: the click is recorded, no ostium is placed
         miss = page.click_view(4, 4)
         assert miss["point"] is None and page.state()["ostium"] is None

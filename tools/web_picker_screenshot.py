@@ -10,12 +10,7 @@ aneurysm and saves the page.
 from __future__ import annotations
 
 import argparse
-import os
-import socket
-import subprocess
-import sys
 import tempfile
-import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -27,26 +22,14 @@ def main(argv=None):
     ap.add_argument("--seed", type=int, default=0, help="P1 vessel seed")
     args = ap.parse_args(argv)
     from synva_lite import generate_vessel
-    from synva_lite.web import PickerPage
+    from synva_lite.web import PickerPage, serve_in_subprocess
 
     tmp = Path(tempfile.mkdtemp())
     ply = tmp / "vessel.ply"
     generate_vessel(seed=args.seed).mesh.export(ply)
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    env = {**os.environ, "OMP_NUM_THREADS": "1", "VTK_DEFAULT_OPENGL_WINDOW": "vtkEGLRenderWindow",
-           "PYVISTA_OFF_SCREEN": "true"}
-    proc = subprocess.Popen([sys.executable, "-m", "synva_lite.cli", "edit", str(ply), "--web", "--port", str(port),
-                             "--out", str(tmp / "edited")], env=env, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL)
+    proc, url = serve_in_subprocess(ply, tmp / "edited")
     try:
-        for _ in range(300):
-            with socket.socket() as s:
-                if s.connect_ex(("127.0.0.1", port)) == 0:
-                    break
-            time.sleep(0.3)
-        page = PickerPage(f"http://127.0.0.1:{port}/")
+        page = PickerPage(url)
         try:
             _, _, w, h = page.view_rect()
             # from the centre outwards until the click lands on the vessel
