@@ -24,7 +24,17 @@ def _pv():
 
 
 def to_polydata(vertices, faces):
-    """A :class:`pyvista.PolyData` from triangle arrays."""
+    """A :class:`pyvista.PolyData` from triangle arrays.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+
+    Returns
+    -------
+    pyvista.PolyData
+    """
     pv = _pv()
     f = np.asarray(faces, dtype=np.int64)
     cells = np.hstack([np.full((len(f), 1), 3, dtype=np.int64), f]).ravel()
@@ -32,7 +42,13 @@ def to_polydata(vertices, faces):
 
 
 def look(pl, view):
-    """Point the current subplot's camera along ``view`` (focal point -> camera) and fit the scene."""
+    """Point the current subplot's camera along ``view`` (focal point -> camera) and fit the scene.
+
+    Parameters
+    ----------
+    pl : pyvista.Plotter
+    view : (3,) float
+    """
     d = np.asarray(view, float)
     d = d / np.linalg.norm(d)
     pl.view_vector(d, viewup=(0.0, 0.0, 1.0) if abs(d[2]) < 0.95 else (0.0, 1.0, 0.0))
@@ -40,7 +56,18 @@ def look(pl, view):
 
 
 def finish(pl, path):
-    """Write the plotter's picture to ``path`` (returns the path) or return it as an array."""
+    """Write the plotter's picture to ``path`` or return it as an array, then close the plotter.
+
+    Parameters
+    ----------
+    pl : pyvista.Plotter
+    path : str or Path or None
+
+    Returns
+    -------
+    str or (h, w, 3) uint8
+        The path written, or the image when ``path`` is None.
+    """
     if path is not None:
         pl.screenshot(str(path))
         pl.close()
@@ -52,7 +79,27 @@ def finish(pl, path):
 
 def render_scalars(mesh, values, path=None, *, window_size=(700, 500), view=(1.0, -1.0, 0.6), cmap="coolwarm",
                    clim=None, title=None, markers=None):
-    """One mesh coloured by a per-vertex scalar (with a colour bar); optional marker points (k, 3)."""
+    """One mesh coloured by a per-vertex scalar, with a colour bar.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+    values : (n,) float
+    path : str or Path, optional
+    window_size : (int, int)
+    view : (3,) float
+    cmap : str
+    clim : (lo, hi), optional
+    title : str, optional
+        The scalar's name on the colour bar.
+    markers : (k, 3) float, optional
+        Points drawn as black spheres.
+
+    Returns
+    -------
+    str or (h, w, 3) uint8
+        The path written, or the image when ``path`` is None.
+    """
     pv = _pv()
     pl = pv.Plotter(off_screen=True, window_size=list(window_size))
     pl.set_background("white")
@@ -84,6 +131,18 @@ def render_meshes(items, path=None, *, shape=None, window_size=(900, 600), view=
         Camera direction (from the focal point towards the camera), identical for every panel.
     views : sequence of (3,) float, optional
         One camera direction per panel instead (for example each panel facing its aneurysm).
+    window_size : (int, int)
+    show_edges : bool
+    titles : sequence of str, optional
+    point_size : float, optional
+        For point-cloud panels.
+    background : str
+    zoom : float
+
+    Returns
+    -------
+    str or (h, w, 3) uint8
+        The path written, or the image when ``path`` is None.
     """
     pv = _pv()
     items = list(items)
@@ -127,6 +186,17 @@ def render_trees(panels, path=None, *, shape=None, window_size=(1000, 500), view
         ``tree`` a :class:`synva_lite.trees.VesselTree` or None, ``mesh`` a surface or None.
     rings : bool
         Draw the cross-section rings (every ``ring_every``-th node) as well as the centerline.
+    ring_every : int
+    path : str or Path, optional
+    shape : (rows, cols), optional
+    window_size : (int, int)
+    view : (3,) float
+    titles : sequence of str, optional
+
+    Returns
+    -------
+    str or (h, w, 3) uint8
+        The path written, or the image when ``path`` is None.
     """
     from .trees.rings import ring_points
 
@@ -159,7 +229,20 @@ def render_trees(panels, path=None, *, shape=None, window_size=(1000, 500), view
 
 
 def render_tet_mesh(tm, path, *, window_size=(1100, 480), view=(1.0, -1.0, 0.6)):
-    """Two panels: the tagged boundary (legend), and the tets cut by a plane through the inlet axis."""
+    """Two panels: the tagged boundary (legend), and the tets cut by a plane through the inlet axis.
+
+    Parameters
+    ----------
+    tm : synva_lite.cfd.TetMesh
+    path : str or Path or None
+    window_size : (int, int)
+    view : (3,) float
+
+    Returns
+    -------
+    str or (h, w, 3) uint8
+        The path written, or the image when ``path`` is None.
+    """
     pv = _pv()
     pl = pv.Plotter(off_screen=True, shape=(1, 2), window_size=list(window_size), border=False)
     pl.set_background("white")

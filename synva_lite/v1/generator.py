@@ -28,7 +28,21 @@ MAX_FACES = 60_000
 
 
 class V1Generator:
-    """The topology model, the geometry model and the statistics of one training run."""
+    """The topology model, the geometry model and the statistics of one training run.
+
+    Parameters
+    ----------
+    topology_model : transformers.GPT2LMHeadModel
+        The event-grammar GPT (:func:`synva_lite.v1.topology.train_topology`).
+    topology_params : TopologyParams
+    flow_model : torch.nn.Module
+        TreeFlowNet (:func:`synva_lite.v1.flow.train_flow`).
+    flow_params : FlowParams
+    stats : TreeStats
+        The node-vector normalisation of the training trees.
+    meta : dict, optional
+        Provenance (training data, epochs ...), stored in the checkpoint.
+    """
 
     def __init__(self, topology_model, topology_params: TopologyParams, flow_model, flow_params: FlowParams,
                  stats: TreeStats, *, meta: dict | None = None):
@@ -43,7 +57,20 @@ class V1Generator:
     def sample(self, n: int, rng: int = 0, *, max_events: int = 48, min_nodes: int = 4) -> list:
         """``n`` spline trees: topologies from the GPT, geometry from TreeFlowNet (seeded by ``rng``).
 
-        Topologies with fewer than ``min_nodes`` nodes are redrawn (a vessel needs a few nodes)."""
+        Topologies with fewer than ``min_nodes`` nodes are redrawn (a vessel needs a few nodes).
+
+        Parameters
+        ----------
+        n : int
+        rng : int
+        max_events : int
+            The event budget of the grammar mask.
+        min_nodes : int
+
+        Returns
+        -------
+        list of VesselTree
+        """
         check_int("n", n, 1)
         seed = int(np.random.default_rng(rng).integers(2**31 - 1))
         parents: list = []
@@ -59,7 +86,18 @@ class V1Generator:
 
     def vessels(self, n: int, rng: int = 0, *, max_tries: int = 4) -> list:
         """``n`` ``(tree, closed mesh)`` pairs; trees whose reconstruction is not one closed genus-0
-        surface are replaced by new draws (up to ``max_tries`` rounds)."""
+        surface are replaced by new draws (up to ``max_tries`` rounds).
+
+        Parameters
+        ----------
+        n : int
+        rng : int
+        max_tries : int
+
+        Returns
+        -------
+        list of (VesselTree, trimesh.Trimesh)
+        """
         from ..trees.mesh import to_mesh
 
         out: list = []
@@ -79,6 +117,17 @@ class V1Generator:
 
         The vessel is meshed, seen from one of its bifurcations (drawn) when it has any, and goes
         through :func:`synva_lite.procedural.assemble` 's ostium, sac, stitching, openings and labels.
+
+        Parameters
+        ----------
+        rng : int
+        params : SampleParams, optional
+        max_tries : int
+            Vessels drawn before giving up.
+
+        Returns
+        -------
+        SynVASample
         """
         from ..procedural.assemble import SampleParams, generate_sample_on
 
@@ -96,7 +145,16 @@ class V1Generator:
 
     # ---- files ------------------------------------------------------------------------------------
     def save(self, path):
-        """Write one checkpoint with both models and the statistics (plain data)."""
+        """Write one checkpoint with both models and the statistics (plain data).
+
+        Parameters
+        ----------
+        path : str or Path
+
+        Returns
+        -------
+        Path
+        """
         from ..checkpoint import save_checkpoint
 
         payload = {"topology_params": asdict(self.topology_params), "flow_params": asdict(self.flow_params),
