@@ -38,13 +38,34 @@ VOCAB = 70
 # ---- trees <-> events <-> tokens ------------------------------------------------------------------
 
 def child_counts_from_parent(parent) -> np.ndarray:
-    """Child counts (n,) of a pre-order parent array."""
+    """Child counts of a pre-order parent array.
+
+    Parameters
+    ----------
+    parent : (n,) int
+        -1 for the root.
+
+    Returns
+    -------
+    (n,) int64
+    """
     p = np.asarray(parent, np.int64)
     return np.bincount(p[1:], minlength=len(p)).astype(np.int64) if len(p) else np.zeros(0, np.int64)
 
 
 def events_from_child_counts(cc) -> list:
-    """``[(l, d), ...]`` of a pre-order child-count sequence (see the module docstring)."""
+    """The events of a pre-order child-count sequence (see the module docstring).
+
+    Parameters
+    ----------
+    cc : (n,) int
+        Child counts, each 0, 1 or 2.
+
+    Returns
+    -------
+    list of (int, int)
+        ``(l, d)``: ``l`` single-child nodes, then a node of degree ``d``.
+    """
     cc = np.asarray(cc, np.int64)
     if len(cc) == 0:
         raise SynVAInputError("child counts: an empty tree has no events")
@@ -66,7 +87,16 @@ def events_from_child_counts(cc) -> list:
 
 
 def child_counts_from_events(events) -> np.ndarray:
-    """The pre-order child counts of an event list (inverse of :func:`events_from_child_counts`)."""
+    """The pre-order child counts of an event list (inverse of :func:`events_from_child_counts`).
+
+    Parameters
+    ----------
+    events : sequence of (int, int)
+
+    Returns
+    -------
+    (n,) int64
+    """
     out = []
     for k, (l, d) in enumerate(events):
         if k == 0 and l != 0:
@@ -76,7 +106,22 @@ def child_counts_from_events(events) -> np.ndarray:
 
 
 def parent_from_child_counts(cc) -> np.ndarray:
-    """The pre-order parent array of a child-count sequence (raises when it is not one tree)."""
+    """The pre-order parent array of a child-count sequence.
+
+    Parameters
+    ----------
+    cc : (n,) int
+
+    Returns
+    -------
+    (n,) int64
+        -1 for the root.
+
+    Raises
+    ------
+    SynVAInputError
+        When the counts do not describe one tree.
+    """
     cc = np.asarray(cc, np.int64)
     parent = np.full(len(cc), -1, np.int64)
     stack: list = []  # (node, children still to attach)
@@ -98,7 +143,17 @@ def parent_from_child_counts(cc) -> np.ndarray:
 
 
 def encode(parent) -> list:
-    """Token ids ``[BOS, l0, d0, ..., EOS]`` of a pre-order tree given by its parent array."""
+    """The token ids of a pre-order tree.
+
+    Parameters
+    ----------
+    parent : (n,) int
+
+    Returns
+    -------
+    list of int
+        ``[BOS, l0, d0, ..., EOS]``.
+    """
     toks = [BOS]
     for l, d in events_from_child_counts(child_counts_from_parent(parent)):
         toks += [l, DEG0 + d]
@@ -106,7 +161,16 @@ def encode(parent) -> list:
 
 
 def decode(tokens) -> np.ndarray:
-    """The parent array of a token sequence (BOS optional; stops at EOS; PAD ignored)."""
+    """The parent array of a token sequence (BOS optional; stops at EOS; PAD ignored).
+
+    Parameters
+    ----------
+    tokens : sequence of int
+
+    Returns
+    -------
+    (n,) int64
+    """
     t = [int(x) for x in tokens if int(x) != PAD]
     if t and t[0] == BOS:
         t = t[1:]
@@ -125,7 +189,18 @@ def decode(tokens) -> np.ndarray:
 # ---- the mask -------------------------------------------------------------------------------------
 
 def allowed_mask(input_ids, *, max_events: int):
-    """(B, 70) bool: the tokens the grammar allows next for each BOS-prefixed row of ``input_ids``."""
+    """The tokens the grammar allows next for each BOS-prefixed row of ``input_ids``.
+
+    Parameters
+    ----------
+    input_ids : (B, L) long tensor
+    max_events : int
+        The event budget: leaves are forced once the remaining events equal the open slots.
+
+    Returns
+    -------
+    (B, 70) bool tensor
+    """
     import torch
 
     ids = input_ids
@@ -165,6 +240,11 @@ class GrammarMask:
     """Logits processor: ``-inf`` on every token the grammar forbids (see the module docstring).
 
     Usable as a transformers ``LogitsProcessor`` (``__call__(input_ids, scores)``) or on its own.
+
+    Parameters
+    ----------
+    max_events : int
+        The event budget (see :func:`allowed_mask`).
     """
 
     def __init__(self, max_events: int = 64):
@@ -180,7 +260,17 @@ class GrammarMask:
 @dataclass(frozen=True)
 class TopologyParams:
     """GPT-2 size and training settings (the paper's: 4 layers, 128 wide, 4 heads, dropout 0.15;
-    AdamW lr 3e-4, weight decay 0.02, cosine schedule, batch 32)."""
+    AdamW lr 3e-4, weight decay 0.02, cosine schedule, batch 32).
+
+    Attributes
+    ----------
+    n_layer, n_embd, n_head : int
+    dropout : float
+    max_tokens : int
+        The positional table's length.
+    lr, weight_decay : float
+    epochs, batch_size, seed : int
+    """
 
     n_layer: int = 4
     n_embd: int = 128
@@ -226,7 +316,16 @@ class _quiet_transformers:
 
 
 def build_model(params: TopologyParams | None = None):
-    """A freshly initialised ``GPT2LMHeadModel`` over the 70-token grammar."""
+    """A freshly initialised ``GPT2LMHeadModel`` over the 70-token grammar.
+
+    Parameters
+    ----------
+    params : TopologyParams, optional
+
+    Returns
+    -------
+    transformers.GPT2LMHeadModel
+    """
     import torch
     from transformers import GPT2Config, GPT2LMHeadModel
 
@@ -257,6 +356,17 @@ def train_topology(parents, params: TopologyParams | None = None, *, progress: b
 
     ``history["loss"]`` holds the mean next-token cross-entropy per epoch. Same data and seed,
     same weights (single process).
+
+    Parameters
+    ----------
+    parents : sequence of (n,) int
+    params : TopologyParams, optional
+    progress : bool
+
+    Returns
+    -------
+    model : transformers.GPT2LMHeadModel
+    history : dict
     """
     import torch
     from tqdm.auto import tqdm
@@ -300,6 +410,20 @@ def sample_topologies(model, n: int, *, seed: int = 0, top_p: float = 0.95, temp
 
     The same ``seed``, ``n`` and ``batch_size`` give the same trees (rows of a batch share one
     random stream, so a different batch size gives different, equally valid, draws).
+
+    Parameters
+    ----------
+    model : transformers.GPT2LMHeadModel
+    n : int
+    seed : int
+    top_p, temperature : float
+    max_events : int
+    batch_size : int
+
+    Returns
+    -------
+    list of (k,) int64
+        Parent arrays.
     """
     import torch
     from transformers import LogitsProcessorList
