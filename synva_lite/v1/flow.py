@@ -53,7 +53,35 @@ VARIANTS = ("base", "depth", "align")
 
 @dataclass(frozen=True)
 class FlowParams:
-    """TreeFlowNet size, objective and training settings (paper values where it gives them)."""
+    """TreeFlowNet size, objective and training settings (paper values where it gives them).
+
+    Attributes
+    ----------
+    width, layers, attention_every, heads : int
+        Node width, message-passing blocks, global self-attention every this many blocks, heads.
+    max_depth : int
+        Depth embedding table size (deeper nodes share the last entry).
+    variant : {"base", "depth", "align"}
+        The paper's three variants (uniform t; depth-warped time; logit-normal t with the focal
+        position weight and aligned rings).
+    depth_alpha : float
+        Depth warp ``t * alpha^depth``.
+    focal_lambda, focal_sigma : float
+        The Align variant's Gaussian focal weight on positions.
+    block_weights : (3,) float
+        Loss weights of positions, cross-section and knots.
+    knot_weight, planarity_weight, radius_weight : float
+        The auxiliary terms.
+    pairing : {"ot", "independent"}
+        Minibatch optimal-transport pairing of noise and data (POT), or none.
+    group_size : int
+        Rotated copies per tree and epoch (the OT groups).
+    lr, weight_decay : float
+    warmup_steps, epochs, batch_trees : int
+    euler_steps : int
+        Integration steps at sampling.
+    seed : int
+    """
 
     width: int = 64
     layers: int = 6
@@ -96,7 +124,18 @@ class FlowParams:
 # ---- batches of trees -----------------------------------------------------------------------------
 
 def structure(tree: VesselTree, max_depth: int) -> np.ndarray:
-    """(n, 3) int: child count, depth (clipped), child slot."""
+    """The three structure tokens of every node.
+
+    Parameters
+    ----------
+    tree : VesselTree
+    max_depth : int
+
+    Returns
+    -------
+    (n, 3) int
+        Child count, depth (clipped to ``max_depth``), child slot.
+    """
     return np.column_stack([tree.child_count, np.minimum(tree.depth, max_depth), tree.child_slot])
 
 
@@ -117,7 +156,21 @@ def _edges(parent, offset):
 
 
 def collate(parents, structures):
-    """Concatenate trees into one graph: ``(struct (N, 3), edges dict, tree index (N,))``."""
+    """Concatenate trees into one graph.
+
+    Parameters
+    ----------
+    parents : sequence of (n_i,) int
+    structures : sequence of (n_i, 3) int
+        From :func:`structure`.
+
+    Returns
+    -------
+    struct : (N, 3) long tensor
+    edges : dict of (e, 2) long tensors
+        ``pc`` parent to child, ``cp`` child to parent, ``ss`` sibling to sibling.
+    tree_index : (N,) long tensor
+    """
     import torch
 
     offs, S, E, idx = 0, [], {"pc": [], "cp": [], "ss": []}, []
@@ -208,7 +261,16 @@ def _build_modules():
 
 
 def build_flow_model(params: FlowParams | None = None):
-    """A freshly initialised TreeFlowNet (seeded by ``params.seed``)."""
+    """A freshly initialised TreeFlowNet (seeded by ``params.seed``).
+
+    Parameters
+    ----------
+    params : FlowParams, optional
+
+    Returns
+    -------
+    torch.nn.Module
+    """
     import torch
 
     p = FlowParams() if params is None else params
@@ -218,20 +280,49 @@ def build_flow_model(params: FlowParams | None = None):
 
 
 def parameter_count(model) -> int:
-    """Number of trainable weights."""
+    """Number of trainable weights.
+
+    Parameters
+    ----------
+    model : torch.nn.Module
+
+    Returns
+    -------
+    int
+    """
     return int(sum(x.numel() for x in model.parameters() if x.requires_grad))
 
 
 # ---- data, loss, training -------------------------------------------------------------------------
 
 def aligned(tree: VesselTree) -> VesselTree:
-    """The tree with every ring rotated to a common start angle (the Align variant's data)."""
+    """The tree with every ring rotated to a common start angle (the Align variant's data).
+
+    Parameters
+    ----------
+    tree : VesselTree
+
+    Returns
+    -------
+    VesselTree
+    """
     ctrl = np.stack([align_start(c, k) for c, k in zip(tree.control, tree.knots)])
     return VesselTree(parent=tree.parent, position=tree.position, control=ctrl, knots=tree.knots, meta=tree.meta)
 
 
 def rotated(tree: VesselTree, R: np.ndarray) -> VesselTree:
-    """The tree rotated by the 3x3 matrix ``R`` about the origin."""
+    """The tree rotated about the origin.
+
+    Parameters
+    ----------
+    tree : VesselTree
+    R : (3, 3) float
+        A rotation matrix.
+
+    Returns
+    -------
+    VesselTree
+    """
     return VesselTree(parent=tree.parent, position=tree.position @ R.T, control=tree.control @ R.T,
                       knots=tree.knots, meta=tree.meta)
 
@@ -254,7 +345,30 @@ def _node_time(p: FlowParams, t_tree, struct, tree_index):
 
 
 def flow_loss(model, p: FlowParams, stats_t, x1, struct, edges, tree_index, n_trees, parent_index, g):
-    """The masked block-weighted flow-matching loss plus the auxiliary terms; returns (total, parts)."""
+    """The masked block-weighted flow-matching loss plus the auxiliary terms.
+
+    Parameters
+    ----------
+    model : torch.nn.Module
+    p : FlowParams
+    stats_t : (mean, scale) tensors
+        The node-vector normalisation.
+    x1 : (N, 39) tensor
+        Normalised data.
+    struct, edges, tree_index
+        From :func:`collate`.
+    n_trees : int
+    parent_index : (N,) long tensor
+        Each node's parent in the batch graph (-1 for roots).
+    g : torch.Generator
+
+    Returns
+    -------
+    total : torch.Tensor
+        A scalar.
+    parts : dict
+        ``fm``, ``knot``, ``planar``, ``radius`` as floats.
+    """
     import torch
 
     z = torch.randn(x1.shape, generator=g, dtype=x1.dtype)
@@ -317,6 +431,18 @@ def train_flow(trees, params: FlowParams | None = None, *, progress: bool = True
     """Train TreeFlowNet on spline trees; returns ``(model, stats, history)``.
 
     Each epoch visits every tree once, as ``group_size`` randomly rotated copies (seeded).
+
+    Parameters
+    ----------
+    trees : sequence of VesselTree
+    params : FlowParams, optional
+    progress : bool
+
+    Returns
+    -------
+    model : torch.nn.Module
+    stats : TreeStats
+    history : dict
     """
     import torch
     from scipy.spatial.transform import Rotation
@@ -379,7 +505,22 @@ def _batch_loss(model, p, stats, stats_t, batch, g):
 
 def sample_geometry(model, stats: TreeStats, parents, params: FlowParams | None = None, *, seed: int = 0,
                     steps: int | None = None) -> list:
-    """Spline trees for the given topologies: Euler integration from Gaussian noise (seeded)."""
+    """Spline trees for the given topologies: Euler integration from Gaussian noise (seeded).
+
+    Parameters
+    ----------
+    model : torch.nn.Module
+    stats : TreeStats
+    parents : sequence of (n_i,) int
+    params : FlowParams, optional
+    seed : int
+    steps : int, optional
+        Default ``params.euler_steps``.
+
+    Returns
+    -------
+    list of VesselTree
+    """
     import torch
 
     p = FlowParams() if params is None else params
