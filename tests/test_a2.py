@@ -280,7 +280,9 @@ def test_a2_generator_plugs_into_editing_on_a_healthy_vessel(overfit):
     v, f = h.to_physical(h.vertices), h.faces
     b = np.unique(boundary_edges(f))
     vid = int(np.argsort(cKDTree(v[b]).query(v)[0])[-200])
-    o = E.place_ostium((v, f), vid)
+    # the memorised sac fits only an opening close to its training prefix: the contour from the
+    # inscribed ball (the default centerline radius is 12 % wider here; notebook 15 says the same)
+    o = E.place_ostium((v, f), vid, centerline=None)
     s = E.add_aneurysm((v, f), o, generator=gen, rng=0, morphology=False)
     rep = s.validate()
     assert rep["ok"], rep
