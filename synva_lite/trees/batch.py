@@ -85,8 +85,20 @@ def generate_directory(n: int, out, *, seed: int = 0, params=None, meshes: bool 
 
     The seeds run from ``seed`` to ``seed + n - 1``; each case writes its ground-truth tree
     ``<case>.npz`` and, with ``meshes``, its closed surface ``<case>.ply``; ``index.parquet`` lists
-    them (see the module docstring). ``params`` is a
-    :class:`~synva_lite.procedural.tree.TreeParams`; ``progress`` shows a progress bar.
+    them (see the module docstring).
+
+    Parameters
+    ----------
+    n : int
+    out : str or Path
+    seed : int
+        The first seed.
+    params : TreeParams, optional
+        :class:`~synva_lite.procedural.tree.TreeParams`.
+    meshes : bool
+        Also write each closed surface.
+    progress : bool
+        Show a progress bar.
 
     Returns
     -------

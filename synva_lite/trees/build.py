@@ -20,7 +20,17 @@ from .tree import VesselTree
 
 
 def resample_polyline(points, spacing: float) -> np.ndarray:
-    """Points at (about) equal arc-length ``spacing`` along a polyline, both ends kept."""
+    """Points at (about) equal arc-length ``spacing`` along a polyline, both ends kept.
+
+    Parameters
+    ----------
+    points : (k, 3) float
+    spacing : float
+
+    Returns
+    -------
+    (m, 3) float
+    """
     p = np.asarray(points, float)
     seg = np.linalg.norm(np.diff(p, axis=0), axis=1)
     s = np.r_[0.0, np.cumsum(seg)]
@@ -33,7 +43,19 @@ def resample_polyline(points, spacing: float) -> np.ndarray:
 
 def circle_ring(center, tangent, radius: float, n: int = 32, *, reference=(0.0, 0.0, 1.0)):
     """``n`` points of a circle of ``radius`` around ``center`` orthogonal to ``tangent``, starting at the
-    direction of ``reference`` projected into the ring plane (so neighbouring rings start alike)."""
+    direction of ``reference`` projected into the ring plane (so neighbouring rings start alike).
+
+    Parameters
+    ----------
+    center, tangent : (3,) float
+    radius : float
+    n : int
+    reference : (3,) float
+
+    Returns
+    -------
+    (n, 3) float
+    """
     t = np.asarray(tangent, float)
     e1, e2 = plane_basis_along(t / np.linalg.norm(t), reference)
     a = 2 * np.pi * np.arange(n) / n
@@ -50,6 +72,12 @@ def tree_from_graph(positions, edges, rings, *, meta=None) -> VesselTree:
         Undirected; the graph must be a tree (connected, ``e = n - 1``).
     rings : sequence of (m_i, 3) float
         Each node's ordered cross-section contour (absolute coordinates), fitted here.
+    meta : dict, optional
+        Stored as the tree's ``meta``.
+
+    Returns
+    -------
+    VesselTree
 
     The root is the node nearest the midpoint (by length) of the longest shortest path; nodes with
     more than two children are binarised by inserting zero-length copies; children are visited in
@@ -126,6 +154,10 @@ def from_centerlines(centerlines, *, spacing: float | None = None, ring_points: 
         Node spacing along each branch; default one parent radius.
     ring_points : int
         Points of each circular cross-section before the spline fit.
+
+    Returns
+    -------
+    VesselTree
     """
     pts = [np.asarray(p, float) for p in centerlines.points]
     radii = np.asarray(centerlines.radii, float)

@@ -75,7 +75,16 @@ def _junctions(tree: VesselTree) -> list[tuple[int, list[int]]]:
 
 
 def tree_features(tree: VesselTree) -> np.ndarray:
-    """The 13 features of the module table, as a (13,) float array."""
+    """The 13 features of the module table.
+
+    Parameters
+    ----------
+    tree : VesselTree
+
+    Returns
+    -------
+    (13,) float
+    """
     p = tree.position
     r = tree.radii
     e = tree.edges

@@ -82,6 +82,16 @@ def ring_pairs(tree: VesselTree, params: MeshParams | None = None) -> list:
     starts with the child's own ring shape moved to that node, so each branch reaches into the
     bifurcation with its own cross-section and no cap of another branch sits inside it.
     Zero-length edges (binarisation copies) are skipped.
+
+    Parameters
+    ----------
+    tree : VesselTree
+    params : MeshParams, optional
+
+    Returns
+    -------
+    list of ((p, 3), (p, 3)) float
+        The two rings of each edge.
     """
     params = MeshParams() if params is None else params
     pos = tree.position
@@ -101,7 +111,18 @@ def ring_pairs(tree: VesselTree, params: MeshParams | None = None) -> list:
 
 def junction_hulls(tree: VesselTree, params: MeshParams | None = None) -> list:
     """Per bifurcation (a node with two children), its ring with its parent's and children's rings
-    as one point set (the convex filler :func:`to_mesh` adds when the sweep leaves a tunnel)."""
+    as one point set (the convex filler :func:`to_mesh` adds when the sweep leaves a tunnel).
+
+    Parameters
+    ----------
+    tree : VesselTree
+    params : MeshParams, optional
+
+    Returns
+    -------
+    list of ((p, 3), (q, 3)) float
+        Per bifurcation: its own ring, and its parent's and children's rings stacked.
+    """
     params = MeshParams() if params is None else params
     out = []
     for j in np.flatnonzero(tree.child_count == 2):

@@ -28,7 +28,12 @@ N_FREE = N_CONTROL - DEGREE  # 5 distinct control points
 
 
 def uniform_knots() -> np.ndarray:
-    """The 12 knots of the fixed periodic basis: ``(-3..8) / 5``."""
+    """The 12 knots of the fixed periodic basis: ``(-3..8) / 5``.
+
+    Returns
+    -------
+    (12,) float
+    """
     return np.arange(-DEGREE, N_KNOTS - DEGREE, dtype=float) / N_FREE
 
 
@@ -44,7 +49,16 @@ def _basis(u, knots) -> np.ndarray:
 
 
 def plane_frame(points) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Centroid and an orthonormal frame ``(e1, e2, normal)`` of a roughly planar point set (SVD)."""
+    """Centroid and an orthonormal frame of a roughly planar point set (SVD).
+
+    Parameters
+    ----------
+    points : (m, 3) float
+
+    Returns
+    -------
+    center, e1, e2, normal : (3,) float
+    """
     p = np.asarray(points, float)
     c = p.mean(axis=0)
     _, _, vt = np.linalg.svd(p - c, full_matrices=False)
@@ -55,7 +69,17 @@ def plane_frame(points) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
 
 def order_contour(points, center, e1, e2) -> np.ndarray:
     """The contour points ordered by angle in the plane basis ``(e1, e2)`` around ``center``, starting
-    at the smallest angle in ``(-pi, pi]``."""
+    at the smallest angle in ``(-pi, pi]``.
+
+    Parameters
+    ----------
+    points : (m, 3) float
+    center, e1, e2 : (3,) float
+
+    Returns
+    -------
+    (m, 3) float
+    """
     rel = np.asarray(points, float) - center
     ang = np.arctan2(rel @ e2, rel @ e1)
     return np.asarray(points, float)[np.argsort(ang, kind="stable")]
@@ -94,7 +118,20 @@ def fit_ring(points, *, center=None, knots=None) -> tuple[np.ndarray, np.ndarray
 
 
 def ring_points(control, knots, n: int = 64, *, center=None) -> np.ndarray:
-    """``n`` points of the closed ring (uniform in the spline parameter), plus ``center``."""
+    """Points of the closed ring, uniform in the spline parameter.
+
+    Parameters
+    ----------
+    control : (8, 3) float
+    knots : (12,) float
+    n : int
+    center : (3,) float, optional
+        Added to the points (the node position).
+
+    Returns
+    -------
+    (n, 3) float
+    """
     c = np.asarray(control, float)
     t = np.asarray(knots, float)
     u = t[DEGREE] + np.arange(n) / n * (t[N_KNOTS - DEGREE - 1] - t[DEGREE])
@@ -103,7 +140,18 @@ def ring_points(control, knots, n: int = 64, *, center=None) -> np.ndarray:
 
 
 def ring_radius(control, knots, n: int = 64) -> float:
-    """Mean distance of the ring points from their centroid (the node's cross-section radius)."""
+    """Mean distance of the ring points from their centroid (the node's cross-section radius).
+
+    Parameters
+    ----------
+    control : (8, 3) float
+    knots : (12,) float
+    n : int
+
+    Returns
+    -------
+    float
+    """
     p = ring_points(control, knots, n)
     return float(np.linalg.norm(p - p.mean(axis=0), axis=1).mean())
 
@@ -111,7 +159,18 @@ def ring_radius(control, knots, n: int = 64) -> float:
 def align_start(control, knots, *, reference=None) -> np.ndarray:
     """The ring's control points cyclically shifted so that the first free one lies nearest the
     reference direction (default: the ring plane's ``e1``), the Align variant's rotation of the
-    ring to a common start angle. The spline's shape is unchanged only for uniform knots."""
+    ring to a common start angle. The spline's shape is unchanged only for uniform knots.
+
+    Parameters
+    ----------
+    control : (8, 3) float
+    knots : (12,) float
+    reference : (3,) float, optional
+
+    Returns
+    -------
+    (8, 3) float
+    """
     c = np.asarray(control, float)[:N_FREE]
     _, e1, e2, _ = plane_frame(c)
     ref = e1 if reference is None else np.asarray(reference, float)
