@@ -32,7 +32,10 @@ CORE_MODULES = ("synva_lite.sample", "synva_lite.editing", "synva_lite.gui", "sy
                 "synva_lite.a2.data", "synva_lite.a2.generate", "synva_lite.a2.model", "synva_lite.a1.model", "synva_lite.sac_eval",
                 "synva_lite.render", "synva_lite.v1.generator", "synva_lite.v1.topology",
                 "synva_lite.v1.flow", "synva_lite.trees.build", "synva_lite.trees.rings", "synva_lite.trees.mesh",
-                "synva_lite.trees.features", "synva_lite.trees.batch", "synva_lite.trees.extract")
+                "synva_lite.trees.features", "synva_lite.trees.batch", "synva_lite.trees.extract",
+                "synva_lite.dataset.check", "synva_lite.dataset.pointcept", "synva_lite.dataset.torch_dataset",
+                "synva_lite.segmentation.data", "synva_lite.segmentation.losses", "synva_lite.segmentation.model",
+                "synva_lite.segmentation.protocol", "synva_lite.segmentation.train")
 
 
 def _public_callables(modname):

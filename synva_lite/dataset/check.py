@@ -15,6 +15,18 @@ def validate_dataset(root, *, progress: bool = True, deep: bool = True) -> dict:
     to the recorded SHA-256 values, load as a sample (format) and, with ``deep``, pass
     ``SynVASample.validate()``. Stray folders (a crash mid-write) and a stale index are reported
     too. A rerun of ``synva generate`` with the same settings redoes every index reported here.
+
+    Parameters
+    ----------
+    root : str or Path
+    progress : bool
+    deep : bool
+        Also run ``SynVASample.validate()`` on every ok sample.
+
+    Returns
+    -------
+    dict
+        ``{"ok", "checked", "problems": [{id, problem}]}``.
     """
     from tqdm.auto import tqdm
 

@@ -39,6 +39,7 @@ def export_pointcept(root, out, *, split: dict | None = None, progress: bool = T
     split : dict, optional
         ``{"train": ids, "val": ids, "test": ids}`` (``val`` optional; other keys ignored); by
         default ``root/split.json``, or every sample under ``train`` when there is none.
+    progress : bool
 
     Returns
     -------

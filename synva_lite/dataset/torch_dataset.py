@@ -36,7 +36,11 @@ class SynVADataset(Dataset):
         Also return the 18 parameters (normalised units) as a float tensor, NaN for healthy samples.
     include_healthy : bool
         Keep samples without an aneurysm.
+    seed : int
+        Seeds the point subsets.
 
+    Notes
+    -----
     Items are dicts: ``points`` (n, 3) float32, ``normals`` (n, 3) float32, ``labels`` (n,) int64,
     ``id`` str, and the optional entries.
     """
@@ -65,7 +69,12 @@ class SynVADataset(Dataset):
         self.seed, self.epoch = int(seed), 0
 
     def set_epoch(self, epoch: int):
-        """Change the point subsets drawn (call once per training epoch)."""
+        """Change the point subsets drawn (call once per training epoch).
+
+        Parameters
+        ----------
+        epoch : int
+        """
         self.epoch = check_int("epoch", epoch, lo=0)
 
     def __len__(self):
@@ -95,7 +104,17 @@ class SynVADataset(Dataset):
 
 
 def collate(items):
-    """DataLoader collate: stack the tensors of equal shape, keep the rest as lists."""
+    """DataLoader collate: stack the tensors of equal shape, keep the rest as lists.
+
+    Parameters
+    ----------
+    items : list of dict
+        :class:`SynVADataset` items.
+
+    Returns
+    -------
+    dict
+    """
     out = {}
     for k in items[0]:
         vals = [it[k] for it in items]

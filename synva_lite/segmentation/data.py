@@ -75,6 +75,11 @@ def load_clouds(root, ids=None, *, split: str | None = None, progress: bool = Fa
         Sample ids to load, in this order (an unknown id is an error).
     split : {"train", "test"}, optional
         Take the ids from ``root/split.json`` instead.
+    progress : bool
+
+    Returns
+    -------
+    list of Cloud
     """
     from tqdm.auto import tqdm
 

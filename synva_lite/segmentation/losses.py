@@ -50,6 +50,7 @@ def lovasz_softmax(probs, labels, *, ignore_index: int = IGNORE_INDEX, classes: 
         Class probabilities (softmax outputs) of P points.
     labels : torch.Tensor of int, shape (P,)
         True classes; points labeled ``ignore_index`` are left out.
+    ignore_index : int
     classes : {"present", "all"}
         Average over the classes present in ``labels`` (Pointcept's setting) or over all C.
 
@@ -132,7 +133,18 @@ class SegLoss(torch.nn.Module):
         self.ce = torch.nn.CrossEntropyLoss(weight=w, ignore_index=self.ignore_index)
 
     def forward(self, logits, labels):
-        """Scalar loss of ``logits`` (B, C, N) or (P, C) against ``labels`` (B, N) or (P,)."""
+        """The weighted sum of cross entropy and Lovász-softmax.
+
+        Parameters
+        ----------
+        logits : (B, C, N) or (P, C) tensor
+        labels : (B, N) or (P,) long tensor
+
+        Returns
+        -------
+        torch.Tensor
+            A scalar.
+        """
         if logits.dim() == 3:
             logits = logits.permute(0, 2, 1).reshape(-1, logits.shape[1])
             labels = labels.reshape(-1)

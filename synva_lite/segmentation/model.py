@@ -69,7 +69,18 @@ class EdgeConv(nn.Module):
         self.mlp = nn.Sequential(nn.Conv2d(2 * c_in, c_out, 1, bias=False), nn.BatchNorm2d(c_out), nn.LeakyReLU(0.2))
 
     def forward(self, x, idx):
-        """(B, C, N) features and (B, N, k) neighbour ids -> (B, C_out, N)."""
+        """Edge features max-pooled over the neighbours.
+
+        Parameters
+        ----------
+        x : (B, C, N) tensor
+        idx : (B, N, k) long tensor
+            Neighbour ids.
+
+        Returns
+        -------
+        (B, C_out, N) tensor
+        """
         return self.mlp(edge_features(x, idx)).max(dim=-1)[0]
 
 
@@ -99,7 +110,17 @@ class SegNet(nn.Module):
                                   nn.Conv1d(4 * w, n_classes, 1))
 
     def forward(self, x):
-        """(B, 6, N) coordinates and normals -> (B, 3, N) class logits."""
+        """Class logits of every point.
+
+        Parameters
+        ----------
+        x : (B, 6, N) tensor
+            Coordinates and normals.
+
+        Returns
+        -------
+        (B, 3, N) tensor
+        """
         N = x.shape[-1]
         idx = knn(x[:, :3], self.k)
         f1 = self.e1(x, idx)

@@ -240,6 +240,13 @@ def run_protocol(real_root, split: dict, synthetic: dict, out, params: ProtocolP
         validation); ``"p1"`` is required, others (e.g. ``"tree"``) add rows.
     out : path
         Working folder: ``runs/*.json``, ``models/*.pt``, ``split.json``.
+    params : ProtocolParams, optional
+    progress : bool
+
+    Returns
+    -------
+    pandas.DataFrame
+        One row per (configuration, seed) run.
     """
     import multiprocessing as mp
     from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait

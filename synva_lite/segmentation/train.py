@@ -107,7 +107,12 @@ class TrainParams:
         check_int("threads", self.threads, lo=1)
 
     def to_dict(self) -> dict:
-        """Plain data (JSON and checkpoint safe)."""
+        """Plain data (JSON and checkpoint safe).
+
+        Returns
+        -------
+        dict
+        """
         d = asdict(self)
         if d["augment"] is not None:
             d["augment"]["scale"] = list(d["augment"]["scale"])
@@ -185,6 +190,9 @@ def train(data, params: TrainParams | None = None, *, val=None, init=None, split
         are returned (the last epoch's without ``val``).
     init : SegNet, optional
         Start from these weights (fine-tuning); ``k`` and ``width`` must match ``params``.
+    split : str or None
+        The part of a dataset folder's ``split.json`` to train on.
+    progress : bool
 
     Returns
     -------
