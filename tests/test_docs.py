@@ -35,7 +35,9 @@ CORE_MODULES = ("synva_lite.sample", "synva_lite.editing", "synva_lite.gui", "sy
                 "synva_lite.trees.features", "synva_lite.trees.batch", "synva_lite.trees.extract",
                 "synva_lite.dataset.check", "synva_lite.dataset.pointcept", "synva_lite.dataset.torch_dataset",
                 "synva_lite.segmentation.data", "synva_lite.segmentation.losses", "synva_lite.segmentation.model",
-                "synva_lite.segmentation.protocol", "synva_lite.segmentation.train")
+                "synva_lite.segmentation.protocol", "synva_lite.segmentation.train", "synva_lite.procedural.aneurysm",
+                "synva_lite.procedural.centerlines", "synva_lite.procedural.labeling", "synva_lite.procedural.ostium",
+                "synva_lite.procedural.tree")
 
 
 def _public_callables(modname):

@@ -123,6 +123,20 @@ def stretched_sphere(center, radius: float, normal, stretch: float, *, subdivisi
 
     Each vertex moves by ``stretch * ((v - c) . n) n``: semi-axis ``R (1 + stretch)`` along n, ``R``
     across.
+
+    Parameters
+    ----------
+    center : (3,) float
+    radius : float
+    normal : (3,) float
+    stretch : float
+        More than -1 (negative: oblate).
+    subdivisions : int
+        Of the icosphere.
+
+    Returns
+    -------
+    trimesh.Trimesh
     """
     n = np.asarray(normal, float)
     n = n / np.linalg.norm(n)
@@ -138,6 +152,20 @@ def sac_offset(radius: float, stretch: float, local_radius: float, neck_fraction
 
     0 for ``placement="paper"``; for ``"neck"``, the offset at which the stretched sphere cuts the
     plane through the ostium point in a circle of radius ``neck_fraction * min(radius, local_radius)``.
+    (``"dome"`` computes its own offset in :func:`generate_sac`.)
+
+    Parameters
+    ----------
+    radius, stretch : float
+        The sac sphere's radius and stretch.
+    local_radius : float
+        The vessel radius at the ostium.
+    neck_fraction : float
+    placement : {"paper", "neck"}
+
+    Returns
+    -------
+    float
     """
     if placement == "paper":
         return 0.0
@@ -169,6 +197,12 @@ def generate_sac(ostium: Ostium, rng, params: AneurysmParams = AneurysmParams(),
         Remeshing target after the bleb union (absolute); defaults to ``relative_edge_length * R``.
         The sample generator passes the vessel's edge length, since the stitched mesh is remeshed
         at that length anyway.
+    params : AneurysmParams
+
+    Returns
+    -------
+    Sac
+        The closed sac mesh, its radius and every draw.
     """
     rng = np.random.default_rng(rng)
     bleb_rng = rng if bleb_rng is None else np.random.default_rng(bleb_rng)

@@ -125,7 +125,18 @@ class Centerlines:
         return np.asarray(self.points[0][0], dtype=float)
 
     def flow_direction(self, n: int = 5) -> np.ndarray:
-        """Parent flow direction at the junction: minus the mean of the first ``n`` directions."""
+        """Parent flow direction at the junction: minus the mean of the first ``n`` directions.
+
+        Parameters
+        ----------
+        n : int
+            Segments of the parent averaged.
+
+        Returns
+        -------
+        (3,) float
+            A unit vector.
+        """
         p = np.asarray(self.points[0])
         d = np.diff(p[: n + 1], axis=0)
         d /= np.linalg.norm(d, axis=1, keepdims=True)
@@ -138,11 +149,21 @@ class Centerlines:
         return float(self.radii[0])
 
     def open_ends(self) -> list:
-        """``(end point, outward unit tangent, radius)`` of every vessel end that gets an opening."""
+        """Every vessel end that gets an opening.
+
+        Returns
+        -------
+        list of (end point (3,), outward unit tangent (3,), radius)
+        """
         return [(e, t, float(r)) for (e, t), r in zip(self.end_tangents(), self.radii)]
 
     def end_tangents(self) -> list:
-        """Outward unit tangent at the far end of each branch, with the end point."""
+        """Outward unit tangent at the far end of each branch, with the end point.
+
+        Returns
+        -------
+        list of (end point (3,), tangent (3,))
+        """
         out = []
         for p in self.points:
             p = np.asarray(p)
@@ -160,6 +181,10 @@ def murray_diameters(d0: float, a: float) -> tuple[float, float]:
         Parent diameter, > 0.
     a : float
         Flow fraction of child 1, in (0, 1).
+
+    Returns
+    -------
+    d1, d2 : float
     """
     check_range("d0", d0, 0.0, lo_open=True)
     check_range("a", a, 0.0, 1.0, lo_open=True, hi_open=True)
@@ -173,6 +198,15 @@ def murray_angles(d0: float, d1: float, d2: float) -> tuple[float, float]:
 
     ``cos t1 = (d0^4 + d1^4 - (d0^3 - d1^3)^(4/3)) / (2 d0^2 d1^2)`` and the same for ``t2``
     with ``d2``.
+
+    Parameters
+    ----------
+    d0, d1, d2 : float
+        Parent and child diameters.
+
+    Returns
+    -------
+    theta1, theta2 : float
     """
     for name, v in (("d0", d0), ("d1", d1), ("d2", d2)):
         check_range(name, v, 0.0, lo_open=True)
@@ -185,7 +219,16 @@ def murray_angles(d0: float, d1: float, d2: float) -> tuple[float, float]:
 
 
 def rotation_matrix(tilt_x: float, tilt_y: float, rot_z: float) -> np.ndarray:
-    """``R = Rz(rot_z) @ Ry(tilt_y) @ Rx(tilt_x)`` (angles in radians), as in the paper."""
+    """``R = Rz(rot_z) @ Ry(tilt_y) @ Rx(tilt_x)`` (angles in radians), as in the paper.
+
+    Parameters
+    ----------
+    tilt_x, tilt_y, rot_z : float
+
+    Returns
+    -------
+    (3, 3) float
+    """
     cx, sx = math.cos(tilt_x), math.sin(tilt_x)
     cy, sy = math.cos(tilt_y), math.sin(tilt_y)
     cz, sz = math.cos(rot_z), math.sin(rot_z)
@@ -197,7 +240,18 @@ def rotation_matrix(tilt_x: float, tilt_y: float, rot_z: float) -> np.ndarray:
 
 def branch_directions(theta1: float, theta2: float, R: np.ndarray) -> np.ndarray:
     """Initial directions (3, 3): parent ``[0, 0, -1]``, children ``R [sin t1, 0, cos t1]`` and
-    ``R [-sin t2, 0, cos t2]``."""
+    ``R [-sin t2, 0, cos t2]``.
+
+    Parameters
+    ----------
+    theta1, theta2 : float
+    R : (3, 3) float
+
+    Returns
+    -------
+    (3, 3) float
+        One direction per row: parent, child 1, child 2.
+    """
     d0 = np.array([0.0, 0.0, -1.0])
     d1 = R @ np.array([math.sin(theta1), 0.0, math.cos(theta1)])
     d2 = R @ np.array([-math.sin(theta2), 0.0, math.cos(theta2)])
@@ -212,6 +266,19 @@ def control_points(direction, *, n_control: int, jitter: float, length: float, p
     from the preceding one: the change is a smoothed random perturbation orthogonal to the current
     direction, of standard deviation ``jitter * jitter_angle``, scaled over the first half of the
     control points by a factor ramping linearly from ``jitter_ramp[0]`` to ``jitter_ramp[1]``.
+
+    Parameters
+    ----------
+    direction : (3,) float
+    n_control : int
+    jitter : float
+    length : float
+    params : CenterlineParams
+    rng : numpy.random.Generator
+
+    Returns
+    -------
+    (n_control, 3) float
     """
     rng = np.random.default_rng(rng)
     direction = np.asarray(direction, dtype=float)
@@ -239,6 +306,16 @@ def fit_spline(ctrl: np.ndarray, *, params: CenterlineParams) -> np.ndarray:
 
     The first control point (the bifurcation) gets a large weight and the curve is shifted so that
     it starts exactly at it: the three branches meet at the junction.
+
+    Parameters
+    ----------
+    ctrl : (k, 3) float
+    params : CenterlineParams
+        ``n_points`` and the smoothing.
+
+    Returns
+    -------
+    (n_points, 3) float
     """
     w = np.ones(len(ctrl))
     w[0] = 100.0
@@ -311,7 +388,16 @@ def sample_centerlines(seed: int = 0, params: CenterlineParams | None = None, *,
 
 
 def curvature(points: np.ndarray) -> np.ndarray:
-    """Discrete curvature ``|r' x r''| / |r'|^3`` of a sampled curve from ``np.gradient``."""
+    """Discrete curvature ``|r' x r''| / |r'|^3`` of a sampled curve from ``np.gradient``.
+
+    Parameters
+    ----------
+    points : (n, 3) float
+
+    Returns
+    -------
+    (n,) float
+    """
     p = np.asarray(points, dtype=float)
     d1 = np.gradient(p, axis=0)
     d2 = np.gradient(d1, axis=0)

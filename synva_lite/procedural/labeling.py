@@ -13,7 +13,19 @@ from ..geometry.topology import region_components, vertex_adjacency
 
 
 def transfer_face_labels(points, source_vertices, source_faces, face_labels) -> np.ndarray:
-    """Label each point with the label of the closest face of the source mesh."""
+    """Label each point with the label of the closest face of the source mesh.
+
+    Parameters
+    ----------
+    points : (n, 3) float
+    source_vertices : (k, 3) float
+    source_faces : (m, 3) int
+    face_labels : (m,) int
+
+    Returns
+    -------
+    (n,) int8
+    """
     fi, _ = closest_faces(points, source_vertices, source_faces)
     return np.asarray(face_labels)[fi].astype(np.int8)
 
@@ -36,6 +48,11 @@ def raycast_labels(vertices, faces, sac_mesh, *, tolerance: float) -> np.ndarray
         The closed sac; its vertex centroid is the ray origin.
     tolerance : float
         Absolute distance tolerance.
+
+    Returns
+    -------
+    (n,) int8
+        1 aneurysm, 0 vessel.
     """
     import trimesh
 
@@ -64,6 +81,15 @@ def make_consistent(faces, labels01) -> np.ndarray:
     Keeps the largest connected aneurysm region (smaller ones become vessel) and the largest vessel
     region (smaller islands become aneurysm), then marks as ostium (2) the aneurysm vertices with a
     vessel neighbour. Afterwards no face holds both a 0 and a 1 vertex.
+
+    Parameters
+    ----------
+    faces : (m, 3) int
+    labels01 : (n,) int
+
+    Returns
+    -------
+    (n,) int8
     """
     lab = np.asarray(labels01, dtype=np.int8).copy()
     n = len(lab)

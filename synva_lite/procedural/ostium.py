@@ -114,7 +114,20 @@ class Ostium:
 
 
 def bifurcation_ostium(mesh, centerlines: Centerlines, curv, params: OstiumParams) -> Ostium:
-    """Minimal-curvature vertex near the junction within ``max_deviation_deg`` of the flow direction."""
+    """Minimal-curvature vertex near the junction within ``max_deviation_deg`` of the flow direction.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+    centerlines : Centerlines
+    curv : CurvatureField or (n,) float
+    params : OstiumParams
+
+    Returns
+    -------
+    Ostium
+        Its radius is the mean child radius.
+    """
     j = centerlines.junction
     flow = centerlines.flow_direction(params.flow_points)
     v = np.asarray(mesh.vertices)
@@ -134,7 +147,21 @@ def bifurcation_ostium(mesh, centerlines: Centerlines, curv, params: OstiumParam
 
 
 def curvature_ostium(mesh, centerlines: Centerlines, curv, params: OstiumParams, rng) -> Ostium:
-    """Vertex of maximal (p_outward) or minimal curvature at the most curved centerline point."""
+    """Vertex of maximal (p_outward) or minimal curvature at the most curved centerline point.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+    centerlines : Centerlines
+    curv : CurvatureField or (n,) float
+    params : OstiumParams
+    rng : int or numpy.random.Generator
+        Draws outward or inward.
+
+    Returns
+    -------
+    Ostium
+    """
     best = (-np.inf, None, None)
     for b, (p, r) in enumerate(zip(centerlines.points, centerlines.radii)):
         p = np.asarray(p)
@@ -180,6 +207,14 @@ class CurvatureField:
     ``field[idx]`` returns the curvature of the vertices ``idx``. The ``"measure"`` method is local,
     so only the candidate vertices of a strategy are evaluated (a few hundred of a few thousand);
     ``"apss"`` is computed for the whole mesh once.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+    centerlines : Centerlines
+        Their parent radius sets the measure's ball.
+    params : OstiumParams
+        ``curvature_method``, ``curvature_radius``, ``filter_scale``.
     """
 
     def __init__(self, mesh, centerlines: Centerlines, params: OstiumParams = OstiumParams()):
@@ -202,7 +237,18 @@ class CurvatureField:
 
 
 def vessel_curvature(mesh, centerlines: Centerlines, params: OstiumParams = OstiumParams()) -> CurvatureField:
-    """Lazy per-vertex mean curvature of a vessel with the method and scale of ``params``."""
+    """Lazy per-vertex mean curvature of a vessel with the method and scale of ``params``.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+    centerlines : Centerlines
+    params : OstiumParams
+
+    Returns
+    -------
+    CurvatureField
+    """
     return CurvatureField(mesh, centerlines, params)
 
 
@@ -222,6 +268,10 @@ def select_ostium(mesh, centerlines: Centerlines, params: OstiumParams = OstiumP
     curv : CurvatureField or (n,) float, optional
         Mean curvature, indexable by vertex ids (see :func:`vessel_curvature`); reuse one field
         across retries on the same vessel.
+
+    Returns
+    -------
+    Ostium
     """
     rng = np.random.default_rng(rng)
     u_strategy, u_side = rng.random(), rng.integers(0, 2**31 - 1)

@@ -120,6 +120,17 @@ class Branch:
     generation: int
 
     def radius_at(self, s_fraction) -> np.ndarray:
+        """The tapered radius along the branch.
+
+        Parameters
+        ----------
+        s_fraction : array_like
+            Arc-length fractions in [0, 1].
+
+        Returns
+        -------
+        numpy.ndarray
+        """
         return self.r_start + (self.r_end - self.r_start) * np.asarray(s_fraction, float)
 
 
@@ -143,7 +154,12 @@ class ProceduralTree(HealthyVessel):
         return len(self.junctions)
 
     def ends(self) -> list:
-        """``(point, outward unit tangent, radius)`` of every open end (leaves and the root inlet)."""
+        """Every open end (leaves and the root inlet).
+
+        Returns
+        -------
+        list of (point (3,), outward unit tangent (3,), radius)
+        """
         has_child = {b.parent for b in self.branches}
         out = []
         for k, b in enumerate(self.branches):
@@ -155,7 +171,17 @@ class ProceduralTree(HealthyVessel):
         return out
 
     def true_centerline(self, spacing: float = 0.05):
-        """Dense points on the true centerlines with their radius: ``(points (m, 3), radius (m,))``."""
+        """Dense points on the true centerlines with their radius.
+
+        Parameters
+        ----------
+        spacing : float
+
+        Returns
+        -------
+        points : (m, 3) float
+        radius : (m,) float
+        """
         pts, rad = [], []
         for b in self.branches:
             s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(b.points, axis=0), axis=1))]
@@ -166,7 +192,17 @@ class ProceduralTree(HealthyVessel):
 
     def to_tree(self, *, spacing: float | None = None, ring_points: int = 32):
         """The ground-truth spline tree: nodes every ``spacing`` (default the smallest end radius)
-        along each branch, circular rings of the true tapered radius."""
+        along each branch, circular rings of the true tapered radius.
+
+        Parameters
+        ----------
+        spacing : float, optional
+        ring_points : int
+
+        Returns
+        -------
+        VesselTree
+        """
         from ..trees.build import circle_ring, resample_polyline, tree_from_graph
 
         h = min(b.r_end for b in self.branches) if spacing is None else float(spacing)
@@ -207,7 +243,16 @@ class ProceduralTree(HealthyVessel):
                                                          "spacing": h})
 
     def view(self, bifurcation: int = 0) -> TreeCenterlines:
-        """The tree's centerlines seen from bifurcation ``bifurcation`` (see :class:`TreeCenterlines`)."""
+        """The tree's centerlines seen from one bifurcation (see :class:`TreeCenterlines`).
+
+        Parameters
+        ----------
+        bifurcation : int
+
+        Returns
+        -------
+        TreeCenterlines
+        """
         k = int(bifurcation)
         if not 0 <= k < self.n_bifurcations:
             raise SynVAInputError(f"bifurcation must be in 0..{self.n_bifurcations - 1}, got {bifurcation!r}")
@@ -231,7 +276,16 @@ class ProceduralTree(HealthyVessel):
 
     def as_vessel(self, bifurcation: int = 0):
         """A :class:`~synva_lite.procedural.vessel.HealthyVessel` for the P1 sample stages, its
-        centerlines seen from ``bifurcation``."""
+        centerlines seen from ``bifurcation``.
+
+        Parameters
+        ----------
+        bifurcation : int
+
+        Returns
+        -------
+        HealthyVessel
+        """
         draws = dict(self.draws, vessel="tree", bifurcation=int(bifurcation), n_bifurcations=self.n_bifurcations)
         return HealthyVessel(mesh=self.mesh, centerlines=self.view(bifurcation), seed=self.seed,
                              attempt=self.attempt, draws=draws, timings=dict(self.timings))
@@ -251,6 +305,17 @@ class TreeCenterlines(Centerlines):
     ``points[1:3]`` its two children, then the other branches; ``radii`` their mean radii.
     :meth:`open_ends` lists the tree's true ends (leaves and the root inlet), not the branch ends,
     and :attr:`reference_radius` is the tree's meshing radius.
+
+    Attributes
+    ----------
+    points : tuple of (k, 3) float
+    radii : (b,) float
+    draws : dict
+    ends : tuple of (point, tangent, radius)
+        The tree's open ends.
+    meshing_radius : float
+    bifurcation : int
+        Which bifurcation the view is from.
     """
 
     ends: tuple = ()
@@ -263,7 +328,12 @@ class TreeCenterlines(Centerlines):
         return float(self.meshing_radius)
 
     def open_ends(self) -> list:
-        """``(point, outward unit tangent, radius)`` of the tree's ends: its leaves and the root inlet."""
+        """The tree's ends: its leaves and the root inlet.
+
+        Returns
+        -------
+        list of (point (3,), outward unit tangent (3,), radius)
+        """
         return [(np.asarray(p, float), np.asarray(t, float), float(r)) for p, t, r in self.ends]
 
 
