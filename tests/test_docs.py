@@ -37,7 +37,7 @@ CORE_MODULES = ("synva_lite.sample", "synva_lite.editing", "synva_lite.gui", "sy
                 "synva_lite.segmentation.data", "synva_lite.segmentation.losses", "synva_lite.segmentation.model",
                 "synva_lite.segmentation.protocol", "synva_lite.segmentation.train", "synva_lite.procedural.aneurysm",
                 "synva_lite.procedural.centerlines", "synva_lite.procedural.labeling", "synva_lite.procedural.ostium",
-                "synva_lite.procedural.tree")
+                "synva_lite.procedural.tree", "synva_lite.geometry.topology", "synva_lite.geometry.surface")
 
 
 def _public_callables(modname):

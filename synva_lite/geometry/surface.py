@@ -50,7 +50,25 @@ class SurfaceReport:
 
 
 def check_arrays(vertices, faces, *, name: str = "mesh") -> tuple[np.ndarray, np.ndarray]:
-    """``(vertices (n, 3) float64, faces (m, 3) int64)`` or a SynVAInputError naming ``name``."""
+    """Check triangle arrays.
+
+    Parameters
+    ----------
+    vertices : array_like
+    faces : array_like
+    name : str
+        The argument name in error messages.
+
+    Returns
+    -------
+    vertices : (n, 3) float64
+    faces : (m, 3) int64
+
+    Raises
+    ------
+    SynVAInputError
+        Naming ``name``, for wrong shapes, bad indices or non-finite coordinates.
+    """
     try:
         v = np.asarray(vertices, dtype=np.float64)
         f = np.asarray(faces)
@@ -75,7 +93,18 @@ def check_arrays(vertices, faces, *, name: str = "mesh") -> tuple[np.ndarray, np
 
 def merge_duplicates(vertices, faces) -> tuple[np.ndarray, np.ndarray, SurfaceReport]:
     """Merge exactly coincident vertices (first copy kept, vertex order otherwise unchanged), drop faces
-    that repeat a corner and repeated faces."""
+    that repeat a corner and repeated faces.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+
+    Returns
+    -------
+    vertices, faces
+    report : SurfaceReport
+    """
     v = np.asarray(vertices, float)
     f = np.asarray(faces, np.int64)
     _, first, inv = np.unique(v, axis=0, return_index=True, return_inverse=True)
@@ -149,6 +178,12 @@ def repair_manifold(vertices, faces, *, passes: int = 3) -> tuple[np.ndarray, np
     by three or four faces at their ragged cut ends; removing the fewest faces there (pymeshlab's
     ``meshing_repair_non_manifold_edges``) leaves small holes that capping closes.
 
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+    passes : int
+
     Returns
     -------
     vertices : (n', 3) float
@@ -176,7 +211,17 @@ def repair_manifold(vertices, faces, *, passes: int = 3) -> tuple[np.ndarray, np
 
 
 def largest_piece(vertices, faces) -> tuple[np.ndarray, np.ndarray]:
-    """The connected piece with the most faces (unused vertices dropped, order otherwise kept)."""
+    """The connected piece with the most faces (unused vertices dropped, order otherwise kept).
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+
+    Returns
+    -------
+    vertices, faces
+    """
     v, f = check_arrays(vertices, faces)
     k, comp = connected_components(vertex_adjacency(f, len(v)), directed=False)
     fc = comp[f[:, 0]]
@@ -211,12 +256,33 @@ def _capped_as_given(vertices, faces) -> trimesh.Trimesh:
 
 
 def outward_sign(v, f) -> float:
-    """+1 when the faces wind outward (positive signed volume, capping holes by their centroids)."""
+    """+1 when the faces wind outward (positive signed volume, capping holes by their centroids).
+
+    Parameters
+    ----------
+    v : (n, 3) float
+    f : (m, 3) int
+
+    Returns
+    -------
+    float
+        +1 or -1.
+    """
     return 1.0 if _capped_as_given(v, f).volume >= 0 else -1.0
 
 
 def capped(vertices, faces) -> trimesh.Trimesh:
-    """The surface with each boundary loop closed by a centroid fan, oriented outward (for inside tests)."""
+    """The surface with each boundary loop closed by a centroid fan, oriented outward (for inside tests).
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+
+    Returns
+    -------
+    trimesh.Trimesh
+    """
     m = _capped_as_given(vertices, faces)
     if m.volume < 0:
         m.invert()
@@ -224,13 +290,36 @@ def capped(vertices, faces) -> trimesh.Trimesh:
 
 
 def signed_distance(points, closed: trimesh.Trimesh) -> np.ndarray:
-    """Distance to a closed surface, positive inside (embree ray parity for the sign)."""
+    """Distance to a closed surface, positive inside (embree ray parity for the sign).
+
+    Parameters
+    ----------
+    points : (k, 3) float
+    closed : trimesh.Trimesh
+
+    Returns
+    -------
+    (k,) float
+    """
     _, d = closest_faces(points, closed.vertices, closed.faces)
     return np.where(closed.contains(np.asarray(points, float)), d, -d)
 
 
 def keep_component(v, f, seed_vertex):
-    """The connected piece that holds ``seed_vertex``: ``(vertices, faces, old -> new vertex map)``."""
+    """The connected piece that holds ``seed_vertex``.
+
+    Parameters
+    ----------
+    v : (n, 3) float
+    f : (m, 3) int
+    seed_vertex : int
+
+    Returns
+    -------
+    vertices, faces
+    remap : (n,) int
+        New id of every old vertex (meaningful only for the vertices kept).
+    """
     A = vertex_adjacency(f, len(v))
     _, comp = region_components(A, np.ones(len(v), bool))
     fmask = (comp == comp[seed_vertex])[f].all(axis=1)
@@ -241,7 +330,17 @@ def keep_component(v, f, seed_vertex):
 
 
 def self_intersections(vertices, faces) -> int:
-    """Number of faces that intersect another face (pymeshlab's self-intersection selection)."""
+    """Number of faces that intersect another face (pymeshlab's self-intersection selection).
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+
+    Returns
+    -------
+    int
+    """
     import pymeshlab
 
     ms = pymeshlab.MeshSet()

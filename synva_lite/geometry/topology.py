@@ -10,7 +10,16 @@ from ..errors import SynVAInputError
 
 
 def boundary_edges(faces) -> np.ndarray:
-    """Directed boundary edges (k, 2): edges used by exactly one face, in face orientation."""
+    """Directed boundary edges: edges used by exactly one face, in face orientation.
+
+    Parameters
+    ----------
+    faces : (m, 3) int
+
+    Returns
+    -------
+    (k, 2) int64
+    """
     f = np.asarray(faces, dtype=np.int64)
     e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
     cnt = edge_use_counts(e)
@@ -18,7 +27,16 @@ def boundary_edges(faces) -> np.ndarray:
 
 
 def edge_use_counts(edges) -> np.ndarray:
-    """For each (directed) edge, how many edges of the list join the same two vertices."""
+    """For each (directed) edge, how many edges of the list join the same two vertices.
+
+    Parameters
+    ----------
+    edges : (e, 2) int
+
+    Returns
+    -------
+    (e,) int
+    """
     e = np.asarray(edges, dtype=np.int64)
     if len(e) == 0:
         return np.zeros(0, np.int64)
@@ -99,6 +117,10 @@ def boundary_loops(faces, *, pinched: bool = False) -> list[np.ndarray]:
     SynVAInputError
         When a boundary vertex has more than one outgoing boundary edge and ``pinched`` is False,
         or when the boundary edges do not close into loops.
+
+    Returns
+    -------
+    list of (k,) int64
     """
     be = boundary_edges(faces)
     if len(be) == 0:
@@ -127,7 +149,18 @@ def boundary_loops(faces, *, pinched: bool = False) -> list[np.ndarray]:
 
 
 def vertex_adjacency(faces, n_vertices: int) -> sp.csr_matrix:
-    """Symmetric vertex adjacency matrix (n, n) from triangle faces."""
+    """Symmetric vertex adjacency matrix from triangle faces.
+
+    Parameters
+    ----------
+    faces : (m, 3) int
+    n_vertices : int
+
+    Returns
+    -------
+    scipy.sparse.csr_matrix
+        (n, n), ones where two vertices share an edge.
+    """
     f = np.asarray(faces, dtype=np.int64)
     i = np.concatenate([f[:, 0], f[:, 1], f[:, 2], f[:, 1], f[:, 2], f[:, 0]])
     j = np.concatenate([f[:, 1], f[:, 2], f[:, 0], f[:, 0], f[:, 1], f[:, 2]])
@@ -137,7 +170,19 @@ def vertex_adjacency(faces, n_vertices: int) -> sp.csr_matrix:
 
 
 def region_components(adjacency: sp.csr_matrix, mask) -> tuple[int, np.ndarray]:
-    """Connected components of the vertices in ``mask`` (labels -1 outside the mask)."""
+    """Connected components of the vertices in ``mask``.
+
+    Parameters
+    ----------
+    adjacency : scipy.sparse.csr_matrix
+    mask : (n,) bool
+
+    Returns
+    -------
+    n_components : int
+    labels : (n,) int
+        Component of every vertex, -1 outside the mask.
+    """
     mask = np.asarray(mask, bool)
     idx = np.flatnonzero(mask)
     sub = adjacency[idx][:, idx]
@@ -148,7 +193,18 @@ def region_components(adjacency: sp.csr_matrix, mask) -> tuple[int, np.ndarray]:
 
 
 def k_ring(adjacency: sp.csr_matrix, seeds, k: int) -> np.ndarray:
-    """Boolean mask of the vertices within ``k`` edges of ``seeds``."""
+    """The vertices within ``k`` edges of ``seeds``.
+
+    Parameters
+    ----------
+    adjacency : scipy.sparse.csr_matrix
+    seeds : sequence of int
+    k : int
+
+    Returns
+    -------
+    (n,) bool
+    """
     n = adjacency.shape[0]
     m = np.zeros(n, bool)
     m[np.asarray(seeds, dtype=np.int64)] = True
@@ -158,7 +214,25 @@ def k_ring(adjacency: sp.csr_matrix, seeds, k: int) -> np.ndarray:
 
 
 def check_labels(labels, n_vertices: int, *, name: str = "labels") -> np.ndarray:
-    """Labels as an (n,) int8 array of 0/1/2, or a SynVAInputError naming ``name``."""
+    """Check per-vertex labels.
+
+    Parameters
+    ----------
+    labels : array_like
+    n_vertices : int
+    name : str
+        The argument name in the error message.
+
+    Returns
+    -------
+    (n,) int8
+        0, 1 or 2.
+
+    Raises
+    ------
+    SynVAInputError
+        For a wrong shape or a value outside 0/1/2.
+    """
     lab = np.asarray(labels)
     if lab.shape != (n_vertices,):
         raise SynVAInputError(f"{name} must have one entry per vertex ({n_vertices}), got shape {lab.shape}")
