@@ -37,7 +37,11 @@ CORE_MODULES = ("synva_lite.sample", "synva_lite.editing", "synva_lite.gui", "sy
                 "synva_lite.segmentation.data", "synva_lite.segmentation.losses", "synva_lite.segmentation.model",
                 "synva_lite.segmentation.protocol", "synva_lite.segmentation.train", "synva_lite.procedural.aneurysm",
                 "synva_lite.procedural.centerlines", "synva_lite.procedural.labeling", "synva_lite.procedural.ostium",
-                "synva_lite.procedural.tree", "synva_lite.geometry.topology", "synva_lite.geometry.surface")
+                "synva_lite.procedural.tree", "synva_lite.geometry.topology", "synva_lite.geometry.surface",
+                "synva_lite.geometry.sdf", "synva_lite.geometry.skeleton", "synva_lite.geometry.noise",
+                "synva_lite.geometry.remesh", "synva_lite.geometry.meshing", "synva_lite.geometry.curvature",
+                "synva_lite.geometry.tets", "synva_lite.geometry.loops", "synva_lite.geometry.caps",
+                "synva_lite.geometry.sampling", "synva_lite.geometry.precision", "synva_lite.geometry.boolean")
 
 
 def _public_callables(modname):

@@ -93,6 +93,17 @@ def canonical_order(vertices, faces, face_data=None):
     manifold3d runs in parallel, so the order of its output can change from run to run; a canonical
     order makes everything downstream (remeshing, labels, files) byte-identical for the same seed.
     Face orientation is kept (faces are only rotated).
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+    face_data : (m, ...) array, optional
+        Permuted with the faces.
+
+    Returns
+    -------
+    vertices, faces[, face_data]
     """
     v = np.asarray(vertices)
     f = np.asarray(faces, np.int64)

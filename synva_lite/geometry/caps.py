@@ -6,7 +6,16 @@ import numpy as np
 
 
 def plane_basis(n):
-    """Two unit vectors spanning the plane orthogonal to the unit vector ``n``."""
+    """Two unit vectors spanning the plane orthogonal to the unit vector ``n``.
+
+    Parameters
+    ----------
+    n : (3,) float
+
+    Returns
+    -------
+    e1, e2 : (3,) float
+    """
     a = np.array([1.0, 0, 0]) if abs(n[0]) < 0.9 else np.array([0, 1.0, 0])
     e1 = np.cross(n, a)
     e1 /= np.linalg.norm(e1)
@@ -18,6 +27,18 @@ def cap_loop(points, loop, center, normal):
 
     Delaunay triangulation of the loop (projected onto its plane) and lattice points inside it;
     falls back to a fan around the centre when the loop is not convex enough for that.
+
+    Parameters
+    ----------
+    points : (n, 3) float
+    loop : (k,) int
+    center, normal : (3,) float
+
+    Returns
+    -------
+    new_points : (j, 3) float
+        Numbered from ``len(points)``.
+    faces : (f, 3) int
     """
     from scipy.spatial import Delaunay
 

@@ -30,6 +30,10 @@ def apss_mean_curvature(mesh: trimesh.Trimesh, *, filter_scale: float = 4.0) -> 
         Outward-oriented surface.
     filter_scale : float
         APSS ``filterscale`` (neighbourhood size in average edge lengths); 4 to 8 are stable.
+
+    Returns
+    -------
+    (n,) float
     """
     check_range("filter_scale", filter_scale, 0.0, lo_open=True)
     ms = to_meshset(mesh)
@@ -54,6 +58,17 @@ def measure_mean_curvature(mesh: trimesh.Trimesh, *, radius: float, points=None)
     (Cohen-Steiner and Morvan); dividing by the disc area ``pi radius^2`` gives ``H`` (a sphere of
     radius R gives 1/R; it agrees with APSS to a correlation of 0.97 on our vessels). Unlike APSS it
     is bit-reproducible, which is why the ostium strategies use it by default.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+    radius : float
+    points : (k, 3) float, optional
+        Surface points to evaluate at (default: every vertex).
+
+    Returns
+    -------
+    (n,) or (k,) float
     """
     check_range("radius", radius, 0.0, lo_open=True)
     v = np.asarray(mesh.vertices) if points is None else np.asarray(points, dtype=float).reshape(-1, 3)
@@ -62,7 +77,21 @@ def measure_mean_curvature(mesh: trimesh.Trimesh, *, radius: float, points=None)
 
 def mean_curvature(mesh: trimesh.Trimesh, *, method: str = "measure", radius: float | None = None,
                    filter_scale: float = 4.0) -> np.ndarray:
-    """Per-vertex mean curvature by ``"measure"`` (reproducible, default) or ``"apss"`` (the paper's)."""
+    """Per-vertex mean curvature by ``"measure"`` (reproducible, default) or ``"apss"`` (the paper's).
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+    method : {"measure", "apss"}
+    radius : float
+        The measure's ball radius.
+    filter_scale : float
+        APSS's ``filterscale``.
+
+    Returns
+    -------
+    (n,) float
+    """
     from ..errors import SynVAInputError
 
     if method == "apss":

@@ -20,8 +20,19 @@ def _boundary_adjacent_face(f, a, b):
 def resample_loop(vertices, faces, loop, n: int):
     """Bring a boundary loop to ``n`` vertices by splitting its longest / collapsing its shortest edges.
 
-    Returns ``(vertices, faces, loop)`` of the modified mesh (interior untouched except the faces
-    on the split or collapsed edges).
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+    loop : (k,) int
+        Ordered boundary loop.
+    n : int
+        The wanted vertex count.
+
+    Returns
+    -------
+    vertices, faces, loop
+        The modified mesh (interior untouched except the faces on the split or collapsed edges).
     """
     v = np.asarray(vertices, float).copy()
     f = np.asarray(faces, np.int64).copy()
@@ -66,8 +77,18 @@ def match_loops(a_points, b_points) -> dict:
 
     A Hungarian assignment on the KD-tree-pruned distances gives a first matching; the direction
     and rotation are taken from it (the most common index offset), then fixed so that the match is
-    cyclic (which a manifold seam needs). Returns ``{"order": b indices for each a vertex,
-    "reversed": bool, "shift": int, "hungarian_agreement": fraction of Hungarian pairs kept}``.
+    cyclic (which a manifold seam needs).
+
+    Parameters
+    ----------
+    a_points, b_points : (k, 3) float
+        The two loops, each ordered.
+
+    Returns
+    -------
+    dict
+        ``order`` (the b index for each a vertex), ``reversed`` (bool), ``shift`` (int) and
+        ``hungarian_agreement`` (the fraction of Hungarian pairs kept).
     """
     a = np.asarray(a_points, float)
     b = np.asarray(b_points, float)

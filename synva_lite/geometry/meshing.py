@@ -11,7 +11,17 @@ from .sdf import Grid
 
 
 def as_mesh(vertices, faces) -> trimesh.Trimesh:
-    """A :class:`trimesh.Trimesh` that keeps the given vertex order (``process=False``)."""
+    """A :class:`trimesh.Trimesh` that keeps the given vertex order (``process=False``).
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+
+    Returns
+    -------
+    trimesh.Trimesh
+    """
     v = np.asarray(vertices, dtype=np.float64)
     f = np.asarray(faces, dtype=np.int64)
     if v.ndim != 2 or v.shape[1] != 3:
@@ -32,6 +42,10 @@ def marching_cubes(grid: Grid, *, level: float = 0.0) -> trimesh.Trimesh:
         Field values on a regular lattice; the iso-surface must not touch the grid border.
     level : float
         Iso-value, 0 for the SDF surface.
+
+    Returns
+    -------
+    trimesh.Trimesh
     """
     vals = grid.values
     if vals.ndim != 3 or min(vals.shape) < 2:
@@ -95,7 +109,17 @@ def clean_mesh(mesh: trimesh.Trimesh, *, merge_tol: float = 1e-6) -> trimesh.Tri
 
 
 def euler_characteristic(mesh: trimesh.Trimesh) -> int:
-    """``V - E + F`` counting unique edges."""
+    """``V - E + F`` counting unique edges.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+
+    Returns
+    -------
+    int
+        2 for a closed genus-0 surface.
+    """
     return int(len(mesh.vertices) - len(mesh.edges_unique) + len(mesh.faces))
 
 

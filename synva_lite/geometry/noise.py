@@ -37,6 +37,10 @@ def simplex_noise(points, seed: int) -> np.ndarray:
     points : (n, 3) float
     seed : int
         OpenSimplex permutation seed.
+
+    Returns
+    -------
+    (n,) float
     """
     p = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 3))
     perm, pgi = _os_init(int(seed))
@@ -82,7 +86,20 @@ class NoiseParams:
 
 def taubin(mesh: trimesh.Trimesh, *, iterations: int, lamb: float = 0.5, mu: float = 0.53,
            mask=None) -> trimesh.Trimesh:
-    """Taubin (lambda|mu) smoothing in place; with ``mask`` only the masked vertices move."""
+    """Taubin (lambda|mu) smoothing in place; with ``mask`` only the masked vertices move.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+    iterations : int
+    lamb, mu : float
+    mask : (n,) bool, optional
+
+    Returns
+    -------
+    trimesh.Trimesh
+        ``mesh``.
+    """
     if iterations <= 0:
         return mesh
     if mask is None:
@@ -114,6 +131,12 @@ def apply_noise(mesh: trimesh.Trimesh, rng, params: NoiseParams = NoiseParams(),
         thin child branch gets proportionally thin noise.
     record : list, optional
         Receives one dict per iteration (seed, frequency, amplitude) for provenance.
+    params : NoiseParams
+
+    Returns
+    -------
+    trimesh.Trimesh
+        ``mesh``.
     """
     rng = np.random.default_rng(rng)
     check_range("reference_radius", reference_radius, 0.0, lo_open=True)

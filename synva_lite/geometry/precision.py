@@ -36,6 +36,10 @@ def grid_exponent(reference: float, *, bits: int = DEFAULT_BITS) -> int:
         A positive length of the stage (a target edge length, a radius), > 0.
     bits : int
         How many halvings below ``reference``.
+
+    Returns
+    -------
+    int
     """
     if not (isinstance(reference, (int, float, np.floating)) and math.isfinite(reference) and reference > 0):
         raise SynVAInputError(f"reference must be a positive finite length, got {reference!r}")

@@ -39,7 +39,17 @@ class RemeshParams:
 
 
 def to_meshset(mesh: trimesh.Trimesh, *, snap_exponent: int | None = None) -> pymeshlab.MeshSet:
-    """A pymeshlab MeshSet holding ``mesh`` (vertices rounded to ``2**snap_exponent`` when given)."""
+    """A pymeshlab MeshSet holding ``mesh`` (vertices rounded to ``2**snap_exponent`` when given).
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+    snap_exponent : int, optional
+
+    Returns
+    -------
+    pymeshlab.MeshSet
+    """
     v = np.asarray(mesh.vertices, dtype=np.float64)
     if snap_exponent is not None:
         v = snap(v, snap_exponent)
@@ -50,7 +60,16 @@ def to_meshset(mesh: trimesh.Trimesh, *, snap_exponent: int | None = None) -> py
 
 
 def from_meshset(ms: pymeshlab.MeshSet) -> trimesh.Trimesh:
-    """The current mesh of a pymeshlab MeshSet as a trimesh (vertex order kept)."""
+    """The current mesh of a pymeshlab MeshSet as a trimesh (vertex order kept).
+
+    Parameters
+    ----------
+    ms : pymeshlab.MeshSet
+
+    Returns
+    -------
+    trimesh.Trimesh
+    """
     m = ms.current_mesh()
     return as_mesh(m.vertex_matrix(), m.face_matrix())
 

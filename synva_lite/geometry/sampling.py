@@ -17,6 +17,15 @@ def farthest_points(points, m: int) -> np.ndarray:
 
     The first is the point nearest the origin; each next one maximises the distance to those
     already chosen.
+
+    Parameters
+    ----------
+    points : (n, 3) float
+    m : int
+
+    Returns
+    -------
+    (min(m, n),) int64
     """
     p = np.asarray(points, float)
     if p.ndim != 2 or len(p) == 0:

@@ -55,14 +55,27 @@ class SDFParams:
 
 @dataclass(frozen=True)
 class Grid:
-    """A window of the lattice: ``values[i, j, k]`` is the field at ``origin + voxel * (i, j, k)``."""
+    """A window of the lattice: ``values[i, j, k]`` is the field at ``origin + voxel * (i, j, k)``.
+
+    Attributes
+    ----------
+    values : (nx, ny, nz) float
+    origin : (3,) float
+    voxel : float
+    """
 
     values: np.ndarray
     origin: np.ndarray
     voxel: float
 
     def coordinates(self) -> np.ndarray:
-        """All grid-point coordinates, shape ``values.shape + (3,)``."""
+        """All grid-point coordinates.
+
+        Returns
+        -------
+        numpy.ndarray
+            Shape ``values.shape + (3,)``.
+        """
         axes = [self.origin[d] + self.voxel * np.arange(n) for d, n in enumerate(self.values.shape)]
         return np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1)
 
@@ -87,7 +100,18 @@ def _check_polylines(polylines, radii):
 
 
 def segment_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Distances (n, m) from ``points`` (n, 3) to the segments ``a[j] b[j]`` (m, 3)."""
+    """Distances from points to segments.
+
+    Parameters
+    ----------
+    points : (n, 3) float
+    a, b : (m, 3) float
+        The segments ``a[j] b[j]``.
+
+    Returns
+    -------
+    (n, m) float
+    """
     ab = b - a
     ab2 = np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300)
     d = points[:, None, :] - a[None, :, :]
@@ -104,6 +128,8 @@ def capsule_sdf(points, polylines, radii, *, chunk: int = 4096) -> np.ndarray:
     points : (n, 3) float
     polylines : sequence of (m_k, 3) float
     radii : (k,) float
+    chunk : int
+        Points per evaluation block.
 
     Returns
     -------
@@ -121,7 +147,20 @@ def capsule_sdf(points, polylines, radii, *, chunk: int = 4096) -> np.ndarray:
 
 
 def tight_box(polylines, radii, params: SDFParams = SDFParams()):
-    """Index window ``(lo, shape)`` of the paper's lattice that holds the vessel plus ``pad``."""
+    """The window of the paper's lattice that holds the vessel plus ``pad``.
+
+    Parameters
+    ----------
+    polylines : sequence of (m_k, 3) float
+    radii : (k,) float
+    params : SDFParams
+
+    Returns
+    -------
+    lo : (3,) int
+        The window's first lattice index.
+    shape : (3,) int
+    """
     polylines, radii = _check_polylines(polylines, radii)
     h = params.voxel
     lo_xyz = np.min([p.min(axis=0) - r for p, r in zip(polylines, radii)], axis=0)
@@ -137,6 +176,12 @@ def narrow_band_sdf(polylines, radii, params: SDFParams = SDFParams()) -> Grid:
     Each segment updates only the grid points in its bounding box grown by ``radius + band``
     (a numba loop): inside points and band points get exact values; points farther than the
     band keep a positive value (at least ``band``), so the sign is right everywhere.
+
+    Parameters
+    ----------
+    polylines : sequence of (m_k, 3) float
+    radii : (k,) float
+    params : SDFParams
 
     Returns
     -------
@@ -191,6 +236,13 @@ def dense_sdf(polylines, radii, params: SDFParams = SDFParams(), *, window=None)
     ----------
     window : tuple (lo, shape) or None
         Lattice index window; ``None`` is the paper's full ``resolution^3`` box.
+    polylines : sequence of (m_k, 3) float
+    radii : (k,) float
+    params : SDFParams
+
+    Returns
+    -------
+    Grid
     """
     polylines, radii = _check_polylines(polylines, radii)
     h = params.voxel

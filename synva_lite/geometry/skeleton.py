@@ -31,14 +31,30 @@ from ..errors import SynVAInputError
 @dataclass
 class VoxelGrid:
     """Boolean occupancy on a regular grid: voxel ``(i, j, k)`` has its centre at
-    ``origin + pitch * (i, j, k)``."""
+    ``origin + pitch * (i, j, k)``.
+
+    Attributes
+    ----------
+    inside : (nx, ny, nz) bool
+    origin : (3,) float
+    pitch : float
+    """
 
     inside: np.ndarray
     origin: np.ndarray
     pitch: float
 
     def centers(self, ijk) -> np.ndarray:
-        """World coordinates of voxel indices ``ijk`` (m, 3)."""
+        """World coordinates of voxel indices.
+
+        Parameters
+        ----------
+        ijk : (m, 3) int
+
+        Returns
+        -------
+        (m, 3) float
+        """
         return self.origin + self.pitch * np.asarray(ijk, float)
 
 
@@ -111,11 +127,27 @@ class Skeleton:
 
     @property
     def degree(self) -> np.ndarray:
+        """The number of skeleton neighbours of every voxel.
+
+        Returns
+        -------
+        (n,) int
+        """
         return np.diff(self.adjacency.indptr)
 
 
 def skeleton_graph(grid: VoxelGrid) -> Skeleton:
-    """Thin ``grid.inside`` to a skeleton and build its voxel graph (see the module docstring)."""
+    """Thin ``grid.inside`` to a skeleton and build its voxel graph (see the module docstring).
+
+    Parameters
+    ----------
+    grid : VoxelGrid
+
+    Returns
+    -------
+    Skeleton
+        Voxel centres, their distance-transform radii and the 26-neighbour adjacency.
+    """
     from skimage.morphology import skeletonize
 
     if not grid.inside.any():
@@ -158,6 +190,12 @@ class BranchGraph:
     branches: list
 
     def degree(self) -> np.ndarray:
+        """The number of branches at every node.
+
+        Returns
+        -------
+        (k,) int
+        """
         d = np.zeros(len(self.node_voxels), int)
         for a, b, _ in self.branches:
             d[a] += 1
@@ -167,7 +205,18 @@ class BranchGraph:
 
 def trace_branches(skel: Skeleton, alive=None) -> BranchGraph:
     """Split the skeleton (restricted to ``alive`` voxels) at ends (degree 1) and junction
-    clusters (connected voxels of degree >= 3). A closed loop without events becomes one node."""
+    clusters (connected voxels of degree >= 3). A closed loop without events becomes one node.
+
+    Parameters
+    ----------
+    skel : Skeleton
+    alive : (n,) bool
+        The voxels kept (after pruning).
+
+    Returns
+    -------
+    BranchGraph
+    """
     n = len(skel.points)
     alive = np.ones(n, bool) if alive is None else np.asarray(alive, bool)
     A = skel.adjacency.tocoo()

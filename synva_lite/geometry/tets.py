@@ -6,13 +6,35 @@ import numpy as np
 
 
 def tet_volumes(points, tets):
-    """Signed volumes (t,) of tetrahedra ``tets`` (t, 4) over ``points`` (n, 3); positive for right-handed order."""
+    """Signed volumes of tetrahedra; positive for right-handed order.
+
+    Parameters
+    ----------
+    points : (n, 3) float
+    tets : (t, 4) int
+
+    Returns
+    -------
+    (t,) float
+    """
     p = points[tets]
     return np.einsum("ij,ij->i", p[:, 1] - p[:, 0], np.cross(p[:, 2] - p[:, 0], p[:, 3] - p[:, 0])) / 6.0
 
 
 def tet_quality(points, tets) -> dict:
-    """Dihedral angles (degrees) and the radius ratio 3 r_in / r_circ (1 for a regular tet)."""
+    """Dihedral angles (degrees) and the radius ratio 3 r_in / r_circ (1 for a regular tet).
+
+    Parameters
+    ----------
+    points : (n, 3) float
+    tets : (t, 4) int
+
+    Returns
+    -------
+    dict
+        ``min_dihedral_deg``, ``max_dihedral_deg``, ``radius_ratio`` quantiles and a 10-bin
+        ``radius_ratio_histogram``.
+    """
     p = points[tets].astype(float)
     vol = np.abs(tet_volumes(points, tets))
     faces = [(1, 2, 3), (0, 2, 3), (0, 1, 3), (0, 1, 2)]
@@ -45,7 +67,16 @@ def tet_quality(points, tets) -> dict:
 
 
 def boundary_of_tets(tets):
-    """Boundary triangles of a tet mesh, oriented outward for positively oriented tets."""
+    """Boundary triangles of a tet mesh, oriented outward for positively oriented tets.
+
+    Parameters
+    ----------
+    tets : (t, 4) int
+
+    Returns
+    -------
+    (b, 3) int
+    """
     t = np.asarray(tets, np.int64)
     f = np.concatenate([t[:, [1, 2, 3]], t[:, [0, 3, 2]], t[:, [0, 1, 3]], t[:, [0, 2, 1]]])
     key = np.sort(f, axis=1)
