@@ -20,7 +20,16 @@ from .errors import SynVAInputError
 
 
 def to_plain(obj):
-    """numpy arrays and scalars -> tensors and Python numbers, recursively; tuples become lists."""
+    """numpy arrays and scalars -> tensors and Python numbers, recursively; tuples become lists.
+
+    Parameters
+    ----------
+    obj : nested dicts, lists, arrays and numbers
+
+    Returns
+    -------
+    The same structure, in plain data.
+    """
     torch = require("torch")
     if isinstance(obj, np.ndarray):
         return torch.from_numpy(np.ascontiguousarray(obj).copy())
@@ -34,7 +43,16 @@ def to_plain(obj):
 
 
 def to_arrays(obj):
-    """Tensors -> numpy arrays, recursively (the inverse of :func:`to_plain` outside state dicts)."""
+    """Tensors -> numpy arrays, recursively (the inverse of :func:`to_plain` outside state dicts).
+
+    Parameters
+    ----------
+    obj : nested dicts, lists and tensors
+
+    Returns
+    -------
+    The same structure, with arrays.
+    """
     torch = require("torch")
     if isinstance(obj, torch.Tensor):
         return obj.numpy()
@@ -46,7 +64,19 @@ def to_arrays(obj):
 
 
 def save_checkpoint(path, payload: dict, *, format: str) -> Path:
-    """Write ``payload`` (plus its ``format`` tag) to ``path`` atomically as plain data; returns the path."""
+    """Write ``payload`` (plus its ``format`` tag) to ``path`` atomically as plain data.
+
+    Parameters
+    ----------
+    path : str or Path
+    payload : dict
+    format : str
+        The tag :func:`load_checkpoint` checks.
+
+    Returns
+    -------
+    Path
+    """
     torch = require("torch")
     from .io import write_bytes_atomic
 
@@ -57,6 +87,17 @@ def save_checkpoint(path, payload: dict, *, format: str) -> Path:
 
 def load_checkpoint(path, *, format: str) -> dict:
     """Read a checkpoint written by :func:`save_checkpoint` whose tag is ``format``.
+
+    Parameters
+    ----------
+    path : str or Path
+    format : str
+        The expected tag.
+
+    Returns
+    -------
+    dict
+        The payload.
 
     Raises
     ------

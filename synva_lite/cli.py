@@ -267,7 +267,12 @@ def _cmd_trees_generate(args):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    """The ``synva`` argument parser (every sub-command wraps one library function)."""
+    """The ``synva`` argument parser (every sub-command wraps one library function).
+
+    Returns
+    -------
+    argparse.ArgumentParser
+    """
     ap = argparse.ArgumentParser(prog="synva", description="synva_lite: synthetic vessels with aneurysms")
     ap.add_argument("-v", "--verbose", action="store_true", help="log progress messages")
     sub = ap.add_subparsers(dest="command", required=True)
@@ -419,7 +424,18 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    """Entry point of the ``synva`` command; returns the exit status."""
+    """Entry point of the ``synva`` command.
+
+    Parameters
+    ----------
+    argv : list of str, optional
+        Default: ``sys.argv[1:]``.
+
+    Returns
+    -------
+    int
+        The exit status (2 for a :class:`~synva_lite.errors.SynVAError`).
+    """
     args = build_parser().parse_args(argv)
     logging.basicConfig(level=logging.INFO if args.verbose else logging.WARNING, format="%(levelname)s %(message)s")
     from .errors import SynVAError

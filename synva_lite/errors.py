@@ -30,7 +30,22 @@ class SynVAFormatError(SynVAError, ValueError):
 
 
 def check_range(name: str, value, lo=None, hi=None, *, lo_open=False, hi_open=False):
-    """Raise :class:`SynVAInputError` unless ``lo <= value <= hi`` (bounds optional/open)."""
+    """Raise :class:`SynVAInputError` unless ``lo <= value <= hi`` (bounds optional/open).
+
+    Parameters
+    ----------
+    name : str
+        The argument's name, for the message.
+    value : float
+    lo, hi : float, optional
+    lo_open, hi_open : bool
+        Exclude the bound itself.
+
+    Returns
+    -------
+    float or array
+        ``value``, unchanged.
+    """
     import numpy as np
 
     v = np.asarray(value, dtype=float)
@@ -51,7 +66,18 @@ def check_range(name: str, value, lo=None, hi=None, *, lo_open=False, hi_open=Fa
 
 
 def check_int(name: str, value, lo=None, hi=None):
-    """Raise :class:`SynVAInputError` unless ``value`` is an integer within ``[lo, hi]``."""
+    """Raise :class:`SynVAInputError` unless ``value`` is an integer within ``[lo, hi]``.
+
+    Parameters
+    ----------
+    name : str
+    value : int
+    lo, hi : int, optional
+
+    Returns
+    -------
+    int
+    """
     ok = isinstance(value, (int,)) or (hasattr(value, "is_integer") and float(value).is_integer())
     if isinstance(value, bool) or not ok or (lo is not None and value < lo) or (hi is not None and value > hi):
         lo_s = "-inf" if lo is None else str(lo)
@@ -61,7 +87,19 @@ def check_int(name: str, value, lo=None, hi=None):
 
 
 def check_interval(name: str, interval, lo=None, hi=None, *, lo_open=False, hi_open=False):
-    """Validate a ``(low, high)`` sampling interval whose ends lie within the given bounds."""
+    """Validate a ``(low, high)`` sampling interval whose ends lie within the given bounds.
+
+    Parameters
+    ----------
+    name : str
+    interval : (2,) float
+    lo, hi : float, optional
+    lo_open, hi_open : bool
+
+    Returns
+    -------
+    tuple of float
+    """
     try:
         a, b = (float(x) for x in interval)
     except (TypeError, ValueError):

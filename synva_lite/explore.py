@@ -29,7 +29,20 @@ ANEURYSM_SWEEPS = {
 
 
 def vessel_sweep(name: str, values, *, seed: int = 3, params=None):
-    """Healthy vessels with ``centerlines.<name>`` fixed to each value: ``[(value, HealthyVessel)]``."""
+    """Healthy vessels with ``centerlines.<name>`` fixed to each value.
+
+    Parameters
+    ----------
+    name : str
+        A ``CenterlineParams`` field.
+    values : sequence
+    seed : int
+    params : VesselParams, optional
+
+    Returns
+    -------
+    list of (value, HealthyVessel)
+    """
     from .procedural.vessel import VesselParams, generate_vessel
 
     base = VesselParams() if params is None else params
@@ -41,7 +54,21 @@ def vessel_sweep(name: str, values, *, seed: int = 3, params=None):
 
 
 def aneurysm_sweep(name: str, values, *, seed: int = 0, strategy: str = "curvature", params=None):
-    """Samples with ``aneurysm.<name>`` fixed to each value (same vessel, same ostium)."""
+    """Samples with ``aneurysm.<name>`` fixed to each value (same vessel, same ostium).
+
+    Parameters
+    ----------
+    name : str
+        An ``AneurysmParams`` field.
+    values : sequence
+    seed : int
+    strategy : {"bifurcation", "curvature"}
+    params : SampleParams, optional
+
+    Returns
+    -------
+    list of (value, SynVASample)
+    """
     from .procedural.assemble import SampleParams, generate_sample
 
     base = SampleParams() if params is None else params
@@ -56,7 +83,15 @@ def aneurysm_sweep(name: str, values, *, seed: int = 0, strategy: str = "curvatu
 def ostium_cases(*, seed: int = 0, params=None):
     """The three cases of the paper's Figure PSEOstium on one vessel.
 
-    Returns ``{"bifurcation": sample, "curvature, outward": sample, "curvature, inward": sample}``.
+    Parameters
+    ----------
+    seed : int
+    params : SampleParams, optional
+
+    Returns
+    -------
+    dict
+        ``{"bifurcation": sample, "curvature, outward": sample, "curvature, inward": sample}``.
     """
     from .procedural.assemble import SampleParams, generate_sample
 

@@ -9,7 +9,16 @@ from .errors import SynVAInputError
 
 
 def to_dict(params) -> dict:
-    """Nested plain-dict form of a parameter dataclass (tuples become lists)."""
+    """Nested plain-dict form of a parameter dataclass (tuples become lists).
+
+    Parameters
+    ----------
+    params : dataclass instance
+
+    Returns
+    -------
+    dict
+    """
     out = {}
     for f in dataclasses.fields(params):
         v = getattr(params, f.name)
@@ -23,7 +32,17 @@ def to_dict(params) -> dict:
 
 
 def from_dict(cls, data: dict):
-    """Build ``cls`` from a (possibly partial) nested dict; unknown keys raise a clear error."""
+    """Build ``cls`` (a parameter dataclass) from a (possibly partial) nested dict; unknown keys raise
+    a clear error.
+
+    Parameters
+    ----------
+    data : dict
+
+    Returns
+    -------
+    An instance of ``cls``.
+    """
     if not isinstance(data, dict):
         raise SynVAInputError(f"parameters for {cls.__name__} must be a dict, got {type(data).__name__}")
     fields = {f.name: f for f in dataclasses.fields(cls)}
@@ -44,6 +63,16 @@ def from_dict(cls, data: dict):
 
 def override(params, **changes):
     """Return a copy of ``params`` with dotted-path fields replaced.
+
+    Parameters
+    ----------
+    params : dataclass instance
+    **changes
+        ``"a.b.c": value`` pairs.
+
+    Returns
+    -------
+    A new instance of the same class.
 
     Examples
     --------

@@ -23,8 +23,20 @@ KINDS = {
 def spheroid_sac(a: float, c: float, phi0: float, *, n_rings: int = 40, n_az: int | None = None):
     """Mesh of the spheroid part ``phi >= phi0`` (latitude ``phi``), ring ``phi = phi0`` open.
 
-    Returns ``(vertices, faces)``; the first ``n_az`` vertices are the ostium ring, faces point
-    outwards.
+    Parameters
+    ----------
+    a, c : float
+        Equatorial and polar semi-axes.
+    phi0 : float
+        Latitude of the ostium ring (radians).
+    n_rings : int
+    n_az : int, optional
+        Vertices per ring.
+
+    Returns
+    -------
+    vertices, faces
+        The first ``n_az`` vertices are the ostium ring; faces point outwards.
     """
     if n_rings < 2:
         raise SynVAInputError(f"n_rings must be >= 2, got {n_rings!r}")
@@ -50,7 +62,17 @@ def spheroid_sac(a: float, c: float, phi0: float, *, n_rings: int = 40, n_az: in
 
 
 def spheroid_reference(a: float, c: float, phi0: float) -> dict:
-    """Closed-form (and quadrature) values of the 18 parameters for :func:`spheroid_sac`."""
+    """Closed-form (and quadrature) values of the 18 parameters for :func:`spheroid_sac`.
+
+    Parameters
+    ----------
+    a, c, phi0 : float
+
+    Returns
+    -------
+    dict
+        Parameter name to value.
+    """
     rho = lambda p: a * np.cos(p)  # noqa: E731
     zz = lambda p: c * np.sin(p)  # noqa: E731
     speed = lambda p: np.hypot(a * np.sin(p), c * np.cos(p))  # noqa: E731
@@ -79,7 +101,20 @@ def spheroid_reference(a: float, c: float, phi0: float) -> dict:
 
 
 def analytic_sac(kind: str, *, n_rings: int = 40, scale: float = 1.0):
-    """``(vertices, faces, reference)`` of a named test sac (see :data:`KINDS`)."""
+    """A named test sac (see :data:`KINDS`).
+
+    Parameters
+    ----------
+    kind : str
+    n_rings : int
+    scale : float
+
+    Returns
+    -------
+    vertices, faces
+    reference : dict
+        The sac's parameters in closed form.
+    """
     if kind not in KINDS:
         raise SynVAInputError(f"kind must be one of {sorted(KINDS)}, got {kind!r}")
     k = KINDS[kind]

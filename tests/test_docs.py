@@ -41,7 +41,9 @@ CORE_MODULES = ("synva_lite.sample", "synva_lite.editing", "synva_lite.gui", "sy
                 "synva_lite.geometry.sdf", "synva_lite.geometry.skeleton", "synva_lite.geometry.noise",
                 "synva_lite.geometry.remesh", "synva_lite.geometry.meshing", "synva_lite.geometry.curvature",
                 "synva_lite.geometry.tets", "synva_lite.geometry.loops", "synva_lite.geometry.caps",
-                "synva_lite.geometry.sampling", "synva_lite.geometry.precision", "synva_lite.geometry.boolean")
+                "synva_lite.geometry.sampling", "synva_lite.geometry.precision", "synva_lite.geometry.boolean",
+                "synva_lite.a1.ghd", "synva_lite.checkpoint", "synva_lite.params", "synva_lite.errors", "synva_lite.shapes",
+                "synva_lite.explore", "synva_lite.cli", "synva_lite.trees.sections", "synva_lite.trees.network")
 
 
 def _public_callables(modname):

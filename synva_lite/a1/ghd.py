@@ -20,7 +20,20 @@ from ..geometry.topology import boundary_loops
 
 @dataclass
 class Aligned:
-    """A sac in the ostium frame: ``x_frame = (R @ (x - t)) / s``; ``ring`` ordered ring ids."""
+    """A sac in the ostium frame: ``x_frame = (R @ (x - t)) / s``.
+
+    Attributes
+    ----------
+    vertices : (n, 3) float
+        In the frame.
+    faces : (m, 3) int
+    ring : (k,) int
+        Ordered ostium ring ids.
+    R : (3, 3) float
+    t : (3,) float
+    s : float
+        The ostium radius (the frame's unit).
+    """
 
     vertices: np.ndarray
     faces: np.ndarray
@@ -30,11 +43,30 @@ class Aligned:
     s: float
 
     def to_world(self, x):
+        """Frame coordinates back to the vessel's.
+
+        Parameters
+        ----------
+        x : (..., 3) float
+
+        Returns
+        -------
+        (..., 3) float
+        """
         return (np.asarray(x) * self.s) @ self.R + self.t
 
 
 def rotation_to_z(n) -> np.ndarray:
-    """The rotation taking unit vector ``n`` to +z (Rodrigues)."""
+    """The rotation taking unit vector ``n`` to +z (Rodrigues).
+
+    Parameters
+    ----------
+    n : (3,) float
+
+    Returns
+    -------
+    (3, 3) float
+    """
     n = np.asarray(n, float) / np.linalg.norm(n)
     z = np.array([0.0, 0.0, 1.0])
     v = np.cross(n, z)
@@ -46,7 +78,17 @@ def rotation_to_z(n) -> np.ndarray:
 
 
 def align_sac(vertices, faces) -> Aligned:
-    """Align an open sac (its one boundary loop is the ostium ring) to the ostium frame."""
+    """Align an open sac (its one boundary loop is the ostium ring) to the ostium frame.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+
+    Returns
+    -------
+    Aligned
+    """
     v = np.asarray(vertices, float)
     f = np.asarray(faces, np.int64)
     loops = boundary_loops(f)
@@ -66,7 +108,19 @@ def align_sac(vertices, faces) -> Aligned:
 
 
 def hemisphere(n_lat: int = 10, n_lon: int = 32):
-    """An open unit hemisphere (z >= 0): latitude rings, a pole vertex, the rim ring at z = 0 first."""
+    """An open unit hemisphere (z >= 0): latitude rings, a pole vertex, the rim ring at z = 0 first.
+
+    Parameters
+    ----------
+    n_lat, n_lon : int
+        Latitude rings and vertices per ring.
+
+    Returns
+    -------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+    rim : (n_lon,) int
+    """
     n_lat = check_int("n_lat", n_lat, lo=2)
     n_lon = check_int("n_lon", n_lon, lo=8)
     verts, faces = [], []
@@ -96,8 +150,20 @@ def canonical_sac(aligned, *, n_lat: int = 10, n_lon: int = 32):
 
     The rim is the per-azimuth median of the aligned ostium rings themselves (radius and height
     interpolated around each ring), since a ring is rarely planar and rays along the ostium plane
-    would pass above or below it. Returns ``(vertices, faces, rim)``; a ray that misses a sac uses
-    that sac's farthest vertex distance.
+    would pass above or below it. A ray that misses a sac uses that sac's farthest vertex distance.
+
+    Parameters
+    ----------
+    aligned : list of Aligned
+        The training sacs.
+    n_lat, n_lon : int
+        The hemisphere's resolution.
+
+    Returns
+    -------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+    rim : (n_lon,) int
     """
     import trimesh
 
@@ -129,7 +195,18 @@ def canonical_sac(aligned, *, n_lat: int = 10, n_lon: int = 32):
 
 
 def laplacian_basis(vertices, faces, k: int) -> np.ndarray:
-    """The ``k`` smoothest eigenvectors (n, k) of the combinatorial graph Laplacian (orthonormal).
+    """The ``k`` smoothest eigenvectors of the combinatorial graph Laplacian (orthonormal).
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+    k : int
+
+    Returns
+    -------
+    (n, k) float
+
 
     A symmetric mesh (the canonical hemisphere is one) has repeated eigenvalues, and LAPACK returns
     an arbitrary rotation of each repeated eigenspace, one that changed with the number of BLAS
@@ -169,8 +246,25 @@ def fit_ghd(canonical_vertices, basis, rim, target: Aligned, *, iterations: int 
     Losses (paper, Table "GHD fitting", a subset at small scale): symmetric Chamfer distance to the
     target vertices (1.5), ordered rim to the target ring resampled to the rim count and aligned
     cyclically (8), Laplacian smoothness of the deformation (0.12; higher modes cost more). The
-    target is subsampled (seeded) to at most ``max_points`` vertices for the Chamfer term. Returns a
-    dict with ``coeffs``, ``scale``, ``chamfer`` (final mean distance) and ``rim`` (final rim error).
+    target is subsampled (seeded) to at most ``max_points`` vertices for the Chamfer term.
+
+    Parameters
+    ----------
+    canonical_vertices : (n, 3) float
+    basis : (n, k) float
+    rim : (r,) int
+    target : Aligned
+    iterations : int
+    lr : float
+    weights : dict, optional
+        ``chamfer``, ``rim``, ``smooth`` loss weights.
+    seed : int
+    max_points : int
+
+    Returns
+    -------
+    dict
+        ``coeffs`` (k, 3), ``scale``, ``chamfer`` (final mean distance) and ``rim`` (final rim error).
     """
     torch = require("torch")
     from ..geometry.loops import match_loops
@@ -215,7 +309,19 @@ def fit_ghd(canonical_vertices, basis, rim, target: Aligned, *, iterations: int 
 
 
 def decode(canonical_vertices, basis, coeffs, scale):
-    """Vertices of the deformed canonical sac (ostium frame)."""
+    """Vertices of the deformed canonical sac (ostium frame).
+
+    Parameters
+    ----------
+    canonical_vertices : (n, 3) float
+    basis : (n, k) float
+    coeffs : (k, 3) float
+    scale : float
+
+    Returns
+    -------
+    (n, 3) float
+    """
     return float(scale) * (np.asarray(canonical_vertices) + np.asarray(basis) @ np.asarray(coeffs))
 
 

@@ -15,7 +15,20 @@ from ..geometry.topology import boundary_loops
 
 def openings_of(v, f, r_tube):
     """Centre, unit outward normal, radius and points of each boundary loop wider than
-    ``0.3 r_tube`` (smaller ones are holes, capped but not vessel ends)."""
+    ``0.3 r_tube`` (smaller ones are holes, capped but not vessel ends).
+
+    Parameters
+    ----------
+    v : (n, 3) float
+    f : (m, 3) int
+    r_tube : float
+        A rough vessel radius.
+
+    Returns
+    -------
+    list of dict
+        ``center``, ``normal``, ``radius``, ``points`` per opening.
+    """
     out = []
     for loop in boundary_loops(f, pinched=True):
         if len(loop) < 6 or np.linalg.norm(v[loop] - v[loop].mean(axis=0), axis=1).mean() < 0.3 * r_tube:
@@ -33,7 +46,19 @@ def openings_of(v, f, r_tube):
 
 def voxel_pitch(closed: trimesh.Trimesh, openings, params) -> tuple[float, float]:
     """``(pitch, r_min)``: the smallest radius estimated from the openings and ``2 V / A``, divided by
-    ``params.voxels_per_radius``; coarser when the bounding box would exceed ``params.max_voxels``."""
+    ``params.voxels_per_radius``; coarser when the bounding box would exceed ``params.max_voxels``.
+
+    Parameters
+    ----------
+    closed : trimesh.Trimesh
+    openings : list
+        From :func:`openings_of`.
+    params : ExtractParams
+
+    Returns
+    -------
+    pitch, r_min : float
+    """
     r_tube = 2.0 * abs(closed.volume) / closed.area
     cands = [0.6 * r_tube] + [o["radius"] for o in openings]
     r_min = max(min(cands), 0.25 * r_tube)
@@ -47,12 +72,34 @@ def voxel_pitch(closed: trimesh.Trimesh, openings, params) -> tuple[float, float
 # ---- pruning and the event graph -------------------------------------------------------------------
 
 def path_length(points) -> float:
-    """Length of a polyline (m, 3)."""
+    """Length of a polyline.
+
+    Parameters
+    ----------
+    points : (m, 3) float
+
+    Returns
+    -------
+    float
+    """
     return float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum()) if len(points) > 1 else 0.0
 
 
 def prune_skeleton(skel, params, report: dict):
-    """Remove spurs and break cycles until the event graph is a tree; return the final BranchGraph."""
+    """Remove spurs and break cycles until the event graph is a tree.
+
+    Parameters
+    ----------
+    skel : Skeleton
+    params : ExtractParams
+        The paper's length filter.
+    report : dict
+        Receives the pruning counts.
+
+    Returns
+    -------
+    BranchGraph
+    """
     import networkx as nx
 
     from scipy.sparse.csgraph import connected_components

@@ -14,7 +14,17 @@ from scipy.sparse.csgraph import connected_components
 def plane_basis_along(t, reference=(0.0, 0.0, 1.0)):
     """``(e1, e2)`` spanning the plane orthogonal to the unit vector ``t``; ``e1`` is the projection
     of ``reference`` (+z; a fixed axis when ``t`` is along it), so neighbouring cuts and rings share
-    their start direction."""
+    their start direction.
+
+    Parameters
+    ----------
+    t : (3,) float
+    reference : (3,) float
+
+    Returns
+    -------
+    e1, e2 : (3,) float
+    """
     t = np.asarray(t, float)
     ref = np.asarray(reference, float)
     e1 = ref - (ref @ t) * t
@@ -26,7 +36,12 @@ def plane_basis_along(t, reference=(0.0, 0.0, 1.0)):
 
 class FaceIndex:
     """Faces near a point: a KD-tree of face centroids, searched with the largest face's
-    circumradius added, so long thin triangles (a CAD cylinder's) are found too."""
+    circumradius added, so long thin triangles (a CAD cylinder's) are found too.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+    """
 
     def __init__(self, mesh: trimesh.Trimesh):
         from scipy.spatial import cKDTree
@@ -38,7 +53,17 @@ class FaceIndex:
         self.tree = cKDTree(self.centroids)
 
     def faces_near(self, point, radius: float) -> np.ndarray:
-        """Indices (sorted) of the faces that may come within ``radius`` of ``point``."""
+        """Indices (sorted) of the faces that may come within ``radius`` of ``point``.
+
+        Parameters
+        ----------
+        point : (3,) float
+        radius : float
+
+        Returns
+        -------
+        (k,) int64
+        """
         idx = np.asarray(self.tree.query_ball_point(point, radius + self.reach), dtype=np.int64)
         d = np.linalg.norm(self.centroids[idx] - point, axis=1)
         return np.sort(idx[d <= radius + self.extent[idx]])
@@ -100,7 +125,17 @@ def cross_section(mesh, kd, center, tangent, r_guess, params):
 
 
 def resample_closed(p, n):
-    """``n`` points at equal arc length along the closed polygon ``p`` (m, 3)."""
+    """Points at equal arc length along a closed polygon.
+
+    Parameters
+    ----------
+    p : (m, 3) float
+    n : int
+
+    Returns
+    -------
+    (n, 3) float
+    """
     q = np.vstack([p, p[:1]])
     s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(q, axis=0), axis=1))]
     u = np.arange(n) / n * s[-1]
@@ -108,7 +143,20 @@ def resample_closed(p, n):
 
 
 def area_centroid(p, tangent):
-    """Area centroid of a closed planar polygon (3-D points, plane normal ``tangent``) and its area."""
+    """Area centroid of a closed planar polygon and its area.
+
+    Parameters
+    ----------
+    p : (m, 3) float
+        The polygon.
+    tangent : (3,) float
+        Its plane's normal.
+
+    Returns
+    -------
+    centroid : (3,) float
+    area : float
+    """
     e1, e2 = plane_basis_along(tangent)
     o = p.mean(axis=0)
     x, y = (p - o) @ e1, (p - o) @ e2
