@@ -54,7 +54,17 @@ class Excluded(Exception):
 # ---- readers -------------------------------------------------------------------------------------
 
 def read_obj(path):
-    """Vertices and triangles of an OBJ (``f a/b/c`` forms accepted), in file order."""
+    """Vertices and triangles of an OBJ (``f a/b/c`` forms accepted), in file order.
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    vertices : (n, 3) float
+    faces : (m, 3) int64
+    """
     v, f = [], []
     with open(path) as fh:
         for ln in fh:
@@ -74,7 +84,17 @@ def read_obj(path):
 
 
 def read_ad(path):
-    """An IntrA ``.ad`` file: (n, 7) rows ``x y z nx ny nz label``."""
+    """An IntrA ``.ad`` file.
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    (n, 7) float
+        Rows ``x y z nx ny nz label``.
+    """
     try:
         a = np.loadtxt(path, ndmin=2)
     except (OSError, ValueError) as exc:
@@ -92,6 +112,14 @@ def read_surface(path):
 
     Several pieces are allowed here: the converters apply the paper's filters (more than one
     aneurysm, more than one ostium ring) themselves and record them as exclusions.
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    vertices, faces
     """
     from synva_lite.io import read_surface as _read
 
@@ -104,6 +132,18 @@ def label_by_dome(vertices, faces, dome_vertices, dome_faces, *, tolerance: floa
     A vessel vertex is on the dome when it lies within ``tolerance`` of the dome surface (default:
     a quarter of the vessel's mean edge length); :func:`make_consistent` then keeps the largest
     region and marks the rim.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+    dome_vertices : (k, 3) float
+    dome_faces : (j, 3) int
+    tolerance : float, optional
+
+    Returns
+    -------
+    (n,) int8
     """
     from synva_lite.geometry.proximity import closest_faces
     from synva_lite.procedural.labeling import make_consistent
@@ -135,6 +175,18 @@ def _find(root: Path, pattern: str):
 
 
 def intra_cases(src, *, include_generated: bool = False):
+    """The cases of an IntrA folder, each loaded on demand.
+
+    Parameters
+    ----------
+    src : str or Path
+    include_generated : bool
+        Also the generated vessel segments with aneurysms (``generated/aneurysm``).
+
+    Yields
+    ------
+    Case
+    """
     src = Path(src)
     objs = _find(src, "annotated/obj/*.obj")
     if not objs:
@@ -185,6 +237,14 @@ def read_aneux_morphology(path):
 
     Columns are named by their last non-empty header cell (prefixed by the group when two columns
     would share a name); the first columns hold ``source``, ``dataset`` and ``cutType``.
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    pandas.DataFrame
     """
     import pandas as pd
 
@@ -209,6 +269,18 @@ def read_aneux_morphology(path):
 
 
 def aneux_cases(src, *, exclude=()):
+    """The cases of an AneuX folder, each loaded on demand.
+
+    Parameters
+    ----------
+    src : str or Path
+    exclude : iterable of str
+        Case ids to leave out.
+
+    Yields
+    ------
+    Case
+    """
     import pandas as pd
 
     src = Path(src)
@@ -248,7 +320,16 @@ def aneux_cases(src, *, exclude=()):
 
 
 def read_cmha_table(path):
-    """The CMHA morphology CSV: first row names, second row codes (dropped, kept as ``codes``)."""
+    """The CMHA morphology CSV: first row names, second row codes (dropped, kept as ``codes``).
+
+    Parameters
+    ----------
+    path : str or Path
+
+    Returns
+    -------
+    pandas.DataFrame
+    """
     import pandas as pd
 
     raw = pd.read_csv(path, header=None, dtype=str, keep_default_na=False)
@@ -261,6 +342,16 @@ def read_cmha_table(path):
 
 
 def cmha_cases(src):
+    """The cases of a CMHA folder (artery and dome STL per patient), each loaded on demand.
+
+    Parameters
+    ----------
+    src : str or Path
+
+    Yields
+    ------
+    Case
+    """
     src = Path(src)
     stls = _find(src, "*.stl") + _find(src, "*.STL")
     by_dir: dict = {}
@@ -301,6 +392,19 @@ def to_sample(vertices, faces, labels, *, dataset: str, case_id: str, meta: dict
     """A :class:`SynVASample` from a labeled real mesh (labels kept exactly as given).
 
     A case whose aneurysm has several ostium rings is :class:`Excluded` (the paper's filter).
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+    labels : (n,) int
+    dataset : str
+    case_id : str
+    meta : dict, optional
+
+    Returns
+    -------
+    SynVASample
     """
     from synva_lite.geometry.topology import check_labels
     from synva_lite.sample import SynVASample, ostium_ring
@@ -324,7 +428,25 @@ def to_sample(vertices, faces, labels, *, dataset: str, case_id: str, meta: dict
 
 
 def convert(name: str, src, out, *, progress: bool = True, include_generated: bool = False, exclude=()) -> dict:
-    """Convert every case of dataset ``name`` found under ``src`` into ``out``; returns the summary."""
+    """Convert every case of dataset ``name`` found under ``src`` into ``out``.
+
+    Parameters
+    ----------
+    name : {"intra", "aneux", "cmha"}
+    src : str or Path
+    out : str or Path
+    progress : bool
+    include_generated : bool
+        IntrA: also the generated segments.
+    exclude : iterable of str
+        Case ids to leave out.
+
+    Returns
+    -------
+    dict
+        The summary (counts of ok / excluded / failed, the reasons, the index file), also written
+        as ``out/convert_<name>.json``.
+    """
     import pandas as pd
     from tqdm.auto import tqdm
 
@@ -380,6 +502,13 @@ def convert_trees(name: str, src, out, *, progress: bool = True) -> dict:
     """Spline trees of a fetched dataset's healthy vessel segments (IntrA's
     ``generated/vessel/obj/*.obj``), the same extraction as ``synva trees extract``: ``out`` gets one
     ``.npz`` per segment and ``index.parquet`` with status and reason per case.
+
+    Parameters
+    ----------
+    name : str
+    src : str or Path
+    out : str or Path
+    progress : bool
 
     Returns
     -------

@@ -32,6 +32,18 @@ class DownloadError(SynVAError, RuntimeError):
 
 
 def sha256_file(path, *, chunk: int = 1 << 20) -> str:
+    """The SHA-256 of a file, read in chunks.
+
+    Parameters
+    ----------
+    path : str or Path
+    chunk : int
+
+    Returns
+    -------
+    str
+        Hex digest.
+    """
     h = hashlib.sha256()
     with open(path, "rb") as f:
         for block in iter(lambda: f.read(chunk), b""):
@@ -54,6 +66,15 @@ def download(url: str, dest, *, sha256: str | None = None, resume: bool = True, 
         Without one the file is accepted and its checksum logged (pin it in the registry).
     resume : bool
         Continue a previous partial download (``dest.part``) with a Range request.
+    progress : bool
+    timeout : float
+        Seconds per network operation.
+    chunk : int
+
+    Returns
+    -------
+    Path
+        ``dest``.
     """
     from tqdm.auto import tqdm
 
@@ -125,7 +146,18 @@ def _check_member(name: str, root: Path) -> Path:
 
 
 def extract(archive, dest) -> Path:
-    """Safely unpack ``archive`` (zip, tar[.gz|.bz2|.xz], rar) into the folder ``dest`` (created)."""
+    """Safely unpack ``archive`` (zip, tar[.gz|.bz2|.xz], rar) into the folder ``dest`` (created).
+
+    Parameters
+    ----------
+    archive : str or Path
+    dest : str or Path
+
+    Returns
+    -------
+    Path
+        ``dest``.
+    """
     archive, dest = Path(archive), Path(dest)
     if not archive.is_file():
         raise SynVAInputError(f"archive {archive} does not exist")

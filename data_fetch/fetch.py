@@ -30,6 +30,15 @@ def fetch(name: str, dest, *, archive=None, mirror: str | None = None, allow_unp
     allow_unpinned : bool
         Accept files whose checksum is not recorded in the registry (their SHA-256 is printed and
         stored in ``dest/name/.synva-fetch.json``).
+    name : {"aneux", "intra", "cmha"}
+    dest : str or Path
+    progress : bool
+    timeout : float
+
+    Returns
+    -------
+    Path
+        ``dest/name``.
     """
     info = dataset_info(name)
     dest = Path(dest)
@@ -75,6 +84,18 @@ def fetch(name: str, dest, *, archive=None, mirror: str | None = None, allow_unp
 
 
 def fetched(dest, name: str) -> dict | None:
+    """The record of a finished fetch.
+
+    Parameters
+    ----------
+    dest : str or Path
+    name : str
+
+    Returns
+    -------
+    dict or None
+        ``dest/name/.synva-fetch.json``, None when the dataset was not fetched there.
+    """
     p = Path(dest) / name / ".synva-fetch.json"
     return json.loads(p.read_text()) if p.is_file() else None
 

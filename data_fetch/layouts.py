@@ -14,7 +14,18 @@ from synva_lite.geometry.topology import check_labels
 
 
 def write_obj(path, vertices, faces):
-    """Write vertices and triangles as a minimal OBJ (1-based indices), the layout IntrA uses."""
+    """Write vertices and triangles as a minimal OBJ (1-based indices), the layout IntrA uses.
+
+    Parameters
+    ----------
+    path : str or Path
+    vertices : (n, 3) float
+    faces : (m, 3) int
+
+    Returns
+    -------
+    Path
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     v = np.asarray(vertices, float)
@@ -25,7 +36,20 @@ def write_obj(path, vertices, faces):
 
 
 def write_ad(path, vertices, labels, normals=None):
-    """An IntrA ``.ad`` file: rows ``x y z nx ny nz label``."""
+    """Write an IntrA ``.ad`` file: rows ``x y z nx ny nz label``.
+
+    Parameters
+    ----------
+    path : str or Path
+    vertices : (n, 3) float
+    labels : (n,) int
+    normals : (n, 3) float, optional
+        Default: zeros.
+
+    Returns
+    -------
+    Path
+    """
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     v = np.asarray(vertices, float)
@@ -36,14 +60,44 @@ def write_ad(path, vertices, labels, normals=None):
 
 
 def write_intra_case(root, key: str, vertices, faces, labels, normals=None):
-    """``root/annotated/obj/<key>_full.obj`` and ``root/annotated/ad/<key>-_norm.ad``."""
+    """Write ``root/annotated/obj/<key>_full.obj`` and ``root/annotated/ad/<key>-_norm.ad``.
+
+    Parameters
+    ----------
+    root : str or Path
+    key : str
+    vertices : (n, 3) float
+    faces : (m, 3) int
+    labels : (n,) int
+    normals : (n, 3) float, optional
+
+    Returns
+    -------
+    (Path, Path)
+        The OBJ and the ``.ad`` file.
+    """
     root = Path(root)
     return (write_obj(root / "annotated" / "obj" / f"{key}_full.obj", vertices, faces),
             write_ad(root / "annotated" / "ad" / f"{key}-_norm.ad", vertices, labels, normals))
 
 
 def write_cmha_case(root, patient: str, vertices, faces, dome_vertices, dome_faces):
-    """``root/<patient>/<patient>.stl`` (artery + aneurysm) and ``<patient>_aneurysm.stl``."""
+    """Write ``root/<patient>/<patient>.stl`` (artery + aneurysm) and ``<patient>_aneurysm.stl``.
+
+    Parameters
+    ----------
+    root : str or Path
+    patient : str
+    vertices : (n, 3) float
+    faces : (m, 3) int
+    dome_vertices : (k, 3) float
+    dome_faces : (j, 3) int
+
+    Returns
+    -------
+    Path
+        The patient folder.
+    """
     import trimesh
 
     d = Path(root) / patient

@@ -53,7 +53,16 @@ DATASETS = {
 
 
 def dataset_info(name: str) -> dict:
-    """The registry entry of dataset ``name`` (a copy), or a SynVAInputError listing the known names."""
+    """The registry entry of dataset ``name`` (a copy), or a SynVAInputError listing the known names.
+
+    Parameters
+    ----------
+    name : str
+
+    Returns
+    -------
+    dict
+    """
     if name not in DATASETS:
         raise SynVAInputError(f"dataset must be one of {sorted(DATASETS)}, got {name!r}")
     return DATASETS[name]

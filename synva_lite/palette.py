@@ -17,7 +17,17 @@ TAG_COLORS = {"wall": tuple(int(x) for x in LABEL_COLORS[0]), "aneurysm": tuple(
 
 
 def label_rgb(labels) -> np.ndarray:
-    """Per-vertex RGB (n, 3) uint8 from labels 0/1/2."""
+    """Per-vertex RGB colours from labels.
+
+    Parameters
+    ----------
+    labels : (n,) int
+        0, 1 or 2.
+
+    Returns
+    -------
+    (n, 3) uint8
+    """
     return LABEL_COLORS[np.asarray(labels, dtype=int)]
 
 

@@ -23,27 +23,16 @@ def test_api_reference_builds_without_warnings(tmp_path):
     assert "from_labeled_mesh" in html and "META_KEYS" in html
 
 
-# the modules a user meets first (samples, editing and its pickers, file IO, morphology, P1's
-# entry points): every public function and method documents each parameter and what it returns
-CORE_MODULES = ("synva_lite.sample", "synva_lite.editing", "synva_lite.gui", "synva_lite.web",
-                "synva_lite.vessel_radius", "synva_lite.io", "synva_lite.morphology",
-                "synva_lite.procedural.assemble", "synva_lite.procedural.vessel", "synva_lite.dataset.writer",
-                "synva_lite.metrics", "synva_lite.cfd", "synva_lite.trees.tree", "synva_lite.a2.tokenizer",
-                "synva_lite.a2.data", "synva_lite.a2.generate", "synva_lite.a2.model", "synva_lite.a1.model", "synva_lite.sac_eval",
-                "synva_lite.render", "synva_lite.v1.generator", "synva_lite.v1.topology",
-                "synva_lite.v1.flow", "synva_lite.trees.build", "synva_lite.trees.rings", "synva_lite.trees.mesh",
-                "synva_lite.trees.features", "synva_lite.trees.batch", "synva_lite.trees.extract",
-                "synva_lite.dataset.check", "synva_lite.dataset.pointcept", "synva_lite.dataset.torch_dataset",
-                "synva_lite.segmentation.data", "synva_lite.segmentation.losses", "synva_lite.segmentation.model",
-                "synva_lite.segmentation.protocol", "synva_lite.segmentation.train", "synva_lite.procedural.aneurysm",
-                "synva_lite.procedural.centerlines", "synva_lite.procedural.labeling", "synva_lite.procedural.ostium",
-                "synva_lite.procedural.tree", "synva_lite.geometry.topology", "synva_lite.geometry.surface",
-                "synva_lite.geometry.sdf", "synva_lite.geometry.skeleton", "synva_lite.geometry.noise",
-                "synva_lite.geometry.remesh", "synva_lite.geometry.meshing", "synva_lite.geometry.curvature",
-                "synva_lite.geometry.tets", "synva_lite.geometry.loops", "synva_lite.geometry.caps",
-                "synva_lite.geometry.sampling", "synva_lite.geometry.precision", "synva_lite.geometry.boolean",
-                "synva_lite.a1.ghd", "synva_lite.checkpoint", "synva_lite.params", "synva_lite.errors", "synva_lite.shapes",
-                "synva_lite.explore", "synva_lite.cli", "synva_lite.trees.sections", "synva_lite.trees.network")
+def _all_modules():
+    import pkgutil
+
+    import data_fetch
+    import synva_lite
+
+    for pkg in (synva_lite, data_fetch):
+        yield pkg.__name__
+        for m in pkgutil.walk_packages(pkg.__path__, pkg.__name__ + "."):
+            yield m.name
 
 
 def _public_callables(modname):
@@ -51,7 +40,7 @@ def _public_callables(modname):
     import inspect
 
     mod = importlib.import_module(modname)
-    for name in mod.__all__:
+    for name in getattr(mod, "__all__", ()):  # private modules (_optional, _rng) have none
         obj = getattr(mod, name)
         if getattr(obj, "__module__", None) != modname or not (inspect.isfunction(obj) or inspect.isclass(obj)):
             continue
@@ -62,12 +51,14 @@ def _public_callables(modname):
                     yield f"{modname}.{name}.{k}", v
 
 
-def test_core_modules_document_parameters_and_returns():
+def test_public_api_documents_parameters_and_returns():
+    """Every public function and method of synva_lite and data_fetch documents each parameter and
+    what it returns (numpydoc's validator), and no public method lacks a docstring."""
     pytest.importorskip("numpydoc")
     from numpydoc.validate import validate
 
     missing = []
-    for modname in CORE_MODULES:
+    for modname in _all_modules():
         for full, obj in _public_callables(modname):
             errors = {code: msg for code, msg in validate(full)["errors"]}
             # a dataclass documents its fields (the constructor's parameters) as Attributes
