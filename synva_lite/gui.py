@@ -24,6 +24,7 @@ from .editing import EditOstium, _as_arrays, add_aneurysm, clip_ostium, place_os
 from .errors import SynVAInputError, check_range
 
 log = logging.getLogger(__name__)
+_UNSET = object()
 
 
 class OstiumEditor:
@@ -56,7 +57,7 @@ class OstiumEditor:
         self.plotter = None
         self.history: list = []
         self.status_in_scene = True  # the web page shows the status beside the view instead
-        self._centerline = "unset"  # extracted once, on the first pick (synva_lite.vessel_radius)
+        self._centerline = _UNSET  # extracted once, on the first pick (synva_lite.vessel_radius)
 
     # ---- the actions (what clicks, sliders and keys call) ----------------------------------------
     def on_pick(self, point, *args):
@@ -91,7 +92,7 @@ class OstiumEditor:
         (starts, ends) : two (m, 3) float arrays, or None
             None where extraction failed; the local radius then is the inscribed ball's.
         """
-        if isinstance(self._centerline, str):
+        if self._centerline is _UNSET:
             from .vessel_radius import vessel_centerline
 
             self._centerline, reason = vessel_centerline((self.vertices, self.faces))
@@ -217,7 +218,7 @@ class OstiumEditor:
         txt = (f"ostium at vertex {o.vertex}: contour radius {o.radius:.3g} "
                f"(x{self.radius_factor:.2f} of the local radius {o.local_radius:.3g})")
         if self.sample is not None:
-            c = self.sample.validate()
+            c = self.sample.meta["validation"]  # the report add_aneurysm stored
             txt += f"\naneurysm: {c['label_counts']['1']} vertices, ring {c.get('ostium_ring_vertices', 0)}, valid {c['ok']}"
         return txt
 

@@ -59,7 +59,6 @@ class WebPicker:
         pv = _pv()
         self.editor = editor
         self.export_dir = Path(export_dir)
-        self._picks = 0
         if server is None:
             server = f"synva_picker_{id(self)}"
         self.server = get_server(server, client_type="vue3")
@@ -92,7 +91,7 @@ class WebPicker:
             "vertex": int(o.vertex), "centroid": [float(x) for x in o.centroid], "radius": float(o.radius),
             "local_radius": float(o.local_radius), "edge_length": float(o.edge_length)}
         if ed.sample is not None:
-            rep = ed.sample.validate()
+            rep = ed.sample.meta["validation"]  # the report add_aneurysm stored
             st.aneurysm_vertices, st.valid = int(rep["label_counts"]["1"]), bool(rep["ok"])
         else:
             st.aneurysm_vertices, st.valid = 0, None
@@ -104,9 +103,8 @@ class WebPicker:
         except (SynVAError, ValueError) as exc:  # a clear message on the page, the server goes on
             log.warning("picker: %s", exc)
             self._push(f"{type(exc).__name__}: {exc}")
-            return False
+            return
         self._push()
-        return True
 
     def pick_display(self, x: float, y: float, size=None):
         """Place the ostium at the surface under a display pixel (what a click on the view does).
@@ -138,8 +136,7 @@ class WebPicker:
         surface = self.plotter.actors.get("surface")
         hit = picker.GetCellId() >= 0 and actor is not None and (surface is None or actor is surface)
         point = [float(v) for v in picker.GetPickPosition()] if hit else None
-        self._picks += 1
-        self.server.state.last_pick = {"n": self._picks, "display": [float(x), float(y)], "window": [int(w), int(h)],
+        self.server.state.last_pick = {"display": [float(x), float(y)], "window": [int(w), int(h)],
                                        "camera": camera, "point": point}
         if point is None:
             self._push("no vessel surface under that point: click on the vessel")
@@ -315,13 +312,13 @@ def headless_chromium(*, window_size=(1200, 900)):
         from selenium.webdriver.chrome.service import Service
     except ImportError as exc:
         raise SynVAInputError("selenium is not installed: pip install selenium") from exc
-    binary = next((b for b in ("chromium", "chromium-browser", "google-chrome") if shutil.which(b)), None)
+    binary = next((p for p in map(shutil.which, ("chromium", "chromium-browser", "google-chrome")) if p), None)
     driver = shutil.which("chromedriver")
     if binary is None or driver is None:
         raise SynVAInputError("no headless browser: install Chromium and its driver (Debian: apt-get install "
                               "chromium chromium-driver)")
     opts = Options()
-    opts.binary_location = shutil.which(binary)
+    opts.binary_location = binary
     for a in ("--headless=new", "--no-sandbox", "--disable-gpu", "--disable-dev-shm-usage",
               f"--window-size={int(window_size[0])},{int(window_size[1])}", "--force-device-scale-factor=1"):
         opts.add_argument(a)
@@ -418,10 +415,10 @@ class PickerPage:
 
         el = self.driver.find_element(self._by.ID, "view")
         _, _, w, h = self.view_rect()
-        before, img = self.state()["last_pick"], self._image()
+        n, img = self.state()["actions"], self._image()
         # selenium offsets count from the element's centre, in whole pixels
         ActionChains(self.driver).move_to_element_with_offset(el, int(x - w // 2), int(y - h // 2)).click().perform()
-        WebDriverWait(self.driver, self.timeout).until(lambda d: self.state()["last_pick"] != before)
+        WebDriverWait(self.driver, self.timeout).until(lambda d: self.state()["actions"] > n)
         if self.state()["last_pick"]["point"] is not None:
             self._wait_image(img)
         return self.state()["last_pick"]
