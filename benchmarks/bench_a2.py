@@ -26,8 +26,11 @@ sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 
 from synva_lite.a2 import data as D  # noqa: E402
+from synva_lite.a2 import decoding as DEC  # noqa: E402
 from synva_lite.a2 import model as M  # noqa: E402
+from synva_lite.a2 import train as TR  # noqa: E402
 from synva_lite.a2 import tokenizer as T  # noqa: E402
+from synva_lite.checkpoint import n_parameters  # noqa: E402
 
 
 def hf_decode(model, case, n, *, cache=True):
@@ -73,7 +76,7 @@ def main():
     print(f"pre-process {len(cases)} real cases (frame, simplify to <= {p.max_faces} faces, prefix, "
           f"{p.n_points}-point cloud): {1e3 * dt / len(cases):.0f} ms per case")
 
-    from synva_lite.sample import extract_submesh, submeshes
+    from synva_lite.labeled import extract_submesh, submeshes
 
     sacs = []
     for v, f, lab in raw:
@@ -100,7 +103,7 @@ def main():
     print(f"sequence (BOS, prefix, separator, sac, EOS): median {np.median(lens):.0f} tokens, max {max(lens)}")
 
     model = M.A2Model(p)
-    print(f"default model: {M.n_parameters(model):,} parameters ({p.layers} x {p.hidden}, {p.heads} heads)")
+    print(f"default model: {n_parameters(model):,} parameters ({p.layers} x {p.hidden}, {p.heads} heads)")
     opt = torch.optim.AdamW(model.parameters(), lr=p.lr)
     rng = np.random.default_rng(0)
     grouping = [M.groups(c.cloud, p.cond_groups, p.group_size) for c in cases[:4]]
@@ -109,10 +112,10 @@ def main():
         times = []
         for _ in range(3):
             t = time.perf_counter()
-            items = [M.encode_case(c, p, rng) for c in cases[:4]]
+            items = [TR.encode_case(c, p, rng) for c in cases[:4]]
             t_enc = time.perf_counter() - t
-            tok, mask, cond = M.collate(items, grouping)
-            loss = M.masked_loss(model, tok, mask, cond)
+            tok, mask, cond = TR.collate(items, grouping)
+            loss = TR.masked_loss(model, tok, mask, cond)
             opt.zero_grad()
             loss.backward()
             opt.step()
@@ -122,7 +125,7 @@ def main():
     torch.set_num_threads(1)
     model.eval()
     n = 400
-    r = M.decode(model, cases[0], min_new_tokens=n, max_new_tokens=n)
+    r = DEC.decode(model, cases[0], min_new_tokens=n, max_new_tokens=n)
     t = time.perf_counter()
     hf_decode(model, cases[0], n, cache=True)
     t_hf = time.perf_counter() - t

@@ -45,7 +45,7 @@ def main(repeats=20):
     # per stage (the pieces of morphology_of_open_surface that cost something)
     from scipy.spatial import ConvexHull
 
-    from synva_lite import morphology as M
+    from synva_lite.geometry.extent import farthest_pair_distance, max_chord_width
     from synva_lite.geometry.topology import boundary_loops
 
     av = np.ascontiguousarray(np.asarray(v)[used])
@@ -53,8 +53,8 @@ def main(repeats=20):
     c = av.mean(axis=0)
     hull = ConvexHull(av)
     stages = {"boundary loops": lambda: boundary_loops(f), "convex hull (qhull)": lambda: ConvexHull(av),
-              "D_max over hull vertices": lambda: M._farthest_pair(av, hull.vertices),
-              "one width (W_max or W_ortho)": lambda: M._widths(vv, ff, av, c, np.array([0.0, 0.0, 1.0]))}
+              "D_max over hull vertices": lambda: farthest_pair_distance(av, hull.vertices),
+              "one width (W_max or W_ortho)": lambda: max_chord_width(vv, ff, av, c, np.array([0.0, 0.0, 1.0]))}
     for name, fn in stages.items():
         t = time.perf_counter()
         for _ in range(repeats):

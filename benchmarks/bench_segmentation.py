@@ -25,6 +25,7 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from synva_lite.checkpoint import n_parameters  # noqa: E402
 from synva_lite import segmentation as S  # noqa: E402
 from synva_lite.segmentation.losses import lovasz_reference  # noqa: E402
 from synva_lite.segmentation.train import training_view  # noqa: E402
@@ -107,7 +108,7 @@ def main():
         print(f"training step, batch 4 x {p.n_points}, {threads} thread(s): {dt:.3f} s "
               f"({4 * p.n_points / dt:,.0f} points/s)")
     torch.set_num_threads(1)
-    print(f"SegNet: {sum(q.numel() for q in model.parameters()):,} parameters")
+    print(f"SegNet: {n_parameters(model):,} parameters")
     t = time.perf_counter()
     model, hist = S.train(train, S.TrainParams(epochs=1, threads=1), progress=False)
     print(f"one epoch over {len(train)} clouds (1 thread): {time.perf_counter() - t:.1f} s, "

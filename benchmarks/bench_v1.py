@@ -22,7 +22,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from synva_lite import generate_vessel  # noqa: E402
 from synva_lite.trees import from_centerlines  # noqa: E402
 from synva_lite.v1 import topology as T  # noqa: E402
-from synva_lite.v1.flow import FlowParams, _batch_loss, build_flow_model, parameter_count, sample_geometry  # noqa: E402
+from synva_lite.v1.flow import _batch_loss, sample_geometry  # noqa: E402
+from synva_lite.checkpoint import n_parameters  # noqa: E402
+from synva_lite.v1.treeflownet import FlowParams, build_flow_model  # noqa: E402
 from synva_lite.trees.tree import TreeStats  # noqa: E402
 
 
@@ -46,7 +48,7 @@ def main():
     torch.set_num_threads(1)
     topo = T.build_model(T.TopologyParams())
     topo.eval()
-    print(f"topology GPT: {sum(p.numel() for p in topo.parameters()):,} parameters")
+    print(f"topology GPT: {n_parameters(topo):,} parameters")
     for n, ev in ((256, 24), (512, 24), (256, 48)):
         t = time.perf_counter()
         draws = T.sample_topologies(topo, n, seed=0, max_events=ev, batch_size=n)
@@ -64,7 +66,7 @@ def main():
     fp = FlowParams(width=48, layers=4)
     flow = build_flow_model(fp)
     flow.eval()
-    print(f"TreeFlowNet (width 48, 4 blocks): {parameter_count(flow):,} parameters")
+    print(f"TreeFlowNet (width 48, 4 blocks): {n_parameters(flow):,} parameters")
     trees = [from_centerlines(generate_vessel(seed=s).centerlines, spacing=1.0) for s in range(100)]
     stats = TreeStats.fit(trees)
     nodes = sum(len(t) for t in trees)

@@ -37,6 +37,8 @@ import numpy as np
 
 from synva_lite.errors import SynVAError, SynVAFormatError, SynVAInputError
 
+from .readers import _aneurysm_regions, label_by_dome, read_ad, read_obj, read_surface
+
 log = logging.getLogger(__name__)
 
 
@@ -49,122 +51,6 @@ class Case:
 
 class Excluded(Exception):
     """A case removed by one of the paper's filters (recorded with its reason)."""
-
-
-# ---- readers -------------------------------------------------------------------------------------
-
-def read_obj(path):
-    """Vertices and triangles of an OBJ (``f a/b/c`` forms accepted), in file order.
-
-    Parameters
-    ----------
-    path : str or Path
-
-    Returns
-    -------
-    vertices : (n, 3) float
-    faces : (m, 3) int64
-    """
-    v, f = [], []
-    with open(path) as fh:
-        for ln in fh:
-            if ln.startswith("v "):
-                v.append([float(x) for x in ln.split()[1:4]])
-            elif ln.startswith("f "):
-                idx = [int(tok.split("/")[0]) for tok in ln.split()[1:]]
-                if len(idx) < 3:
-                    raise SynVAFormatError(f"{path}: a face with fewer than 3 vertices")
-                for k in range(1, len(idx) - 1):  # fan-triangulate polygons
-                    f.append([idx[0], idx[k], idx[k + 1]])
-    if not v or not f:
-        raise SynVAFormatError(f"{path}: no vertices or faces")
-    f = np.asarray(f, np.int64)
-    f = np.where(f < 0, len(v) + f, f - 1)
-    return np.asarray(v, float), f
-
-
-def read_ad(path):
-    """An IntrA ``.ad`` file.
-
-    Parameters
-    ----------
-    path : str or Path
-
-    Returns
-    -------
-    (n, 7) float
-        Rows ``x y z nx ny nz label``.
-    """
-    try:
-        a = np.loadtxt(path, ndmin=2)
-    except (OSError, ValueError) as exc:
-        raise SynVAFormatError(f"{path}: not an IntrA .ad file ({exc})") from exc
-    if a.shape[1] != 7:
-        raise SynVAFormatError(f"{path}: rows must have 7 columns (x y z nx ny nz label), got {a.shape[1]}")
-    lab = a[:, 6]
-    if not np.all(np.isin(lab, (0, 1, 2))):
-        raise SynVAFormatError(f"{path}: labels must be 0, 1 or 2")
-    return a
-
-
-def read_surface(path):
-    """Vertices and triangles of a surface file: :func:`synva_lite.io.read_surface` (one reader for all).
-
-    Several pieces are allowed here: the converters apply the paper's filters (more than one
-    aneurysm, more than one ostium ring) themselves and record them as exclusions.
-
-    Parameters
-    ----------
-    path : str or Path
-
-    Returns
-    -------
-    vertices, faces
-    """
-    from synva_lite.io import read_surface as _read
-
-    return _read(path, name="surface", single_piece=False)
-
-
-def label_by_dome(vertices, faces, dome_vertices, dome_faces, *, tolerance: float | None = None):
-    """Labels on a vessel from a separate dome surface: 1 on the dome, 2 on its rim, 0 elsewhere.
-
-    A vessel vertex is on the dome when it lies within ``tolerance`` of the dome surface (default:
-    a quarter of the vessel's mean edge length); :func:`make_consistent` then keeps the largest
-    region and marks the rim.
-
-    Parameters
-    ----------
-    vertices : (n, 3) float
-    faces : (m, 3) int
-    dome_vertices : (k, 3) float
-    dome_faces : (j, 3) int
-    tolerance : float, optional
-
-    Returns
-    -------
-    (n,) int8
-    """
-    from synva_lite.geometry.proximity import closest_faces
-    from synva_lite.procedural.labeling import make_consistent
-
-    v = np.asarray(vertices, float)
-    f = np.asarray(faces, np.int64)
-    if tolerance is None:
-        tolerance = 0.25 * float(np.linalg.norm(v[f[:, 0]] - v[f[:, 1]], axis=1).mean())
-    _, d = closest_faces(v, dome_vertices, dome_faces)
-    lab01 = (d <= tolerance).astype(np.int8)
-    if not lab01.any():
-        raise SynVAInputError("the dome surface does not lie on the vessel surface (no vertex within tolerance)")
-    return make_consistent(f, lab01)
-
-
-def _aneurysm_regions(faces, labels) -> int:
-    from synva_lite.geometry.topology import region_components, vertex_adjacency
-
-    A = vertex_adjacency(faces, len(labels))
-    k, _ = region_components(A, np.asarray(labels) >= 1)
-    return int(k)
 
 
 # ---- datasets --------------------------------------------------------------------------------------
@@ -407,7 +293,8 @@ def to_sample(vertices, faces, labels, *, dataset: str, case_id: str, meta: dict
     SynVASample
     """
     from synva_lite.geometry.topology import check_labels
-    from synva_lite.sample import SynVASample, ostium_ring
+    from synva_lite.labeled import ostium_ring
+    from synva_lite.sample import SynVASample
 
     v = np.asarray(vertices, float)
     f = np.asarray(faces, np.int64)
@@ -525,5 +412,5 @@ def convert_trees(name: str, src, out, *, progress: bool = True) -> dict:
     return extract_directory(folders[0], out, progress=progress)
 
 
-__all__ = ["convert", "convert_trees", "to_sample", "label_by_dome", "read_obj", "read_ad", "read_surface", "intra_cases",
-           "aneux_cases", "cmha_cases", "read_aneux_morphology", "read_cmha_table", "CONVERTERS", "Excluded"]
+__all__ = ["convert", "convert_trees", "to_sample", "intra_cases", "aneux_cases", "cmha_cases", "read_aneux_morphology",
+           "read_cmha_table", "CONVERTERS", "Excluded"]

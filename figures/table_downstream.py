@@ -146,9 +146,10 @@ def main():
            f"--synthetic-val-max {a.synthetic_val_max}")
     minutes = (time.perf_counter() - t0) / 60
     tp = pp.real
+    from synva_lite.checkpoint import n_parameters
     from synva_lite.segmentation import SegNet
 
-    n_par = sum(x.numel() for x in SegNet(k=tp.k, width=tp.width).parameters())
+    n_par = n_parameters(SegNet(k=tp.k, width=tp.width))
     header = [
         "# The downstream task at CPU scale: vessel / aneurysm / ostium segmentation on real IntrA test cases",
         "",

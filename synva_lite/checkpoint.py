@@ -120,4 +120,18 @@ def load_checkpoint(path, *, format: str) -> dict:
     return ck
 
 
-__all__ = ["save_checkpoint", "load_checkpoint", "to_plain", "to_arrays"]
+def n_parameters(model) -> int:
+    """The number of trainable numbers (weights and biases) of a torch module.
+
+    Parameters
+    ----------
+    model : torch.nn.Module
+
+    Returns
+    -------
+    int
+    """
+    return int(sum(x.numel() for x in model.parameters() if x.requires_grad))
+
+
+__all__ = ["save_checkpoint", "load_checkpoint", "to_plain", "to_arrays", "n_parameters"]

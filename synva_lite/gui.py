@@ -20,7 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from .editing import EditOstium, _as_arrays, add_aneurysm, clip_ostium, place_ostium
+from .editing import EditOstium, add_aneurysm, clip_ostium, place_ostium
+from .editing.ostium import _as_arrays
 from .errors import SynVAInputError, check_range
 
 log = logging.getLogger(__name__)

@@ -53,7 +53,7 @@ class HeldOutCase:
     @classmethod
     def from_sample(cls, sample, case_id: str = "") -> "HeldOutCase":
         """The held-out ostium of a labeled sample with an aneurysm (its stored ring and normal)."""
-        from .sample import split_at_ostium
+        from .labeled import split_at_ostium
 
         ring = np.asarray(sample.ostium.get("ring", []), np.int64)
         if len(ring) < 3:
@@ -340,11 +340,11 @@ def p1_method(params=None):
     callable
         ``method(case, rng) -> (vertices, faces, sample)``.
     """
+    import trimesh
+
     from .editing import add_aneurysm
     from .geometry.caps import cap_loop
-    from .sample import extract_submesh, submeshes
-
-    import trimesh
+    from .labeled import extract_submesh, submeshes
 
     def run(case: HeldOutCase, rng):
         v, f, ring = case.vessel_vertices, case.vessel_faces, case.ring

@@ -36,167 +36,11 @@ from .errors import SynVAFormatError, SynVAInputError
 from .geometry.meshing import as_mesh
 from .geometry.topology import boundary_loops, check_labels
 from .io import json_bytes, npy_bytes, ply_bytes, ply_xyz, read_ply
+from .labeled import extract_submesh, normalize, ostium_frame, ostium_ring, submeshes
 from .palette import label_rgb
 
 FILES = ("mesh.ply", "labels.npy", "pointcloud.ply", "vessel.ply", "vessel_labels.npy", "aneurysm.ply",
          "aneurysm_labels.npy", "ostium.json", "centerlines.npz", "morphology.json", "meta.json")
-
-
-def submeshes(faces, labels):
-    """Split into the vessel part (faces with a 0 vertex) and the aneurysm part (the rest).
-
-    A face never holds both 0 and 1 in a consistent labeling, so the two parts meet exactly at
-    ostium (2) vertices.
-
-    Parameters
-    ----------
-    faces : (m, 3) int
-    labels : (n,) int
-        Per-vertex labels 0 vessel / 1 aneurysm / 2 ostium.
-
-    Returns
-    -------
-    vessel_faces_mask, aneurysm_faces_mask : (m,) bool
-    """
-    lab = np.asarray(labels)[np.asarray(faces)]
-    vessel = (lab == 0).any(axis=1)
-    return vessel, ~vessel
-
-
-def ostium_ring(faces, labels, *, min_vertices: int = 3):
-    """The ordered ostium ring: the single boundary loop of the aneurysm part, all labeled 2.
-
-    Parameters
-    ----------
-    faces : (m, 3) int
-    labels : (n,) int
-    min_vertices : int
-        Fewer ring vertices than this is a problem.
-
-    Returns
-    -------
-    ring : (k,) int or None
-        Ordered vertex ids of the loop; None when there are problems (no aneurysm vertex, several
-        or open loops, a loop with non-ostium vertices, fewer than ``min_vertices``).
-    problems : list of str
-
-    The ring holds exactly the ostium vertices that have a vessel neighbour on an aneurysm face.
-    Other ostium vertices can exist: a human annotation may mark a few one step inside the
-    aneurysm (IntrA AN157, AN185, AN19 and AN55 each have one), and some P1 samples (10 of the 50 of
-    ``generate(root, 50, seed=0, healthy_fraction=0.1)``) have label-2 vertices off the boundary loop.
-    They keep label 2 and are not on the ring, so ``len(ring)`` can be smaller than the number of
-    label-2 vertices (P1's ostium frame uses every label-2 vertex, ``frame="labels"``).
-    """
-    labels = np.asarray(labels)
-    if not (labels == 1).any():
-        return None, ["no aneurysm vertex"]
-    _, amask = submeshes(faces, labels)
-    try:
-        loops = boundary_loops(np.asarray(faces)[amask])
-    except SynVAInputError as exc:
-        return None, [f"aneurysm boundary: {exc}"]
-    if len(loops) != 1:
-        return None, [f"{len(loops)} ostium rings (expected 1)"]
-    if not np.all(labels[loops[0]] == 2):
-        return None, ["the ostium ring holds vertices not labeled ostium"]
-    if len(loops[0]) < min_vertices:
-        return None, [f"only {len(loops[0])} ostium vertices (< {min_vertices})"]
-    return loops[0], []
-
-
-def extract_submesh(vertices, faces, face_mask):
-    """Sub-mesh of the masked faces.
-
-    Parameters
-    ----------
-    vertices : (n, 3) float
-    faces : (m, 3) int
-    face_mask : (m,) bool
-
-    Returns
-    -------
-    vertices : (k, 3) float
-        The vertices the kept faces use.
-    faces : (j, 3) int
-        The kept faces, re-indexed into ``vertices``.
-    original_vertex_ids : (k,) int
-        Each kept vertex's id in the input.
-    """
-    f = np.asarray(faces)[face_mask]
-    ids = np.unique(f)
-    remap = np.full(len(vertices), -1, np.int64)
-    remap[ids] = np.arange(len(ids))
-    return np.asarray(vertices)[ids], remap[f], ids
-
-
-def split_at_ostium(vertices, faces, labels, ring):
-    """The vessel part, the ring as ids into it, and the aneurysm part of a labeled mesh.
-
-    Returns ``(vessel_vertices, vessel_faces, ring_in_vessel, sac_vertices, sac_faces)``.
-    """
-    vmask, amask = submeshes(faces, labels)
-    vv, vf, vids = extract_submesh(vertices, faces, vmask)
-    sv, sf, _ = extract_submesh(vertices, faces, amask)
-    where = np.full(len(vertices), -1, np.int64)
-    where[vids] = np.arange(len(vids))
-    r = where[np.asarray(ring, np.int64)]
-    if (r < 0).any():
-        raise SynVAInputError("ostium ring vertices are missing from the vessel part")
-    return vv, vf, r, sv, sf
-
-
-def normalize(vertices):
-    """Centre the bounding box and scale its largest half-extent to 1.
-
-    Parameters
-    ----------
-    vertices : (n, 3) float
-
-    Returns
-    -------
-    vertices : (n, 3) float
-        In [-1, 1].
-    center : (3,) float
-    scale : float
-        ``x_physical = x * scale + center``.
-    """
-    v = np.asarray(vertices, float)
-    lo, hi = v.min(axis=0), v.max(axis=0)
-    center = (lo + hi) / 2.0
-    scale = float((hi - lo).max() / 2.0)
-    return (v - center) / scale, center, scale
-
-
-def ostium_frame(vertices, labels, ring=None):
-    """Ostium centroid and normal.
-
-    The centroid is the centre of mass of the ring vertices (of every label-2 vertex without a
-    ring); the normal is the least-squares plane normal, oriented towards the aneurysm.
-
-    Parameters
-    ----------
-    vertices : (n, 3) float
-    labels : (n,) int
-    ring : (k,) int, optional
-
-    Returns
-    -------
-    centroid : (3,) float
-    normal : (3,) float
-        Unit length.
-    """
-    v = np.asarray(vertices, float)
-    lab = np.asarray(labels)
-    idx = np.flatnonzero(lab == 2) if ring is None else np.asarray(ring, np.int64)
-    p = v[idx]
-    c = p.mean(axis=0)
-    _, _, vt = np.linalg.svd(p - c, full_matrices=False)
-    nrm = vt[-1]
-    an = v[lab == 1]
-    ref = (an.mean(axis=0) if len(an) else v[lab == 2].mean(axis=0)) - c
-    if nrm @ ref < 0:
-        nrm = -nrm
-    return c, nrm / np.linalg.norm(nrm)
 
 
 #: The metadata contract: keys every sample's ``meta`` holds, whoever wrote it (checked by
@@ -369,7 +213,7 @@ class SynVASample:
         return self.vertices[m], self.normals[m]
 
     def submesh(self, part: str):
-        """One part of the sample (see :func:`submeshes`).
+        """One part of the sample (see :func:`~synva_lite.labeled.submeshes`).
 
         Parameters
         ----------
@@ -612,5 +456,4 @@ def read_point_cloud(folder):
     return ply_xyz(rec), nrm, np.asarray(rec["label"], dtype=np.int64)
 
 
-__all__ = ["SynVASample", "load_sample", "read_point_cloud", "FILES", "META_KEYS", "submeshes", "extract_submesh",
-           "normalize", "ostium_frame", "ostium_ring"]
+__all__ = ["SynVASample", "load_sample", "read_point_cloud", "FILES", "META_KEYS"]

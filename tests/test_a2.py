@@ -5,12 +5,14 @@ import pytest
 import torch
 import trimesh
 
+from synva_lite import generate_sample
 from synva_lite.a2 import data as D
+from synva_lite.a2 import decoding as DEC
 from synva_lite.a2 import model as M
 from synva_lite.a2 import tokenizer as T
+from synva_lite.a2 import train as TR
 from synva_lite.errors import SynVAGenerationError, SynVAInputError
 from synva_lite.geometry.topology import boundary_loops
-from synva_lite import generate_sample
 
 TINY = dict(hidden=64, layers=2, heads=2, ffn=128, cond_groups=8, group_size=16, batch_size=1, lr=3e-3,
             warmup_steps=10, noise_amplitude=0.0, rotate=False, min_new_tokens=0, max_new_tokens=800,
@@ -57,7 +59,7 @@ def real_cases(realdata):
 
 
 def _sac(v, f, lab):
-    from synva_lite.sample import extract_submesh, submeshes
+    from synva_lite.labeled import extract_submesh, submeshes
 
     sv, sf, _ = extract_submesh(v, f, submeshes(f, lab)[1])
     return sv, sf
@@ -176,7 +178,7 @@ def test_kv_decoder_matches_transformers_forward(p1_samples):
     with torch.no_grad():
         emb = model.embed(tok, cond)
         ref = model.opt(inputs_embeds=emb, use_cache=False).logits[0]
-        kv = M.KVDecoder(model, emb.shape[1])
+        kv = DEC.KVDecoder(model, emb.shape[1])
         errs = [float((kv.prime(emb[0, :80]) - ref[79]).abs().max())]
         errs += [float((kv._run(emb[0, i:i + 1]) - ref[i]).abs().max()) for i in range(80, emb.shape[1])]
     assert max(errs) < 1e-4
@@ -192,8 +194,8 @@ def test_grammar_mask_makes_every_sampled_sequence_decodable():
     case = D.A2Case(np.zeros((0, 3)), np.zeros((0, 3), np.int64), pv, np.asarray(prefix.faces), np.arange(8),
                     np.zeros((0, 3)), np.zeros((0, 3)), None)
     for seed in range(10):
-        out = M.decode(model, case, sample=True, rng=seed)
-        assert M.grammar_mask(out["tokens"], 256)
+        out = DEC.decode(model, case, sample=True, rng=seed)
+        assert DEC.grammar_mask(out["tokens"], 256)
         if out["eos"]:
             assert len(out["tokens"]) >= 5 and len(out["tokens"]) % 3 == 0
         T.detokenize(out["tokens"], 256, strict=out["eos"])
@@ -202,7 +204,7 @@ def test_grammar_mask_makes_every_sampled_sequence_decodable():
 @pytest.fixture(scope="module")
 def overfit(p1_samples):
     case = D.case_from_sample(p1_samples[2], params=M.A2Params(**TINY))
-    gen, hist = M.train_a2([case], M.A2Params(**{**TINY, "epochs": 120}), progress=False)
+    gen, hist = TR.train_a2([case], M.A2Params(**{**TINY, "epochs": 120}), progress=False)
     return case, gen, hist
 
 
@@ -210,27 +212,28 @@ def test_masked_loss_falls_and_training_repeats_with_the_same_seed(overfit, p1_s
     case, gen, hist = overfit
     assert hist["loss"][-1] < 0.1 * hist["loss"][0]
     p = M.A2Params(**{**TINY, "epochs": 3, "rotate": True, "noise_amplitude": 0.004})
-    a = M.train_a2([case], p, progress=False)[1]["loss"]
-    b = M.train_a2([case], p, progress=False)[1]["loss"]
+    a = TR.train_a2([case], p, progress=False)[1]["loss"]
+    b = TR.train_a2([case], p, progress=False)[1]["loss"]
     assert a == b
 
 
 def test_prefix_and_condition_are_masked_out_of_the_loss(overfit):
     case, _, _ = overfit
     p = M.A2Params(**TINY)
-    it = M.encode_case(case, p)
-    tok, mask, _ = M.collate([it], [M.groups(case.cloud, p.cond_groups, p.group_size)])
+    it = TR.encode_case(case, p)
+    tok, mask, _ = TR.collate([it], [M.groups(case.cloud, p.cond_groups, p.group_size)])
     assert int(mask.sum()) == len(it["tokens"]) - it["n_prefix"]  # the sac tokens and EOS only
     assert not mask[0, : it["n_prefix"] - 1].any()
 
 
 def test_overfit_model_decodes_its_sac_which_stitches_into_a_valid_sample(overfit, p1_samples, tmp_path):
     from synva_lite.editing import stitch
-    from synva_lite.sample import SynVASample, extract_submesh, submeshes
+    from synva_lite.labeled import extract_submesh, submeshes
+    from synva_lite.sample import SynVASample
 
     case, gen, _ = overfit
     seq, n_prefix = D.sequence(case, 256)
-    out = M.decode(gen.model, case)
+    out = DEC.decode(gen.model, case)
     assert out["eos"] and np.array_equal(out["tokens"], seq[n_prefix:-1])  # argmax reproduces the sac
     sv, sf, rep = gen.generate(case)
     assert rep["faces"] >= 30 and len(boundary_loops(sf)) == 1
@@ -247,7 +250,7 @@ def test_overfit_model_decodes_its_sac_which_stitches_into_a_valid_sample(overfi
     path = gen.save(tmp_path / "a2.pt")
     torch.load(path, weights_only=True)
     again = M.A2Generator.load(path)
-    assert np.array_equal(M.decode(again.model, case)["tokens"], out["tokens"])
+    assert np.array_equal(DEC.decode(again.model, case)["tokens"], out["tokens"])
 
 
 def test_postprocess_refuses_what_cannot_be_a_sac(overfit):
@@ -264,7 +267,7 @@ def test_params_and_inputs_are_checked():
     with pytest.raises(SynVAInputError, match="multiple of heads"):
         M.A2Params(hidden=100, heads=3)
     with pytest.raises(SynVAInputError, match="A2Case"):
-        M.train_a2([1, 2], M.A2Params(**TINY), progress=False)
+        TR.train_a2([1, 2], M.A2Params(**TINY), progress=False)
 
 
 def test_a2_generator_plugs_into_editing_on_a_healthy_vessel(overfit):

@@ -17,13 +17,11 @@ import pandas as pd
 import pytest
 
 import data_fetch
-from data_fetch import DownloadError, convert, download, extract, fetch
-from data_fetch import registry
+from data_fetch import DownloadError, convert, download, extract, fetch, registry
 from data_fetch.layouts import write_ad, write_cmha_case, write_obj
 from synva_lite import SynVAInputError, generate_sample, load_sample
 from synva_lite.geometry.topology import vertex_adjacency
 from synva_lite.morphology import PARAMETERS
-
 
 # ---- a local file server with Range support and scripted failures ------------------------------------
 
@@ -105,7 +103,7 @@ def _vtp(path, v, f):
 
 
 def _dome(v, f, lab):
-    from synva_lite.sample import extract_submesh, submeshes
+    from synva_lite.labeled import extract_submesh, submeshes
 
     _, amask = submeshes(f, lab)
     dv, df, _ = extract_submesh(v, f, amask)
@@ -114,7 +112,7 @@ def _dome(v, f, lab):
 
 def _band(v, f, lab):
     """A 'dome' with two rims: a band of vessel faces (for the one-ostium-ring filter)."""
-    from synva_lite.sample import extract_submesh
+    from synva_lite.labeled import extract_submesh
 
     cen = v[f].mean(axis=1)
     z = cen[:, 2]

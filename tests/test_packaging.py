@@ -53,3 +53,10 @@ def test_cli_sample_and_vessel(tmp_path):
     r = subprocess.run([sys.executable, "-m", "synva_lite.cli", "sample", "--seed", "-1", "--out",
                         str(tmp_path / "t")], capture_output=True, text=True)
     assert r.returncode == 2 and "seed" in r.stderr
+
+
+def test_no_library_module_over_500_lines():
+    """A module a reader can hold in their head: split by concept before it grows past 500 lines."""
+    long = {str(p.relative_to(ROOT)): n for pkg in ("synva_lite", "data_fetch") for p in (ROOT / pkg).rglob("*.py")
+            if (n := len(p.read_text().splitlines())) > 500}
+    assert not long, long

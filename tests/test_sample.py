@@ -7,8 +7,9 @@ import pytest
 import synva_lite
 from synva_lite import SynVAFormatError, SynVAInputError, generate_sample, load_sample
 from synva_lite.geometry.topology import boundary_loops
+from synva_lite.labeled import submeshes
 from synva_lite.procedural.ostium import Ostium
-from synva_lite.sample import FILES, submeshes
+from synva_lite.sample import FILES
 
 N_SEEDS = 200
 
@@ -96,8 +97,8 @@ def test_labels_match_construction_truth():
 
 
 def test_raycast_labeling_oversegments_and_provenance_is_default():
-    from synva_lite.procedural.labeling import raycast_labels, transfer_face_labels
     from synva_lite.geometry.boolean import union_with_provenance
+    from synva_lite.procedural.labeling import raycast_labels, transfer_face_labels
     s = generate_sample(seed=0, keep_parts=True, morphology=False)
     vessel, sac = s.parts["vessel"].mesh, s.parts["sac"]
     union, source = union_with_provenance([vessel, sac.mesh])

@@ -93,7 +93,7 @@ AneuX and CMHA give the vessel and, separately, the aneurysm dome. Vessel vertic
 edge of the dome surface become aneurysm, the largest such region is kept, and its rim becomes the
 ostium. A 'dome' with two rims (here a band around the vessel) fails the one-ostium-ring filter.""")
 code("""# NBVAL_CHECK_OUTPUT
-from synva_lite.sample import extract_submesh, submeshes
+from synva_lite.labeled import extract_submesh, submeshes
 
 s = synva_lite.generate_sample(seed=seed)
 v, f, lab = s.to_physical(s.vertices), s.faces, s.labels

@@ -38,7 +38,10 @@ from mpl_toolkits.mplot3d.art3d import Poly3DCollection
 
 import synva_lite
 from synva_lite import a2, editing
+from synva_lite.a2 import decoding as DEC
 from synva_lite.a2 import model as M
+from synva_lite.a2 import train as TR
+from synva_lite.checkpoint import n_parameters
 from synva_lite.a2 import tokenizer as T
 
 torch.set_num_threads(2)
@@ -123,8 +126,8 @@ p = a2.A2Params(hidden=64, layers=2, heads=2, ffn=128, cond_groups=8, group_size
                 warmup_steps=10, noise_amplitude=0.0, rotate=False, min_new_tokens=0, max_new_tokens=900,
                 epochs=120, threads=2, seed=0)
 tokens, n_prefix = a2.sequence(case)
-it = M.encode_case(case, p)
-tok, mask, _ = M.collate([it], [M.groups(case.cloud, p.cond_groups, p.group_size)])
+it = TR.encode_case(case, p)
+tok, mask, _ = TR.collate([it], [M.groups(case.cloud, p.cond_groups, p.group_size)])
 print("sequence:", len(tokens) > n_prefix > 1, "| prefix share below one half:", bool(n_prefix < len(tokens) / 2))
 print("tokens in the loss = sac + EOS:", int(mask.sum()) == len(tokens) - n_prefix)""")
 md("""## Training a tiny model on this one case
@@ -135,7 +138,7 @@ augmentation, one z-rotation of everything and simplex noise on the sac, is off 
 default.)""")
 code("""# NBVAL_CHECK_OUTPUT
 gen, hist = a2.train_a2([case], p, progress=False)
-print("parameters:", M.n_parameters(gen.model))
+print("parameters:", n_parameters(gen.model))
 print("masked loss fell tenfold:", hist["loss"][-1] < 0.1 * hist["loss"][0])
 fig, ax = plt.subplots(figsize=(5, 2.6))
 ax.semilogy(hist["loss"]); ax.set_xlabel("step"); ax.set_ylabel("masked cross entropy"); ax.grid(alpha=0.3)
@@ -151,7 +154,7 @@ code("""# NBVAL_CHECK_OUTPUT
 with_prefix = a2.decode(gen.model, case)
 without = a2.decode(gen.model, case, prefix=False, max_new_tokens=len(tokens))
 print("with the prefix, the sac's tokens come back exactly:", np.array_equal(with_prefix["tokens"], tokens[n_prefix:-1]))
-print("grammar kept:", M.grammar_mask(with_prefix["tokens"], 256), M.grammar_mask(without["tokens"], 256))
+print("grammar kept:", DEC.grammar_mask(with_prefix["tokens"], 256), DEC.grammar_mask(without["tokens"], 256))
 try:
     sv, sf, rep = gen.generate(case)
     print("post-processed sac: at least 30 faces, one opening:", rep["faces"] >= 30 and rep["holes_filled"] == 0)

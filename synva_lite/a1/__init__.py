@@ -6,7 +6,8 @@
 """
 
 from .ghd import align_sac, canonical_sac, fit_ghd, hemisphere, laplacian_basis
-from .model import A1Generator, A1Params, CondGHDVAE, prepare_cases, sacs_from_dataset, train_a1
+from .model import A1Generator, A1Params, CondGHDVAE
+from .train import prepare_cases, sacs_from_dataset, train_a1
 
 __all__ = ["align_sac", "canonical_sac", "fit_ghd", "hemisphere", "laplacian_basis", "A1Generator", "A1Params",
            "CondGHDVAE", "prepare_cases", "sacs_from_dataset", "train_a1"]

@@ -15,6 +15,7 @@ import numpy as np
 
 from .._optional import require
 from ..errors import SynVAInputError, check_int
+from ..geometry.caps import plane_fit
 from ..geometry.topology import boundary_loops
 
 
@@ -95,8 +96,7 @@ def align_sac(vertices, faces) -> Aligned:
     if len(loops) != 1:
         raise SynVAInputError(f"an aneurysm sac must have exactly one boundary loop (the ostium), got {len(loops)}")
     ring = loops[0]
-    c = v[ring].mean(axis=0)
-    _, _, vt = np.linalg.svd(v[ring] - c)
+    c, vt = plane_fit(v[ring])
     n = vt[2]
     used = np.unique(f)
     if (v[used].mean(axis=0) - c) @ n < 0:

@@ -7,14 +7,17 @@
 
 - :mod:`~synva_lite.a2.tokenizer`: MeshAnything V2's Adjacent Mesh Tokenization and its decoder;
 - :mod:`~synva_lite.a2.data`: the paper's A2 frame, sac simplification, ostium prefix, cropped cloud;
-- :mod:`~synva_lite.a2.model`: the point encoder + OPT, masked training, KV-cache decoding under
-  the AMT grammar, :class:`A2Generator`;
+- :mod:`~synva_lite.a2.model`: the parameters, the point encoder + OPT, :class:`A2Generator`;
+- :mod:`~synva_lite.a2.train`: augmentation, batches, the masked loss, training and fine-tuning;
+- :mod:`~synva_lite.a2.decoding`: KV-cache decoding under the AMT grammar;
 - :mod:`~synva_lite.a2.generate`: post-processing of decoded sacs.
 """
 
 from .data import A2Case, OstiumFrame, case_from_labeled, case_from_parts, case_from_sample, sequence
-from .model import A2Generator, A2Model, A2Params, decode, evaluate_loss, train_a2
+from .decoding import decode
+from .model import A2Generator, A2Model, A2Params
 from .tokenizer import detokenize, tokenize
+from .train import evaluate_loss, train_a2
 
 __all__ = ["A2Case", "OstiumFrame", "case_from_labeled", "case_from_parts", "case_from_sample", "sequence",
            "A2Generator", "A2Model", "A2Params", "decode", "evaluate_loss", "train_a2", "tokenize", "detokenize"]

@@ -21,7 +21,7 @@ import numpy as np
 
 from ..errors import SynVAInputError
 from ..geometry.topology import boundary_loops
-from ..sample import extract_submesh, split_at_ostium
+from ..labeled import extract_submesh, split_at_ostium
 from . import tokenizer as T
 
 
@@ -284,8 +284,8 @@ def case_from_labeled(vertices, faces, labels, *, ring=None, normal=None, params
                       case_id: str = "") -> A2Case:
     """:func:`case_from_parts` of a labeled mesh (0 vessel, 1 aneurysm, 2 ostium).
 
-    ``ring`` (ordered ostium ids) and ``normal`` default to :func:`~synva_lite.sample.ostium_ring` and
-    :func:`~synva_lite.sample.ostium_frame` of the labels.
+    ``ring`` (ordered ostium ids) and ``normal`` default to :func:`~synva_lite.labeled.ostium_ring` and
+    :func:`~synva_lite.labeled.ostium_frame` of the labels.
 
     Parameters
     ----------
@@ -302,7 +302,7 @@ def case_from_labeled(vertices, faces, labels, *, ring=None, normal=None, params
     -------
     A2Case
     """
-    from ..sample import ostium_frame, ostium_ring
+    from ..labeled import ostium_frame, ostium_ring
 
     v = np.asarray(vertices, float)
     f = np.asarray(faces, np.int64)

@@ -91,9 +91,9 @@ def postprocess(vertices, faces, case, params, *, min_faces: int = 30, max_hole:
     rep["non_manifold_removed"] = int(removed)
     # the piece that holds the ostium: most vertices near the ring
     from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
 
     from ..geometry.topology import vertex_adjacency
-    from scipy.spatial import cKDTree
 
     ring = case.prefix_vertices[case.ring]
     tol = max(1.5 / r, 0.1 * params.n_max)  # "at the ostium": within a tenth of its diameter
@@ -161,7 +161,7 @@ def generate_case(generator, case, *, rng=0, sample: bool = False):
     ------
     SynVAGenerationError
     """
-    from .model import decode
+    from .decoding import decode
 
     p = generator.params
     out = decode(generator.model, case, sample=sample, rng=rng)

@@ -33,6 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import SynVAInputError, check_int
+from ..geometry.topology import extract_submesh
 
 BOS, EOS, PAD = 0, 1, 2
 #: the shift of coordinates and separator after the special tokens
@@ -162,10 +163,7 @@ def sort_mesh(vertices, faces, resolution: int = 256):
     f = np.sort(inverse.reshape(-1)[f], axis=1)
     f = f[(f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2])]  # degenerate after merging
     f = np.unique(f, axis=0)  # duplicates dropped, rows sorted lexicographically
-    used = np.unique(f)
-    remap = np.full(len(levels), -1, np.int64)
-    remap[used] = np.arange(len(used))  # order-preserving, so faces stay sorted
-    return levels[used], remap[f]
+    return extract_submesh(levels, f)[:2]  # order-preserving, so the faces stay sorted
 
 
 def strips(faces, *, return_strip_of_face: bool = False):

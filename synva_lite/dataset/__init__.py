@@ -10,7 +10,8 @@
 from .check import validate_dataset
 from .pointcept import export_pointcept
 from .folders import read_index, sample_folders, split
-from .writer import content_digest, generate, read_records, sample_plan, write_index
+from .index import read_records, write_index
+from .writer import content_digest, generate, sample_plan
 
 
 def __getattr__(name):  # torch is optional and heavy: import it only when asked for

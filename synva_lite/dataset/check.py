@@ -5,7 +5,8 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..errors import SynVAError, SynVAInputError
-from .writer import _read_record, record_is_complete, sample_id
+from .index import _read_record
+from .writer import record_is_complete, sample_id
 
 
 def validate_dataset(root, *, progress: bool = True, deep: bool = True) -> dict:

@@ -27,7 +27,6 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
-import os
 import shutil
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -35,21 +34,16 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import __version__
 from .._rng import _entropy, derive_seed
 from ..errors import SynVAError, SynVAInputError, check_int, check_range
 from ..io import json_bytes, write_bytes_atomic
-from ..morphology import PARAMETERS
+from .index import _read_record, read_records, write_index
 
 log = logging.getLogger(__name__)
 
 #: the configuration keys that must match when a dataset folder is resumed or extended
 CONFIG_KEYS = ("seed", "healthy_fraction", "params", "generator")
 #: columns of ``index.parquet`` before the morphological parameters
-INDEX_COLUMNS = ("id", "index", "seed", "status", "healthy", "strategy", "bleb", "attempts", "n_vertices",
-                 "error", "seconds")
-
-
 def sample_id(index: int) -> str:
     """The folder and record name of a dataset index.
 
@@ -155,13 +149,6 @@ def make_one(root: str, plan: dict, params_dict: dict) -> dict:
     rec["seconds"] = round(time.perf_counter() - t, 4)
     write_bytes_atomic(root / "records" / f"{plan['id']}.json", json_bytes(rec))
     return rec
-
-
-def _read_record(path: Path):
-    try:
-        return json.loads(Path(path).read_text())
-    except (OSError, ValueError):
-        return None
 
 
 def record_is_complete(root: Path, rec, *, verify: str = "hash") -> bool:
@@ -443,144 +430,4 @@ def content_digest(root) -> dict:
     return out
 
 
-def read_records(root) -> list:
-    """Every readable ``records/<id>.json`` of a dataset folder.
-
-    Parameters
-    ----------
-    root : str or Path
-
-    Returns
-    -------
-    list of dict
-        Sorted by index; unreadable (half-written) records are skipped.
-    """
-    root = Path(root)
-    recs = [_read_record(p) for p in sorted((root / "records").glob("sample_*.json"))]
-    return sorted((r for r in recs if r is not None), key=lambda r: r["index"])
-
-
-def records_frame(records):
-    import pandas as pd
-
-    rows = []
-    for r in records:
-        row = {k: r.get(k) for k in INDEX_COLUMNS}
-        m = r.get("morphology") or {}
-        row.update({k: float(m[k]) if k in m else np.nan for k in PARAMETERS})
-        rows.append(row)
-    df = pd.DataFrame(rows, columns=list(INDEX_COLUMNS) + list(PARAMETERS))
-    return df.astype({"index": "int64", "seed": "uint64", "attempts": "int64", "n_vertices": "int64",
-                      "healthy": "bool", "bleb": "bool", "seconds": "float64"})
-
-
-def wilson_interval(k: int, n: int, *, z: float = 1.96) -> tuple[float, float]:
-    """Wilson score interval for a binomial share ``k / n``.
-
-    Parameters
-    ----------
-    k, n : int
-        Successes and trials.
-    z : float
-        Normal quantile (1.96: 95 %).
-
-    Returns
-    -------
-    (lo, hi) : floats
-        ``(0, 1)`` when ``n`` is 0.
-    """
-    if n <= 0:
-        return 0.0, 1.0
-    p = k / n
-    den = 1.0 + z * z / n
-    mid = (p + z * z / (2 * n)) / den
-    half = z * np.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / den
-    return float(max(0.0, mid - half)), float(min(1.0, mid + half))
-
-
-def _sac_elsewhere(problem: str) -> bool:
-    """Whether a rejection means the sac surfaced away from the ostium: out of the opposite wall or onto
-    another branch (a second sac region), or around the whole vessel (an aneurysm region with several
-    ostium rings)."""
-    return "sac regions" in problem or "ostium rings (expected 1)" in problem
-
-
-def _share(k: int, n: int) -> dict:
-    lo, hi = wilson_interval(k, n)
-    return {"count": int(k), "share": float(k / n) if n else 0.0, "ci95": [round(lo, 4), round(hi, 4)]}
-
-
-def write_index(root, *, config: dict | None = None, n: int | None = None, seconds: float = 0.0) -> dict:
-    """Rebuild ``index.parquet`` and ``dataset.json`` from the records of ``root``.
-
-    Parameters
-    ----------
-    root : str or Path
-    config : dict, optional
-        The dataset's configuration (default: the one in the existing card).
-    n : int, optional
-        Number of indices (default: the existing card's).
-    seconds : float
-        Wall time of the run, recorded in the card.
-
-    Returns
-    -------
-    dict
-        The dataset card.
-    """
-
-    root = Path(root)
-    old = _read_record(root / "dataset.json") or {}
-    config = config or old.get("config")
-    n = int(n if n is not None else old.get("n", 0))
-    df = records_frame(read_records(root))
-    tmp = root / ".index.parquet.tmp"
-    df.to_parquet(tmp, index=False)
-    os.replace(tmp, root / "index.parquet")
-    ok = df[df.status == "ok"]
-    an = ok[~ok.healthy]
-    summary = {}
-    for k in PARAMETERS:
-        x = an[k].dropna().to_numpy()
-        if len(x):
-            q = np.quantile(x, [0.0, 0.25, 0.5, 0.75, 1.0])
-            summary[k] = {"count": int(len(x)), "mean": float(x.mean()), "std": float(x.std()),
-                          "min": float(q[0]), "q25": float(q[1]), "median": float(q[2]), "q75": float(q[3]),
-                          "max": float(q[4])}
-    indices = set(df["index"].tolist())
-    rejected = [p for r in read_records(root) for p in (r.get("rejected") or [])]
-    far = sum(_sac_elsewhere(p) for p in rejected)
-    card = {
-        "name": "SynVA-P1 dataset",
-        "synva_lite_version": __version__,
-        "config": config,
-        "n": n,
-        "complete": all(i in indices for i in range(n)),
-        "counts": {"indices": int(len(df)), "ok": int(len(ok)), "failed": int((df.status == "failed").sum()),
-                   "aneurysm": int(len(an)), "healthy": int(ok.healthy.sum()),
-                   "bifurcation": int((an.strategy == "bifurcation").sum()),
-                   "curvature": int((an.strategy == "curvature").sum()), "bleb": int(an.bleb.sum())},
-        "failure_rate": float((df.status == "failed").mean()) if len(df) else 0.0,
-        "retries": {"samples_retried": int((an.attempts > 1).sum()),
-                    "retry_rate": float((an.attempts > 1).mean()) if len(an) else 0.0,
-                    "mean_attempts": float(an.attempts.mean()) if len(an) else 0.0,
-                    "rejected_attempts": len(rejected),
-                    "rejected_sac_through_or_around_vessel": int(far),
-                    "rejected_other": int(len(rejected) - far)},
-        "realised": {"note": "shares among the aneurysm samples with Wilson 95 % intervals; the paper draws "
-                             "both strategies with probability 0.5 and a bleb with probability 0.3",
-                     "bifurcation": _share(int((an.strategy == "bifurcation").sum()), len(an)),
-                     "curvature": _share(int((an.strategy == "curvature").sum()), len(an)),
-                     "bleb": _share(int(an.bleb.sum()), len(an))},
-        "morphology_units": "physical (generator units, millimetre-like); normalised values in each "
-                            "sample's morphology.json",
-        "morphology_summary": summary,
-        "files": {"index": "index.parquet", "samples": "samples/<id>/", "records": "records/<id>.json"},
-        "timings_seconds": {"last_run": round(float(seconds), 3), "samples_total": round(float(df.seconds.sum()), 3)},
-    }
-    write_bytes_atomic(root / "dataset.json", json_bytes(card))
-    return card
-
-
-__all__ = ["generate", "make_one", "wilson_interval", "sample_plan", "sample_id", "read_records", "write_index",
-           "record_is_complete", "folder_hashes", "content_digest"]
+__all__ = ["generate", "make_one", "sample_plan", "sample_id", "record_is_complete", "folder_hashes", "content_digest"]

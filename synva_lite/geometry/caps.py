@@ -1,8 +1,38 @@
-"""Flat caps over boundary loops (for closing a vessel's openings before tetrahedralisation)."""
+"""Planes of point sets and flat caps over boundary loops.
+
+:func:`plane_fit` is the one least-squares plane fit of the library (ostium rings, openings,
+cross-sections): the SVD of the centred points. It is hand-written rather than
+``trimesh.points.plane_fit``, which takes the SVD of the 3 x 3 scatter matrix: that squares the
+condition number and changes the normal's last bits, and the normal feeds discrete decisions
+downstream (``tests/test_planes.py`` checks the two agree on well-conditioned rings).
+:func:`plane_basis` completes a normal to a frame; :func:`cap_loop` closes a loop (for closing a
+vessel's openings before tetrahedralisation).
+"""
 
 from __future__ import annotations
 
 import numpy as np
+
+
+def plane_fit(points):
+    """Least-squares plane of a point set: its centroid and principal axes.
+
+    Parameters
+    ----------
+    points : (k, 3) float
+        At least three points, not all on a line.
+
+    Returns
+    -------
+    centroid : (3,) float
+    axes : (3, 3) float
+        Rows: the two in-plane axes (largest spread first), then the unit normal (sign arbitrary:
+        the caller orients it).
+    """
+    p = np.asarray(points, float)
+    c = p.mean(axis=0)
+    _, _, vt = np.linalg.svd(p - c, full_matrices=False)
+    return c, vt
 
 
 def plane_basis(n):
@@ -85,4 +115,4 @@ def cap_loop(points, loop, center, normal):
     return center[None].copy(), faces
 
 
-__all__ = ["cap_loop", "plane_basis"]
+__all__ = ["cap_loop", "plane_basis", "plane_fit"]

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .topology import extract_submesh
+
 
 def cut_levelset(vertices, faces, labels, s, local=None, *, eps: float = 0.0):
     """Remove the part of the surface where ``s > 0``, splitting the triangles the zero level crosses.
@@ -69,10 +71,8 @@ def cut_levelset(vertices, faces, labels, s, local=None, *, eps: float = 0.0):
     f2 = f2[(f2[:, 0] != f2[:, 1]) & (f2[:, 1] != f2[:, 2]) & (f2[:, 0] != f2[:, 2])]
     v2 = np.concatenate([v, np.asarray(new_v).reshape(-1, 3)])
     l2 = np.concatenate([lab, np.asarray(new_l, dtype=lab.dtype)])
-    used = np.zeros(len(v2), bool)
-    used[f2.ravel()] = True
-    remap = np.cumsum(used) - 1
-    return v2[used], remap[f2], l2[used]
+    v3, f3, ids = extract_submesh(v2, f2)
+    return v3, f3, l2[ids]
 
 
 __all__ = ["cut_levelset"]

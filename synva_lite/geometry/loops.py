@@ -10,6 +10,7 @@ from scipy.optimize import linear_sum_assignment
 from scipy.spatial import cKDTree
 
 from ..errors import SynVAInputError, check_int
+from .topology import extract_submesh
 
 
 def _boundary_adjacent_face(f, a, b):
@@ -66,10 +67,8 @@ def resample_loop(vertices, faces, loop, n: int):
         f[f == b] = a
         f = f[(f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])]
         loop.pop((i + 1) % len(loop))
-    used = np.zeros(len(v), bool)
-    used[f.ravel()] = True
-    remap = np.cumsum(used) - 1
-    return v[used], remap[f], remap[np.asarray(loop)]
+    v, f, ids = extract_submesh(v, f)
+    return v, f, np.searchsorted(ids, np.asarray(loop))
 
 
 def match_loops(a_points, b_points) -> dict:

@@ -8,6 +8,7 @@ from skimage import measure
 
 from ..errors import SynVAInputError
 from .sdf import Grid
+from .topology import extract_submesh
 
 
 def as_mesh(vertices, faces) -> trimesh.Trimesh:
@@ -96,10 +97,7 @@ def clean_mesh(mesh: trimesh.Trimesh, *, merge_tol: float = 1e-6) -> trimesh.Tri
     f = f[ok]
     _, uniq = np.unique(np.sort(f, axis=1), axis=0, return_index=True)
     f = f[np.sort(uniq)]
-    used = np.zeros(len(v), bool)
-    used[f.ravel()] = True
-    remap = np.cumsum(used) - 1
-    out = as_mesh(v[used], remap[f])
+    out = as_mesh(*extract_submesh(v, f)[:2])
     if out.is_watertight:
         trimesh.repair.fix_normals(out)
     else:

@@ -23,7 +23,7 @@ import trimesh
 
 from ..errors import SynVAInputError
 from .proximity import closest_faces
-from .topology import boundary_loops, edge_use_counts, region_components, vertex_adjacency
+from .topology import boundary_loops, edge_use_counts, extract_submesh, region_components, vertex_adjacency
 
 
 @dataclass
@@ -227,10 +227,7 @@ def largest_piece(vertices, faces) -> tuple[np.ndarray, np.ndarray]:
     fc = comp[f[:, 0]]
     big = int(np.argmax(np.bincount(fc)))
     f = f[fc == big]
-    used = np.zeros(len(v), bool)
-    used[f.ravel()] = True
-    remap = np.cumsum(used) - 1
-    return v[used], remap[f]
+    return extract_submesh(v, f)[:2]
 
 
 # ---- capping, inside tests, self-intersections ---------------------------------------------------
@@ -317,16 +314,12 @@ def keep_component(v, f, seed_vertex):
     Returns
     -------
     vertices, faces
-    remap : (n,) int
-        New id of every old vertex (meaningful only for the vertices kept).
+    original_vertex_ids : (k,) int
+        Each kept vertex's id in the input.
     """
     A = vertex_adjacency(f, len(v))
     _, comp = region_components(A, np.ones(len(v), bool))
-    fmask = (comp == comp[seed_vertex])[f].all(axis=1)
-    used = np.zeros(len(v), bool)
-    used[f[fmask].ravel()] = True
-    remap = np.cumsum(used) - 1
-    return v[used], remap[f[fmask]], remap
+    return extract_submesh(v, f, (comp == comp[seed_vertex])[f].all(axis=1))
 
 
 def self_intersections(vertices, faces) -> int:

@@ -213,6 +213,36 @@ def k_ring(adjacency: sp.csr_matrix, seeds, k: int) -> np.ndarray:
     return m
 
 
+def extract_submesh(vertices, faces, face_mask=None):
+    """Sub-mesh of the masked faces, without the vertices they do not use.
+
+    The one unreferenced-vertex removal of the library; kept vertices stay in their order.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+    face_mask : (m,) bool, optional
+        Faces to keep (all by default: only the unreferenced vertices go).
+
+    Returns
+    -------
+    vertices : (k, 3) float
+        The vertices the kept faces use.
+    faces : (j, 3) int
+        The kept faces, re-indexed into ``vertices``.
+    original_vertex_ids : (k,) int
+        Each kept vertex's id in the input.
+    """
+    f = np.asarray(faces)
+    if face_mask is not None:
+        f = f[face_mask]
+    ids = np.unique(f)
+    remap = np.full(len(vertices), -1, np.int64)
+    remap[ids] = np.arange(len(ids))
+    return np.asarray(vertices)[ids], remap[f], ids
+
+
 def check_labels(labels, n_vertices: int, *, name: str = "labels") -> np.ndarray:
     """Check per-vertex labels.
 
@@ -245,4 +275,4 @@ def check_labels(labels, n_vertices: int, *, name: str = "labels") -> np.ndarray
 
 
 __all__ = ["boundary_edges", "edge_use_counts", "boundary_loops", "vertex_adjacency", "region_components",
-           "k_ring", "check_labels"]
+           "k_ring", "check_labels", "extract_submesh"]

@@ -27,8 +27,9 @@ from ..geometry.meshing import as_mesh, clean_mesh
 from ..geometry.noise import taubin
 from ..geometry.remesh import isotropic_remesh
 from ..geometry.topology import boundary_edges, boundary_loops, k_ring, region_components, vertex_adjacency
+from ..labeled import normalize, ostium_ring
 from ..params import to_dict
-from ..sample import SynVASample, normalize, ostium_frame, ostium_ring  # noqa: F401 (re-exported)
+from ..sample import SynVASample
 from .aneurysm import AneurysmParams, generate_sac
 from .centerlines import Centerlines
 from .labeling import make_consistent, raycast_labels, transfer_face_labels
@@ -468,5 +469,4 @@ def _finish(seed, params, vessel, ost, sac, built, history, timings, t_all, want
     return s
 
 
-__all__ = ["SampleParams", "AssembleParams", "generate_sample", "generate_sample_on", "cut_plane", "cut_openings", "normalize",
-           "ostium_frame"]
+__all__ = ["SampleParams", "AssembleParams", "generate_sample", "generate_sample_on", "cut_plane", "cut_openings"]

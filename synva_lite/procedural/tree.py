@@ -32,6 +32,7 @@ import numpy as np
 
 from .._rng import stage_rng
 from ..errors import SynVAGenerationError, SynVAInputError, check_int, check_interval, check_range
+from ..geometry.caps import plane_basis
 from ..geometry.precision import grid_exponent, snap
 from ..geometry.sdf import segment_distance
 from .centerlines import (CenterlineParams, Centerlines, branch_directions, control_points, fit_spline,
@@ -391,10 +392,9 @@ def _grow(seed: int, attempt: int, params: TreeParams):
         p = par.points
         u = p[-1] - p[-4]
         u /= np.linalg.norm(u)
-        e = np.cross(u, [1.0, 0.0, 0.0] if abs(u[0]) < 0.9 else [0.0, 1.0, 0.0])
-        e /= np.linalg.norm(e)
+        e1, e2 = plane_basis(u)
         phi = float(g.uniform(0.0, 2.0 * math.pi))
-        e = math.cos(phi) * e + math.sin(phi) * np.cross(u, e)
+        e = math.cos(phi) * e1 + math.sin(phi) * e2
         dir_a = math.cos(ta) * u + math.sin(ta) * e
         dir_b = math.cos(tb) * u - math.sin(tb) * e
         L = float(np.linalg.norm(np.diff(p, axis=0), axis=1).sum()) * float(g.uniform(*params.length_ratio))

@@ -7,6 +7,7 @@ import numpy as np
 import trimesh
 
 from ..errors import TreeExtractionError
+from ..geometry.caps import plane_fit
 from ..geometry.skeleton import trace_branches
 from ..geometry.topology import boundary_loops
 
@@ -34,8 +35,7 @@ def openings_of(v, f, r_tube):
         if len(loop) < 6 or np.linalg.norm(v[loop] - v[loop].mean(axis=0), axis=1).mean() < 0.3 * r_tube:
             continue
         p = v[loop]
-        c = p.mean(axis=0)
-        _, _, vt = np.linalg.svd(p - c, full_matrices=False)
+        c, vt = plane_fit(p)
         n = vt[2]
         near = v[np.linalg.norm(v - c, axis=1) < 3 * np.linalg.norm(p - c, axis=1).max()]
         if (c - near.mean(axis=0)) @ n < 0:

@@ -20,6 +20,7 @@ import numpy as np
 from scipy.interpolate import BSpline
 
 from ..errors import SynVAInputError
+from ..geometry.caps import plane_fit
 
 DEGREE = 3
 N_CONTROL = 8
@@ -59,9 +60,7 @@ def plane_frame(points) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]
     -------
     center, e1, e2, normal : (3,) float
     """
-    p = np.asarray(points, float)
-    c = p.mean(axis=0)
-    _, _, vt = np.linalg.svd(p - c, full_matrices=False)
+    c, vt = plane_fit(points)
     e1, e2 = vt[0], vt[1]
     n = np.cross(e1, e2)
     return c, e1, e2, n / np.linalg.norm(n)

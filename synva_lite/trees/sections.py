@@ -10,6 +10,8 @@ import trimesh
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
+from ..geometry.caps import plane_basis
+
 
 def plane_basis_along(t, reference=(0.0, 0.0, 1.0)):
     """``(e1, e2)`` spanning the plane orthogonal to the unit vector ``t``; ``e1`` is the projection
@@ -29,7 +31,7 @@ def plane_basis_along(t, reference=(0.0, 0.0, 1.0)):
     ref = np.asarray(reference, float)
     e1 = ref - (ref @ t) * t
     if np.linalg.norm(e1) < 1e-6:
-        e1 = np.cross(t, [1.0, 0.0, 0.0] if abs(t[0]) < 0.9 else [0.0, 1.0, 0.0])
+        return plane_basis(t)
     e1 /= np.linalg.norm(e1)
     return e1, np.cross(t, e1)
 

@@ -1,7 +1,8 @@
 """SynVA-V1 at CPU scale: the topology GPT (:mod:`synva_lite.v1.topology`), TreeFlowNet flow matching
 (:mod:`synva_lite.v1.flow`) and the two coupled into labeled samples (:mod:`synva_lite.v1.generator`)."""
 
-from .flow import FlowParams, sample_geometry, train_flow
+from .flow import sample_geometry, train_flow
+from .treeflownet import FlowParams
 from .generator import V1Generator
 from .topology import GrammarMask, TopologyParams, decode, encode, sample_topologies, train_topology
 

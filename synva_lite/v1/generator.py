@@ -18,7 +18,8 @@ import numpy as np
 
 from ..errors import SynVAError, SynVAGenerationError, check_int
 from ..trees.tree import TreeStats, VesselTree
-from .flow import FlowParams, build_flow_model, sample_geometry
+from .flow import sample_geometry
+from .treeflownet import FlowParams, build_flow_model
 from .topology import TopologyParams, build_model, sample_topologies
 
 FORMAT = "synva-v1-1"

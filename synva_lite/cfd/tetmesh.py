@@ -1,25 +1,7 @@
-"""Tetrahedral meshes for CFD: capped openings, optional flow extensions, tagged boundaries.
+"""Tetrahedralization of a closed, tagged vessel surface (pytetwild), its file formats and a picture.
 
-The pipeline (:func:`export_tet`):
-
-1. the openings are the surface's boundary loops; each gets a centre, a plane normal (pointing out
-   of the vessel) and a radius; the inlet is the parent-vessel end (for a SynVA sample the loop
-   nearest the far end of the parent centerline, whose branches all start at the bifurcation;
-   for any other mesh the largest opening, or ``inlet=``);
-2. optional flow extensions: each opening is extruded ``K`` diameters along its normal, the cross
-   section blended to a circle over the first 30 % of the length (as vmtk's flow extensions do),
-   so that inflow develops before it reaches the region of interest;
-3. each end is closed by a flat cap: its loop's 2-D Delaunay triangulation with interior points on
-   a triangular lattice of the boundary spacing (a centroid fan where the loop is not convex);
-4. pytetwild tetrahedralizes the closed surface at an edge length relative to the inlet radius;
-5. the tet mesh's boundary triangles are tagged by their closest face of the tagged closed surface:
-   ``wall`` (healthy wall), ``aneurysm`` (aneurysm wall, from the sample labels), ``inlet``,
-   ``outlet_1`` ... (ordered by decreasing radius); flow-extension walls count as ``wall``;
-6. meshio writes the file: ``.msh`` as gmsh 2.2 with one physical group per tag (and ``fluid`` for
-   the volume), any other meshio format with the tags as the cell data ``tag``; a sidecar JSON
-   gives each tag's area, the inlet and outlet frames (for boundary conditions) and quality figures.
-
-Units: a SynVA sample is exported in physical units (``sample.to_physical``); a mesh file as it is.
+:func:`tetrahedralize` and :func:`export_tet` run the pipeline described in :mod:`synva_lite.cfd`;
+the openings and caps are in :mod:`synva_lite.cfd.openings`.
 """
 
 from __future__ import annotations
@@ -34,37 +16,12 @@ from pathlib import Path
 
 import numpy as np
 
-from .geometry.caps import cap_loop, plane_basis  # noqa: F401 (cap_loop re-exported)
-from .geometry.tets import boundary_of_tets, tet_quality, tet_volumes  # noqa: F401 (re-exported)
-from .errors import SynVAError, SynVAGenerationError, SynVAInputError, check_int, check_range
-from .geometry.proximity import closest_faces
-from .geometry.topology import boundary_loops, edge_use_counts
+from ..errors import SynVAError, SynVAGenerationError, SynVAInputError, check_int, check_range
+from ..geometry.proximity import closest_faces
+from ..geometry.tets import boundary_of_tets, tet_quality, tet_volumes
+from .openings import ANEURYSM, FLUID, INLET, WALL, close_surface, find_openings, outlet_tag
 
 log = logging.getLogger(__name__)
-
-#: Fixed tag ids (gmsh physical group ids). ``outlet_k`` (k = 1, 2, ...) gets ``OUTLET_BASE + k``, so
-#: the outlets follow the inlet without clashing: 5, 6, ...
-TAG_IDS = {"fluid": 1, "wall": 2, "aneurysm": 3, "inlet": 4}
-OUTLET_BASE = 4
-FLUID, WALL, ANEURYSM, INLET = (TAG_IDS[k] for k in ("fluid", "wall", "aneurysm", "inlet"))
-
-
-def outlet_tag(k: int) -> int:
-    """The tag id of ``outlet_k``.
-
-    Parameters
-    ----------
-    k : int
-        The outlet's number, from 1.
-
-    Returns
-    -------
-    int
-        ``OUTLET_BASE + k`` (distinct from every other tag in :data:`TAG_IDS`).
-    """
-    if k < 1:
-        raise SynVAInputError(f"k must be >= 1 (outlets are numbered from 1), got {k}")
-    return OUTLET_BASE + int(k)
 
 
 @dataclass(frozen=True)
@@ -122,30 +79,6 @@ COARSE = TetParams(edge_length=0.8, epsilon=2e-3, num_opt_iter=10)
 
 
 @dataclass
-class Opening:
-    """One boundary loop of the vessel surface.
-
-    Attributes
-    ----------
-    loop : (k,) int
-        Ordered vertex ids.
-    center : (3,) float
-    normal : (3,) float
-        Outward unit normal of the loop's least-squares plane.
-    radius : float
-        Mean distance of the loop from its centre, in that plane.
-    name : str
-        ``inlet`` or ``outlet_k``.
-    """
-
-    loop: np.ndarray
-    center: np.ndarray
-    normal: np.ndarray
-    radius: float
-    name: str = ""
-
-
-@dataclass
 class TetMesh:
     """The result of :func:`tetrahedralize`.
 
@@ -176,168 +109,11 @@ class TetMesh:
     report: dict
 
 
-# ---- openings ----------------------------------------------------------------------------------
-
-def find_openings(vertices, faces, *, inlet_point=None, inlet: int | None = None) -> list[Opening]:
-    """The openings of an open surface, inlet first, then outlets by decreasing radius.
-
-    Parameters
-    ----------
-    vertices : (n, 3) float
-    faces : (m, 3) int
-    inlet_point : (3,) float, optional
-        The inlet is the opening nearest this point.
-    inlet : int, optional
-        Or the inlet's index among the boundary loops (default: the largest opening).
-
-    Returns
-    -------
-    list of Opening
-        Named ``inlet``, ``outlet_1``, ``outlet_2`` ...
-    """
-    v = np.asarray(vertices, float)
-    f = np.asarray(faces, np.int64)
-    try:
-        loops = boundary_loops(f)
-    except SynVAInputError as exc:
-        raise SynVAInputError(f"the surface cannot be closed: {exc}") from exc
-    if len(loops) < 2:
-        raise SynVAInputError(f"the surface has {len(loops)} openings; a vessel needs an inlet and at least "
-                              "one outlet (open its ends first)")
-    adj_faces = {}
-    for i, tri in enumerate(f):
-        for a in tri:
-            adj_faces.setdefault(int(a), []).append(i)
-    ops = []
-    for loop in loops:
-        p = v[loop]
-        c = p.mean(axis=0)
-        _, _, vt = np.linalg.svd(p - c)
-        n = vt[2]
-        inner = np.unique(f[[j for a in loop for j in adj_faces[int(a)]]])
-        inner = np.setdiff1d(inner, loop)
-        if len(inner) and np.dot(n, c - v[inner].mean(axis=0)) < 0:
-            n = -n
-        r = float(np.linalg.norm((p - c) - np.outer((p - c) @ n, n), axis=1).mean())
-        ops.append(Opening(loop=np.asarray(loop), center=c, normal=n / np.linalg.norm(n), radius=r))
-    if inlet is not None:
-        k = check_int("inlet", inlet, lo=0, hi=len(ops) - 1)
-    elif inlet_point is not None:
-        k = int(np.argmin([np.linalg.norm(o.center - np.asarray(inlet_point, float)) for o in ops]))
-    else:
-        k = int(np.argmax([o.radius for o in ops]))
-    first = ops.pop(k)
-    ops.sort(key=lambda o: -o.radius)
-    first.name = "inlet"
-    for j, o in enumerate(ops, 1):
-        o.name = f"outlet_{j}"
-    return [first] + ops
-
-
-# ---- extensions and caps -----------------------------------------------------------------------
-
-def extend_opening(points, op: Opening, length: float, spacing: float):
-    """Rings of an extrusion of an opening along its normal (a flow extension).
-
-    Parameters
-    ----------
-    points : (n, 3) float
-        The surface vertices (the loop's coordinates are read from them).
-    op : Opening
-    length : float
-        Extension length.
-    spacing : float
-        Distance between rings.
-
-    Returns
-    -------
-    new_points : (k, 3) float
-        New vertices, numbered from ``len(points)``.
-    faces : (j, 3) int
-        Faces joining consecutive rings (winding fixed later).
-    end_loop : (l,) int
-        The last ring, to be capped.
-    """
-    loop = op.loop
-    m = max(1, int(np.ceil(length / spacing)))
-    p0 = points[loop]
-    rel = p0 - op.center
-    proj = rel - np.outer(rel @ op.normal, op.normal)
-    dirs = proj / np.maximum(np.linalg.norm(proj, axis=1, keepdims=True), 1e-12)
-    rings, faces = [], []
-    prev = loop
-    base = len(points)
-    k = len(loop)
-    for j in range(1, m + 1):
-        t = length * j / m
-        w = min(1.0, j / max(1.0, 0.3 * m))
-        ring = op.center + t * op.normal + (1 - w) * proj + w * op.radius * dirs
-        ids = base + (j - 1) * k + np.arange(k)
-        rings.append(ring)
-        nxt = np.roll(np.arange(k), -1)
-        faces.append(np.column_stack([prev, prev[nxt], ids[nxt]]))
-        faces.append(np.column_stack([prev, ids[nxt], ids]))
-        prev = ids
-    return np.concatenate(rings), np.concatenate(faces), prev
-
-
-def close_surface(vertices, faces, face_tags, openings, *, spacing: float, flow_extensions: float = 0.0):
-    """Extend and cap every opening.
-
-    Parameters
-    ----------
-    vertices : (n, 3) float
-    faces : (m, 3) int
-    face_tags : (m,) int
-    openings : list of Opening
-    spacing : float
-        Ring spacing of the flow extensions.
-    flow_extensions : float
-        Extension length in local diameters (0: caps only).
-
-    Returns
-    -------
-    vertices, faces, tags
-        A closed, outward-oriented surface; caps carry the inlet and outlet tags, extensions the wall's.
-    """
-    import trimesh
-
-    V = [np.asarray(vertices, float)]
-    F = [np.asarray(faces, np.int64)]
-    T = [np.asarray(face_tags, np.int64)]
-    for op in openings:
-        tag = INLET if op.name == "inlet" else outlet_tag(int(op.name.split("_")[1]))
-        allv = np.concatenate(V)
-        end, end_center = op.loop, op.center
-        if flow_extensions > 0:
-            L = flow_extensions * 2 * op.radius
-            nv, nf, end = extend_opening(allv, op, L, spacing)
-            V.append(nv)
-            F.append(nf)
-            T.append(np.full(len(nf), WALL))
-            allv = np.concatenate(V)
-            end_center = op.center + L * op.normal
-        cv, cf = cap_loop(allv, end, end_center, op.normal)
-        V.append(cv)
-        F.append(cf)
-        T.append(np.full(len(cf), tag))
-    v, f, t = np.concatenate(V), np.concatenate(F), np.concatenate(T)
-    if not np.all(edge_use_counts(np.vstack([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])) == 2):
-        raise SynVAInputError("the surface cannot be closed: after capping, some edges are not shared by exactly "
-                              "two faces (non-manifold input?)")
-    m = trimesh.Trimesh(v, f, process=False)
-    trimesh.repair.fix_winding(m)
-    f2 = np.asarray(m.faces)
-    if m.volume < 0:
-        f2 = f2[:, ::-1]
-    return v, np.ascontiguousarray(f2), t
-
-
 # ---- the pipeline ------------------------------------------------------------------------------
 
 def _surface_of(source):
     """``(vertices, faces, vertex_labels or None, inlet_point or None, description)``."""
-    from .sample import SynVASample, load_sample
+    from ..sample import SynVASample, load_sample
 
     if isinstance(source, (str, os.PathLike)):
         p = Path(source)
@@ -346,7 +122,7 @@ def _surface_of(source):
         elif not p.is_file():
             raise SynVAInputError(f"source: {p} is neither a sample folder nor a mesh file")
         else:
-            from .io import read_surface
+            from ..io import read_surface
 
             v, f = read_surface(p, name="source")
             return v, f, None, None, str(p)
@@ -355,7 +131,7 @@ def _surface_of(source):
         start = source.to_physical(np.asarray(source.centerlines[0])[-1]) if source.centerlines else None
         return v, source.faces, source.labels, start, f"SynVA sample seed {source.meta.get('seed')}"
     if hasattr(source, "vertices") and hasattr(source, "faces"):
-        from .geometry.surface import prepare_surface
+        from ..geometry.surface import prepare_surface
 
         v, f, _ = prepare_surface(source.vertices, source.faces, name="source")
         return v, f, None, None, type(source).__name__
@@ -383,7 +159,7 @@ def tetrahedralize(source, params: TetParams | None = None, *, inlet: int | None
     """
     from tqdm.auto import tqdm
 
-    from ._optional import require
+    from .._optional import require
 
     params = TetParams() if params is None else params
     if not isinstance(params, TetParams):
@@ -420,7 +196,7 @@ def tetrahedralize(source, params: TetParams | None = None, *, inlet: int | None
     diag = float(np.linalg.norm(sv.max(0) - sv.min(0)))
     tv, tf = sv, sf
     if params.remesh_surface is not None:
-        from .geometry.remesh import RemeshParams, isotropic_remesh
+        from ..geometry.remesh import RemeshParams, isotropic_remesh
 
         rm = isotropic_remesh(closed, params.remesh_surface * h, RemeshParams(feature_angle=45.0))
         if not rm.is_watertight:
@@ -518,7 +294,7 @@ def write_tet(tm: TetMesh, out) -> dict:
     """
     import meshio
 
-    from .io import json_bytes, write_bytes_atomic
+    from ..io import json_bytes, write_bytes_atomic
 
     out = Path(out)
     if not out.suffix:
@@ -578,9 +354,6 @@ def export_tet(source, out, params: TetParams | None = None, *, inlet: int | Non
     return tm
 
 
-#: tag colours of :func:`render_tet` (RGB 0-255)
-from .palette import TAG_COLORS  # noqa: E402  (one palette with the label colours)
-
 
 def render_tet(tm: TetMesh, path, *, window_size=(1100, 480), view=(1.0, -1.0, 0.6)):
     """Two panels: the tagged boundary (legend), and the tets cut by a plane through the inlet axis.
@@ -599,11 +372,9 @@ def render_tet(tm: TetMesh, path, *, window_size=(1100, 480), view=(1.0, -1.0, 0
     str
         The path.
     """
-    from .render import render_tet_mesh
+    from ..render import render_tet_mesh
 
     return render_tet_mesh(tm, path, window_size=window_size, view=view)
 
 
-__all__ = ["TetParams", "render_tet", "TAG_COLORS", "TAG_IDS", "outlet_tag", "COARSE", "TetMesh", "Opening", "find_openings", "close_surface", "cap_loop",
-           "extend_opening", "tetrahedralize", "write_tet", "export_tet", "tet_quality", "tet_volumes",
-           "boundary_of_tets"]
+__all__ = ["TetParams", "COARSE", "TetMesh", "tetrahedralize", "write_tet", "export_tet", "render_tet"]

@@ -1,0 +1,268 @@
+"""SynVA-A2 decoding: the AMT grammar as a hard mask and key-value-cache decoding.
+
+At inference (Appendix "SynVA-A2") the condition tokens and the ostium prefix prime the key-value
+cache, EOS is suppressed for ``min_new_tokens`` steps and each token is chosen by argmax (nucleus
+sampling as an option) among those the grammar allows (:class:`GrammarState`): coordinates come in
+triples, a separator or EOS only after a complete vertex of a strip with at least three vertices.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from .._optional import require
+from ..errors import SynVAGenerationError, SynVAInputError
+from . import tokenizer as T
+from .model import A2Model, groups
+
+torch = require("torch")
+nn = torch.nn
+
+# ---- decoding ----------------------------------------------------------------------------------
+
+class GrammarState:
+    """The AMT grammar of the continuation (after the prefix's separator), step by step.
+
+    Parameters
+    ----------
+    resolution : int
+    """
+
+    def __init__(self, resolution: int):
+        self.sep = T.separator(resolution)
+        self.coords = 0  # coordinates of the current vertex emitted so far
+        self.strip = 0   # complete vertices in the current strip
+
+    def allowed(self, vocab: int, eos_ok: bool) -> np.ndarray:
+        """The tokens the grammar allows next.
+
+        Parameters
+        ----------
+        vocab : int
+        eos_ok : bool
+            Whether EOS may be chosen now (it is suppressed for ``min_new_tokens``).
+
+        Returns
+        -------
+        (vocab,) bool
+        """
+        ok = np.zeros(vocab, bool)
+        ok[T.OFFSET:self.sep] = True
+        if self.coords == 0 and self.strip >= 3:
+            ok[self.sep] = True
+            ok[T.EOS] = eos_ok
+        return ok
+
+    def push(self, tok: int):
+        """Advance the state by one emitted token.
+
+        Parameters
+        ----------
+        tok : int
+        """
+        if tok == self.sep:
+            self.strip = 0
+        elif tok >= T.OFFSET:
+            self.coords += 1
+            if self.coords == 3:
+                self.coords, self.strip = 0, self.strip + 1
+
+
+def grammar_mask(tokens, resolution: int) -> bool:
+    """Whether a continuation obeys the grammar.
+
+    Parameters
+    ----------
+    tokens : sequence of int
+        The tokens after the prefix separator, EOS included or not.
+    resolution : int
+
+    Returns
+    -------
+    bool
+    """
+    st = GrammarState(resolution)
+    V = T.vocab_size(resolution)
+    for t in np.asarray(tokens).tolist():
+        if not st.allowed(V, True)[t]:
+            return False
+        if t == T.EOS:
+            return True
+        st.push(t)
+    return True
+
+
+class KVDecoder:
+    """OPT inference with a preallocated key-value cache, one token per step.
+
+    Hand-written because transformers' generic cache and mask machinery costs about 5 ms per token
+    for this small model (about 200 tokens per second on one core); the same arithmetic on
+    preallocated tensors runs at several thousand. Tested against transformers' own forward pass
+    (the logits agree to 1e-4, ``tests/test_a2.py``).
+
+    Parameters
+    ----------
+    model : A2Model
+    capacity : int
+        Positions the cache holds (condition, prefix and continuation).
+    """
+
+    def __init__(self, model: "A2Model", capacity: int):
+        dec = model.opt.model.decoder
+        if dec.project_in is not None or dec.project_out is not None or not model.opt.config.do_layer_norm_before:
+            raise SynVAInputError("KVDecoder needs word_embed_proj_dim == hidden and pre-layer-norm OPT")
+        self.dec, self.head = dec, model.opt.lm_head
+        self.act = dec.layers[0].activation_fn
+        cfg = model.opt.config
+        self.h, self.d = cfg.num_attention_heads, cfg.hidden_size // cfg.num_attention_heads
+        self.layers = []
+        for layer in dec.layers:  # fused, pre-transposed weights: one GEMM for q, k and v
+            a = layer.self_attn
+            w = torch.cat([a.q_proj.weight * a.scaling, a.k_proj.weight, a.v_proj.weight]).t().contiguous()
+            b = torch.cat([a.q_proj.bias * a.scaling, a.k_proj.bias, a.v_proj.bias])
+            self.layers.append((layer.self_attn_layer_norm, w, b, a.out_proj.weight.t().contiguous(), a.out_proj.bias,
+                                layer.final_layer_norm, layer.fc1.weight.t().contiguous(), layer.fc1.bias,
+                                layer.fc2.weight.t().contiguous(), layer.fc2.bias))
+        self.lm = self.head.weight.t().contiguous()
+        L = len(dec.layers)
+        self.k = torch.zeros(L, self.h, capacity, self.d)
+        self.v = torch.zeros(L, self.h, capacity, self.d)
+        self.n = 0
+
+    def _run(self, x):
+        """Hidden states (t, hidden) of the next ``t`` positions -> logits of the last one."""
+        t, n, h, d = x.shape[0], self.n, self.h, self.d
+        x = x + self.dec.embed_positions.weight[n + self.dec.embed_positions.offset: n + t + self.dec.embed_positions.offset]
+        for i, (ln1, wqkv, bqkv, wo, bo, ln2, w1, b1, w2, b2) in enumerate(self.layers):
+            qkv = torch.addmm(bqkv, ln1(x), wqkv).view(t, 3, h, d).permute(1, 2, 0, 3)  # 3, h, t, d
+            self.k[i, :, n:n + t] = qkv[1]
+            self.v[i, :, n:n + t] = qkv[2]
+            K, V = self.k[i, :, : n + t], self.v[i, :, : n + t]
+            if t == 1:
+                att = torch.softmax(torch.bmm(qkv[0], K.transpose(1, 2)), -1).bmm(V)
+            else:
+                mask = torch.ones(t, n + t, dtype=torch.bool).tril(n)
+                att = nn.functional.scaled_dot_product_attention(qkv[0], K, V, attn_mask=mask, scale=1.0)
+            x = x + torch.addmm(bo, att.transpose(0, 1).reshape(t, h * d), wo)
+            x = x + torch.addmm(b2, self.act(torch.addmm(b1, ln2(x), w1)), w2)
+        self.n += t
+        return self.dec.final_layer_norm(x[-1:]).mm(self.lm)[0]
+
+    def prime(self, embeds):
+        """Feed input embeddings into the cache.
+
+        Parameters
+        ----------
+        embeds : (t, hidden) tensor
+
+        Returns
+        -------
+        (V,) tensor
+            The logits after the last one.
+        """
+        return self._run(embeds)
+
+    def step(self, token: int):
+        """Feed one token.
+
+        Parameters
+        ----------
+        token : int
+
+        Returns
+        -------
+        (V,) tensor
+            The next logits.
+        """
+        return self._run(self.dec.embed_tokens.weight[token][None])
+
+
+@torch.no_grad()
+def decode(model, case, *, sample: bool = False, rng=0, temperature: float = 1.0, top_p: float = 0.95,
+           min_new_tokens: int | None = None, max_new_tokens: int | None = None, prefix: bool = True) -> dict:
+    """Generate a sac's tokens for a pre-processed case (its sac, if any, is ignored).
+
+    The condition tokens, BOS, the prefix and its separator prime the key-value cache in one forward
+    pass; then one token per step under the grammar mask, EOS suppressed for ``min_new_tokens``.
+    ``prefix=False`` primes with BOS alone (to show what the ostium prefix contributes).
+
+    Parameters
+    ----------
+    model : A2Model
+    case : A2Case
+    sample : bool
+        Nucleus sampling (``temperature``, ``top_p``) instead of argmax.
+    rng : int or numpy.random.Generator
+    temperature, top_p : float
+    min_new_tokens, max_new_tokens : int, optional
+        Default: the model's parameters.
+    prefix : bool
+
+    Returns
+    -------
+    dict
+        ``tokens`` (the continuation, EOS excluded), ``eos`` (whether EOS was chosen), ``seconds``
+        and ``tokens_per_second``.
+    """
+    p = model.params
+    lo = p.min_new_tokens if min_new_tokens is None else min_new_tokens
+    hi = p.max_new_tokens if max_new_tokens is None else max_new_tokens
+    model.eval()
+    from .data import A2Case, sequence
+
+    head, n_prefix = sequence(A2Case(np.zeros((0, 3)), np.zeros((0, 3), np.int64), case.prefix_vertices,
+                                     case.prefix_faces, case.ring, case.cloud, case.cloud_normals, case.frame),
+                              p.resolution)
+    head = torch.from_numpy(head[:n_prefix] if prefix else head[:1])[None]
+    cond = None
+    if model.encoder is not None:
+        c, m = groups(case.cloud, p.cond_groups, p.group_size)
+        cond = (torch.from_numpy(np.hstack([case.cloud, case.cloud_normals]).astype(np.float32))[None],
+                torch.from_numpy(c)[None], torch.from_numpy(m)[None])
+    room = p.max_tokens - head.shape[1]
+    hi = min(hi, room)
+    if hi <= 0:
+        raise SynVAGenerationError(f"the prefix ({head.shape[1]} tokens) fills the model's {p.max_tokens} positions")
+    gen = torch.Generator().manual_seed(int(np.random.default_rng(rng).integers(2**63 - 1)))
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # one token at a time: more threads only add synchronisation
+    try:
+        return _decode_loop(model, head, cond, lo, hi, sample, gen, temperature, top_p)
+    finally:
+        torch.set_num_threads(threads)
+
+
+def _decode_loop(model, head, cond, lo, hi, sample, gen, temperature, top_p) -> dict:
+    p = model.params
+    t0 = time.perf_counter()
+    primer = model.embed(head, cond)[0]
+    kv = KVDecoder(model, primer.shape[0] + hi)
+    logits = kv.prime(primer)
+    st = GrammarState(p.resolution)
+    V = logits.shape[-1]
+    toks, eos = [], False
+    for i in range(hi):
+        ok = torch.from_numpy(st.allowed(V, i >= lo))
+        lg = logits.masked_fill(~ok, -math.inf)
+        if sample:
+            pr = torch.softmax(lg / temperature, -1)
+            sp, si = torch.sort(pr, descending=True)
+            keep = torch.cumsum(sp, 0) - sp < top_p
+            sp = sp * keep
+            t = int(si[torch.multinomial(sp / sp.sum(), 1, generator=gen)])
+        else:
+            t = int(torch.argmax(lg))
+        if t == T.EOS:
+            eos = True
+            break
+        toks.append(t)
+        st.push(t)
+        logits = kv.step(t)
+    dt = time.perf_counter() - t0
+    return {"tokens": np.asarray(toks, np.int64), "eos": eos, "seconds": dt, "tokens_per_second": len(toks) / max(dt, 1e-9)}
+
+
+__all__ = ["decode", "KVDecoder", "grammar_mask", "GrammarState"]
