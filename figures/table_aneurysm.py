@@ -1,7 +1,7 @@
 """``make tables``: the paper's Tables "Quantitative comparison of SynVA-A1 and SynVA-A2" and
 "Comparison of SynVA-A2 training configurations" at CPU scale.
 
-Run: python -m figures.table_aneurysm [--n-p1 220] [--n-p1-test 20] [--seeds 2] [--a2-epochs 40]
+Run: python -m figures.table_aneurysm [--n-p1 220] [--n-p1-test 20] [--seeds 2] [--a2-epochs 30]
      [--a2-ft-epochs 20] [--workers 2]
 
 - Held-out ostia: ``--n-p1-test`` SynVA-P1 samples (a split of ``--n-p1`` generated ones) and the 20
@@ -297,7 +297,7 @@ def main():
               **{"n-p1": (int, 220, "SynVA-P1 samples generated (train + test)"),
                  "n-p1-test": (int, 20, "held-out SynVA-P1 ostia"),
                  "seeds": (int, 2, "seeds of every trained method"),
-                 "a2-epochs": (int, 40, "A2 synthetic training epochs"),
+                 "a2-epochs": (int, 30, "A2 synthetic training epochs"),
                  "a2-ft-epochs": (int, 20, "A2 real fine-tuning epochs"),
                  "workers": (int, 2, "runs side by side (one thread each)"),
                  "finished-only": (int, 0, "1: write the table from the runs finished so far, start none"),

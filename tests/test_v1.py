@@ -174,6 +174,41 @@ def test_a_labeled_sample_on_a_v1_vessel(small_v1):
     assert set(np.unique(s.labels)) == {0, 1, 2}
 
 
+
+def _arc_tree(n=40, bend=1.2, radius=1.0):
+    """An unbranched, bent tube (a circular arc, 40 units long) as a spline tree."""
+    from synva_lite.trees.build import circle_ring, tree_from_graph
+
+    a = np.linspace(0.0, bend, n)
+    R = 40.0 / bend
+    pos = np.column_stack([R * np.sin(a), np.zeros(n), R * (1 - np.cos(a))])
+    tan = np.column_stack([np.cos(a), np.zeros(n), np.sin(a)])
+    rings = [circle_ring(p, d, radius, 16, reference=(0.0, 1.0, 0.0)) for p, d in zip(pos, tan)]
+    return tree_from_graph(pos, [(i, i + 1) for i in range(n - 1)], rings)
+
+
+def test_an_unbranched_v1_vessel_gets_the_curvature_strategy(small_v1, monkeypatch):
+    """A third of the IntrA trees (and of the real checkpoint's draws) have no bifurcation: the
+    vessel is one branch from end to end and the sample takes P1's curvature strategy."""
+    from synva_lite.trees import to_mesh
+    from synva_lite.v1.generator import _tree_vessel
+
+    *_, gen = small_v1
+    tree = _arc_tree()
+    assert not any(len([c for c in range(len(tree)) if tree.parent[c] == i]) + (tree.parent[i] >= 0) >= 3
+                   for i in range(len(tree)))
+    mesh = to_mesh(tree)
+    v = _tree_vessel(tree, mesh, 0)
+    assert len(v.centerlines.points) == 1 and len(v.centerlines.points[0]) == len(tree)
+    assert len(v.centerlines.open_ends()) == 2
+    monkeypatch.setattr(gen, "vessels", lambda n, rng=0: [(tree, mesh)])
+    s = gen.labeled_sample(rng=0)
+    rep = s.validate()
+    assert rep["ok"], rep["problems"]
+    assert s.meta["strategy"] == "curvature" and s.meta["generator"] == "SynVA-V1"
+    assert set(np.unique(s.labels)) == {0, 1, 2}
+    assert len(s.meta["ostium_info"]) and s.meta["ostium_info"]["branch"] == 0
+
 def test_chain_limits_for_the_grammar():
     from figures.table_v1 import limit_chains, thin
     from synva_lite.trees.build import circle_ring, tree_from_graph

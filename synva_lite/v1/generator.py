@@ -12,7 +12,7 @@ saved and loaded as one checkpoint (plain data, ``weights_only=True``), and turn
 
 from __future__ import annotations
 
-from dataclasses import asdict
+from dataclasses import asdict, replace
 
 import numpy as np
 
@@ -118,6 +118,8 @@ class V1Generator:
 
         The vessel is meshed, seen from one of its bifurcations (drawn) when it has any, and goes
         through :func:`synva_lite.procedural.assemble` 's ostium, sac, stitching, openings and labels.
+        An unbranched vessel is one branch from end to end and gets the curvature strategy (the
+        bifurcation strategy needs a bifurcation).
 
         Parameters
         ----------
@@ -138,8 +140,11 @@ class V1Generator:
         for _ in range(max_tries):
             tree, mesh = self.vessels(1, int(g.integers(2**31 - 1)))[0]
             try:
-                return generate_sample_on(_tree_vessel(tree, mesh, int(g.integers(2**31 - 1))), params,
-                                          seed=int(g.integers(2**31 - 1)), generator="SynVA-V1")
+                vessel = _tree_vessel(tree, mesh, int(g.integers(2**31 - 1)))
+                p = params
+                if len(vessel.centerlines.points) == 1:  # no bifurcation: the curvature strategy
+                    p = replace(params, ostium=replace(params.ostium, strategy="curvature"))
+                return generate_sample_on(vessel, p, seed=int(g.integers(2**31 - 1)), generator="SynVA-V1")
             except SynVAGenerationError as exc:
                 last = exc
         raise SynVAGenerationError(f"no valid labeled V1 sample in {max_tries} vessels: {last}")
@@ -196,9 +201,6 @@ def _tree_vessel(tree: VesselTree, mesh, seed: int):
         kids[tree.parent[i]].append(i)
     deg = np.array([len(k) + (tree.parent[i] >= 0) for i, k in enumerate(kids)])
     junctions = [i for i in range(len(tree)) if deg[i] >= 3]
-    if not junctions:
-        raise SynVAGenerationError("a V1 tree without bifurcation")
-    j = junctions[int(np.random.default_rng(seed).integers(len(junctions)))]
 
     def walk(a, b):  # from node a through b until an end or junction
         path = [a, b]
@@ -207,9 +209,14 @@ def _tree_vessel(tree: VesselTree, mesh, seed: int):
             path.append(nxt[0])
         return path
 
-    nbs = kids[j] + ([tree.parent[j]] if tree.parent[j] >= 0 else [])
-    branches = [walk(j, b) for b in nbs]
-    branches.sort(key=lambda p: -radii[p[1]])  # the widest is the parent
+    if junctions:
+        j = junctions[int(np.random.default_rng(seed).integers(len(junctions)))]
+        nbs = kids[j] + ([tree.parent[j]] if tree.parent[j] >= 0 else [])
+        branches = [walk(j, b) for b in nbs]
+        branches.sort(key=lambda p: -radii[p[1]])  # the widest is the parent
+    else:  # one unbranched vessel: a single branch from end to end (only the curvature strategy applies)
+        a = next(i for i in range(len(tree)) if deg[i] == 1)
+        branches = [walk(a, kids[a][0] if kids[a] else tree.parent[a])]
     seen = {(min(a, b), max(a, b)) for p in branches for a, b in zip(p[:-1], p[1:])}
     for i in range(1, len(tree)):  # the other branches, from every junction or end outward
         e = (min(i, tree.parent[i]), max(i, tree.parent[i]))
