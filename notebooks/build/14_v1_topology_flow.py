@@ -99,11 +99,12 @@ md("""## 4. From a generated vessel to a labeled sample
 The V1 vessel is seen from one of its bifurcations, and the P1 stages run unchanged: ostium
 strategy, sac with optional bleb, stitching, one opening per vessel end, labels 0 / 1 / 2.
 
-Here with the small model trained above on P1 trees. The 40-epoch real-data checkpoint does not get
-there yet: in three tries of 20 vessels each, none of its vessels passed the ostium stage (its
-junctions are too rough for the bifurcation strategy, and a third of its draws have no bifurcation,
-like a third of the IntrA segments, which `labeled_sample` does not handle yet). More training is the
-open item (see `figures/tables/v1.md`).""")
+Here with the small model trained above on P1 trees. The 40-epoch real-data checkpoint gets there
+only sometimes: a third of its draws have no bifurcation (like a third of the IntrA segments); such a
+vessel is one branch from end to end and takes P1's curvature strategy. `labeled_sample(rng=r,
+max_tries=10)` returned a valid sample for 2 of the seeds 0-4, both through the curvature strategy
+(about 200 s per call, so not run here); its junctions are still too rough for the bifurcation
+strategy. More training is the open item (see `figures/tables/v1.md`).""")
 code("""# NBVAL_CHECK_OUTPUT
 s = small.labeled_sample(rng=0)
 rep = s.validate()
