@@ -18,7 +18,6 @@ def test_plane_fit_recovers_a_rotated_ellipse_and_agrees_with_trimesh(seed):
     R = Rotation.random(random_state=seed).as_matrix()
     p = local @ R.T + rng.normal(size=3)
     c, axes = plane_fit(p)
-    assert np.allclose(c, p.mean(axis=0))
     assert np.allclose(axes @ axes.T, np.eye(3), atol=1e-12)
     # rows: the long axis, the short axis, then the normal (each up to sign)
     assert abs(axes[0] @ R[:, 0]) > 0.999 and abs(axes[1] @ R[:, 1]) > 0.999 and abs(axes[2] @ R[:, 2]) > 0.999

@@ -208,6 +208,11 @@ def test_an_unbranched_v1_vessel_gets_the_curvature_strategy(small_v1, monkeypat
     assert s.meta["strategy"] == "curvature" and s.meta["generator"] == "SynVA-V1"
     assert set(np.unique(s.labels)) == {0, 1, 2}
     assert len(s.meta["ostium_info"]) and s.meta["ostium_info"]["branch"] == 0
+    # the rule sits in select_ostium: forcing the bifurcation strategy on one branch is an input error
+    from synva_lite.procedural.ostium import OstiumParams, select_ostium
+
+    with pytest.raises(SynVAInputError, match="needs a bifurcation"):
+        select_ostium(mesh, v.centerlines, OstiumParams(strategy="bifurcation"))
 
 def test_chain_limits_for_the_grammar():
     from figures.table_v1 import limit_chains, thin

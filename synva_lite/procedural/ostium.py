@@ -272,10 +272,20 @@ def select_ostium(mesh, centerlines: Centerlines, params: OstiumParams = OstiumP
     Returns
     -------
     Ostium
+
+    Notes
+    -----
+    An unbranched vessel (centerlines with one branch, e.g. a SynVA-V1 draw without bifurcation)
+    always gets the curvature strategy; forcing ``"bifurcation"`` on it is an input error.
     """
     rng = np.random.default_rng(rng)
     u_strategy, u_side = rng.random(), rng.integers(0, 2**31 - 1)
     strategy = params.strategy or ("bifurcation" if u_strategy < params.p_bifurcation else "curvature")
+    if len(centerlines.points) < 3:  # no bifurcation to place the ostium at
+        if params.strategy == "bifurcation":
+            raise SynVAInputError(f"params.strategy: 'bifurcation' needs a bifurcation, but the centerlines have "
+                                  f"{len(centerlines.points)} branch(es)")
+        strategy = "curvature"
     if curv is None:
         curv = vessel_curvature(mesh, centerlines, params)
     if strategy == "bifurcation":

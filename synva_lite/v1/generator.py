@@ -12,7 +12,7 @@ saved and loaded as one checkpoint (plain data, ``weights_only=True``), and turn
 
 from __future__ import annotations
 
-from dataclasses import asdict, replace
+from dataclasses import asdict
 
 import numpy as np
 
@@ -118,8 +118,8 @@ class V1Generator:
 
         The vessel is meshed, seen from one of its bifurcations (drawn) when it has any, and goes
         through :func:`synva_lite.procedural.assemble` 's ostium, sac, stitching, openings and labels.
-        An unbranched vessel is one branch from end to end and gets the curvature strategy (the
-        bifurcation strategy needs a bifurcation).
+        An unbranched vessel is one branch from end to end, which
+        :func:`~synva_lite.procedural.ostium.select_ostium` gives the curvature strategy.
 
         Parameters
         ----------
@@ -140,11 +140,8 @@ class V1Generator:
         for _ in range(max_tries):
             tree, mesh = self.vessels(1, int(g.integers(2**31 - 1)))[0]
             try:
-                vessel = _tree_vessel(tree, mesh, int(g.integers(2**31 - 1)))
-                p = params
-                if len(vessel.centerlines.points) == 1:  # no bifurcation: the curvature strategy
-                    p = replace(params, ostium=replace(params.ostium, strategy="curvature"))
-                return generate_sample_on(vessel, p, seed=int(g.integers(2**31 - 1)), generator="SynVA-V1")
+                return generate_sample_on(_tree_vessel(tree, mesh, int(g.integers(2**31 - 1))), params,
+                                          seed=int(g.integers(2**31 - 1)), generator="SynVA-V1")
             except SynVAGenerationError as exc:
                 last = exc
         raise SynVAGenerationError(f"no valid labeled V1 sample in {max_tries} vessels: {last}")
