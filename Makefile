@@ -53,8 +53,8 @@ docs: $(STAMP)
 # the tables behind the paper's statements (outputs committed under figures/tables/ with their command)
 tables: $(STAMP)
 	$(PY) -m figures.fig_morphology_boxplot --n 200
-	$(PY) -m figures.table_v1 --seeds 2 --topo-epochs 40 --flow-epochs 40 --source procedural
-	$(PY) -m figures.table_v1 --seeds 2 --topo-epochs 40 --flow-epochs 40 --source real
+	$(PY) -m figures.table_v1 --seeds 2 --topo-epochs 40 --flow-epochs 80 --source procedural
+	$(PY) -m figures.table_v1 --seeds 2 --topo-epochs 40 --flow-epochs 80 --source real
 	$(PY) -m figures.table_downstream --n-synthetic 400 --n-trees 150 --seeds 3 --real-epochs 20 --pretrain-epochs 6
 	$(PY) -m figures.table_aneurysm --n-p1 220 --n-p1-test 20 --seeds 2 --a2-epochs 30 --a2-ft-epochs 20
 

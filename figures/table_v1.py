@@ -1,6 +1,6 @@
 """``make tables``: the paper's Table "SynVA-V1 vs published vessel-generation methods" at CPU scale.
 
-Run: python -m figures.table_v1 [--seeds 2] [--topo-epochs 40] [--flow-epochs 30] [--source both]
+Run: python -m figures.table_v1 [--seeds 2] [--topo-epochs 40] [--flow-epochs 80] [--source both]
 
 Two training sources, each with a fixed held-out split (every fourth case, by seed or by sorted
 file name): procedural multi-bifurcation trees (``generate_tree``, nodes every 1.0 length unit) and
@@ -204,7 +204,7 @@ def write(all_rows, out: Path, header: str):
 
 def main():
     a = parse(__doc__.splitlines()[0], seeds=(int, 2, "training seeds"), **{
-        "topo-epochs": (int, 40, "topology GPT epochs"), "flow-epochs": (int, 30, "TreeFlowNet epochs"),
+        "topo-epochs": (int, 40, "topology GPT epochs"), "flow-epochs": (int, 80, "TreeFlowNet epochs"),
         "source": (str, "both", "procedural, real or both"), "n-procedural": (int, 64, "procedural trees")})
     lines: list = []
 

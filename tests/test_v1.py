@@ -125,6 +125,23 @@ def test_flow_loss_falls_and_training_repeats(small_v1):
         assert torch.equal(a, b)
 
 
+def test_flow_training_ignores_where_the_vessel_sits(small_v1):
+    """Moving every training tree by tens of millimetres (where IntrA's trees sit in the scanner)
+    changes neither the normalisation of the parent-relative steps nor the training history."""
+    from synva_lite.trees.tree import VesselTree
+    from synva_lite.v1 import FlowParams, train_flow
+
+    trees = small_v1[0][:4]
+    moved = [VesselTree(parent=t.parent, position=t.position + [40.0, -60.0, 25.0], control=t.control,
+                        knots=t.knots) for t in trees]
+    p = FlowParams(width=16, layers=2, epochs=2, batch_trees=2, group_size=2, seed=3)
+    _, s1, h1 = train_flow(trees, p, progress=False)
+    _, s2, h2 = train_flow(moved, p, progress=False)
+    np.testing.assert_allclose(s2.scale, s1.scale, rtol=1e-9, atol=1e-9)
+    assert max(s1.scale[:3]) < 3.0  # steps of about 1.5: the root's place does not set the scale
+    np.testing.assert_allclose(h2["fm"], h1["fm"], rtol=1e-4)
+
+
 def test_ot_pairing_lowers_the_transport_cost():
     from synva_lite.v1.flow import _ot_pair
 

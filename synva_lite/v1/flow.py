@@ -57,6 +57,27 @@ def aligned(tree: VesselTree) -> VesselTree:
     return VesselTree(parent=tree.parent, position=tree.position, control=ctrl, knots=tree.knots, meta=tree.meta)
 
 
+def centred(tree: VesselTree) -> VesselTree:
+    """The tree translated so that its root lies at the origin.
+
+    Where a vessel sits in the scanner is no part of its shape, and the root is the only node whose
+    position channel is absolute: left in place (tens of millimetres on the IntrA trees, against
+    node steps of about one), it would set the position channels' 99.9th-percentile scale by
+    itself and squeeze every parent-relative step to a hundredth of the noise.
+
+    Parameters
+    ----------
+    tree : VesselTree
+
+    Returns
+    -------
+    VesselTree
+    """
+    o = tree.position[0]
+    return VesselTree(parent=tree.parent, position=tree.position - o, control=tree.control,
+                      knots=tree.knots, meta=tree.meta)
+
+
 def rotated(tree: VesselTree, R: np.ndarray) -> VesselTree:
     """The tree rotated about the origin.
 
@@ -199,6 +220,7 @@ def train_flow(trees, params: FlowParams | None = None, *, progress: bool = True
     trees = list(trees)
     if not trees:
         raise SynVAInputError("trees: no training tree")
+    trees = [centred(t) for t in trees]
     if p.variant == "align":
         trees = [aligned(t) for t in trees]
     rng = np.random.default_rng(p.seed)
@@ -297,4 +319,4 @@ def sample_geometry(model, stats: TreeStats, parents, params: FlowParams | None 
     return out
 
 
-__all__ = ["train_flow", "sample_geometry", "flow_loss", "aligned", "rotated"]
+__all__ = ["train_flow", "sample_geometry", "flow_loss", "aligned", "centred", "rotated"]
