@@ -23,3 +23,22 @@ def parse(description: str, **extra):
 
 def size(w: int, h: int, scale: float):
     return (max(100, int(w * scale)), max(80, int(h * scale)))
+
+
+def record_checkpoint(path: Path, description: str) -> str:
+    """Enter ``path`` in ``models/README.md`` (its size, ``description``, its SHA-256), replacing
+    that file's earlier entry and keeping every other one; the README is rewritten atomically.
+    Returns the digest."""
+    import hashlib
+    import re
+
+    path = Path(path)
+    digest = hashlib.sha256(path.read_bytes()).hexdigest()
+    readme = path.parent / "README.md"
+    text = readme.read_text() if readme.is_file() else "# Small checkpoints the notebooks load\n"
+    entry = f"- `{path.name}` ({path.stat().st_size / 1e6:.1f} MB): {description} SHA-256 `{digest}`."
+    text = re.sub(rf"^- `{re.escape(path.name)}`.*$\n?", "", text, flags=re.M).rstrip("\n") + "\n" + entry + "\n"
+    tmp = readme.with_name(readme.name + ".tmp")
+    tmp.write_text(text)
+    tmp.replace(readme)
+    return digest

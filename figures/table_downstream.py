@@ -22,15 +22,13 @@ so an interrupted run resumes.
 
 from __future__ import annotations
 
-import hashlib
 import json
-import re
 import shutil
 import time
 from pathlib import Path
 
 
-from figures._common import HERE, parse
+from figures._common import HERE, parse, record_checkpoint
 
 REAL = HERE.parent.parent / "shared" / "realdata" / "intra"
 SPLIT = HERE.parent / "data_fetch" / "splits" / "intra_annotated.json"
@@ -180,14 +178,8 @@ def main():
         MODELS.mkdir(exist_ok=True)
         dst = MODELS / "seg_p1_pretrained.pt"
         shutil.copyfile(src, dst)
-        digest = hashlib.sha256(dst.read_bytes()).hexdigest()
-        readme = MODELS / "README.md"
-        text = readme.read_text() if readme.is_file() else "# Checkpoints\n"
-        entry = (f"- `seg_p1_pretrained.pt` ({dst.stat().st_size / 1e6:.1f} MB): the segmentation SegNet pretrained "
-                 f"on {int(0.8 * a.n_synthetic)} SynVA-P1 samples for {a.pretrain_epochs} epochs (seed 0), used by "
-                 f"notebook 11. Made by `{cmd}`. SHA-256 `{digest}`.")
-        text = re.sub(r"^- `seg_p1_pretrained\.pt`.*$\n?", "", text, flags=re.M).rstrip("\n") + "\n" + entry + "\n"
-        readme.write_text(text)
+        record_checkpoint(dst, f"the segmentation SegNet pretrained on {int(0.8 * a.n_synthetic)} SynVA-P1 samples "
+                          f"for {a.pretrain_epochs} epochs (seed 0), used by notebook 11. Made by `{cmd}`.")
 
 
 if __name__ == "__main__":

@@ -17,13 +17,12 @@ trees, for notebook 14) with its command and SHA-256 in models/README.md.
 
 from __future__ import annotations
 
-import hashlib
 import time
 from pathlib import Path
 
 import numpy as np
 
-from figures._common import HERE, parse
+from figures._common import HERE, parse, record_checkpoint
 
 REAL = HERE.parent.parent / "shared" / "realdata" / "intra" / "generated" / "vessel" / "obj"
 MODELS = HERE.parent / "models"
@@ -249,11 +248,8 @@ def main():
     if saved is not None:
         MODELS.mkdir(exist_ok=True)
         path = saved.save(MODELS / "v1_real.pt")
-        digest = hashlib.sha256(path.read_bytes()).hexdigest()
-        (MODELS / "README.md").write_text(
-            "# Small checkpoints the notebooks load\n\n"
-            f"- `v1_real.pt` ({path.stat().st_size / 1e6:.1f} MB): SynVA-V1 (topology GPT + TreeFlowNet Align) "
-            f"trained on the IntrA training trees, seed 0. Made by `{cmd}`. SHA-256 `{digest}`.\n")
+        record_checkpoint(path, "SynVA-V1 (topology GPT + TreeFlowNet Align) trained on the IntrA training trees, "
+                          f"seed 0, for notebook 14. Made by `{cmd}`.")
 
 
 if __name__ == "__main__":

@@ -44,3 +44,21 @@ def test_a_figure_script_runs_from_the_command_line(tmp_path):
                        capture_output=True, text=True, cwd=ROOT)
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "morphology_boxplot_x0.5.png").stat().st_size > 1000
+
+
+def test_recording_a_checkpoint_replaces_only_its_own_entry(tmp_path):
+    """A table run that retrains one checkpoint rewrites that entry of models/README.md and keeps
+    the others (the V1 table once dropped the segmentation checkpoint's entry)."""
+    import hashlib
+
+    from figures._common import record_checkpoint
+
+    (tmp_path / "README.md").write_text("# Checkpoints\n\n- `a.pt` (0.0 MB): old a. SHA-256 `" + "0" * 64 + "`.\n"
+                                        "- `b.pt` (0.0 MB): b. SHA-256 `" + "1" * 64 + "`.\n")
+    (tmp_path / "a.pt").write_bytes(b"new weights")
+    digest = record_checkpoint(tmp_path / "a.pt", "new a.")
+    text = (tmp_path / "README.md").read_text()
+    assert digest == hashlib.sha256(b"new weights").hexdigest()
+    assert text.count("`a.pt`") == 1 and f"new a. SHA-256 `{digest}`" in text and "old a." not in text
+    assert "- `b.pt` (0.0 MB): b. SHA-256 `" + "1" * 64 + "`." in text
+    assert not list(tmp_path.glob("*.tmp"))

@@ -60,3 +60,17 @@ def test_no_library_module_over_500_lines():
     long = {str(p.relative_to(ROOT)): n for pkg in ("synva_lite", "data_fetch") for p in (ROOT / pkg).rglob("*.py")
             if (n := len(p.read_text().splitlines())) > 500}
     assert not long, long
+
+
+def test_every_checkpoint_is_listed_with_its_digest_and_models_stays_small():
+    """models/README.md names every checkpoint under models/ with the SHA-256 of the committed file
+    (a retrained checkpoint must update its entry), and all of models/ stays under 20 MB."""
+    import hashlib
+
+    models = ROOT / "models"
+    listed = dict(re.findall(r"^- `([^`]+)`.*SHA-256 `([0-9a-f]{64})`", (models / "README.md").read_text(), re.M))
+    files = sorted(p for p in models.iterdir() if p.suffix == ".pt")
+    assert sorted(listed) == [p.name for p in files]
+    for p in files:
+        assert hashlib.sha256(p.read_bytes()).hexdigest() == listed[p.name], p.name
+    assert sum(p.stat().st_size for p in models.rglob("*") if p.is_file()) < 20e6

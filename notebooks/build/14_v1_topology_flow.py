@@ -16,11 +16,11 @@ sample with an aneurysm.
 - what TreeFlowNet passes along parent, child and sibling edges, and what flow matching learns;
 - how V1, the spline-tree reconstruction and the P1 aneurysm stages fit together.
 
-**Prerequisites:** notebook 13. **Runtime:** about 2 minutes on 2 cores.
+**Prerequisites:** notebook 13. **Runtime:** under a minute on 2 cores.
 
 Scale: the models here are trained for seconds on 12 trees; the checkpoint `models/v1_real.pt`
-(made by `figures/table_v1.py`, see `models/README.md`) was trained on about 113 real IntrA trees
-for 40 epochs. The paper trains far larger models on thousands of trees.""")
+(made by `figures/table_v1.py`, see `models/README.md`) was trained on 114 real IntrA trees
+for 80 epochs. The paper trains far larger models on thousands of trees.""")
 code("""import os
 os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
 from pathlib import Path
@@ -81,7 +81,9 @@ md("""## 3. The trained checkpoint: sampled vessels beside real ones
 
 `models/v1_real.pt` holds both models and the normalisation statistics of the run behind
 `figures/tables/v1.md`, loaded with `weights_only=True`. Topologies come from the GPT, geometry
-from TreeFlowNet (Align variant), surfaces from the spline-tree reconstruction of notebook 13.""")
+from TreeFlowNet (Align variant), surfaces from the spline-tree reconstruction of notebook 13.
+The sampled centerlines follow the real ones in length, radius and branching (the table in
+section 5), but the rings are tilted against the centerline, so the surfaces look like blades.""")
 code("""# NBVAL_CHECK_OUTPUT
 ckpt = Path("../models/v1_real.pt")
 gen = V1Generator.load(ckpt)
@@ -99,12 +101,12 @@ md("""## 4. From a generated vessel to a labeled sample
 The V1 vessel is seen from one of its bifurcations, and the P1 stages run unchanged: ostium
 strategy, sac with optional bleb, stitching, one opening per vessel end, labels 0 / 1 / 2.
 
-Here with the small model trained above on P1 trees. The 40-epoch real-data checkpoint gets there
-only sometimes: a third of its draws have no bifurcation (like a third of the IntrA segments); such a
-vessel is one branch from end to end and takes P1's curvature strategy. `labeled_sample(rng=r,
-max_tries=10)` returned a valid sample for 2 of the seeds 0-4, both through the curvature strategy
-(about 200 s per call, so not run here); its junctions are still too rough for the bifurcation
-strategy. More training is the open item (see `figures/tables/v1.md`).""")
+Here with the small model trained above on P1 trees. The real-data checkpoint gets there too:
+`labeled_sample(rng=r)` returned a valid sample for each of the seeds 0-4 (about 100 s per call, so
+not run here), all through the curvature strategy: its rings come out tilted against the
+centerline (the normal of a generated ring meets its edge at a median |cos| of 0.52, against 0.99
+in the data), which leaves its junctions too rough for the bifurcation strategy. Learning the
+ring orientation is the open item (see `figures/tables/v1.md`).""")
 code("""# NBVAL_CHECK_OUTPUT
 s = small.labeled_sample(rng=0)
 rep = s.validate()
