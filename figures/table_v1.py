@@ -114,7 +114,7 @@ def real_trees(cache: Path):
 
 def evaluate(gen, ref) -> dict:
     from synva_lite import metrics
-    from synva_lite.trees import tree_features
+    from synva_lite.trees import ring_alignment, tree_features
 
     Fg = np.array([tree_features(t) for t in gen])
     Fr = np.array([tree_features(t) for t in ref])
@@ -125,7 +125,8 @@ def evaluate(gen, ref) -> dict:
             "cos_radius": metrics.histogram_cosine(np.concatenate([t.radii for t in gen]),
                                                    np.concatenate([t.radii for t in ref])),
             "KL_degree": metrics.kl_degree(deg(gen), deg(ref)),
-            "Spec": metrics.spectrum_distance([(len(t), t.edges) for t in gen], [(len(t), t.edges) for t in ref])}
+            "Spec": metrics.spectrum_distance([(len(t), t.edges) for t in gen], [(len(t), t.edges) for t in ref]),
+            "ring_cos": float(np.median(np.concatenate([ring_alignment(t) for t in gen])))}
 
 
 def run_source(name, train, test, seeds, topo_epochs, flow_epochs, log):
@@ -185,12 +186,12 @@ def load_rows(out: Path) -> tuple:
 
 
 def write(all_rows, out: Path, header: str):
-    cols = ["MMD", "COV", "1-NNA", "cos_radius", "KL_degree", "Spec"]
+    cols = ["MMD", "COV", "1-NNA", "cos_radius", "KL_degree", "Spec", "ring_cos"]
     md = [header, "", "| source | row | seeds | " + " | ".join(cols) + " |", "|" + "---|" * (len(cols) + 3)]
     csv = ["source,row,seeds," + ",".join(f"{c}_mean,{c}_std" for c in cols)]
     for src, rows in all_rows.items():
         for row, vals in rows.items():
-            a = np.array([[v[c] for c in cols] for v in vals])
+            a = np.array([[v.get(c, np.nan) for c in cols] for v in vals])
             mu, sd = a.mean(axis=0), a.std(axis=0)
             cell = [f"{m:.3f} ± {s:.3f}" if len(vals) > 1 else f"{m:.3f}" for m, s in zip(mu, sd)]
             md.append(f"| {src} | {row} | {len(vals)} | " + " | ".join(cell) + " |")
@@ -239,7 +240,9 @@ def main():
     header = ("# SynVA-V1 at CPU scale (small data, small models: see figures/table_v1.py)\n\n"
               "Lower is better for MMD, KL_degree and Spec; higher for COV and cos_radius; 1-NNA is best at 0.5 "
               "(the training-set row shows how low it gets with these set sizes). Every generated set has as "
-              "many trees as its held-out set.\n\n" + "\n".join(
+              "many trees as its held-out set. `ring_cos` (not in the paper) is the median |cos| between a "
+              "ring's plane normal and the edge into its node (1: rings sit squarely across the vessel, 0.5: "
+              "random tilt); the 13 features do not see it.\n\n" + "\n".join(
                   f"- `{m['command']}`: {m['minutes']:.1f} min on 2 cores (one process per source)\n"
                   + "\n".join(f"    - {x}" for x in m["log"]) for m in metas))
     p = write(all_rows, tables, header)

@@ -131,3 +131,26 @@ def test_features_of_p1_trees(p1_trees):
         d1, d2 = (np.asarray(p[1] - p[0]) for p in v.centerlines.points[1:])
         expect = np.degrees(np.arccos(d1 @ d2 / np.linalg.norm(d1) / np.linalg.norm(d2)))
         assert d["bifurcation_angle"] == pytest.approx(expect, abs=15)
+
+
+def test_ring_alignment_reads_the_tilt_of_each_ring():
+    """A straight tube of circular rings in planes tilted by a known angle against the axis gives
+    |cos| of that angle at every node (independent check: the normal of a circle fitted in the
+    rotated plane); the rings of a P1 vessel's true tree sit squarely (|cos| near 1)."""
+    from scipy.spatial.transform import Rotation
+
+    from synva_lite.trees import ring_alignment
+
+    ang = np.linspace(0, 2 * np.pi, 24, endpoint=False)
+    circle = np.column_stack([np.cos(ang), np.sin(ang), np.zeros_like(ang)])  # plane normal z
+    for tilt_deg in (0.0, 30.0, 60.0, 90.0):
+        R = Rotation.from_euler("x", tilt_deg, degrees=True).as_matrix()
+        ctrl, knots = fit_ring(circle @ R.T, center=np.zeros(3))
+        n = 6
+        tree = VesselTree(parent=np.arange(-1, n - 1), position=np.column_stack([np.zeros(n), np.zeros(n), np.arange(n)]),
+                          control=np.repeat(ctrl[None], n, axis=0), knots=np.repeat(knots[None], n, axis=0))
+        c = ring_alignment(tree)
+        assert c.shape == (n - 1,)
+        np.testing.assert_allclose(c, abs(np.cos(np.radians(tilt_deg))), atol=1e-6)
+    t = from_centerlines(generate_vessel(seed=0).centerlines, spacing=1.0)
+    assert np.median(ring_alignment(t)) > 0.97

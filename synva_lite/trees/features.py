@@ -33,6 +33,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from .rings import N_FREE, plane_frame
 from .tree import VesselTree
 
 FEATURE_NAMES = ("total_length", "mean_branch_length", "radius_mean", "radius_std", "radius_max", "radius_min",
@@ -120,4 +121,29 @@ def tree_features(tree: VesselTree) -> np.ndarray:
     ], dtype=float)
 
 
-__all__ = ["tree_features", "FEATURE_NAMES"]
+def ring_alignment(tree: VesselTree) -> np.ndarray:
+    """How squarely each ring sits on the centerline: ``|cos|`` of the angle between the ring's plane
+    normal and the edge into its node (1: the ring is perpendicular to the vessel, as a cross-section
+    is; a randomly oriented ring gives 0.5 on average). Not one of the 13 features: they are all read
+    off positions and radii, so they do not see a ring that lies tilted in the vessel.
+
+    Parameters
+    ----------
+    tree : VesselTree
+
+    Returns
+    -------
+    (m,) float
+        One value per non-root node with an edge of non-zero length (zero-length edges from
+        binarisation have no direction).
+    """
+    out = []
+    for i in range(1, len(tree)):
+        d = tree.position[i] - tree.position[tree.parent[i]]
+        n = np.linalg.norm(d)
+        if n > 1e-9:
+            out.append(abs(float(plane_frame(tree.control[i][:N_FREE])[3] @ d)) / n)
+    return np.asarray(out, dtype=float)
+
+
+__all__ = ["tree_features", "FEATURE_NAMES", "ring_alignment"]
