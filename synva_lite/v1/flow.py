@@ -4,6 +4,9 @@ Appendix "SynVA-V1", "Architecture", "Training Details", "Experimental Setting")
 **Network** (:mod:`synva_lite.v1.treeflownet`, with :class:`~synva_lite.v1.treeflownet.FlowParams`
 and the batching of trees): typed tree message passing with global attention; see there.
 
+**Data.** Training trees are first moved so that their root sits at the origin (:func:`centred`):
+the root's position channel is absolute, and where a vessel sits is no part of its shape.
+
 **Objective.** ``x_t = (1 - t) z + t x1`` with ``z ~ N(0, I)`` and ``x1`` the z-normalised data;
 the target velocity is ``x1 - z``; the squared error is block-weighted over the position,
 cross-section and knot channels (1, 1, 0.5). Auxiliary terms on the predicted clean sample
