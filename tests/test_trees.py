@@ -135,8 +135,8 @@ def test_features_of_p1_trees(p1_trees):
 
 def test_ring_alignment_reads_the_tilt_of_each_ring():
     """A straight tube of circular rings in planes tilted by a known angle against the axis gives
-    |cos| of that angle at every node (independent check: the normal of a circle fitted in the
-    rotated plane); the rings of a P1 vessel's true tree sit squarely (|cos| near 1)."""
+    |cos| of that angle at every node (analytic); the rings of a P1 vessel's true tree sit squarely
+    (|cos| near 1)."""
     from scipy.spatial.transform import Rotation
 
     from synva_lite.trees import ring_alignment

@@ -191,7 +191,6 @@ def test_a_labeled_sample_on_a_v1_vessel(small_v1):
     assert set(np.unique(s.labels)) == {0, 1, 2}
 
 
-
 def _arc_tree(n=40, bend=1.2, radius=1.0):
     """An unbranched, bent tube (a circular arc, 40 units long) as a spline tree."""
     from synva_lite.trees.build import circle_ring, tree_from_graph
@@ -230,6 +229,7 @@ def test_an_unbranched_v1_vessel_gets_the_curvature_strategy(small_v1, monkeypat
 
     with pytest.raises(SynVAInputError, match="needs a bifurcation"):
         select_ostium(mesh, v.centerlines, OstiumParams(strategy="bifurcation"))
+
 
 def test_chain_limits_for_the_grammar():
     from figures.table_v1 import limit_chains, thin

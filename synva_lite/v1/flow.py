@@ -34,6 +34,7 @@ from the root, knots sorted per node (a ring needs increasing knots).
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -57,7 +58,7 @@ def aligned(tree: VesselTree) -> VesselTree:
     VesselTree
     """
     ctrl = np.stack([align_start(c, k) for c, k in zip(tree.control, tree.knots)])
-    return VesselTree(parent=tree.parent, position=tree.position, control=ctrl, knots=tree.knots, meta=tree.meta)
+    return replace(tree, control=ctrl)
 
 
 def centred(tree: VesselTree) -> VesselTree:
@@ -76,9 +77,7 @@ def centred(tree: VesselTree) -> VesselTree:
     -------
     VesselTree
     """
-    o = tree.position[0]
-    return VesselTree(parent=tree.parent, position=tree.position - o, control=tree.control,
-                      knots=tree.knots, meta=tree.meta)
+    return replace(tree, position=tree.position - tree.position[0])
 
 
 def rotated(tree: VesselTree, R: np.ndarray) -> VesselTree:
@@ -94,8 +93,7 @@ def rotated(tree: VesselTree, R: np.ndarray) -> VesselTree:
     -------
     VesselTree
     """
-    return VesselTree(parent=tree.parent, position=tree.position @ R.T, control=tree.control @ R.T,
-                      knots=tree.knots, meta=tree.meta)
+    return replace(tree, position=tree.position @ R.T, control=tree.control @ R.T)
 
 
 def _times(p: FlowParams, n, g):
