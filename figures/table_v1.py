@@ -6,7 +6,8 @@ Two training sources, each with a fixed held-out split (every fourth case, by se
 file name): procedural multi-bifurcation trees (``generate_tree``, nodes every 1.0 length unit) and
 the spline trees extracted from the 151 healthy IntrA segments in ``../shared/realdata`` (when
 present). Rows: the three TreeFlowNet variants on the held-out ground-truth topologies (Base, Depth,
-Align), the full V1 (topologies sampled from the GPT, Align geometry), and two baselines the paper
+Align, rings learned in centerline frames), Align with the paper's world-axis rings, the full V1
+(topologies sampled from the GPT, Align geometry), and two baselines the paper
 does not have: P1 single-bifurcation trees (a model-free generator) and the training set itself
 (the memorisation bound: what 1-NNA can reach). Columns: MMD, COV and 1-NNA on the 13 tree
 features, cos_radius, KL_degree and Spec. Mean and spread over the seeds.
@@ -26,6 +27,10 @@ from figures._common import HERE, parse, record_checkpoint
 
 REAL = HERE.parent.parent / "shared" / "realdata" / "intra" / "generated" / "vessel" / "obj"
 MODELS = HERE.parent / "models"
+# (row, variant, ring frame): the paper's three variants with rings in centerline frames (the
+# default, synva_lite.trees.frames), and Align once more with the paper's world-axis rings
+VARIANTS = (("Base", "base", "centerline"), ("Depth", "depth", "centerline"), ("Align", "align", "centerline"),
+            ("Align, world-axis rings (paper)", "align", "world"))
 
 
 def drop_nodes(tree, drop):
@@ -144,16 +149,16 @@ def run_source(name, train, test, seeds, topo_epochs, flow_epochs, log):
         topo, th = train_topology([t.parent for t in train], tp, progress=False)
         log(f"[{name} seed {seed}] topology: {topo_epochs} epochs, loss {th['loss'][0]:.2f} -> {th['loss'][-1]:.2f} "
             f"({time.perf_counter() - t0:.0f} s)")
-        for variant in ("base", "depth", "align"):
+        for row, variant, frame in VARIANTS:
             t0 = time.perf_counter()
             fp = FlowParams(width=48, layers=4, epochs=flow_epochs, variant=variant, seed=seed, lr=1e-3,
-                            warmup_steps=50, batch_trees=4, group_size=4)
+                            warmup_steps=50, batch_trees=4, group_size=4, ring_frame=frame)
             flow, stats, fh = train_flow(train, fp, progress=False)
             gen = sample_geometry(flow, stats, gt, fp, seed=seed)
-            rows.setdefault(variant.capitalize(), []).append(evaluate(gen, test))
-            log(f"[{name} seed {seed}] {variant}: FM loss {fh['fm'][0]:.2f} -> {fh['fm'][-1]:.2f} "
+            rows.setdefault(row, []).append(evaluate(gen, test))
+            log(f"[{name} seed {seed}] {row}: FM loss {fh['fm'][0]:.2f} -> {fh['fm'][-1]:.2f} "
                 f"({time.perf_counter() - t0:.0f} s)")
-            if variant == "align":
+            if row == "Align":
                 tops = [p for p in sample_topologies(topo, 4 * len(test), seed=seed, max_events=48) if len(p) >= 4]
                 full = sample_geometry(flow, stats, tops[:len(test)], fp, seed=seed + 1)
                 rows.setdefault("V1 (sampled topology + Align)", []).append(evaluate(full, test))

@@ -154,3 +154,60 @@ def test_ring_alignment_reads_the_tilt_of_each_ring():
         np.testing.assert_allclose(c, abs(np.cos(np.radians(tilt_deg))), atol=1e-6)
     t = from_centerlines(generate_vessel(seed=0).centerlines, spacing=1.0)
     assert np.median(ring_alignment(t)) > 0.97
+
+
+# ---- centerline frames ------------------------------------------------------------------------------
+
+def _planar_arc_tree(n=30, bend=2.0, r_arc=8.0):
+    """A circular arc in the xz-plane, rings square to it; node 10 repeated (a zero-length edge)."""
+    a = np.linspace(0.0, bend, n)
+    pos = np.column_stack([r_arc * np.sin(a), np.zeros(n), r_arc * (1 - np.cos(a))])
+    pos = np.insert(pos, 10, pos[10], axis=0)
+    tan = np.gradient(pos, axis=0)
+    tan[10] = tan[11] = tan[9]
+    rings = [circle_ring(p, d, 1.0, 16) for p, d in zip(pos, tan)]
+    return tree_from_graph(pos, [(i, i + 1) for i in range(len(pos) - 1)], rings)
+
+
+def test_centerline_frames_of_a_planar_arc_stay_in_its_plane():
+    """Analytic: along a planar curve the rotation-minimising frame does not spin, so ``v`` stays
+    the plane's normal (+-y) at every node and ``u`` lies in the plane; a zero-length edge takes its
+    parent's frame; every frame is a rotation (orthonormal, det +1)."""
+    from synva_lite.trees.frames import node_frames
+
+    tree = _planar_arc_tree()
+    F = node_frames(tree)
+    np.testing.assert_allclose(np.einsum("nij,nkj->nik", F, F), np.broadcast_to(np.eye(3), F.shape), atol=1e-12)
+    np.testing.assert_allclose(np.linalg.det(F), 1.0, atol=1e-12)
+    np.testing.assert_allclose(np.abs(F[:, 1, 1]), 1.0, atol=1e-9)  # v = +-y everywhere
+    assert len(set(np.sign(F[:, 1, 1]))) == 1  # ... and never flips
+    np.testing.assert_allclose(F[:, 0, 1], 0.0, atol=1e-9)  # u in the xz-plane
+    # t is the edge into each node (the root: the edge to its child)
+    d = tree.position[1:] - tree.position[tree.parent[1:]]
+    ok = np.linalg.norm(d, axis=1) > 0
+    np.testing.assert_allclose(F[1:][ok, 2], d[ok] / np.linalg.norm(d[ok], axis=1)[:, None], atol=1e-12)
+    assert (~ok).sum() == 1
+    zero = int(np.flatnonzero(~ok)[0]) + 1
+    np.testing.assert_array_equal(F[zero], F[tree.parent[zero]])
+
+
+def test_ring_coordinates_in_centerline_frames_turn_with_the_vessel():
+    """Rotating a tree (positions and rings) leaves its node-frame ring coordinates unchanged, on a
+    P1 vessel and a multi-bifurcation procedural tree; to_frame and from_frame are inverse; the
+    tangential coordinate of a true ring is small against its radius, the world coordinates are not."""
+    from scipy.spatial.transform import Rotation
+
+    from synva_lite.procedural.tree import generate_tree
+    from synva_lite.trees.frames import from_frame, to_frame
+
+    for tree in (from_centerlines(generate_vessel(seed=3).centerlines, spacing=1.0), generate_tree(2).to_tree()):
+        local = to_frame(tree)
+        assert local.meta["ring_frame"] == "centerline"
+        np.testing.assert_allclose(from_frame(local).control, tree.control, atol=1e-12)
+        for s in range(3):
+            R = Rotation.random(random_state=s).as_matrix()
+            turned = VesselTree(parent=tree.parent, position=tree.position @ R.T, control=tree.control @ R.T,
+                                knots=tree.knots)
+            np.testing.assert_allclose(to_frame(turned).control, local.control, atol=1e-9)
+        r = tree.radii[:, None]
+        assert np.median(np.abs(local.control[:, :N_FREE, 2]) / r) < 0.1

@@ -142,6 +142,42 @@ def test_flow_training_ignores_where_the_vessel_sits(small_v1):
     np.testing.assert_allclose(h2["fm"], h1["fm"], rtol=1e-4)
 
 
+def test_centerline_rings_do_not_see_the_vessels_orientation(small_v1):
+    """With ``ring_frame="centerline"`` the ring channels' normalisation is the same for a turned copy
+    of the training trees (the node frames turn with the vessel); with the paper's world axes it is not."""
+    from scipy.spatial.transform import Rotation
+
+    from synva_lite.trees.tree import VesselTree
+    from synva_lite.v1 import FlowParams, train_flow
+    from synva_lite.v1.treeflownet import CTRL
+
+    trees = small_v1[0][:4]
+    R = Rotation.from_euler("xyz", [40.0, -70.0, 15.0], degrees=True).as_matrix()
+    turned = [VesselTree(parent=t.parent, position=t.position @ R.T, control=t.control @ R.T, knots=t.knots)
+              for t in trees]
+    diff = {}
+    for frame in ("centerline", "world"):
+        p = FlowParams(width=16, layers=2, epochs=1, batch_trees=2, group_size=2, seed=3, ring_frame=frame)
+        _, s1, _ = train_flow(trees, p, progress=False)
+        _, s2, _ = train_flow(turned, p, progress=False)
+        diff[frame] = np.abs(s2.scale[CTRL] - s1.scale[CTRL]).max() / s1.scale[CTRL].max()
+    assert diff["centerline"] < 1e-9
+    assert diff["world"] > 1e-3
+
+
+def test_sampled_rings_lie_square_to_the_centerline(small_v1):
+    """The fixture's model (12 P1 trees, 100 epochs, centerline-frame rings) samples rings whose plane
+    normal follows the edge into the node: median |cos| above 0.9 (measured 0.97). The same training
+    with the paper's world-axis rings gives 0.53, about what a random tilt gives (0.5)."""
+    from synva_lite.trees import ring_alignment
+    from synva_lite.v1 import sample_geometry
+
+    trees, fp, _, gen = small_v1
+    assert fp.ring_frame == "centerline"
+    out = sample_geometry(gen.flow_model, gen.stats, [t.parent for t in trees[:8]], fp, seed=1)
+    assert np.median(np.concatenate([ring_alignment(t) for t in out])) > 0.9
+
+
 def test_ot_pairing_lowers_the_transport_cost():
     from synva_lite.v1.flow import _ot_pair
 

@@ -5,7 +5,13 @@ Appendix "SynVA-V1", "Architecture", "Training Details", "Experimental Setting")
 and the batching of trees): typed tree message passing with global attention; see there.
 
 **Data.** Training trees are first moved so that their root sits at the origin (:func:`centred`):
-the root's position channel is absolute, and where a vessel sits is no part of its shape.
+the root's position channel is absolute, and where a vessel sits is no part of its shape. With
+``ring_frame="centerline"`` (the default) the ring control points are then written in the
+rotation-minimising node frames of :mod:`synva_lite.trees.frames` (:func:`~synva_lite.trees.frames.to_frame`),
+and a sampled tree's rings go back to world axes in the frames of its sampled positions. The
+paper's world-axis rings (``ring_frame="world"``) come out tilted across the vessel at this scale:
+the model does not learn "the ring lies square to the step" under the rotation augmentation,
+whereas in the node frame that relation is the same numbers for every orientation.
 
 **Objective.** ``x_t = (1 - t) z + t x1`` with ``z ~ N(0, I)`` and ``x1`` the z-normalised data;
 the target velocity is ``x1 - z``; the squared error is block-weighted over the position,
@@ -25,7 +31,9 @@ OT is the default because it is the paper's (straighter probability paths, so fe
 **Variants.** ``base``: uniform ``t``. ``depth``: each node's time embedding sees
 ``t * alpha^depth`` (alpha 0.5). ``align``: ``depth`` plus logit-normal ``t`` (mu 0, s 1), a Gaussian
 focal weight ``1 + 4 exp(-|p|^2 / (2 * 0.05^2))`` on the position channel (``p`` the normalised
-parent-relative position) and rings rotated to a common start angle before training.
+parent-relative position) and rings rotated to a common start angle before training (the
+control point nearest the frame's ``u`` axis first with centerline frames; nearest the ring's own
+principal axis with world axes).
 
 **Sampling**: ``euler_steps`` (100) Euler steps from ``z``, de-normalisation, positions accumulated
 from the root, knots sorted per node (a ring needs increasing knots).
@@ -39,6 +47,7 @@ from dataclasses import replace
 import numpy as np
 
 from ..errors import SynVAInputError, check_int
+from ..trees.frames import from_frame, to_frame
 from ..trees.rings import N_CONTROL, N_FREE, align_start
 from ..trees.tree import N_CHANNELS, TreeStats, VesselTree
 from .treeflownet import CTRL, KNOT, POS, FlowParams, build_flow_model, collate, structure
@@ -52,12 +61,17 @@ def aligned(tree: VesselTree) -> VesselTree:
     Parameters
     ----------
     tree : VesselTree
+        Rings in world axes, or in node frames (``meta["ring_frame"] == "centerline"``, from
+        :func:`~synva_lite.trees.frames.to_frame`): there the start is the control point nearest the
+        frame's ``u`` axis, a direction shared along the centerline; in world axes it is the one
+        nearest the ring's own principal axis.
 
     Returns
     -------
     VesselTree
     """
-    ctrl = np.stack([align_start(c, k) for c, k in zip(tree.control, tree.knots)])
+    ref = np.array([1.0, 0.0, 0.0]) if tree.meta.get("ring_frame") == "centerline" else None
+    ctrl = np.stack([align_start(c, k, reference=ref) for c, k in zip(tree.control, tree.knots)])
     return replace(tree, control=ctrl)
 
 
@@ -86,6 +100,8 @@ def rotated(tree: VesselTree, R: np.ndarray) -> VesselTree:
     Parameters
     ----------
     tree : VesselTree
+        With rings in node frames (``meta["ring_frame"] == "centerline"``) only the positions
+        turn: the frames turn with them, so the ring coordinates in them stay as they are.
     R : (3, 3) float
         A rotation matrix.
 
@@ -93,6 +109,8 @@ def rotated(tree: VesselTree, R: np.ndarray) -> VesselTree:
     -------
     VesselTree
     """
+    if tree.meta.get("ring_frame") == "centerline":
+        return replace(tree, position=tree.position @ R.T)
     return replace(tree, position=tree.position @ R.T, control=tree.control @ R.T)
 
 
@@ -222,6 +240,8 @@ def train_flow(trees, params: FlowParams | None = None, *, progress: bool = True
     if not trees:
         raise SynVAInputError("trees: no training tree")
     trees = [centred(t) for t in trees]
+    if p.ring_frame == "centerline":
+        trees = [to_frame(t) for t in trees]
     if p.variant == "align":
         trees = [aligned(t) for t in trees]
     rng = np.random.default_rng(p.seed)
@@ -316,7 +336,8 @@ def sample_geometry(model, stats: TreeStats, parents, params: FlowParams | None 
         c = v[:, CTRL].reshape(-1, N_CONTROL, 3)
         c[:, N_FREE:] = c[:, :N_CONTROL - N_FREE]  # the periodic copies
         v[:, CTRL] = c.reshape(len(q), -1)
-        out.append(VesselTree.from_node_vectors(q, v, meta={"source": "SynVA-V1 TreeFlowNet", "variant": p.variant}))
+        tree = VesselTree.from_node_vectors(q, v, meta={"source": "SynVA-V1 TreeFlowNet", "variant": p.variant})
+        out.append(from_frame(tree) if p.ring_frame == "centerline" else tree)
     return out
 
 

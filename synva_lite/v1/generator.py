@@ -174,6 +174,7 @@ class V1Generator:
         tp = TopologyParams(**d["topology_params"])
         fp_d = dict(d["flow_params"])
         fp_d["block_weights"] = tuple(fp_d["block_weights"])
+        fp_d.setdefault("ring_frame", "world")  # checkpoints from before the setting learned world-axis rings
         fp = FlowParams(**fp_d)
         topo = build_model(tp)
         topo.load_state_dict(d["topology_state"])

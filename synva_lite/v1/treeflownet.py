@@ -57,6 +57,13 @@ class FlowParams:
     warmup_steps, epochs, batch_trees : int
     euler_steps : int
         Integration steps at sampling.
+    ring_frame : {"centerline", "world"}
+        The axes the ring control points are learned in: ``"centerline"`` (default), the
+        rotation-minimising node frames of :mod:`synva_lite.trees.frames`, which turn with the
+        vessel, so that "the ring lies square to the centerline" is the same numbers for every
+        orientation of the rotation augmentation; ``"world"``, the scanner axes of the paper's
+        layout (measured: its sampled rings lie tilted, median ``|cos|`` 0.5 against 0.99 in the
+        data, see ``figures/tables/v1.md``).
     seed : int
     """
 
@@ -81,6 +88,7 @@ class FlowParams:
     epochs: int = 400
     batch_trees: int = 4
     euler_steps: int = 100
+    ring_frame: str = "centerline"
     seed: int = 42
 
     def __post_init__(self):
@@ -91,6 +99,8 @@ class FlowParams:
             raise SynVAInputError(f"width ({self.width}) must be a multiple of heads ({self.heads})")
         if self.variant not in VARIANTS:
             raise SynVAInputError(f"variant must be one of {VARIANTS}, got {self.variant!r}")
+        if self.ring_frame not in ("centerline", "world"):
+            raise SynVAInputError(f"ring_frame must be 'centerline' or 'world', got {self.ring_frame!r}")
         if self.pairing not in ("ot", "independent"):
             raise SynVAInputError(f"pairing must be 'ot' or 'independent', got {self.pairing!r}")
         check_range("depth_alpha", self.depth_alpha, 0.0, 1.0, lo_open=True)
