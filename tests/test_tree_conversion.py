@@ -188,3 +188,25 @@ def test_labeled_samples_on_procedural_trees():
     np.testing.assert_array_equal(a.labels, b.labels)
     with pytest.raises(SynVAInputError, match="vessel must be"):
         generate_sample(0, vessel="vmtk")
+
+
+def test_reconstruction_gives_the_same_bytes_in_every_process(tmp_path):
+    """``synva trees mesh`` on one tree in two fresh processes, and to_mesh here after other
+    reconstructions, give the same file. (pymeshlab's two-thread screened Poisson gave a different
+    surface in each process, 3 of 3 runs, until the pass was pinned to one thread.)"""
+    import subprocess
+    import sys
+
+    tree = from_mesh(generate_vessel(seed=1).mesh)
+    tree.save(tmp_path / "t.npz")
+    outs = []
+    for k in range(2):
+        out = tmp_path / f"m{k}.ply"
+        r = subprocess.run([sys.executable, "-m", "synva_lite.cli", "trees", "mesh", str(tmp_path / "t.npz"), "--out",
+                            str(out)], capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, r.stderr[-2000:]
+        outs.append(trimesh.load(out, process=False))
+    here = [to_mesh(tree) for _ in range(2)]
+    for m in outs[1:] + here:
+        np.testing.assert_array_equal(m.faces, outs[0].faces)
+        np.testing.assert_array_equal(np.asarray(m.vertices, np.float32), np.asarray(outs[0].vertices, np.float32))

@@ -232,7 +232,10 @@ def _poisson(mesh: trimesh.Trimesh, depth: int):
 
     ms = pymeshlab.MeshSet()
     ms.add_mesh(pymeshlab.Mesh(np.asarray(mesh.vertices, float), v_normals_matrix=np.asarray(mesh.vertex_normals)))
-    ms.generate_surface_reconstruction_screened_poisson(depth=int(depth), preclean=True)
+    # threads=1: with its default of 2 threads, pymeshlab 2025.7's screened Poisson gave different
+    # surfaces for the same points in different processes (and left the remeshing after it
+    # different too); one thread gives the same bytes everywhere
+    ms.generate_surface_reconstruction_screened_poisson(depth=int(depth), preclean=True, threads=1)
     m = ms.current_mesh()
     from ..geometry.surface import largest_piece
 
