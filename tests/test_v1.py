@@ -267,6 +267,28 @@ def test_an_unbranched_v1_vessel_gets_the_curvature_strategy(small_v1, monkeypat
         select_ostium(mesh, v.centerlines, OstiumParams(strategy="bifurcation"))
 
 
+def test_a_round_of_unmeshable_draws_is_one_retry_of_labeled_sample(small_v1, monkeypatch):
+    """When every draw of one round fails to mesh (V1Generator.vessels raises), labeled_sample goes
+    on with the next vessel instead of giving up (the IntrA checkpoint: 8 of 20 draws do not mesh)."""
+    from synva_lite.errors import SynVAGenerationError
+    from synva_lite.trees import to_mesh
+
+    *_, gen = small_v1
+    tree = _arc_tree()
+    mesh = to_mesh(tree)
+    calls = []
+
+    def vessels(n, rng=0):
+        calls.append(rng)
+        if len(calls) == 1:
+            raise SynVAGenerationError("only 0 of 1 V1 trees gave closed surfaces in 4 rounds")
+        return [(tree, mesh)]
+
+    monkeypatch.setattr(gen, "vessels", vessels)
+    s = gen.labeled_sample(rng=0)
+    assert s.validate()["ok"] and len(calls) == 2
+
+
 def test_chain_limits_for_the_grammar():
     from figures.table_v1 import limit_chains, thin
     from synva_lite.trees.build import circle_ring, tree_from_graph

@@ -138,8 +138,8 @@ class V1Generator:
         g = np.random.default_rng(rng)
         last = None
         for _ in range(max_tries):
-            tree, mesh = self.vessels(1, int(g.integers(2**31 - 1)))[0]
             try:
+                tree, mesh = self.vessels(1, int(g.integers(2**31 - 1)))[0]
                 return generate_sample_on(_tree_vessel(tree, mesh, int(g.integers(2**31 - 1))), params,
                                           seed=int(g.integers(2**31 - 1)), generator="SynVA-V1")
             except SynVAGenerationError as exc:
