@@ -83,13 +83,18 @@ md("""## 3. The trained checkpoint: sampled vessels beside real ones
 `figures/tables/v1.md`, loaded with `weights_only=True`. Topologies come from the GPT, geometry
 from TreeFlowNet (Align variant), surfaces from the spline-tree reconstruction of notebook 13.
 The sampled centerlines follow the real ones in length, radius and branching (the table in
-section 5), but the rings are tilted against the centerline, so the surfaces look like blades.""")
+section 5). TreeFlowNet learns the ring control points in frames carried along the centerline
+(`synva_lite.trees.frames`), so a sampled ring lies square to its vessel: `trees.ring_alignment`
+gives the |cos| between each ring's normal and the edge into its node (1 is square, 0.5 a random
+tilt). With the paper's world axes the same training gave 0.51 and surfaces like blades.""")
 code("""# NBVAL_CHECK_OUTPUT
 ckpt = Path("../models/v1_real.pt")
 gen = V1Generator.load(ckpt)
 print("trained on", gen.meta["train_trees"], "real trees | TreeFlowNet variant:", gen.flow_params.variant)
 pairs = gen.vessels(3, rng=0)
-print("closed surfaces:", all(m.is_watertight for _, m in pairs))""")
+print("closed surfaces:", all(m.is_watertight for _, m in pairs))
+cos = np.concatenate([trees.ring_alignment(t) for t in gen.sample(20, rng=1)])
+print("median ring |cos| of 20 sampled trees above 0.9:", bool(np.median(cos) > 0.9))""")
 code("""real = [trees.load_tree(p) for p in sorted(Path("../out/v1_real_trees").glob("*.npz"))[:3]] \\
     if Path("../out/v1_real_trees").is_dir() else []
 panels = [(t, m) for t, m in pairs] + [(t, None) for t in real]
@@ -102,11 +107,10 @@ The V1 vessel is seen from one of its bifurcations, and the P1 stages run unchan
 strategy, sac with optional bleb, stitching, one opening per vessel end, labels 0 / 1 / 2.
 
 Here with the small model trained above on P1 trees. The real-data checkpoint gets there too:
-`labeled_sample(rng=r)` returned a valid sample for each of the seeds 0-4 (about 100 s per call, so
-not run here), all through the curvature strategy: its rings come out tilted against the
-centerline (the normal of a generated ring meets its edge at a median |cos| of 0.52, against 0.99
-in the data), which leaves its junctions too rough for the bifurcation strategy. Learning the
-ring orientation is the open item (see `figures/tables/v1.md`).""")
+`labeled_sample(rng=r)` returned a valid sample for each of the seeds 0-4 (1 to 23 s per call).
+All five took the curvature strategy: the trees that mesh are mostly unbranched (of 30 draws, all
+17 with at most one junction meshed, 5 of the 13 with more: their branches cross). With the
+strategy forced to `"bifurcation"`, 3 of 5 meshed vessels with a junction gave a valid sample.""")
 code("""# NBVAL_CHECK_OUTPUT
 s = small.labeled_sample(rng=0)
 rep = s.validate()
