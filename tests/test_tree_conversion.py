@@ -107,8 +107,9 @@ def test_round_trip_mesh_tree_mesh(p1_extracted):
         return (d / r)[keep]
 
     e = np.r_[rel(a, m), rel(b, v.mesh)]
+    # the issue's targets (5 % and 30 % of the local radius); measured 0.023 and 0.23
     assert e.mean() < 0.05, e.mean()
-    assert e.max() < 0.5, e.max()
+    assert e.max() < 0.3, e.max()
 
 
 def test_cut_ends_gives_one_opening_per_end(p1_extracted):
@@ -210,3 +211,62 @@ def test_reconstruction_gives_the_same_bytes_in_every_process(tmp_path):
     for m in outs[1:] + here:
         np.testing.assert_array_equal(m.faces, outs[0].faces)
         np.testing.assert_array_equal(np.asarray(m.vertices, np.float32), np.asarray(outs[0].vertices, np.float32))
+
+
+def test_walk_loop_orders_shuffled_segments():
+    from synva_lite.trees.sections import walk_loop
+
+    rng = np.random.default_rng(0)
+    n = 40
+    segs = np.column_stack([np.arange(n), (np.arange(n) + 1) % n])
+    perm = rng.permutation(n)  # relabel the vertices and shuffle and flip the segments
+    s = perm[segs][rng.permutation(n)]
+    flip = rng.random(n) < 0.5
+    s[flip] = s[flip][:, ::-1]
+    order = walk_loop(s)
+    assert sorted(order.tolist()) == list(range(n))
+    inv = np.argsort(perm)[order]  # back to the original labels: consecutive up to direction
+    step = np.diff(np.r_[inv, inv[:1]]) % n
+    assert np.all(step == 1) or np.all(step == n - 1)
+    assert walk_loop(segs[:-1]) is None  # an open chain
+    two = np.vstack([segs[:3] * 0 + [[0, 1], [1, 2], [2, 0]], [[3, 4], [4, 5], [5, 3]]])
+    assert walk_loop(two) is None  # two loops
+
+
+def test_a_cut_through_a_non_star_shaped_lumen_keeps_its_area():
+    """A C-shaped prism cut square to its axis: the contour in its own order has the C's area
+    (analytic); sorted by angle about its centroid it would zig-zag across the gap."""
+    from shapely.geometry import Polygon
+
+    from synva_lite.trees import ExtractParams
+    from synva_lite.trees.sections import FaceIndex, area_centroid, cross_section
+
+    a = np.linspace(0.25 * np.pi, 1.75 * np.pi, 60)
+    outer = np.column_stack([2 * np.cos(a), 2 * np.sin(a)])
+    inner = np.column_stack([1.2 * np.cos(a[::-1]), 1.2 * np.sin(a[::-1])])
+    poly = Polygon(np.vstack([outer, inner]))
+    mesh = trimesh.creation.extrude_polygon(poly, 4.0)
+    c = cross_section(mesh, FaceIndex(mesh), np.array([0.0, 0.0, 2.0]), np.array([0.0, 0.0, 1.0]), 1.6,
+                      ExtractParams(ring_points=400, outlier_mad=1e6))
+    _, area = area_centroid(c, np.array([0.0, 0.0, 1.0]))
+    assert area == pytest.approx(poly.area, rel=0.02)
+
+
+def test_the_sweep_union_has_no_flat_shells():
+    """Consecutive hulls share their ring exactly; the union left zero-volume shells there (29
+    pieces for this tree) that read as extra components and holes. Now one closed genus-0 piece; a
+    real inner void (an inverted tetrahedron inside a box) is kept."""
+    from synva_lite.geometry.boolean import _drop_flat_shells, hull_sweep
+    from synva_lite.geometry.meshing import euler_characteristic
+    from synva_lite.trees.mesh import ring_pairs
+
+    m = hull_sweep(ring_pairs(from_mesh(generate_tree(2).mesh)))
+    assert len(m.split(only_watertight=False)) == 1 and euler_characteristic(m) == 2
+    box = trimesh.creation.box()
+    tet = trimesh.creation.box(extents=(0.2, 0.2, 0.2))
+    flat = trimesh.Trimesh([[3, 0, 0], [4, 0, 0], [3, 1, 0], [4, 1, 0]], [[0, 1, 2], [1, 3, 2], [0, 2, 1], [1, 2, 3]],
+                           process=False)
+    v = np.vstack([box.vertices, tet.vertices, flat.vertices])
+    f = np.vstack([box.faces, tet.faces[:, ::-1] + 8, flat.faces + 16])
+    v2, f2 = _drop_flat_shells(v, f)
+    assert len(f2) == len(box.faces) + len(tet.faces) and len(v2) == 16

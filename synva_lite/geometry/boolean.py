@@ -48,8 +48,39 @@ def hull_sweep(rings) -> trimesh.Trimesh:
     mg = out.to_mesh()
     verts = np.asarray(mg.vert_properties, dtype=np.float64)[:, :3]
     tri = np.asarray(mg.tri_verts, dtype=np.int64)
+    verts, tri = _drop_flat_shells(verts, tri)
     verts, tri, _ = canonical_order(verts, tri, np.zeros(len(tri), np.int64))
     return as_mesh(verts, tri)
+
+
+def _drop_flat_shells(verts, tri, rel: float = 1e-9):
+    """Without the closed shells that enclose no volume (``|V| <= rel * max |V|``).
+
+    Pieces that share a ring exactly (consecutive hulls of a sweep) touch along coplanar faces, and
+    the union leaves a few flat shells of 4 to 24 faces there; they are no part of the solid, but
+    they would count as extra components and holes in the Euler characteristic. Genuine inner
+    voids (a pocket between pieces at a bifurcation) have volume and stay.
+    """
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    if len(tri) == 0:
+        return verts, tri
+    n = len(verts)
+    k, lab_v = connected_components(coo_matrix((np.ones(3 * len(tri)), (tri.reshape(-1), np.roll(tri, 1, 1).reshape(-1))),
+                                               shape=(n, n)), directed=False)
+    if k == 1:
+        return verts, tri
+    lab = lab_v[tri[:, 0]]
+    a, b, c = verts[tri[:, 0]], verts[tri[:, 1]], verts[tri[:, 2]]
+    vol = np.bincount(lab, weights=np.einsum("ij,ij->i", a, np.cross(b, c)) / 6.0, minlength=k)
+    keep = np.abs(vol) > rel * np.abs(vol).max()
+    tri = tri[keep[lab]]
+    used = np.zeros(n, bool)
+    used[tri.reshape(-1)] = True
+    new = -np.ones(n, np.int64)
+    new[used] = np.arange(int(used.sum()))
+    return verts[used], new[tri]
 
 
 def union_with_provenance(meshes) -> tuple[trimesh.Trimesh, np.ndarray]:

@@ -25,7 +25,12 @@ skeleton (:mod:`synva_lite.geometry.skeleton`) and then follows the paper's step
    B-spline. The node moves to the contour's area centroid and the cut is repeated
    (``refine_iterations``): that puts the centerline at sub-voxel accuracy. Where no sensible
    contour exists (junction nodes, where the plane cuts several branches) the ring is the circle of
-   the distance-transform radius; their number is recorded in ``meta["circle_rings"]``.
+   the distance-transform radius; their number is recorded in ``meta["circle_rings"]``. Near a
+   junction both the cut (through the merged lumen of two branches) and the distance transform (the
+   junction's inscribed ball) overstate a branch: a junction-zone ring more than
+   ``zone_ring_ratio`` off its branch's first reliable ring becomes a circle whose
+   distance-transform radius is clipped to within that factor of the branch's ring; a junction's
+   circle takes the radius of its widest branch's ring.
 6. **Open ends**: an end node near an opening is extended to the opening's centre, whose ring is
    the opening's boundary loop.
 7. **The tree**: :func:`synva_lite.trees.build.tree_from_graph` (nodes with more than two children
@@ -82,6 +87,11 @@ class ExtractParams:
         Re-centring passes (node to contour centroid, then re-cut).
     open_end_snap : float
         An end node within this many radii of an opening's centre is extended to it.
+    zone_ring_ratio : float
+        A junction-zone ring whose area-equivalent radius differs from its branch's first reliable
+        ring (outside the zone) by more than this factor is replaced by a circle (a cut through the
+        merged lumen of two branches); the circles there keep their distance-transform radius
+        within this factor of the branch's ring; a junction's circle takes its widest branch's.
     """
 
     voxels_per_radius: float = 4.0
@@ -97,6 +107,7 @@ class ExtractParams:
     outlier_mad: float = 3.0
     refine_iterations: int = 2
     open_end_snap: float = 2.5
+    zone_ring_ratio: float = 1.25
 
     def __post_init__(self):
         check_range("voxels_per_radius", self.voxels_per_radius, 1.0)
@@ -112,6 +123,7 @@ class ExtractParams:
         check_range("outlier_mad", self.outlier_mad, 0.0, lo_open=True)
         check_int("refine_iterations", self.refine_iterations, 0)
         check_range("open_end_snap", self.open_end_snap, 0.0)
+        check_range("zone_ring_ratio", self.zone_ring_ratio, 1.0)
 
 
 # ---- nodes along the branches ---------------------------------------------------------------------
@@ -412,9 +424,34 @@ def from_mesh(mesh, params: ExtractParams | None = None, *, name: str = "mesh") 
                 rings[i] = c
     for i, pts in ring_override.items():
         rings[i] = resample_closed(pts, params.ring_points)
+    # next to a junction the plane cuts the merged lumen of two branches, and the distance transform
+    # there measures the junction's inscribed ball: both overstate the branch. A junction-zone node is
+    # held to the radius of its branch's first reliable ring (outside the zone), a junction to its
+    # widest branch's
+    ref_r = {}
+    for a, b, ids, q, zone in chains:
+        for end, seq, zs in ((a, ids, zone), (b, ids[::-1], zone[::-1])):
+            rel = [k for k in range(1, len(seq) - 1) if not zs[k]]
+            if deg2[end] < 3 or not rel or rings[seq[rel[0]]] is None:
+                continue
+            r_rel = float(np.sqrt(area_centroid(rings[seq[rel[0]]], node_tangent(seq[rel[0]]))[1] / np.pi))
+            ref_r[end] = max(ref_r.get(end, 0.0), r_rel)
+            for k in range(1, rel[0]):
+                ref_r.setdefault(seq[k], r_rel)
+    for i, r_ref in ref_r.items():
+        if rings[i] is not None and kind[i] != "junction" and i not in ring_override:
+            r_eq = np.sqrt(area_centroid(rings[i], node_tangent(i))[1] / np.pi)
+            if not (1 / params.zone_ring_ratio <= r_eq / r_ref <= params.zone_ring_ratio):
+                rings[i] = None
+                report["zone_rings_replaced"] = report.get("zone_rings_replaced", 0) + 1
     for i in range(n):
         if keep[i] and rings[i] is None:
-            rings[i] = circle_ring(positions[i], node_tangent(i), radius[i], params.ring_points)
+            r_c = radius[i]
+            if i in ref_r and kind[i] == "junction":  # the inscribed ball overstates every branch
+                r_c = ref_r[i]
+            elif i in ref_r:  # the distance-transform radius, held within zone_ring_ratio of the branch's
+                r_c = float(np.clip(r_c, ref_r[i] / params.zone_ring_ratio, ref_r[i] * params.zone_ring_ratio))
+            rings[i] = circle_ring(positions[i], node_tangent(i), r_c, params.ring_points)
             circle += 1
     timings["sections"] = time.perf_counter() - t
 

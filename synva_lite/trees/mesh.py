@@ -8,9 +8,13 @@
    of another branch sits inside it (:func:`ring_pairs`). The paper fits a screened-Poisson surface
    per segment instead; a loft through the rings self-intersected where consecutive rings tilt,
    convex pieces cannot, and their union is closed by construction.
-3. **Boolean union** of the pieces (manifold3d, :func:`synva_lite.geometry.boolean.hull_sweep`);
-   where it leaves a small tunnel at a bifurcation, a convex filler per bifurcation is added
-   (:func:`junction_hulls`).
+3. **Boolean union** of the pieces (manifold3d, :func:`synva_lite.geometry.boolean.hull_sweep`)
+   with a convex filler per bifurcation (:func:`junction_hulls`, ``junction_fillers``): the edge
+   hulls alone leave the crotch between the branches under-filled (and sometimes a small tunnel),
+   and the fillers halved the round-trip Hausdorff distance there (``benchmarks/bench_trees.py``).
+   The union is then remeshed isotropically (``remesh_before_smoothing``): the hulls' long
+   facets make Laplacian smoothing drift by up to a radius, where the paper smooths the regular
+   meshes of its per-segment Poisson surfaces.
 4. **Local smoothing**: Laplacian then Taubin smoothing of the vertices within ``smooth_radii`` (3)
    local radii of each bifurcation, which rounds the union's creases.
 5. **Global pass**: screened Poisson reconstruction (pymeshlab) from the smoothed surface's points
@@ -55,6 +59,11 @@ class MeshParams:
         ``max(smallest node radius, a quarter of the largest)``.
     cut_offset : float
         Open ends are cut this many end radii before the end node (only with ``cut_ends``).
+    junction_fillers : bool
+        Add the convex filler of every bifurcation to the union (False: only where the edge hulls
+        leave a tunnel).
+    remesh_before_smoothing : bool
+        Remesh the union isotropically before the local smoothing.
     """
 
     ring_points: int = 64
@@ -64,6 +73,8 @@ class MeshParams:
     poisson_depth: int = 8
     edge_length: float = 0.3
     cut_offset: float = 0.0
+    junction_fillers: bool = True
+    remesh_before_smoothing: bool = True
 
     def __post_init__(self):
         check_int("ring_points", self.ring_points, 8)
@@ -173,17 +184,21 @@ def to_mesh(tree: VesselTree, params: MeshParams | None = None, *, cut_ends: boo
     pairs = ring_pairs(tree, params)
     timings["rings"] = time.perf_counter() - t
     t = time.perf_counter()
-    mesh = hull_sweep(pairs)
-    rep["junction_fillers"] = False
-    if euler_characteristic(mesh) != 2:
+    fill = params.junction_fillers and bool((tree.child_count == 2).any())
+    mesh = hull_sweep(pairs + (junction_hulls(tree, params) if fill else []))
+    rep["junction_fillers"] = fill
+    if euler_characteristic(mesh) != 2 and not fill:
         # overlapping pieces around a bifurcation can leave a small tunnel (three convex pieces that
-        # meet pairwise but not all together): fill each bifurcation with the hull of its own ring
-        # and its neighbours' rings
+        # meet pairwise but not all together): the fillers close it
         mesh = hull_sweep(pairs + junction_hulls(tree, params))
         rep["junction_fillers"] = True
     timings["union"] = time.perf_counter() - t
     radii = tree.radii
     r_ref = float(max(np.min(radii), 0.25 * np.max(radii)))
+    if params.remesh_before_smoothing:
+        t = time.perf_counter()
+        mesh = isotropic_remesh(mesh, params.edge_length * r_ref, RemeshParams())
+        timings["union_remesh"] = time.perf_counter() - t
     t = time.perf_counter()
     bif = np.flatnonzero(tree.child_count == 2)
     if len(bif) and (params.laplacian_iterations or params.taubin_iterations):

@@ -1,6 +1,9 @@
 """Cross-sections of a vessel surface by planes orthogonal to its centerline (the rings of the
 spline tree, paper "Data Pre-processing": cut, keep the component closest to the centerline point,
-order in the plane's own basis, remove radial outliers).
+order in the plane's own basis, remove radial outliers). The contour is ordered along its own
+segments (:func:`walk_loop`), oriented and started by angle in the plane's basis: sorting the
+points by angle alone scrambles a contour that is not star-shaped about its centroid, as the cuts
+next to a bifurcation are.
 """
 
 from __future__ import annotations
@@ -108,15 +111,27 @@ def cross_section(mesh, kd, center, tangent, r_guess, params):
                                   directed=False)
     pts_of = [ends.reshape(-1, 2, 3)[lab[inv[:, 0]] == c].reshape(-1, 3) for c in range(k)]
     dist = [np.linalg.norm(p.mean(axis=0) - center) for p in pts_of]
-    p = pts_of[int(np.argmin(dist))]
-    p = p[np.unique(np.round(p / (1e-7 * r_guess)).astype(np.int64), axis=0, return_index=True)[1]]
+    best = int(np.argmin(dist))
+    xyz = np.zeros((m, 3))
+    xyz[inv.reshape(-1)] = ends
+    loop = walk_loop(inv[lab[inv[:, 0]] == best])
+    e1, e2 = plane_basis_along(tangent)
+    if loop is not None:  # the contour in its own order, counter-clockwise in (e1, e2)
+        p = xyz[loop]
+        rel = p - p.mean(axis=0)
+        x, y = rel @ e1, rel @ e2
+        if (x * np.roll(y, -1) - np.roll(x, -1) * y).sum() < 0:
+            p = p[::-1]
+            rel = rel[::-1]
+        p = np.roll(p, -int(np.argmin(np.arctan2(rel @ e2, rel @ e1))), axis=0)
+    else:  # not one simple loop (a cut through a vertex, an open piece): order by angle
+        p = pts_of[best]
+        p = p[np.unique(np.round(p / (1e-7 * r_guess)).astype(np.int64), axis=0, return_index=True)[1]]
+        rel = p - p.mean(axis=0)
+        p = p[np.argsort(np.arctan2(rel @ e2, rel @ e1), kind="stable")]
     if len(p) < 6:
         return None
-    e1, e2 = plane_basis_along(tangent)
     c = p.mean(axis=0)
-    rel = p - c
-    ang = np.arctan2(rel @ e2, rel @ e1)
-    p = p[np.argsort(ang, kind="stable")]
     rad = np.linalg.norm(p - c, axis=1)
     med = np.median(rad)
     mad = 1.4826 * np.median(np.abs(rad - med)) + 1e-3 * med
@@ -124,6 +139,49 @@ def cross_section(mesh, kd, center, tangent, r_guess, params):
     if len(p) < 6:
         return None
     return resample_closed(p, params.ring_points)
+
+
+def walk_loop(segments) -> np.ndarray | None:
+    """The vertex order of a closed polygon given as unordered segments, or None unless the
+    segments form exactly one simple loop (every vertex on two segments).
+
+    Hand-written rather than a graph library call: the walk is also the check that the cut is
+    one simple loop, and it runs for every node of every tree.
+
+    Parameters
+    ----------
+    segments : (k, 2) int
+        Vertex ids of each segment (degenerate and repeated segments are ignored).
+
+    Returns
+    -------
+    (m,) int or None
+        The ids in loop order, starting at the smallest id.
+    """
+    s = np.asarray(segments, np.int64).reshape(-1, 2)
+    s = s[s[:, 0] != s[:, 1]]
+    if len(s) < 3:
+        return None
+    s = np.unique(np.sort(s, axis=1), axis=0)
+    ids, deg = np.unique(s, return_counts=True)
+    if np.any(deg != 2) or len(ids) != len(s):
+        return None
+    nbr: dict = {}
+    for a, b in s.tolist():
+        nbr.setdefault(a, []).append(b)
+        nbr.setdefault(b, []).append(a)
+    start = int(ids[0])
+    order, prev, cur = [start], -1, start
+    while True:
+        a, b = nbr[cur]
+        nxt = b if a == prev else a
+        if nxt == start:
+            break
+        order.append(nxt)
+        prev, cur = cur, nxt
+        if len(order) > len(ids):
+            return None
+    return np.asarray(order) if len(order) == len(ids) else None
 
 
 def resample_closed(p, n):
@@ -173,4 +231,4 @@ def area_centroid(p, tangent):
 
 
 
-__all__ = ["FaceIndex", "cross_section", "area_centroid", "resample_closed", "plane_basis_along"]
+__all__ = ["FaceIndex", "cross_section", "area_centroid", "resample_closed", "plane_basis_along", "walk_loop"]
