@@ -11,12 +11,13 @@ export OMP_NUM_THREADS ?= 1
 
 venv: $(STAMP)
 
-$(STAMP): pyproject.toml
+$(STAMP): pyproject.toml constraints.txt
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install -q --upgrade pip
 	# torch first: the CPU build on disk; a bare `torch` would pull several GB of CUDA wheels
 	$(PY) -m pip install -q torch==2.13.0
-	$(PY) -m pip install -q -e ".[all]"
+	# the tested versions (constraints.txt): a new release of a geometry library changes results
+	$(PY) -m pip install -q -c constraints.txt -e ".[all]"
 	touch $(STAMP)
 
 demo: $(STAMP)

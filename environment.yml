@@ -18,7 +18,7 @@ dependencies:
       - rtree>=1.0
       - pymeshlab>=2023.12
       - scikit-image>=0.21
-      - manifold3d>=2.4
+      - manifold3d>=2.4,<4
       - opensimplex>=0.4.5
       - numba>=0.58
       - pyvista>=0.43
