@@ -84,7 +84,8 @@ st = E.stitch(ov, of, loop, dv, np.asarray(dome.faces)[:, ::-1])
 # (the share of vertices where the KD-tree and the Hungarian assignment agree moves with the CPU: 0.94 or 1.0)
 print("match: reversed", st["match"]["reversed"], "| KD-tree and Hungarian agree on at least 90 % of the vertices:",
       st["match"]["hungarian_agreement"] >= 0.9)
-print(f"snap distance: max {st['snap']['max']:.3f}, mean {st['snap']['mean']:.3f}; smoothing hops {st['snap']['smooth_hops']}")
+# (one decimal: the snap distances follow that matching: 0.542 / 0.326 with AVX-512, 0.539 / 0.317 without)
+print(f"snap distance: max {st['snap']['max']:.1f}, mean {st['snap']['mean']:.1f}; smoothing hops {st['snap']['smooth_hops']}")
 print("openings after stitching:", len(boundary_loops(st["faces"])),
       "| self-intersecting faces:", E.self_intersections(st["vertices"], st["faces"]))""")
 md("""## A P1 aneurysm on this vessel
