@@ -61,26 +61,18 @@ def _drop_flat_shells(verts, tri, rel: float = 1e-9):
     they would count as extra components and holes in the Euler characteristic. Genuine inner
     voids (a pocket between pieces at a bifurcation) have volume and stay.
     """
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
+    from .topology import extract_submesh, region_components, vertex_adjacency
 
     if len(tri) == 0:
         return verts, tri
-    n = len(verts)
-    k, lab_v = connected_components(coo_matrix((np.ones(3 * len(tri)), (tri.reshape(-1), np.roll(tri, 1, 1).reshape(-1))),
-                                               shape=(n, n)), directed=False)
+    k, lab_v = region_components(vertex_adjacency(tri, len(verts)), np.ones(len(verts), bool))
     if k == 1:
         return verts, tri
     lab = lab_v[tri[:, 0]]
     a, b, c = verts[tri[:, 0]], verts[tri[:, 1]], verts[tri[:, 2]]
     vol = np.bincount(lab, weights=np.einsum("ij,ij->i", a, np.cross(b, c)) / 6.0, minlength=k)
     keep = np.abs(vol) > rel * np.abs(vol).max()
-    tri = tri[keep[lab]]
-    used = np.zeros(n, bool)
-    used[tri.reshape(-1)] = True
-    new = -np.ones(n, np.int64)
-    new[used] = np.arange(int(used.sum()))
-    return verts[used], new[tri]
+    return extract_submesh(verts, tri, keep[lab])[:2]
 
 
 def union_with_provenance(meshes) -> tuple[trimesh.Trimesh, np.ndarray]:

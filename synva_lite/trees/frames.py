@@ -26,6 +26,8 @@ back to world axes in the frames of its generated positions (:func:`from_frame`)
 
 from __future__ import annotations
 
+from dataclasses import replace
+
 import numpy as np
 
 from .tree import VesselTree
@@ -112,8 +114,7 @@ def to_frame(tree: VesselTree) -> VesselTree:
     """
     F = node_frames(tree)
     ctrl = np.einsum("nab,nkb->nka", F, tree.control)
-    return VesselTree(parent=tree.parent, position=tree.position, control=ctrl, knots=tree.knots,
-                      meta={**tree.meta, "ring_frame": "centerline"})
+    return replace(tree, control=ctrl, meta={**tree.meta, "ring_frame": "centerline"})
 
 
 def from_frame(tree: VesselTree) -> VesselTree:
@@ -131,7 +132,7 @@ def from_frame(tree: VesselTree) -> VesselTree:
     F = node_frames(tree)
     ctrl = np.einsum("nba,nkb->nka", F, tree.control)
     meta = {k: v for k, v in tree.meta.items() if k != "ring_frame"}
-    return VesselTree(parent=tree.parent, position=tree.position, control=ctrl, knots=tree.knots, meta=meta)
+    return replace(tree, control=ctrl, meta=meta)
 
 
 __all__ = ["node_frames", "to_frame", "from_frame"]
