@@ -2,6 +2,9 @@
 key-value cache), TreeFlowNet sampling of 100 geometries with 100 Euler steps, training steps.
 
     python benchmarks/bench_v1.py
+    python benchmarks/bench_v1.py --draws 40   # also: the contact check against meshing, on
+                                               # trees drawn from models/v1_real.pt
+
 
 The models are freshly initialised at the sizes the table uses (topology GPT 4 x 128; TreeFlowNet
 width 48, 4 blocks): speed does not depend on the weights, only the tree sizes do, so the sampled
@@ -98,5 +101,49 @@ def main():
     print(f"  training step (4 trees x 4 rotated copies, {sum(len(x) for x in batch)} nodes, OT pairing): {dt:.3f} s")
 
 
+def contacts_against_meshing(draws: int, checkpoint: Path):
+    """How well :func:`branch_contacts` predicts a failed meshing, and the time it saves."""
+    from synva_lite import SynVAError
+    from synva_lite.trees import branch_contacts, to_mesh
+    from synva_lite.v1 import V1Generator
+
+    gen = V1Generator.load(checkpoint)
+    trees = gen.sample(draws, rng=0)
+    table = {}
+    t_check = t_mesh = t_mesh_bad = 0.0
+    for tr in trees:
+        t = time.perf_counter()
+        touch = len(branch_contacts(tr)) > 0
+        t_check += time.perf_counter() - t
+        t = time.perf_counter()
+        try:
+            to_mesh(tr)
+            ok = True
+        except (SynVAError, ValueError):
+            ok = False
+        dt = time.perf_counter() - t
+        t_mesh += dt
+        t_mesh_bad += dt if touch else 0.0
+        table[(touch, ok)] = table.get((touch, ok), 0) + 1
+    meshed = sum(v for (c, ok), v in table.items() if ok)
+    print(f"{checkpoint.name}: {draws} drawn trees, median {int(np.median([len(t) for t in trees]))} nodes")
+    for c in (False, True):
+        print(f"  {'contacts' if c else 'no contacts'}: meshed {table.get((c, True), 0)}, "
+              f"failed {table.get((c, False), 0)}")
+    kept = sum(v for (c, _), v in table.items() if not c)
+    print(f"  contact check: {t_check / draws * 1e3:.1f} ms per tree; meshing {t_mesh / draws:.2f} s per tree")
+    print(f"  time per meshed vessel: {t_mesh / max(meshed, 1):.2f} s meshing every draw (naive), "
+          f"{(t_check + t_mesh - t_mesh_bad) / max(table.get((False, True), 0), 1):.2f} s skipping the "
+          f"{draws - kept} trees with contacts")
+
+
 if __name__ == "__main__":
+    import argparse
+
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--draws", type=int, default=0, help="trees drawn for the contact check (0: skip it)")
+    ap.add_argument("--checkpoint", type=Path, default=Path(__file__).resolve().parents[1] / "models" / "v1_real.pt")
+    a = ap.parse_args()
     main()
+    if a.draws:
+        contacts_against_meshing(a.draws, a.checkpoint)

@@ -10,7 +10,11 @@ Align, rings learned in centerline frames), Align with the paper's world-axis ri
 (topologies sampled from the GPT, Align geometry), and two baselines the paper
 does not have: P1 single-bifurcation trees (a model-free generator) and the training set itself
 (the memorisation bound: what 1-NNA can reach). Columns: MMD, COV and 1-NNA on the 13 tree
-features, cos_radius, KL_degree and Spec. Mean and spread over the seeds.
+features, cos_radius, KL_degree and Spec, and two the paper does not have: ring_cos and contacts.
+Mean and spread over the seeds. Training trees whose vessel meets itself (``branch_contacts``:
+kissing vessels in the scan, which a tree cannot hold and ``to_mesh`` cannot mesh) are left out of
+training; one row keeps them. The extracted IntrA trees are cached under out/, in a folder keyed
+by a digest of the extraction code, so that a change of the code re-extracts them.
 
 Writes figures/tables/v1.md and v1.csv, and models/v1_real.pt (the seed-0 models trained on the real
 trees, for notebook 14) with its command and SHA-256 in models/README.md.
@@ -98,6 +102,19 @@ def procedural_trees(n: int):
     return train, test
 
 
+def extraction_digest() -> str:
+    """12 hex digits of SHA-256 over the code ``from_mesh`` runs (synva_lite/trees, synva_lite/geometry)."""
+    import hashlib
+
+    import synva_lite
+
+    root = Path(synva_lite.__file__).resolve().parent
+    h = hashlib.sha256()
+    for f in sorted([*(root / "trees").glob("*.py"), *(root / "geometry").glob("*.py")]):
+        h.update(f.relative_to(root).as_posix().encode() + b"\0" + f.read_bytes())
+    return h.hexdigest()[:12]
+
+
 def real_trees(cache: Path):
     from synva_lite import SynVAError
     from synva_lite.trees import from_mesh, load_tree
@@ -119,7 +136,7 @@ def real_trees(cache: Path):
 
 def evaluate(gen, ref) -> dict:
     from synva_lite import metrics
-    from synva_lite.trees import ring_alignment, tree_features
+    from synva_lite.trees import branch_contacts, ring_alignment, tree_features
 
     Fg = np.array([tree_features(t) for t in gen])
     Fr = np.array([tree_features(t) for t in ref])
@@ -131,7 +148,8 @@ def evaluate(gen, ref) -> dict:
                                                    np.concatenate([t.radii for t in ref])),
             "KL_degree": metrics.kl_degree(deg(gen), deg(ref)),
             "Spec": metrics.spectrum_distance([(len(t), t.edges) for t in gen], [(len(t), t.edges) for t in ref]),
-            "ring_cos": float(np.median(np.concatenate([ring_alignment(t) for t in gen])))}
+            "ring_cos": float(np.median(np.concatenate([ring_alignment(t) for t in gen]))),
+            "contacts": float(np.mean([len(branch_contacts(t)) > 0 for t in gen]))}
 
 
 def run_source(name, train, test, seeds, topo_epochs, flow_epochs, log):
@@ -140,20 +158,29 @@ def run_source(name, train, test, seeds, topo_epochs, flow_epochs, log):
     from synva_lite.v1 import FlowParams, TopologyParams, V1Generator, sample_geometry, train_flow, train_topology
     from synva_lite.v1.topology import sample_topologies
 
+    from synva_lite.trees import branch_contacts
+
     rows: dict = {}
     gt = [t.parent for t in test]
     saved = None
+    # trees whose vessel meets itself (kissing vessels in the scan) cannot be meshed as one genus-0
+    # surface; a generator that learns from them draws such trees too, so they are left out of the
+    # training set (the held-out set keeps them); one extra row trains Align with them kept
+    looping = [len(branch_contacts(t)) > 0 for t in train]
+    full, train = train, [t for t, bad in zip(train, looping) if not bad]
+    log(f"{name}: {sum(looping)} of {len(full)} training trees have branch contacts and are left out")
+    variants = VARIANTS + ((("Align, looping training trees kept", "align", "centerline", True),) if any(looping) else ())
     for seed in seeds:
         t0 = time.perf_counter()
         tp = TopologyParams(epochs=topo_epochs, seed=seed)
         topo, th = train_topology([t.parent for t in train], tp, progress=False)
         log(f"[{name} seed {seed}] topology: {topo_epochs} epochs, loss {th['loss'][0]:.2f} -> {th['loss'][-1]:.2f} "
             f"({time.perf_counter() - t0:.0f} s)")
-        for row, variant, frame in VARIANTS:
+        for row, variant, frame, *keep in variants:
             t0 = time.perf_counter()
             fp = FlowParams(width=48, layers=4, epochs=flow_epochs, variant=variant, seed=seed, lr=1e-3,
                             warmup_steps=50, batch_trees=4, group_size=4, ring_frame=frame)
-            flow, stats, fh = train_flow(train, fp, progress=False)
+            flow, stats, fh = train_flow(full if keep else train, fp, progress=False)
             gen = sample_geometry(flow, stats, gt, fp, seed=seed)
             rows.setdefault(row, []).append(evaluate(gen, test))
             log(f"[{name} seed {seed}] {row}: FM loss {fh['fm'][0]:.2f} -> {fh['fm'][-1]:.2f} "
@@ -191,7 +218,7 @@ def load_rows(out: Path) -> tuple:
 
 
 def write(all_rows, out: Path, header: str):
-    cols = ["MMD", "COV", "1-NNA", "cos_radius", "KL_degree", "Spec", "ring_cos"]
+    cols = ["MMD", "COV", "1-NNA", "cos_radius", "KL_degree", "Spec", "ring_cos", "contacts"]
     md = [header, "", "| source | row | seeds | " + " | ".join(cols) + " |", "|" + "---|" * (len(cols) + 3)]
     csv = ["source,row,seeds," + ",".join(f"{c}_mean,{c}_std" for c in cols)]
     for src, rows in all_rows.items():
@@ -231,7 +258,7 @@ def main():
         if name == "procedural":
             train, test = procedural_trees(a.n_procedural)
         else:
-            train, test = real_trees(HERE.parent / "out" / "v1_real_trees")
+            train, test = real_trees(HERE.parent / "out" / f"v1_real_trees_{extraction_digest()}")
         log(f"{name} trees: {len(train)} train, {len(test)} test, median {int(np.median([len(t) for t in train]))} "
             f"nodes ({time.perf_counter() - t_src:.0f} s)")
         rows, sv = run_source(name, train, test, seeds, a.topo_epochs, a.flow_epochs, log)
@@ -247,7 +274,9 @@ def main():
               "(the training-set row shows how low it gets with these set sizes). Every generated set has as "
               "many trees as its held-out set. `ring_cos` (not in the paper) is the median |cos| between a "
               "ring's plane normal and the edge into its node (1: rings sit squarely across the vessel, 0.5: "
-              "random tilt); the 13 features do not see it.\n\n" + "\n".join(
+              "random tilt); the 13 features do not see it. `contacts` (not in the paper) is the fraction of "
+              "trees whose vessel meets itself away from a junction (`synva_lite.trees.branch_contacts`: branches "
+              "that cross or loop back); such a tree does not mesh as one genus-0 surface.\n\n" + "\n".join(
                   f"- `{m['command']}`: {m['minutes']:.1f} min on 2 cores (one process per source)\n"
                   + "\n".join(f"    - {x}" for x in m["log"]) for m in metas))
     p = write(all_rows, tables, header)

@@ -149,6 +149,31 @@ def test_real_intra_segments_convert(realdata):
     assert ok == len(files)
 
 
+def test_a_real_segment_that_loops_gives_branch_contacts_and_no_genus_0_surface(realdata):
+    """IntrA AN34-17 is a segment whose vessels meet (its surface has genus 1: two vessels that
+    touch in the scan); its tree cannot hold the loop, but the tubes of the two branches overlap
+    where they met, branch_contacts finds that place, and the reconstruction has the handle. A
+    genus-0 segment (AN1-0) has no contact and meshes."""
+    from synva_lite import SynVAGenerationError
+    from synva_lite.trees import branch_contacts
+
+    def genus(path):
+        m = trimesh.load(path, process=False)
+        chi = len(m.vertices) - len(m.edges_unique) + len(m.faces)
+        return (2 * len(m.split(only_watertight=False)) - chi - len(boundary_loops(m.faces, pinched=True))) // 2
+
+    base = realdata / "intra" / "generated" / "vessel" / "obj"
+    loop, plain = base / "ArteryObjAN34-17.obj", base / "ArteryObjAN1-0.obj"
+    assert genus(loop) == 1 and genus(plain) == 0
+    t = from_mesh(loop)
+    c = branch_contacts(t)
+    assert len(c) > 10
+    with pytest.raises(SynVAGenerationError, match="genus"):
+        to_mesh(t)
+    t = from_mesh(plain)
+    assert len(branch_contacts(t)) == 0 and to_mesh(t).is_watertight
+
+
 def test_cli_extract_writes_an_index_with_reasons(tmp_path):
     import pandas as pd
 

@@ -211,3 +211,85 @@ def test_ring_coordinates_in_centerline_frames_turn_with_the_vessel():
             np.testing.assert_allclose(to_frame(turned).control, local.control, atol=1e-9)
         r = tree.radii[:, None]
         assert np.median(np.abs(local.control[:, :N_FREE, 2]) / r) < 0.1
+
+
+def _tube_tree(polylines, radius=1.0):
+    """A tree of tubes of one radius; every polyline starts at the shared first node."""
+    pos, edges, tan = [np.asarray(polylines[0][0], float)], [], [np.array([1.0, 0, 0])]
+    for pl in polylines:
+        prev = 0
+        for q in np.asarray(pl, float)[1:]:
+            pos.append(q)
+            tan.append(q - pos[prev])
+            edges.append((prev, len(pos) - 1))
+            prev = len(pos) - 1
+    rings = [circle_ring(p, d, radius, 16) for p, d in zip(pos, tan)]
+    return tree_from_graph(np.array(pos), edges, rings)
+
+
+def _line(a, b, step=0.5):
+    a, b = np.asarray(a, float), np.asarray(b, float)
+    k = max(int(np.ceil(np.linalg.norm(b - a) / step)), 1)
+    return a + np.linspace(0, 1, k + 1)[:, None] * (b - a)
+
+
+def test_branch_contacts_find_loops_and_crossings_but_not_fused_daughters():
+    from synva_lite.trees import branch_contacts
+    from synva_lite.trees.features import segment_pair_distance
+
+    straight = _tube_tree([_line([0, 0, 0], [20, 0, 0])])
+    assert branch_contacts(straight).shape == (0, 2)
+    # a helix of radius 5 over 400 degrees, rising 0.8 per turn: its last 40 degrees run over its
+    # first 40, 0.8 apart, less than two tube radii
+    a = np.radians(np.linspace(0, 400, 140))
+    helix = _tube_tree([np.column_stack([5 * np.sin(a), 5 * (1 - np.cos(a)), 0.8 * a / (2 * np.pi)])])
+    c = branch_contacts(helix)
+    assert len(c) > 0
+    ang = helix.position[:, 2] / 0.8 * 360  # the helix angle of each node
+    lo, hi = np.minimum(ang[c[:, 0]], ang[c[:, 1]]), np.maximum(ang[c[:, 0]], ang[c[:, 1]])
+    assert np.all((lo < 50) & (hi > 350))  # one side at the start, the other at the end, over it
+    # a planar 355-degree ring: its two ends are 0.44 apart, so the capsules of the end edges
+    # overlap, but each end is cut flat and the end discs face each other with a gap of 0.38-0.55
+    a = np.radians(np.linspace(0, 355, 120))
+    ring = _tube_tree([np.column_stack([5 * np.sin(a), 5 * (1 - np.cos(a)), 0 * a])])
+    ends = np.flatnonzero(ring.child_count == 0)
+    assert np.linalg.norm(ring.position[ends[0]] - ring.position[ends[1]]) < 0.5
+    assert branch_contacts(ring).shape == (0, 2)
+    # daughters 20 degrees apart stay fused (their tubes touch) for 5.8 units past the junction,
+    # beyond the near zone of 2 x 2 radii; the contact slides back to the junction: no handle
+    d = np.radians(10)
+    up, down = 20 * np.array([np.cos(d), np.sin(d), 0]), 20 * np.array([np.cos(d), -np.sin(d), 0])
+    fused = _tube_tree([_line([0, 0, 0], [-10, 0, 0]), _line([0, 0, 0], up), _line([0, 0, 0], down)])
+    s = 4.0
+    assert segment_pair_distance([up * s / 20], [up * (s + 0.5) / 20], [down * s / 20], [down * (s + 0.5) / 20])[0] < 2
+    assert branch_contacts(fused).shape == (0, 2)
+    # daughters at right angles, the second turning back across the first: one crossing
+    h = 6 / np.sqrt(2)
+    cross = _tube_tree([_line([0, 0, 0], [-10, 0, 0]), _line([0, 0, 0], [14, 14, 0]),
+                        np.vstack([_line([0, 0, 0], [h, -h, 0]), _line([h, -h, 0], [h, 10, 0])[1:]])])
+    c = branch_contacts(cross)
+    assert len(c) > 0
+    hit = cross.position[np.unique(c)]
+    # all at the crossing: tubes of radius 1 meeting at 45 degrees touch up to 2 / sin 45 = 2.83 from
+    # it, and an edge's far node lies up to one step (0.5) beyond
+    assert np.all(np.linalg.norm(hit[:, :2] - [h, h], axis=1) < 3.4)
+    with pytest.raises(SynVAInputError, match="reach"):
+        branch_contacts(straight, reach=-1.0)
+
+
+def test_segment_pair_distance_matches_dense_sampling():
+    from synva_lite.trees.features import segment_pair_distance
+
+    rng = np.random.default_rng(3)
+    a0, a1, b0, b1 = (rng.normal(size=(400, 3)) for _ in range(4))
+    b1[:40] = b0[:40]  # a point and a segment
+    a1[40:80] = a0[40:80]
+    a1[80:100], b1[80:100] = a0[80:100], b0[80:100]  # two points
+    b1[100:140] = b0[100:140] + 0.7 * (a1[100:140] - a0[100:140])  # parallel segments
+    d = segment_pair_distance(a0, a1, b0, b1)
+    s = np.linspace(0, 1, 801)[:, None]
+    ref = np.array([np.linalg.norm((a0[k] + s * (a1[k] - a0[k]))[:, None] - (b0[k] + s * (b1[k] - b0[k]))[None],
+                                   axis=2).min() for k in range(400)])
+    # sampling overestimates by at most half a step of the longer segment; never below the exact value
+    assert np.all(ref >= d - 1e-12) and np.all(ref - d < 0.01)
+    np.testing.assert_allclose(d[80:100], np.linalg.norm(a0[80:100] - b0[80:100], axis=1), rtol=1e-12)

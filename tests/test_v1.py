@@ -227,14 +227,15 @@ def test_a_labeled_sample_on_a_v1_vessel(small_v1):
     assert set(np.unique(s.labels)) == {0, 1, 2}
 
 
-def _arc_tree(n=40, bend=1.2, radius=1.0):
-    """An unbranched, bent tube (a circular arc, 40 units long) as a spline tree."""
+def _arc_tree(n=40, bend=1.2, radius=1.0, rise=0.0):
+    """An unbranched, bent tube (a circular arc, 40 units long; with ``rise`` per turn along y, a
+    helix) as a spline tree."""
     from synva_lite.trees.build import circle_ring, tree_from_graph
 
     a = np.linspace(0.0, bend, n)
     R = 40.0 / bend
-    pos = np.column_stack([R * np.sin(a), np.zeros(n), R * (1 - np.cos(a))])
-    tan = np.column_stack([np.cos(a), np.zeros(n), np.sin(a)])
+    pos = np.column_stack([R * np.sin(a), rise * a / (2 * np.pi), R * (1 - np.cos(a))])
+    tan = np.column_stack([R * np.cos(a), np.full(n, rise / (2 * np.pi)), R * np.sin(a)])
     rings = [circle_ring(p, d, radius, 16, reference=(0.0, 1.0, 0.0)) for p, d in zip(pos, tan)]
     return tree_from_graph(pos, [(i, i + 1) for i in range(n - 1)], rings)
 
@@ -287,6 +288,33 @@ def test_a_round_of_unmeshable_draws_is_one_retry_of_labeled_sample(small_v1, mo
     monkeypatch.setattr(gen, "vessels", vessels)
     s = gen.labeled_sample(rng=0)
     assert s.validate()["ok"] and len(calls) == 2
+
+
+def test_vessels_redraw_trees_whose_branches_meet_without_meshing_them(small_v1, monkeypatch):
+    """A vessel that winds over itself (a helix over 400 degrees, 0.8 apart where it overlaps,
+    radius 1) touches itself: the contact check skips it before the meshing; meshed anyway, it
+    fails as a genus-1 surface."""
+    import synva_lite.trees.mesh as tm
+    from synva_lite.errors import SynVAGenerationError
+    from synva_lite.trees import branch_contacts
+
+    *_, gen = small_v1
+    loop, arc = _arc_tree(n=140, bend=np.radians(400), rise=0.8), _arc_tree()
+    assert len(branch_contacts(loop)) and not len(branch_contacts(arc))
+    draws = iter([[loop, arc]])
+    monkeypatch.setattr(gen, "sample", lambda n, rng=0: next(draws))
+    meshed = []
+    real = tm.to_mesh
+    monkeypatch.setattr(tm, "to_mesh", lambda t, *a, **k: meshed.append(t) or real(t, *a, **k))
+    rep: dict = {}
+    with pytest.raises(SynVAGenerationError, match="only 1 of 2"):
+        gen.vessels(2, rng=0, max_tries=1, report=rep)
+    assert rep == {"drawn": 2, "contacts": 1, "mesh_failed": 0} and meshed == [arc]
+    draws = iter([[loop, arc]])
+    rep = {}
+    with pytest.raises(SynVAGenerationError, match="only 1 of 2"):
+        gen.vessels(2, rng=0, max_tries=1, skip_contacts=False, report=rep)
+    assert rep == {"drawn": 2, "contacts": 0, "mesh_failed": 1}
 
 
 def test_chain_limits_for_the_grammar():

@@ -146,4 +146,209 @@ def ring_alignment(tree: VesselTree) -> np.ndarray:
     return np.asarray(out, dtype=float)
 
 
-__all__ = ["tree_features", "FEATURE_NAMES", "ring_alignment"]
+def segment_pair_distance(a0, a1, b0, b1, *, params: bool = False):
+    """Shortest distances between segments ``a0[k] a1[k]`` and ``b0[k] b1[k]`` (row by row).
+
+    The closed form of Ericson, *Real-Time Collision Detection*, section 5.1.9 (closest points of two
+    segments, with the degenerate point-segment cases), vectorised: a library call per pair (for
+    example a collision library) would cost a Python round trip for each of the up to 10^5 pairs of
+    a tree. Tested against dense sampling of both segments.
+
+    Parameters
+    ----------
+    a0, a1, b0, b1 : (k, 3) float
+    params : bool
+        Also return the closest points' parameters ``s`` on ``a`` and ``t`` on ``b`` (in [0, 1]).
+
+    Returns
+    -------
+    (k,) float, or ((k,) float, (k,) float, (k,) float) with ``params``
+    """
+    a0, a1, b0, b1 = (np.asarray(x, float) for x in (a0, a1, b0, b1))
+    d1, d2, r = a1 - a0, b1 - b0, a0 - b0
+    a = np.einsum("ij,ij->i", d1, d1)
+    e = np.einsum("ij,ij->i", d2, d2)
+    f = np.einsum("ij,ij->i", d2, r)
+    c = np.einsum("ij,ij->i", d1, r)
+    b = np.einsum("ij,ij->i", d1, d2)
+    tiny = 1e-300
+    denom = a * e - b * b
+    # s on the first segment: from the infinite lines when they are not parallel, else 0
+    s = np.where(denom > 1e-12 * np.maximum(a * e, tiny), (b * f - c * e) / np.maximum(denom, tiny), 0.0)
+    s = np.where(a > tiny, np.clip(s, 0.0, 1.0), 0.0)
+    t = np.where(e > tiny, (b * s + f) / np.maximum(e, tiny), 0.0)
+    # t outside [0, 1]: clamp it and recompute s for the clamped t
+    lo, hi = t < 0.0, t > 1.0
+    t = np.clip(t, 0.0, 1.0)
+    # a point for a second segment (t = 0) is the same case as t clamped below
+    lo |= e <= tiny
+    s = np.where(lo & (a > tiny), np.clip(-c / np.maximum(a, tiny), 0.0, 1.0), s)
+    s = np.where(hi & (a > tiny), np.clip((b - c) / np.maximum(a, tiny), 0.0, 1.0), s)
+    diff = (a0 + s[:, None] * d1) - (b0 + t[:, None] * d2)
+    dist = np.sqrt(np.einsum("ij,ij->i", diff, diff))
+    return (dist, s, t) if params else dist
+
+
+def branch_contacts(tree: VesselTree, *, reach: float = 2.0, depth: float = 0.9) -> np.ndarray:
+    """Pairs of edges where the vessel meets itself: branches that cross, or a chain that loops back.
+
+    Edge ``i`` runs from ``parent[i]`` to node ``i``; its tube has the larger radius of its two
+    rings. Two edges *touch* when their tubes overlap: the centerline segments come closer than the
+    sum of the radii, and, next to an open end, where the vessel is cut flat rather than rounded,
+    the overlap lies on the vessel's side of the end plane. They are *near* when the path between
+    them along the tree is shorter than ``reach`` times that sum (neighbouring edges and the
+    daughters next to a junction always overlap).
+
+    A touching pair that is not near closes a loop: the tree path between the two edges plus the
+    contact. The loop is harmless when the contact can be slid back along the path to near edges
+    through touching pairs only (two daughters that leave a junction at a narrow angle and stay
+    fused for a while, a real vessel's common case); otherwise the union of the tubes has a handle
+    (genus > 0), which :func:`synva_lite.trees.to_mesh` rejects. The slide is a connected-component
+    search in the square of (edge, edge) positions along the path, 8-connected
+    (:func:`scipy.ndimage.label`). A generator can redraw such a tree before the costly meshing.
+    Not one of the 13 features, which cannot see it.
+
+    Parameters
+    ----------
+    tree : VesselTree
+    reach : float
+        Tree-path length, in sums of radii, within which touching edges are neighbours.
+    depth : float
+        A contact counts when the segments come closer than ``depth`` times the sum of the radii
+        (the slide may pass through any touching pair). Lighter touches went either way in the
+        meshing: of 40 V1 draws and the 151 IntrA trees, 7 of the 10 trees whose contacts all lay
+        between 0.9 and 1.0 meshed as genus 0, and 3 of the 21 with deeper ones.
+
+    Returns
+    -------
+    (k, 2) int
+        Node indices ``(i, j)``, ``i < j``, of the edges whose contact closes a handle.
+    """
+    from scipy import ndimage
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import shortest_path
+
+    from ..errors import check_range
+
+    check_range("reach", reach, 0.0)
+    check_range("depth", depth, 0.0, 1.0, lo_open=True)
+    n = len(tree)
+    if n < 3:
+        return np.zeros((0, 2), np.int64)
+    p = tree.position
+    r = tree.radii
+    parent = np.asarray(tree.parent)
+    child = np.arange(1, n)
+    par = parent[1:]
+    m = n - 1  # edge e joins par[e] and child[e] = e + 1
+    length = np.linalg.norm(p[child] - p[par], axis=1)
+    # tree-path lengths between nodes; zero-length edges (binarisation) get a tiny weight so that
+    # the sparse graph keeps them
+    geo = shortest_path(coo_matrix((np.maximum(length, 1e-12), (par, child)), shape=(n, n)),
+                        method="D", directed=False)
+    rad = np.maximum(r[child], r[par])
+    i, j = np.triu_indices(m, k=1)
+    gap = np.min([geo[x, y] for x in (par[i], child[i]) for y in (par[j], child[j])], axis=0)
+    both = rad[i] + rad[j]
+    d, si, tj = segment_pair_distance(p[par[i]], p[child[i]], p[par[j]], p[child[j]], params=True)
+    hit = d < both
+    # a vessel end is cut flat at its node, while the capsules of its last edges reach up to a
+    # radius beyond it: for a hit next to an end, the two capsules must share a point on the inner
+    # side of the end planes of both edges (a convex feasibility problem: cyclic projections)
+    ends = [int(x) for x in np.flatnonzero(tree.child_count == 0)] + ([0] if tree.child_count[0] == 1 else [])
+    own = np.full(m, -1)
+    if ends:
+        g_end = np.minimum(geo[np.ix_(par, ends)], geo[np.ix_(child, ends)])  # (m, ends)
+        k = np.argmin(g_end, axis=1)
+        close = g_end[np.arange(m), k] <= 2.0 * rad
+        own[close] = np.asarray(ends)[k[close]]
+    cut = np.flatnonzero(hit & ((own[i] >= 0) | (own[j] >= 0)))
+    if len(cut):
+        tau = np.zeros((n, 3))
+        for e_ in set(own[own >= 0].tolist()):
+            v = p[e_] - p[int(tree.parent[e_]) if e_ != 0 else 1]
+            tau[e_] = v / max(float(np.linalg.norm(v)), 1e-300)
+        hit[cut] = _capsules_meet_inside(
+            [(p[par[x[cut]]], p[child[x[cut]]], rad[x[cut]]) for x in (i, j)],
+            [(p[own[x[cut]]], tau[own[x[cut]]] * (own[x[cut]] >= 0)[:, None]) for x in (i, j)],
+            si[cut], tj[cut])
+    touch = np.eye(m, dtype=bool)
+    near = np.eye(m, dtype=bool)
+    touch[i, j] = touch[j, i] = hit
+    deep = np.zeros((m, m), dtype=bool)
+    deep[i, j] = hit & (d < depth * both)
+    near[i, j] = near[j, i] = gap <= reach * both
+    level = np.asarray(tree.depth)
+    out = []
+    eight = np.ones((3, 3), bool)
+    for a, b in zip(*np.nonzero(deep & ~near)):
+        path = _edge_path(int(a) + 1, int(b) + 1, parent, level) - 1
+        ok = touch[np.ix_(path, path)] | near[np.ix_(path, path)]
+        lab, _ = ndimage.label(ok, structure=eight)
+        if not (near[np.ix_(path, path)] & (lab == lab[0, -1])).any():
+            out.append((int(a) + 1, int(b) + 1))
+    return np.asarray(out, dtype=np.int64).reshape(-1, 2)
+
+
+def _capsules_meet_inside(capsules, planes, s, t, *, iterations: int = 200) -> np.ndarray:
+    """Whether two capsules share a point behind two planes, pair by pair.
+
+    Cyclic projections onto the four convex sets (two capsules, two half-spaces ``(x - o) . n <= 0``;
+    ``n = 0`` switches a plane off) converge to a common point when there is one (von Neumann /
+    Bregman); started from the capsules' meeting point. Vectorised over pairs.
+
+    Parameters
+    ----------
+    capsules : two tuples (a (k, 3), b (k, 3), radius (k,))
+    planes : two tuples (origin (k, 3), normal (k, 3))
+    s, t : (k,) float
+        Closest-point parameters of the two segments (the start).
+
+    Returns
+    -------
+    (k,) bool
+    """
+    (a0, a1, ra), (b0, b1, rb) = capsules
+    qa = a0 + s[:, None] * (a1 - a0)
+    qb = b0 + t[:, None] * (b1 - b0)
+    x = qa + (qb - qa) * (ra / (ra + rb))[:, None]
+
+    def onto_capsule(x, a, b, r):
+        ab = b - a
+        u = np.clip(np.einsum("ij,ij->i", x - a, ab) / np.maximum(np.einsum("ij,ij->i", ab, ab), 1e-300), 0, 1)
+        c = a + u[:, None] * ab
+        d = np.linalg.norm(x - c, axis=1)
+        return np.where((d > r)[:, None], c + (x - c) * (r / np.maximum(d, 1e-300))[:, None], x), d - r
+
+    tol = 1e-6 * np.minimum(ra, rb)
+    for _ in range(iterations):
+        worst = np.zeros(len(x))
+        for a, b, r in capsules:
+            x, over = onto_capsule(x, a, b, r)
+            worst = np.maximum(worst, over)
+        for o, nrm in planes:
+            h = np.einsum("ij,ij->i", x - o, nrm)
+            x = x - np.maximum(h, 0.0)[:, None] * nrm
+            worst = np.maximum(worst, h)
+        if np.all(worst <= tol):
+            break
+    _, over_a = onto_capsule(x, a0, a1, ra)
+    _, over_b = onto_capsule(x, b0, b1, rb)
+    return (over_a <= 1e-3 * ra) & (over_b <= 1e-3 * rb)
+
+
+def _edge_path(a: int, b: int, parent: np.ndarray, depth: np.ndarray) -> np.ndarray:
+    """The edges (by child node) met walking the tree from edge ``a`` to edge ``b``, both included."""
+    up_a, up_b = [a], [b]
+    while up_a[-1] != up_b[-1]:
+        if depth[up_a[-1]] >= depth[up_b[-1]]:
+            up_a.append(int(parent[up_a[-1]]))
+        else:
+            up_b.append(int(parent[up_b[-1]]))
+    lca = up_a[-1]
+    first = [a] if lca == a else []
+    last = [b] if lca == b else []
+    return np.asarray(first + up_a[:-1] + up_b[:-1][::-1] + last, dtype=np.int64)
+
+
+__all__ = ["tree_features", "FEATURE_NAMES", "ring_alignment", "branch_contacts", "segment_pair_distance"]

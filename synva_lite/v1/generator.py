@@ -85,7 +85,8 @@ class V1Generator:
                 raise SynVAGenerationError(f"the topology model gives no tree of >= {min_nodes} nodes in 50 tries")
         return sample_geometry(self.flow_model, self.stats, parents, self.flow_params, seed=seed)
 
-    def vessels(self, n: int, rng: int = 0, *, max_tries: int = 4) -> list:
+    def vessels(self, n: int, rng: int = 0, *, max_tries: int = 4, skip_contacts: bool = True,
+                report: dict | None = None) -> list:
         """``n`` ``(tree, closed mesh)`` pairs; trees whose reconstruction is not one closed genus-0
         surface are replaced by new draws (up to ``max_tries`` rounds).
 
@@ -94,20 +95,35 @@ class V1Generator:
         n : int
         rng : int
         max_tries : int
+        skip_contacts : bool
+            Redraw trees whose branches meet away from a junction
+            (:func:`synva_lite.trees.branch_contacts`) without meshing them: their union has a handle
+            and the meshing, a few seconds per tree, would fail anyway.
+        report : dict, optional
+            Receives the counts ``drawn``, ``contacts`` (skipped) and ``mesh_failed``.
 
         Returns
         -------
         list of (VesselTree, trimesh.Trimesh)
         """
+        from ..trees.features import branch_contacts
         from ..trees.mesh import to_mesh
 
         out: list = []
+        rep = {} if report is None else report
+        for key in ("drawn", "contacts", "mesh_failed"):
+            rep.setdefault(key, 0)
         g = np.random.default_rng(rng)
         for _ in range(max_tries):
             for t in self.sample(n - len(out), int(g.integers(2**31 - 1))):
+                rep["drawn"] += 1
+                if skip_contacts and len(branch_contacts(t)):
+                    rep["contacts"] += 1
+                    continue
                 try:
                     out.append((t, to_mesh(t)))
                 except (SynVAError, ValueError):
+                    rep["mesh_failed"] += 1
                     continue
             if len(out) == n:
                 return out
