@@ -95,22 +95,38 @@ pairs = gen.vessels(3, rng=0)
 print("closed surfaces:", all(m.is_watertight for _, m in pairs))
 cos = np.concatenate([trees.ring_alignment(t) for t in gen.sample(20, rng=1)])
 print("median ring |cos| of 20 sampled trees above 0.9:", bool(np.median(cos) > 0.9))""")
-code("""real = [trees.load_tree(p) for p in sorted(Path("../out/v1_real_trees").glob("*.npz"))[:3]] \\
-    if Path("../out/v1_real_trees").is_dir() else []
-panels = [(t, m) for t, m in pairs] + [(t, None) for t in real]
+code("""REAL = Path("../../shared/realdata/intra/generated/vessel/obj")
+real = [trimesh.load(p, process=False) for p in sorted(REAL.glob("*.obj"))[:3]]  # none where realdata is absent
+panels = [(t, m) for t, m in pairs] + [(trees.from_mesh(m), m) for m in real]
 titles = ["V1 sample"] * len(pairs) + ["real (IntrA)"] * len(real)
 display(Image(render_trees(panels, "v1_samples.png", shape=(1, len(panels)), window_size=(300 * len(panels), 320),
                            rings=False, titles=titles)))""")
+md("""### Where a drawn vessel meets itself
+
+A tree cannot hold a loop, but its branches can still cross, or a chain can bend back onto
+itself: then the tubes overlap away from any junction, the union has a handle, and the
+reconstruction is no genus-0 surface. `trees.branch_contacts` finds these places from the
+centerline segments and radii alone, in milliseconds (each vessel end is cut flat, and two
+daughters that stay fused after their junction are no contact). `V1Generator.vessels` redraws such
+trees before meshing them: of 40 draws of this checkpoint 10 had contacts, 7 of which would not
+have meshed, while 28 of the other 30 meshed (`benchmarks/bench_v1.py --draws 40`). The IntrA
+segments themselves hold such places: 24 of the 151 surfaces have genus 1 to 3 (vessels that touch
+in the scan), and `figures/table_v1.py` leaves the training trees with contacts out.""")
+code("""# NBVAL_CHECK_OUTPUT
+drawn = gen.sample(40, rng=2)
+touching = [t for t in drawn if len(trees.branch_contacts(t))]
+print("some of 40 draws meet themselves:", len(touching) > 0, "| fewer than half:", len(touching) < 20)""")
+code("""clean = next(t for t in drawn if not len(trees.branch_contacts(t)))
+display(Image(render_trees([(touching[0], None), (clean, None)], "v1_contacts.png", shape=(1, 2),
+                           window_size=(640, 320), rings=False,
+                           titles=[f"contacts at {len(trees.branch_contacts(touching[0]))} edge pairs", "no contact"])))""")
 md("""## 4. From a generated vessel to a labeled sample
 
 The V1 vessel is seen from one of its bifurcations, and the P1 stages run unchanged: ostium
 strategy, sac with optional bleb, stitching, one opening per vessel end, labels 0 / 1 / 2.
 
-Here with the small model trained above on P1 trees. The real-data checkpoint gets there too:
-`labeled_sample(rng=r)` returned a valid sample for each of the seeds 0-4 (1 to 23 s per call).
-All five took the curvature strategy: the trees that mesh are mostly unbranched (of 30 draws, all
-17 with at most one junction meshed, 5 of the 13 with more: their branches cross). With the
-strategy forced to `"bifurcation"`, 3 of 5 meshed vessels with a junction gave a valid sample.""")
+Here with the small model trained above on P1 trees. The real-data checkpoint gets there too
+(`labeled_sample(rng=r)` on it: see the README's V1 section for the measured seeds and times).""")
 code("""# NBVAL_CHECK_OUTPUT
 s = small.labeled_sample(rng=0)
 rep = s.validate()
