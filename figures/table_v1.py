@@ -7,7 +7,8 @@ file name): procedural multi-bifurcation trees (``generate_tree``, nodes every 1
 the spline trees extracted from the 151 healthy IntrA segments in ``../shared/realdata`` (when
 present). Rows: the three TreeFlowNet variants on the held-out ground-truth topologies (Base, Depth,
 Align, rings learned in centerline frames), Align with the paper's world-axis rings, the full V1
-(topologies sampled from the GPT, Align geometry), and two baselines the paper
+(topologies sampled from the GPT, Align geometry), the same with the contact guidance of
+``V1Generator.sample`` (``sample_geometry(contact_guidance=...)``), and two baselines the paper
 does not have: P1 single-bifurcation trees (a model-free generator) and the training set itself
 (the memorisation bound: what 1-NNA can reach). Columns: MMD, COV and 1-NNA on the 13 tree
 features, cos_radius, KL_degree and Spec, and two the paper does not have: ring_cos and contacts.
@@ -156,6 +157,7 @@ def run_source(name, train, test, seeds, topo_epochs, flow_epochs, log):
     from synva_lite import generate_vessel
     from synva_lite.trees import from_centerlines
     from synva_lite.v1 import FlowParams, TopologyParams, V1Generator, sample_geometry, train_flow, train_topology
+    from synva_lite.v1.generator import CONTACT_GUIDANCE, GUIDANCE_FROM
     from synva_lite.v1.topology import sample_topologies
 
     from synva_lite.trees import branch_contacts
@@ -189,6 +191,9 @@ def run_source(name, train, test, seeds, topo_epochs, flow_epochs, log):
                 tops = [p for p in sample_topologies(topo, 4 * len(test), seed=seed, max_events=48) if len(p) >= 4]
                 full = sample_geometry(flow, stats, tops[:len(test)], fp, seed=seed + 1)
                 rows.setdefault("V1 (sampled topology + Align)", []).append(evaluate(full, test))
+                guided = sample_geometry(flow, stats, tops[:len(test)], fp, seed=seed + 1,
+                                         contact_guidance=CONTACT_GUIDANCE, guidance_from=GUIDANCE_FROM)
+                rows.setdefault("V1 + contact guidance (not in the paper)", []).append(evaluate(guided, test))
                 if seed == seeds[0]:
                     saved = V1Generator(topo, tp, flow, fp, stats, meta={"source": name, "train_trees": len(train)})
     p1 = [from_centerlines(generate_vessel(seed=1000 + s).centerlines, spacing=1.0) for s in range(len(test))]

@@ -317,6 +317,49 @@ def test_vessels_redraw_trees_whose_branches_meet_without_meshing_them(small_v1,
     assert rep == {"drawn": 2, "contacts": 0, "mesh_failed": 1}
 
 
+def test_the_contact_push_separates_a_vessel_that_winds_over_itself():
+    """The guidance step of sample_geometry: repeated pushes take the helix's overlapping turns
+    apart until branch_contacts finds nothing, and move only the nodes of touching edges."""
+    from synva_lite.trees import VesselTree, branch_contacts
+    from synva_lite.v1.flow import _contact_push
+
+    tree = _arc_tree(n=140, bend=np.radians(400), rise=0.8)
+    c0 = branch_contacts(tree)
+    assert len(c0)
+    rel = tree.node_vectors()
+    shift = _contact_push([tree], 1.0)
+    # absolute displacement of each node: parent-relative shifts accumulated from the root
+    t1 = VesselTree.from_node_vectors(tree.parent, np.hstack([rel[:, :3] + shift, rel[:, 3:]]))
+    d = np.linalg.norm(t1.position - tree.position, axis=1)
+    touched = np.unique(np.concatenate([c0.ravel(), tree.parent[c0.ravel()]]))
+    assert np.all(d[np.setdiff1d(np.arange(len(tree)), touched)] < 1e-12) and d[touched].max() > 0.05
+    t = tree
+    for k in range(30):
+        sh = _contact_push([t], 1.0)
+        if sh is None:
+            break
+        v = t.node_vectors()
+        t = VesselTree.from_node_vectors(t.parent, np.hstack([v[:, :3] + sh, v[:, 3:]]))
+    assert len(branch_contacts(t)) == 0 and k < 30
+    assert _contact_push([_arc_tree()], 1.0) is None
+
+
+def test_guided_sampling_repeats_and_is_off_by_default(small_v1):
+    from synva_lite.v1 import sample_geometry
+
+    trees, fp, _, gen = small_v1
+    parents = [t.parent for t in trees[:6]]
+    plain = sample_geometry(gen.flow_model, gen.stats, parents, fp, seed=4)
+    off = sample_geometry(gen.flow_model, gen.stats, parents, fp, seed=4, contact_guidance=0.0, guidance_from=0.1)
+    a = sample_geometry(gen.flow_model, gen.stats, parents, fp, seed=4, contact_guidance=2.0, guidance_from=0.5)
+    b = sample_geometry(gen.flow_model, gen.stats, parents, fp, seed=4, contact_guidance=2.0, guidance_from=0.5)
+    for x, y, z, w in zip(plain, off, a, b):
+        np.testing.assert_array_equal(x.position, y.position)
+        np.testing.assert_array_equal(z.position, w.position)
+    with pytest.raises(SynVAInputError, match="contact_guidance"):
+        sample_geometry(gen.flow_model, gen.stats, parents, fp, contact_guidance=-1.0)
+
+
 def test_chain_limits_for_the_grammar():
     from figures.table_v1 import limit_chains, thin
     from synva_lite.trees.build import circle_ring, tree_from_graph

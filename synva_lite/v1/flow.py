@@ -294,7 +294,8 @@ def _batch_loss(model, p, stats, stats_t, batch, g):
 
 
 def sample_geometry(model, stats: TreeStats, parents, params: FlowParams | None = None, *, seed: int = 0,
-                    steps: int | None = None) -> list:
+                    steps: int | None = None, contact_guidance: float = 0.0, guidance_from: float = 0.5,
+                    guidance_every: int = 5) -> list:
     """Spline trees for the given topologies: Euler integration from Gaussian noise (seeded).
 
     Parameters
@@ -306,6 +307,15 @@ def sample_geometry(model, stats: TreeStats, parents, params: FlowParams | None 
     seed : int
     steps : int, optional
         Default ``params.euler_steps``.
+    contact_guidance : float
+        Steer the integration away from trees whose vessel meets itself (not in the paper; 0 switches
+        it off). Every ``guidance_every`` steps from time ``guidance_from`` on, the predicted clean
+        trees ``x1_hat = x_t + (1 - t) v`` are checked with :func:`synva_lite.trees.branch_contacts`,
+        and the two segments of each contact are pushed apart by ``contact_guidance`` times their
+        overlap (a gradient step on the squared overlap, shared between the four end nodes by the
+        closest-point weights). The later flow steps carry the nudged state back towards the data.
+    guidance_from : float
+    guidance_every : int
 
     Returns
     -------
@@ -313,7 +323,12 @@ def sample_geometry(model, stats: TreeStats, parents, params: FlowParams | None 
     """
     import torch
 
+    from ..errors import check_range
+
     p = FlowParams() if params is None else params
+    check_range("contact_guidance", contact_guidance, 0.0)
+    check_range("guidance_from", guidance_from, 0.0, 1.0)
+    check_int("guidance_every", guidance_every, 1)
     parents = [np.asarray(q, np.int64) for q in parents]
     n_steps = p.euler_steps if steps is None else check_int("steps", steps, 1)
     shells = [VesselTree(parent=q, position=np.zeros((len(q), 3)), control=np.zeros((len(q), N_CONTROL, 3)),
@@ -324,8 +339,21 @@ def sample_geometry(model, stats: TreeStats, parents, params: FlowParams | None 
     with torch.no_grad():
         for k in range(n_steps):
             t = torch.full((len(parents),), k / n_steps)
-            x = x + model(x, _node_time(p, t, struct, idx), struct, edges, idx, len(parents)) / n_steps
-    phys = stats.denormalize(x.numpy().astype(np.float64))
+            v = model(x, _node_time(p, t, struct, idx), struct, edges, idx, len(parents))
+            x = x + v / n_steps
+            tk = (k + 1) / n_steps
+            if contact_guidance > 0 and tk >= guidance_from and (k + 1) % guidance_every == 0 and k + 1 < n_steps:
+                x1_hat = (x + (1.0 - tk) * v).numpy().astype(np.float64)
+                shift = _contact_push(_trees_from(x1_hat, parents, stats, p), contact_guidance)
+                if shift is not None:
+                    x[:, :3] += torch.as_tensor(shift / stats.scale[:3], dtype=x.dtype)
+    return _trees_from(x.numpy().astype(np.float64), parents, stats, p)
+
+
+def _trees_from(x: np.ndarray, parents, stats: TreeStats, p: FlowParams) -> list:
+    """Normalised node vectors to spline trees: de-normalise, sort the knots, restore the periodic
+    control copies, accumulate positions, rings back to world axes."""
+    phys = stats.denormalize(x)
     out, o = [], 0
     for q in parents:
         v = phys[o:o + len(q)].copy()
@@ -339,6 +367,34 @@ def sample_geometry(model, stats: TreeStats, parents, params: FlowParams | None 
         tree = VesselTree.from_node_vectors(q, v, meta={"source": "SynVA-V1 TreeFlowNet", "variant": p.variant})
         out.append(from_frame(tree) if p.ring_frame == "centerline" else tree)
     return out
+
+
+def _contact_push(trees: list, strength: float):
+    """Parent-relative position shifts (physical units, all trees stacked) that push the two
+    segments of every branch contact apart by ``strength`` times their overlap; None without any."""
+    from ..trees.features import branch_contacts, segment_pair_distance
+
+    shifts, any_contact = [], False
+    for tree in trees:
+        d_abs = np.zeros((len(tree), 3))
+        c = branch_contacts(tree)
+        if len(c):
+            any_contact = True
+            pos, r, par = tree.position, tree.radii, np.asarray(tree.parent)
+            a, b = c[:, 0], c[:, 1]
+            dist, s, t = segment_pair_distance(pos[par[a]], pos[a], pos[par[b]], pos[b], params=True)
+            qa = pos[par[a]] + s[:, None] * (pos[a] - pos[par[a]])
+            qb = pos[par[b]] + t[:, None] * (pos[b] - pos[par[b]])
+            ra, rb = np.maximum(r[a], r[par[a]]), np.maximum(r[b], r[par[b]])
+            u = (qa - qb) / np.maximum(dist, 1e-12)[:, None]
+            push = 0.5 * strength * np.maximum(ra + rb - dist, 0.0)[:, None] * u
+            for nodes, w, sign in (((par[a], a), (1 - s, s), 1.0), ((par[b], b), (1 - t, t), -1.0)):
+                for nd, wt in zip(nodes, w):
+                    np.add.at(d_abs, nd, sign * wt[:, None] * push)
+        rel = d_abs.copy()
+        rel[1:] -= d_abs[np.asarray(tree.parent)[1:]]
+        shifts.append(rel)
+    return np.vstack(shifts) if any_contact else None
 
 
 __all__ = ["train_flow", "sample_geometry", "flow_loss", "aligned", "centred", "rotated"]
