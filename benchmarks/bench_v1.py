@@ -102,39 +102,45 @@ def main():
 
 
 def contacts_against_meshing(draws: int, checkpoint: Path):
-    """How well :func:`branch_contacts` predicts a failed meshing, and the time it saves."""
+    """How well :func:`branch_contacts` predicts a failed meshing, the time skipping saves, and the
+    contact guidance of :meth:`V1Generator.sample` against the paper's plain sampler."""
     from synva_lite import SynVAError
     from synva_lite.trees import branch_contacts, to_mesh
     from synva_lite.v1 import V1Generator
+    from synva_lite.v1.generator import CONTACT_GUIDANCE
 
     gen = V1Generator.load(checkpoint)
-    trees = gen.sample(draws, rng=0)
-    table = {}
-    t_check = t_mesh = t_mesh_bad = 0.0
-    for tr in trees:
+    for label, lam in (("plain sampler", 0.0), (f"contact guidance {CONTACT_GUIDANCE}", CONTACT_GUIDANCE)):
         t = time.perf_counter()
-        touch = len(branch_contacts(tr)) > 0
-        t_check += time.perf_counter() - t
-        t = time.perf_counter()
-        try:
-            to_mesh(tr)
-            ok = True
-        except (SynVAError, ValueError):
-            ok = False
-        dt = time.perf_counter() - t
-        t_mesh += dt
-        t_mesh_bad += dt if touch else 0.0
-        table[(touch, ok)] = table.get((touch, ok), 0) + 1
-    meshed = sum(v for (c, ok), v in table.items() if ok)
-    print(f"{checkpoint.name}: {draws} drawn trees, median {int(np.median([len(t) for t in trees]))} nodes")
-    for c in (False, True):
-        print(f"  {'contacts' if c else 'no contacts'}: meshed {table.get((c, True), 0)}, "
-              f"failed {table.get((c, False), 0)}")
-    kept = sum(v for (c, _), v in table.items() if not c)
-    print(f"  contact check: {t_check / draws * 1e3:.1f} ms per tree; meshing {t_mesh / draws:.2f} s per tree")
-    print(f"  time per meshed vessel: {t_mesh / max(meshed, 1):.2f} s meshing every draw (naive), "
-          f"{(t_check + t_mesh - t_mesh_bad) / max(table.get((False, True), 0), 1):.2f} s skipping the "
-          f"{draws - kept} trees with contacts")
+        trees = gen.sample(draws, rng=0, contact_guidance=lam)
+        t_sample = time.perf_counter() - t
+        table = {}
+        t_check = t_mesh = t_mesh_bad = 0.0
+        for tr in trees:
+            t = time.perf_counter()
+            touch = len(branch_contacts(tr)) > 0
+            t_check += time.perf_counter() - t
+            t = time.perf_counter()
+            try:
+                to_mesh(tr)
+                ok = True
+            except (SynVAError, ValueError):
+                ok = False
+            dt = time.perf_counter() - t
+            t_mesh += dt
+            t_mesh_bad += dt if touch else 0.0
+            table[(touch, ok)] = table.get((touch, ok), 0) + 1
+        meshed = sum(v for (c, ok), v in table.items() if ok)
+        kept = sum(v for (c, _), v in table.items() if not c)
+        print(f"{checkpoint.name}, {label}: {draws} trees in {t_sample:.1f} s, median "
+              f"{int(np.median([len(t) for t in trees]))} nodes; {meshed} mesh as genus 0")
+        for c in (False, True):
+            print(f"  {'contacts' if c else 'no contacts'}: meshed {table.get((c, True), 0)}, "
+                  f"failed {table.get((c, False), 0)}")
+        print(f"  contact check: {t_check / draws * 1e3:.1f} ms per tree; meshing {t_mesh / draws:.2f} s per tree")
+        print(f"  time per meshed vessel: {t_mesh / max(meshed, 1):.2f} s meshing every draw (naive), "
+              f"{(t_check + t_mesh - t_mesh_bad) / max(table.get((False, True), 0), 1):.2f} s skipping the "
+              f"{draws - kept} trees with contacts")
 
 
 if __name__ == "__main__":

@@ -108,15 +108,26 @@ itself: then the tubes overlap away from any junction, the union has a handle, a
 reconstruction is no genus-0 surface. `trees.branch_contacts` finds these places from the
 centerline segments and radii alone, in milliseconds (each vessel end is cut flat, and two
 daughters that stay fused after their junction are no contact). `V1Generator.vessels` redraws such
-trees before meshing them: of 40 draws of this checkpoint 10 had contacts, 7 of which would not
-have meshed, while 28 of the other 30 meshed (`benchmarks/bench_v1.py --draws 40`). The IntrA
+trees before meshing them: of 40 plain draws of this checkpoint 8 had contacts, 6 of which would
+not have meshed, while 29 of the other 32 meshed (`benchmarks/bench_v1.py --draws 40`). The IntrA
 segments themselves hold such places: 24 of the 151 surfaces have genus 1 to 3 (vessels that touch
-in the scan), and `figures/table_v1.py` leaves the training trees with contacts out.""")
+in the scan), and `figures/table_v1.py` leaves the training trees with contacts out.
+
+`V1Generator.sample` also steers the last fifth of the Euler integration away from contacts (not
+in the paper). Every five steps it predicts the clean trees, finds their contacts and pushes the
+two segments of each apart by twice their overlap; the remaining flow steps carry the nudged state
+back towards the data. Below, the same 40 draws with `contact_guidance=0` (the paper's sampler)
+and with the default. It lowers the share of trees that meet themselves (in the V1 table from 0.30
+to 0.08), but not yet the meshing failures, which have other causes too (a tunnel at a junction):
+of 40 draws, 31 meshed with either sampler.""")
 code("""# NBVAL_CHECK_OUTPUT
-drawn = gen.sample(40, rng=2)
-touching = [t for t in drawn if len(trees.branch_contacts(t))]
-print("some of 40 draws meet themselves:", len(touching) > 0, "| fewer than half:", len(touching) < 20)""")
-code("""clean = next(t for t in drawn if not len(trees.branch_contacts(t)))
+plain = gen.sample(40, rng=2, contact_guidance=0.0)
+guided = gen.sample(40, rng=2)
+touching = [t for t in plain if len(trees.branch_contacts(t))]
+n_guided = sum(len(trees.branch_contacts(t)) > 0 for t in guided)
+print("plain sampler: some of 40 draws meet themselves:", len(touching) > 0, "| fewer than half:", len(touching) < 20)
+print("guided: fewer draws with contacts than plain:", n_guided < len(touching))""")
+code("""clean = next(t for t in plain if not len(trees.branch_contacts(t)))
 display(Image(render_trees([(touching[0], None), (clean, None)], "v1_contacts.png", shape=(1, 2),
                            window_size=(640, 320), rings=False,
                            titles=[f"contacts at {len(trees.branch_contacts(touching[0]))} edge pairs", "no contact"])))""")
