@@ -107,7 +107,7 @@ def contacts_against_meshing(draws: int, checkpoint: Path):
     from synva_lite import SynVAError
     from synva_lite.trees import branch_contacts, to_mesh
     from synva_lite.v1 import V1Generator
-    from synva_lite.v1.generator import CONTACT_GUIDANCE
+    from synva_lite.v1.flow import CONTACT_GUIDANCE
 
     gen = V1Generator.load(checkpoint)
     for label, lam in (("plain sampler", 0.0), (f"contact guidance {CONTACT_GUIDANCE}", CONTACT_GUIDANCE)):

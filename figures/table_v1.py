@@ -157,7 +157,7 @@ def run_source(name, train, test, seeds, topo_epochs, flow_epochs, log):
     from synva_lite import generate_vessel
     from synva_lite.trees import from_centerlines
     from synva_lite.v1 import FlowParams, TopologyParams, V1Generator, sample_geometry, train_flow, train_topology
-    from synva_lite.v1.generator import CONTACT_GUIDANCE, GUIDANCE_FROM
+    from synva_lite.v1.flow import CONTACT_GUIDANCE, GUIDANCE_FROM
     from synva_lite.v1.topology import sample_topologies
 
     from synva_lite.trees import branch_contacts

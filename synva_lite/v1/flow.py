@@ -293,8 +293,16 @@ def _batch_loss(model, p, stats, stats_t, batch, g):
     return flow_loss(model, p, stats_t, x1, struct, edges, idx, len(batch), parent_index, g)
 
 
+#: Contact guidance of :meth:`synva_lite.v1.V1Generator.sample` (see :func:`sample_geometry`): on the
+#: IntrA checkpoint and the 37 held-out topologies (x3), the share of drawn trees whose vessel meets
+#: itself fell from 0.32 to 0.10, MMD 0.180 -> 0.172, 1-NNA 0.90 -> 0.91, for 0.15 s per tree
+#: (figures/tables/v1.md: 0.30 -> 0.08). Not yet more genus-0 meshes: 31 of 40 draws either way.
+CONTACT_GUIDANCE = 2.0
+GUIDANCE_FROM = 0.8
+
+
 def sample_geometry(model, stats: TreeStats, parents, params: FlowParams | None = None, *, seed: int = 0,
-                    steps: int | None = None, contact_guidance: float = 0.0, guidance_from: float = 0.5,
+                    steps: int | None = None, contact_guidance: float = 0.0, guidance_from: float = GUIDANCE_FROM,
                     guidance_every: int = 5) -> list:
     """Spline trees for the given topologies: Euler integration from Gaussian noise (seeded).
 
@@ -397,4 +405,4 @@ def _contact_push(trees: list, strength: float):
     return np.vstack(shifts) if any_contact else None
 
 
-__all__ = ["train_flow", "sample_geometry", "flow_loss", "aligned", "centred", "rotated"]
+__all__ = ["train_flow", "sample_geometry", "flow_loss", "aligned", "centred", "rotated", "CONTACT_GUIDANCE", "GUIDANCE_FROM"]

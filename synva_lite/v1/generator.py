@@ -18,17 +18,11 @@ import numpy as np
 
 from ..errors import SynVAError, SynVAGenerationError, check_int
 from ..trees.tree import TreeStats, VesselTree
-from .flow import sample_geometry
+from .flow import CONTACT_GUIDANCE, GUIDANCE_FROM, sample_geometry
 from .treeflownet import FlowParams, build_flow_model
 from .topology import TopologyParams, build_model, sample_topologies
 
 FORMAT = "synva-v1-1"
-#: Contact guidance of :meth:`V1Generator.sample` (see :func:`synva_lite.v1.flow.sample_geometry`):
-#: on the IntrA checkpoint and the 37 held-out topologies (x3), the share of drawn trees whose vessel
-#: meets itself fell from 0.32 to 0.10, MMD 0.180 -> 0.172, 1-NNA 0.90 -> 0.91, for 0.15 s per tree
-#: (figures/tables/v1.md: 0.30 -> 0.08). Not yet more genus-0 meshes: 31 of 40 draws either way.
-CONTACT_GUIDANCE = 2.0
-GUIDANCE_FROM = 0.8
 #: V1 vessels with more faces than this are redrawn before the sample stages (whose remeshing scales
 #: with the smallest radius): an undertrained model can give a few huge rings.
 MAX_FACES = 60_000
