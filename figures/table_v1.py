@@ -169,8 +169,8 @@ def run_source(name, train, test, seeds, topo_epochs, flow_epochs, log):
     # surface; a generator that learns from them draws such trees too, so they are left out of the
     # training set (the held-out set keeps them); one extra row trains Align with them kept
     looping = [len(branch_contacts(t)) > 0 for t in train]
-    full, train = train, [t for t, bad in zip(train, looping) if not bad]
-    log(f"{name}: {sum(looping)} of {len(full)} training trees have branch contacts and are left out")
+    with_loops, train = train, [t for t, bad in zip(train, looping) if not bad]
+    log(f"{name}: {sum(looping)} of {len(with_loops)} training trees have branch contacts and are left out")
     variants = VARIANTS + ((("Align, looping training trees kept", "align", "centerline", True),) if any(looping) else ())
     for seed in seeds:
         t0 = time.perf_counter()
@@ -182,7 +182,7 @@ def run_source(name, train, test, seeds, topo_epochs, flow_epochs, log):
             t0 = time.perf_counter()
             fp = FlowParams(width=48, layers=4, epochs=flow_epochs, variant=variant, seed=seed, lr=1e-3,
                             warmup_steps=50, batch_trees=4, group_size=4, ring_frame=frame)
-            flow, stats, fh = train_flow(full if keep else train, fp, progress=False)
+            flow, stats, fh = train_flow(with_loops if keep else train, fp, progress=False)
             gen = sample_geometry(flow, stats, gt, fp, seed=seed)
             rows.setdefault(row, []).append(evaluate(gen, test))
             log(f"[{name} seed {seed}] {row}: FM loss {fh['fm'][0]:.2f} -> {fh['fm'][-1]:.2f} "

@@ -334,13 +334,13 @@ def test_the_contact_push_separates_a_vessel_that_winds_over_itself():
     touched = np.unique(np.concatenate([c0.ravel(), tree.parent[c0.ravel()]]))
     assert np.all(d[np.setdiff1d(np.arange(len(tree)), touched)] < 1e-12) and d[touched].max() > 0.05
     t = tree
-    for k in range(30):
+    for _ in range(30):
         sh = _contact_push([t], 1.0)
         if sh is None:
             break
         v = t.node_vectors()
         t = VesselTree.from_node_vectors(t.parent, np.hstack([v[:, :3] + sh, v[:, 3:]]))
-    assert len(branch_contacts(t)) == 0 and k < 30
+    assert sh is None and len(branch_contacts(t)) == 0  # separated within 30 pushes
     assert _contact_push([_arc_tree()], 1.0) is None
 
 
