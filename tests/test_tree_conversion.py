@@ -16,6 +16,7 @@ from synva_lite.geometry.topology import boundary_loops
 from synva_lite.procedural.tree import TreeParams, generate_tree
 from synva_lite.trees import from_mesh, load_tree, to_mesh
 from synva_lite.trees.mesh import MeshParams
+from synva_lite.trees.extract import ExtractParams
 
 
 def _truth_error(tree, polylines, radii):
@@ -295,3 +296,37 @@ def test_the_sweep_union_has_no_flat_shells():
     f = np.vstack([box.faces, tet.faces[:, ::-1] + 8, flat.faces + 16])
     v2, f2 = _drop_flat_shells(v, f)
     assert len(f2) == len(box.faces) + len(tet.faces) and len(v2) == 16
+
+
+def test_closed_ends_reach_the_centre_of_their_cap():
+    # the skeleton of a capsule stops short of one cap (z = 4.74 here); the end nodes go to one end
+    # radius before the wall, the centres of the hemispheres at z = +-5
+    m = trimesh.creation.capsule(height=10.0, radius=1.0, count=[48, 48])
+    t = from_mesh(m)
+    ends = np.flatnonzero(t.child_count == 0).tolist() + ([0] if t.child_count[0] == 1 else [])
+    assert len(ends) == 2
+    np.testing.assert_allclose(np.sort(t.position[ends, 2]), [-5.0, 5.0], atol=0.05)
+    np.testing.assert_allclose(t.radii[ends], 1.0, rtol=0.03)
+    short = from_mesh(m, ExtractParams(closed_end_extension=False))
+    ends = np.flatnonzero(short.child_count == 0).tolist() + ([0] if short.child_count[0] == 1 else [])
+    assert np.abs(short.position[ends, 2]).min() < 4.8  # without the extension one end is short
+
+
+def test_procedural_tree_round_trip_holds_the_surface_at_its_bifurcations():
+    # seed 0 (three bifurcations): with straight-line junction fits the round trip missed the surface
+    # by 0.64 local radii next to a bifurcation; the bound is 0.3
+    tree = generate_tree(0)
+    t = from_mesh(tree.mesh)
+    m = to_mesh(t)
+    P, R = tree.true_centerline(0.02)
+    ends = [(e[0], e[2]) for e in tree.ends()]
+    kd = cKDTree(P)
+    e = []
+    for x, y in ((trimesh.sample.sample_surface(tree.mesh, 8000, seed=0)[0], m),
+                 (trimesh.sample.sample_surface(m, 8000, seed=0)[0], tree.mesh)):
+        d = closest_faces(x, y.vertices, y.faces)[1] / R[kd.query(x)[1]]
+        keep = np.min([np.linalg.norm(x - p, axis=1) / r for p, r in ends], axis=0) > 1.5
+        e.append(d[keep])
+    e = np.concatenate(e)
+    assert e.mean() < 0.05, e.mean()
+    assert e.max() < 0.3, e.max()

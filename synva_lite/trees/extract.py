@@ -23,7 +23,9 @@ skeleton (:mod:`synva_lite.geometry.skeleton`) and then follows the paper's step
    node, order its points by angle in the plane's own basis, drop radial outliers (``outlier_mad``
    scaled MADs), resample to ``ring_points`` at equal arc length and fit the periodic cubic
    B-spline. The node moves to the contour's area centroid and the cut is repeated
-   (``refine_iterations``): that puts the centerline at sub-voxel accuracy. Where no sensible
+   (``refine_iterations``): that puts the centerline at sub-voxel accuracy. Bifurcation points and
+   the nodes within ``dense_zone`` radii of them come from quadratics fitted to each branch's
+   reliable nodes (:func:`_fit_junctions`). Where no sensible
    contour exists (junction nodes, where the plane cuts several branches) the ring is the circle of
    the distance-transform radius; their number is recorded in ``meta["circle_rings"]``. Near a
    junction both the cut (through the merged lumen of two branches) and the distance transform (the
@@ -31,8 +33,10 @@ skeleton (:mod:`synva_lite.geometry.skeleton`) and then follows the paper's step
    ``zone_ring_ratio`` off its branch's first reliable ring becomes a circle whose
    distance-transform radius is clipped to within that factor of the branch's ring; a junction's
    circle takes the radius of its widest branch's ring.
-6. **Open ends**: an end node near an opening is extended to the opening's centre, whose ring is
-   the opening's boundary loop.
+6. **Ends**: an end node near an opening is extended to the opening's centre, whose ring is the
+   opening's boundary loop. At a closed end the skeleton stops up to two radii short of the tip;
+   the end node is extended along its tangent to one end radius before the wall that a ray meets
+   (the centre of a hemispherical cap; ``closed_end_extension``).
 7. **The tree**: :func:`synva_lite.trees.build.tree_from_graph` (nodes with more than two children
    binarised, the root at the midpoint of the longest path, pre-order).
 
@@ -92,6 +96,13 @@ class ExtractParams:
         ring (outside the zone) by more than this factor is replaced by a circle (a cut through the
         merged lumen of two branches); the circles there keep their distance-transform radius
         within this factor of the branch's ring; a junction's circle takes its widest branch's.
+        A junction-zone cut is also replaced when its centroid is more than ``zone_ring_ratio - 1``
+        reference radii off the node or a point of it more than ``zone_ring_ratio ** 2`` away (a
+        cut that takes in part of the sibling's lumen).
+    closed_end_extension : bool
+        Extend an end without an opening to one end radius before the wall (see step 6).
+    junction_fit_nodes : int
+        Reliable nodes per branch that the junction fit uses (step 5).
     """
 
     voxels_per_radius: float = 4.0
@@ -108,6 +119,8 @@ class ExtractParams:
     refine_iterations: int = 2
     open_end_snap: float = 2.5
     zone_ring_ratio: float = 1.25
+    closed_end_extension: bool = True
+    junction_fit_nodes: int = 4
 
     def __post_init__(self):
         check_range("voxels_per_radius", self.voxels_per_radius, 1.0)
@@ -124,6 +137,7 @@ class ExtractParams:
         check_int("refine_iterations", self.refine_iterations, 0)
         check_range("open_end_snap", self.open_end_snap, 0.0)
         check_range("zone_ring_ratio", self.zone_ring_ratio, 1.0)
+        check_int("junction_fit_nodes", self.junction_fit_nodes, 2)
 
 
 # ---- nodes along the branches ---------------------------------------------------------------------
@@ -148,6 +162,73 @@ def _resample_branch(points, radius, params: ExtractParams, dense_a: bool, dense
         cum = cum[:-1]  # stretching the last full step beats shrinking all of them
     q = cum * (L / cum[-1])
     return np.clip(q, 0.0, L)
+
+
+def _branch_fits(positions, chains, deg2, params):
+    """Per (junction, incident branch): the branch's first reliable nodes (outside the junction
+    zone) as arc length from the junction and position, and the zone nodes' arc lengths."""
+    out = {}
+    for a, b, ids, q, zone in chains:
+        for end, seq, qs, zs in ((a, ids, q, zone), (b, ids[::-1], q[-1] - q[::-1], zone[::-1])):
+            if deg2[end] < 3:
+                continue
+            rel = [k for k in range(1, len(seq) - 1) if not zs[k]][: params.junction_fit_nodes]
+            if not rel:
+                continue
+            out.setdefault(end, []).append((seq, qs, rel))
+    return out
+
+
+def _fit_junctions(positions, chains, deg2, radius, params, report):
+    """Bifurcation points and junction-zone nodes from each branch's reliable nodes.
+
+    Near a junction the skeleton (the medial axis of the union of the branches) leaves the branches'
+    centerlines, and the branches of P1 and of the procedural trees curve there. A quadratic in arc
+    length (from the skeleton's junction node) is fitted to each incident branch's first
+    ``junction_fit_nodes`` reliable nodes (a line where those nodes span less than the distance to
+    extrapolate); the bifurcation point is the mean of the curves' values at arc length 0, and each
+    zone node lies on its branch's curve plus a shift that is the bifurcation point's offset at the
+    junction, decays as ``(1 - u) ** 2`` and meets the first reliable node (``u`` the node's arc
+    length over the first reliable node's). Measured on the 20 benchmark trees
+    (``benchmarks/bench_trees.py``): straight lines through the first two reliable nodes and a
+    quadratic Bezier for the zone nodes gave a round-trip Hausdorff distance of median 0.57 local
+    radii (5 of 20 within 0.3); these curves give 0.31 (9 of 20). The bifurcation points themselves
+    stay about 0.4 child radii from the true ones (median) either way.
+    """
+    fits = _branch_fits(positions, chains, deg2, params)
+    curves = {}
+    for j, items in fits.items():
+        ends_ = []
+        for seq, qs, rel in items:
+            s_rel = np.asarray([qs[k] for k in rel])
+            x_rel = positions[[seq[k] for k in rel]]
+            # a quadratic only where the nodes span at least the distance it is extrapolated over
+            deg = min(2 if s_rel[-1] - s_rel[0] >= s_rel[0] else 1, len(rel) - 1)
+            if deg < 1:
+                continue
+            c = np.polynomial.polynomial.polyfit(s_rel, x_rel, deg)
+            ends_.append(c[0])
+            curves.setdefault(j, []).append((seq, qs, rel, c))
+        if len(ends_) >= 2:
+            x = np.mean(ends_, axis=0)
+            if np.linalg.norm(x - positions[j]) <= 2.0 * radius[j]:
+                positions[j] = x
+                report["junctions_refitted"] = report.get("junctions_refitted", 0) + 1
+    for j, items in fits.items():
+        fitted = {id(seq): c for seq, qs, rel, c in curves.get(j, [])}
+        for seq, qs, rel in items:
+            k1 = rel[0]
+            s1 = qs[k1]
+            c = fitted.get(id(seq))
+            for k in range(1, k1):
+                u = qs[k] / s1
+                if c is None:
+                    positions[seq[k]] = (1 - u) * positions[j] + u * positions[seq[k1]]
+                    continue
+                val = np.polynomial.polynomial.polyval(qs[k], c)
+                a0 = positions[j] - np.polynomial.polynomial.polyval(0.0, c)
+                a1 = positions[seq[k1]] - np.polynomial.polynomial.polyval(s1, c)
+                positions[seq[k]] = val + (1 - u) ** 2 * a0 + u * a1
 
 
 # ---- the whole pipeline ---------------------------------------------------------------------------
@@ -290,8 +371,27 @@ def from_mesh(mesh, params: ExtractParams | None = None, *, name: str = "mesh") 
                 if nb is not None and kind[i] == "end":
                     tangent[i] = positions[i] - positions[nb]
     positions = np.asarray(positions, float)
-    # open ends: extend an end node to a nearby opening's centre
     ring_override = {}
+
+    def extend(i, target, r_target, end_tangent):
+        """Chain nodes from end node ``i`` to a new end node at ``target``; returns the new end."""
+        nonlocal positions
+        gap = target - positions[i]
+        nstep = int(np.floor(float(np.linalg.norm(gap)) / (params.spacing * r_target)))
+        chain = [i]
+        for k in range(1, nstep + 2):
+            fr = k / (nstep + 1)
+            positions = np.vstack([positions, positions[i] + fr * gap])
+            radius.append(float((1 - fr) * radius[i] + fr * r_target))
+            kind.append("chain" if k <= nstep else "end")
+            tangent.append(None if k <= nstep else end_tangent)
+            chain.append(len(positions) - 1)
+        for x, y in zip(chain[:-1], chain[1:]):
+            edges.append((x, y))
+        kind[i] = "chain"  # the old end becomes a chain node
+        return chain[-1]
+
+    # open ends: extend an end node to a nearby opening's centre, whose ring is the opening's loop
     for o in openings:
         ends = [i for i in range(len(node_pos)) if kind[i] == "end" and i in used_nodes]
         if not ends:
@@ -299,28 +399,27 @@ def from_mesh(mesh, params: ExtractParams | None = None, *, name: str = "mesh") 
         d = np.array([np.linalg.norm(positions[i] - o["center"]) for i in ends])
         i = ends[int(np.argmin(d))]
         if d.min() <= params.open_end_snap * max(radius[i], o["radius"]):
-            gap = o["center"] - positions[i]
-            L = float(np.linalg.norm(gap))
-            nstep = int(np.floor(L / (params.spacing * o["radius"])))
-            new = []
-            for k in range(1, nstep + 1):
-                fr = k / (nstep + 1)
-                positions = np.vstack([positions, positions[i] + fr * gap])
-                radius.append(float((1 - fr) * radius[i] + fr * o["radius"]))
-                kind.append("chain")
-                tangent.append(None)
-                new.append(len(positions) - 1)
-            # re-wire: the old end becomes a chain node, the opening centre the new end
-            positions = np.vstack([positions, o["center"]])
-            radius.append(o["radius"])
-            kind.append("end")
-            tangent.append(o["normal"])
-            ring_override[len(positions) - 1] = o["points"]
-            chain = [i] + new + [len(positions) - 1]
-            for x, y in zip(chain[:-1], chain[1:]):
-                edges.append((x, y))
-            kind[i] = "chain"
+            ring_override[extend(i, o["center"], o["radius"], o["normal"])] = o["points"]
             report["openings_joined"] = report.get("openings_joined", 0) + 1
+    # closed ends: the skeleton stops short of a rounded end; the end node goes to one end radius
+    # before the wall that a ray along the end tangent meets (the centre of a hemispherical cap)
+    if params.closed_end_extension:
+        from trimesh.ray.ray_triangle import RayMeshIntersector  # numpy, deterministic (not embree)
+
+        caster = None
+        for i in [i for i in range(len(node_pos)) if kind[i] == "end" and i in used_nodes]:
+            tt = np.asarray(tangent[i], float)
+            tt = tt / np.linalg.norm(tt)
+            caster = caster or RayMeshIntersector(closed)
+            loc, _, _ = caster.intersects_location(positions[i][None], tt[None], multiple_hits=False)
+            if not len(loc):
+                continue
+            nb = next(b if a == i else a for a, b in edges if i in (a, b))
+            r_end = max(radius[i], radius[nb])  # the distance transform shrinks towards the tip
+            gap = float(np.linalg.norm(loc[0] - positions[i])) - r_end
+            if gap > 0.25 * r_end:
+                extend(i, positions[i] + gap * tt, r_end, tt)
+                report["closed_ends_extended"] = report.get("closed_ends_extended", 0) + 1
     n = len(positions)
     nbrs = [[] for _ in range(n)]
     for a, b in edges:
@@ -377,46 +476,8 @@ def from_mesh(mesh, params: ExtractParams | None = None, *, name: str = "mesh") 
                 if ctr is not None:
                     new_pos[i] = ctr
         positions = new_pos
-    # bifurcation points: where the incident branches' reliable directions meet (least squares)
-    for j in np.flatnonzero(deg2 >= 3):
-        rows, rhs = [], []
-        for a, b, ids, q, zone in chains:
-            for end, seq in ((a, ids), (b, ids[::-1])):
-                if end != j:
-                    continue
-                zs = zone if seq is ids else zone[::-1]
-                rel = [seq[k] for k in range(1, len(seq) - 1) if not zs[k]][:2]
-                if len(rel) < 2:
-                    continue
-                d = positions[rel[0]] - positions[rel[-1]]
-                d /= np.linalg.norm(d)
-                P = np.eye(3) - np.outer(d, d)
-                rows.append(P)
-                rhs.append(P @ positions[rel[0]])
-        if len(rows) >= 2:
-            M = np.sum(rows, axis=0) + 1e-3 * np.eye(3)
-            x = np.linalg.solve(M, np.sum(rhs, axis=0) + 1e-3 * positions[j])
-            if np.linalg.norm(x - positions[j]) <= 2.0 * radius[j]:
-                positions[j] = x
-                report["junctions_refitted"] = report.get("junctions_refitted", 0) + 1
-    # junction-zone nodes on the straight line from the junction to the first reliable node
-    for a, b, ids, q, zone in chains:
-        for end, seq, qs, zs in ((a, ids, q, zone), (b, ids[::-1], q[-1] - q[::-1], zone[::-1])):
-            if deg2[end] < 3:
-                continue
-            rel = [k for k in range(1, len(seq) - 1) if not zs[k]]
-            if not rel:
-                continue
-            k1 = rel[0]
-            p0, p1 = positions[end], positions[seq[k1]]
-            # a quadratic Bezier from the junction that meets the first reliable node along its tangent
-            nxt = positions[seq[rel[1]]] if len(rel) > 1 else p1 + (p1 - p0)
-            d = p1 - nxt
-            d = d / max(np.linalg.norm(d), 1e-12)
-            ctrl = p1 + 0.5 * np.linalg.norm(p1 - p0) * d
-            for k in range(1, k1):
-                u = qs[k] / qs[k1]
-                positions[seq[k]] = (1 - u) ** 2 * p0 + 2 * u * (1 - u) * ctrl + u ** 2 * p1
+    # bifurcation points and the junction-zone nodes from the branches' reliable nodes
+    _fit_junctions(positions, chains, deg2, radius, params, report)
     for i in range(n):
         if keep[i] and kind[i] != "junction" and i not in ring_override:
             c, _ = cut(i, bool(in_zone[i]))
@@ -440,8 +501,13 @@ def from_mesh(mesh, params: ExtractParams | None = None, *, name: str = "mesh") 
                 ref_r.setdefault(seq[k], r_rel)
     for i, r_ref in ref_r.items():
         if rings[i] is not None and kind[i] != "junction" and i not in ring_override:
-            r_eq = np.sqrt(area_centroid(rings[i], node_tangent(i))[1] / np.pi)
-            if not (1 / params.zone_ring_ratio <= r_eq / r_ref <= params.zone_ring_ratio):
+            ctr, area = area_centroid(rings[i], node_tangent(i))
+            r_eq = np.sqrt(area / np.pi)
+            reach = np.linalg.norm(rings[i] - positions[i], axis=1).max()
+            # a cut that also takes in the sibling's lumen: too large, off the node, or elongated
+            if (not (1 / params.zone_ring_ratio <= r_eq / r_ref <= params.zone_ring_ratio)
+                    or np.linalg.norm(ctr - positions[i]) > (params.zone_ring_ratio - 1) * r_ref
+                    or reach > params.zone_ring_ratio ** 2 * r_ref):
                 rings[i] = None
                 report["zone_rings_replaced"] = report.get("zone_rings_replaced", 0) + 1
     for i in range(n):
