@@ -108,8 +108,8 @@ itself: then the tubes overlap away from any junction, the union has a handle, a
 reconstruction is no genus-0 surface. `trees.branch_contacts` finds these places from the
 centerline segments and radii alone, in milliseconds (each vessel end is cut flat, and two
 daughters that stay fused after their junction are no contact). `V1Generator.vessels` redraws such
-trees before meshing them: of 40 plain draws of this checkpoint 8 had contacts, 6 of which would
-not have meshed, while 29 of the other 32 meshed (`benchmarks/bench_v1.py --draws 40`). The IntrA
+trees before meshing them: of 40 plain draws of this checkpoint 6 had contacts, none of which
+would have meshed, while 31 of the other 34 meshed (`benchmarks/bench_v1.py --draws 40`). The IntrA
 segments themselves hold such places: 24 of the 151 surfaces have genus 1 to 3 (vessels that touch
 in the scan), and `figures/table_v1.py` leaves the training trees with contacts out.
 
@@ -118,8 +118,8 @@ in the paper). Every five steps it predicts the clean trees, finds their contact
 two segments of each apart by twice their overlap; the remaining flow steps carry the nudged state
 back towards the data. Below, the same 40 draws with `contact_guidance=0` (the paper's sampler)
 and with the default. It lowers the share of trees that meet themselves (in the V1 table from 0.30
-to 0.08), but not yet the meshing failures, which have other causes too (a tunnel at a junction):
-of 40 draws, 31 meshed with either sampler.""")
+to 0.08) and some of the meshing failures, but not those with other causes (a tunnel at a
+junction): of 40 draws, 34 meshed with the guided sampler and 31 with the plain one.""")
 code("""# NBVAL_CHECK_OUTPUT
 plain = gen.sample(40, rng=2, contact_guidance=0.0)
 guided = gen.sample(40, rng=2)
