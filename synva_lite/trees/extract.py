@@ -165,8 +165,9 @@ def _resample_branch(points, radius, params: ExtractParams, dense_a: bool, dense
 
 
 def _branch_fits(positions, chains, deg2, params):
-    """Per (junction, incident branch): the branch's first reliable nodes (outside the junction
-    zone) as arc length from the junction and position, and the zone nodes' arc lengths."""
+    """Per junction, for each incident branch: its node ids from the junction outwards, their arc
+    lengths from the junction, and the indices (into both) of its first reliable nodes (outside the
+    junction zone)."""
     out = {}
     for a, b, ids, q, zone in chains:
         for end, seq, qs, zs in ((a, ids, q, zone), (b, ids[::-1], q[-1] - q[::-1], zone[::-1])):
@@ -196,39 +197,34 @@ def _fit_junctions(positions, chains, deg2, radius, params, report):
     stay about 0.4 child radii from the true ones (median) either way.
     """
     fits = _branch_fits(positions, chains, deg2, params)
-    curves = {}
+    curves = {}  # per junction: (seq, qs, rel, coefficients or None) of each incident branch
     for j, items in fits.items():
-        ends_ = []
+        curves[j] = []
         for seq, qs, rel in items:
             s_rel = np.asarray([qs[k] for k in rel])
-            x_rel = positions[[seq[k] for k in rel]]
             # a quadratic only where the nodes span at least the distance it is extrapolated over
             deg = min(2 if s_rel[-1] - s_rel[0] >= s_rel[0] else 1, len(rel) - 1)
-            if deg < 1:
-                continue
-            c = np.polynomial.polynomial.polyfit(s_rel, x_rel, deg)
-            ends_.append(c[0])
-            curves.setdefault(j, []).append((seq, qs, rel, c))
+            c = np.polynomial.polynomial.polyfit(s_rel, positions[[seq[k] for k in rel]], deg) if deg else None
+            curves[j].append((seq, qs, rel, c))
+        ends_ = [c[0] for _, _, _, c in curves[j] if c is not None]
         if len(ends_) >= 2:
             x = np.mean(ends_, axis=0)
             if np.linalg.norm(x - positions[j]) <= 2.0 * radius[j]:
                 positions[j] = x
                 report["junctions_refitted"] = report.get("junctions_refitted", 0) + 1
-    for j, items in fits.items():
-        fitted = {id(seq): c for seq, qs, rel, c in curves.get(j, [])}
-        for seq, qs, rel in items:
+    polyval = np.polynomial.polynomial.polyval
+    for j, items in curves.items():
+        for seq, qs, rel, c in items:
             k1 = rel[0]
             s1 = qs[k1]
-            c = fitted.get(id(seq))
             for k in range(1, k1):
                 u = qs[k] / s1
                 if c is None:
                     positions[seq[k]] = (1 - u) * positions[j] + u * positions[seq[k1]]
                     continue
-                val = np.polynomial.polynomial.polyval(qs[k], c)
-                a0 = positions[j] - np.polynomial.polynomial.polyval(0.0, c)
-                a1 = positions[seq[k1]] - np.polynomial.polynomial.polyval(s1, c)
-                positions[seq[k]] = val + (1 - u) ** 2 * a0 + u * a1
+                a0 = positions[j] - polyval(0.0, c)
+                a1 = positions[seq[k1]] - polyval(s1, c)
+                positions[seq[k]] = polyval(qs[k], c) + (1 - u) ** 2 * a0 + u * a1
 
 
 # ---- the whole pipeline ---------------------------------------------------------------------------
@@ -538,7 +534,8 @@ def from_mesh(mesh, params: ExtractParams | None = None, *, name: str = "mesh") 
             raise TreeExtractionError(f"{name}: the centerline graph fell apart into pieces")
         e = np.array(sorted(nx.minimum_spanning_tree(G).edges()))
         report["cycles_broken"] = report.get("cycles_broken", 0) + 1
-    meta = {"source": name, "extractor": "voxel skeleton", "repair_removed_faces": removed, "pitch": float(pitch), "r_min_estimate": float(r_min),
+    meta = {"source": name, "extractor": "voxel skeleton", "repair_removed_faces": removed,
+            "pitch": float(pitch), "r_min_estimate": float(r_min),
             "voxels": int(grid.inside.size), "openings": len(openings), "circle_rings": circle,
             "bifurcations": int((deg2 >= 3).sum()), **report}
     try:
