@@ -25,7 +25,7 @@ skeleton (:mod:`synva_lite.geometry.skeleton`) and then follows the paper's step
    B-spline. The node moves to the contour's area centroid and the cut is repeated
    (``refine_iterations``): that puts the centerline at sub-voxel accuracy. Bifurcation points and
    the nodes within ``dense_zone`` radii of them come from quadratics fitted to each branch's
-   reliable nodes (:func:`_fit_junctions`). Where no sensible
+   reliable nodes (:func:`synva_lite.trees.junctions.fit_junctions`). Where no sensible
    contour exists (junction nodes, where the plane cuts several branches) the ring is the circle of
    the distance-transform radius; their number is recorded in ``meta["circle_rings"]``. Near a
    junction both the cut (through the merged lumen of two branches) and the distance transform (the
@@ -56,6 +56,7 @@ from ..errors import SynVAInputError, TreeExtractionError, check_int, check_rang
 from ..geometry.skeleton import inside_voxels, skeleton_graph
 from ..geometry.surface import capped, largest_piece
 from .build import circle_ring, tree_from_graph
+from .junctions import fit_junctions
 from .network import openings_of, path_length, prune_skeleton, voxel_pitch
 from .sections import FaceIndex, area_centroid, cross_section, resample_closed
 from .tree import VesselTree
@@ -162,69 +163,6 @@ def _resample_branch(points, radius, params: ExtractParams, dense_a: bool, dense
         cum = cum[:-1]  # stretching the last full step beats shrinking all of them
     q = cum * (L / cum[-1])
     return np.clip(q, 0.0, L)
-
-
-def _branch_fits(positions, chains, deg2, params):
-    """Per junction, for each incident branch: its node ids from the junction outwards, their arc
-    lengths from the junction, and the indices (into both) of its first reliable nodes (outside the
-    junction zone)."""
-    out = {}
-    for a, b, ids, q, zone in chains:
-        for end, seq, qs, zs in ((a, ids, q, zone), (b, ids[::-1], q[-1] - q[::-1], zone[::-1])):
-            if deg2[end] < 3:
-                continue
-            rel = [k for k in range(1, len(seq) - 1) if not zs[k]][: params.junction_fit_nodes]
-            if not rel:
-                continue
-            out.setdefault(end, []).append((seq, qs, rel))
-    return out
-
-
-def _fit_junctions(positions, chains, deg2, radius, params, report):
-    """Bifurcation points and junction-zone nodes from each branch's reliable nodes.
-
-    Near a junction the skeleton (the medial axis of the union of the branches) leaves the branches'
-    centerlines, and the branches of P1 and of the procedural trees curve there. A quadratic in arc
-    length (from the skeleton's junction node) is fitted to each incident branch's first
-    ``junction_fit_nodes`` reliable nodes (a line where those nodes span less than the distance to
-    extrapolate); the bifurcation point is the mean of the curves' values at arc length 0, and each
-    zone node lies on its branch's curve plus a shift that is the bifurcation point's offset at the
-    junction, decays as ``(1 - u) ** 2`` and meets the first reliable node (``u`` the node's arc
-    length over the first reliable node's). Measured on the 20 benchmark trees
-    (``benchmarks/bench_trees.py``): straight lines through the first two reliable nodes and a
-    quadratic Bezier for the zone nodes gave a round-trip Hausdorff distance of median 0.57 local
-    radii (5 of 20 within 0.3); these curves give 0.31 (9 of 20). The bifurcation points themselves
-    stay about 0.4 child radii from the true ones (median) either way.
-    """
-    fits = _branch_fits(positions, chains, deg2, params)
-    curves = {}  # per junction: (seq, qs, rel, coefficients or None) of each incident branch
-    for j, items in fits.items():
-        curves[j] = []
-        for seq, qs, rel in items:
-            s_rel = np.asarray([qs[k] for k in rel])
-            # a quadratic only where the nodes span at least the distance it is extrapolated over
-            deg = min(2 if s_rel[-1] - s_rel[0] >= s_rel[0] else 1, len(rel) - 1)
-            c = np.polynomial.polynomial.polyfit(s_rel, positions[[seq[k] for k in rel]], deg) if deg else None
-            curves[j].append((seq, qs, rel, c))
-        ends_ = [c[0] for _, _, _, c in curves[j] if c is not None]
-        if len(ends_) >= 2:
-            x = np.mean(ends_, axis=0)
-            if np.linalg.norm(x - positions[j]) <= 2.0 * radius[j]:
-                positions[j] = x
-                report["junctions_refitted"] = report.get("junctions_refitted", 0) + 1
-    polyval = np.polynomial.polynomial.polyval
-    for j, items in curves.items():
-        for seq, qs, rel, c in items:
-            k1 = rel[0]
-            s1 = qs[k1]
-            for k in range(1, k1):
-                u = qs[k] / s1
-                if c is None:
-                    positions[seq[k]] = (1 - u) * positions[j] + u * positions[seq[k1]]
-                    continue
-                a0 = positions[j] - polyval(0.0, c)
-                a1 = positions[seq[k1]] - polyval(s1, c)
-                positions[seq[k]] = polyval(qs[k], c) + (1 - u) ** 2 * a0 + u * a1
 
 
 # ---- the whole pipeline ---------------------------------------------------------------------------
@@ -473,7 +411,7 @@ def from_mesh(mesh, params: ExtractParams | None = None, *, name: str = "mesh") 
                     new_pos[i] = ctr
         positions = new_pos
     # bifurcation points and the junction-zone nodes from the branches' reliable nodes
-    _fit_junctions(positions, chains, deg2, radius, params, report)
+    fit_junctions(positions, chains, deg2, radius, params.junction_fit_nodes, report)
     for i in range(n):
         if keep[i] and kind[i] != "junction" and i not in ring_override:
             c, _ = cut(i, bool(in_zone[i]))
