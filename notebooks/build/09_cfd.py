@@ -59,9 +59,14 @@ r = tm.report
 print("tet volume within 2 % of the capped surface:", abs(r["volume"]["relative_difference"]) < 0.02)
 print("non-positive tets:", r["quality"]["nonpositive_tets"])
 print("tags:", [n for n in tm.tag_ids if n != "fluid"])
-# the coarse tets facet the small aneurysm patch: its area is off by a few per cent, varying from run to run
-print("each tag's area within 10 % of its input surface:",
-      all(abs(t["area"] / t["area_input_surface"] - 1) < 0.10 for n, t in r["tags"].items() if n != "fluid"))
+# the coarse tets facet the small aneurysm patch (4.4 units^2): where its border with the wall falls
+# varies from run to run (its area by -4 to +3 % in 6 runs, by more than 10 % in one CI run), while
+# wall + aneurysm together stay within 1 % and the flat openings within a few per cent
+rel = {n: t["area"] / t["area_input_surface"] - 1 for n, t in r["tags"].items() if n != "fluid"}
+wa = sum(r["tags"][n]["area"] for n in ("wall", "aneurysm")) / sum(r["tags"][n]["area_input_surface"] for n in ("wall", "aneurysm"))
+print("wall + aneurysm area within 2 % of the input surface:", abs(wa - 1) < 0.02)
+print("each opening's area within 10 % of its input surface:",
+      all(abs(x) < 0.10 for n, x in rel.items() if n not in ("wall", "aneurysm")))
 print(f"inlet: radius {r['inlet']['radius']:.2f}, extension {r['inlet']['flow_extension_length']:.2f}")""")
 code("""print(f"{r['quality']['tets']} tets; volume {100 * r['volume']['relative_difference']:+.2f} % vs the capped surface")
 for name, t in r["tags"].items():
