@@ -75,14 +75,15 @@ def fit_junctions(positions, chains, deg2, radius, n_fit: int, report: dict) -> 
         for seq, qs, rel, c in items:
             k1 = rel[0]
             s1 = qs[k1]
+            if c is not None:  # the curve's offsets from the bifurcation point and the first reliable node
+                a0 = positions[j] - polyval(0.0, c)
+                a1 = positions[seq[k1]] - polyval(s1, c)
             for k in range(1, k1):
                 u = qs[k] / s1
                 if c is None:
                     positions[seq[k]] = (1 - u) * positions[j] + u * positions[seq[k1]]
-                    continue
-                a0 = positions[j] - polyval(0.0, c)
-                a1 = positions[seq[k1]] - polyval(s1, c)
-                positions[seq[k]] = polyval(qs[k], c) + (1 - u) ** 2 * a0 + u * a1
+                else:
+                    positions[seq[k]] = polyval(qs[k], c) + (1 - u) ** 2 * a0 + u * a1
 
 
 __all__ = ["fit_junctions"]
