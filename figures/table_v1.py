@@ -6,7 +6,8 @@ Two training sources, each with a fixed held-out split (every fourth case, by se
 file name): procedural multi-bifurcation trees (``generate_tree``, nodes every 1.0 length unit) and
 the spline trees extracted from the 151 healthy IntrA segments in ``../shared/realdata`` (when
 present). Rows: the three TreeFlowNet variants on the held-out ground-truth topologies (Base, Depth,
-Align, rings learned in centerline frames), Align with the paper's world-axis rings, the full V1
+Align; rings learned in centerline frames, steps in parent frames), Align with the paper's world-axis
+rings, Align with its world-axis steps, the full V1
 (topologies sampled from the GPT, Align geometry), the same with the contact guidance of
 ``V1Generator.sample`` (``sample_geometry(contact_guidance=...)``), and two baselines the paper
 does not have: P1 single-bifurcation trees (a model-free generator) and the training set itself
@@ -32,10 +33,12 @@ from figures._common import HERE, parse, record_checkpoint
 
 REAL = HERE.parent.parent / "shared" / "realdata" / "intra" / "generated" / "vessel" / "obj"
 MODELS = HERE.parent / "models"
-# (row, variant, ring frame): the paper's three variants with rings in centerline frames (the
-# default, synva_lite.trees.frames), and Align once more with the paper's world-axis rings
-VARIANTS = (("Base", "base", "centerline"), ("Depth", "depth", "centerline"), ("Align", "align", "centerline"),
-            ("Align, world-axis rings (paper)", "align", "world"))
+# (row, variant, ring frame, position frame): the paper's three variants with rings in centerline
+# frames and steps in parent frames (the defaults, synva_lite.trees.frames), and Align once more with
+# the paper's world-axis rings, once more with its world-axis steps
+VARIANTS = (("Base", "base", "centerline", "parent"), ("Depth", "depth", "centerline", "parent"),
+            ("Align", "align", "centerline", "parent"), ("Align, world-axis rings (paper)", "align", "world", "parent"),
+            ("Align, world-axis steps (paper)", "align", "centerline", "world"))
 
 
 def drop_nodes(tree, drop):
@@ -171,17 +174,19 @@ def run_source(name, train, test, seeds, topo_epochs, flow_epochs, log):
     looping = [len(branch_contacts(t)) > 0 for t in train]
     with_loops, train = train, [t for t, bad in zip(train, looping) if not bad]
     log(f"{name}: {sum(looping)} of {len(with_loops)} training trees have branch contacts and are left out")
-    variants = VARIANTS + ((("Align, looping training trees kept", "align", "centerline", True),) if any(looping) else ())
+    variants = VARIANTS + ((("Align, looping training trees kept", "align", "centerline", "parent", True),)
+                           if any(looping) else ())
     for seed in seeds:
         t0 = time.perf_counter()
         tp = TopologyParams(epochs=topo_epochs, seed=seed)
         topo, th = train_topology([t.parent for t in train], tp, progress=False)
         log(f"[{name} seed {seed}] topology: {topo_epochs} epochs, loss {th['loss'][0]:.2f} -> {th['loss'][-1]:.2f} "
             f"({time.perf_counter() - t0:.0f} s)")
-        for row, variant, frame, *keep in variants:
+        for row, variant, frame, steps, *keep in variants:
             t0 = time.perf_counter()
             fp = FlowParams(width=48, layers=4, epochs=flow_epochs, variant=variant, seed=seed, lr=1e-3,
-                            warmup_steps=50, batch_trees=4, group_size=4, ring_frame=frame)
+                            warmup_steps=50, batch_trees=4, group_size=4, ring_frame=frame,
+                            position_frame=steps)
             flow, stats, fh = train_flow(with_loops if keep else train, fp, progress=False)
             gen = sample_geometry(flow, stats, gt, fp, seed=seed)
             rows.setdefault(row, []).append(evaluate(gen, test))

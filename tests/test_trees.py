@@ -213,6 +213,62 @@ def test_ring_coordinates_in_centerline_frames_turn_with_the_vessel():
         assert np.median(np.abs(local.control[:, :N_FREE, 2]) / r) < 0.1
 
 
+def test_steps_in_parent_frames_of_a_planar_arc():
+    """Analytic: along a circular arc every step is a chord ``c = 2 r sin(d / 2)`` turned by the
+    angle ``d`` between successive chords, so in its parent's step frame it is ``(+-c sin d, 0,
+    c cos d)`` (the arc lies in the xz-plane, the root's frame is the world axes, so ``v = y``); the
+    zero-length edge is the step 0 and the step after it still turns by ``d``; decode_steps inverts."""
+    from synva_lite.trees.frames import decode_steps, encode_steps
+
+    a = np.linspace(0.0, 2.0, 30)
+    pos = np.column_stack([8.0 * np.sin(a), np.zeros(30), 8.0 * (1 - np.cos(a))])
+    pos = np.insert(pos, 10, pos[10], axis=0)  # node 11 repeats node 10
+    n = len(pos)
+    tree = VesselTree(parent=np.arange(-1, n - 1), position=pos, control=np.zeros((n, 8, 3)),
+                      knots=np.tile(np.arange(12.0), (n, 1)))
+    e = encode_steps(tree)
+    np.testing.assert_allclose(decode_steps(tree.parent, e), tree.position, atol=1e-12)
+    d = 2.0 / 29
+    c = 2 * 8.0 * np.sin(d / 2)
+    np.testing.assert_allclose(e[11], 0.0, atol=1e-15)
+    rows = [i for i in range(2, len(tree)) if i != 11]
+    np.testing.assert_allclose(e[rows, 2], c * np.cos(d), atol=1e-9)
+    np.testing.assert_allclose(e[rows, 1], 0.0, atol=1e-9)
+    np.testing.assert_allclose(np.abs(e[rows, 0]), c * np.sin(d), atol=1e-9)
+    np.testing.assert_allclose(e[1], tree.position[1] - tree.position[0], atol=1e-12)  # the root's frame: world axes
+
+
+def test_steps_in_parent_frames_turn_with_the_vessel():
+    """Turning a tree about its root: the root's own steps turn with it, every other step keeps its
+    third coordinate and its length across (one roll per branch off the root); RotatedSteps gives
+    what encode_steps gives on the turned tree, on a P1 vessel and on a multi-bifurcation
+    procedural tree (which has zero-length copies from binarisation); decode_steps inverts both."""
+    from scipy.spatial.transform import Rotation
+
+    from synva_lite.procedural.tree import generate_tree
+    from synva_lite.trees.frames import RotatedSteps, decode_steps, encode_steps
+
+    for tree in (from_centerlines(generate_vessel(seed=3).centerlines, spacing=1.0), generate_tree(2).to_tree()):
+        tree = VesselTree(parent=tree.parent, position=tree.position - tree.position[0], control=tree.control,
+                          knots=tree.knots)
+        zero = np.linalg.norm(tree.position[1:] - tree.position[tree.parent[1:]], axis=1) < 1e-12
+        e, fast = encode_steps(tree), RotatedSteps(tree)
+        world = tree.parent == 0
+        for s in range(3):
+            R = Rotation.random(random_state=s).as_matrix()
+            turned = VesselTree(parent=tree.parent, position=tree.position @ R.T, control=tree.control,
+                                knots=tree.knots)
+            e2 = encode_steps(turned)
+            np.testing.assert_allclose(fast(R), e2, atol=1e-9)
+            np.testing.assert_allclose(decode_steps(tree.parent, e2), turned.position, atol=1e-9)
+            np.testing.assert_allclose(e2[world], e[world] @ R.T, atol=1e-9)
+            inner = ~world & (tree.parent >= 0) & ~np.r_[False, zero][np.maximum(tree.parent, 0)]
+            np.testing.assert_allclose(e2[inner, 2], e[inner, 2], atol=1e-9)
+            np.testing.assert_allclose(np.linalg.norm(e2[inner, :2], axis=1), np.linalg.norm(e[inner, :2], axis=1),
+                                       atol=1e-9)
+            assert np.abs(e2[inner, :2] - e[inner, :2]).max() > 1e-3  # ... but it does roll
+
+
 def _tube_tree(polylines, radius=1.0):
     """A tree of tubes of one radius; every polyline starts at the shared first node."""
     pos, edges, tan = [np.asarray(polylines[0][0], float)], [], [np.array([1.0, 0, 0])]

@@ -86,15 +86,7 @@ def node_frames(tree: VesselTree) -> np.ndarray:
         u0 = _perp(np.eye(3)[int(np.argmin(np.abs(t0)))], t0)
     frames[0] = np.stack([u0, np.cross(t0, u0), t0])
     for i in range(1, n):
-        fp = frames[par[i]]
-        t = _unit(pos[i] - pos[par[i]])
-        if t is None:
-            frames[i] = fp
-            continue
-        u = _perp(_transport(fp[0], fp[2], t), t)
-        if u is None:
-            u = _perp(fp[1], t)
-        frames[i] = np.stack([u, np.cross(t, u), t])
+        frames[i] = _step_frame(frames[par[i]], pos[i] - pos[par[i]])
     return frames
 
 
@@ -135,4 +127,125 @@ def from_frame(tree: VesselTree) -> VesselTree:
     return replace(tree, control=ctrl, meta=meta)
 
 
-__all__ = ["node_frames", "to_frame", "from_frame"]
+def _step_frame(fp, step):
+    """The frame after ``fp`` (rows ``u, v, t``) along ``step``: ``t`` turned onto the step by the
+    smallest rotation, ``u`` transported with it; ``fp`` itself for a step of no length."""
+    t = _unit(step)
+    if t is None:
+        return fp
+    u = _perp(_transport(fp[0], fp[2], t), t)
+    if u is None:
+        u = _perp(fp[1], t)
+    return np.stack([u, np.cross(t, u), t])
+
+
+def encode_steps(tree: VesselTree) -> np.ndarray:
+    """Each node's parent-relative step written in its parent's *step frame*.
+
+    The step frames are :func:`node_frames`' rotation-minimising frames, except that the root's is
+    the world axes (rows x, y, z): every frame then follows from the root and the steps above the
+    node, so that :func:`decode_steps` can rebuild the positions from the root down. A step
+    continuing the vessel is about ``(0, 0, spacing)`` whatever the orientation, and a daughter's
+    first step holds its bifurcation angle as the angle to the third axis. Turning the tree by a
+    rotation ``R`` about the root turns the root's own steps by ``R`` and rolls every other step
+    about its third axis by one angle shared by the whole tree (parallel transport keeps the angle
+    between two transported vectors).
+
+    Parameters
+    ----------
+    tree : VesselTree
+
+    Returns
+    -------
+    (n, 3) float
+        Row 0 is the root's absolute position; row ``i > 0`` is ``F_p @ (x_i - x_p)`` with ``p``
+        the parent and ``F_p`` its step frame.
+    """
+    pos, par = tree.position, tree.parent
+    frames = np.zeros((len(tree), 3, 3))
+    frames[0] = np.eye(3)
+    out = pos.copy()
+    for i in range(1, len(tree)):
+        step = pos[i] - pos[par[i]]
+        out[i] = frames[par[i]] @ step
+        frames[i] = _step_frame(frames[par[i]], step)
+    return out
+
+
+def decode_steps(parent, steps) -> np.ndarray:
+    """The inverse of :func:`encode_steps`: node positions from steps in the parents' step frames.
+
+    Parameters
+    ----------
+    parent : (n,) int
+        Pre-order parent indices (-1 for the root).
+    steps : (n, 3) float
+
+    Returns
+    -------
+    (n, 3) float
+    """
+    par = np.asarray(parent, np.int64)
+    steps = np.asarray(steps, float)
+    pos = steps.copy()
+    frames = np.zeros((len(par), 3, 3))
+    frames[0] = np.eye(3)
+    for i in range(1, len(par)):
+        step = frames[par[i]].T @ steps[i]
+        pos[i] = pos[par[i]] + step
+        frames[i] = _step_frame(frames[par[i]], step)
+    return pos
+
+
+class RotatedSteps:
+    """:func:`encode_steps` of a tree turned by any rotation about its root, from one pass over the
+    tree (SynVA-V1 trains on randomly rotated copies: re-running the frame recursion per copy cost
+    as much as the training steps themselves).
+
+    A step written in world axes (the root's, and those of zero-length copies of the root) turns
+    with the rotation; every other step keeps its coordinates up to one roll about the third axis per
+    branch leaving the root (parallel transport commutes with rotations, and keeps the angle between
+    two transported vectors), and that roll is read off the branch's first frame.
+
+    Parameters
+    ----------
+    tree : VesselTree
+    """
+
+    def __init__(self, tree: VesselTree):
+        pos, par = tree.position, np.asarray(tree.parent)
+        n = len(tree)
+        self.pos0 = pos[0].copy()
+        self.world_step = pos - pos[np.maximum(par, 0)]
+        frames = np.zeros((n, 3, 3))
+        frames[0] = np.eye(3)
+        self.steps = pos.copy()
+        world = np.zeros(n, bool)  # nodes whose frame is the world axes
+        world[0] = True
+        head = -np.ones(n, np.int64)  # the first node of the node's branch off the root
+        for i in range(1, n):
+            q = par[i]
+            self.steps[i] = frames[q] @ self.world_step[i]
+            frames[i] = _step_frame(frames[q], self.world_step[i])
+            world[i] = world[q] and _unit(self.world_step[i]) is None
+            head[i] = -1 if world[i] else (i if world[q] else head[q])
+        self.frames = frames
+        self.in_world = np.r_[False, world[par[1:]]]  # steps written in world axes
+        self.rows = np.flatnonzero(~self.in_world)[1:]  # all but the root (row 0, never in_world)
+        self.heads, inv = np.unique(head[par[self.rows]], return_inverse=True)
+        self.head_of_row = inv.ravel()
+
+    def __call__(self, R: np.ndarray) -> np.ndarray:
+        """``encode_steps(tree turned by R about the origin)``, (n, 3)."""
+        out = np.empty_like(self.steps)
+        out[0] = R @ self.pos0
+        w = np.flatnonzero(self.in_world)
+        out[w] = self.world_step[w] @ R.T
+        if len(self.rows):
+            eye = np.eye(3)
+            M = np.stack([_step_frame(eye, R @ self.world_step[c]) @ R @ self.frames[c].T for c in self.heads])
+            out[self.rows] = np.einsum("rab,rb->ra", M[self.head_of_row], self.steps[self.rows])
+        return out
+
+
+__all__ = ["node_frames", "to_frame", "from_frame", "encode_steps", "decode_steps", "RotatedSteps"]

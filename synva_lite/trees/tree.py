@@ -266,7 +266,25 @@ class TreeStats:
         -------
         TreeStats
         """
-        x = np.vstack([t.node_vectors() for t in trees])
+        return cls.from_vectors(np.vstack([t.node_vectors() for t in trees]), percentile=percentile)
+
+    @classmethod
+    def from_vectors(cls, x, *, percentile: float = 99.9) -> "TreeStats":
+        """The statistics of stacked (N, 39) node vectors (for an encoding other than
+        :meth:`VesselTree.node_vectors`, such as SynVA-V1's steps in parent frames).
+
+        Parameters
+        ----------
+        x : (N, 39) float
+        percentile : float
+
+        Returns
+        -------
+        TreeStats
+        """
+        x = np.asarray(x, float)
+        if x.ndim != 2 or x.shape[1] != N_CHANNELS or len(x) == 0:
+            raise SynVAInputError(f"x must have shape (N, {N_CHANNELS}) with N > 0, got {x.shape}")
         mean = x.mean(axis=0)
         scale = np.percentile(np.abs(x - mean), percentile, axis=0)
         return cls(mean=mean, scale=np.where(scale > 0, scale, 1.0))

@@ -12,6 +12,16 @@ and a sampled tree's rings go back to world axes in the frames of its sampled po
 paper's world-axis rings (``ring_frame="world"``) come out tilted across the vessel at this scale:
 the model does not learn "the ring lies square to the step" under the rotation augmentation,
 whereas in the node frame that relation is the same numbers for every orientation.
+With ``position_frame="parent"`` (the default) each node's step from its parent is written in
+the parent's step frame (:func:`~synva_lite.trees.frames.encode_steps`: rotation-minimising, the
+root's the world axes) and sampled positions are rebuilt from the root down
+(:func:`~synva_lite.trees.frames.decode_steps`). In the paper's world axes (``"world"``) a smooth
+vessel and a daughter's branching angle are relations between the 3 numbers of neighbouring
+nodes that hold only up to the rotation of the whole tree; in parent frames they are near-constant
+numbers (a continuation step is about ``(0, 0, spacing)``). Measured on the procedural trees with
+the table's small model (``figures/tables/v1.md``): world-axis steps gave chains 15 % longer than
+their chords (data: 2 %), branching angles 117 +- 17 degrees (data: 78 +- 3) and 44 % of trees
+with branch contacts; parent-frame steps 1 %, 95 +- 14 degrees and none.
 
 **Objective.** ``x_t = (1 - t) z + t x1`` with ``z ~ N(0, I)`` and ``x1`` the z-normalised data;
 the target velocity is ``x1 - z``; the squared error is block-weighted over the position,
@@ -47,7 +57,7 @@ from dataclasses import replace
 import numpy as np
 
 from ..errors import SynVAInputError, check_int
-from ..trees.frames import from_frame, to_frame
+from ..trees.frames import RotatedSteps, decode_steps, encode_steps, from_frame, to_frame
 from ..trees.rings import N_CONTROL, N_FREE, align_start
 from ..trees.tree import N_CHANNELS, TreeStats, VesselTree
 from .treeflownet import CTRL, KNOT, POS, FlowParams, build_flow_model, collate, structure
@@ -73,6 +83,29 @@ def aligned(tree: VesselTree) -> VesselTree:
     ref = np.array([1.0, 0.0, 0.0]) if tree.meta.get("ring_frame") == "centerline" else None
     ctrl = np.stack([align_start(c, k, reference=ref) for c, k in zip(tree.control, tree.knots)])
     return replace(tree, control=ctrl)
+
+
+def node_vectors(tree: VesselTree, params: FlowParams, steps: np.ndarray | None = None) -> np.ndarray:
+    """The (n, 39) vectors TreeFlowNet learns: :meth:`VesselTree.node_vectors`, with the position
+    channels as steps in the parents' step frames (:func:`~synva_lite.trees.frames.encode_steps`)
+    when ``params.position_frame == "parent"``.
+
+    Parameters
+    ----------
+    tree : VesselTree
+    params : FlowParams
+    steps : (n, 3) float, optional
+        The tree's steps in parent frames when already known (from
+        :class:`~synva_lite.trees.frames.RotatedSteps`).
+
+    Returns
+    -------
+    (n, 39) float
+    """
+    x = tree.node_vectors()
+    if params.position_frame == "parent":
+        x[:, POS] = encode_steps(tree) if steps is None else steps
+    return x
 
 
 def centred(tree: VesselTree) -> VesselTree:
@@ -168,8 +201,9 @@ def flow_loss(model, p: FlowParams, stats_t, x1, struct, edges, tree_index, n_tr
     err = (v - (x1 - z)) ** 2
     wp, wc, ws = p.block_weights
     pos_w = torch.ones(len(x1), 1)
-    if p.variant == "align":
-        pos_w = 1 + p.focal_lambda * torch.exp(-(x1[:, POS] ** 2).sum(1, keepdim=True) / (2 * p.focal_sigma ** 2))
+    if p.variant == "align":  # on the step over its channel scale (0 for a zero-length edge, in either frame)
+        step = x1[:, POS] + stats_t[0][POS] / stats_t[1][POS]
+        pos_w = 1 + p.focal_lambda * torch.exp(-(step ** 2).sum(1, keepdim=True) / (2 * p.focal_sigma ** 2))
     fm = (wp * (pos_w * err[:, POS]).mean() + wc * err[:, CTRL].mean() + ws * err[:, KNOT].mean())
     x1_hat = xt + (1 - tt) * v
     phys = x1_hat * stats_t[1] + stats_t[0]
@@ -245,8 +279,15 @@ def train_flow(trees, params: FlowParams | None = None, *, progress: bool = True
     if p.variant == "align":
         trees = [aligned(t) for t in trees]
     rng = np.random.default_rng(p.seed)
+    steps = [RotatedSteps(t) for t in trees] if p.position_frame == "parent" else [None] * len(trees)
+
+    def copy(k):  # tree k turned at random, with its position channels
+        R = Rotation.random(random_state=rng).as_matrix()
+        return rotated(trees[k], R), (None if steps[k] is None else steps[k](R))
+
     # statistics over rotated copies (the augmentation the model trains on)
-    stats = TreeStats.fit([rotated(t, Rotation.random(random_state=rng).as_matrix()) for t in trees for _ in range(4)])
+    stats = TreeStats.from_vectors(np.vstack([node_vectors(t, p, st) for t, st in
+                                              (copy(k) for k in range(len(trees)) for _ in range(4))]))
     model = build_flow_model(p)
     opt = torch.optim.AdamW(model.parameters(), lr=p.lr, weight_decay=p.weight_decay)
     steps_per_epoch = math.ceil(len(trees) / p.batch_trees)
@@ -263,10 +304,7 @@ def train_flow(trees, params: FlowParams | None = None, *, progress: bool = True
             order = rng.permutation(len(trees))
             tot, fm, cnt = 0.0, 0.0, 0
             for s in range(0, len(order), p.batch_trees):
-                batch = []
-                for k in order[s:s + p.batch_trees]:
-                    batch += [rotated(trees[k], Rotation.random(random_state=rng).as_matrix())
-                              for _ in range(p.group_size)]
+                batch = [copy(k) for k in order[s:s + p.batch_trees] for _ in range(p.group_size)]
                 loss, parts = _batch_loss(model, p, stats, stats_t, batch, g)
                 opt.zero_grad()
                 loss.backward()
@@ -283,9 +321,11 @@ def train_flow(trees, params: FlowParams | None = None, *, progress: bool = True
 
 
 def _batch_loss(model, p, stats, stats_t, batch, g):
+    """``batch``: (tree, position channels or None) pairs."""
     import torch
 
-    x1 = torch.as_tensor(np.vstack([stats.normalize(t.node_vectors()) for t in batch]), dtype=torch.float32)
+    x1 = torch.as_tensor(np.vstack([stats.normalize(node_vectors(t, p, st)) for t, st in batch]), dtype=torch.float32)
+    batch = [t for t, _ in batch]
     struct, edges, idx = collate([t.parent for t in batch], [structure(t, p.max_depth) for t in batch])
     offs = np.r_[0, np.cumsum([len(t) for t in batch])[:-1]]
     parent_index = torch.as_tensor(np.concatenate([np.where(t.parent >= 0, t.parent + o, -1)
@@ -352,8 +392,11 @@ def sample_geometry(model, stats: TreeStats, parents, params: FlowParams | None 
             tk = (k + 1) / n_steps
             if contact_guidance > 0 and tk >= guidance_from and (k + 1) % guidance_every == 0 and k + 1 < n_steps:
                 x1_hat = (x + (1.0 - tk) * v).numpy().astype(np.float64)
-                shift = _contact_push(_trees_from(x1_hat, parents, stats, p), contact_guidance)
+                trees = _trees_from(x1_hat, parents, stats, p)
+                shift = _contact_push(trees, contact_guidance)
                 if shift is not None:
+                    if p.position_frame == "parent":  # the same world displacements, as steps in parent frames
+                        shift = _steps_shift(trees, shift)
                     x[:, :3] += torch.as_tensor(shift / stats.scale[:3], dtype=x.dtype)
     return _trees_from(x.numpy().astype(np.float64), parents, stats, p)
 
@@ -372,9 +415,25 @@ def _trees_from(x: np.ndarray, parents, stats: TreeStats, p: FlowParams) -> list
         c = v[:, CTRL].reshape(-1, N_CONTROL, 3)
         c[:, N_FREE:] = c[:, :N_CONTROL - N_FREE]  # the periodic copies
         v[:, CTRL] = c.reshape(len(q), -1)
+        if p.position_frame == "parent":  # steps in parent frames -> world steps
+            pos = decode_steps(q, v[:, POS])
+            v[1:, POS] = pos[1:] - pos[q[1:]]
         tree = VesselTree.from_node_vectors(q, v, meta={"source": "SynVA-V1 TreeFlowNet", "variant": p.variant})
         out.append(from_frame(tree) if p.ring_frame == "centerline" else tree)
     return out
+
+
+def _steps_shift(trees: list, shift: np.ndarray) -> np.ndarray:
+    """World-axis parent-relative shifts (all trees stacked) as the change of the trees' steps in
+    parent frames (the step encoding is not linear: a shifted step turns the frames below it)."""
+    out, o = [], 0
+    for tree in trees:
+        rel = tree.node_vectors()
+        rel[:, :3] += shift[o:o + len(tree)]
+        o += len(tree)
+        moved = VesselTree.from_node_vectors(tree.parent, rel)
+        out.append(encode_steps(moved) - encode_steps(tree))
+    return np.vstack(out)
 
 
 def _contact_push(trees: list, strength: float):
@@ -405,4 +464,5 @@ def _contact_push(trees: list, strength: float):
     return np.vstack(shifts) if any_contact else None
 
 
-__all__ = ["train_flow", "sample_geometry", "flow_loss", "aligned", "centred", "rotated", "CONTACT_GUIDANCE", "GUIDANCE_FROM"]
+__all__ = ["train_flow", "sample_geometry", "flow_loss", "node_vectors", "aligned", "centred", "rotated",
+           "CONTACT_GUIDANCE", "GUIDANCE_FROM"]

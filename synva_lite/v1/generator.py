@@ -196,6 +196,7 @@ class V1Generator:
         fp_d = dict(d["flow_params"])
         fp_d["block_weights"] = tuple(fp_d["block_weights"])
         fp_d.setdefault("ring_frame", "world")  # checkpoints from before the setting learned world-axis rings
+        fp_d.setdefault("position_frame", "world")  # and world-axis steps
         fp = FlowParams(**fp_d)
         topo = build_model(tp)
         topo.load_state_dict(d["topology_state"])

@@ -64,6 +64,14 @@ class FlowParams:
         orientation of the rotation augmentation; ``"world"``, the scanner axes of the paper's
         layout (measured: its sampled rings lie tilted, median ``|cos|`` 0.5 against 0.99 in the
         data, see ``figures/tables/v1.md``).
+    position_frame : {"parent", "world"}
+        The axes of the position channels (each node's step from its parent): ``"parent"``
+        (default), the parent's step frame of :func:`synva_lite.trees.frames.encode_steps`, in
+        which a step along the vessel is about ``(0, 0, spacing)`` and a daughter's bifurcation
+        angle is its angle to the third axis, whatever the orientation; ``"world"``, the scanner
+        axes of the paper's layout (measured on the procedural trees: bifurcation angles 117 +- 17
+        degrees against 78 +- 3 in the data and chains 15 % longer than their chords against 2 %;
+        see ``figures/tables/v1.md``).
     seed : int
     """
 
@@ -89,6 +97,7 @@ class FlowParams:
     batch_trees: int = 4
     euler_steps: int = 100
     ring_frame: str = "centerline"
+    position_frame: str = "parent"
     seed: int = 42
 
     def __post_init__(self):
@@ -101,6 +110,8 @@ class FlowParams:
             raise SynVAInputError(f"variant must be one of {VARIANTS}, got {self.variant!r}")
         if self.ring_frame not in ("centerline", "world"):
             raise SynVAInputError(f"ring_frame must be 'centerline' or 'world', got {self.ring_frame!r}")
+        if self.position_frame not in ("parent", "world"):
+            raise SynVAInputError(f"position_frame must be 'parent' or 'world', got {self.position_frame!r}")
         if self.pairing not in ("ot", "independent"):
             raise SynVAInputError(f"pairing must be 'ot' or 'independent', got {self.pairing!r}")
         check_range("depth_alpha", self.depth_alpha, 0.0, 1.0, lo_open=True)
