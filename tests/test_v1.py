@@ -178,6 +178,31 @@ def test_sampled_rings_lie_square_to_the_centerline(small_v1):
     assert np.median(np.concatenate([ring_alignment(t) for t in out])) > 0.9
 
 
+def test_flow_params_name_the_bad_frame():
+    from synva_lite.v1 import FlowParams
+
+    with pytest.raises(SynVAInputError, match="position_frame must be 'parent' or 'world'"):
+        FlowParams(position_frame="scanner")
+    with pytest.raises(SynVAInputError, match="ring_frame must be"):
+        FlowParams(ring_frame="parent")
+
+
+def test_sampled_chains_are_as_straight_as_the_data(small_v1):
+    """Steps learned in their parents' frames (the default ``position_frame="parent"``): the
+    fixture's sampled chains are at most 10 % longer than their chords (feature ``tortuosity``:
+    measured 1.01 to 1.05 on these 8 draws; the data 1.01 to 1.04). The same training with the
+    paper's world-axis steps gave 1.15 to 1.64."""
+    from synva_lite.trees import tree_features
+    from synva_lite.trees.features import FEATURE_NAMES
+    from synva_lite.v1 import sample_geometry
+
+    trees, fp, _, gen = small_v1
+    assert fp.position_frame == "parent"
+    out = sample_geometry(gen.flow_model, gen.stats, [t.parent for t in trees[:8]], fp, seed=1)
+    tort = np.array([tree_features(t)[FEATURE_NAMES.index("tortuosity")] for t in out])
+    assert tort.max() < 1.1, tort
+
+
 def test_ot_pairing_lowers_the_transport_cost():
     from synva_lite.v1.flow import _ot_pair
 
@@ -211,6 +236,15 @@ def test_v1_samples_mesh_and_the_checkpoint_round_trips(small_v1, tmp_path):
     again = V1Generator.load(path)
     for a, b in zip(gen.sample(2, rng=3), again.sample(2, rng=3)):
         np.testing.assert_array_equal(a.position, b.position)
+    # a checkpoint from before the frame settings learned world-axis steps and rings
+    from synva_lite.checkpoint import load_checkpoint, save_checkpoint
+    from synva_lite.v1.generator import FORMAT
+
+    d = load_checkpoint(path, format=FORMAT)
+    for key in ("ring_frame", "position_frame"):
+        del d["flow_params"][key]
+    old = V1Generator.load(save_checkpoint(tmp_path / "old.pt", d, format=FORMAT))
+    assert (old.flow_params.ring_frame, old.flow_params.position_frame) == ("world", "world")
     import pickle
     with open(tmp_path / "evil.pt", "wb") as fh:
         pickle.dump({"format": "synva-v1-1", "x": object()}, fh)
