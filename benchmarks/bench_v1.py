@@ -25,7 +25,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from synva_lite import generate_vessel  # noqa: E402
 from synva_lite.trees import from_centerlines  # noqa: E402
 from synva_lite.v1 import topology as T  # noqa: E402
-from synva_lite.v1.flow import _batch_loss, sample_geometry  # noqa: E402
+from synva_lite.v1.flow import _batch_loss, node_vectors, sample_geometry  # noqa: E402
 from synva_lite.checkpoint import n_parameters  # noqa: E402
 from synva_lite.v1.treeflownet import FlowParams, build_flow_model  # noqa: E402
 from synva_lite.trees.tree import TreeStats  # noqa: E402
@@ -71,7 +71,7 @@ def main():
     flow.eval()
     print(f"TreeFlowNet (width 48, 4 blocks): {n_parameters(flow):,} parameters")
     trees = [from_centerlines(generate_vessel(seed=s).centerlines, spacing=1.0) for s in range(100)]
-    stats = TreeStats.fit(trees)
+    stats = TreeStats.from_vectors(np.vstack([node_vectors(tr, fp) for tr in trees]))
     nodes = sum(len(t) for t in trees)
     t = time.perf_counter()
     sample_geometry(flow, stats, [tr.parent for tr in trees], fp, seed=0)
@@ -87,18 +87,39 @@ def main():
     g = torch.Generator().manual_seed(0)
     from scipy.spatial.transform import Rotation
 
-    from synva_lite.v1.flow import rotated
+    from synva_lite.trees.frames import RotatedSteps, encode_steps
+    from synva_lite.v1.flow import centred, rotated
 
     rng = np.random.default_rng(0)
-    batch = [rotated(tr, Rotation.random(random_state=rng).as_matrix()) for tr in trees[:4] for _ in range(4)]
+    four = [centred(tr) for tr in trees[:4]]
+    fast = [RotatedSteps(tr) for tr in four]
     t = time.perf_counter()
     for _ in range(10):
+        batch = []
+        for tr, f in zip(four, fast):
+            for _ in range(4):
+                R = Rotation.random(random_state=rng).as_matrix()
+                batch.append((rotated(tr, R), f(R)))
         loss, _ = _batch_loss(flow, fp, stats, st, batch, g)
         opt.zero_grad()
         loss.backward()
         opt.step()
     dt = (time.perf_counter() - t) / 10
-    print(f"  training step (4 trees x 4 rotated copies, {sum(len(x) for x in batch)} nodes, OT pairing): {dt:.3f} s")
+    print(f"  training step (4 trees x 4 rotated copies, {sum(len(x) for x, _ in batch)} nodes, OT pairing, "
+          f"steps in parent frames): {dt:.3f} s")
+    Rs = [Rotation.random(random_state=rng).as_matrix() for _ in range(50)]
+    t = time.perf_counter()
+    for R in Rs:
+        for f in fast:
+            f(R)
+    t_fast = time.perf_counter() - t
+    t = time.perf_counter()
+    for R in Rs:
+        for tr in four:
+            encode_steps(rotated(tr, R))
+    t_naive = time.perf_counter() - t
+    print(f"  steps of a rotated copy in parent frames: {1e3 * t_fast / 200:.2f} ms (RotatedSteps), "
+          f"{1e3 * t_naive / 200:.2f} ms re-running the frame recursion (x{t_naive / t_fast:.0f})")
 
 
 def contacts_against_meshing(draws: int, checkpoint: Path):

@@ -65,7 +65,11 @@ md("""## 2. Training both models on a small set
 Twelve P1 vessels as spline trees. The topology GPT (2 layers here, 4 in the paper) learns the
 token sequences by next-token cross-entropy. TreeFlowNet learns a velocity field that carries
 Gaussian noise to the z-normalised 39-channel node vectors on a fixed topology; each tree is seen as
-four randomly rotated copies whose noise draws are paired with them by optimal transport.""")
+four randomly rotated copies whose noise draws are paired with them by optimal transport. Each
+node's step from its parent is learned in the parent's step frame (`trees.frames.encode_steps`,
+not the paper's world axes): there a step along the vessel is about `(0, 0, spacing)` and a
+daughter's branching angle is its angle to the third axis, whatever the orientation. With world
+axes the same training drew chains 15 to 64 % longer than their chords (the data: 1 to 4 %).""")
 code("""train = [trees.from_centerlines(synva_lite.generate_vessel(seed=s).centerlines, spacing=1.5) for s in range(12)]
 tp = TopologyParams(n_layer=2, n_embd=32, n_head=2, epochs=60, batch_size=8, lr=3e-3)
 topo, th = train_topology([t.parent for t in train], tp, progress=False)
@@ -108,8 +112,8 @@ itself: then the tubes overlap away from any junction, the union has a handle, a
 reconstruction is no genus-0 surface. `trees.branch_contacts` finds these places from the
 centerline segments and radii alone, in milliseconds (each vessel end is cut flat, and two
 daughters that stay fused after their junction are no contact). `V1Generator.vessels` redraws such
-trees before meshing them: of 40 plain draws of this checkpoint 6 had contacts, none of which
-would have meshed, while 31 of the other 34 meshed (`benchmarks/bench_v1.py --draws 40`). The IntrA
+trees before meshing them: of 40 plain draws of this checkpoint 5 had contacts, of which one would
+have meshed, while 33 of the other 35 meshed (`benchmarks/bench_v1.py --draws 40`). The IntrA
 segments themselves hold such places: 24 of the 151 surfaces have genus 1 to 3 (vessels that touch
 in the scan), and `figures/table_v1.py` leaves the training trees with contacts out.
 
@@ -117,9 +121,10 @@ in the scan), and `figures/table_v1.py` leaves the training trees with contacts 
 in the paper). Every five steps it predicts the clean trees, finds their contacts and pushes the
 two segments of each apart by twice their overlap; the remaining flow steps carry the nudged state
 back towards the data. Below, the same 40 draws with `contact_guidance=0` (the paper's sampler)
-and with the default. It lowers the share of trees that meet themselves (in the V1 table from 0.30
-to 0.08) and some of the meshing failures, but not those with other causes (a tunnel at a
-junction): of 40 draws, 34 meshed with the guided sampler and 31 with the plain one.""")
+and with the default. It lowers the share of trees that meet themselves (of these 40 draws from 5
+to 2; in the V1 table, whose held-out topologies are larger, 0.149 to 0.135) and some of the
+meshing failures, but not those with other causes (a tunnel at a junction): of 40 draws, 36
+meshed with the guided sampler and 34 with the plain one.""")
 code("""# NBVAL_CHECK_OUTPUT
 plain = gen.sample(40, rng=2, contact_guidance=0.0)
 guided = gen.sample(40, rng=2)

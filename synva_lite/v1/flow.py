@@ -18,10 +18,10 @@ root's the world axes) and sampled positions are rebuilt from the root down
 (:func:`~synva_lite.trees.frames.decode_steps`). In the paper's world axes (``"world"``) a smooth
 vessel and a daughter's branching angle are relations between the 3 numbers of neighbouring
 nodes that hold only up to the rotation of the whole tree; in parent frames they are near-constant
-numbers (a continuation step is about ``(0, 0, spacing)``). Measured on the procedural trees with
-the table's small model (``figures/tables/v1.md``): world-axis steps gave chains 15 % longer than
-their chords (data: 2 %), branching angles 117 +- 17 degrees (data: 78 +- 3) and 44 % of trees
-with branch contacts; parent-frame steps 1 %, 95 +- 14 degrees and none.
+numbers (a continuation step is about ``(0, 0, spacing)``). Measured with the table's small models
+(``figures/tables/v1.md``; tortuosity from one seed): on the procedural trees world-axis steps gave
+chains 15 % longer than their chords (data: 2 %) and 47 % of the drawn trees with branch contacts,
+parent-frame steps 1 % and none; on IntrA, Align MMD 0.161 and 1-NNA 0.90 against 0.067 and 0.77.
 
 **Objective.** ``x_t = (1 - t) z + t x1`` with ``z ~ N(0, I)`` and ``x1`` the z-normalised data;
 the target velocity is ``x1 - z``; the squared error is block-weighted over the position,
@@ -333,10 +333,11 @@ def _batch_loss(model, p, stats, stats_t, batch, g):
     return flow_loss(model, p, stats_t, x1, struct, edges, idx, len(batch), parent_index, g)
 
 
-#: Contact guidance of :meth:`synva_lite.v1.V1Generator.sample` (see :func:`sample_geometry`): on the
-#: IntrA checkpoint and the 37 held-out topologies (x3), the share of drawn trees whose vessel meets
-#: itself fell from 0.32 to 0.10, MMD 0.180 -> 0.172, 1-NNA 0.90 -> 0.91, for 0.15 s per tree
-#: (figures/tables/v1.md: 0.30 -> 0.08). Not yet more genus-0 meshes: 31 of 40 draws either way.
+#: Contact guidance of :meth:`synva_lite.v1.V1Generator.sample` (see :func:`sample_geometry`), chosen
+#: on the IntrA checkpoint with world-axis steps, where the share of drawn trees whose vessel meets
+#: itself fell from 0.32 to 0.10 (37 held-out topologies x3). With steps in parent frames
+#: (figures/tables/v1.md): 0.149 -> 0.135 at the same MMD; of 40 draws, 36 mesh as genus 0 against 34
+#: unguided (benchmarks/bench_v1.py --draws 40).
 CONTACT_GUIDANCE = 2.0
 GUIDANCE_FROM = 0.8
 

@@ -69,9 +69,10 @@ class FlowParams:
         (default), the parent's step frame of :func:`synva_lite.trees.frames.encode_steps`, in
         which a step along the vessel is about ``(0, 0, spacing)`` and a daughter's bifurcation
         angle is its angle to the third axis, whatever the orientation; ``"world"``, the scanner
-        axes of the paper's layout (measured on the procedural trees: bifurcation angles 117 +- 17
-        degrees against 78 +- 3 in the data and chains 15 % longer than their chords against 2 %;
-        see ``figures/tables/v1.md``).
+        axes of the paper's layout (measured with the table's models, ``figures/tables/v1.md``: on
+        the procedural trees chains 15 % longer than their chords against 2 % in the data, and 47 %
+        of the drawn trees meeting themselves against none in parent frames; on IntrA, Align MMD
+        0.161 against 0.067).
     seed : int
     """
 
