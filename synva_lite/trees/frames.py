@@ -22,6 +22,11 @@ Every choice is made from node positions only, so the frame turns with the tree:
 ``R`` (about the root) the frames of the rotated tree are those of the tree turned by ``R``, and
 the ring coordinates in them do not change (:func:`to_frame`, tested). A generated tree's rings go
 back to world axes in the frames of its generated positions (:func:`from_frame`).
+
+The same frames also carry the node *steps* (:func:`encode_steps`, :func:`decode_steps`,
+:class:`RotatedSteps`): each node's offset from its parent written in its parent's frame, with the
+root's frame fixed to the world axes so that the frames follow from the steps above a node alone
+and a generated tree can be rebuilt from the root down.
 """
 
 from __future__ import annotations
