@@ -166,15 +166,7 @@ def encode_steps(tree: VesselTree) -> np.ndarray:
         Row 0 is the root's absolute position; row ``i > 0`` is ``F_p @ (x_i - x_p)`` with ``p``
         the parent and ``F_p`` its step frame.
     """
-    pos, par = tree.position, tree.parent
-    frames = np.zeros((len(tree), 3, 3))
-    frames[0] = np.eye(3)
-    out = pos.copy()
-    for i in range(1, len(tree)):
-        step = pos[i] - pos[par[i]]
-        out[i] = frames[par[i]] @ step
-        frames[i] = _step_frame(frames[par[i]], step)
-    return out
+    return RotatedSteps(tree).steps.copy()
 
 
 def decode_steps(parent, steps) -> np.ndarray:
@@ -207,7 +199,8 @@ class RotatedSteps:
     tree (SynVA-V1 trains on randomly rotated copies: re-running the frame recursion per copy cost
     as much as the training steps themselves).
 
-    A step written in world axes (the root's, and those of zero-length copies of the root) turns
+    ``steps`` holds the tree's own encoding (what :func:`encode_steps` returns), ``frames`` the
+    step frames. A step written in world axes (the root's, and those of zero-length copies of the root) turns
     with the rotation; every other step keeps its coordinates up to one roll about the third axis per
     branch leaving the root (parallel transport commutes with rotations, and keeps the angle between
     two transported vectors), and that roll is read off the branch's first frame.
