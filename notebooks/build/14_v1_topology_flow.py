@@ -16,7 +16,7 @@ sample with an aneurysm.
 - what TreeFlowNet passes along parent, child and sibling edges, and what flow matching learns;
 - how V1, the spline-tree reconstruction and the P1 aneurysm stages fit together.
 
-**Prerequisites:** notebook 13. **Runtime:** under a minute on 2 cores.
+**Prerequisites:** notebook 13. **Runtime:** about a minute on 2 cores.
 
 Scale: the models here are trained for seconds on 12 trees; the checkpoint `models/v1_real.pt`
 (made by `figures/table_v1.py`, see `models/README.md`) was trained on 114 real IntrA trees
@@ -68,8 +68,8 @@ Gaussian noise to the z-normalised 39-channel node vectors on a fixed topology; 
 four randomly rotated copies whose noise draws are paired with them by optimal transport. Each
 node's step from its parent is learned in the parent's step frame (`trees.frames.encode_steps`,
 not the paper's world axes): there a step along the vessel is about `(0, 0, spacing)` and a
-daughter's branching angle is its angle to the third axis, whatever the orientation. With world
-axes the same training drew chains 15 to 64 % longer than their chords (the data: 1 to 4 %).""")
+daughter's branching angle is its angle to the third axis, whatever the orientation. Section 2b
+trains the same model with the paper's world-axis steps, for comparison.""")
 code("""train = [trees.from_centerlines(synva_lite.generate_vessel(seed=s).centerlines, spacing=1.5) for s in range(12)]
 tp = TopologyParams(n_layer=2, n_embd=32, n_head=2, epochs=60, batch_size=8, lr=3e-3)
 topo, th = train_topology([t.parent for t in train], tp, progress=False)
@@ -81,6 +81,31 @@ print("flow-matching loss fell below half:", fh["fm"][-1] < 0.5 * fh["fm"][0])
 small = V1Generator(topo, tp, flow, fp, stats)
 draws = small.sample(6, rng=0)
 print("sampled trees valid:", all(t.validate() == [] for t in draws))""")
+md("""### 2b. Why the steps are learned in parent frames
+
+The same training once more, with each step in world axes as the paper's node vector holds it.
+Under the rotation augmentation "carry on along the vessel" is then a relation between the 3
+numbers of neighbouring nodes that holds only up to the rotation of the whole tree, and the small
+model does not learn it: its chains wander. `tortuosity` (one of the 13 tree features) is a chain's
+length over its chord; the same 8 topologies are drawn from both models, with the same noise.""")
+code("""from dataclasses import replace
+
+from synva_lite.trees.features import FEATURE_NAMES
+
+fp_world = replace(fp, position_frame="world")
+flow_w, stats_w, _ = train_flow(train, fp_world, progress=False)
+tops = [t.parent for t in train[:8]]
+in_parent = sample_geometry(flow, stats, tops, fp, seed=1)
+in_world = sample_geometry(flow_w, stats_w, tops, fp_world, seed=1)
+tort = lambda ts: np.array([trees.tree_features(t)[FEATURE_NAMES.index("tortuosity")] for t in ts])  # noqa: E731
+for name, ts in (("data", train[:8]), ("steps in parent frames", in_parent), ("steps in world axes", in_world)):
+    print(f"{name:24s} tortuosity median {np.median(tort(ts)):.3f}, max {tort(ts).max():.3f}")""")
+code("""# NBVAL_CHECK_OUTPUT
+print("parent-frame chains within 10 % of their chords:", bool(tort(in_parent).max() < 1.1))
+print("world-axis chains wander more:", bool(np.median(tort(in_world)) > np.median(tort(in_parent)) + 0.05))
+display(Image(render_trees([(t, None) for t in (train[0], in_parent[0], in_world[0])], "v1_step_frames.png",
+                           shape=(1, 3), window_size=(900, 320), rings=False,
+                           titles=["data (P1 tree)", "steps in parent frames", "steps in world axes (paper)"])))""")
 md("""## 3. The trained checkpoint: sampled vessels beside real ones
 
 `models/v1_real.pt` holds both models and the normalisation statistics of the run behind
