@@ -213,6 +213,29 @@ def test_ring_coordinates_in_centerline_frames_turn_with_the_vessel():
         assert np.median(np.abs(local.control[:, :N_FREE, 2]) / r) < 0.1
 
 
+def test_counterclockwise_runs_the_same_ring_backwards():
+    """A clockwise ring (seen from the tip of the axis) gets its control points reversed and then
+    winds counterclockwise, tracing the same curve (dense samples coincide); a counterclockwise ring
+    is left as it is."""
+    from scipy.spatial import cKDTree
+
+    from synva_lite.trees.rings import counterclockwise
+
+    a = np.linspace(0, 2 * np.pi, 40, endpoint=False)
+    pts = np.column_stack([2 * np.cos(a), np.sin(a) + 0.3 * np.cos(2 * a), 0.1 * np.sin(3 * a)])
+    ccw, knots = fit_ring(pts)
+    cw, _ = fit_ring(pts[::-1])
+    np.testing.assert_array_equal(counterclockwise(ccw, [0, 0, 1]), ccw)
+    turned = counterclockwise(cw, [0, 0, 1])
+    assert np.abs(turned - cw).max() > 0.5
+    np.testing.assert_array_equal(counterclockwise(turned, [0, 0, 1]), turned)
+    np.testing.assert_array_equal(turned[5:], turned[:3])  # periodic copies kept
+    p0, p1 = ring_points(cw, knots, 400), ring_points(turned, knots, 400)
+    assert max(cKDTree(p0).query(p1)[0].max(), cKDTree(p1).query(p0)[0].max()) < 1e-9
+    x, y = turned[:5, 0], turned[:5, 1]
+    assert (x * np.roll(y, -1) - np.roll(x, -1) * y).sum() > 0
+
+
 def test_steps_in_parent_frames_of_a_planar_arc():
     """Analytic: along a circular arc every step is a chord ``c = 2 r sin(d / 2)`` turned by the
     angle ``d`` between successive chords, so in its parent's step frame it is ``(+-c sin d, 0,

@@ -179,5 +179,29 @@ def align_start(control, knots, *, reference=None) -> np.ndarray:
     return np.vstack([free, free[:DEGREE]])
 
 
-__all__ = ["fit_ring", "ring_points", "ring_radius", "uniform_knots", "align_start", "plane_frame", "order_contour",
-           "N_CONTROL", "N_KNOTS", "N_FREE", "DEGREE"]
+def counterclockwise(control, axis) -> np.ndarray:
+    """The same ring traversed counterclockwise about ``axis``: the free control points in reverse
+    order when the control polygon winds clockwise (negative signed area seen from the tip of
+    ``axis``), else unchanged. For uniform knots the spline is the same curve, run backwards
+    (the uniform cubic B-spline basis is symmetric). SynVA-V1's Align data use it in centerline
+    frames (``axis`` the frame's tangent), where the cut-plane bases of the extraction leave about
+    half of the IntrA rings clockwise: without it two equal rings in a row can be different numbers.
+
+    Parameters
+    ----------
+    control : (8, 3) float
+    axis : (3,) float
+
+    Returns
+    -------
+    (8, 3) float
+    """
+    c = np.asarray(control, float)[:N_FREE]
+    a = np.asarray(axis, float)
+    area = np.cross(c, np.roll(c, -1, axis=0)).sum(axis=0) @ a
+    free = c[::-1] if area < 0 else c
+    return np.vstack([free, free[:DEGREE]])
+
+
+__all__ = ["fit_ring", "ring_points", "ring_radius", "uniform_knots", "align_start", "counterclockwise", "plane_frame",
+           "order_contour", "N_CONTROL", "N_KNOTS", "N_FREE", "DEGREE"]
