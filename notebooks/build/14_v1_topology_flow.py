@@ -137,8 +137,10 @@ itself: then the tubes overlap away from any junction, the union has a handle, a
 reconstruction is no genus-0 surface. `trees.branch_contacts` finds these places from the
 centerline segments and radii alone, in milliseconds (each vessel end is cut flat, and two
 daughters that stay fused after their junction are no contact). `V1Generator.vessels` redraws such
-trees before meshing them: of 40 plain draws of this checkpoint 5 had contacts, of which one would
-have meshed, while 33 of the other 35 meshed (`benchmarks/bench_v1.py --draws 40`). The IntrA
+trees before meshing them: of 40 plain draws of this checkpoint 2 had contacts (both would have
+meshed anyway, the contact being slight), and 37 of the other 38 meshed
+(`benchmarks/bench_v1.py --draws 40`; before the steps were learned in parent frames, 6 to 8 of
+40 draws had contacts and none of those meshed). The IntrA
 segments themselves hold such places: 24 of the 151 surfaces have genus 1 to 3 (vessels that touch
 in the scan), and `figures/table_v1.py` leaves the training trees with contacts out.
 
@@ -146,17 +148,18 @@ in the scan), and `figures/table_v1.py` leaves the training trees with contacts 
 in the paper). Every five steps it predicts the clean trees, finds their contacts and pushes the
 two segments of each apart by twice their overlap; the remaining flow steps carry the nudged state
 back towards the data. Below, the same 40 draws with `contact_guidance=0` (the paper's sampler)
-and with the default. It lowers the share of trees that meet themselves (of these 40 draws from 5
-to 2; in the V1 table, whose held-out topologies are larger, 0.149 to 0.135) and some of the
-meshing failures, but not those with other causes (a tunnel at a junction): of 40 draws, 36
-meshed with the guided sampler and 34 with the plain one.""")
+and with the default. With world-axis steps it lowered the share of trees that meet themselves in
+the V1 table from 0.30 to 0.08; this checkpoint draws few such trees, and the guidance barely
+changes them (in the table 0.108 to 0.095; of 40 draws in the benchmark, 38 meshed with the guided
+sampler and 39 with the plain one).""")
 code("""# NBVAL_CHECK_OUTPUT
 plain = gen.sample(40, rng=2, contact_guidance=0.0)
 guided = gen.sample(40, rng=2)
 touching = [t for t in plain if len(trees.branch_contacts(t))]
 n_guided = sum(len(trees.branch_contacts(t)) > 0 for t in guided)
-print("plain sampler: some of 40 draws meet themselves:", len(touching) > 0, "| fewer than half:", len(touching) < 20)
-print("guided: fewer draws with contacts than plain:", n_guided < len(touching))""")
+print("plain sampler: some of 40 draws meet themselves:", len(touching) > 0, "| fewer than a quarter:", len(touching) < 10)
+print("guided: fewer than a quarter too:", n_guided < 10)""")
+code("""print(f"draws with contacts: plain {len(touching)}, guided {n_guided} (of 40)")""")
 code("""clean = next(t for t in plain if not len(trees.branch_contacts(t)))
 display(Image(render_trees([(touching[0], None), (clean, None)], "v1_contacts.png", shape=(1, 2),
                            window_size=(640, 320), rings=False,

@@ -21,7 +21,7 @@ nodes that hold only up to the rotation of the whole tree; in parent frames they
 numbers (a continuation step is about ``(0, 0, spacing)``). Measured with the table's small models
 (``figures/tables/v1.md``; tortuosity from one seed): on the procedural trees world-axis steps gave
 chains 15 % longer than their chords (data: 2 %) and 47 % of the drawn trees with branch contacts,
-parent-frame steps 1 % and none; on IntrA, Align MMD 0.161 and 1-NNA 0.90 against 0.067 and 0.77.
+parent-frame steps 1 % and 3 %; on IntrA, Align MMD 0.150 and 1-NNA 0.86 against 0.070 and 0.72.
 
 **Objective.** ``x_t = (1 - t) z + t x1`` with ``z ~ N(0, I)`` and ``x1`` the z-normalised data;
 the target velocity is ``x1 - z``; the squared error is block-weighted over the position,
@@ -46,8 +46,8 @@ control point nearest the frame's ``u`` axis first with centerline frames, every
 about the tangent; nearest the ring's own principal axis with world axes). The common direction is
 not in the paper: the extraction's cut-plane bases leave 56 % of the IntrA rings clockwise (4 % of
 the procedural ones), so that two equal rings in a row could be two different sets of numbers;
-with it, on one seed, Align's MMD went 0.028 -> 0.025 and 1-NNA 0.78 -> 0.73 on IntrA, MMD 0.49 ->
-0.46 and Murray deviation 0.27 -> 0.20 on the procedural trees.
+with it (figures/tables/v1.md, two seeds) Align's COV went 0.32 -> 0.45, 1-NNA 0.77 -> 0.72 and
+contacts 0.15 -> 0.11 on IntrA at the same MMD, and V1's MMD 0.47 -> 0.43 on the procedural trees.
 
 **Sampling**: ``euler_steps`` (100) Euler steps from ``z``, de-normalisation, positions rebuilt
 from the root down (from steps in parent frames, or accumulated world-axis steps), knots sorted per
@@ -346,8 +346,8 @@ def _batch_loss(model, p, stats, stats_t, batch, g):
 #: Contact guidance of :meth:`synva_lite.v1.V1Generator.sample` (see :func:`sample_geometry`), chosen
 #: on the IntrA checkpoint with world-axis steps, where the share of drawn trees whose vessel meets
 #: itself fell from 0.32 to 0.10 (37 held-out topologies x3). With steps in parent frames
-#: (figures/tables/v1.md): 0.149 -> 0.135 at the same MMD; of 40 draws, 36 mesh as genus 0 against 34
-#: unguided (benchmarks/bench_v1.py --draws 40).
+#: (figures/tables/v1.md): 0.108 -> 0.095 at the same MMD; of 40 draws, 38 mesh as genus 0 against 39
+#: unguided (benchmarks/bench_v1.py --draws 40): it no longer buys meshes.
 CONTACT_GUIDANCE = 2.0
 GUIDANCE_FROM = 0.8
 

@@ -71,8 +71,8 @@ class FlowParams:
         angle is its angle to the third axis, whatever the orientation; ``"world"``, the scanner
         axes of the paper's layout (measured with the table's models, ``figures/tables/v1.md``: on
         the procedural trees chains 15 % longer than their chords against 2 % in the data, and 47 %
-        of the drawn trees meeting themselves against none in parent frames; on IntrA, Align MMD
-        0.161 against 0.067).
+        of the drawn trees meeting themselves against 3 % in parent frames; on IntrA, Align MMD
+        0.150 against 0.070).
     seed : int
     """
 
