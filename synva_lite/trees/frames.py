@@ -153,8 +153,8 @@ def encode_steps(tree: VesselTree) -> np.ndarray:
     continuing the vessel is about ``(0, 0, spacing)`` whatever the orientation, and a daughter's
     first step holds its bifurcation angle as the angle to the third axis. Turning the tree by a
     rotation ``R`` about the root turns the root's own steps by ``R`` and rolls every other step
-    about its third axis by one angle shared by the whole tree (parallel transport keeps the angle
-    between two transported vectors).
+    about its third axis by one angle per branch leaving the root (parallel transport keeps the
+    angle between two transported vectors).
 
     Parameters
     ----------
@@ -196,12 +196,13 @@ def decode_steps(parent, steps) -> np.ndarray:
 
 class RotatedSteps:
     """:func:`encode_steps` of a tree turned by any rotation about its root, from one pass over the
-    tree (SynVA-V1 trains on randomly rotated copies: re-running the frame recursion per copy cost
-    as much as the training steps themselves).
+    tree (SynVA-V1 trains on randomly rotated copies: re-running the frame recursion for the 16
+    copies of a batch took about 60 % of a training step; this takes 0.2 ms per copy, x12 faster,
+    ``benchmarks/bench_v1.py``).
 
     ``steps`` holds the tree's own encoding (what :func:`encode_steps` returns), ``frames`` the
-    step frames. A step written in world axes (the root's, and those of zero-length copies of the root) turns
-    with the rotation; every other step keeps its coordinates up to one roll about the third axis per
+    step frames. A step written in world axes (the root's, and those of zero-length copies of the
+    root) turns with the rotation; every other step keeps its coordinates up to one roll about the third axis per
     branch leaving the root (parallel transport commutes with rotations, and keeps the angle between
     two transported vectors), and that roll is read off the branch's first frame.
 
