@@ -378,6 +378,22 @@ def test_the_contact_push_separates_a_vessel_that_winds_over_itself():
     assert _contact_push([_arc_tree()], 1.0) is None
 
 
+def test_the_contact_push_in_parent_frames_moves_the_same_nodes():
+    """With steps in parent frames the guidance adds the push as changes of the steps
+    (_steps_shift): decoding the shifted steps gives the positions the world-axis shifts give."""
+    from synva_lite.trees import VesselTree
+    from synva_lite.trees.frames import decode_steps, encode_steps
+    from synva_lite.v1.flow import _contact_push, _steps_shift
+
+    tree = _arc_tree(n=140, bend=np.radians(400), rise=0.8)
+    shift = _contact_push([tree], 1.0)
+    rel = tree.node_vectors()
+    want = VesselTree.from_node_vectors(tree.parent, np.hstack([rel[:, :3] + shift, rel[:, 3:]])).position
+    got = decode_steps(tree.parent, encode_steps(tree) + _steps_shift([tree], shift))
+    np.testing.assert_allclose(got, want, atol=1e-9)
+    assert np.abs(want - tree.position).max() > 0.05
+
+
 def test_guided_sampling_repeats_and_is_off_by_default(small_v1):
     from synva_lite.v1 import sample_geometry
 
