@@ -51,11 +51,13 @@ figures: $(STAMP)
 docs: $(STAMP)
 	$(PY) -m sphinx -W --keep-going -q -b html docs docs/_build/html
 
-# the tables behind the paper's statements (outputs committed under figures/tables/ with their command)
+# the tables behind the paper's statements (outputs committed under figures/tables/ with their command);
+# the V1 table's two halves run side by side, one core each (about 24 min; one after the other: 37)
 tables: $(STAMP)
 	$(PY) -m figures.fig_morphology_boxplot --n 200
-	$(PY) -m figures.table_v1 --seeds 2 --topo-epochs 40 --flow-epochs 80 --source procedural
-	$(PY) -m figures.table_v1 --seeds 2 --topo-epochs 40 --flow-epochs 80 --source real
+	OMP_NUM_THREADS=1 $(PY) -m figures.table_v1 --seeds 2 --topo-epochs 40 --flow-epochs 80 --source procedural & pid=$$!; \
+	OMP_NUM_THREADS=1 $(PY) -m figures.table_v1 --seeds 2 --topo-epochs 40 --flow-epochs 80 --source real; rb=$$?; \
+	wait $$pid; ra=$$?; [ $$ra -eq 0 ] && [ $$rb -eq 0 ]
 	$(PY) -m figures.table_downstream --n-synthetic 400 --n-trees 150 --seeds 3 --real-epochs 20 --pretrain-epochs 6
 	$(PY) -m figures.table_aneurysm --n-p1 220 --n-p1-test 20 --seeds 2 --a2-epochs 30 --a2-ft-epochs 20
 

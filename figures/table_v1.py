@@ -211,7 +211,10 @@ def save_rows(rows, out: Path, source: str, meta: dict):
     import json
 
     out.mkdir(parents=True, exist_ok=True)
-    (out / f"v1_{source}.json").write_text(json.dumps({"meta": meta, "rows": rows}, indent=1))
+    from synva_lite.io import write_bytes_atomic
+
+    # atomic: `make tables` runs the two sources side by side, and each reads the other's rows
+    write_bytes_atomic(out / f"v1_{source}.json", json.dumps({"meta": meta, "rows": rows}, indent=1).encode())
 
 
 def load_rows(out: Path) -> tuple:
@@ -238,9 +241,11 @@ def write(all_rows, out: Path, header: str):
             cell = [f"{m:.3f} ± {s:.3f}" if len(vals) > 1 else f"{m:.3f}" for m, s in zip(mu, sd)]
             md.append(f"| {src} | {row} | {len(vals)} | " + " | ".join(cell) + " |")
             csv.append(f"{src},{row},{len(vals)}," + ",".join(f"{m:.5f},{s:.5f}" for m, s in zip(mu, sd)))
+    from synva_lite.io import write_bytes_atomic
+
     out.mkdir(parents=True, exist_ok=True)
-    (out / "v1.md").write_text("\n".join(md) + "\n")
-    (out / "v1.csv").write_text("\n".join(csv) + "\n")
+    write_bytes_atomic(out / "v1.md", ("\n".join(md) + "\n").encode())
+    write_bytes_atomic(out / "v1.csv", ("\n".join(csv) + "\n").encode())
     return out / "v1.md"
 
 
