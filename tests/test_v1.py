@@ -125,6 +125,24 @@ def test_flow_loss_falls_and_training_repeats(small_v1):
         assert torch.equal(a, b)
 
 
+def test_radius_consistency_counts_only_continuation_edges():
+    """The term is zero for radii that change only into and out of a bifurcation (the data's
+    convention gives the bifurcation node a daughter's ring), and for a step along a daughter it is
+    that step's squared relative change over the counted edges, roots of a two-tree batch included."""
+    from synva_lite.v1.flow import radius_consistency
+
+    # tree A: 0 - 1 - 2 (bifurcation) -> 3 - 4 (leaf) and 5 (leaf); tree B: 6 - 7 - 8
+    parent = torch.tensor([-1, 0, 1, 2, 3, 2, -1, 6, 7])
+    r = torch.tensor([1.0, 1.0, 0.85, 0.8, 0.8, 0.55, 2.0, 2.0, 2.0])
+    assert float(radius_consistency(r, parent)) == 0.0
+    # counted: 0->1, 3->4, 6->7, 7->8 (not 1->2 into the bifurcation, not 2->3 or 2->5 out of it)
+    r[4] = 0.88
+    assert float(radius_consistency(r, parent)) == pytest.approx((0.08 / 0.801) ** 2 / 4, rel=1e-5)
+    r[4], r[2] = 0.8, 0.5  # a bifurcation node's own radius is free
+    assert float(radius_consistency(r, parent)) == 0.0
+    assert float(radius_consistency(r[:1], parent[:1])) == 0.0  # no edge at all
+
+
 def test_flow_training_ignores_where_the_vessel_sits(small_v1):
     """Moving every training tree by tens of millimetres (where IntrA's trees sit in the scanner)
     changes neither the normalisation of the parent-relative steps nor the training history."""

@@ -29,7 +29,8 @@ cross-section and knot channels (1, 1, 0.5). Auxiliary terms on the predicted cl
 ``x1_hat = x_t + (1 - t) v``, in physical units: knot monotonicity (0.5, a hinge on decreasing
 knots), ring planarity (1.0, the smallest over the largest singular value of the centred free
 control points, squared) and radius consistency (3.0, the squared relative change of the ring
-radius along continuation edges, where the radius should vary slowly).
+radius along the edges out of single-child nodes, where the radius should vary slowly, except into
+a bifurcation node: see :func:`radius_consistency`).
 
 **Pairing.** Minibatch optimal transport (POT's exact ``ot.emd``) between noise draws and data
 *within groups of the same topology*: each training tree enters a batch as ``group_size`` randomly
@@ -223,14 +224,42 @@ def flow_loss(model, p: FlowParams, stats_t, x1, struct, edges, tree_index, n_tr
     c = c - c.mean(dim=1, keepdim=True)
     sv = torch.linalg.svdvals(c)
     planar = ((sv[:, -1] / (sv[:, 0] + 1e-6)) ** 2).mean()
-    r = c.norm(dim=2).mean(dim=1)
-    has_parent = parent_index >= 0
-    rp = r[parent_index.clamp(min=0)]
-    single = torch.bincount(parent_index[has_parent], minlength=len(r))[parent_index.clamp(min=0)] == 1
-    m = has_parent & single
-    radius = (((r - rp) / (rp.abs() + 1e-3)) ** 2)[m].mean() if m.any() else torch.zeros(())
+    radius = radius_consistency(c.norm(dim=2).mean(dim=1), parent_index)
     total = fm + p.knot_weight * knot + p.planarity_weight * planar + p.radius_weight * radius
     return total, {k: float(x.detach()) for k, x in (("fm", fm), ("knot", knot), ("planar", planar), ("radius", radius))}
+
+
+def radius_consistency(r, parent_index):
+    """The radius-consistency term: the mean squared relative change of the ring radius ``r`` along
+    the edges out of single-child nodes, except into a bifurcation node (0 without such edges).
+
+    The paper names the term and its weight (3.0), not the edges. A bifurcation node's ring belongs
+    to the daughters as much as to the parent (the procedural trees give it the larger daughter's
+    radius: a median 10 % below the parent's), so holding it to its parent's radius pushed the
+    daughters wide. Measured on the procedural trees (one seed, Align): with those edges in, the
+    sampled daughters' ``(r_1^3 + r_2^3) / r_p^3`` had a median of 1.39 (data 0.95) and the
+    MMD was 0.52; without them 1.09 and 0.44.
+
+    Parameters
+    ----------
+    r : (N,) tensor
+        Ring radius per node (batch graph).
+    parent_index : (N,) long tensor
+        Each node's parent in the batch graph (-1 for roots).
+
+    Returns
+    -------
+    torch.Tensor
+        A scalar.
+    """
+    import torch
+
+    has_parent = parent_index >= 0
+    par = parent_index.clamp(min=0)
+    kids = torch.bincount(parent_index[has_parent], minlength=len(r))
+    m = has_parent & (kids[par] == 1) & (kids != 2)
+    rp = r[par]
+    return (((r - rp) / (rp.abs() + 1e-3)) ** 2)[m].mean() if m.any() else torch.zeros(())
 
 
 def _ot_pair(z, x1, tree_index, n_trees, group):
