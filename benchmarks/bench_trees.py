@@ -1,7 +1,7 @@
 """Vessel trees: extraction accuracy and speed against ground truth, reconstruction round trips,
 real IntrA conversion rate, and the ray-parity voxeliser against a point-by-point inside test.
 
-    python benchmarks/bench_trees.py [--p1 50] [--trees 20] [--intra]
+    python benchmarks/bench_trees.py [--p1 50] [--trees 20] [--intra [--intra-mesh]]
 
 Accuracy is in local radii: per extracted node, the distance to the nearest true centerline over
 that centerline's radius, leaving out nodes within one radius of an open end; "outside junctions"
@@ -26,7 +26,7 @@ from synva_lite import SynVAError, generate_vessel  # noqa: E402
 from synva_lite.geometry.proximity import closest_faces  # noqa: E402
 from synva_lite.geometry.skeleton import inside_voxels  # noqa: E402
 from synva_lite.procedural.tree import generate_tree  # noqa: E402
-from synva_lite.trees import from_mesh, to_mesh  # noqa: E402
+from synva_lite.trees import branch_contacts, from_mesh, to_mesh  # noqa: E402
 
 REAL = Path(__file__).resolve().parents[2] / "shared" / "realdata" / "intra" / "generated" / "vessel" / "obj"
 
@@ -133,6 +133,8 @@ def main():
     ap.add_argument("--p1", type=int, default=50)
     ap.add_argument("--trees", type=int, default=20)
     ap.add_argument("--intra", action="store_true", help="also convert every real IntrA segment")
+    ap.add_argument("--intra-mesh", action="store_true",
+                    help="with --intra, also reconstruct every converted segment (about 12 minutes)")
     a = ap.parse_args()
     v = generate_vessel(seed=0)
     pitch = 0.1
@@ -149,6 +151,7 @@ def main():
     if a.intra:
         files = sorted(REAL.glob("*.obj"))
         ok, reasons, secs, bifs = 0, Counter(), [], Counter()
+        meshed, unmeshed, rec_secs = Counter(), [], []
         for f in files:
             t0 = time.perf_counter()
             try:
@@ -157,12 +160,30 @@ def main():
                 bifs[tr.meta["bifurcations"]] += 1
             except Exception as exc:  # noqa: BLE001 - the benchmark reports every reason
                 reasons[f"{type(exc).__name__}: {str(exc)[:100]}"] += 1
+                tr = None
             secs.append(time.perf_counter() - t0)
+            if a.intra_mesh and tr is not None:
+                contact = len(branch_contacts(tr)) > 0
+                t0 = time.perf_counter()
+                try:
+                    to_mesh(tr)
+                    meshed[contact] += 1
+                except SynVAError as exc:
+                    unmeshed.append((f.stem, contact, str(exc)[:90]))
+                rec_secs.append(time.perf_counter() - t0)
         print(f"\n== real IntrA segments: {ok}/{len(files)} converted ({100 * ok / max(len(files), 1):.1f} %), "
               f"extraction mean {np.mean(secs):.2f} s, max {np.max(secs):.2f} s ==")
         print("bifurcations per converted segment: " + ", ".join(f"{k}: {c}" for k, c in sorted(bifs.items())))
         for r, c in reasons.most_common():
             print(f"  {c} x {r}")
+        if a.intra_mesh:
+            bad = sum(c for _, c, _ in unmeshed)
+            print(f"re-meshed as one closed genus-0 surface: {sum(meshed.values())}/{ok} "
+                  f"(reconstruction mean {np.mean(rec_secs):.2f} s, max {np.max(rec_secs):.2f} s); of the "
+                  f"{len(unmeshed)} others, {bad} have branch contacts (trees.branch_contacts: vessels that "
+                  "touch in the scan)")
+            for name, contact, err in unmeshed:
+                print(f"  {name}{' (contacts)' if contact else ''}: {err}")
 
 
 if __name__ == "__main__":

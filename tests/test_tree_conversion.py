@@ -175,6 +175,33 @@ def test_a_real_segment_that_loops_gives_branch_contacts_and_no_genus_0_surface(
     assert len(branch_contacts(t)) == 0 and to_mesh(t).is_watertight
 
 
+def test_pockets_of_the_union_are_filled(realdata):
+    """The convex pieces of IntrA AN215-6 enclose two pockets (inward-facing shells of the union):
+    they are part of the solid and are filled, so the segment re-meshes as one closed genus-0 piece
+    (before, the union read as 3 components and the reconstruction failed). ``_fill_voids`` drops an
+    inverted inner box and keeps a second, separate outward box (a disconnected tree must still fail)."""
+    from synva_lite.geometry.boolean import hull_sweep
+    from synva_lite.geometry.meshing import euler_characteristic
+    from synva_lite.trees.mesh import _fill_voids, junction_hulls, ring_pairs
+
+    t = from_mesh(realdata / "intra" / "generated" / "vessel" / "obj" / "ArteryObjAN215-6.obj")
+    raw = hull_sweep(ring_pairs(t) + junction_hulls(t))
+    vols = sorted(float(p.volume) for p in raw.split(only_watertight=False))
+    assert len(vols) == 3 and vols[0] < 0 and vols[1] < 0 < vols[2]
+    filled = _fill_voids(raw)
+    assert len(filled.split(only_watertight=False)) == 1 and euler_characteristic(filled) == 2
+    m = to_mesh(t)
+    assert m.is_watertight and m.is_winding_consistent and len(m.split(only_watertight=False)) == 1
+    assert m.euler_number == 2 and m.volume > 0
+
+    box, inner = trimesh.creation.box(), trimesh.creation.box(extents=(0.2, 0.2, 0.2))
+    inner.invert()
+    other = trimesh.creation.box()
+    other.apply_translation((3.0, 0.0, 0.0))
+    out = _fill_voids(trimesh.util.concatenate([box, inner, other]))
+    assert len(out.faces) == 2 * len(box.faces) and out.volume == pytest.approx(2.0)
+
+
 def test_cli_extract_writes_an_index_with_reasons(tmp_path):
     import pandas as pd
 

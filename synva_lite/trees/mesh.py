@@ -166,8 +166,6 @@ def to_mesh(tree: VesselTree, params: MeshParams | None = None, *, cut_ends: boo
     SynVAGenerationError
         When the union or the remeshing does not give one closed piece.
     """
-    from ..geometry.boolean import hull_sweep
-    from ..geometry.meshing import euler_characteristic
     from ..geometry.meshing import clean_mesh
     from ..geometry.noise import taubin
     from ..geometry.remesh import RemeshParams, isotropic_remesh
@@ -184,14 +182,7 @@ def to_mesh(tree: VesselTree, params: MeshParams | None = None, *, cut_ends: boo
     pairs = ring_pairs(tree, params)
     timings["rings"] = time.perf_counter() - t
     t = time.perf_counter()
-    fill = params.junction_fillers and bool((tree.child_count == 2).any())
-    mesh = hull_sweep(pairs + (junction_hulls(tree, params) if fill else []))
-    rep["junction_fillers"] = fill
-    if euler_characteristic(mesh) != 2 and not fill:
-        # overlapping pieces around a bifurcation can leave a small tunnel (three convex pieces that
-        # meet pairwise but not all together): the fillers close it
-        mesh = hull_sweep(pairs + junction_hulls(tree, params))
-        rep["junction_fillers"] = True
+    mesh = _union(tree, pairs, params, rep)
     timings["union"] = time.perf_counter() - t
     radii = tree.radii
     r_ref = float(max(np.min(radii), 0.25 * np.max(radii)))
@@ -236,6 +227,38 @@ def to_mesh(tree: VesselTree, params: MeshParams | None = None, *, cut_ends: boo
         final = _cut_ends(final, tree, params)
         timings["cut_ends"] = time.perf_counter() - t
     return final
+
+
+def _union(tree: VesselTree, pairs: list, params: MeshParams, rep: dict) -> trimesh.Trimesh:
+    """Stage 3: the union of the edge hulls (and the junction fillers), enclosed pockets filled.
+
+    Overlapping pieces around a bifurcation can leave a small tunnel (three convex pieces that meet
+    pairwise but not all together): the fillers close it. The convex pieces can also enclose a
+    pocket between them (an inward-facing shell of the union, which would count as a second
+    component): it is part of the vessel's solid and is filled. Measured on the 151 IntrA segments
+    (``python benchmarks/bench_trees.py --intra``): one of the 16 that did not
+    re-mesh (ArteryObjAN215-6, two pockets) does now; the unions of the benchmark's P1 vessels and
+    procedural trees have no pockets.
+    """
+    from ..geometry.boolean import hull_sweep
+    from ..geometry.meshing import euler_characteristic
+
+    fill = params.junction_fillers and bool((tree.child_count == 2).any())
+    mesh = _fill_voids(hull_sweep(pairs + (junction_hulls(tree, params) if fill else [])))
+    if euler_characteristic(mesh) != 2 and not fill:
+        mesh = _fill_voids(hull_sweep(pairs + junction_hulls(tree, params)))
+        fill = True
+    rep["junction_fillers"] = fill
+    return mesh
+
+
+def _fill_voids(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
+    """Without the shells of negative signed volume (the inward-facing boundaries of enclosed pockets)."""
+    parts = mesh.split(only_watertight=False)
+    if len(parts) <= 1:
+        return mesh
+    keep = [p for p in parts if p.volume > 0]
+    return trimesh.util.concatenate(keep) if len(keep) < len(parts) else mesh
 
 
 def _poisson(mesh: trimesh.Trimesh, depth: int):
