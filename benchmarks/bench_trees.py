@@ -146,8 +146,10 @@ def main():
     slow = time.perf_counter() - t0 - fast
     print(f"voxelise P1 seed 0 at pitch {pitch} ({g.inside.size} voxels): ray parity {fast:.3f} s, "
           f"point-by-point contains {slow:.2f} s (x{slow / fast:.0f}); agreement {(ref == g.inside).mean():.5f}")
-    run_set("P1 vessels (noise on)", [generate_vessel(seed=s) for s in range(a.p1)], truth_of_vessel)
-    run_set("procedural trees (noise on)", [generate_tree(seed=s) for s in range(a.trees)], truth_of_tree)
+    if a.p1:  # 0 skips the set
+        run_set("P1 vessels (noise on)", [generate_vessel(seed=s) for s in range(a.p1)], truth_of_vessel)
+    if a.trees:
+        run_set("procedural trees (noise on)", [generate_tree(seed=s) for s in range(a.trees)], truth_of_tree)
     if a.intra:
         files = sorted(REAL.glob("*.obj"))
         ok, reasons, secs, bifs = 0, Counter(), [], Counter()
