@@ -230,27 +230,12 @@ def flow_loss(model, p: FlowParams, stats_t, x1, struct, edges, tree_index, n_tr
 
 
 def radius_consistency(r, parent_index):
-    """The radius-consistency term: the mean squared relative change of the ring radius ``r`` along
-    the edges out of single-child nodes, except into a bifurcation node (0 without such edges).
-
-    The paper names the term and its weight (3.0), not the edges. A bifurcation node's ring belongs
-    to the daughters as much as to the parent (the procedural trees give it the larger daughter's
-    radius: a median 10 % below the parent's), so holding it to its parent's radius pushed the
-    daughters wide. Measured on the procedural trees (one seed, Align): with those edges in, the
-    sampled daughters' ``(r_1^3 + r_2^3) / r_p^3`` had a median of 1.39 (data 0.95) and the
-    MMD was 0.52; without them 1.09 and 0.44.
-
-    Parameters
-    ----------
-    r : (N,) tensor
-        Ring radius per node (batch graph).
-    parent_index : (N,) long tensor
-        Each node's parent in the batch graph (-1 for roots).
-
-    Returns
-    -------
-    torch.Tensor
-        A scalar.
+    """The radius-consistency term (the paper names it and its weight, 3.0, not its edges): the mean
+    squared relative change of the ring radius ``r`` (per node of the batch graph; ``parent_index``
+    -1 for roots) along the edges out of single-child nodes, except into a bifurcation node, whose
+    ring in the data is a daughter's (the procedural trees: 10 % below the parent's). Holding it to
+    its parent pushed the sampled daughters wide (one seed, Align: ``(r_1^3 + r_2^3) / r_p^3``
+    median 1.39 against 0.95 in the data; 1.09 without those edges). A scalar tensor, 0 without edges.
     """
     import torch
 
