@@ -235,7 +235,7 @@ def radius_consistency(r, parent_index):
     -1 for roots) along the edges out of single-child nodes, except into a bifurcation node, whose
     ring in the data is a daughter's (the procedural trees: 10 % below the parent's). Holding it to
     its parent pushed the sampled daughters wide (one seed, Align: ``(r_1^3 + r_2^3) / r_p^3``
-    median 1.39 against 0.95 in the data; 1.09 without those edges). A scalar tensor, 0 without edges.
+    median 1.39 against 0.95 in the data; 1.14 without those edges). A scalar tensor, 0 without edges.
     """
     import torch
 
