@@ -70,9 +70,9 @@ class FlowParams:
         which a step along the vessel is about ``(0, 0, spacing)`` and a daughter's bifurcation
         angle is its angle to the third axis, whatever the orientation; ``"world"``, the scanner
         axes of the paper's layout (measured with the table's models, ``figures/tables/v1.md``: on
-        the procedural trees chains 15 % longer than their chords against 2 % in the data, and 47 %
+        the procedural trees chains 15 % longer than their chords against 2 % in the data, and 53 %
         of the drawn trees meeting themselves against 3 % in parent frames; on IntrA, Align MMD
-        0.150 against 0.070).
+        0.153 against 0.067).
     seed : int
     """
 
