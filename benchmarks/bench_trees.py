@@ -153,7 +153,7 @@ def main():
     if a.intra:
         files = sorted(REAL.glob("*.obj"))
         ok, reasons, secs, bifs = 0, Counter(), [], Counter()
-        meshed, unmeshed, rec_secs = Counter(), [], []
+        meshed, unmeshed, rec_secs = 0, [], []
         for f in files:
             t0 = time.perf_counter()
             try:
@@ -169,7 +169,7 @@ def main():
                 t0 = time.perf_counter()
                 try:
                     to_mesh(tr)
-                    meshed[contact] += 1
+                    meshed += 1
                 except SynVAError as exc:
                     unmeshed.append((f.stem, contact, str(exc)[:90]))
                 rec_secs.append(time.perf_counter() - t0)
@@ -180,7 +180,7 @@ def main():
             print(f"  {c} x {r}")
         if a.intra_mesh:
             bad = sum(c for _, c, _ in unmeshed)
-            print(f"re-meshed as one closed genus-0 surface: {sum(meshed.values())}/{ok} "
+            print(f"re-meshed as one closed genus-0 surface: {meshed}/{ok} "
                   f"(reconstruction mean {np.mean(rec_secs):.2f} s, max {np.max(rec_secs):.2f} s); of the "
                   f"{len(unmeshed)} others, {bad} have branch contacts (trees.branch_contacts: vessels that "
                   "touch in the scan)")

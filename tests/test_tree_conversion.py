@@ -178,18 +178,20 @@ def test_a_real_segment_that_loops_gives_branch_contacts_and_no_genus_0_surface(
 def test_pockets_of_the_union_are_filled(realdata):
     """The convex pieces of IntrA AN215-6 enclose two pockets (inward-facing shells of the union):
     they are part of the solid and are filled, so the segment re-meshes as one closed genus-0 piece
-    (before, the union read as 3 components and the reconstruction failed). ``_fill_voids`` drops an
-    inverted inner box and keeps a second, separate outward box (a disconnected tree must still fail)."""
-    from synva_lite.geometry.boolean import hull_sweep
+    (before, the union read as 3 components and the reconstruction failed). ``_drop_shells`` with
+    ``voids`` drops an inverted inner box and keeps a second, separate outward box (a disconnected
+    tree must still fail); without ``voids`` the inner box stays."""
+    from synva_lite.geometry.boolean import _drop_shells, hull_sweep
     from synva_lite.geometry.meshing import euler_characteristic
-    from synva_lite.trees.mesh import _fill_voids, junction_hulls, ring_pairs
+    from synva_lite.trees.mesh import junction_hulls, ring_pairs
 
     t = from_mesh(realdata / "intra" / "generated" / "vessel" / "obj" / "ArteryObjAN215-6.obj")
-    raw = hull_sweep(ring_pairs(t) + junction_hulls(t))
-    vols = sorted(float(p.volume) for p in raw.split(only_watertight=False))
+    pieces = ring_pairs(t) + junction_hulls(t)
+    vols = sorted(float(p.volume) for p in hull_sweep(pieces).split(only_watertight=False))
     assert len(vols) == 3 and vols[0] < 0 and vols[1] < 0 < vols[2]
-    filled = _fill_voids(raw)
+    filled = hull_sweep(pieces, fill_voids=True)
     assert len(filled.split(only_watertight=False)) == 1 and euler_characteristic(filled) == 2
+    assert filled.volume == pytest.approx(vols[2])
     m = to_mesh(t)
     assert m.is_watertight and m.is_winding_consistent and len(m.split(only_watertight=False)) == 1
     assert m.euler_number == 2 and m.volume > 0
@@ -198,8 +200,11 @@ def test_pockets_of_the_union_are_filled(realdata):
     inner.invert()
     other = trimesh.creation.box()
     other.apply_translation((3.0, 0.0, 0.0))
-    out = _fill_voids(trimesh.util.concatenate([box, inner, other]))
+    both = trimesh.util.concatenate([box, inner, other])
+    v, f = _drop_shells(np.asarray(both.vertices), np.asarray(both.faces), voids=True)
+    out = trimesh.Trimesh(v, f, process=False)
     assert len(out.faces) == 2 * len(box.faces) and out.volume == pytest.approx(2.0)
+    assert len(_drop_shells(np.asarray(both.vertices), np.asarray(both.faces))[1]) == len(both.faces)
 
 
 def test_cli_extract_writes_an_index_with_reasons(tmp_path):
@@ -309,7 +314,7 @@ def test_the_sweep_union_has_no_flat_shells():
     """Consecutive hulls share their ring exactly; the union left zero-volume shells there (29
     pieces for this tree) that read as extra components and holes. Now one closed genus-0 piece; a
     real inner void (an inverted tetrahedron inside a box) is kept."""
-    from synva_lite.geometry.boolean import _drop_flat_shells, hull_sweep
+    from synva_lite.geometry.boolean import _drop_shells, hull_sweep
     from synva_lite.geometry.meshing import euler_characteristic
     from synva_lite.trees.mesh import ring_pairs
 
@@ -321,7 +326,7 @@ def test_the_sweep_union_has_no_flat_shells():
                            process=False)
     v = np.vstack([box.vertices, tet.vertices, flat.vertices])
     f = np.vstack([box.faces, tet.faces[:, ::-1] + 8, flat.faces + 16])
-    v2, f2 = _drop_flat_shells(v, f)
+    v2, f2 = _drop_shells(v, f)
     assert len(f2) == len(box.faces) + len(tet.faces) and len(v2) == 16
 
 

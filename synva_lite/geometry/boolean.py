@@ -23,13 +23,16 @@ def _to_manifold(mesh: trimesh.Trimesh, name: str) -> manifold3d.Manifold:
     return m
 
 
-def hull_sweep(rings) -> trimesh.Trimesh:
+def hull_sweep(rings, *, fill_voids: bool = False) -> trimesh.Trimesh:
     """Union of the convex hulls of consecutive point sets: a swept solid through ``rings``.
 
     Parameters
     ----------
     rings : sequence of ((m, 3) float, (k, 3) float) pairs
         Each pair's convex hull is one piece (for a vessel: two consecutive cross-section rings).
+    fill_voids : bool
+        Fill the pockets the pieces enclose between them (drop the inward-facing shells, of negative
+        volume, that bound them); otherwise they stay as inner shells.
 
     Returns
     -------
@@ -48,13 +51,14 @@ def hull_sweep(rings) -> trimesh.Trimesh:
     mg = out.to_mesh()
     verts = np.asarray(mg.vert_properties, dtype=np.float64)[:, :3]
     tri = np.asarray(mg.tri_verts, dtype=np.int64)
-    verts, tri = _drop_flat_shells(verts, tri)
+    verts, tri = _drop_shells(verts, tri, voids=fill_voids)
     verts, tri, _ = canonical_order(verts, tri, np.zeros(len(tri), np.int64))
     return as_mesh(verts, tri)
 
 
-def _drop_flat_shells(verts, tri, rel: float = 1e-9):
-    """Without the closed shells that enclose no volume (``|V| <= rel * max |V|``).
+def _drop_shells(verts, tri, rel: float = 1e-9, voids: bool = False):
+    """Without the closed shells that enclose no volume (``|V| <= rel * max |V|``), and with
+    ``voids`` without those of negative volume too (the boundaries of enclosed pockets).
 
     Pieces that share a ring exactly (consecutive hulls of a sweep) touch along coplanar faces, and
     the union leaves a few flat shells of 4 to 24 faces there; they are no part of the solid, but
@@ -71,7 +75,7 @@ def _drop_flat_shells(verts, tri, rel: float = 1e-9):
     lab = lab_v[tri[:, 0]]
     a, b, c = verts[tri[:, 0]], verts[tri[:, 1]], verts[tri[:, 2]]
     vol = np.bincount(lab, weights=np.einsum("ij,ij->i", a, np.cross(b, c)) / 6.0, minlength=k)
-    keep = np.abs(vol) > rel * np.abs(vol).max()
+    keep = (vol if voids else np.abs(vol)) > rel * np.abs(vol).max()
     return extract_submesh(verts, tri, keep[lab])[:2]
 
 

@@ -235,30 +235,21 @@ def _union(tree: VesselTree, pairs: list, params: MeshParams, rep: dict) -> trim
     Overlapping pieces around a bifurcation can leave a small tunnel (three convex pieces that meet
     pairwise but not all together): the fillers close it. The convex pieces can also enclose a
     pocket between them (an inward-facing shell of the union, which would count as a second
-    component): it is part of the vessel's solid and is filled. Measured on the 151 IntrA segments
-    (``python benchmarks/bench_trees.py --intra``): one of the 16 that did not
-    re-mesh (ArteryObjAN215-6, two pockets) does now; the unions of the benchmark's P1 vessels and
-    procedural trees have no pockets.
+    component): it is part of the vessel's solid and is filled (``hull_sweep(fill_voids=True)``).
+    Measured on the 151 IntrA segments (``python benchmarks/bench_trees.py --p1 0 --trees 0 --intra
+    --intra-mesh``): one of the 16 that did not re-mesh (ArteryObjAN215-6, two pockets) does now;
+    the unions of the benchmark's P1 vessels and procedural trees have no pockets.
     """
     from ..geometry.boolean import hull_sweep
     from ..geometry.meshing import euler_characteristic
 
     fill = params.junction_fillers and bool((tree.child_count == 2).any())
-    mesh = _fill_voids(hull_sweep(pairs + (junction_hulls(tree, params) if fill else [])))
+    mesh = hull_sweep(pairs + (junction_hulls(tree, params) if fill else []), fill_voids=True)
     if euler_characteristic(mesh) != 2 and not fill:
-        mesh = _fill_voids(hull_sweep(pairs + junction_hulls(tree, params)))
+        mesh = hull_sweep(pairs + junction_hulls(tree, params), fill_voids=True)
         fill = True
     rep["junction_fillers"] = fill
     return mesh
-
-
-def _fill_voids(mesh: trimesh.Trimesh) -> trimesh.Trimesh:
-    """Without the shells of negative signed volume (the inward-facing boundaries of enclosed pockets)."""
-    parts = mesh.split(only_watertight=False)
-    if len(parts) <= 1:
-        return mesh
-    keep = [p for p in parts if p.volume > 0]
-    return trimesh.util.concatenate(keep) if len(keep) < len(parts) else mesh
 
 
 def _poisson(mesh: trimesh.Trimesh, depth: int):

@@ -360,8 +360,8 @@ def _batch_loss(model, p, stats, stats_t, batch, g):
 #: Contact guidance of :meth:`synva_lite.v1.V1Generator.sample` (see :func:`sample_geometry`), chosen
 #: on the IntrA checkpoint with world-axis steps, where the share of drawn trees whose vessel meets
 #: itself fell from 0.32 to 0.10 (37 held-out topologies x3). With steps in parent frames
-#: (figures/tables/v1.md): 0.108 -> 0.095 at the same MMD; of 40 draws, 38 mesh as genus 0 against 39
-#: unguided (benchmarks/bench_v1.py --draws 40): it no longer buys meshes.
+#: (figures/tables/v1.md): 0.162 -> 0.122 at the same MMD; of 40 draws, 36 mesh as genus 0 against 37
+#: unguided (benchmarks/bench_v1.py --draws 40): it does not buy meshes.
 CONTACT_GUIDANCE = 2.0
 GUIDANCE_FROM = 0.8
 
