@@ -23,9 +23,9 @@ skeleton (:mod:`synva_lite.geometry.skeleton`) and then follows the paper's step
    node, order its points by angle in the plane's own basis, drop radial outliers (``outlier_mad``
    scaled MADs), resample to ``ring_points`` at equal arc length and fit the periodic cubic
    B-spline. The node moves to the contour's area centroid and the cut is repeated
-   (``refine_iterations``): that puts the centerline at sub-voxel accuracy. A bifurcation point is
-   the skeleton's junction node; the nodes within ``dense_zone`` radii of it come from quadratics
-   fitted to each branch's reliable nodes (:func:`synva_lite.trees.junctions.fit_junctions`). Where no sensible
+   (``refine_iterations``): that puts the centerline at sub-voxel accuracy. Bifurcation points and
+   the nodes within ``dense_zone`` radii of them come from quadratics fitted to each branch's
+   reliable nodes (:func:`synva_lite.trees.junctions.fit_junctions`). Where no sensible
    contour exists (junction nodes, where the plane cuts several branches) the ring is the circle of
    the distance-transform radius; their number is recorded in ``meta["circle_rings"]``. Near a
    junction both the cut (through the merged lumen of two branches) and the distance transform (the
@@ -410,7 +410,7 @@ def from_mesh(mesh, params: ExtractParams | None = None, *, name: str = "mesh") 
                 if ctr is not None:
                     new_pos[i] = ctr
         positions = new_pos
-    # the junction-zone nodes from the branches' reliable nodes
+    # bifurcation points and the junction-zone nodes from the branches' reliable nodes
     fit_junctions(positions, chains, deg2, radius, params.junction_fit_nodes, report)
     for i in range(n):
         if keep[i] and kind[i] != "junction" and i not in ring_override:

@@ -1,4 +1,4 @@
-"""The nodes next to bifurcation points, from the branches' reliable nodes (a step of
+"""Bifurcation points and the nodes next to them, from the branches' reliable nodes (a step of
 :func:`synva_lite.trees.extract.from_mesh`)."""
 
 from __future__ import annotations
@@ -23,61 +23,67 @@ def _branch_fits(chains, deg2, n_fit: int):
 
 
 def fit_junctions(positions, chains, deg2, radius, n_fit: int, report: dict) -> None:
-    """Junction-zone nodes from each branch's reliable nodes; the bifurcation point stays at the
-    skeleton's junction node.
+    """Bifurcation points and junction-zone nodes from each branch's reliable nodes.
 
     Near a junction the skeleton (the medial axis of the union of the branches) leaves the branches'
     centerlines, and the branches of P1 and of the procedural trees curve there. A quadratic in arc
     length (from the skeleton's junction node) is fitted to each incident branch's first
     ``n_fit`` reliable nodes (a line where those nodes span less than the distance to
-    extrapolate); each zone node lies on its branch's curve plus a shift that is the junction
-    node's offset from the curve at arc length 0, decays as ``(1 - u) ** 2`` and meets the first
-    reliable node (``u`` the node's arc length over the first reliable node's).
-
-    The bifurcation point is not refitted. Moving it to the mean of the curves' values at arc
-    length 0 (extrapolated over up to two radii from the reliable nodes, which curve) put it closer
-    to the true point in the median (0.40 against 0.47 thinnest radii on the 20 benchmark trees) but
-    left the zone nodes inconsistent with the surface: the round-trip Hausdorff distance
-    (``benchmarks/bench_trees.py``) was median 0.31 local radii, 9 of 20 trees within 0.3, against
-    0.24 and 14 of 20 with the skeleton's point (P1 vessels 17 and 19 of 20; all 50: 42 and 48).
-    The price is on real data: 133 of the 151 IntrA segments re-mesh as one genus-0 surface, against
-    136 with the refitted point (three more reconstructions with a handle next to a junction).
+    extrapolate); the bifurcation point is the mean of the curves' values at arc length 0, and each
+    zone node lies on its branch's curve plus a shift that is the bifurcation point's offset at the
+    junction, decays as ``(1 - u) ** 2`` and meets the first reliable node (``u`` the node's arc
+    length over the first reliable node's). Measured on the 20 benchmark trees
+    (``benchmarks/bench_trees.py``): straight lines through the first two reliable nodes and a
+    quadratic Bezier for the zone nodes gave a round-trip Hausdorff distance of median 0.57 local
+    radii (5 of 20 within 0.3); these curves give 0.31 (9 of 20). The bifurcation points themselves
+    stay about 0.4 child radii from the true ones (median) either way.
 
     Parameters
     ----------
     positions : (n, 3) float
-        Node positions, changed in place (junction-zone nodes).
+        Node positions, changed in place (bifurcation points and junction-zone nodes).
     chains : list of (a, b, ids, q, zone)
         Per branch of :func:`synva_lite.trees.extract.from_mesh`: its end nodes, node ids, arc
         lengths and junction-zone mask.
     deg2 : (m,) int
         Degree of each event node (3 or more: a junction).
     radius : sequence of float
-        Distance-transform radius per node.
+        Distance-transform radius per node (a refitted point may move at most 2 of them).
     n_fit : int
         Reliable nodes per branch to fit.
     report : dict
-        Counts ``zone_nodes_refitted``.
+        Counts ``junctions_refitted``.
     """
-    polyval = np.polynomial.polynomial.polyval
-    for j, items in _branch_fits(chains, deg2, n_fit).items():
+    fits = _branch_fits(chains, deg2, n_fit)
+    curves = {}  # per junction: (seq, qs, rel, coefficients or None) of each incident branch
+    for j, items in fits.items():
+        curves[j] = []
         for seq, qs, rel in items:
             s_rel = np.asarray([qs[k] for k in rel])
             # a quadratic only where the nodes span at least the distance it is extrapolated over
             deg = min(2 if s_rel[-1] - s_rel[0] >= s_rel[0] else 1, len(rel) - 1)
+            c = np.polynomial.polynomial.polyfit(s_rel, positions[[seq[k] for k in rel]], deg) if deg else None
+            curves[j].append((seq, qs, rel, c))
+        ends_ = [c[0] for _, _, _, c in curves[j] if c is not None]
+        if len(ends_) >= 2:
+            x = np.mean(ends_, axis=0)
+            if np.linalg.norm(x - positions[j]) <= 2.0 * radius[j]:
+                positions[j] = x
+                report["junctions_refitted"] = report.get("junctions_refitted", 0) + 1
+    polyval = np.polynomial.polynomial.polyval
+    for j, items in curves.items():
+        for seq, qs, rel, c in items:
             k1 = rel[0]
             s1 = qs[k1]
-            if deg:  # the curve's offsets from the junction node and the first reliable node
-                c = np.polynomial.polynomial.polyfit(s_rel, positions[[seq[k] for k in rel]], deg)
+            if c is not None:  # the curve's offsets from the bifurcation point and the first reliable node
                 a0 = positions[j] - polyval(0.0, c)
                 a1 = positions[seq[k1]] - polyval(s1, c)
             for k in range(1, k1):
                 u = qs[k] / s1
-                if not deg:
+                if c is None:
                     positions[seq[k]] = (1 - u) * positions[j] + u * positions[seq[k1]]
                 else:
                     positions[seq[k]] = polyval(qs[k], c) + (1 - u) ** 2 * a0 + u * a1
-                report["zone_nodes_refitted"] = report.get("zone_nodes_refitted", 0) + 1
 
 
 __all__ = ["fit_junctions"]
