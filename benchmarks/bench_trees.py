@@ -1,7 +1,7 @@
 """Vessel trees: extraction accuracy and speed against ground truth, reconstruction round trips,
 real IntrA conversion rate, and the ray-parity voxeliser against a point-by-point inside test.
 
-    python benchmarks/bench_trees.py [--p1 50] [--trees 20] [--intra [--intra-mesh]]
+    python benchmarks/bench_trees.py [--p1 50] [--trees 20] [--intra [--intra-mesh]] [--skeleton-junctions]
 
 Accuracy is in local radii: per extracted node, the distance to the nearest true centerline over
 that centerline's radius, leaving out nodes within one radius of an open end; "outside junctions"
@@ -26,7 +26,7 @@ from synva_lite import SynVAError, generate_vessel  # noqa: E402
 from synva_lite.geometry.proximity import closest_faces  # noqa: E402
 from synva_lite.geometry.skeleton import inside_voxels  # noqa: E402
 from synva_lite.procedural.tree import generate_tree  # noqa: E402
-from synva_lite.trees import branch_contacts, from_mesh, to_mesh  # noqa: E402
+from synva_lite.trees import ExtractParams, branch_contacts, from_mesh, to_mesh  # noqa: E402
 
 REAL = Path(__file__).resolve().parents[2] / "shared" / "realdata" / "intra" / "generated" / "vessel" / "obj"
 
@@ -68,7 +68,7 @@ def surface_errors(a_mesh, b_mesh, P, R, ends, n=20000):
     return float(e.mean()), float(e.max())
 
 
-def run_set(name, items, truth):
+def run_set(name, items, truth, params=None):
     print(f"\n== {name}: {len(items)} surfaces ==")
     stats = {k: [] for k in ("mean", "max", "max_out", "rad", "bif_ok", "ext_s", "rt_mean", "rt_haus", "rec_s")}
     stages: dict = {}
@@ -78,7 +78,7 @@ def run_set(name, items, truth):
     for obj in items:
         P, R, ends, junc = truth(obj)
         t0 = time.perf_counter()
-        tree = from_mesh(obj.mesh)
+        tree = from_mesh(obj.mesh, params)
         stats["ext_s"].append(time.perf_counter() - t0)
         for k, x in tree.meta["timings"].items():
             stages.setdefault(k, []).append(x)
@@ -135,7 +135,10 @@ def main():
     ap.add_argument("--intra", action="store_true", help="also convert every real IntrA segment")
     ap.add_argument("--intra-mesh", action="store_true",
                     help="with --intra, also reconstruct every converted segment (about 12 minutes)")
+    ap.add_argument("--skeleton-junctions", action="store_true",
+                    help="extract with ExtractParams(refit_junctions=False)")
     a = ap.parse_args()
+    params = ExtractParams(refit_junctions=not a.skeleton_junctions)
     v = generate_vessel(seed=0)
     pitch = 0.1
     t0 = time.perf_counter()
@@ -147,9 +150,9 @@ def main():
     print(f"voxelise P1 seed 0 at pitch {pitch} ({g.inside.size} voxels): ray parity {fast:.3f} s, "
           f"point-by-point contains {slow:.2f} s (x{slow / fast:.0f}); agreement {(ref == g.inside).mean():.5f}")
     if a.p1:  # 0 skips the set
-        run_set("P1 vessels (noise on)", [generate_vessel(seed=s) for s in range(a.p1)], truth_of_vessel)
+        run_set("P1 vessels (noise on)", [generate_vessel(seed=s) for s in range(a.p1)], truth_of_vessel, params)
     if a.trees:
-        run_set("procedural trees (noise on)", [generate_tree(seed=s) for s in range(a.trees)], truth_of_tree)
+        run_set("procedural trees (noise on)", [generate_tree(seed=s) for s in range(a.trees)], truth_of_tree, params)
     if a.intra:
         files = sorted(REAL.glob("*.obj"))
         ok, reasons, secs, bifs = 0, Counter(), [], Counter()
@@ -157,7 +160,7 @@ def main():
         for f in files:
             t0 = time.perf_counter()
             try:
-                tr = from_mesh(f)
+                tr = from_mesh(f, params)
                 ok += 1
                 bifs[tr.meta["bifurcations"]] += 1
             except Exception as exc:  # noqa: BLE001 - the benchmark reports every reason

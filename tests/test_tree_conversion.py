@@ -344,11 +344,13 @@ def test_closed_ends_reach_the_centre_of_their_cap():
     assert np.abs(short.position[ends, 2]).min() < 4.8  # without the extension one end is short
 
 
-def test_procedural_tree_round_trip_holds_the_surface_at_its_bifurcations():
+@pytest.mark.parametrize("seed,refit", [(0, True), (18, False)])
+def test_procedural_tree_round_trip_holds_the_surface_at_its_bifurcations(seed, refit):
     # seed 0 (three bifurcations): with straight-line junction fits the round trip missed the surface
-    # by 0.64 local radii next to a bifurcation; the issue's bound is 0.3
-    tree = generate_tree(0)
-    t = from_mesh(tree.mesh)
+    # by 0.64 local radii next to a bifurcation; seed 18 (a wide trunk) misses it by 0.51 with the
+    # refitted bifurcation point and holds it (0.17) with the skeleton's; the issue's bound is 0.3
+    tree = generate_tree(seed)
+    t = from_mesh(tree.mesh, ExtractParams(refit_junctions=refit))
     m = to_mesh(t)
     P, R = tree.true_centerline(0.02)
     ends = [(e[0], e[2]) for e in tree.ends()]
@@ -362,3 +364,20 @@ def test_procedural_tree_round_trip_holds_the_surface_at_its_bifurcations():
     e = np.concatenate(e)
     assert e.mean() < 0.05, e.mean()
     assert e.max() < 0.3, e.max()
+
+
+def test_the_refitted_bifurcation_point_of_a_t_junction_lies_on_the_bar():
+    """At a T junction the skeleton's junction node is pulled into the junction, below the bar's axis;
+    the branches' curves put the bifurcation point back on it (the documented trade-off of
+    ``ExtractParams.refit_junctions``)."""
+    from test_editing import _t_junction
+
+    v, f = _t_junction(R=1.0, r_bar=1.2)  # bar axis: the line z = 2, y = 0
+    off = {}
+    for refit in (True, False):
+        t = from_mesh((v, f), ExtractParams(refit_junctions=refit))
+        assert t.meta["bifurcations"] == 1
+        j = t.position[(t.child_count == 2) & (t.parent >= 0)]  # the root splits a chain
+        assert len(j) == 1
+        off[refit] = float(np.hypot(j[0, 1], j[0, 2] - 2.0)) / 1.2
+    assert off[True] < 0.1 < off[False], off  # measured 0.05 and 0.155 bar radii

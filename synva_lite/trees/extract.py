@@ -104,6 +104,10 @@ class ExtractParams:
         Extend an end without an opening to one end radius before the wall (see step 6).
     junction_fit_nodes : int
         Reliable nodes per branch that the junction fit uses (step 5).
+    refit_junctions : bool
+        Move each bifurcation point onto its branches' fitted curves (True) or keep the skeleton's
+        junction node (False: a closer round trip on P1 and the procedural trees, worse at a T
+        junction and on real segments; :func:`synva_lite.trees.junctions.fit_junctions`).
     """
 
     voxels_per_radius: float = 4.0
@@ -122,6 +126,7 @@ class ExtractParams:
     zone_ring_ratio: float = 1.25
     closed_end_extension: bool = True
     junction_fit_nodes: int = 4
+    refit_junctions: bool = True
 
     def __post_init__(self):
         check_range("voxels_per_radius", self.voxels_per_radius, 1.0)
@@ -411,7 +416,8 @@ def from_mesh(mesh, params: ExtractParams | None = None, *, name: str = "mesh") 
                     new_pos[i] = ctr
         positions = new_pos
     # bifurcation points and the junction-zone nodes from the branches' reliable nodes
-    fit_junctions(positions, chains, deg2, radius, params.junction_fit_nodes, report)
+    fit_junctions(positions, chains, deg2, radius, params.junction_fit_nodes, report,
+                  refit_point=params.refit_junctions)
     for i in range(n):
         if keep[i] and kind[i] != "junction" and i not in ring_override:
             c, _ = cut(i, bool(in_zone[i]))

@@ -22,7 +22,7 @@ def _branch_fits(chains, deg2, n_fit: int):
     return out
 
 
-def fit_junctions(positions, chains, deg2, radius, n_fit: int, report: dict) -> None:
+def fit_junctions(positions, chains, deg2, radius, n_fit: int, report: dict, *, refit_point: bool = True) -> None:
     """Bifurcation points and junction-zone nodes from each branch's reliable nodes.
 
     Near a junction the skeleton (the medial axis of the union of the branches) leaves the branches'
@@ -37,6 +37,16 @@ def fit_junctions(positions, chains, deg2, radius, n_fit: int, report: dict) -> 
     quadratic Bezier for the zone nodes gave a round-trip Hausdorff distance of median 0.57 local
     radii (5 of 20 within 0.3); these curves give 0.31 (9 of 20). The bifurcation points themselves
     stay about 0.4 child radii from the true ones (median) either way.
+
+    ``refit_point=False`` keeps the skeleton's junction node as the bifurcation point (the zone
+    nodes still follow the curves, shifted to meet it). On the benchmark sets that gives the closer
+    round trip: Hausdorff within 0.3 local radii in 48 of 50 P1 vessels (42 refitted) and 14 of 20
+    trees (9; median 0.24 against 0.31), as the curves, extrapolated over up to two radii, can miss
+    a wide trunk's junction by half a radius where the skeleton's node does not (tree seed 18: 0.17
+    against 0.51), although the refitted points are nearer the true ones in the median (0.40 against
+    0.47 thinnest radii). It loses where the branches are straight and the skeleton's node is pulled
+    into the junction: at a T junction (bar radius 1.2) the apex radius that editing measures reads
+    1.36 against 1.26, and 133 of the 151 IntrA segments re-mesh as one genus-0 surface against 136.
 
     Parameters
     ----------
@@ -53,6 +63,8 @@ def fit_junctions(positions, chains, deg2, radius, n_fit: int, report: dict) -> 
         Reliable nodes per branch to fit.
     report : dict
         Counts ``junctions_refitted``.
+    refit_point : bool
+        Move the bifurcation point to the mean of the curves (else keep the skeleton's node).
     """
     fits = _branch_fits(chains, deg2, n_fit)
     curves = {}  # per junction: (seq, qs, rel, coefficients or None) of each incident branch
@@ -65,7 +77,7 @@ def fit_junctions(positions, chains, deg2, radius, n_fit: int, report: dict) -> 
             c = np.polynomial.polynomial.polyfit(s_rel, positions[[seq[k] for k in rel]], deg) if deg else None
             curves[j].append((seq, qs, rel, c))
         ends_ = [c[0] for _, _, _, c in curves[j] if c is not None]
-        if len(ends_) >= 2:
+        if refit_point and len(ends_) >= 2:
             x = np.mean(ends_, axis=0)
             if np.linalg.norm(x - positions[j]) <= 2.0 * radius[j]:
                 positions[j] = x
