@@ -26,7 +26,7 @@ def sample():
     # pytetwild is not deterministic (the tets change from run to run, even on one thread), so the
     # tag areas below vary: with seed 0's small sac (area 2.1 inlet radii squared, a few faces at the
     # COARSE edge length) the aneurysm tag area spread -3.5 % to +7.9 % over 30 runs; with seed 7's
-    # (7.9 r^2, also a bifurcation sac) -2.5 % to +0.6 % over 8, the other tags within 1.6 %
+    # (7.9 r^2, also a bifurcation sac) -2.5 % to +0.5 % over 8, the other tags within 1.6 %
     return generate_sample(seed=7)
 
 

@@ -380,4 +380,4 @@ def test_the_refitted_bifurcation_point_of_a_t_junction_lies_on_the_bar():
         j = t.position[(t.child_count == 2) & (t.parent >= 0)]  # the root splits a chain
         assert len(j) == 1
         off[refit] = float(np.hypot(j[0, 1], j[0, 2] - 2.0)) / 1.2
-    assert off[True] < 0.1 < off[False], off  # measured 0.05 and 0.155 bar radii
+    assert off[True] < 0.1 < off[False], off  # measured 0.051 and 0.162 bar radii
