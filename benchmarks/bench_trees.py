@@ -1,7 +1,7 @@
 """Vessel trees: extraction accuracy and speed against ground truth, reconstruction round trips,
 real IntrA conversion rate, and the ray-parity voxeliser against a point-by-point inside test.
 
-    python benchmarks/bench_trees.py [--p1 50] [--trees 20] [--intra [--intra-mesh]] [--skeleton-junctions]
+    python benchmarks/bench_trees.py [--p1 50] [--trees 20] [--intra [--intra-mesh]] [--junction-point curves|skeleton|axis]
 
 Accuracy is in local radii: per extracted node, the distance to the nearest true centerline over
 that centerline's radius, leaving out nodes within one radius of an open end; "outside junctions"
@@ -27,6 +27,7 @@ from synva_lite.geometry.proximity import closest_faces  # noqa: E402
 from synva_lite.geometry.skeleton import inside_voxels  # noqa: E402
 from synva_lite.procedural.tree import generate_tree  # noqa: E402
 from synva_lite.trees import ExtractParams, branch_contacts, from_mesh, to_mesh  # noqa: E402
+from synva_lite.trees.junctions import JUNCTION_POINTS  # noqa: E402
 
 REAL = Path(__file__).resolve().parents[2] / "shared" / "realdata" / "intra" / "generated" / "vessel" / "obj"
 
@@ -135,10 +136,10 @@ def main():
     ap.add_argument("--intra", action="store_true", help="also convert every real IntrA segment")
     ap.add_argument("--intra-mesh", action="store_true",
                     help="with --intra, also reconstruct every converted segment (about 12 minutes)")
-    ap.add_argument("--skeleton-junctions", action="store_true",
-                    help="extract with ExtractParams(refit_junctions=False)")
+    ap.add_argument("--junction-point", choices=JUNCTION_POINTS, default=ExtractParams.junction_point,
+                    help="ExtractParams.junction_point (default: %(default)s)")
     a = ap.parse_args()
-    params = ExtractParams(refit_junctions=not a.skeleton_junctions)
+    params = ExtractParams(junction_point=a.junction_point)
     v = generate_vessel(seed=0)
     pitch = 0.1
     t0 = time.perf_counter()
@@ -156,7 +157,7 @@ def main():
     if a.intra:
         files = sorted(REAL.glob("*.obj"))
         ok, reasons, secs, bifs = 0, Counter(), [], Counter()
-        meshed, unmeshed, rec_secs = 0, [], []
+        meshed, unmeshed, rec_secs, depths = 0, [], [], Counter()
         for f in files:
             t0 = time.perf_counter()
             try:
@@ -171,8 +172,10 @@ def main():
                 contact = len(branch_contacts(tr)) > 0
                 t0 = time.perf_counter()
                 try:
-                    to_mesh(tr)
+                    rep = {}
+                    to_mesh(tr, report=rep)
                     meshed += 1
+                    depths[rep["poisson_depth"]] += 1
                 except SynVAError as exc:
                     unmeshed.append((f.stem, contact, str(exc)[:90]))
                 rec_secs.append(time.perf_counter() - t0)
@@ -187,6 +190,8 @@ def main():
                   f"(reconstruction mean {np.mean(rec_secs):.2f} s, max {np.max(rec_secs):.2f} s); of the "
                   f"{len(unmeshed)} others, {bad} have branch contacts (trees.branch_contacts: vessels that "
                   "touch in the scan)")
+            print("  final Poisson octree depth (0: the remeshed union): "
+                  + ", ".join(f"{d}: {c}" for d, c in sorted(depths.items(), reverse=True)))
             for name, contact, err in unmeshed:
                 print(f"  {name}{' (contacts)' if contact else ''}: {err}")
 

@@ -175,6 +175,32 @@ def test_a_real_segment_that_loops_gives_branch_contacts_and_no_genus_0_surface(
     assert len(branch_contacts(t)) == 0 and to_mesh(t).is_watertight
 
 
+def test_a_handle_of_the_union_is_closed_by_a_coarser_poisson_pass(realdata):
+    """IntrA AN190-9 has no branch contact, but the union of its convex pieces holds a handle next
+    to a junction that the depth-8 Poisson surface keeps; the depth-7 pass closes it and stays as
+    close to the scan as the segment's tree allows (away from the open ends: mean 0.049 local radii
+    from the original surface, 0.054 for the depth-8 surface with its handle, 0.024 to 0.064 on
+    segments that mesh at depth 8; here, caps included: median 0.025, mean 0.062). Without the
+    retry the reconstruction fails, as it did before."""
+    from synva_lite import SynVAGenerationError
+    from synva_lite.trees import branch_contacts
+    from synva_lite.trees.mesh import MeshParams
+
+    path = realdata / "intra" / "generated" / "vessel" / "obj" / "ArteryObjAN190-9.obj"
+    t = from_mesh(path)
+    assert len(branch_contacts(t)) == 0
+    rep = {}
+    m = to_mesh(t, report=rep)
+    assert rep["poisson"] and rep["poisson_depth"] == 7
+    assert m.is_watertight and m.euler_number == 2 and len(m.split(only_watertight=False)) == 1
+    orig = trimesh.load(path, process=False)
+    x = trimesh.sample.sample_surface(m, 6000, seed=0)[0]
+    d = closest_faces(x, orig.vertices, orig.faces)[1] / t.radii[cKDTree(t.position).query(x)[1]]
+    assert np.median(d) < 0.06 and np.mean(d) < 0.08, (np.median(d), np.mean(d))
+    with pytest.raises(SynVAGenerationError, match="genus"):
+        to_mesh(t, MeshParams(coarser_poisson=0))
+
+
 def test_pockets_of_the_union_are_filled(realdata):
     """The convex pieces of IntrA AN215-6 enclose two pockets (inward-facing shells of the union):
     they are part of the solid and are filled, so the segment re-meshes as one closed genus-0 piece
@@ -185,7 +211,10 @@ def test_pockets_of_the_union_are_filled(realdata):
     from synva_lite.geometry.meshing import euler_characteristic
     from synva_lite.trees.mesh import junction_hulls, ring_pairs
 
-    t = from_mesh(realdata / "intra" / "generated" / "vessel" / "obj" / "ArteryObjAN215-6.obj")
+    # with the curves' bifurcation points (with the default "axis" points its union has a handle
+    # as well, which the coarser Poisson pass closes)
+    t = from_mesh(realdata / "intra" / "generated" / "vessel" / "obj" / "ArteryObjAN215-6.obj",
+                  ExtractParams(junction_point="curves"))
     pieces = ring_pairs(t) + junction_hulls(t)
     vols = sorted(float(p.volume) for p in hull_sweep(pieces).split(only_watertight=False))
     assert len(vols) == 3 and vols[0] < 0 and vols[1] < 0 < vols[2]
@@ -344,13 +373,14 @@ def test_closed_ends_reach_the_centre_of_their_cap():
     assert np.abs(short.position[ends, 2]).min() < 4.8  # without the extension one end is short
 
 
-@pytest.mark.parametrize("seed,refit", [(0, True), (18, False)])
-def test_procedural_tree_round_trip_holds_the_surface_at_its_bifurcations(seed, refit):
+@pytest.mark.parametrize("seed", [0, 18])
+def test_procedural_tree_round_trip_holds_the_surface_at_its_bifurcations(seed):
     # seed 0 (three bifurcations): with straight-line junction fits the round trip missed the surface
     # by 0.64 local radii next to a bifurcation; seed 18 (a wide trunk) misses it by 0.51 with the
-    # refitted bifurcation point and holds it (0.17) with the skeleton's; the issue's bound is 0.3
+    # bifurcation point on the branches' curves (junction_point="curves") and holds it (0.17) with
+    # the skeleton's node (the default "axis", and "skeleton"); the issue's bound is 0.3
     tree = generate_tree(seed)
-    t = from_mesh(tree.mesh, ExtractParams(refit_junctions=refit))
+    t = from_mesh(tree.mesh)
     m = to_mesh(t)
     P, R = tree.true_centerline(0.02)
     ends = [(e[0], e[2]) for e in tree.ends()]
@@ -366,18 +396,21 @@ def test_procedural_tree_round_trip_holds_the_surface_at_its_bifurcations(seed, 
     assert e.max() < 0.3, e.max()
 
 
-def test_the_refitted_bifurcation_point_of_a_t_junction_lies_on_the_bar():
+def test_the_bifurcation_point_of_a_t_junction_lies_on_the_bar():
     """At a T junction the skeleton's junction node is pulled into the junction, below the bar's axis;
-    the branches' curves put the bifurcation point back on it (the documented trade-off of
-    ``ExtractParams.refit_junctions``)."""
+    the branches' curves put the bifurcation point back on it, and so does the projection onto the
+    bar of ``junction_point="axis"`` (the documented trade-off of ``ExtractParams.junction_point``)."""
     from test_editing import _t_junction
 
     v, f = _t_junction(R=1.0, r_bar=1.2)  # bar axis: the line z = 2, y = 0
     off = {}
-    for refit in (True, False):
-        t = from_mesh((v, f), ExtractParams(refit_junctions=refit))
+    for point in ("curves", "skeleton", "axis"):
+        t = from_mesh((v, f), ExtractParams(junction_point=point))
         assert t.meta["bifurcations"] == 1
         j = t.position[(t.child_count == 2) & (t.parent >= 0)]  # the root splits a chain
         assert len(j) == 1
-        off[refit] = float(np.hypot(j[0, 1], j[0, 2] - 2.0)) / 1.2
-    assert off[True] < 0.1 < off[False], off  # measured 0.051 and 0.162 bar radii
+        off[point] = float(np.hypot(j[0, 1], j[0, 2] - 2.0)) / 1.2
+    # measured 0.051, 0.162 and 0.0005 bar radii
+    assert max(off["curves"], off["axis"]) < 0.1 < off["skeleton"], off
+    with pytest.raises(SynVAInputError, match="junction_point"):
+        ExtractParams(junction_point="mean")

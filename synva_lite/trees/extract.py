@@ -56,7 +56,7 @@ from ..errors import SynVAInputError, TreeExtractionError, check_int, check_rang
 from ..geometry.skeleton import inside_voxels, skeleton_graph
 from ..geometry.surface import capped, largest_piece
 from .build import circle_ring, tree_from_graph
-from .junctions import fit_junctions
+from .junctions import JUNCTION_POINTS, fit_junctions
 from .network import openings_of, path_length, prune_skeleton, voxel_pitch
 from .sections import FaceIndex, area_centroid, cross_section, resample_closed
 from .tree import VesselTree
@@ -104,10 +104,10 @@ class ExtractParams:
         Extend an end without an opening to one end radius before the wall (see step 6).
     junction_fit_nodes : int
         Reliable nodes per branch that the junction fit uses (step 5).
-    refit_junctions : bool
-        Move each bifurcation point onto its branches' fitted curves (True) or keep the skeleton's
-        junction node (False: a closer round trip on P1 and the procedural trees, worse at a T
-        junction and on real segments; :func:`synva_lite.trees.junctions.fit_junctions`).
+    junction_point : {"curves", "skeleton", "axis"}
+        Each bifurcation point: the mean of its branches' fitted curves, the skeleton's junction
+        node, or (the default) that node projected onto a T junction's bar
+        (:func:`synva_lite.trees.junctions.fit_junctions`, which gives the measured trade-offs).
     """
 
     voxels_per_radius: float = 4.0
@@ -126,7 +126,7 @@ class ExtractParams:
     zone_ring_ratio: float = 1.25
     closed_end_extension: bool = True
     junction_fit_nodes: int = 4
-    refit_junctions: bool = True
+    junction_point: str = "axis"
 
     def __post_init__(self):
         check_range("voxels_per_radius", self.voxels_per_radius, 1.0)
@@ -144,6 +144,8 @@ class ExtractParams:
         check_range("open_end_snap", self.open_end_snap, 0.0)
         check_range("zone_ring_ratio", self.zone_ring_ratio, 1.0)
         check_int("junction_fit_nodes", self.junction_fit_nodes, 2)
+        if self.junction_point not in JUNCTION_POINTS:
+            raise SynVAInputError(f"junction_point must be one of {JUNCTION_POINTS}, got {self.junction_point!r}")
 
 
 # ---- nodes along the branches ---------------------------------------------------------------------
@@ -417,7 +419,7 @@ def from_mesh(mesh, params: ExtractParams | None = None, *, name: str = "mesh") 
         positions = new_pos
     # bifurcation points and the junction-zone nodes from the branches' reliable nodes
     fit_junctions(positions, chains, deg2, radius, params.junction_fit_nodes, report,
-                  refit_point=params.refit_junctions)
+                  point=params.junction_point)
     for i in range(n):
         if keep[i] and kind[i] != "junction" and i not in ring_override:
             c, _ = cut(i, bool(in_zone[i]))

@@ -22,31 +22,51 @@ def _branch_fits(chains, deg2, n_fit: int):
     return out
 
 
-def fit_junctions(positions, chains, deg2, radius, n_fit: int, report: dict, *, refit_point: bool = True) -> None:
+JUNCTION_POINTS = ("curves", "skeleton", "axis")
+AXIS_ANGLE = 172.0  # degrees between two branches' tangents above which "axis" projects onto their line
+
+
+def fit_junctions(positions, chains, deg2, radius, n_fit: int, report: dict, *, point: str = "axis") -> None:
     """Bifurcation points and junction-zone nodes from each branch's reliable nodes.
 
     Near a junction the skeleton (the medial axis of the union of the branches) leaves the branches'
     centerlines, and the branches of P1 and of the procedural trees curve there. A quadratic in arc
     length (from the skeleton's junction node) is fitted to each incident branch's first
     ``n_fit`` reliable nodes (a line where those nodes span less than the distance to
-    extrapolate); the bifurcation point is the mean of the curves' values at arc length 0, and each
-    zone node lies on its branch's curve plus a shift that is the bifurcation point's offset at the
-    junction, decays as ``(1 - u) ** 2`` and meets the first reliable node (``u`` the node's arc
-    length over the first reliable node's). Measured on the 20 benchmark trees
-    (``benchmarks/bench_trees.py``): straight lines through the first two reliable nodes and a
-    quadratic Bezier for the zone nodes gave a round-trip Hausdorff distance of median 0.57 local
-    radii (5 of 20 within 0.3); these curves give 0.31 (9 of 20). The bifurcation points themselves
-    stay about 0.4 child radii from the true ones (median) either way.
+    extrapolate). Each zone node lies on its branch's curve plus a shift that is the bifurcation
+    point's offset from the curve at the junction, decays as ``(1 - u) ** 2`` and meets the first
+    reliable node (``u`` the node's arc length over the first reliable node's). Measured on the 20
+    benchmark trees (``benchmarks/bench_trees.py``): straight lines through the first two reliable
+    nodes and a quadratic Bezier for the zone nodes gave a round-trip Hausdorff distance of median
+    0.57 local radii (5 of 20 within 0.3); these curves give 0.31 (9 of 20).
 
-    ``refit_point=False`` keeps the skeleton's junction node as the bifurcation point (the zone
-    nodes still follow the curves, shifted to meet it). On the benchmark sets that gives the closer
-    round trip: Hausdorff within 0.3 local radii in 48 of 50 P1 vessels (42 refitted) and 14 of 20
-    trees (9; median 0.24 against 0.31), as the curves, extrapolated over up to two radii, can miss
-    a wide trunk's junction by half a radius where the skeleton's node does not (tree seed 18: 0.17
-    against 0.51), although the refitted points are nearer the true ones in the median (0.40 against
-    0.47 thinnest radii). It loses where the branches are straight and the skeleton's node is pulled
-    into the junction: at a T junction (bar radius 1.2) the apex radius that editing measures reads
-    1.36 against 1.26, and 133 of the 151 IntrA segments re-mesh as one genus-0 surface against 136.
+    The bifurcation point itself (``point``):
+
+    - ``"curves"``: the mean of the curves' values at arc length 0. Extrapolated over up to two
+      radii, the curves can miss a wide trunk's junction by half a radius (tree seed 18: round trip
+      0.51 against 0.17 with the skeleton's node), although their points are nearer the true ones in
+      the median (0.40 against 0.47 thinnest radii).
+    - ``"skeleton"``: the skeleton's junction node. It is pulled into the junction where the
+      branches are straight: at a T junction (bar radius 1.2) it sits 0.16 bar radii below the bar's
+      axis (curves: 0.05) and the apex radius that editing measures reads 1.36 against 1.26.
+    - ``"axis"`` (the default): the skeleton's node, projected onto the line through the first
+      reliable nodes of the two branches that continue each other where their tangents there are
+      more than ``AXIS_ANGLE`` (172) degrees apart (the bar of a T: 0.0005 bar radii off its axis).
+      At 160 degrees the near-continuations of the procedural trees (the larger daughter roughly
+      continuing the parent) were projected too and the round trip cut their corners (9 of 20 trees
+      within 0.3); at 172 two junctions of the 20 trees are, one of them (tree 15) for the worse.
+
+    Round trip Hausdorff within 0.3 local radii, and IntrA segments that re-mesh as one genus-0
+    surface (with the coarser Poisson pass of :class:`synva_lite.trees.mesh.MeshParams`; the 8 others
+    hold branch contacts), ``bench_trees.py [--intra --intra-mesh] --junction-point ...``:
+
+    ============  ================  =================  ===================================
+    point         50 P1 vessels     20 trees (median)  151 IntrA segments re-meshed
+    ============  ================  =================  ===================================
+    curves        42                9 (0.308)          143 (136 without)
+    skeleton      48                14 (0.243)         133 (without the coarser Poisson)
+    axis          48                13 (0.256)         143
+    ============  ================  =================  ===================================
 
     Parameters
     ----------
@@ -63,9 +83,11 @@ def fit_junctions(positions, chains, deg2, radius, n_fit: int, report: dict, *, 
         Reliable nodes per branch to fit.
     report : dict
         Counts ``junctions_refitted``.
-    refit_point : bool
-        Move the bifurcation point to the mean of the curves (else keep the skeleton's node).
+    point : {"curves", "skeleton", "axis"}
+        The bifurcation point (see above).
     """
+    if point not in JUNCTION_POINTS:
+        raise ValueError(f"point must be one of {JUNCTION_POINTS}, got {point!r}")
     fits = _branch_fits(chains, deg2, n_fit)
     curves = {}  # per junction: (seq, qs, rel, coefficients or None) of each incident branch
     for j, items in fits.items():
@@ -76,12 +98,10 @@ def fit_junctions(positions, chains, deg2, radius, n_fit: int, report: dict, *, 
             deg = min(2 if s_rel[-1] - s_rel[0] >= s_rel[0] else 1, len(rel) - 1)
             c = np.polynomial.polynomial.polyfit(s_rel, positions[[seq[k] for k in rel]], deg) if deg else None
             curves[j].append((seq, qs, rel, c))
-        ends_ = [c[0] for _, _, _, c in curves[j] if c is not None]
-        if refit_point and len(ends_) >= 2:
-            x = np.mean(ends_, axis=0)
-            if np.linalg.norm(x - positions[j]) <= 2.0 * radius[j]:
-                positions[j] = x
-                report["junctions_refitted"] = report.get("junctions_refitted", 0) + 1
+        x = _junction_point(positions[j], curves[j], point)
+        if x is not None and np.linalg.norm(x - positions[j]) <= 2.0 * radius[j]:
+            positions[j] = x
+            report["junctions_refitted"] = report.get("junctions_refitted", 0) + 1
     polyval = np.polynomial.polynomial.polyval
     for j, items in curves.items():
         for seq, qs, rel, c in items:
@@ -98,4 +118,26 @@ def fit_junctions(positions, chains, deg2, radius, n_fit: int, report: dict, *, 
                     positions[seq[k]] = polyval(qs[k], c) + (1 - u) ** 2 * a0 + u * a1
 
 
-__all__ = ["fit_junctions"]
+def _junction_point(node, curves, point: str):
+    """The moved bifurcation point of one junction (None: keep the skeleton's node)."""
+    fitted = [(qs[rel[0]], c) for _, qs, rel, c in curves if c is not None]
+    if point == "skeleton" or len(fitted) < 2:
+        return None
+    if point == "curves":
+        return np.mean([c[0] for _, c in fitted], axis=0)
+    poly = np.polynomial.polynomial
+    best = None  # the two most antiparallel tangents at the branches' first reliable nodes
+    for a in range(len(fitted)):
+        for b in range(a + 1, len(fitted)):
+            (sa, ca), (sb, cb) = fitted[a], fitted[b]
+            da, db = poly.polyval(sa, poly.polyder(ca)), poly.polyval(sb, poly.polyder(cb))
+            cos = float(da @ db) / max(float(np.linalg.norm(da) * np.linalg.norm(db)), 1e-12)
+            if best is None or cos < best[0]:
+                best = (cos, poly.polyval(sa, ca), poly.polyval(sb, cb))
+    if best[0] >= np.cos(np.radians(AXIS_ANGLE)):
+        return None
+    axis = (best[2] - best[1]) / max(float(np.linalg.norm(best[2] - best[1])), 1e-12)
+    return best[1] + float((node - best[1]) @ axis) * axis
+
+
+__all__ = ["fit_junctions", "JUNCTION_POINTS", "AXIS_ANGLE"]

@@ -20,7 +20,8 @@
 5. **Global pass**: screened Poisson reconstruction (pymeshlab) from the smoothed surface's points
    and normals, then isotropic remeshing (P1's remesher, see ``MeshParams.edge_length``); if the
    Poisson surface is not a closed genus-0 piece, the union is remeshed instead
-   (``report["poisson"]`` says which).
+   (``report["poisson"]`` says which); if neither is, the Poisson pass is retried at coarser depths
+   (``coarser_poisson``, ``report["poisson_depth"]``), which close a handle of the union.
 
 With ``cut_ends=True`` every open end (leaves and the root) is cut flat ``cut_offset`` radii before
 the end node, as P1 cuts its openings, so the result can go into the ostium strategies, sac
@@ -64,6 +65,11 @@ class MeshParams:
         leave a tunnel).
     remesh_before_smoothing : bool
         Remesh the union isotropically before the local smoothing.
+    coarser_poisson : int
+        When neither the Poisson surface nor the remeshed union is one closed genus-0 piece (the
+        union has a handle, typically where two branches touch or junctions crowd), retry the Poisson
+        pass at up to this many coarser octree depths (``poisson_depth - 1``, ...), which close a
+        handle thinner than their cells; 0 raises at once.
     """
 
     ring_points: int = 64
@@ -75,6 +81,7 @@ class MeshParams:
     cut_offset: float = 0.0
     junction_fillers: bool = True
     remesh_before_smoothing: bool = True
+    coarser_poisson: int = 2
 
     def __post_init__(self):
         check_int("ring_points", self.ring_points, 8)
@@ -84,6 +91,7 @@ class MeshParams:
         check_int("poisson_depth", self.poisson_depth, 0, 12)
         check_range("edge_length", self.edge_length, 0.0, lo_open=True)
         check_range("cut_offset", self.cut_offset, 0.0)
+        check_int("coarser_poisson", self.coarser_poisson, 0)
 
 
 def ring_pairs(tree: VesselTree, params: MeshParams | None = None) -> list:
@@ -154,7 +162,8 @@ def to_mesh(tree: VesselTree, params: MeshParams | None = None, *, cut_ends: boo
     cut_ends : bool
         Cut every open end flat (one boundary loop per end); otherwise the surface is closed.
     report : dict, optional
-        Receives per-stage ``timings`` and whether the Poisson pass was used.
+        Receives per-stage ``timings``, whether the Poisson pass was used (``poisson``) and at which
+        octree depth (``poisson_depth``, 0 for the remeshed union).
 
     Returns
     -------
@@ -213,13 +222,26 @@ def to_mesh(tree: VesselTree, params: MeshParams | None = None, *, cut_ends: boo
         if out is not None:
             rep["poisson"] = True
     timings["poisson"] = time.perf_counter() - t
+    from ..procedural.vessel import check_closed_surface
+
     t = time.perf_counter()
     final = isotropic_remesh(out if out is not None else mesh, params.edge_length * r_ref, RemeshParams())
     final = clean_mesh(final, merge_tol=1e-9 * r_ref)
     timings["remesh"] = time.perf_counter() - t
-    from ..procedural.vessel import check_closed_surface
-
     bad = check_closed_surface(final)
+    rep["poisson_depth"] = params.poisson_depth if rep["poisson"] else 0
+    depths = range(params.poisson_depth - 1, max(params.poisson_depth - 1 - params.coarser_poisson, 0), -1)
+    for depth in depths if bad and params.poisson_depth else ():
+        t = time.perf_counter()
+        out = _poisson(mesh, depth)
+        if out is not None:
+            final = clean_mesh(isotropic_remesh(out, params.edge_length * r_ref, RemeshParams()),
+                               merge_tol=1e-9 * r_ref)
+            bad = check_closed_surface(final)
+        timings["coarser_poisson"] = timings.get("coarser_poisson", 0.0) + time.perf_counter() - t
+        if not bad:
+            rep["poisson"], rep["poisson_depth"] = True, depth
+            break
     if bad:
         raise SynVAGenerationError("tree reconstruction is not one closed genus-0 surface: " + "; ".join(bad))
     if cut_ends:
