@@ -1,7 +1,8 @@
 """Vessel trees: extraction accuracy and speed against ground truth, reconstruction round trips,
 real IntrA conversion rate, and the ray-parity voxeliser against a point-by-point inside test.
 
-    python benchmarks/bench_trees.py [--p1 50] [--trees 20] [--intra [--intra-mesh]] [--junction-point curves|skeleton|axis]
+    python benchmarks/bench_trees.py [--p1 50] [--trees 20] [--intra [--intra-mesh]]
+        [--junction-point curves|skeleton|axis]
 
 Accuracy is in local radii: per extracted node, the distance to the nearest true centerline over
 that centerline's radius, leaving out nodes within one radius of an open end; "outside junctions"
