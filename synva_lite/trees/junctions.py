@@ -23,7 +23,7 @@ def _branch_fits(chains, deg2, n_fit: int):
 
 
 JUNCTION_POINTS = ("curves", "skeleton", "axis")
-AXIS_ANGLE = 172.0  # degrees between two branches' tangents above which "axis" projects onto their line
+AXIS_ANGLE = 175.0  # degrees between two branches' tangents above which "axis" projects onto their line
 
 
 def fit_junctions(positions, chains, deg2, radius, n_fit: int, report: dict, *, point: str = "axis") -> None:
@@ -51,10 +51,12 @@ def fit_junctions(positions, chains, deg2, radius, n_fit: int, report: dict, *, 
       axis (curves: 0.05) and the apex radius that editing measures reads 1.36 against 1.26.
     - ``"axis"`` (the default): the skeleton's node, projected onto the line through the first
       reliable nodes of the two branches that continue each other where their tangents there are
-      more than ``AXIS_ANGLE`` (172) degrees apart (the bar of a T: 0.0005 bar radii off its axis).
-      At 160 degrees the near-continuations of the procedural trees (the larger daughter roughly
-      continuing the parent) were projected too and the round trip cut their corners (9 of 20 trees
-      within 0.3); at 172 two junctions of the 20 trees are, one of them (tree 15) for the worse.
+      more than ``AXIS_ANGLE`` (175) degrees apart (the bar of a T, 180 degrees: 0.0005 bar radii
+      off its axis). The near-continuations of the procedural trees (the larger daughter roughly
+      continuing a curving parent) reach 172.7 degrees, and projecting them onto the chord between
+      their first reliable nodes cuts their corners: at 160 degrees 9 of the 20 trees held the round
+      trip within 0.3, at 172 (which projects two of them, trees 11 and 15, at 172.3 and 172.7
+      degrees) 13; 175 is chosen on these trees, with a margin of 2.3 degrees over them.
 
     Round trip Hausdorff within 0.3 local radii, and IntrA segments that re-mesh as one genus-0
     surface (with the coarser Poisson pass of :class:`synva_lite.trees.mesh.MeshParams`; the 8 others
