@@ -67,7 +67,7 @@ def fit_junctions(positions, chains, deg2, radius, n_fit: int, report: dict, *, 
     ============  ================  =================  ===================================
     curves        42                9 (0.308)          143 (136 without)
     skeleton      48                14 (0.243)         133 (without the coarser Poisson)
-    axis          48                13 (0.256)         143
+    axis          48                14 (0.243)         143
     ============  ================  =================  ===================================
 
     Parameters
