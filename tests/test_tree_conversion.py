@@ -201,6 +201,25 @@ def test_a_handle_of_the_union_is_closed_by_a_coarser_poisson_pass(realdata):
         to_mesh(t, MeshParams(coarser_poisson=0))
 
 
+def test_a_coarser_surface_that_drops_a_branch_is_refused(realdata):
+    """A coarse octree can close a handle by dropping a thin branch: IntrA AN188-8 (branch contacts)
+    re-meshed at depth 6 left 27 of its tree's nodes outside the surface, up to 7 radii; that
+    surface is refused and the reconstruction fails, as it did before the retry. The criterion on a
+    capsule: its own tree lies inside it, and inside a capsule half as long its end nodes do not."""
+    from synva_lite import SynVAGenerationError
+    from synva_lite.trees.mesh import _lost_nodes
+
+    t = from_mesh(realdata / "intra" / "generated" / "vessel" / "obj" / "ArteryObjAN188-8.obj")
+    with pytest.raises(SynVAGenerationError, match="tree nodes outside the surface"):
+        to_mesh(t)
+    m = trimesh.creation.capsule(height=10.0, radius=1.0, count=[48, 48])
+    t = from_mesh(m)
+    assert _lost_nodes(m, t, 0.5) == []
+    short = trimesh.creation.capsule(height=5.0, radius=1.0, count=[48, 48])
+    lost = _lost_nodes(short, t, 0.5)
+    assert len(lost) == 1 and "radii out" in lost[0]
+
+
 def test_pockets_of_the_union_are_filled(realdata):
     """The convex pieces of IntrA AN215-6 enclose two pockets (inward-facing shells of the union):
     they are part of the solid and are filled, so the segment re-meshes as one closed genus-0 piece

@@ -58,16 +58,16 @@ def fit_junctions(positions, chains, deg2, radius, n_fit: int, report: dict, *, 
       trip within 0.3, at 172 (which projects two of them, trees 11 and 15, at 172.3 and 172.7
       degrees) 13; 175 is chosen on these trees, with a margin of 2.3 degrees over them.
 
-    Round trip Hausdorff within 0.3 local radii, and IntrA segments that re-mesh as one genus-0
-    surface (with the coarser Poisson pass of :class:`synva_lite.trees.mesh.MeshParams`; the 8 others
-    hold branch contacts), ``bench_trees.py [--intra --intra-mesh] --junction-point ...``:
+    Round trip Hausdorff within 0.3 local radii, ``bench_trees.py --junction-point ...``, and IntrA
+    segments that re-mesh as one genus-0 surface, ``--p1 0 --trees 0 --intra --intra-mesh``:
 
     ============  ================  =================  ===================================
     point         50 P1 vessels     20 trees (median)  151 IntrA segments re-meshed
     ============  ================  =================  ===================================
-    curves        42                9 (0.308)          143 (136 without)
-    skeleton      48                14 (0.243)         133 (without the coarser Poisson)
-    axis          48                14 (0.243)         143
+    curves        42                9 (0.308)          136 (before the coarser Poisson retry)
+    skeleton      48                14 (0.243)         133 (before the retry)
+    axis          48                14 (0.243)         139 (with the retry of
+                                                       :class:`synva_lite.trees.mesh.MeshParams`)
     ============  ================  =================  ===================================
 
     Parameters

@@ -21,7 +21,8 @@
    and normals, then isotropic remeshing (P1's remesher, see ``MeshParams.edge_length``); if the
    Poisson surface is not a closed genus-0 piece, the union is remeshed instead
    (``report["poisson"]`` says which); if neither is, the Poisson pass is retried at coarser depths
-   (``coarser_poisson``, ``report["poisson_depth"]``), which close a handle of the union.
+   (``coarser_poisson``, ``report["poisson_depth"]``), which close a handle of the union; such a
+   surface is kept only if it still holds every node of the tree (``coarser_tolerance``).
 
 With ``cut_ends=True`` every open end (leaves and the root) is cut flat ``cut_offset`` radii before
 the end node, as P1 cuts its openings, so the result can go into the ostium strategies, sac
@@ -70,6 +71,10 @@ class MeshParams:
         union has a handle, typically where two branches touch or junctions crowd), retry the Poisson
         pass at up to this many coarser octree depths (``poisson_depth - 1``, ...), which close a
         handle thinner than their cells; 0 raises at once.
+    coarser_tolerance : float
+        A coarser surface is kept only if every node of the tree lies inside it or at most this many
+        of its radii outside: a cell wider than a thin branch can drop the branch (IntrA AN188-8 at
+        depth 6 left nodes 7 radii outside; the kept ones are at most 0.3 outside, at caps).
     """
 
     ring_points: int = 64
@@ -82,6 +87,7 @@ class MeshParams:
     junction_fillers: bool = True
     remesh_before_smoothing: bool = True
     coarser_poisson: int = 2
+    coarser_tolerance: float = 0.5
 
     def __post_init__(self):
         check_int("ring_points", self.ring_points, 8)
@@ -92,6 +98,7 @@ class MeshParams:
         check_range("edge_length", self.edge_length, 0.0, lo_open=True)
         check_range("cut_offset", self.cut_offset, 0.0)
         check_int("coarser_poisson", self.coarser_poisson, 0)
+        check_range("coarser_tolerance", self.coarser_tolerance, 0.0)
 
 
 def ring_pairs(tree: VesselTree, params: MeshParams | None = None) -> list:
@@ -237,13 +244,14 @@ def to_mesh(tree: VesselTree, params: MeshParams | None = None, *, cut_ends: boo
         if out is not None:
             final = clean_mesh(isotropic_remesh(out, params.edge_length * r_ref, RemeshParams()),
                                merge_tol=1e-9 * r_ref)
-            bad = check_closed_surface(final)
+            bad = check_closed_surface(final) or _lost_nodes(final, tree, params.coarser_tolerance)
         timings["coarser_poisson"] = timings.get("coarser_poisson", 0.0) + time.perf_counter() - t
         if not bad:
             rep["poisson"], rep["poisson_depth"] = True, depth
             break
     if bad:
-        raise SynVAGenerationError("tree reconstruction is not one closed genus-0 surface: " + "; ".join(bad))
+        raise SynVAGenerationError("tree reconstruction is not one closed genus-0 surface that holds the tree: "
+                                   + "; ".join(bad))
     if cut_ends:
         t = time.perf_counter()
         final = _cut_ends(final, tree, params)
@@ -272,6 +280,19 @@ def _union(tree: VesselTree, pairs: list, params: MeshParams, rep: dict) -> trim
         fill = True
     rep["junction_fillers"] = fill
     return mesh
+
+
+def _lost_nodes(mesh: trimesh.Trimesh, tree: VesselTree, tolerance: float) -> list:
+    """A problem (list of one message) when a node of the tree lies more than ``tolerance`` of its
+    radii outside the closed surface (a branch the surface dropped); else an empty list."""
+    from ..geometry.surface import signed_distance
+
+    out = -signed_distance(tree.position, mesh) / tree.radii  # positive outside
+    worst = int(np.argmax(out))
+    if out[worst] > tolerance:
+        return [f"{int((out > tolerance).sum())} tree nodes outside the surface (node {worst}: "
+                f"{out[worst]:.1f} radii out)"]
+    return []
 
 
 def _poisson(mesh: trimesh.Trimesh, depth: int):
