@@ -231,9 +231,12 @@ def to_mesh(tree: VesselTree, params: MeshParams | None = None, *, cut_ends: boo
     timings["poisson"] = time.perf_counter() - t
     from ..procedural.vessel import check_closed_surface
 
+    def finish(surface):
+        return clean_mesh(isotropic_remesh(surface, params.edge_length * r_ref, RemeshParams()),
+                          merge_tol=1e-9 * r_ref)
+
     t = time.perf_counter()
-    final = isotropic_remesh(out if out is not None else mesh, params.edge_length * r_ref, RemeshParams())
-    final = clean_mesh(final, merge_tol=1e-9 * r_ref)
+    final = finish(out if out is not None else mesh)
     timings["remesh"] = time.perf_counter() - t
     bad = check_closed_surface(final)
     rep["poisson_depth"] = params.poisson_depth if rep["poisson"] else 0
@@ -242,8 +245,7 @@ def to_mesh(tree: VesselTree, params: MeshParams | None = None, *, cut_ends: boo
         t = time.perf_counter()
         out = _poisson(mesh, depth)
         if out is not None:
-            final = clean_mesh(isotropic_remesh(out, params.edge_length * r_ref, RemeshParams()),
-                               merge_tol=1e-9 * r_ref)
+            final = finish(out)
             bad = check_closed_surface(final) or _lost_nodes(final, tree, params.coarser_tolerance)
         timings["coarser_poisson"] = timings.get("coarser_poisson", 0.0) + time.perf_counter() - t
         if not bad:
