@@ -433,3 +433,28 @@ def test_the_bifurcation_point_of_a_t_junction_lies_on_the_bar():
     assert max(off["curves"], off["axis"]) < 0.1 < off["skeleton"], off
     with pytest.raises(SynVAInputError, match="junction_point"):
         ExtractParams(junction_point="mean")
+
+
+def test_chain_outliers_flags_a_spike_and_a_missing_ring_but_not_a_step():
+    """A tapering chain (radii 1.0 down by 2 % a node) with one ring cut twice too wide and one cut
+    missing: exactly those two are flagged, against the median of their two neighbours on either
+    side; a step (the vessel narrowing to a third) is not a spike; the ratio bound is inclusive."""
+    from synva_lite.trees.sections import chain_outliers
+
+    r = 0.98 ** np.arange(10)
+    r[3], r[6] = 2.0 * r[3], np.nan
+    ref, off = chain_outliers(r, 1.5)
+    assert off.tolist() == [i in (3, 6) for i in range(10)]
+    assert ref[3] == pytest.approx(np.median(0.98 ** np.array([1, 2, 4, 5])))
+    assert ref[6] == pytest.approx(np.median(0.98 ** np.array([4, 5, 7, 8])))
+    assert ref[5] == pytest.approx(np.median([r[3], r[4], r[7]]))  # the missing one skipped
+    step = np.r_[np.full(5, 1.5), np.full(5, 0.5)]
+    step[5] = 0.55
+    assert not chain_outliers(step, 1.5)[1].any()
+    one = np.array([1.0, 1.0, 1.5, 1.0, 1.0])
+    assert not chain_outliers(one, 1.5)[1][2] and chain_outliers(one, 1.49)[1][2]
+    assert not chain_outliers(np.array([3.0, 1.0, 1.0]), 1.5)[1][0]  # one side only: no spike
+    ref, off = chain_outliers(np.array([1.0, np.nan, np.nan]), 1.5)  # fewer than two neighbours
+    assert np.isnan(ref).all() and not off.any()
+    with pytest.raises(SynVAInputError, match="chain_ring_ratio"):
+        ExtractParams(chain_ring_ratio=1.0)

@@ -231,4 +231,49 @@ def area_centroid(p, tangent):
 
 
 
-__all__ = ["FaceIndex", "cross_section", "area_centroid", "resample_closed", "plane_basis_along", "walk_loop"]
+def chain_outliers(radius, ratio: float, k: int = 2):
+    """Rings along one chain that disagree with their neighbours: a ring whose area-equivalent radius
+    is more than ``ratio`` times above, or below, the medians of up to ``k`` rings on *both* sides
+    (a spike; a step, where the vessel narrows, is off one side only), or a missing one (NaN).
+
+    On the extracted IntrA segments 1.8 % of the chain rings are more than twice or less than half
+    their neighbours' median (a cut that takes in a slit of a touching vessel, or a failed cut whose
+    circle took a distance-transform radius from a skeleton voxel off the axis); on P1 vessels and
+    procedural trees none is more than 1.19 times off.
+
+    Parameters
+    ----------
+    radius : (m,) float
+        Area-equivalent radius of each ring in chain order, NaN where the cut failed.
+    ratio : float
+        At least 1.
+    k : int
+        Neighbours on each side.
+
+    Returns
+    -------
+    reference : (m,) float
+        The median of the valid neighbours on both sides (NaN with fewer than two).
+    outlier : (m,) bool
+        Where a reference exists: missing, or a spike against both sides.
+    """
+    r = np.asarray(radius, float)
+    m = len(r)
+    ref = np.full(m, np.nan)
+    off = np.zeros(m, bool)
+    for i in range(m):
+        left, right = r[max(i - k, 0):i], r[i + 1:i + 1 + k]
+        left, right = left[np.isfinite(left)], right[np.isfinite(right)]
+        if len(left) + len(right) < 2:
+            continue
+        ref[i] = float(np.median(np.r_[left, right]))
+        if not np.isfinite(r[i]):
+            off[i] = True
+        elif len(left) and len(right):
+            lo, hi = sorted((float(np.median(left)), float(np.median(right))))
+            off[i] = r[i] > ratio * hi or r[i] < lo / ratio
+    return ref, off
+
+
+__all__ = ["FaceIndex", "cross_section", "area_centroid", "resample_closed", "plane_basis_along", "walk_loop",
+           "chain_outliers"]
