@@ -176,17 +176,17 @@ def test_a_real_segment_that_loops_gives_branch_contacts_and_no_genus_0_surface(
 
 
 def test_a_handle_of_the_union_is_closed_by_a_coarser_poisson_pass(realdata):
-    """IntrA AN190-9 has no branch contact, but the union of its convex pieces holds a handle next
-    to a junction that the depth-8 Poisson surface keeps; the depth-7 pass closes it and stays as
-    close to the scan as the segment's tree allows (away from the open ends: mean 0.049 local radii
-    from the original surface, 0.054 for the depth-8 surface with its handle, 0.024 to 0.064 on
-    segments that mesh at depth 8; here, caps included: median 0.025, mean 0.062). Without the
-    retry the reconstruction fails, as it did before."""
+    """IntrA AN6-7 has no branch contact, but the union of its convex pieces holds a handle next to
+    a junction that the depth-8 Poisson surface keeps; the depth-7 pass closes it and stays close to
+    the scan (caps included: median 0.038, mean 0.081 local radii; segments that mesh at depth 8
+    read 0.024 to 0.064 away from the open ends). Without the retry the reconstruction fails.
+    (AN190-9 was this test's case until the open-end spurs were cut: its tree no longer has the
+    handle and meshes at depth 8.)"""
     from synva_lite import SynVAGenerationError
     from synva_lite.trees import branch_contacts
     from synva_lite.trees.mesh import MeshParams
 
-    path = realdata / "intra" / "generated" / "vessel" / "obj" / "ArteryObjAN190-9.obj"
+    path = realdata / "intra" / "generated" / "vessel" / "obj" / "ArteryObjAN6-7.obj"
     t = from_mesh(path)
     assert len(branch_contacts(t)) == 0
     rep = {}
@@ -196,7 +196,7 @@ def test_a_handle_of_the_union_is_closed_by_a_coarser_poisson_pass(realdata):
     orig = trimesh.load(path, process=False)
     x = trimesh.sample.sample_surface(m, 6000, seed=0)[0]
     d = closest_faces(x, orig.vertices, orig.faces)[1] / t.radii[cKDTree(t.position).query(x)[1]]
-    assert np.median(d) < 0.06 and np.mean(d) < 0.08, (np.median(d), np.mean(d))
+    assert np.median(d) < 0.06 and np.mean(d) < 0.1, (np.median(d), np.mean(d))
     with pytest.raises(SynVAGenerationError, match="genus"):
         to_mesh(t, MeshParams(coarser_poisson=0))
 
@@ -230,10 +230,10 @@ def test_pockets_of_the_union_are_filled(realdata):
     from synva_lite.geometry.meshing import euler_characteristic
     from synva_lite.trees.mesh import junction_hulls, ring_pairs
 
-    # with the curves' bifurcation points (with the default "axis" points its union has a handle
-    # as well, which the coarser Poisson pass closes)
+    # with the curves' bifurcation points and without the open-end cut and the chain-ring check
+    # (with the defaults its union has a handle as well)
     t = from_mesh(realdata / "intra" / "generated" / "vessel" / "obj" / "ArteryObjAN215-6.obj",
-                  ExtractParams(junction_point="curves"))
+                  ExtractParams(junction_point="curves", open_end_trim=False, chain_ring_ratio=0))
     pieces = ring_pairs(t) + junction_hulls(t)
     vols = sorted(float(p.volume) for p in hull_sweep(pieces).split(only_watertight=False))
     assert len(vols) == 3 and vols[0] < 0 and vols[1] < 0 < vols[2]

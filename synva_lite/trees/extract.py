@@ -106,6 +106,9 @@ class ExtractParams:
         cut that takes in part of the sibling's lumen).
     closed_end_extension : bool
         Extend an end without an opening to one end radius before the wall (see step 6).
+    open_end_trim : bool
+        Cut the branch of an end joined to an opening where it comes closest to the opening's
+        centre (step 6; :func:`_trim_open_ends`).
     junction_fit_nodes : int
         Reliable nodes per branch that the junction fit uses (step 5).
     junction_point : {"curves", "skeleton", "axis"}
@@ -134,6 +137,7 @@ class ExtractParams:
     open_end_snap: float = 2.5
     zone_ring_ratio: float = 1.25
     closed_end_extension: bool = True
+    open_end_trim: bool = True
     junction_fit_nodes: int = 4
     junction_point: str = "axis"
     chain_ring_ratio: float = 1.5
@@ -350,7 +354,8 @@ def from_mesh(mesh, params: ExtractParams | None = None, *, name: str = "mesh") 
     for a, b, _ in branches:
         deg2[a] += 1
         deg2[b] += 1
-    branches = _trim_open_ends(branches, node_pos, node_r, deg2, openings, skel, params, report)
+    if params.open_end_trim:
+        branches = _trim_open_ends(branches, node_pos, node_r, deg2, openings, skel, params, report)
     timings["graph"] = time.perf_counter() - t
 
     # nodes: event nodes first, then the interior nodes of each branch
