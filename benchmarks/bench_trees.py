@@ -123,6 +123,57 @@ def run_set(name, items, truth, params=None):
     print(f"  reconstruction wall: mean {s['rec_s'].mean():.2f} s, max {s['rec_s'].max():.2f} s")
 
 
+def _chain_neighbours(tree):
+    kids = [[] for _ in range(len(tree))]
+    for c in range(1, len(tree)):
+        kids[tree.parent[c]].append(c)
+    return kids
+
+
+def ring_spikes(tree, k=2):
+    """(count, total): chain nodes (one child, whose parent has one) whose ring radius is more than
+    twice or under half the median of up to ``k`` chain neighbours on either side (the regularity
+    of the extracted radii: on the P1 vessels and procedural trees none is more than 1.19x off)."""
+    r, cc, kids = tree.radii, tree.child_count, _chain_neighbours(tree)
+    bad = total = 0
+    for c in range(1, len(tree)):
+        if cc[c] != 1 or cc[tree.parent[c]] != 1:
+            continue
+        nb, a = [], c
+        for _ in range(k):
+            a = tree.parent[a]
+            if a < 0:
+                break
+            nb.append(r[a])
+            if cc[a] != 1:
+                break
+        a = c
+        for _ in range(k):
+            if cc[a] != 1:
+                break
+            a = kids[a][0]
+            nb.append(r[a])
+        total += 1
+        bad += abs(np.log(r[c] / np.median(nb))) > np.log(2.0)
+    return int(bad), total
+
+
+def wide_end_rings(tree):
+    """(count, total) of leaves whose ring is more than 2.5x the thinnest of the up to 5 chain nodes
+    before it (a thin skeleton spur joined to a wide opening)."""
+    r, bad, total = tree.radii, 0, 0
+    for i in np.flatnonzero(tree.child_count == 0):
+        chain, a = [], int(i)
+        for _ in range(5):
+            a = tree.parent[a]
+            if a < 0 or tree.child_count[a] != 1:
+                break
+            chain.append(r[a])
+        total += 1
+        bad += len(chain) > 1 and r[i] > 2.5 * min(chain)
+    return int(bad), total
+
+
 def naive_voxels(mesh, pitch):
     """The baseline: trimesh's point-by-point inside test over every voxel centre."""
     g = inside_voxels(mesh, pitch)  # for the same grid
@@ -159,12 +210,16 @@ def main():
         files = sorted(REAL.glob("*.obj"))
         ok, reasons, secs, bifs = 0, Counter(), [], Counter()
         meshed, unmeshed, rec_secs, depths = 0, [], [], Counter()
+        spikes, wide_ends = [0, 0], [0, 0]
         for f in files:
             t0 = time.perf_counter()
             try:
                 tr = from_mesh(f, params)
                 ok += 1
                 bifs[tr.meta["bifurcations"]] += 1
+                for acc, got in ((spikes, ring_spikes(tr)), (wide_ends, wide_end_rings(tr))):
+                    acc[0] += got[0]
+                    acc[1] += got[1]
             except Exception as exc:  # noqa: BLE001 - the benchmark reports every reason
                 reasons[f"{type(exc).__name__}: {str(exc)[:100]}"] += 1
                 tr = None
@@ -185,6 +240,8 @@ def main():
         print("bifurcations per converted segment: " + ", ".join(f"{k}: {c}" for k, c in sorted(bifs.items())))
         for r, c in reasons.most_common():
             print(f"  {c} x {r}")
+        print(f"chain rings more than 2x off the median of their 2 + 2 neighbours: {spikes[0]} of {spikes[1]}; "
+              f"end rings more than 2.5x the thinnest of the 5 nodes before: {wide_ends[0]} of {wide_ends[1]}")
         if a.intra_mesh:
             bad = sum(c for _, c, _ in unmeshed)
             print(f"re-meshed as one closed genus-0 surface: {meshed}/{ok} "
