@@ -32,14 +32,12 @@ skeleton (:mod:`synva_lite.geometry.skeleton`) and then follows the paper's step
    junction's inscribed ball) overstate a branch: a junction-zone ring more than
    ``zone_ring_ratio`` off its branch's first reliable ring becomes a circle whose
    distance-transform radius is clipped to within that factor of the branch's ring; a junction's
-   circle takes the radius of its widest branch's ring. Along the chains, a ring missing or more
-   than ``chain_ring_ratio`` off the median of its neighbours (a cut that took in a slit of a
-   touching vessel, or a failed cut whose circle had the radius of a skeleton voxel off the axis)
-   is cut again with that median as the guess, or becomes a circle of that radius.
+   circle takes the radius of its widest branch's ring. A chain ring that spikes against its
+   neighbours is cut again or replaced (``chain_ring_ratio``).
 6. **Ends**: an end node near an opening is extended to the opening's centre, whose ring is the
-   opening's boundary loop; first its branch is cut where it comes closest to that centre (the
-   skeleton of a capped end can run on into a corner of the cap). At a closed end the skeleton stops up to two radii short of the tip;
-   the end node is extended along its tangent to one end radius before the wall that a ray meets
+   opening's boundary loop, after its branch is cut where it comes closest to that centre
+   (``open_end_trim``). At a closed end the skeleton stops up to two radii short of the tip; the end
+   node goes along its tangent to one end radius before the wall that a ray meets
    (the centre of a hemispherical cap; ``closed_end_extension``).
 7. **The tree**: :func:`synva_lite.trees.build.tree_from_graph` (nodes with more than two children
    binarised, the root at the midpoint of the longest path, pre-order).
@@ -61,8 +59,8 @@ from ..geometry.skeleton import inside_voxels, skeleton_graph
 from ..geometry.surface import capped, largest_piece
 from .build import circle_ring, tree_from_graph
 from .junctions import JUNCTION_POINTS, fit_junctions
-from .network import openings_of, path_length, prune_skeleton, voxel_pitch
-from .sections import FaceIndex, area_centroid, cross_section, resample_closed
+from .network import openings_of, path_length, prune_skeleton, resample_branch, trim_open_ends, voxel_pitch
+from .sections import FaceIndex, area_centroid, chain_consistency, cross_section, resample_closed
 from .tree import VesselTree
 
 
@@ -108,7 +106,7 @@ class ExtractParams:
         Extend an end without an opening to one end radius before the wall (see step 6).
     open_end_trim : bool
         Cut the branch of an end joined to an opening where it comes closest to the opening's
-        centre (step 6; :func:`_trim_open_ends`).
+        centre (step 6; :func:`synva_lite.trees.network.trim_open_ends`).
     junction_fit_nodes : int
         Reliable nodes per branch that the junction fit uses (step 5).
     junction_point : {"curves", "skeleton", "axis"}
@@ -116,10 +114,8 @@ class ExtractParams:
         node, or (the default) that node projected onto a T junction's bar
         (:func:`synva_lite.trees.junctions.fit_junctions`, which gives the measured trade-offs).
     chain_ring_ratio : float
-        A chain ring (outside junction zones) missing or more than this factor off the median of
-        its two neighbours on either side is cut again with that median as the radius guess, and
-        becomes a circle of that radius unless the new cut agrees (0 switches the check off);
-        see :func:`_chain_consistency` for what it finds on the IntrA segments.
+        A chain ring missing or more than this factor off its neighbours on both sides is cut
+        again, or becomes a circle (0: off; :func:`synva_lite.trees.sections.chain_consistency`).
     """
 
     voxels_per_radius: float = 4.0
@@ -165,101 +161,6 @@ class ExtractParams:
 
 
 # ---- nodes along the branches ---------------------------------------------------------------------
-
-def _resample_branch(points, radius, params: ExtractParams, dense_a: bool, dense_b: bool):
-    """Arc-length positions of the nodes along one branch (both ends included)."""
-    s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))]
-    L = s[-1]
-    if L <= 0:
-        return np.array([0.0])
-    drds = np.abs(np.gradient(radius, s)) if len(s) > 2 else np.zeros(len(s))
-    steps, pos = [], 0.0
-    while pos < L:
-        r = float(np.interp(pos, s, radius))
-        near = (dense_a and pos < params.dense_zone * r) or (dense_b and L - pos < params.dense_zone * r)
-        fast = float(np.interp(pos, s, drds)) > params.radius_change
-        h = (params.dense_spacing if (near or fast) else params.spacing) * r
-        steps.append(max(h, 1e-9))
-        pos += steps[-1]
-    cum = np.r_[0.0, np.cumsum(steps)]  # cum[-1] >= L
-    if len(cum) > 2 and abs(L / cum[-2] - 1) < abs(L / cum[-1] - 1):
-        cum = cum[:-1]  # stretching the last full step beats shrinking all of them
-    q = cum * (L / cum[-1])
-    return np.clip(q, 0.0, L)
-
-
-def _chain_consistency(chains, extensions, rings, kind, keep, ring_override, node_tangent, params, report, recut,
-                       positions):
-    """Step 5's check along the chains (outside junction zones, with the nodes an end was extended
-    by, but not the new end itself): a ring missing or more than ``chain_ring_ratio`` off the median
-    of its neighbours (:func:`synva_lite.trees.sections.chain_outliers`) is cut again with that
-    median as the radius guess; the new cut is kept if it agrees with the median and lies on the
-    node, else the ring is dropped. Returns ``{node: median}`` for the rings examined (the circle
-    that replaces a dropped ring takes that radius)."""
-    from .sections import chain_outliers
-
-    q = params.chain_ring_ratio
-    if not q:
-        return {}
-    flagged = {}
-    for a, b, ids, _, zone in chains:
-        seq = [i for i, z in zip(ids[1:-1], zone[1:-1]) if not z]
-        seq = extensions.get(a, [])[:0:-1][1:] + ([a] if a in extensions else []) + seq
-        seq += ([b] if b in extensions else []) + extensions.get(b, [])[1:-1]
-        inner = [i for i in seq if keep[i] and kind[i] == "chain" and i not in ring_override]
-        r_eq = [np.sqrt(area_centroid(rings[i], node_tangent(i))[1] / np.pi) if rings[i] is not None else np.nan
-                for i in inner]
-        ref, off = chain_outliers(r_eq, q)
-        flagged.update((i, float(r0)) for i, r0, bad in zip(inner, ref, off) if bad)
-    for i, r0 in flagged.items():
-        c = recut(i, r0)
-        ok = False
-        if c is not None:
-            ctr, area = area_centroid(c, node_tangent(i))
-            ok = (abs(np.log(np.sqrt(area / np.pi) / r0)) <= np.log(q)
-                  and np.linalg.norm(ctr - positions[i]) <= (q - 1) * r0
-                  and np.linalg.norm(c - positions[i], axis=1).max() <= q ** 2 * r0)
-        rings[i] = c if ok else None
-        key = "chain_rings_recut" if ok else "chain_rings_replaced"
-        report[key] = report.get(key, 0) + 1
-    return flagged
-
-
-def _trim_open_ends(branches, node_pos, node_r, deg2, openings, skel, params, report):
-    """Step 6's open ends, first half: the skeleton of a capped open end (cut obliquely, or wider
-    than the vessel) can run on past the axis into a corner of the cap, a spur that moves away from
-    the opening's centre (on IntrA, thin tips of one or two voxels whose joined end ring was up to
-    15 times their radius). The branch of the end that the opening will be joined to (the nearest
-    end within ``open_end_snap``, when the opening is that end's nearest too) is cut at its voxel
-    closest to the opening's centre if no more than two opening radii of it go, and the end node
-    moves there (``node_pos``, ``node_r`` updated)."""
-    ends = {}
-    for k, (a, b, _) in enumerate(branches):
-        for e, side in ((b, -1), (a, 0)):
-            if deg2[e] == 1:
-                ends[e] = (k, side)
-    if not ends or not openings:
-        return branches
-    e_ids = list(ends)
-    D = np.linalg.norm(node_pos[e_ids][:, None] - np.array([o["center"] for o in openings])[None], axis=2)
-    for m, o in enumerate(openings):
-        e = e_ids[int(np.argmin(D[:, m]))]
-        # only an end and an opening that are each other's nearest (a thin branch's tip can be nearer
-        # to a wide vessel's opening than that vessel's own end), within the join's reach
-        if (int(np.argmin(D[e_ids.index(e)])) != m
-                or D[:, m].min() > params.open_end_snap * max(node_r[e], o["radius"])):
-            continue
-        k, side = ends[e]
-        a, b, path = branches[k]
-        path = np.asarray(path) if side == -1 else np.asarray(path)[::-1]  # from the other node to e
-        j = max(int(np.argmin(np.linalg.norm(skel.points[path] - o["center"], axis=1))), 1)
-        if j < len(path) - 1 and path_length(skel.points[path[j:]]) <= 2.0 * o["radius"]:
-            path = path[:j + 1]
-            node_pos[e], node_r[e] = skel.points[path[-1]], float(skel.radius[path[-1]])
-            branches[k] = (a, b, path if side == -1 else path[::-1])
-            report["open_end_spurs_cut"] = report.get("open_end_spurs_cut", 0) + 1
-    return branches
-
 
 # ---- the whole pipeline ---------------------------------------------------------------------------
 
@@ -355,7 +256,7 @@ def from_mesh(mesh, params: ExtractParams | None = None, *, name: str = "mesh") 
         deg2[a] += 1
         deg2[b] += 1
     if params.open_end_trim:
-        branches = _trim_open_ends(branches, node_pos, node_r, deg2, openings, skel, params, report)
+        branches = trim_open_ends(branches, node_pos, node_r, deg2, openings, skel, params, report)
     timings["graph"] = time.perf_counter() - t
 
     # nodes: event nodes first, then the interior nodes of each branch
@@ -380,7 +281,7 @@ def from_mesh(mesh, params: ExtractParams | None = None, *, name: str = "mesh") 
             pts = w * sm + (1 - w) * pts
             rr = gaussian_filter1d(rr, sig, mode="nearest")
         s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))]
-        q = _resample_branch(pts, rr, params, deg2[a] >= 3, deg2[b] >= 3)
+        q = resample_branch(pts, rr, params, deg2[a] >= 3, deg2[b] >= 3)
         qp = np.stack([np.interp(q, s, pts[:, d]) for d in range(3)], axis=1)
         qr = np.interp(q, s, rr)
         ids = [a]
@@ -546,7 +447,7 @@ def from_mesh(mesh, params: ExtractParams | None = None, *, name: str = "mesh") 
                     or reach > params.zone_ring_ratio ** 2 * r_ref):
                 rings[i] = None
                 report["zone_rings_replaced"] = report.get("zone_rings_replaced", 0) + 1
-    chain_ref = _chain_consistency(chains, extensions, rings, kind, keep, ring_override, node_tangent, params, report,
+    chain_ref = chain_consistency(chains, extensions, rings, kind, keep, ring_override, node_tangent, params, report,
                                    lambda i, r0: cross_section(surface, kd, positions[i], node_tangent(i), r0, params),
                                    positions)
     for i in range(n):

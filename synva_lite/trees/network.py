@@ -150,4 +150,62 @@ def prune_skeleton(skel, params, report: dict):
 
 
 
-__all__ = ["openings_of", "voxel_pitch", "prune_skeleton", "path_length"]
+def resample_branch(points, radius, params, dense_a: bool, dense_b: bool):
+    """Arc-length positions of the nodes along one branch (both ends included)."""
+    s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))]
+    L = s[-1]
+    if L <= 0:
+        return np.array([0.0])
+    drds = np.abs(np.gradient(radius, s)) if len(s) > 2 else np.zeros(len(s))
+    steps, pos = [], 0.0
+    while pos < L:
+        r = float(np.interp(pos, s, radius))
+        near = (dense_a and pos < params.dense_zone * r) or (dense_b and L - pos < params.dense_zone * r)
+        fast = float(np.interp(pos, s, drds)) > params.radius_change
+        h = (params.dense_spacing if (near or fast) else params.spacing) * r
+        steps.append(max(h, 1e-9))
+        pos += steps[-1]
+    cum = np.r_[0.0, np.cumsum(steps)]  # cum[-1] >= L
+    if len(cum) > 2 and abs(L / cum[-2] - 1) < abs(L / cum[-1] - 1):
+        cum = cum[:-1]  # stretching the last full step beats shrinking all of them
+    q = cum * (L / cum[-1])
+    return np.clip(q, 0.0, L)
+
+
+def trim_open_ends(branches, node_pos, node_r, deg2, openings, skel, params, report):
+    """Step 6's open ends, first half: the skeleton of a capped open end (cut obliquely, or wider
+    than the vessel) can run on past the axis into a corner of the cap, a spur that moves away from
+    the opening's centre (on IntrA, thin tips of one or two voxels whose joined end ring was up to
+    15 times their radius). The branch of the end that the opening will be joined to (the nearest
+    end within ``open_end_snap``, when the opening is that end's nearest too) is cut at its voxel
+    closest to the opening's centre if no more than two opening radii of it go, and the end node
+    moves there (``node_pos``, ``node_r`` updated)."""
+    ends = {}
+    for k, (a, b, _) in enumerate(branches):
+        for e, side in ((b, -1), (a, 0)):
+            if deg2[e] == 1:
+                ends[e] = (k, side)
+    if not ends or not openings:
+        return branches
+    e_ids = list(ends)
+    D = np.linalg.norm(node_pos[e_ids][:, None] - np.array([o["center"] for o in openings])[None], axis=2)
+    for m, o in enumerate(openings):
+        e = e_ids[int(np.argmin(D[:, m]))]
+        # only an end and an opening that are each other's nearest (a thin branch's tip can be nearer
+        # to a wide vessel's opening than that vessel's own end), within the join's reach
+        if (int(np.argmin(D[e_ids.index(e)])) != m
+                or D[:, m].min() > params.open_end_snap * max(node_r[e], o["radius"])):
+            continue
+        k, side = ends[e]
+        a, b, path = branches[k]
+        path = np.asarray(path) if side == -1 else np.asarray(path)[::-1]  # from the other node to e
+        j = max(int(np.argmin(np.linalg.norm(skel.points[path] - o["center"], axis=1))), 1)
+        if j < len(path) - 1 and path_length(skel.points[path[j:]]) <= 2.0 * o["radius"]:
+            path = path[:j + 1]
+            node_pos[e], node_r[e] = skel.points[path[-1]], float(skel.radius[path[-1]])
+            branches[k] = (a, b, path if side == -1 else path[::-1])
+            report["open_end_spurs_cut"] = report.get("open_end_spurs_cut", 0) + 1
+    return branches
+
+
+__all__ = ["openings_of", "voxel_pitch", "prune_skeleton", "path_length", "resample_branch", "trim_open_ends"]

@@ -275,5 +275,40 @@ def chain_outliers(radius, ratio: float, k: int = 2):
     return ref, off
 
 
+def chain_consistency(chains, extensions, rings, kind, keep, ring_override, node_tangent, params, report, recut,
+                       positions):
+    """Step 5's check along the chains (outside junction zones, with the nodes an end was extended
+    by, but not the new end itself): a ring missing or more than ``chain_ring_ratio`` off the median
+    of its neighbours (:func:`synva_lite.trees.sections.chain_outliers`) is cut again with that
+    median as the radius guess; the new cut is kept if it agrees with the median and lies on the
+    node, else the ring is dropped. Returns ``{node: median}`` for the rings examined (the circle
+    that replaces a dropped ring takes that radius)."""
+    q = params.chain_ring_ratio
+    if not q:
+        return {}
+    flagged = {}
+    for a, b, ids, _, zone in chains:
+        seq = [i for i, z in zip(ids[1:-1], zone[1:-1]) if not z]
+        seq = extensions.get(a, [])[:0:-1][1:] + ([a] if a in extensions else []) + seq
+        seq += ([b] if b in extensions else []) + extensions.get(b, [])[1:-1]
+        inner = [i for i in seq if keep[i] and kind[i] == "chain" and i not in ring_override]
+        r_eq = [np.sqrt(area_centroid(rings[i], node_tangent(i))[1] / np.pi) if rings[i] is not None else np.nan
+                for i in inner]
+        ref, off = chain_outliers(r_eq, q)
+        flagged.update((i, float(r0)) for i, r0, bad in zip(inner, ref, off) if bad)
+    for i, r0 in flagged.items():
+        c = recut(i, r0)
+        ok = False
+        if c is not None:
+            ctr, area = area_centroid(c, node_tangent(i))
+            ok = (abs(np.log(np.sqrt(area / np.pi) / r0)) <= np.log(q)
+                  and np.linalg.norm(ctr - positions[i]) <= (q - 1) * r0
+                  and np.linalg.norm(c - positions[i], axis=1).max() <= q ** 2 * r0)
+        rings[i] = c if ok else None
+        key = "chain_rings_recut" if ok else "chain_rings_replaced"
+        report[key] = report.get(key, 0) + 1
+    return flagged
+
+
 __all__ = ["FaceIndex", "cross_section", "area_centroid", "resample_closed", "plane_basis_along", "walk_loop",
-           "chain_outliers"]
+           "chain_outliers", "chain_consistency"]
