@@ -75,7 +75,7 @@ class MeshParams:
         A coarser surface is kept only if every node of the tree lies inside it or at most this many
         of its radii outside: a cell wider than a thin branch can drop the branch (IntrA AN188-8 at
         depth 6 left nodes 7 radii outside; the retried surfaces kept on AN121-9, AN32-8 and
-        AN190-9 have no node more than 0.3 radii out).
+        AN190-9, with their trees from before the open-end cut, have no node more than 0.3 radii out).
     """
 
     ring_points: int = 64
