@@ -59,8 +59,8 @@ from ..geometry.skeleton import inside_voxels, skeleton_graph
 from ..geometry.surface import capped, largest_piece
 from .build import circle_ring, tree_from_graph
 from .junctions import JUNCTION_POINTS, fit_junctions
-from .network import openings_of, path_length, prune_skeleton, resample_branch, trim_open_ends, voxel_pitch
-from .sections import FaceIndex, area_centroid, chain_consistency, cross_section, resample_closed
+from .network import openings_of, path_length, prune_skeleton, _resample_branch, _trim_open_ends, voxel_pitch
+from .sections import FaceIndex, area_centroid, _chain_consistency, cross_section, resample_closed
 from .tree import VesselTree
 
 
@@ -106,7 +106,7 @@ class ExtractParams:
         Extend an end without an opening to one end radius before the wall (see step 6).
     open_end_trim : bool
         Cut the branch of an end joined to an opening where it comes closest to the opening's
-        centre (step 6; :func:`synva_lite.trees.network.trim_open_ends`).
+        centre (step 6; :func:`synva_lite.trees.network._trim_open_ends`).
     junction_fit_nodes : int
         Reliable nodes per branch that the junction fit uses (step 5).
     junction_point : {"curves", "skeleton", "axis"}
@@ -115,7 +115,7 @@ class ExtractParams:
         (:func:`synva_lite.trees.junctions.fit_junctions`, which gives the measured trade-offs).
     chain_ring_ratio : float
         A chain ring missing or more than this factor off its neighbours on both sides is cut
-        again, or becomes a circle (0: off; :func:`synva_lite.trees.sections.chain_consistency`).
+        again, or becomes a circle (0: off; :func:`synva_lite.trees.sections._chain_consistency`).
     """
 
     voxels_per_radius: float = 4.0
@@ -256,7 +256,7 @@ def from_mesh(mesh, params: ExtractParams | None = None, *, name: str = "mesh") 
         deg2[a] += 1
         deg2[b] += 1
     if params.open_end_trim:
-        branches = trim_open_ends(branches, node_pos, node_r, deg2, openings, skel, params, report)
+        branches = _trim_open_ends(branches, node_pos, node_r, deg2, openings, skel, params, report)
     timings["graph"] = time.perf_counter() - t
 
     # nodes: event nodes first, then the interior nodes of each branch
@@ -281,7 +281,7 @@ def from_mesh(mesh, params: ExtractParams | None = None, *, name: str = "mesh") 
             pts = w * sm + (1 - w) * pts
             rr = gaussian_filter1d(rr, sig, mode="nearest")
         s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))]
-        q = resample_branch(pts, rr, params, deg2[a] >= 3, deg2[b] >= 3)
+        q = _resample_branch(pts, rr, params, deg2[a] >= 3, deg2[b] >= 3)
         qp = np.stack([np.interp(q, s, pts[:, d]) for d in range(3)], axis=1)
         qr = np.interp(q, s, rr)
         ids = [a]
@@ -447,7 +447,7 @@ def from_mesh(mesh, params: ExtractParams | None = None, *, name: str = "mesh") 
                     or reach > params.zone_ring_ratio ** 2 * r_ref):
                 rings[i] = None
                 report["zone_rings_replaced"] = report.get("zone_rings_replaced", 0) + 1
-    chain_ref = chain_consistency(chains, extensions, rings, kind, keep, ring_override, node_tangent, params, report,
+    chain_ref = _chain_consistency(chains, extensions, rings, kind, keep, ring_override, node_tangent, params, report,
                                    lambda i, r0: cross_section(surface, kd, positions[i], node_tangent(i), r0, params),
                                    positions)
     for i in range(n):

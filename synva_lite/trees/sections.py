@@ -275,7 +275,7 @@ def chain_outliers(radius, ratio: float, k: int = 2):
     return ref, off
 
 
-def chain_consistency(chains, extensions, rings, kind, keep, ring_override, node_tangent, params, report, recut,
+def _chain_consistency(chains, extensions, rings, kind, keep, ring_override, node_tangent, params, report, recut,
                        positions):
     """Step 5's check along the chains (outside junction zones, with the nodes an end was extended
     by, but not the new end itself): a ring missing or more than ``chain_ring_ratio`` off the median
@@ -311,4 +311,4 @@ def chain_consistency(chains, extensions, rings, kind, keep, ring_override, node
 
 
 __all__ = ["FaceIndex", "cross_section", "area_centroid", "resample_closed", "plane_basis_along", "walk_loop",
-           "chain_outliers", "chain_consistency"]
+           "chain_outliers"]

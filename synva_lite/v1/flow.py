@@ -21,7 +21,7 @@ nodes that hold only up to the rotation of the whole tree; in parent frames they
 numbers (a continuation step is about ``(0, 0, spacing)``). Measured with the table's small models
 (``figures/tables/v1.md``; tortuosity from one seed): on the procedural trees world-axis steps gave
 chains 15 % longer than their chords (data: 2 %) and 53 % of the drawn trees with branch contacts,
-parent-frame steps 1 % and 3 %; on IntrA, Align MMD 0.172 and 1-NNA 0.89 against 0.054 and 0.73.
+parent-frame steps 1 % and 3 %; on IntrA, Align MMD 0.186 and 1-NNA 0.87 against 0.025 and 0.72.
 
 **Objective.** ``x_t = (1 - t) z + t x1`` with ``z ~ N(0, I)`` and ``x1`` the z-normalised data;
 the target velocity is ``x1 - z``; the squared error is block-weighted over the position,

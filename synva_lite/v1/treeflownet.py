@@ -72,7 +72,7 @@ class FlowParams:
         axes of the paper's layout (measured with the table's models, ``figures/tables/v1.md``: on
         the procedural trees chains 15 % longer than their chords against 2 % in the data, and 53 %
         of the drawn trees meeting themselves against 3 % in parent frames; on IntrA, Align MMD
-        0.172 against 0.054).
+        0.186 against 0.025).
     seed : int
     """
 
