@@ -160,8 +160,6 @@ class ExtractParams:
             raise SynVAInputError(f"junction_point must be one of {JUNCTION_POINTS}, got {self.junction_point!r}")
 
 
-# ---- nodes along the branches ---------------------------------------------------------------------
-
 # ---- the whole pipeline ---------------------------------------------------------------------------
 
 def from_mesh(mesh, params: ExtractParams | None = None, *, name: str = "mesh") -> VesselTree:
