@@ -60,7 +60,7 @@ from ..geometry.surface import capped, largest_piece
 from .build import circle_ring, tree_from_graph
 from .junctions import JUNCTION_POINTS, fit_junctions
 from .network import openings_of, path_length, prune_skeleton, _resample_branch, _trim_open_ends, voxel_pitch
-from .sections import FaceIndex, area_centroid, _chain_consistency, cross_section, resample_closed
+from .sections import FaceIndex, _chain_consistency, area_centroid, cross_section, resample_closed, ring_agrees
 from .tree import VesselTree
 
 
@@ -436,13 +436,8 @@ def from_mesh(mesh, params: ExtractParams | None = None, *, name: str = "mesh") 
                 ref_r.setdefault(seq[k], r_rel)
     for i, r_ref in ref_r.items():
         if rings[i] is not None and kind[i] != "junction" and i not in ring_override:
-            ctr, area = area_centroid(rings[i], node_tangent(i))
-            r_eq = np.sqrt(area / np.pi)
-            reach = np.linalg.norm(rings[i] - positions[i], axis=1).max()
             # a cut that also takes in the sibling's lumen: too large, off the node, or elongated
-            if (not (1 / params.zone_ring_ratio <= r_eq / r_ref <= params.zone_ring_ratio)
-                    or np.linalg.norm(ctr - positions[i]) > (params.zone_ring_ratio - 1) * r_ref
-                    or reach > params.zone_ring_ratio ** 2 * r_ref):
+            if not ring_agrees(rings[i], node_tangent(i), positions[i], r_ref, params.zone_ring_ratio):
                 rings[i] = None
                 report["zone_rings_replaced"] = report.get("zone_rings_replaced", 0) + 1
     chain_ref = _chain_consistency(chains, extensions, rings, kind, keep, ring_override, node_tangent, params, report,

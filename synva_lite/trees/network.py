@@ -176,7 +176,7 @@ def _trim_open_ends(branches, node_pos, node_r, deg2, openings, skel, params, re
     """Step 6's open ends, first half: the skeleton of a capped open end (cut obliquely, or wider
     than the vessel) can run on past the axis into a corner of the cap, a spur that moves away from
     the opening's centre (on IntrA, thin tips of one or two voxels whose joined end ring was up to
-    15 times their radius). The branch of the end that the opening will be joined to (the nearest
+    16 times their radius). The branch of the end that the opening will be joined to (the nearest
     end within ``open_end_snap``, when the opening is that end's nearest too) is cut at its voxel
     closest to the opening's centre if no more than two opening radii of it go, and the end node
     moves there (``node_pos``, ``node_r`` updated)."""

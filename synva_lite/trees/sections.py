@@ -275,6 +275,30 @@ def chain_outliers(radius, ratio: float, k: int = 2):
     return ref, off
 
 
+def ring_agrees(ring, tangent, node, r_ref: float, ratio: float) -> bool:
+    """Whether a cut ring fits a reference radius: its area-equivalent radius within ``ratio`` of
+    ``r_ref``, its centroid within ``(ratio - 1) r_ref`` of the node and no point further than
+    ``ratio ** 2 r_ref`` (a cut that takes in a neighbour's lumen is too large, off the node or
+    elongated).
+
+    Parameters
+    ----------
+    ring : (m, 3) float
+    tangent : (3,) float
+        The cut plane's normal.
+    node : (3,) float
+    r_ref, ratio : float
+
+    Returns
+    -------
+    bool
+    """
+    ctr, area = area_centroid(ring, tangent)
+    r_eq = np.sqrt(area / np.pi)
+    return bool(1 / ratio <= r_eq / r_ref <= ratio and np.linalg.norm(ctr - node) <= (ratio - 1) * r_ref
+                and np.linalg.norm(ring - node, axis=1).max() <= ratio ** 2 * r_ref)
+
+
 def _chain_consistency(chains, extensions, rings, kind, keep, ring_override, node_tangent, params, report, recut,
                        positions):
     """Step 5's check along the chains (outside junction zones, with the nodes an end was extended
@@ -298,12 +322,7 @@ def _chain_consistency(chains, extensions, rings, kind, keep, ring_override, nod
         flagged.update((i, float(r0)) for i, r0, bad in zip(inner, ref, off) if bad)
     for i, r0 in flagged.items():
         c = recut(i, r0)
-        ok = False
-        if c is not None:
-            ctr, area = area_centroid(c, node_tangent(i))
-            ok = (abs(np.log(np.sqrt(area / np.pi) / r0)) <= np.log(q)
-                  and np.linalg.norm(ctr - positions[i]) <= (q - 1) * r0
-                  and np.linalg.norm(c - positions[i], axis=1).max() <= q ** 2 * r0)
+        ok = c is not None and ring_agrees(c, node_tangent(i), positions[i], r0, q)
         rings[i] = c if ok else None
         key = "chain_rings_recut" if ok else "chain_rings_replaced"
         report[key] = report.get(key, 0) + 1
@@ -311,4 +330,4 @@ def _chain_consistency(chains, extensions, rings, kind, keep, ring_override, nod
 
 
 __all__ = ["FaceIndex", "cross_section", "area_centroid", "resample_closed", "plane_basis_along", "walk_loop",
-           "chain_outliers"]
+           "chain_outliers", "ring_agrees"]
