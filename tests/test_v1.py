@@ -129,7 +129,7 @@ def test_radius_consistency_counts_only_continuation_edges():
     """The term is zero for radii that change only into and out of a bifurcation (the data's
     convention gives the bifurcation node a daughter's ring), and for a step along a daughter it is
     that step's squared relative change over the counted edges, roots of a two-tree batch included."""
-    from synva_lite.v1.flow import radius_consistency
+    from synva_lite.v1.losses import radius_consistency
 
     # tree A: 0 - 1 - 2 (bifurcation) -> 3 - 4 (leaf) and 5 (leaf); tree B: 6 - 7 - 8
     parent = torch.tensor([-1, 0, 1, 2, 3, 2, -1, 6, 7])

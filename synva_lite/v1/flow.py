@@ -30,7 +30,8 @@ cross-section and knot channels (1, 1, 0.5). Auxiliary terms on the predicted cl
 knots), ring planarity (1.0, the smallest over the largest singular value of the centred free
 control points, squared) and radius consistency (3.0, the squared relative change of the ring
 radius along the edges out of single-child nodes, where the radius should vary slowly, except into
-a bifurcation node: see :func:`radius_consistency`).
+a bifurcation node: see :func:`synva_lite.v1.losses.radius_consistency`). The paper's ablation adds
+a physiological family and an anti-curl-back hinge (off by default, :mod:`synva_lite.v1.losses`).
 
 **Pairing.** Minibatch optimal transport (POT's exact ``ot.emd``) between noise draws and data
 *within groups of the same topology*: each training tree enters a batch as ``group_size`` randomly
@@ -161,7 +162,7 @@ def rotated(tree: VesselTree, R: np.ndarray) -> VesselTree:
 def _times(p: FlowParams, n, g):
     import torch
 
-    if p.variant == "align":
+    if p.logit_time:
         return torch.sigmoid(torch.randn(n, generator=g))
     return torch.rand(n, generator=g)
 
@@ -170,7 +171,7 @@ def _node_time(p: FlowParams, t_tree, struct, tree_index):
     import torch
 
     t = t_tree[tree_index]
-    if p.variant in ("depth", "align"):
+    if p.warped:
         t = t * torch.pow(torch.tensor(p.depth_alpha), struct[:, 1].to(t.dtype))
     return t
 
@@ -198,9 +199,12 @@ def flow_loss(model, p: FlowParams, stats_t, x1, struct, edges, tree_index, n_tr
     total : torch.Tensor
         A scalar.
     parts : dict
-        ``fm``, ``knot``, ``planar``, ``radius`` as floats.
+        ``fm``, ``knot``, ``planar``, ``radius`` as floats, and the terms of
+        :mod:`synva_lite.v1.losses` that are switched on.
     """
     import torch
+
+    from . import losses
 
     z = torch.randn(x1.shape, generator=g, dtype=x1.dtype)
     if p.pairing == "ot" and p.group_size > 1:
@@ -212,39 +216,25 @@ def flow_loss(model, p: FlowParams, stats_t, x1, struct, edges, tree_index, n_tr
     err = (v - (x1 - z)) ** 2
     wp, wc, ws = p.block_weights
     pos_w = torch.ones(len(x1), 1)
-    if p.variant == "align":  # on the step over its channel scale (0 for a zero-length edge, in either frame)
+    if p.focal > 0:  # on the step over its channel scale (0 for a zero-length edge, in either frame)
         step = x1[:, POS] + stats_t[0][POS] / stats_t[1][POS]
-        pos_w = 1 + p.focal_lambda * torch.exp(-(step ** 2).sum(1, keepdim=True) / (2 * p.focal_sigma ** 2))
-    fm = (wp * (pos_w * err[:, POS]).mean() + wc * err[:, CTRL].mean() + ws * err[:, KNOT].mean())
-    x1_hat = xt + (1 - tt) * v
-    phys = x1_hat * stats_t[1] + stats_t[0]
-    knots = phys[:, KNOT]
-    knot = torch.relu(knots[:, :-1] - knots[:, 1:]).mean()
-    c = phys[:, CTRL].reshape(-1, N_CONTROL, 3)[:, :N_FREE]
-    c = c - c.mean(dim=1, keepdim=True)
-    sv = torch.linalg.svdvals(c)
-    planar = ((sv[:, -1] / (sv[:, 0] + 1e-6)) ** 2).mean()
-    radius = radius_consistency(c.norm(dim=2).mean(dim=1), parent_index)
+        pos_w = 1 + p.focal * torch.exp(-(step ** 2).sum(1, keepdim=True) / (2 * p.focal_sigma ** 2))
+    ring_w = torch.where(struct[:, :1] == 2, p.bifurcation_ring_weight, 1.0)
+    fm = (wp * (pos_w * err[:, POS]).mean() + wc * (ring_w * err[:, CTRL]).mean() + ws * err[:, KNOT].mean())
+    phys = (xt + (1 - tt) * v) * stats_t[1] + stats_t[0]  # the predicted clean sample, physical units
+    knot, planar, radius = losses.shape_terms(phys, parent_index)
+    parts = {"fm": fm, "knot": knot, "planar": planar, "radius": radius}
     total = fm + p.knot_weight * knot + p.planarity_weight * planar + p.radius_weight * radius
-    return total, {k: float(x.detach()) for k, x in (("fm", fm), ("knot", knot), ("planar", planar), ("radius", radius))}
-
-
-def radius_consistency(r, parent_index):
-    """The radius-consistency term (the paper names it and its weight, 3.0, not its edges): the mean
-    squared relative change of the ring radius ``r`` (per node of the batch graph; ``parent_index``
-    -1 for roots) along the edges out of single-child nodes, except into a bifurcation node, whose
-    ring in the data is a daughter's (the procedural trees: 10 % below the parent's). Holding it to
-    its parent pushed the sampled daughters wide (one seed, Align: ``(r_1^3 + r_2^3) / r_p^3``
-    median 1.39 against 0.95 in the data; 1.14 without those edges). A scalar tensor, 0 without edges.
-    """
-    import torch
-
-    has_parent = parent_index >= 0
-    par = parent_index.clamp(min=0)
-    kids = torch.bincount(parent_index[has_parent], minlength=len(r))
-    m = has_parent & (kids[par] == 1) & (kids != 2)
-    rp = r[par]
-    return (((r - rp) / (rp.abs() + 1e-3)) ** 2)[m].mean() if m.any() else torch.zeros(())
+    if p.physio_weight > 0 or p.curl_weight > 0:
+        pairs = losses.bifurcations(parent_index, (x1 * stats_t[1] + stats_t[0])[:, POS])
+        if p.physio_weight > 0:
+            extra = losses.physiological(phys, parent_index, pairs, p.physio_angle)
+            parts.update(extra)
+            total = total + p.physio_weight * sum(extra.values())
+        if p.curl_weight > 0:
+            parts["curl"] = losses.curl_back(phys, parent_index, pairs, p.position_frame)
+            total = total + p.curl_weight * parts["curl"]
+    return total, {k: float(x.detach()) for k, x in parts.items()}
 
 
 def _ot_pair(z, x1, tree_index, n_trees, group):

@@ -44,11 +44,25 @@ class FlowParams:
     depth_alpha : float
         Depth warp ``t * alpha^depth``.
     focal_lambda, focal_sigma : float
-        The Align variant's Gaussian focal weight on positions.
+        The Gaussian focal weight on positions; ``focal_lambda`` None: 4 with ``align``, none
+        otherwise (the paper's ablation sets it on ``depth``).
+    time_sampling : {None, "uniform", "logit-normal"}
+        None: the variant's (logit-normal with ``align``).
+    depth_warp : bool or None
+        None: the variant's (on with ``depth`` and ``align``).
+    bifurcation_ring_weight : float
+        Factor on the cross-section channels' loss at bifurcation nodes (the ablation's "cp-bif": 3).
+    physio_weight, physio_angle : float
+        Weight of each term of the physiological family and its target angle between the daughters
+        (degrees), and ``curl_weight`` the anti-curl-back hinge (:mod:`synva_lite.v1.losses`; 0: off).
+    backbone : {"gnn", "transformer"}
+        TreeFlowNet's typed message passing, or the ablation's flat self-attention Transformer (the
+        same embeddings plus a sinusoidal pre-order index, ``layers`` blocks of self-attention and
+        feed-forward over the nodes of each tree, no message passing).
     block_weights : (3,) float
         Loss weights of positions, cross-section and knots.
     knot_weight, planarity_weight, radius_weight : float
-        The auxiliary terms.
+        The paper's auxiliary terms.
     pairing : {"ot", "independent"}
         Minibatch optimal-transport pairing of noise and data (POT), or none.
     group_size : int
@@ -83,12 +97,19 @@ class FlowParams:
     max_depth: int = 511
     variant: str = "base"
     depth_alpha: float = 0.5
-    focal_lambda: float = 4.0
+    focal_lambda: float | None = None
     focal_sigma: float = 0.05
+    time_sampling: str | None = None
+    depth_warp: bool | None = None
     block_weights: tuple = (1.0, 1.0, 0.5)
     knot_weight: float = 0.5
     planarity_weight: float = 1.0
     radius_weight: float = 3.0
+    bifurcation_ring_weight: float = 1.0
+    physio_weight: float = 0.0
+    physio_angle: float = 50.0
+    curl_weight: float = 0.0
+    backbone: str = "gnn"
     pairing: str = "ot"
     group_size: int = 4
     lr: float = 2e-4
@@ -115,9 +136,35 @@ class FlowParams:
             raise SynVAInputError(f"position_frame must be 'parent' or 'world', got {self.position_frame!r}")
         if self.pairing not in ("ot", "independent"):
             raise SynVAInputError(f"pairing must be 'ot' or 'independent', got {self.pairing!r}")
+        if self.time_sampling not in (None, "uniform", "logit-normal"):
+            raise SynVAInputError("time_sampling must be None, 'uniform' or 'logit-normal', "
+                                  f"got {self.time_sampling!r}")
+        if self.backbone not in ("gnn", "transformer"):
+            raise SynVAInputError(f"backbone must be 'gnn' or 'transformer', got {self.backbone!r}")
+        for name in ("bifurcation_ring_weight", "physio_weight", "curl_weight"):
+            check_range(name, getattr(self, name), 0.0)
+        check_range("physio_angle", self.physio_angle, 0.0, 180.0, lo_open=True, hi_open=True)
+        if self.focal_lambda is not None:
+            check_range("focal_lambda", self.focal_lambda, 0.0)
         check_range("depth_alpha", self.depth_alpha, 0.0, 1.0, lo_open=True)
         check_range("lr", self.lr, 0.0, lo_open=True)
         check_int("seed", self.seed, 0)
+
+
+    @property
+    def logit_time(self) -> bool:
+        """Whether ``t`` is drawn logit-normal (``time_sampling``, else the variant)."""
+        return self.variant == "align" if self.time_sampling is None else self.time_sampling == "logit-normal"
+
+    @property
+    def warped(self) -> bool:
+        """Whether the time embedding is depth-warped (``depth_warp``, else the variant)."""
+        return self.variant in ("depth", "align") if self.depth_warp is None else bool(self.depth_warp)
+
+    @property
+    def focal(self) -> float:
+        """The focal weight's strength in effect (0: none)."""
+        return (4.0 if self.variant == "align" else 0.0) if self.focal_lambda is None else float(self.focal_lambda)
 
 
 # ---- batches of trees -----------------------------------------------------------------------------
@@ -224,15 +271,19 @@ def _build_modules():
             h = self.n1(h + self.update(torch.cat([h, *agg], dim=1)))
             h = self.n2(h + self.ff(h))
             if self.attn is not None:
-                counts = torch.bincount(tree_index, minlength=n_trees)
-                L = int(counts.max())
-                pos = torch.arange(len(h)) - torch.repeat_interleave(torch.cumsum(counts, 0) - counts, counts)
-                pad = torch.zeros(n_trees, L, h.shape[1], dtype=h.dtype)
-                pad[tree_index, pos] = h
-                mask = torch.arange(L)[None, :] >= counts[:, None]
+                pad, mask, rows, cols = padded(h, tree_index, n_trees)
                 out, _ = self.attn(pad, pad, pad, key_padding_mask=mask, need_weights=False)
-                h = self.n3(h + out[tree_index, pos])
+                h = self.n3(h + out[rows, cols])
             return h
+
+    def padded(h, tree_index, n_trees):
+        """Nodes of each tree as one padded row: ``(pad, key_padding_mask, rows, cols)``."""
+        counts = torch.bincount(tree_index, minlength=n_trees)
+        L = int(counts.max())
+        pos = torch.arange(len(h)) - torch.repeat_interleave(torch.cumsum(counts, 0) - counts, counts)
+        pad = torch.zeros(n_trees, L, h.shape[1], dtype=h.dtype)
+        pad[tree_index, pos] = h
+        return pad, torch.arange(L)[None, :] >= counts[:, None], tree_index, pos
 
     class TreeFlowNet(nn.Module):
         def __init__(self, p: FlowParams):
@@ -245,12 +296,27 @@ def _build_modules():
             self.proj = nn.Linear(2 * w, w)
             self.time = mlp(w, w)
             self.norm = nn.LayerNorm(w)
-            self.blocks = nn.ModuleList([Block(w, p.heads, (i + 1) % p.attention_every == 0) for i in range(p.layers)])
+            self.flat = p.backbone == "transformer"
+            if self.flat:  # the ablation's baseline: pre-order index embedding, plain self-attention
+                self.index = mlp(w, w)
+                self.blocks = nn.ModuleList([nn.TransformerEncoderLayer(w, p.heads, 2 * w, dropout=0.0,
+                                                                        activation="gelu", batch_first=True)
+                                             for _ in range(p.layers)])
+            else:
+                self.blocks = nn.ModuleList([Block(w, p.heads, (i + 1) % p.attention_every == 0)
+                                             for i in range(p.layers)])
             self.head = nn.Linear(w, N_CHANNELS)
 
         def forward(self, x, t_node, struct, edges, tree_index, n_trees):
             s = self.struct(torch.cat([self.emb_k(struct[:, 0]), self.emb_d(struct[:, 1]), self.emb_s(struct[:, 2])], 1))
             h = self.proj(torch.cat([s, self.geo(x)], dim=1)) + self.time(sinusoidal(t_node, self.width))
+            if self.flat:
+                pad, mask, rows, cols = padded(h, tree_index, n_trees)
+                pad = self.norm(pad + self.index(sinusoidal(torch.arange(pad.shape[1], dtype=h.dtype) / 1000.0,
+                                                            self.width))[None])
+                for b in self.blocks:
+                    pad = b(pad, src_key_padding_mask=mask)
+                return self.head(pad[rows, cols])
             h = self.norm(h)
             for b in self.blocks:
                 h = b(h, edges, tree_index, n_trees)
