@@ -138,9 +138,11 @@ else:
     print("skipped")""")
 md("""Five real cases are too few to learn the aneurysm from scratch (the model calls every point vessel);
 P1 pretraining brings the geometric prior (a sac is a round bulge off a tube) that the few real cases
-then adapt. At this scale the fine-tuned model is still patchy and fragile: its aneurysm IoU went
-from 35 to 15 when the toolkit's tree extraction changed (the open-end cut and the ring check of
-notebook 13's extraction), the other rows did not move; compare the table's rows with more real cases. Below, one real test
+then adapt. At this scale the fine-tuned model is still patchy and fragile: with the same code, data
+and seed its aneurysm IoU is 15.2 with torch's AVX2 kernels (this machine) and 35.0 with its portable
+ones (`ATEN_CPU_CAPABILITY=default`; mIoU 33.1 against 38.3), because 20 epochs on 5 cases turn
+last-bit rounding differences into a different model. That is why the checks above ask only what
+holds on both; for the effect itself, read the table's rows with more real cases and three seeds. Below, one real test
 vessel: its annotation and the three predictions (grey vessel, red aneurysm, yellow ostium).""")
 code("""if HAVE_REAL:
     sid = split["test"][3]
