@@ -28,11 +28,16 @@ import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 
-#: A CPU without AVX-512 (numpy's dispatch, OpenBLAS's kernels, numba's code generation).
+#: A CPU without AVX-512 (numpy's dispatch, OpenBLAS's kernels, numba's code generation), and
+#: torch's portable kernels instead of its vectorised ones (``ATEN_CPU_CAPABILITY``: torch picks
+#: AVX-512, AVX2 or none at start; a learned model's results differ in the last bits between them,
+#: and a small training can turn that into a different model: notebook 11's fine-tuned aneurysm
+#: IoU is 15.2 with AVX2 and 35.0 with the portable kernels).
 EMULATED = {
     "NPY_DISABLE_CPU_FEATURES": "X86_V4 AVX512F AVX512CD AVX512_SKX AVX512_CLX AVX512_CNL AVX512_ICL AVX512_SPR",
     "OPENBLAS_CORETYPE": "Haswell",
     "NUMBA_CPU_NAME": "haswell",
+    "ATEN_CPU_CAPABILITY": "default",
 }
 
 DISCRETE = ("faces", "labels", "ring", "attempts", "openings", "strategy", "bleb", "healthy")
