@@ -176,3 +176,39 @@ def test_effective_knobs_and_their_checks():
         FlowParams(physio_angle=180.0)
     with pytest.raises(SynVAInputError, match="curl_weight"):
         FlowParams(curl_weight=-1.0)
+
+
+def test_the_ablation_table_moves_a_turned_tree_back_onto_its_original():
+    """Chamfer column: Kabsch on corresponding nodes undoes a rotation and a shift exactly (rings in
+    world axes turn with the tree)."""
+    from dataclasses import replace
+
+    from scipy.spatial.transform import Rotation
+
+    from figures.table_v1_ablation import moved_onto
+    from synva_lite.procedural.tree import generate_tree
+    from synva_lite.v1.flow import rotated
+
+    tree = generate_tree(seed=2).to_tree(spacing=2.0)
+    R = Rotation.random(random_state=5).as_matrix()
+    moved = rotated(tree, R)
+    moved = replace(moved, position=moved.position + [30.0, -4.0, 7.0])
+    back = moved_onto(moved, tree)
+    np.testing.assert_allclose(back.position, tree.position, atol=1e-9)
+    np.testing.assert_allclose(back.control, tree.control, atol=1e-9)
+
+
+def test_the_ablation_table_averages_the_seeds_it_finds(tmp_path):
+    import json
+
+    from figures.table_v1_ablation import COLS, write
+
+    for seed, mmd in ((0, 0.4), (1, 0.6)):
+        rows = {"Align": {c: 1.0 for c in COLS} | {"MMD": mmd, "Chamfer": float("nan")}}
+        meta = {"command": f"cmd {seed}", "seed": seed, "source": "procedural", "minutes": 1.0, "data": "d"}
+        (tmp_path / f"v1_ablation_procedural_seed{seed}.json").write_text(json.dumps({"meta": meta, "rows": rows}))
+    md = write(tmp_path).read_text()
+    assert "| Align | 2 | 0.500 ± 0.100 | 1.000 ± 0.000 |" in md
+    assert md.count("`cmd ") == 2
+    csv = (tmp_path / "v1_ablation.csv").read_text().splitlines()
+    assert csv[1].startswith("procedural,Align,2,0.50000,0.10000")
