@@ -1,5 +1,6 @@
 """SynVA-V1 speed on one core: topology sampling (trees per second, against decoding without the
-key-value cache), TreeFlowNet sampling of 100 geometries with 100 Euler steps, training steps.
+key-value cache), TreeFlowNet sampling of 100 geometries with 100 Euler steps, training steps
+(the paper's objective, with the ablation's extra terms, with the flat Transformer backbone).
 
     python benchmarks/bench_v1.py
     python benchmarks/bench_v1.py --draws 40   # also: the contact check against meshing, on
@@ -47,6 +48,30 @@ def naive_sampling(model, n, max_events, seed=0):
     return ids
 
 
+def _train_steps(fp, four, fast, stats, rng, steps: int = 10):
+    """Mean seconds per training step of a fresh model, and the nodes in a batch."""
+    from scipy.spatial.transform import Rotation
+
+    from synva_lite.v1.flow import rotated
+
+    flow = build_flow_model(fp)
+    flow.train()
+    opt = torch.optim.AdamW(flow.parameters(), lr=1e-3)
+    st = (torch.as_tensor(stats.mean, dtype=torch.float32), torch.as_tensor(stats.scale, dtype=torch.float32))
+    g = torch.Generator().manual_seed(0)
+    t = time.perf_counter()
+    for k in range(steps + 1):
+        if k == 1:  # the first step (allocations, first calls) is not timed
+            t = time.perf_counter()
+        batch = [(rotated(tr, R), f(R)) for tr, f in zip(four, fast)
+                 for R in (Rotation.random(random_state=rng).as_matrix() for _ in range(4))]
+        loss, _ = _batch_loss(flow, fp, stats, st, batch, g)
+        opt.zero_grad()
+        loss.backward()
+        opt.step()
+    return (time.perf_counter() - t) / steps, sum(len(x) for x, _ in batch)
+
+
 def main():
     torch.set_num_threads(1)
     topo = T.build_model(T.TopologyParams())
@@ -81,10 +106,6 @@ def main():
     sample_geometry(flow, stats, [tr.parent for tr in trees[:10]], fp, seed=0)
     print(f"  sample 10 geometries: {time.perf_counter() - t:.2f} s (batching 100 is x"
           f"{10 * (time.perf_counter() - t) / dt:.1f} faster per tree than 10 at a time)")
-    flow.train()
-    opt = torch.optim.AdamW(flow.parameters(), lr=1e-3)
-    st = (torch.as_tensor(stats.mean, dtype=torch.float32), torch.as_tensor(stats.scale, dtype=torch.float32))
-    g = torch.Generator().manual_seed(0)
     from scipy.spatial.transform import Rotation
 
     from synva_lite.trees.frames import RotatedSteps, encode_steps
@@ -93,20 +114,15 @@ def main():
     rng = np.random.default_rng(0)
     four = [centred(tr) for tr in trees[:4]]
     fast = [RotatedSteps(tr) for tr in four]
-    t = time.perf_counter()
-    for _ in range(10):
-        batch = []
-        for tr, f in zip(four, fast):
-            for _ in range(4):
-                R = Rotation.random(random_state=rng).as_matrix()
-                batch.append((rotated(tr, R), f(R)))
-        loss, _ = _batch_loss(flow, fp, stats, st, batch, g)
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-    dt = (time.perf_counter() - t) / 10
-    print(f"  training step (4 trees x 4 rotated copies, {sum(len(x) for x, _ in batch)} nodes, OT pairing, "
-          f"steps in parent frames): {dt:.3f} s")
+    dt_plain = None
+    for name, knobs in (("the paper's objective", {}),
+                        ("+ physiological family and anti-curl-back (ablation)",
+                         {"physio_weight": 1.0, "curl_weight": 1.0}),
+                        ("flat Transformer backbone (ablation)", {"backbone": "transformer"})):
+        dt, n = _train_steps(FlowParams(width=48, layers=4, **knobs), four, fast, stats, rng)
+        dt_plain = dt_plain or dt
+        print(f"  training step, {name} (4 trees x 4 rotated copies, {n} nodes, OT pairing, steps in parent "
+              f"frames): {dt:.3f} s (x{dt / dt_plain:.2f})")
     Rs = [Rotation.random(random_state=rng).as_matrix() for _ in range(50)]
     t = time.perf_counter()
     for R in Rs:
