@@ -85,6 +85,7 @@ def shape_terms(phys, parent_index):
     c = c - c.mean(dim=1, keepdim=True)
     sv = torch.linalg.svdvals(c)
     planar = ((sv[:, -1] / (sv[:, 0] + 1e-6)) ** 2).mean()
+    # the centred points are shared with the planarity term (as before the move: same bytes)
     return knot, planar, radius_consistency(c.norm(dim=2).mean(dim=1), parent_index)
 
 
@@ -171,7 +172,7 @@ def physiological(phys, parent_index, pairs, angle_deg: float) -> dict:
     b, c1, c2 = pairs
     if not len(b):
         return {k: torch.zeros(()) for k in ("murray", "angle", "sibling", "symmetry", "shrink")}
-    r = ring_radius(phys).abs() + 1e-4
+    r = ring_radius(phys) + 1e-4
     p = torch.where(parent_index[b] >= 0, parent_index[b], b)
     rp, r1, r2 = r[p], r[c1], r[c2]
     s = phys[:, POS]
