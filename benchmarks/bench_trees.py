@@ -7,6 +7,7 @@ real IntrA conversion rate, and the ray-parity voxeliser against a point-by-poin
 Accuracy is in local radii: per extracted node, the distance to the nearest true centerline over
 that centerline's radius, leaving out nodes within one radius of an open end; "outside junctions"
 also leaves out nodes within 1.5 radii of a bifurcation point (where a centerline is ill-defined).
+The bifurcation points' error is split along the daughters' mean direction and across it.
 """
 
 from __future__ import annotations
@@ -50,6 +51,40 @@ def truth_of_tree(t):
     return P, R, [(e[0], e[2]) for e in t.ends()], t.junctions
 
 
+def junction_truth(obj):
+    """Per true bifurcation: its point, the daughters' mean unit direction (downstream) and the
+    thinnest daughter's radius, for a P1 vessel or a procedural tree."""
+    if hasattr(obj, "branches"):  # a procedural tree: the branches that start at the junction
+        out = []
+        for j in obj.junctions:
+            kids = [(b.points, b.r_start) for b in obj.branches if np.linalg.norm(b.points[0] - j) < 1e-9]
+            if len(kids) == 3:  # the first bifurcation: the root branch also starts there, upstream
+                kids = sorted(kids, key=lambda k: -k[1])[1:]
+            out.append((j, kids))
+    else:
+        cl = obj.centerlines
+        out = [(np.asarray(cl.junction), list(zip(cl.points[1:], cl.radii[1:])))]
+    rows = []
+    for j, kids in out:
+        d = [p[min(3, len(p) - 1)] - p[0] for p, _ in kids]
+        down = np.mean([x / np.linalg.norm(x) for x in d], axis=0)
+        rows.append((j, down / np.linalg.norm(down), min(r for _, r in kids)))
+    return rows
+
+
+def junction_errors(tree, obj):
+    """Per true bifurcation: the distance from the nearest extracted bifurcation point, and its
+    components along the daughters' mean direction (positive: downstream) and across it, all in
+    thinnest daughter radii."""
+    b = tree.position[tree.child_count == 2]
+    out = []
+    for j, down, r in junction_truth(obj):
+        e = b[np.argmin(np.linalg.norm(b - j, axis=1))] - j
+        along = float(e @ down)
+        out.append((np.linalg.norm(e) / r, along / r, np.linalg.norm(e - along * down) / r))
+    return out
+
+
 def node_errors(tree, P, R, ends, junctions):
     d, i = cKDTree(P).query(tree.position)
     r = R[i]
@@ -73,6 +108,7 @@ def surface_errors(a_mesh, b_mesh, P, R, ends, n=20000):
 def run_set(name, items, truth, params=None):
     print(f"\n== {name}: {len(items)} surfaces ==")
     stats = {k: [] for k in ("mean", "max", "max_out", "rad", "bif_ok", "ext_s", "rt_mean", "rt_haus", "rec_s")}
+    jerr = []
     stages: dict = {}
     rstages: dict = {}
     failures: list = []
@@ -90,6 +126,7 @@ def run_set(name, items, truth, params=None):
         stats["max_out"].append(e[far_out].max() if far_out.any() else 0.0)
         stats["rad"].append(np.median(rad[far]))
         stats["bif_ok"].append(tree.meta["bifurcations"] == len(junc))
+        jerr += junction_errors(tree, obj)
         rep: dict = {}
         t0 = time.perf_counter()
         try:
@@ -114,6 +151,11 @@ def run_set(name, items, truth, params=None):
           f"cases <= 0.3: {int((s['max_out'] <= 0.3).sum())}/{len(items)}")
     print(f"radius error: median {np.median(s['rad']):.3f} (worst case median {s['rad'].max():.3f})")
     print(f"bifurcation count exact: {int(s['bif_ok'].sum())}/{len(items)}")
+    je = np.asarray(jerr)
+    print(f"bifurcation points ({len(je)}), off the true ones in thinnest daughter radii: median "
+          f"{np.median(je[:, 0]):.3f}, 90th percentile {np.percentile(je[:, 0], 90):.3f}; along the daughters' "
+          f"mean direction median {np.median(je[:, 1]):+.3f} (+: downstream), "
+          f"across it {np.median(je[:, 2]):.3f}")
     print(f"round trip surface distance / local radius: mean {s['rt_mean'].mean():.3f} (worst {s['rt_mean'].max():.3f}); "
           f"Hausdorff median {np.median(s['rt_haus']):.3f}, worst {s['rt_haus'].max():.3f}; "
           f"cases with Hausdorff <= 0.3: {int((s['rt_haus'] <= 0.3).sum())}/{len(items)}")
