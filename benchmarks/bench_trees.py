@@ -53,22 +53,14 @@ def truth_of_tree(t):
 
 def junction_truth(obj):
     """Per true bifurcation: its point, the daughters' mean unit direction (downstream) and the
-    thinnest daughter's radius, for a P1 vessel or a procedural tree."""
-    if hasattr(obj, "branches"):  # a procedural tree: the branches that start at the junction
-        out = []
-        for j in obj.junctions:
-            kids = [(b.points, b.r_start) for b in obj.branches if np.linalg.norm(b.points[0] - j) < 1e-9]
-            if len(kids) == 3:  # the first bifurcation: the root branch also starts there, upstream
-                kids = sorted(kids, key=lambda k: -k[1])[1:]
-            out.append((j, kids))
-    else:
-        cl = obj.centerlines
-        out = [(np.asarray(cl.junction), list(zip(cl.points[1:], cl.radii[1:])))]
+    thinnest daughter's radius (a procedural tree's branches: their mean radius), from the P1
+    centerlines or each of a procedural tree's views (``ProceduralTree.view``)."""
+    views = [obj.view(k) for k in range(obj.n_bifurcations)] if hasattr(obj, "view") else [obj.centerlines]
     rows = []
-    for j, kids in out:
-        d = [p[min(3, len(p) - 1)] - p[0] for p, _ in kids]
+    for cl in views:
+        d = [p[min(3, len(p) - 1)] - p[0] for p in cl.points[1:3]]
         down = np.mean([x / np.linalg.norm(x) for x in d], axis=0)
-        rows.append((j, down / np.linalg.norm(down), min(r for _, r in kids)))
+        rows.append((cl.junction, down / np.linalg.norm(down), float(min(cl.radii[1:3]))))
     return rows
 
 
