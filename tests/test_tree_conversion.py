@@ -397,7 +397,7 @@ def test_procedural_tree_round_trip_holds_the_surface_at_its_bifurcations(seed):
     # seed 0 (three bifurcations): with straight-line junction fits the round trip missed the surface
     # by 0.64 local radii next to a bifurcation; seed 18 (a wide trunk) misses it by 0.51 with the
     # bifurcation point on the branches' curves (junction_point="curves") and holds it (0.17) with
-    # the skeleton's node (the default "axis", and "skeleton"); the issue's bound is 0.3
+    # the skeleton's node ("axis" and "skeleton"); the default "tubes" holds it too; the issue's bound is 0.3
     tree = generate_tree(seed)
     t = from_mesh(tree.mesh)
     m = to_mesh(t)
@@ -417,20 +417,21 @@ def test_procedural_tree_round_trip_holds_the_surface_at_its_bifurcations(seed):
 
 def test_the_bifurcation_point_of_a_t_junction_lies_on_the_bar():
     """At a T junction the skeleton's junction node is pulled into the junction, below the bar's axis;
-    the branches' curves put the bifurcation point back on it, and so does the projection onto the
-    bar of ``junction_point="axis"`` (the documented trade-off of ``ExtractParams.junction_point``)."""
+    the branches' curves put the bifurcation point back on it, and so do the projection onto the
+    bar of ``junction_point="axis"`` and the union-of-tubes fit (the default ``"tubes"``; the
+    documented trade-offs of ``ExtractParams.junction_point``)."""
     from test_editing import _t_junction
 
     v, f = _t_junction(R=1.0, r_bar=1.2)  # bar axis: the line z = 2, y = 0
     off = {}
-    for point in ("curves", "skeleton", "axis"):
+    for point in ("tubes", "curves", "skeleton", "axis"):
         t = from_mesh((v, f), ExtractParams(junction_point=point))
         assert t.meta["bifurcations"] == 1
         j = t.position[(t.child_count == 2) & (t.parent >= 0)]  # the root splits a chain
         assert len(j) == 1
         off[point] = float(np.hypot(j[0, 1], j[0, 2] - 2.0)) / 1.2
-    # measured 0.051, 0.162 and 0.0005 bar radii
-    assert max(off["curves"], off["axis"]) < 0.1 < off["skeleton"], off
+    # measured 0.051, 0.162 and 0.0005 bar radii, and 0.0005 for the tubes
+    assert max(off["curves"], off["axis"], off["tubes"]) < 0.1 < off["skeleton"], off
     with pytest.raises(SynVAInputError, match="junction_point"):
         ExtractParams(junction_point="mean")
 

@@ -24,8 +24,10 @@ skeleton (:mod:`synva_lite.geometry.skeleton`) and then follows the paper's step
    scaled MADs), resample to ``ring_points`` at equal arc length and fit the periodic cubic
    B-spline. The node moves to the contour's area centroid and the cut is repeated
    (``refine_iterations``): that puts the centerline at sub-voxel accuracy. Bifurcation points and
-   the nodes within ``dense_zone`` radii of them come from quadratics fitted to each branch's
-   reliable nodes (:func:`synva_lite.trees.junctions.fit_junctions`). Where no sensible
+   the nodes within ``dense_zone`` radii of them come from a union of tubes fitted to the surface
+   around each bifurcation, anchored at each branch's first reliable node
+   (:mod:`synva_lite.trees.tubes`, :func:`synva_lite.trees.junctions.fit_junctions`); a zone node
+   whose cut is rejected gets a circle of the fitted tube's radius there. Where no sensible
    contour exists (junction nodes, where the plane cuts several branches) the ring is the circle of
    the distance-transform radius; their number is recorded in ``meta["circle_rings"]``. Near a
    junction both the cut (through the merged lumen of two branches) and the distance transform (the
@@ -109,9 +111,10 @@ class ExtractParams:
         centre (step 6; :func:`synva_lite.trees.network._trim_open_ends`).
     junction_fit_nodes : int
         Reliable nodes per branch that the junction fit uses (step 5).
-    junction_point : {"curves", "skeleton", "axis"}
-        Each bifurcation point: the mean of its branches' fitted curves, the skeleton's junction
-        node, or (the default) that node projected onto a T junction's bar
+    junction_point : {"tubes", "curves", "skeleton", "axis"}
+        Each bifurcation point: (the default) the meeting point of the union of tubes fitted to the
+        surface around it (:mod:`synva_lite.trees.tubes`), the mean of its branches' fitted curves,
+        the skeleton's junction node, or that node projected onto a T junction's bar
         (:func:`synva_lite.trees.junctions.fit_junctions`, which gives the measured trade-offs).
     chain_ring_ratio : float
         A chain ring missing or more than this factor off its neighbours on both sides is cut
@@ -135,7 +138,7 @@ class ExtractParams:
     closed_end_extension: bool = True
     open_end_trim: bool = True
     junction_fit_nodes: int = 4
-    junction_point: str = "axis"
+    junction_point: str = "tubes"
     chain_ring_ratio: float = 1.5
 
     def __post_init__(self):
@@ -411,8 +414,8 @@ def from_mesh(mesh, params: ExtractParams | None = None, *, name: str = "mesh") 
                     new_pos[i] = ctr
         positions = new_pos
     # bifurcation points and the junction-zone nodes from the branches' reliable nodes
-    fit_junctions(positions, chains, deg2, radius, params.junction_fit_nodes, report,
-                  point=params.junction_point)
+    tube_r = fit_junctions(positions, chains, deg2, radius, params.junction_fit_nodes, report,
+                           point=params.junction_point, vertices=v)
     for i in range(n):
         if keep[i] and kind[i] != "junction" and i not in ring_override:
             c, _ = cut(i, bool(in_zone[i]))
@@ -448,6 +451,8 @@ def from_mesh(mesh, params: ExtractParams | None = None, *, name: str = "mesh") 
             r_c = radius[i]
             if i in chain_ref:  # a chain ring off its neighbours: their median radius
                 r_c = chain_ref[i]
+            elif i in tube_r and kind[i] != "junction":  # a zone node placed by the tube fit: its radius
+                r_c = tube_r[i]
             elif i in ref_r and kind[i] == "junction":  # the inscribed ball overstates every branch
                 r_c = ref_r[i]
             elif i in ref_r:  # the distance-transform radius, held within zone_ring_ratio of the branch's

@@ -5,6 +5,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from .tubes import fit_junction_tubes
+
 
 def _branch_fits(chains, deg2, n_fit: int):
     """Per junction, for each incident branch: its node ids from the junction outwards, their arc
@@ -22,19 +24,21 @@ def _branch_fits(chains, deg2, n_fit: int):
     return out
 
 
-JUNCTION_POINTS = ("curves", "skeleton", "axis")
+JUNCTION_POINTS = ("tubes", "curves", "skeleton", "axis")
 AXIS_ANGLE = 175.0  # degrees between two branches' tangents above which "axis" projects onto their line
 
 
-def fit_junctions(positions, chains, deg2, radius, n_fit: int, report: dict, *, point: str = "axis") -> None:
+def fit_junctions(positions, chains, deg2, radius, n_fit: int, report: dict, *, point: str = "tubes",
+                  vertices=None) -> dict:
     """Bifurcation points and junction-zone nodes from each branch's reliable nodes.
 
     Near a junction the skeleton (the medial axis of the union of the branches) leaves the branches'
     centerlines, and the branches of P1 and of the procedural trees curve there. A quadratic in arc
     length (from the skeleton's junction node) is fitted to each incident branch's first
     ``n_fit`` reliable nodes (a line where those nodes span less than the distance to
-    extrapolate). Each zone node lies on its branch's curve plus a shift that is the bifurcation
-    point's offset from the curve at the junction, decays as ``(1 - u) ** 2`` and meets the first
+    extrapolate). Except with ``"tubes"``, each zone node lies on its branch's curve plus a shift
+    that is the bifurcation point's offset from the curve at the junction, decays as ``(1 - u) ** 2``
+    and meets the first
     reliable node (``u`` the node's arc length over the first reliable node's). Measured on the 20
     benchmark trees (``benchmarks/bench_trees.py``): straight lines through the first two reliable
     nodes and a quadratic Bezier for the zone nodes gave a round-trip Hausdorff distance of median
@@ -49,7 +53,7 @@ def fit_junctions(positions, chains, deg2, radius, n_fit: int, report: dict, *, 
     - ``"skeleton"``: the skeleton's junction node. It is pulled into the junction where the
       branches are straight: at a T junction (bar radius 1.2) it sits 0.16 bar radii below the bar's
       axis (curves: 0.05) and the apex radius that editing measures reads 1.36 against 1.26.
-    - ``"axis"`` (the default): the skeleton's node, projected onto the line through the first
+    - ``"axis"``: the skeleton's node, projected onto the line through the first
       reliable nodes of the two branches that continue each other where their tangents there are
       more than ``AXIS_ANGLE`` (175) degrees apart (the bar of a T, 180 degrees: 0.0005 bar radii
       off its axis). The near-continuations of the procedural trees (the larger daughter roughly
@@ -58,17 +62,28 @@ def fit_junctions(positions, chains, deg2, radius, n_fit: int, report: dict, *, 
       trip within 0.3, at 172 (which projects two of them, trees 11 and 15, at 172.3 and 172.7
       degrees) 13; 175 is chosen on these trees, with a margin of 2.3 degrees over them.
 
-    Round trip Hausdorff within 0.3 local radii, ``bench_trees.py --junction-point ...``, and IntrA
-    segments that re-mesh as one genus-0 surface, ``--p1 0 --trees 0 --intra --intra-mesh``:
+    - ``"tubes"`` (the default): starting from ``"axis"``, the bifurcation point and its zone nodes
+      are fitted as the meeting point and the axes of the union of the branches' tubes that best
+      matches the surface vertices around it (:mod:`synva_lite.trees.tubes`); a bifurcation that the
+      fit cannot take (fewer than three branches with reliable nodes) keeps ``"axis"``. It removes
+      the downstream pull of the other three: the bifurcation points of the 50 P1 vessels are 0.10
+      thinnest daughter radii off (median; 90th percentile 0.19; along the daughters' direction
+      +0.01), against 0.30 (0.61; +0.25) for ``"axis"``; the 20 trees' 0.12 (0.27) against 0.49
+      (0.86).
 
-    ============  ================  =================  ===================================
-    point         50 P1 vessels     20 trees (median)  151 IntrA segments re-meshed
-    ============  ================  =================  ===================================
-    curves        42                9 (0.308)          136 (before the coarser Poisson retry)
-    skeleton      48                14 (0.243)         133 (before the retry)
-    axis          48                14 (0.243)         139 (with the retry of
-                                                       :class:`synva_lite.trees.mesh.MeshParams`)
-    ============  ================  =================  ===================================
+    Centerline max within 0.3 local radii, round trip Hausdorff within 0.3 (median), on 50 P1 vessels
+    and 20 procedural trees, ``bench_trees.py --junction-point ...``, and IntrA segments that
+    re-mesh as one genus-0 surface, ``--p1 0 --trees 0 --intra --intra-mesh``:
+
+    ============  ===================  =====================  ====================================
+    point         50 P1: line / trip   20 trees: line / trip  151 IntrA segments re-meshed
+    ============  ===================  =====================  ====================================
+    curves        - / 42               - / 9 (0.308)          136 (before the coarser Poisson retry)
+    skeleton      - / 48               - / 14 (0.243)         133 (before the retry)
+    axis          44 / 48 (0.181)      8 / 14 (0.243)         139 (with the retry of
+                                                              :class:`synva_lite.trees.mesh.MeshParams`)
+    tubes         50 / 47 (0.158)      18 / 17 (0.188)        140 (10 others: branch contacts)
+    ============  ===================  =====================  ====================================
 
     Parameters
     ----------
@@ -85,8 +100,16 @@ def fit_junctions(positions, chains, deg2, radius, n_fit: int, report: dict, *, 
         Reliable nodes per branch to fit.
     report : dict
         Counts ``junctions_refitted``.
-    point : {"curves", "skeleton", "axis"}
+    point : {"tubes", "curves", "skeleton", "axis"}
         The bifurcation point (see above).
+    vertices : (v, 3) float, optional
+        The surface's vertices (needed by ``"tubes"``).
+
+    Returns
+    -------
+    dict
+        ``"tubes"``: the fitted tube radius per junction-zone node it placed (and per fitted
+        junction, its widest branch's); empty otherwise.
     """
     if point not in JUNCTION_POINTS:
         raise ValueError(f"point must be one of {JUNCTION_POINTS}, got {point!r}")
@@ -100,12 +123,19 @@ def fit_junctions(positions, chains, deg2, radius, n_fit: int, report: dict, *, 
             deg = min(2 if s_rel[-1] - s_rel[0] >= s_rel[0] else 1, len(rel) - 1)
             c = np.polynomial.polynomial.polyfit(s_rel, positions[[seq[k] for k in rel]], deg) if deg else None
             curves[j].append((seq, qs, rel, c))
-        x = _junction_point(positions[j], curves[j], point)
+        x = _junction_point(positions[j], curves[j], "axis" if point == "tubes" else point)
         if x is not None and np.linalg.norm(x - positions[j]) <= 2.0 * radius[j]:
             positions[j] = x
             report["junctions_refitted"] = report.get("junctions_refitted", 0) + 1
+    tube_radius = {}
+    if point == "tubes":
+        if vertices is None:
+            raise ValueError('point="tubes" needs the surface vertices')
+        tube_radius = fit_junction_tubes(positions, curves, radius, vertices, report)
     polyval = np.polynomial.polynomial.polyval
     for j, items in curves.items():
+        if j in tube_radius:  # placed by the tube fit
+            continue
         for seq, qs, rel, c in items:
             k1 = rel[0]
             s1 = qs[k1]
@@ -118,6 +148,7 @@ def fit_junctions(positions, chains, deg2, radius, n_fit: int, report: dict, *, 
                     positions[seq[k]] = (1 - u) * positions[j] + u * positions[seq[k1]]
                 else:
                     positions[seq[k]] = polyval(qs[k], c) + (1 - u) ** 2 * a0 + u * a1
+    return tube_radius
 
 
 def _junction_point(node, curves, point: str):

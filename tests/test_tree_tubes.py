@@ -1,0 +1,74 @@
+"""The union-of-tubes fit of bifurcation points (synva_lite.trees.tubes): its signed distance against
+the capsule SDF, its Jacobian against finite differences, and the fitted points of P1 vessels and of a
+T junction against their true bifurcations."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from synva_lite import generate_vessel
+from synva_lite.geometry.sdf import capsule_sdf
+from synva_lite.trees import from_mesh
+from synva_lite.trees.extract import ExtractParams
+from synva_lite.trees.tubes import union_sdf
+
+
+def _branches(rng, bent: bool):
+    out = []
+    for T in ([1.0, 0.0, 0.0], [-0.6, 0.8, 0.0], [-0.6, -0.8, 0.1]):
+        T = np.asarray(T) / np.linalg.norm(T)
+        P = 2.0 * T + (rng.normal(0, 0.2, 3) if bent else 0.0)
+        out.append(dict(P=P, T=T, h=1.0, tail=np.vstack([P + T, P + 2 * T])))
+    return out
+
+
+def test_straight_tubes_of_constant_radius_are_the_capsule_union():
+    """lam = 1 with P = 2 T and h = 1 puts each Bezier's handle at its midpoint: straight axes, so the
+    union equals the capsule SDF of the three segments (an independent implementation)."""
+    rng = np.random.default_rng(0)
+    br = _branches(rng, bent=False)
+    radii = np.array([1.0, 0.7, 0.6])
+    x = np.r_[0.0, 0.0, 0.0, np.ones(3), radii, radii]
+    p = rng.normal(0, 2.0, (500, 3))
+    ref = capsule_sdf(p, [np.vstack([np.zeros(3), b["P"], b["tail"]]) for b in br], radii)
+    np.testing.assert_allclose(union_sdf(x, p, br), ref, atol=1e-12)
+
+
+@pytest.mark.parametrize("tapered", [False, True])
+def test_the_jacobian_matches_finite_differences(tapered):
+    rng = np.random.default_rng(1)
+    br = _branches(rng, bent=True)
+    r1 = np.array([0.9, 0.7, 0.6])
+    r0 = r1 + (np.array([0.1, 0.1, 0.05]) if tapered else 0.0)
+    x = np.r_[rng.normal(0, 0.1, 3), [1.0, 0.8, 1.2], r0, r1]
+    p = rng.normal(0, 1.5, (400, 3))
+    f, jac = union_sdf(x, p, br, jacobian=True)
+    np.testing.assert_allclose(f, union_sdf(x, p, br))
+    num = np.empty_like(jac)
+    for k in range(len(x)):
+        dx = np.zeros(len(x))
+        dx[k] = 1e-6
+        num[:, k] = (union_sdf(x + dx, p, br) - union_sdf(x - dx, p, br)) / 2e-6
+    err = np.abs(num - jac).max(axis=1)
+    if not tapered:  # exact (the envelope theorem), up to points on a tie between two branches
+        assert np.mean(err < 1e-6) > 0.99, np.sort(err)[-5:]
+    else:  # the radius slope moving the closest point is left out: small, not zero
+        assert np.median(err) < 1e-6 and err.max() < 0.5, err.max()  # measured 0.17
+
+
+def test_p1_bifurcation_points_lie_on_the_true_junction():
+    """P1's three centerlines start at its junction (the origin). Measured on 50 vessels
+    (benchmarks/bench_trees.py): the tube fit is 0.10 thinnest radii off (median, 0.19 at the 90th
+    percentile), the skeleton's node ("axis") 0.30 (0.61), pulled downstream."""
+    off = {"tubes": [], "axis": []}
+    for seed in range(3):
+        v = generate_vessel(seed=seed)
+        r_thin = float(np.min(v.centerlines.radii[1:]))
+        for point in off:
+            t = from_mesh(v.mesh, ExtractParams(junction_point=point))
+            j = np.flatnonzero((t.child_count == 2) & (t.parent >= 0))
+            assert len(j) == 1 and t.meta.get("junction_tubes", 0) == (point == "tubes")
+            off[point].append(float(np.linalg.norm(t.position[j[0]] - v.centerlines.junction)) / r_thin)
+    assert max(off["tubes"]) < 0.25, off
+    assert np.mean(off["tubes"]) < np.mean(off["axis"]), off
