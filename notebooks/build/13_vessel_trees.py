@@ -184,9 +184,12 @@ print("MMD larger for trees vs P1:", diff["MMD"] > same["MMD"])""")
 md("""**Take-aways.** The skeleton-based extraction converts every P1 vessel and procedural tree with
 the exact number of bifurcations, and all 151 healthy IntrA segments (the paper's VMTK pipeline:
 60 %); `benchmarks/bench_trees.py` measures accuracy and speed on 50 P1 vessels, 20 trees and the real
-segments. The weakest place is the bifurcation itself, where "the" centerline is ill-defined: the
-extracted bifurcation points sit about 0.4 child radii from the construction's (median), and the
-round trip still misses the surface next to a bifurcation by more than 0.3 radii in 11 of 20 trees.
+segments. The weakest place is the bifurcation itself, where the skeleton (the medial axis of the
+union of the branches) leaves the branches' centerlines: a union of tubes fitted to the surface
+there (`synva_lite.trees.tubes`) puts the extracted bifurcation points about 0.1 thinnest-daughter
+radii from the construction's (median; the skeleton's node: 0.3 to 0.5, downstream), and the round
+trip still misses the surface next to a bifurcation by more than 0.3 radii in 3 of 50 P1 vessels
+and 3 of 20 trees.
 Notebook 14 trains SynVA-V1 on such trees.""")
 nb["cells"] = C
 nb["metadata"]["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
