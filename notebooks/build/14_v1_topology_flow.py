@@ -157,7 +157,8 @@ plain = gen.sample(40, rng=2, contact_guidance=0.0)
 guided = gen.sample(40, rng=2)
 touching = [t for t in plain if len(trees.branch_contacts(t))]
 n_guided = sum(len(trees.branch_contacts(t)) > 0 for t in guided)
-print("plain sampler: some of 40 draws meet themselves:", len(touching) > 0, "| fewer than a third:", len(touching) < 14)
+print("plain sampler: some of 40 draws meet themselves:", len(touching) > 0,
+      "| fewer than a third:", len(touching) < 14)
 print("guided: fewer than a third too:", n_guided < 14)""")
 code("""print(f"draws with contacts: plain {len(touching)}, guided {n_guided} (of 40)")""")
 code("""clean = next(t for t in plain if not len(trees.branch_contacts(t)))
