@@ -72,3 +72,24 @@ def test_p1_bifurcation_points_lie_on_the_true_junction():
             off[point].append(float(np.linalg.norm(t.position[j[0]] - v.centerlines.junction)) / r_thin)
     assert max(off["tubes"]) < 0.25, off
     assert np.mean(off["tubes"]) < np.mean(off["axis"]), off
+
+
+def test_a_junction_the_fit_cannot_take_keeps_its_nodes_and_is_counted():
+    """Two incident branches with reliable nodes (a third without any) and a junction whose ball
+    holds no surface: both fall back (the caller keeps "axis"), nothing moves, both are counted."""
+    from synva_lite.trees.tubes import fit_junction_tubes
+
+    positions = np.array([[0.0, 0, 0], [0.5, 0, 0], [1.0, 0, 0], [1.5, 0, 0], [2.0, 0, 0], [2.5, 0, 0]])
+    radius = np.full(len(positions), 0.5)
+    seq = [0, 1, 2, 3, 4, 5]
+    qs = positions[:, 0].copy()
+    rel = [3, 4, 5]
+    c = np.polynomial.polynomial.polyfit(qs[rel], positions[rel], 1)
+    curves = {0: [(seq, qs, rel, c), (seq, qs, rel, c)]}
+    before = positions.copy()
+    report = {}
+    assert fit_junction_tubes(positions, curves, radius, np.full((100, 3), 50.0), report) == {}
+    curves = {0: [(seq, qs, rel, c)] * 3}
+    assert fit_junction_tubes(positions, curves, radius, np.full((100, 3), 50.0), report) == {}
+    np.testing.assert_array_equal(positions, before)
+    assert report == {"junction_tube_fallbacks": 2}
