@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import sys
 import time
+from functools import partial
 from pathlib import Path
 
 import numpy as np
@@ -24,17 +25,19 @@ from bench_trees import junction_errors  # noqa: E402
 from synva_lite import generate_vessel  # noqa: E402
 from synva_lite.procedural.tree import generate_tree  # noqa: E402
 from synva_lite.trees import ExtractParams, from_mesh  # noqa: E402
-import synva_lite.trees.junctions as junctions  # noqa: E402
+from synva_lite.trees.tubes import union_sdf  # noqa: E402
 
 _least_squares = scipy.optimize.least_squares
 FITS: list = []  # (seconds, function evaluations) per bifurcation of the current run
 
 
-def _timed_least_squares(*args, finite_differences=False, **kwargs):
-    if finite_differences:
-        kwargs.pop("jac", None)  # scipy's default: 2-point finite differences
+def _timed_least_squares(fun, *args, finite_differences=False, **kwargs):
+    if finite_differences:  # scipy's default 2-point finite differences of the distances alone
+        kwargs.pop("jac", None)
+        model = fun.__self__  # tubes._Evaluations
+        fun = partial(union_sdf, points=model.points, branches=model.branches)
     t = time.perf_counter()
-    sol = _least_squares(*args, **kwargs)
+    sol = _least_squares(fun, *args, **kwargs)
     FITS.append((time.perf_counter() - t, sol.nfev))
     return sol
 
@@ -61,7 +64,6 @@ def main():
     ap.add_argument("--p1", type=int, default=10)
     ap.add_argument("--trees", type=int, default=5)
     a = ap.parse_args()
-    assert junctions.JUNCTION_POINTS[0] == "tubes"
     for name, objs in (("P1 vessels", [generate_vessel(seed=s) for s in range(a.p1)]),
                        ("procedural trees", [generate_tree(seed=s) for s in range(a.trees)])):
         if not objs:

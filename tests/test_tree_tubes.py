@@ -88,8 +88,8 @@ def test_a_junction_the_fit_cannot_take_keeps_its_nodes_and_is_counted():
     curves = {0: [(seq, qs, rel, c), (seq, qs, rel, c)]}
     before = positions.copy()
     report = {}
-    assert fit_junction_tubes(positions, curves, radius, np.full((100, 3), 50.0), report) == {}
+    assert fit_junction_tubes(positions, curves, radius, np.full((100, 3), 50.0), report) == ({}, set())
     curves = {0: [(seq, qs, rel, c)] * 3}
-    assert fit_junction_tubes(positions, curves, radius, np.full((100, 3), 50.0), report) == {}
+    assert fit_junction_tubes(positions, curves, radius, np.full((100, 3), 50.0), report) == ({}, set())
     np.testing.assert_array_equal(positions, before)
     assert report == {"junction_tube_fallbacks": 2}

@@ -451,7 +451,7 @@ def from_mesh(mesh, params: ExtractParams | None = None, *, name: str = "mesh") 
             r_c = radius[i]
             if i in chain_ref:  # a chain ring off its neighbours: their median radius
                 r_c = chain_ref[i]
-            elif i in tube_r and kind[i] != "junction":  # a zone node placed by the tube fit: its radius
+            elif i in tube_r:  # a zone node placed by the tube fit: its radius there
                 r_c = tube_r[i]
             elif i in ref_r and kind[i] == "junction":  # the inscribed ball overstates every branch
                 r_c = ref_r[i]

@@ -65,7 +65,8 @@ def fit_junctions(positions, chains, deg2, radius, n_fit: int, report: dict, *, 
     - ``"tubes"`` (the default): starting from ``"axis"``, the bifurcation point and its zone nodes
       are fitted as the meeting point and the axes of the union of the branches' tubes that best
       matches the surface vertices around it (:mod:`synva_lite.trees.tubes`); a bifurcation that the
-      fit cannot take (fewer than three branches with reliable nodes) keeps ``"axis"``. It removes
+      fit cannot take (fewer than three branches with reliable nodes, or fewer than 50 surface
+      vertices near it) keeps ``"axis"``. It removes
       the downstream pull of the other three: the bifurcation points of the 50 P1 vessels are 0.10
       thinnest daughter radii off (median; 90th percentile 0.19; along the daughters' direction
       +0.01), against 0.30 (0.61; +0.25) for ``"axis"``; the 20 trees' 0.12 (0.27) against 0.49
@@ -108,8 +109,7 @@ def fit_junctions(positions, chains, deg2, radius, n_fit: int, report: dict, *, 
     Returns
     -------
     dict
-        ``"tubes"``: the fitted tube radius per junction-zone node it placed (and per fitted
-        junction, its widest branch's); empty otherwise.
+        ``"tubes"``: the fitted tube radius per junction-zone node it placed; empty otherwise.
     """
     if point not in JUNCTION_POINTS:
         raise ValueError(f"point must be one of {JUNCTION_POINTS}, got {point!r}")
@@ -127,14 +127,14 @@ def fit_junctions(positions, chains, deg2, radius, n_fit: int, report: dict, *, 
         if x is not None and np.linalg.norm(x - positions[j]) <= 2.0 * radius[j]:
             positions[j] = x
             report["junctions_refitted"] = report.get("junctions_refitted", 0) + 1
-    tube_radius = {}
+    tube_radius, fitted = {}, set()
     if point == "tubes":
         if vertices is None:
             raise ValueError('point="tubes" needs the surface vertices')
-        tube_radius = fit_junction_tubes(positions, curves, radius, vertices, report)
+        tube_radius, fitted = fit_junction_tubes(positions, curves, radius, vertices, report)
     polyval = np.polynomial.polynomial.polyval
     for j, items in curves.items():
-        if j in tube_radius:  # placed by the tube fit
+        if j in fitted:  # placed by the tube fit
             continue
         for seq, qs, rel, c in items:
             k1 = rel[0]

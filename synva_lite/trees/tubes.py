@@ -39,10 +39,14 @@ MAX_POINTS = 1500  # surface vertices per bifurcation (an even subsample above i
 MIN_POINTS = 50
 
 
+def _handle(b, lam):
+    """The Bezier's middle control point: on the branch's tangent line at P, ``lam * h`` before it."""
+    return b["P"] - lam * b["h"] * b["T"]
+
+
 def _branch_axis(J, lam, r0, r1, b):
     """One branch's axis polyline and radii: the Bezier from J to P, then the fixed tail."""
-    C = b["P"] - lam * b["h"] * b["T"]
-    pts = np.vstack([_W @ np.stack([J, C, b["P"]]), b["tail"]])
+    pts = np.vstack([_W @ np.stack([J, _handle(b, lam), b["P"]]), b["tail"]])
     rad = np.r_[r0 + _U * (r1 - r0), np.full(len(b["tail"]), r1)]
     return pts, rad
 
@@ -109,6 +113,27 @@ def union_sdf(x, points, branches, *, jacobian: bool = False):
     return best, jac
 
 
+class _Evaluations:
+    """The union's distances and Jacobian at the last ``x``, from one pass over the points
+    (``least_squares`` asks for both at each accepted step)."""
+
+    def __init__(self, points, branches):
+        self.points, self.branches, self.x = points, branches, None
+
+    def _at(self, x):
+        if self.x is None or not np.array_equal(x, self.x):
+            self.f, self.J = union_sdf(x, self.points, self.branches, jacobian=True)
+            self.x = np.array(x, copy=True)
+
+    def fun(self, x):
+        self._at(x)
+        return self.f
+
+    def jac(self, x):
+        self._at(x)
+        return self.J
+
+
 def _branches(positions, items, radius, J0):
     poly = np.polynomial.polynomial
     out = []
@@ -142,20 +167,24 @@ def fit_junction_tubes(positions, curves, radius, vertices, report: dict) -> dic
 
     Returns
     -------
-    dict
-        Fitted radius per moved junction-zone node, and the widest ``r0`` per fitted junction.
+    radii : dict
+        Fitted tube radius per junction-zone node it placed.
+    fitted : set
+        The junctions it fitted (the others keep their ``"axis"`` placement).
     """
     from scipy.optimize import least_squares
     from scipy.spatial import cKDTree
 
     kd = None
     out = {}
+    fitted = set()
     for j in sorted(curves):
         items = curves[j]
         if len(items) < 3:
             report["junction_tube_fallbacks"] = report.get("junction_tube_fallbacks", 0) + 1
             continue
-        kd = kd or cKDTree(vertices)
+        if kd is None:
+            kd = cKDTree(vertices)
         J0 = positions[j].copy()
         br = _branches(positions, items, radius, J0)
         m = len(br)
@@ -173,17 +202,18 @@ def fit_junction_tubes(positions, curves, radius, vertices, report: dict) -> dic
         r_lo, r_hi = [0.3 * b["r"] for b in br], [3.0 * b["r"] for b in br]
         lo = np.r_[J0 - 2 * radius[j], np.full(m, 0.05), r_lo, r_lo]
         hi = np.r_[J0 + 2 * radius[j], np.full(m, 3.0), r_hi, r_hi]
-        sol = least_squares(lambda x: union_sdf(x, pts, br), np.clip(x0, lo, hi),
-                            jac=lambda x: union_sdf(x, pts, br, jacobian=True)[1], bounds=(lo, hi),
+        model = _Evaluations(pts, br)
+        sol = least_squares(model.fun, np.clip(x0, lo, hi), jac=model.jac, bounds=(lo, hi),
                             loss="soft_l1", f_scale=0.05 * r_ref, max_nfev=100,
                             x_scale=np.r_[np.full(3, r_ref), np.ones(m), np.full(2 * m, r_ref)])
         J = sol.x[:3]
         positions[j] = J
+        fitted.add(j)
         report["junction_tubes"] = report.get("junction_tubes", 0) + 1
         uu = np.linspace(0.0, 1.0, 201)
         for bi, b in enumerate(br):
             lam, r0, r1 = sol.x[3 + bi], sol.x[3 + m + bi], sol.x[3 + 2 * m + bi]
-            B = ((1 - uu) ** 2)[:, None] * J + (2 * uu * (1 - uu))[:, None] * (b["P"] - lam * b["h"] * b["T"]) \
+            B = ((1 - uu) ** 2)[:, None] * J + (2 * uu * (1 - uu))[:, None] * _handle(b, lam) \
                 + (uu ** 2)[:, None] * b["P"]
             s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(B, axis=0), axis=1))]
             s1 = b["qs"][b["rel"][0]]
@@ -191,8 +221,7 @@ def fit_junction_tubes(positions, curves, radius, vertices, report: dict) -> dic
                 u = float(np.interp(b["qs"][k] / s1 * s[-1], s, uu))
                 positions[b["seq"][k]] = [np.interp(u, uu, B[:, d]) for d in range(3)]
                 out[b["seq"][k]] = float(r0 + u * (r1 - r0))
-        out[j] = float(max(sol.x[3 + m:3 + 2 * m]))
-    return out
+    return out, fitted
 
 
 __all__ = ["union_sdf", "fit_junction_tubes", "BEZIER_SEGMENTS"]
