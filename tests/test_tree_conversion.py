@@ -176,17 +176,17 @@ def test_a_real_segment_that_loops_gives_branch_contacts_and_no_genus_0_surface(
 
 
 def test_a_handle_of_the_union_is_closed_by_a_coarser_poisson_pass(realdata):
-    """IntrA AN6-7 has no branch contact, but the union of its convex pieces holds a handle next to
-    a junction that the depth-8 Poisson surface keeps; the depth-7 pass closes it and stays close to
-    the scan (caps included: median 0.038, mean 0.081 local radii; segments that mesh at depth 8
-    read 0.024 to 0.064 away from the open ends). Without the retry the reconstruction fails.
-    (AN190-9 was this test's case until the open-end spurs were cut: its tree no longer has the
-    handle and meshes at depth 8.)"""
+    """IntrA AN208-8 has no branch contact, but the union of its convex pieces holds a handle that
+    the depth-8 Poisson surface keeps; the depth-7 pass closes it and stays close to the scan (caps
+    included: median 0.031, mean 0.077 local radii; segments that mesh at depth 8 read 0.024 to
+    0.064 away from the open ends). Without the retry the reconstruction fails. (AN190-9, then
+    AN6-7 were this test's case until the open-end spurs were cut, then until the root's ring and
+    the contour outlier floor were fixed: their trees no longer have the handle and mesh at depth 8.)"""
     from synva_lite import SynVAGenerationError
     from synva_lite.trees import branch_contacts
     from synva_lite.trees.mesh import MeshParams
 
-    path = realdata / "intra" / "generated" / "vessel" / "obj" / "ArteryObjAN6-7.obj"
+    path = realdata / "intra" / "generated" / "vessel" / "obj" / "ArteryObjAN208-8.obj"
     t = from_mesh(path)
     assert len(branch_contacts(t)) == 0
     rep = {}
@@ -459,3 +459,65 @@ def test_chain_outliers_flags_a_spike_and_a_missing_ring_but_not_a_step():
     assert np.isnan(ref).all() and not off.any()
     with pytest.raises(SynVAInputError, match="chain_ring_ratio"):
         ExtractParams(chain_ring_ratio=1.0)
+
+
+def _bumped_tube(amp=0.08, n=160, m=41):
+    """An open tube along z (0 to 4) whose cross-section is the unit circle with a smooth bump
+    ``amp * exp(-((theta - pi) / 0.35)^2)``; returns the mesh and the analytic radius function."""
+    def radius(th):
+        return 1.0 + amp * np.exp(-((np.mod(th, 2 * np.pi) - np.pi) / 0.35) ** 2)
+
+    th = 2 * np.pi * np.arange(n) / n
+    z = np.linspace(0.0, 4.0, m)
+    v = np.array([[radius(a) * np.cos(a), radius(a) * np.sin(a), h] for h in z for a in th])
+    f = []
+    for i in range(m - 1):
+        for j in range(n):
+            a, b, c, d = i * n + j, i * n + (j + 1) % n, (i + 1) * n + j, (i + 1) * n + (j + 1) % n
+            f += [(a, b, d), (a, d, c)]
+    return trimesh.Trimesh(v, np.array(f), process=False), radius
+
+
+def test_a_smooth_bump_of_the_contour_is_not_cut_off_as_an_outlier():
+    """A clean cut through a circle with a bump of 8 % of the radius: every ring point lies on the
+    wall (within the chord error of 160 facets). With the MAD alone (``outlier_floor=0``) the bump's
+    points are dropped and the resampling bridges them by a chord well inside the wall."""
+    from synva_lite.trees.sections import FaceIndex, cross_section
+
+    mesh, radius = _bumped_tube()
+    kd = FaceIndex(mesh)
+
+    def wall_error(params):
+        c = cross_section(mesh, kd, np.array([0.0, 0.0, 2.0]), np.array([0.0, 0.0, 1.0]), 1.0, params)
+        return np.abs(np.hypot(c[:, 0], c[:, 1]) - radius(np.arctan2(c[:, 1], c[:, 0]))).max()
+
+    assert wall_error(ExtractParams()) < 0.005
+    assert wall_error(ExtractParams(outlier_floor=0.0)) > 0.03
+
+
+def test_a_root_beside_a_bifurcation_keeps_its_own_ring():
+    """A Y whose root (the longest path's midpoint) is the thin daughter's node one unit from the
+    bifurcation: the edge from the root to the bifurcation runs between their own rings, so the
+    surface stays on the capsule union; taking the bifurcation's wide ring to the root (as every
+    edge leaving a node with two children once did) put 0.32 radii of extra surface on P1 seed 1."""
+    from synva_lite.geometry.sdf import capsule_sdf
+    from synva_lite.trees.build import circle_ring, tree_from_graph
+
+    trunk = np.column_stack([np.zeros(7), np.zeros(7), -np.arange(7.0)[::-1]])  # (0,0,-6) .. J
+    thin = np.column_stack([np.arange(1.0, 9.0), np.zeros(8), np.zeros(8)])  # J + (1..8, 0, 0)
+    side = np.column_stack([np.zeros(3), np.arange(1.0, 4.0), np.zeros(3)])
+    pos = np.vstack([trunk, thin, side])
+    r = np.r_[np.full(7, 1.5), np.full(8, 0.6), np.full(3, 0.9)]
+    edges = [(i, i + 1) for i in range(6)] + [(6, 7)] + [(i, i + 1) for i in range(7, 14)] + [(6, 15), (15, 16),
+                                                                                             (16, 17)]
+    tangents = [(0, 0, 1)] * 7 + [(1, 0, 0)] * 8 + [(0, 1, 0)] * 3
+    t = tree_from_graph(pos, edges, [circle_ring(p, d, rr, 32) for p, d, rr in zip(pos, tangents, r)])
+    j = int(np.flatnonzero(np.all(np.abs(t.position) < 1e-9, axis=1))[0])
+    assert t.child_count[0] == 2 and t.parent[j] == 0 and t.radii[0] == pytest.approx(0.6, rel=0.02)
+    assert list(np.flatnonzero(t.bifurcating)) == [j]
+    m = to_mesh(t)
+    polylines = [trunk, np.vstack([[0, 0, 0], thin]),
+                 np.vstack([[0, 0, 0], side])]
+    out = capsule_sdf(np.asarray(m.vertices), polylines, [1.5, 0.6, 0.9])
+    near = np.linalg.norm(m.vertices - t.position[0], axis=1) < 1.5
+    assert out[near].max() < 0.1 * 0.6, out[near].max()

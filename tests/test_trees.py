@@ -99,6 +99,10 @@ def test_binarisation_of_a_star():
     # the root (the longest path's midpoint) has four children: c0 + copy(c1 + copy(c2, c3)), two copies
     assert t.child_count[0] == 2 and len(t) == len(pos) + 2
     assert np.sum(np.all(t.position == 0, axis=1)) == 3  # the root and its two zero-length copies
+    # one junction (the root with its copies) with the four neighbours, all three nodes bifurcating
+    (head, nbrs), = t.junctions()
+    assert head == 0 and len(nbrs) == 4 and np.allclose(np.sort(np.abs(t.position[nbrs]).max(axis=1)), [1, 1, 1, 2])
+    assert np.array_equal(np.flatnonzero(t.bifurcating), np.flatnonzero(np.all(t.position == 0, axis=1)))
 
 
 def test_stats_normalise_and_clip(p1_trees):

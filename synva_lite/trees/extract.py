@@ -90,8 +90,9 @@ class ExtractParams:
         Gaussian smoothing of the voxel path, sigma in local radii.
     ring_points : int
         Contour points per cross-section before the spline fit.
-    outlier_mad : float
-        Contour points further than this many scaled MADs from the median radius are dropped.
+    outlier_mad, outlier_floor : float
+        Contour points further than ``outlier_mad`` scaled MADs from the median radius are dropped,
+        the MAD taken as at least ``outlier_floor`` of that radius (``sections.cross_section``).
     refine_iterations : int
         Re-centring passes (node to contour centroid, then re-cut).
     open_end_snap : float
@@ -104,11 +105,9 @@ class ExtractParams:
         A junction-zone cut is also replaced when its centroid is more than ``zone_ring_ratio - 1``
         reference radii off the node or a point of it more than ``zone_ring_ratio ** 2`` away (a
         cut that takes in part of the sibling's lumen).
-    closed_end_extension : bool
-        Extend an end without an opening to one end radius before the wall (see step 6).
-    open_end_trim : bool
-        Cut the branch of an end joined to an opening where it comes closest to the opening's
-        centre (step 6; :func:`synva_lite.trees.network._trim_open_ends`).
+    closed_end_extension, open_end_trim : bool
+        Extend an end without an opening to one end radius before the wall; cut the branch of an
+        end joined to an opening where it comes closest to its centre (step 6).
     junction_fit_nodes : int
         Reliable nodes per branch that the junction fit uses (step 5).
     junction_point : {"tubes", "curves", "skeleton", "axis"}
@@ -132,6 +131,7 @@ class ExtractParams:
     smoothing: float = 0.5
     ring_points: int = 48
     outlier_mad: float = 3.0
+    outlier_floor: float = 0.05
     refine_iterations: int = 2
     open_end_snap: float = 2.5
     zone_ring_ratio: float = 1.25
@@ -153,6 +153,7 @@ class ExtractParams:
         check_range("smoothing", self.smoothing, 0.0)
         check_int("ring_points", self.ring_points, 8)
         check_range("outlier_mad", self.outlier_mad, 0.0, lo_open=True)
+        check_range("outlier_floor", self.outlier_floor, 0.0)
         check_int("refine_iterations", self.refine_iterations, 0)
         check_range("open_end_snap", self.open_end_snap, 0.0)
         check_range("zone_ring_ratio", self.zone_ring_ratio, 1.0)

@@ -57,24 +57,6 @@ def _branches(tree: VesselTree) -> list[list[int]]:
     return out
 
 
-def _junctions(tree: VesselTree) -> list[tuple[int, list[int]]]:
-    """Graph junctions: groups of nodes joined by zero-length edges (a binarised node and its copies)
-    with three or more incident branches; returns ``(representative node, neighbour nodes)``."""
-    n = len(tree)
-    p = tree.position
-    group = np.arange(n)
-    for c in range(1, n):  # pre-order: a parent's group is settled before its children
-        if np.linalg.norm(p[c] - p[tree.parent[c]]) <= 1e-12:
-            group[c] = group[tree.parent[c]]
-    nbrs: dict[int, list[int]] = {}
-    for c in range(1, n):
-        a, b = int(group[tree.parent[c]]), int(group[c])
-        if a != b:
-            nbrs.setdefault(a, []).append(c)
-            nbrs.setdefault(b, []).append(int(tree.parent[c]))
-    return [(g, sorted(set(v))) for g, v in sorted(nbrs.items()) if len(set(v)) >= 3]
-
-
 def tree_features(tree: VesselTree) -> np.ndarray:
     """The 13 features of the module table.
 
@@ -92,7 +74,7 @@ def tree_features(tree: VesselTree) -> np.ndarray:
     total = float(np.linalg.norm(p[e[:, 1]] - p[e[:, 0]], axis=1).sum()) if len(e) else 0.0
     branches = _branches(tree)
     angles, murray, sym = [], [], []
-    junctions = _junctions(tree)
+    junctions = tree.junctions()
     for junction, nbrs in junctions:
         # orientation-free: of the branches meeting here the widest is the parent vessel, the next
         # two the daughters (the tree's root, at the longest path's midpoint, need not sit upstream)

@@ -105,9 +105,11 @@ class MeshParams:
 def ring_pairs(tree: VesselTree, params: MeshParams | None = None) -> list:
     """Stage 1: the 64-point rings of every edge's two ends, absolute coordinates.
 
-    An edge leaving a node with two children (a bifurcation, or the root in the middle of a vessel)
-    starts with the child's own ring shape moved to that node, so each branch reaches into the
-    bifurcation with its own cross-section and no cap of another branch sits inside it.
+    An edge leaving a bifurcation (:attr:`VesselTree.bifurcating`) starts with the child's own ring
+    shape moved to that node, so each branch reaches into the bifurcation with its own cross-section
+    and no cap of another branch sits inside it. Other edges, including those leaving a root in the
+    middle of a vessel, run between their two nodes' rings (a root next to a bifurcation took the
+    bifurcation's wide ring onto the thinner branch: 0.32 radii of extra surface on P1 seed 1).
     Zero-length edges (binarisation copies) are skipped.
 
     Parameters
@@ -123,13 +125,13 @@ def ring_pairs(tree: VesselTree, params: MeshParams | None = None) -> list:
     params = MeshParams() if params is None else params
     pos = tree.position
     rings = [ring_points(c, t, params.ring_points) for c, t in zip(tree.control, tree.knots)]
-    kids = tree.child_count
+    bif = tree.bifurcating
     pairs = []
     for c in range(1, len(tree)):
         p = tree.parent[c]
         if np.linalg.norm(pos[c] - pos[p]) <= 1e-9:
             continue
-        start = rings[c] if kids[p] == 2 else rings[p]
+        start = rings[c] if bif[p] else rings[p]
         pairs.append((start + pos[p], rings[c] + pos[c]))
     if not pairs:
         raise SynVAInputError("tree: no edge of positive length to mesh")
@@ -137,8 +139,8 @@ def ring_pairs(tree: VesselTree, params: MeshParams | None = None) -> list:
 
 
 def junction_hulls(tree: VesselTree, params: MeshParams | None = None) -> list:
-    """Per bifurcation (a node with two children), its ring with its parent's and children's rings
-    as one point set (the convex filler :func:`to_mesh` adds when the sweep leaves a tunnel).
+    """Per bifurcation (:meth:`VesselTree.junctions`), its ring with the rings of the nodes next to it
+    as one point set (the convex filler :func:`to_mesh` adds).
 
     Parameters
     ----------
@@ -148,12 +150,11 @@ def junction_hulls(tree: VesselTree, params: MeshParams | None = None) -> list:
     Returns
     -------
     list of ((p, 3), (q, 3)) float
-        Per bifurcation: its own ring, and its parent's and children's rings stacked.
+        Per bifurcation: its own ring, and its neighbours' rings stacked.
     """
     params = MeshParams() if params is None else params
     out = []
-    for j in np.flatnonzero(tree.child_count == 2):
-        nb = [c for c in range(1, len(tree)) if tree.parent[c] == j] + ([tree.parent[j]] if j else [])
+    for j, nb in tree.junctions():
         pts = [ring_points(tree.control[i], tree.knots[i], params.ring_points) + tree.position[i] for i in [j, *nb]]
         out.append((np.vstack(pts[:1]), np.vstack(pts[1:])))
     return out
@@ -208,7 +209,7 @@ def to_mesh(tree: VesselTree, params: MeshParams | None = None, *, cut_ends: boo
         mesh = isotropic_remesh(mesh, params.edge_length * r_ref, RemeshParams())
         timings["union_remesh"] = time.perf_counter() - t
     t = time.perf_counter()
-    bif = np.flatnonzero(tree.child_count == 2)
+    bif = np.array([j for j, _ in tree.junctions()], np.int64)
     if len(bif) and (params.laplacian_iterations or params.taubin_iterations):
         from scipy.spatial import cKDTree
 
@@ -276,7 +277,7 @@ def _union(tree: VesselTree, pairs: list, params: MeshParams, rep: dict) -> trim
     from ..geometry.boolean import hull_sweep
     from ..geometry.meshing import euler_characteristic
 
-    fill = params.junction_fillers and bool((tree.child_count == 2).any())
+    fill = params.junction_fillers and bool(tree.bifurcating.any())
     mesh = hull_sweep(pairs + (junction_hulls(tree, params) if fill else []), fill_voids=True)
     if euler_characteristic(mesh) != 2 and not fill:
         mesh = hull_sweep(pairs + junction_hulls(tree, params), fill_voids=True)

@@ -86,7 +86,11 @@ def cross_section(mesh, kd, center, tangent, r_guess, params):
     r_guess : float
         The local radius.
     params : ExtractParams
-        ``outlier_mad`` and ``ring_points``.
+        ``outlier_mad``, ``outlier_floor`` and ``ring_points``. The scaled MAD is at least
+        ``outlier_floor`` times the median radius, so that a smooth, slightly oval contour keeps all
+        its points: with the MAD alone, a clean cut of P1 seed 13's parent (radii 1.47 to 1.58 about
+        its centre) lost a quarter of its loop, which the resampling bridged by a chord 0.47 inside
+        the wall.
 
     Returns
     -------
@@ -134,7 +138,7 @@ def cross_section(mesh, kd, center, tangent, r_guess, params):
     c = p.mean(axis=0)
     rad = np.linalg.norm(p - c, axis=1)
     med = np.median(rad)
-    mad = 1.4826 * np.median(np.abs(rad - med)) + 1e-3 * med
+    mad = max(1.4826 * np.median(np.abs(rad - med)), params.outlier_floor * med) + 1e-3 * med
     p = p[np.abs(rad - med) <= params.outlier_mad * mad]
     if len(p) < 6:
         return None

@@ -106,6 +106,41 @@ class VesselTree:
         """(n,) float: each ring's mean radius."""
         return np.array([ring_radius(c, t) for c, t in zip(self.control, self.knots)])
 
+    def junctions(self) -> list[tuple[int, list[int]]]:
+        """Where the vessel branches: groups of nodes joined by zero-length edges (a binarised node
+        and its copies) with three or more incident branches. The root in the middle of a vessel
+        (two children, no parent) is a continuation, not a junction.
+
+        Returns
+        -------
+        list of (int, list of int)
+            Per junction, in node order: its first node and the nodes next to the group.
+        """
+        n = len(self)
+        p = self.position
+        group = np.arange(n)
+        for c in range(1, n):  # pre-order: a parent's group is settled before its children
+            if np.linalg.norm(p[c] - p[self.parent[c]]) <= 1e-12:
+                group[c] = group[self.parent[c]]
+        nbrs: dict[int, list[int]] = {}
+        for c in range(1, n):
+            a, b = int(group[self.parent[c]]), int(group[c])
+            if a != b:
+                nbrs.setdefault(a, []).append(c)
+                nbrs.setdefault(b, []).append(int(self.parent[c]))
+        return [(g, sorted(set(v))) for g, v in sorted(nbrs.items()) if len(set(v)) >= 3]
+
+    @property
+    def bifurcating(self) -> np.ndarray:
+        """(n,) bool: the nodes of :meth:`junctions` and their zero-length copies."""
+        mask = np.zeros(len(self), bool)
+        heads = [g for g, _ in self.junctions()]
+        mask[heads] = True
+        for c in range(1, len(self)):  # pre-order
+            if mask[self.parent[c]] and np.linalg.norm(self.position[c] - self.position[self.parent[c]]) <= 1e-12:
+                mask[c] = True
+        return mask
+
     def validate(self) -> list[str]:
         """Check the tree's invariants.
 
