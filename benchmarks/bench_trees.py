@@ -68,7 +68,7 @@ def junction_errors(tree, obj):
     """Per true bifurcation: the distance from the nearest extracted bifurcation point, and its
     components along the daughters' mean direction (positive: downstream) and across it, all in
     thinnest daughter radii."""
-    b = tree.position[tree.child_count == 2]
+    b = tree.position[tree.bifurcating]  # not the root in the middle of a vessel
     out = []
     for j, down, r in junction_truth(obj):
         e = b[np.argmin(np.linalg.norm(b - j, axis=1))] - j

@@ -52,7 +52,7 @@ def run(objs, mode: str):
     t0 = time.perf_counter()
     for o in objs:
         t = from_mesh(o.mesh, params)
-        j = np.flatnonzero((t.child_count == 2) & (t.parent >= 0))
+        j = np.flatnonzero(t.bifurcating)
         points.append(t.position[j])
         errs += [e[0] for e in junction_errors(t, o)]
     scipy.optimize.least_squares = _least_squares
