@@ -106,16 +106,9 @@ class VesselTree:
         """(n,) float: each ring's mean radius."""
         return np.array([ring_radius(c, t) for c, t in zip(self.control, self.knots)])
 
-    def junctions(self) -> list[tuple[int, list[int]]]:
-        """Where the vessel branches: groups of nodes joined by zero-length edges (a binarised node
-        and its copies) with three or more incident branches. The root in the middle of a vessel
-        (two children, no parent) is a continuation, not a junction.
-
-        Returns
-        -------
-        list of (int, list of int)
-            Per junction, in node order: its first node and the nodes next to the group.
-        """
+    def _junction_groups(self):
+        """Each node's group (nodes joined by zero-length edges share their first node) and the
+        groups with three or more incident branches, with the nodes next to them."""
         n = len(self)
         p = self.position
         group = np.arange(n)
@@ -128,18 +121,25 @@ class VesselTree:
             if a != b:
                 nbrs.setdefault(a, []).append(c)
                 nbrs.setdefault(b, []).append(int(self.parent[c]))
-        return [(g, sorted(set(v))) for g, v in sorted(nbrs.items()) if len(set(v)) >= 3]
+        return group, [(g, sorted(set(v))) for g, v in sorted(nbrs.items()) if len(set(v)) >= 3]
+
+    def junctions(self) -> list[tuple[int, list[int]]]:
+        """Where the vessel branches: groups of nodes joined by zero-length edges (a binarised node
+        and its copies) with three or more incident branches. The root in the middle of a vessel
+        (two children, no parent) is a continuation, not a junction.
+
+        Returns
+        -------
+        list of (int, list of int)
+            Per junction, in node order: its first node and the nodes next to the group.
+        """
+        return self._junction_groups()[1]
 
     @property
     def bifurcating(self) -> np.ndarray:
         """(n,) bool: the nodes of :meth:`junctions` and their zero-length copies."""
-        mask = np.zeros(len(self), bool)
-        heads = [g for g, _ in self.junctions()]
-        mask[heads] = True
-        for c in range(1, len(self)):  # pre-order
-            if mask[self.parent[c]] and np.linalg.norm(self.position[c] - self.position[self.parent[c]]) <= 1e-12:
-                mask[c] = True
-        return mask
+        group, junctions = self._junction_groups()
+        return np.isin(group, [g for g, _ in junctions])
 
     def validate(self) -> list[str]:
         """Check the tree's invariants.
