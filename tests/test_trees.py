@@ -11,6 +11,7 @@ from synva_lite.trees import (FEATURE_NAMES, N_CHANNELS, TreeStats, VesselTree, 
                               ring_points, ring_radius, tree_features, tree_from_graph)
 from synva_lite.trees.build import circle_ring
 from synva_lite.trees.rings import N_FREE
+from tree_builders import line, tube_tree
 
 
 def test_ring_fit_of_a_circle_and_an_ellipse():
@@ -296,36 +297,16 @@ def test_steps_in_parent_frames_turn_with_the_vessel():
             assert np.abs(e2[inner, :2] - e[inner, :2]).max() > 1e-3  # ... but it does roll
 
 
-def _tube_tree(polylines, radius=1.0):
-    """A tree of tubes of one radius; every polyline starts at the shared first node."""
-    pos, edges, tan = [np.asarray(polylines[0][0], float)], [], [np.array([1.0, 0, 0])]
-    for pl in polylines:
-        prev = 0
-        for q in np.asarray(pl, float)[1:]:
-            pos.append(q)
-            tan.append(q - pos[prev])
-            edges.append((prev, len(pos) - 1))
-            prev = len(pos) - 1
-    rings = [circle_ring(p, d, radius, 16) for p, d in zip(pos, tan)]
-    return tree_from_graph(np.array(pos), edges, rings)
-
-
-def _line(a, b, step=0.5):
-    a, b = np.asarray(a, float), np.asarray(b, float)
-    k = max(int(np.ceil(np.linalg.norm(b - a) / step)), 1)
-    return a + np.linspace(0, 1, k + 1)[:, None] * (b - a)
-
-
 def test_branch_contacts_find_loops_and_crossings_but_not_fused_daughters():
     from synva_lite.trees import branch_contacts
     from synva_lite.trees.features import segment_pair_distance
 
-    straight = _tube_tree([_line([0, 0, 0], [20, 0, 0])])
+    straight = tube_tree([line([0, 0, 0], [20, 0, 0])])
     assert branch_contacts(straight).shape == (0, 2)
     # a helix of radius 5 over 400 degrees, rising 0.8 per turn: its last 40 degrees run over its
     # first 40, 0.8 apart, less than two tube radii
     a = np.radians(np.linspace(0, 400, 140))
-    helix = _tube_tree([np.column_stack([5 * np.sin(a), 5 * (1 - np.cos(a)), 0.8 * a / (2 * np.pi)])])
+    helix = tube_tree([np.column_stack([5 * np.sin(a), 5 * (1 - np.cos(a)), 0.8 * a / (2 * np.pi)])])
     c = branch_contacts(helix)
     assert len(c) > 0
     ang = helix.position[:, 2] / 0.8 * 360  # the helix angle of each node
@@ -334,7 +315,7 @@ def test_branch_contacts_find_loops_and_crossings_but_not_fused_daughters():
     # a planar 355-degree ring: its two ends are 0.44 apart, so the capsules of the end edges
     # overlap, but each end is cut flat and the end discs face each other with a gap of 0.38-0.55
     a = np.radians(np.linspace(0, 355, 120))
-    ring = _tube_tree([np.column_stack([5 * np.sin(a), 5 * (1 - np.cos(a)), 0 * a])])
+    ring = tube_tree([np.column_stack([5 * np.sin(a), 5 * (1 - np.cos(a)), 0 * a])])
     ends = np.flatnonzero(ring.child_count == 0)
     assert np.linalg.norm(ring.position[ends[0]] - ring.position[ends[1]]) < 0.5
     assert branch_contacts(ring).shape == (0, 2)
@@ -342,14 +323,14 @@ def test_branch_contacts_find_loops_and_crossings_but_not_fused_daughters():
     # beyond the near zone of 2 x 2 radii; the contact slides back to the junction: no handle
     d = np.radians(10)
     up, down = 20 * np.array([np.cos(d), np.sin(d), 0]), 20 * np.array([np.cos(d), -np.sin(d), 0])
-    fused = _tube_tree([_line([0, 0, 0], [-10, 0, 0]), _line([0, 0, 0], up), _line([0, 0, 0], down)])
+    fused = tube_tree([line([0, 0, 0], [-10, 0, 0]), line([0, 0, 0], up), line([0, 0, 0], down)])
     s = 4.0
     assert segment_pair_distance([up * s / 20], [up * (s + 0.5) / 20], [down * s / 20], [down * (s + 0.5) / 20])[0] < 2
     assert branch_contacts(fused).shape == (0, 2)
     # daughters at right angles, the second turning back across the first: one crossing
     h = 6 / np.sqrt(2)
-    cross = _tube_tree([_line([0, 0, 0], [-10, 0, 0]), _line([0, 0, 0], [14, 14, 0]),
-                        np.vstack([_line([0, 0, 0], [h, -h, 0]), _line([h, -h, 0], [h, 10, 0])[1:]])])
+    cross = tube_tree([line([0, 0, 0], [-10, 0, 0]), line([0, 0, 0], [14, 14, 0]),
+                       np.vstack([line([0, 0, 0], [h, -h, 0]), line([h, -h, 0], [h, 10, 0])[1:]])])
     c = branch_contacts(cross)
     assert len(c) > 0
     hit = cross.position[np.unique(c)]
