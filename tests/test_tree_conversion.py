@@ -177,18 +177,20 @@ def test_a_real_segment_that_loops_gives_branch_contacts_and_no_genus_0_surface(
 
 
 def test_a_handle_of_the_union_is_closed_by_a_coarser_poisson_pass(realdata):
-    """IntrA AN208-8 has no branch contact, but the union of its convex pieces holds a handle that
-    the depth-8 Poisson surface keeps; the depth-7 pass closes it and stays close to the scan (caps
-    included: median 0.031, mean 0.077 local radii; segments that mesh at depth 8 read 0.024 to
-    0.064 away from the open ends). Without the retry the reconstruction fails. (AN190-9, then
-    AN6-7 were this test's case until the open-end spurs were cut, then until the root's ring and
-    the contour outlier floor were fixed: their trees no longer have the handle and mesh at depth 8.)"""
+    """IntrA AN208-8's tree extracted without the elongated-cut check (``cut_elongation=0``) has no
+    branch contact, but the union of its convex pieces holds a handle that the depth-8 Poisson
+    surface keeps; the depth-7 pass closes it and stays close to the scan (caps included: median
+    0.031, mean 0.077 local radii; segments that mesh at depth 8 read 0.024 to 0.064 away from the
+    open ends). Without the retry the reconstruction fails. (AN190-9, then AN6-7, then AN208-8 with
+    the default settings were this test's case until the open-end spurs were cut, the root's ring and
+    the contour outlier floor were fixed, and elongated cuts refused: no default IntrA tree needs the
+    retry now, 143 of 151 mesh at depth 8, 1 from the remeshed union, the other 7 hold contacts.)"""
     from synva_lite import SynVAGenerationError
     from synva_lite.trees import branch_contacts
     from synva_lite.trees.mesh import MeshParams
 
     path = realdata / "intra" / "generated" / "vessel" / "obj" / "ArteryObjAN208-8.obj"
-    t = from_mesh(path)
+    t = from_mesh(path, ExtractParams(cut_elongation=0))
     assert len(branch_contacts(t)) == 0
     rep = {}
     m = to_mesh(t, report=rep)
@@ -210,7 +212,9 @@ def test_a_coarser_surface_that_drops_a_branch_is_refused(realdata):
     from synva_lite import SynVAGenerationError
     from synva_lite.trees.mesh import _lost_nodes
 
-    t = from_mesh(realdata / "intra" / "generated" / "vessel" / "obj" / "ArteryObjAN188-8.obj")
+    # its tree without the elongated-cut check (with it the tree has no handle and re-meshes at depth 8)
+    t = from_mesh(realdata / "intra" / "generated" / "vessel" / "obj" / "ArteryObjAN188-8.obj",
+                  ExtractParams(cut_elongation=0))
     with pytest.raises(SynVAGenerationError, match="tree nodes outside the surface"):
         to_mesh(t)
     m = trimesh.creation.capsule(height=10.0, radius=1.0, count=[48, 48])
@@ -231,10 +235,10 @@ def test_pockets_of_the_union_are_filled(realdata):
     from synva_lite.geometry.meshing import euler_characteristic
     from synva_lite.trees.mesh import junction_hulls, ring_pairs
 
-    # with the curves' bifurcation points and without the open-end cut and the chain-ring check
-    # (with the defaults its union has a handle as well)
+    # with the curves' bifurcation points and without the open-end cut, the chain-ring check and the
+    # elongated-cut check: the tree whose union holds the two pockets
     t = from_mesh(realdata / "intra" / "generated" / "vessel" / "obj" / "ArteryObjAN215-6.obj",
-                  ExtractParams(junction_point="curves", open_end_trim=False, chain_ring_ratio=0))
+                  ExtractParams(junction_point="curves", open_end_trim=False, chain_ring_ratio=0, cut_elongation=0))
     pieces = ring_pairs(t) + junction_hulls(t)
     vols = sorted(float(p.volume) for p in hull_sweep(pieces).split(only_watertight=False))
     assert len(vols) == 3 and vols[0] < 0 and vols[1] < 0 < vols[2]
@@ -414,6 +418,19 @@ def test_procedural_tree_round_trip_holds_the_surface_at_its_bifurcations(seed):
     e = np.concatenate(e)
     assert e.mean() < 0.05, e.mean()
     assert e.max() < 0.3, e.max()
+
+
+def test_an_elongated_cut_after_a_narrow_bifurcation_does_not_move_its_node():
+    """Procedural tree 12: the first cut outside a narrow bifurcation's junction zone took in the
+    sibling's lumen (points 0.48 to 1.78 radii from the node) and re-centring moved the node 0.55
+    local radii off the true centerline. A cut with a point more than ``zone_ring_ratio ** 2`` of its
+    area-equivalent radius from its centroid is rejected: 0.12 (benchmarks/bench_trees.py)."""
+    tree = generate_tree(12)
+    t = from_mesh(tree.mesh)
+    P, R = tree.true_centerline(0.02)
+    d, i = cKDTree(P).query(t.position)
+    far = np.min([np.linalg.norm(t.position - p, axis=1) / r for p, _, r in tree.ends()], axis=0) > 1.0
+    assert np.max(d[far] / R[i[far]]) < 0.3, np.max(d[far] / R[i[far]])
 
 
 def test_the_bifurcation_point_of_a_t_junction_lies_on_the_bar():

@@ -93,3 +93,43 @@ def test_a_junction_the_fit_cannot_take_keeps_its_nodes_and_is_counted():
     assert fit_junction_tubes(positions, curves, radius, np.full((100, 3), 50.0), report) == ({}, set())
     np.testing.assert_array_equal(positions, before)
     assert report == {"junction_tube_fallbacks": 2}
+
+
+def test_the_bending_prior_adds_its_residuals_with_an_exact_jacobian():
+    """Per branch three residuals, ``weight sqrt(n)`` times J's offset from the tangent line at P
+    (zero along T); their Jacobian (J only) against finite differences."""
+    from synva_lite.trees.tubes import _Evaluations
+
+    rng = np.random.default_rng(2)
+    br = _branches(rng, bent=True)
+    x = np.r_[rng.normal(0, 0.3, 3), [1.0, 0.8, 1.2], [1.0, 0.8, 0.7], [0.9, 0.7, 0.6]]
+    p = rng.normal(0, 1.5, (100, 3))
+    ev = _Evaluations(p, br, 0.1)
+    f, jac = ev.fun(x), ev.jac(x)
+    assert f.shape == (100 + 9,) and jac.shape == (100 + 9, len(x))
+    np.testing.assert_allclose(f[:100], union_sdf(x, p, br))
+    for bi, b in enumerate(br):
+        prior = f[100 + 3 * bi:103 + 3 * bi]
+        assert abs(prior @ b["T"]) < 1e-12
+        d = x[:3] - b["P"]
+        np.testing.assert_allclose(np.linalg.norm(prior), 0.1 * 10 * np.linalg.norm(d - (d @ b["T"]) * b["T"]))
+    num = np.empty((9, len(x)))
+    for k in range(len(x)):
+        dx = np.zeros(len(x))
+        dx[k] = 1e-6
+        num[:, k] = (_Evaluations(p, br, 0.1).fun(x + dx)[100:] - _Evaluations(p, br, 0.1).fun(x - dx)[100:]) / 2e-6
+    np.testing.assert_allclose(num, jac[100:], atol=1e-6)
+
+
+def test_the_bending_prior_keeps_procedural_tree_0_on_its_bifurcations():
+    """Procedural tree 0: without the prior (``BEND_WEIGHT = 0``) one fitted bifurcation point lies
+    1.37 thinnest daughter radii off the true one (two Bezier handles at their bound explain the
+    crotch's fillet); with the default weight every point is within 0.28 (benchmarks/bench_trees.py)."""
+    from synva_lite.procedural.tree import generate_tree
+
+    t = generate_tree(seed=0)
+    tree = from_mesh(t.mesh)
+    b = tree.position[tree.bifurcating]
+    off = [np.min(np.linalg.norm(b - t.view(k).junction, axis=1)) / min(t.view(k).radii[1:3])
+           for k in range(t.n_bifurcations)]
+    assert max(off) < 0.5, off

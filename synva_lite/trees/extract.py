@@ -105,6 +105,10 @@ class ExtractParams:
         A junction-zone cut is also replaced when its centroid is more than ``zone_ring_ratio - 1``
         reference radii off the node or a point of it more than ``zone_ring_ratio ** 2`` away (a
         cut that takes in part of the sibling's lumen).
+    cut_elongation : float
+        Any cut with a point more than this many area-equivalent radii from its centroid is rejected, for
+        re-centring too (0: off; procedural tree 12's first cut after a narrow bifurcation took in the
+        sibling's lumen and moved its node 0.55 radii off; 1.5625 accepts a 2.4 : 1 ellipse).
     closed_end_extension, open_end_trim : bool
         Extend an end without an opening to one end radius before the wall; cut the branch of an
         end joined to an opening where it comes closest to its centre (step 6).
@@ -135,6 +139,7 @@ class ExtractParams:
     refine_iterations: int = 2
     open_end_snap: float = 2.5
     zone_ring_ratio: float = 1.25
+    cut_elongation: float = 1.5625
     closed_end_extension: bool = True
     open_end_trim: bool = True
     junction_fit_nodes: int = 4
@@ -157,6 +162,7 @@ class ExtractParams:
         check_int("refine_iterations", self.refine_iterations, 0)
         check_range("open_end_snap", self.open_end_snap, 0.0)
         check_range("zone_ring_ratio", self.zone_ring_ratio, 1.0)
+        check_range("cut_elongation", self.cut_elongation, 0.0)
         check_int("junction_fit_nodes", self.junction_fit_nodes, 2)
         if self.chain_ring_ratio != 0:
             check_range("chain_ring_ratio (0 or more than 1)", self.chain_ring_ratio, 1.0, lo_open=True)
@@ -278,8 +284,7 @@ def from_mesh(mesh, params: ExtractParams | None = None, *, name: str = "mesh") 
         sig = params.smoothing * float(np.median(rr)) / pitch
         if sig > 0 and len(pts) > 4:
             sm = gaussian_filter1d(pts, sig, axis=0, mode="nearest")
-            w = np.minimum(np.arange(len(pts)), np.arange(len(pts))[::-1]) / max(sig, 1e-9)
-            w = np.clip(w, 0, 1)[:, None]
+            w = np.clip(np.minimum(np.arange(len(pts)), np.arange(len(pts))[::-1]) / max(sig, 1e-9), 0, 1)[:, None]
             pts = w * sm + (1 - w) * pts
             rr = gaussian_filter1d(rr, sig, mode="nearest")
         s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))]
@@ -294,8 +299,7 @@ def from_mesh(mesh, params: ExtractParams | None = None, *, name: str = "mesh") 
             tangent.append(None)
             ids.append(len(positions) - 1)
         ids.append(b)
-        for i, j in zip(ids[:-1], ids[1:]):
-            edges.append((i, j))
+        edges.extend(zip(ids[:-1], ids[1:]))
         # the junction zone: nodes within dense_zone radii (by arc length) of a junction
         zone = np.array([(deg2[a] >= 3 and q[k] < params.dense_zone * node_r[a])
                          or (deg2[b] >= 3 and q[-1] - q[k] < params.dense_zone * node_r[b]) for k in range(len(q))])
@@ -307,7 +311,6 @@ def from_mesh(mesh, params: ExtractParams | None = None, *, name: str = "mesh") 
                     tangent[i] = positions[i] - positions[nb]
     positions = np.asarray(positions, float)
     ring_override = {}
-
     extensions = {}  # old end node -> [it, the nodes added, the new end]
 
     def extend(i, target, r_target, end_tangent):
@@ -323,8 +326,7 @@ def from_mesh(mesh, params: ExtractParams | None = None, *, name: str = "mesh") 
             kind.append("chain" if k <= nstep else "end")
             tangent.append(None if k <= nstep else end_tangent)
             chain.append(len(positions) - 1)
-        for x, y in zip(chain[:-1], chain[1:]):
-            edges.append((x, y))
+        edges.extend(zip(chain[:-1], chain[1:]))
         kind[i] = "chain"  # the old end becomes a chain node
         extensions[i] = chain
         return chain[-1]
@@ -346,8 +348,7 @@ def from_mesh(mesh, params: ExtractParams | None = None, *, name: str = "mesh") 
 
         caster = None
         for i in [i for i in range(len(node_pos)) if kind[i] == "end" and i in used_nodes]:
-            tt = np.asarray(tangent[i], float)
-            tt = tt / np.linalg.norm(tt)
+            tt = np.asarray(tangent[i], float) / np.linalg.norm(np.asarray(tangent[i], float))
             caster = caster or RayMeshIntersector(closed)
             loc, _, _ = caster.intersects_location(positions[i][None], tt[None], multiple_hits=False)
             if not len(loc):
@@ -400,9 +401,9 @@ def from_mesh(mesh, params: ExtractParams | None = None, *, name: str = "mesh") 
         ctr, area = area_centroid(c, tt)
         r_eq = np.sqrt(area / np.pi)
         lo, hi = (0.6, 1.5) if strict else (0.5, 2.0)
-        if not (lo * radius[i] <= r_eq <= hi * radius[i] + 2 * pitch):
-            return None, None
-        if np.linalg.norm(ctr - positions[i]) > (0.5 if strict else 1.0) * radius[i]:
+        off = np.linalg.norm(ctr - positions[i]) > (0.5 if strict else 1.0) * radius[i]
+        elongated = 0 < params.cut_elongation * r_eq < np.linalg.norm(c - ctr, axis=1).max()  # a sibling's lumen
+        if off or elongated or not (lo * radius[i] <= r_eq <= hi * radius[i] + 2 * pitch):
             return None, None
         return c, ctr
 

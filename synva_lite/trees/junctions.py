@@ -69,7 +69,7 @@ def fit_junctions(positions, chains, deg2, radius, n_fit: int, report: dict, *, 
       vertices near it) keeps ``"axis"``. It removes
       the downstream pull of the other three: the bifurcation points of the 50 P1 vessels are 0.10
       thinnest daughter radii off (median; 90th percentile 0.19; along the daughters' direction
-      +0.01), against 0.30 (0.61; +0.25) for ``"axis"``; the 20 trees' 0.12 (0.27) against 0.49
+      +0.03), against 0.30 (0.61; +0.25) for ``"axis"``; the 20 trees' 0.13 (0.23) against 0.49
       (0.86).
 
     Centerline max within 0.3 local radii, round trip Hausdorff within 0.3 (median), on 50 P1 vessels
@@ -83,7 +83,7 @@ def fit_junctions(positions, chains, deg2, radius, n_fit: int, report: dict, *, 
     skeleton      - / 48               - / 14 (0.243)         133 (before the retry)
     axis          44 / 48 (0.181)      8 / 14 (0.243)         139 (with the retry of
                                                               :class:`synva_lite.trees.mesh.MeshParams`)
-    tubes         50 / 47 (0.158)      18 / 17 (0.188)        140 (10 others: branch contacts)
+    tubes         50 / 50 (0.133)      19 / 19 (0.159)        144 (the 7 others: branch contacts)
     ============  ===================  =====================  ====================================
 
     Parameters

@@ -26,6 +26,18 @@ node, the junction-zone nodes go to the Bezier at their arc-length fraction, and
 there is the radius of a zone node's circle ring where its cut is rejected. A bifurcation with fewer
 than three incident branches that have reliable nodes, or too few surface points, keeps the
 ``"axis"`` placement (:func:`synva_lite.trees.junctions.fit_junctions`).
+
+**The bending prior.** Near the crotch the meshed, noisy and remeshed surface is rounder than the
+union of tubes, and a fit free to bend the Beziers explains that fillet by moving ``J``: on procedural
+tree 0 the fitted point lay 1.37 thinnest radii off the true one (the surface cost there below the
+cost at the truth), two handles at their lower bound (``lam`` 0.05). A residual per branch,
+``BEND_WEIGHT * sqrt(n)`` times the offset of ``J`` from the branch's tangent line at ``P`` (``n`` the
+surface points), makes an axis that bends away from its reliable part pay for it. Measured on the 20
+benchmark trees (``benchmarks/bench_trees.py``, the largest error of each tree's bifurcation points,
+in thinnest radii): weight 0 gives a median of 0.17 and a worst of 1.37 (tree 0), 0.05: 0.21 and
+0.86, 0.1: 0.19 and 0.75 (tree 6; tree 0 0.28), 0.3: 0.27 and 0.71 with trees 16 and 17 pulled over
+0.3 radii of centerline error (curved branches meet ``J`` off their tangent lines: up to 0.27 units
+at tree 6's second bifurcation).
 """
 
 from __future__ import annotations
@@ -37,6 +49,7 @@ _U = np.linspace(0.0, 1.0, BEZIER_SEGMENTS + 1)
 _W = np.stack([(1 - _U) ** 2, 2 * _U * (1 - _U), _U ** 2], axis=1)  # Bezier weights of J, C, P
 MAX_POINTS = 1500  # surface vertices per bifurcation (an even subsample above it)
 MIN_POINTS = 50
+BEND_WEIGHT = 0.1  # the bending prior's weight (module docstring)
 
 
 def _handle(b, lam):
@@ -114,15 +127,27 @@ def union_sdf(x, points, branches, *, jacobian: bool = False):
 
 
 class _Evaluations:
-    """The union's distances and Jacobian at the last ``x``, from one pass over the points
-    (``least_squares`` asks for both at each accepted step)."""
+    """The residuals and their Jacobian at the last ``x``, from one pass over the points
+    (``least_squares`` asks for both at each accepted step): the union's signed distance at each
+    point, then per branch the bending prior, ``weight * sqrt(n)`` times the offset of ``J`` from the
+    branch's tangent line at ``P`` (3 numbers, the component along ``T`` zero)."""
 
-    def __init__(self, points, branches):
+    def __init__(self, points, branches, weight: float = 0.0):
         self.points, self.branches, self.x = points, branches, None
+        self.w = weight * np.sqrt(len(points))
+        self.Q = [np.eye(3) - np.outer(b["T"], b["T"]) for b in branches]  # off each tangent line
 
     def _at(self, x):
         if self.x is None or not np.array_equal(x, self.x):
-            self.f, self.J = union_sdf(x, self.points, self.branches, jacobian=True)
+            f, jac = union_sdf(x, self.points, self.branches, jacobian=True)
+            if self.w > 0:
+                prior = np.zeros((3 * len(self.Q), len(x)))
+                for bi, q in enumerate(self.Q):
+                    prior[3 * bi:3 * bi + 3, :3] = self.w * q
+                off = [self.w * q @ (x[:3] - b["P"]) for q, b in zip(self.Q, self.branches)]
+                f = np.r_[f, np.concatenate(off)]
+                jac = np.vstack([jac, prior])
+            self.f, self.J = f, jac
             self.x = np.array(x, copy=True)
 
     def fun(self, x):
@@ -202,7 +227,7 @@ def fit_junction_tubes(positions, curves, radius, vertices, report: dict) -> dic
         r_lo, r_hi = [0.3 * b["r"] for b in br], [3.0 * b["r"] for b in br]
         lo = np.r_[J0 - 2 * radius[j], np.full(m, 0.05), r_lo, r_lo]
         hi = np.r_[J0 + 2 * radius[j], np.full(m, 3.0), r_hi, r_hi]
-        model = _Evaluations(pts, br)
+        model = _Evaluations(pts, br, BEND_WEIGHT)
         sol = least_squares(model.fun, np.clip(x0, lo, hi), jac=model.jac, bounds=(lo, hi),
                             loss="soft_l1", f_scale=0.05 * r_ref, max_nfev=100,
                             x_scale=np.r_[np.full(3, r_ref), np.ones(m), np.full(2 * m, r_ref)])
