@@ -123,8 +123,8 @@ def test_the_bending_prior_adds_its_residuals_with_an_exact_jacobian():
 
 def test_the_bending_prior_keeps_procedural_tree_0_on_its_bifurcations():
     """Procedural tree 0: without the prior (``BEND_WEIGHT = 0``) one fitted bifurcation point lies
-    1.37 thinnest daughter radii off the true one (two Bezier handles at their bound explain the
-    crotch's fillet); with the default weight every point is within 0.28 (benchmarks/bench_trees.py)."""
+    1.37 thinnest daughter radii off the true one (a daughter's Bezier handle at its bound explains
+    the crotch's fillet); with the default weight every point is within 0.28 (benchmarks/bench_trees.py)."""
     from synva_lite.procedural.tree import generate_tree
 
     t = generate_tree(seed=0)

@@ -29,15 +29,15 @@ than three incident branches that have reliable nodes, or too few surface points
 
 **The bending prior.** Near the crotch the meshed, noisy and remeshed surface is rounder than the
 union of tubes, and a fit free to bend the Beziers explains that fillet by moving ``J``: on procedural
-tree 0 the fitted point lay 1.37 thinnest radii off the true one (the surface cost there below the
-cost at the truth), two handles at their lower bound (``lam`` 0.05). A residual per branch,
-``BEND_WEIGHT * sqrt(n)`` times the offset of ``J`` from the branch's tangent line at ``P`` (``n`` the
-surface points), makes an axis that bends away from its reliable part pay for it. Measured on the 20
-benchmark trees (``benchmarks/bench_trees.py``, the largest error of each tree's bifurcation points,
-in thinnest radii): weight 0 gives a median of 0.17 and a worst of 1.37 (tree 0), 0.05: 0.21 and
-0.86, 0.1: 0.19 and 0.75 (tree 6; tree 0 0.28), 0.3: 0.27 and 0.71 with trees 16 and 17 pulled over
-0.3 radii of centerline error (curved branches meet ``J`` off their tangent lines: up to 0.27 units
-at tree 6's second bifurcation).
+tree 0 the fitted point lay 1.37 thinnest radii off the true one at a surface cost below the cost at
+the truth (0.090 against 0.098), a daughter's handle at its lower bound (``lam`` 0.05). A residual per
+branch, ``BEND_WEIGHT * sqrt(n)`` times the offset of ``J`` from the branch's tangent line at ``P``
+(``n`` the surface points), makes an axis that bends away from its reliable part pay for it.
+Measured on the 20 benchmark trees (``benchmarks/bench_trees.py``, the largest error of each tree's
+bifurcation points, in thinnest radii): weight 0 gives a median of 0.17 and a worst of 1.37 (tree
+0), 0.05 (the first 7 trees only) 0.21 and 0.86, 0.1 0.19 and 0.75 (tree 6; tree 0 0.28), 0.3 0.27
+and 0.71 with trees 16 and 17 pulled over 0.3 radii of centerline error (curved branches meet ``J``
+off their tangent lines: up to 0.27 units at tree 6's second bifurcation).
 """
 
 from __future__ import annotations
