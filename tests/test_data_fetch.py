@@ -391,6 +391,7 @@ def test_intra_healthy_segments_convert_into_trees(tmp_path):
     assert (r["ok"], r["failed"]) == (1, 1)
     idx = pd.read_parquet(r["index"]).set_index("case")
     assert idx.loc["ArteryObjAN1-1", "bifurcations"] == 1
-    assert idx.loc["ArteryObjAN1-2", "status"] == "failed" and idx.loc["ArteryObjAN1-2", "reason"]
+    assert idx.loc["ArteryObjAN1-2", "status"] == "failed"
+    assert "encloses no volume" in idx.loc["ArteryObjAN1-2", "reason"], idx.loc["ArteryObjAN1-2", "reason"]
     assert main(["convert", "intra", str(tmp_path), str(tmp_path / "cli"), "--trees"]) == 0
     assert (tmp_path / "cli" / "trees" / "ArteryObjAN1-1.npz").exists()

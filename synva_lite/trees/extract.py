@@ -217,7 +217,7 @@ def from_mesh(mesh, params: ExtractParams | None = None, *, name: str = "mesh") 
     openings = openings_of(v, f, 2.0 * abs(closed.volume) / closed.area)
     if not closed.is_watertight:
         raise TreeExtractionError(f"{name}: not watertight after capping its {len(openings)} openings")
-    pitch, r_min = voxel_pitch(closed, openings, params)
+    pitch, r_min = voxel_pitch(closed, openings, params, name)
     timings["prepare"] = time.perf_counter() - t0
 
     t = time.perf_counter()

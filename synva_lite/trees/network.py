@@ -44,7 +44,7 @@ def openings_of(v, f, r_tube):
     return out
 
 
-def voxel_pitch(closed: trimesh.Trimesh, openings, params) -> tuple[float, float]:
+def voxel_pitch(closed: trimesh.Trimesh, openings, params, name: str = "mesh") -> tuple[float, float]:
     """``(pitch, r_min)``: the smallest radius estimated from the openings and ``2 V / A``, divided by
     ``params.voxels_per_radius``; coarser when the bounding box would exceed ``params.max_voxels``.
 
@@ -54,12 +54,21 @@ def voxel_pitch(closed: trimesh.Trimesh, openings, params) -> tuple[float, float
     openings : list
         From :func:`openings_of`.
     params : ExtractParams
+    name : str
+        Used in the error message.
 
     Returns
     -------
     pitch, r_min : float
+
+    Raises
+    ------
+    TreeExtractionError
+        When the capped surface encloses no volume.
     """
     r_tube = 2.0 * abs(closed.volume) / closed.area
+    if not r_tube > 0:  # a flat or degenerate surface: no grid can hold it
+        raise TreeExtractionError(f"{name}: the capped surface encloses no volume (flat or degenerate)")
     cands = [0.6 * r_tube] + [o["radius"] for o in openings]
     r_min = max(min(cands), 0.25 * r_tube)
     pitch = r_min / params.voxels_per_radius
