@@ -1,7 +1,7 @@
 """Vessel trees: extraction accuracy and speed against ground truth, reconstruction round trips,
 real IntrA conversion rate, and the ray-parity voxeliser against a point-by-point inside test.
 
-    python benchmarks/bench_trees.py [--p1 50] [--trees 20] [--intra [--intra-mesh]]
+    python benchmarks/bench_trees.py [--p1 50] [--trees 20] [--intra [--intra-mesh]] [--per-case]
         [--junction-point curves|skeleton|axis]
 
 Accuracy is in local radii: per extracted node, the distance to the nearest true centerline over
@@ -97,7 +97,7 @@ def surface_errors(a_mesh, b_mesh, P, R, ends, n=20000):
     return float(e.mean()), float(e.max())
 
 
-def run_set(name, items, truth, params=None):
+def run_set(name, items, truth, params=None, per_case: bool = False):
     print(f"\n== {name}: {len(items)} surfaces ==")
     stats = {k: [] for k in ("mean", "max", "max_out", "rad", "bif_ok", "ext_s", "rt_mean", "rt_haus", "rec_s")}
     jerr = []
@@ -118,7 +118,8 @@ def run_set(name, items, truth, params=None):
         stats["max_out"].append(e[far_out].max() if far_out.any() else 0.0)
         stats["rad"].append(np.median(rad[far]))
         stats["bif_ok"].append(tree.meta["bifurcations"] == len(junc))
-        jerr += junction_errors(tree, obj)
+        je = junction_errors(tree, obj)
+        jerr += je
         rep: dict = {}
         t0 = time.perf_counter()
         try:
@@ -133,6 +134,11 @@ def run_set(name, items, truth, params=None):
         mu, h = surface_errors(obj.mesh, m, P, R, ends)
         stats["rt_mean"].append(mu)
         stats["rt_haus"].append(h)
+        if per_case:
+            print(f"  case {len(stats['ext_s']) - 1:2d}: {len(tree)} nodes, centerline mean "
+                  f"{stats['mean'][-1]:.3f} max {stats['max'][-1]:.3f}, worst bifurcation point "
+                  f"{max((x[0] for x in je), default=0.0):.3f}, round trip {mu:.3f} / {h:.3f}, "
+                  f"{stats['ext_s'][-1]:.1f} s + {stats['rec_s'][-1]:.1f} s", flush=True)
     s = {k: np.asarray(v, float) for k, v in stats.items()}
     print(f"reconstruction: {len(items) - len(failures)}/{len(items)} closed genus-0 surfaces "
           f"({fillers} needed junction fillers)" + "".join(f"\n  failed: {f}" for f in failures))
@@ -222,6 +228,7 @@ def main():
     ap.add_argument("--intra", action="store_true", help="also convert every real IntrA segment")
     ap.add_argument("--intra-mesh", action="store_true",
                     help="with --intra, also reconstruct every converted segment (about 12 minutes)")
+    ap.add_argument("--per-case", action="store_true", help="also print each P1 vessel's and tree's numbers")
     ap.add_argument("--junction-point", choices=JUNCTION_POINTS, default=ExtractParams.junction_point,
                     help="ExtractParams.junction_point (default: %(default)s)")
     a = ap.parse_args()
@@ -237,9 +244,11 @@ def main():
     print(f"voxelise P1 seed 0 at pitch {pitch} ({g.inside.size} voxels): ray parity {fast:.3f} s, "
           f"point-by-point contains {slow:.2f} s (x{slow / fast:.0f}); agreement {(ref == g.inside).mean():.5f}")
     if a.p1:  # 0 skips the set
-        run_set("P1 vessels (noise on)", [generate_vessel(seed=s) for s in range(a.p1)], truth_of_vessel, params)
+        run_set("P1 vessels (noise on)", [generate_vessel(seed=s) for s in range(a.p1)], truth_of_vessel, params,
+                a.per_case)
     if a.trees:
-        run_set("procedural trees (noise on)", [generate_tree(seed=s) for s in range(a.trees)], truth_of_tree, params)
+        run_set("procedural trees (noise on)", [generate_tree(seed=s) for s in range(a.trees)], truth_of_tree, params,
+                a.per_case)
     if a.intra:
         files = sorted(REAL.glob("*.obj"))
         ok, reasons, secs, bifs = 0, Counter(), [], Counter()
