@@ -137,8 +137,8 @@ itself: then the tubes overlap away from any junction, the union has a handle, a
 reconstruction is no genus-0 surface. `trees.branch_contacts` finds these places from the
 centerline segments and radii alone, in milliseconds (each vessel end is cut flat, and two
 daughters that stay fused after their junction are no contact). `V1Generator.vessels` redraws such
-trees before meshing them: of 40 plain draws of this checkpoint 1 had contacts (it did not
-mesh), and 36 of the other 39 meshed
+trees before meshing them: of 40 plain draws of this checkpoint 3 had contacts (none of them
+meshed), and all 37 others meshed
 (`benchmarks/bench_v1.py --draws 40`; before the steps were learned in parent frames, 6 to 8 of
 40 draws had contacts and none of those meshed). The IntrA
 segments themselves hold such places: 24 of the 151 surfaces have genus 1 to 3 (vessels that touch
@@ -149,9 +149,10 @@ in the paper). Every five steps it predicts the clean trees, finds their contact
 two segments of each apart by twice their overlap; the remaining flow steps carry the nudged state
 back towards the data. Below, the same 40 draws with `contact_guidance=0` (the paper's sampler)
 and with the default. With world-axis steps it lowered the share of trees that meet themselves in
-the V1 table from 0.30 to 0.08; with steps in parent frames it does not help (in the table 0.15
-plain against 0.16 guided; of 40 draws in the benchmark, 36 meshed with either sampler). How many
-draws meet themselves varies from seed to seed: the 40 below hold more than the benchmark's.""")
+the V1 table from 0.30 to 0.08; with steps in parent frames it helps little (in the table 0.108
+plain against 0.081 guided; of 40 draws in the benchmark, 37 meshed with the plain sampler and 38
+with the guided one). How many draws meet themselves varies from seed to seed (the 40 below: see
+the next cell).""")
 code("""# NBVAL_CHECK_OUTPUT
 plain = gen.sample(40, rng=2, contact_guidance=0.0)
 guided = gen.sample(40, rng=2)
