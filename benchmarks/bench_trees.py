@@ -154,7 +154,8 @@ def run_set(name, items, truth, params=None, per_case: bool = False):
           f"{np.median(je[:, 0]):.3f}, 90th percentile {np.percentile(je[:, 0], 90):.3f}; along the daughters' "
           f"mean direction median {np.median(je[:, 1]):+.3f} (+: downstream), "
           f"across it {np.median(je[:, 2]):.3f}")
-    print(f"round trip surface distance / local radius: mean {s['rt_mean'].mean():.3f} (worst {s['rt_mean'].max():.3f}); "
+    print(f"round trip surface distance / local radius: mean {s['rt_mean'].mean():.3f} "
+          f"(worst {s['rt_mean'].max():.3f}); "
           f"Hausdorff median {np.median(s['rt_haus']):.3f}, worst {s['rt_haus'].max():.3f}; "
           f"cases with Hausdorff <= 0.3: {int((s['rt_haus'] <= 0.3).sum())}/{len(items)}")
     print("extraction stages (s): " + ", ".join(f"{k} {np.mean(v):.3f}" for k, v in stages.items()))

@@ -18,4 +18,5 @@ from .tree import N_CHANNELS, TreeStats, VesselTree, load_tree
 
 __all__ = ["VesselTree", "TreeStats", "load_tree", "N_CHANNELS", "from_centerlines", "tree_from_graph",
            "from_mesh", "ExtractParams", "TreeExtractionError", "to_mesh", "MeshParams",
-           "tree_features", "FEATURE_NAMES", "ring_alignment", "branch_contacts", "fit_ring", "ring_points", "ring_radius"]
+           "tree_features", "FEATURE_NAMES", "ring_alignment", "branch_contacts", "fit_ring", "ring_points",
+           "ring_radius"]
