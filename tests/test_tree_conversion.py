@@ -423,8 +423,8 @@ def test_procedural_tree_round_trip_holds_the_surface_at_its_bifurcations(seed):
 def test_an_elongated_cut_after_a_narrow_bifurcation_does_not_move_its_node():
     """Procedural tree 12: the first cut outside a narrow bifurcation's junction zone took in the
     sibling's lumen (points 0.48 to 1.78 radii from the node) and re-centring moved the node 0.55
-    local radii off the true centerline. A cut with a point more than ``zone_ring_ratio ** 2`` of its
-    area-equivalent radius from its centroid is rejected: 0.12 (benchmarks/bench_trees.py)."""
+    local radii off the true centerline. A cut with a point more than ``cut_elongation`` (1.5625) of
+    its area-equivalent radius from its centroid is rejected: 0.12 (benchmarks/bench_trees.py)."""
     tree = generate_tree(12)
     t = from_mesh(tree.mesh)
     P, R = tree.true_centerline(0.02)

@@ -60,6 +60,7 @@ from ..errors import SynVAInputError, TreeExtractionError, check_int, check_rang
 from ..geometry.skeleton import inside_voxels, skeleton_graph
 from ..geometry.surface import capped, largest_piece
 from .build import circle_ring, tree_from_graph
+from .frames import _unit
 from .junctions import JUNCTION_POINTS, fit_junctions
 from .network import openings_of, path_length, prune_skeleton, _resample_branch, _trim_open_ends, voxel_pitch
 from .sections import FaceIndex, _chain_consistency, area_centroid, cross_section, resample_closed, ring_agrees
@@ -348,7 +349,7 @@ def from_mesh(mesh, params: ExtractParams | None = None, *, name: str = "mesh") 
 
         caster = None
         for i in [i for i in range(len(node_pos)) if kind[i] == "end" and i in used_nodes]:
-            tt = np.asarray(tangent[i], float) / np.linalg.norm(np.asarray(tangent[i], float))
+            tt = _unit(np.asarray(tangent[i], float))
             caster = caster or RayMeshIntersector(closed)
             loc, _, _ = caster.intersects_location(positions[i][None], tt[None], multiple_hits=False)
             if not len(loc):
@@ -367,8 +368,7 @@ def from_mesh(mesh, params: ExtractParams | None = None, *, name: str = "mesh") 
     keep = np.array([len(nb) > 0 for nb in nbrs])
     timings["nodes"] = time.perf_counter() - t
 
-    # cross-sections, with re-centring
-    t = time.perf_counter()
+    t = time.perf_counter()  # cross-sections, with re-centring
     kd = FaceIndex(surface)
     radius = np.asarray(radius)
     rings = [None] * n

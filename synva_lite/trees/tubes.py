@@ -134,20 +134,19 @@ class _Evaluations:
 
     def __init__(self, points, branches, weight: float = 0.0):
         self.points, self.branches, self.x = points, branches, None
-        self.w = weight * np.sqrt(len(points))
-        self.Q = [np.eye(3) - np.outer(b["T"], b["T"]) for b in branches]  # off each tangent line
+        # the prior is linear in J: per branch Q (J - P), Q the weighted projector off the tangent
+        # line; its Jacobian block [Q, 0] is constant
+        w = weight * np.sqrt(len(points))
+        self.Q = [w * (np.eye(3) - np.outer(b["T"], b["T"])) for b in branches] if weight > 0 else []
+        self.prior_jac = np.zeros((3 * len(self.Q), 3 + 3 * len(branches)))
+        for bi, q in enumerate(self.Q):
+            self.prior_jac[3 * bi:3 * bi + 3, :3] = q
 
     def _at(self, x):
         if self.x is None or not np.array_equal(x, self.x):
             f, jac = union_sdf(x, self.points, self.branches, jacobian=True)
-            if self.w > 0:
-                prior = np.zeros((3 * len(self.Q), len(x)))
-                for bi, q in enumerate(self.Q):
-                    prior[3 * bi:3 * bi + 3, :3] = self.w * q
-                off = [self.w * q @ (x[:3] - b["P"]) for q, b in zip(self.Q, self.branches)]
-                f = np.r_[f, np.concatenate(off)]
-                jac = np.vstack([jac, prior])
-            self.f, self.J = f, jac
+            prior = [q @ (x[:3] - b["P"]) for q, b in zip(self.Q, self.branches)]
+            self.f, self.J = np.r_[f, *prior], np.vstack([jac, self.prior_jac])
             self.x = np.array(x, copy=True)
 
     def fun(self, x):
