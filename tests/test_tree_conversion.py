@@ -179,9 +179,11 @@ def test_a_real_segment_that_loops_gives_branch_contacts_and_no_genus_0_surface(
 def test_a_handle_of_the_union_is_closed_by_a_coarser_poisson_pass(realdata):
     """IntrA AN208-8's tree extracted without the elongated-cut check (``cut_elongation=0``) has no
     branch contact, but the union of its convex pieces holds a handle that the depth-8 Poisson
-    surface keeps; the depth-7 pass closes it and stays close to the scan (caps included: median
-    0.031, mean 0.077 local radii; segments that mesh at depth 8 read 0.024 to 0.064 away from the
-    open ends). Without the retry the reconstruction fails. (AN190-9, then AN6-7, then AN208-8 with
+    surface keeps; the depth-6 pass closes it and stays close to the scan (caps included: median
+    0.047, mean 0.092 local radii; segments that mesh at depth 8 read 0.024 to 0.064 away from the
+    open ends). With three iterations of the union's remeshing instead of one, and before the HC
+    Laplacian, depth 7 closed it (median 0.031, mean 0.077). Without the retry the reconstruction
+    fails. (AN190-9, then AN6-7, then AN208-8 with
     the default settings were this test's case until the open-end spurs were cut, the root's ring and
     the contour outlier floor were fixed, and elongated cuts refused: no default IntrA tree needs the
     retry now, 143 of 151 mesh at depth 8, 1 from the remeshed union, the other 7 hold contacts.)"""
@@ -194,7 +196,7 @@ def test_a_handle_of_the_union_is_closed_by_a_coarser_poisson_pass(realdata):
     assert len(branch_contacts(t)) == 0
     rep = {}
     m = to_mesh(t, report=rep)
-    assert rep["poisson"] and rep["poisson_depth"] == 7
+    assert rep["poisson"] and rep["poisson_depth"] == 6
     assert m.is_watertight and m.euler_number == 2 and len(m.split(only_watertight=False)) == 1
     orig = trimesh.load(path, process=False)
     x = trimesh.sample.sample_surface(m, 6000, seed=0)[0]
@@ -212,11 +214,13 @@ def test_a_coarser_surface_that_drops_a_branch_is_refused(realdata):
     from synva_lite import SynVAGenerationError
     from synva_lite.trees.mesh import _lost_nodes
 
-    # its tree without the elongated-cut check (with it the tree has no handle and re-meshes at depth 8)
+    # its tree without the elongated-cut check (with it the tree has no handle and re-meshes at depth 8);
+    # with three iterations of the union's remeshing: after one (the default) no coarser surface is
+    # genus-0 at all and the reconstruction fails on the genus instead (after three: 17 nodes out)
     t = from_mesh(realdata / "intra" / "generated" / "vessel" / "obj" / "ArteryObjAN188-8.obj",
                   ExtractParams(cut_elongation=0))
     with pytest.raises(SynVAGenerationError, match="tree nodes outside the surface"):
-        to_mesh(t)
+        to_mesh(t, MeshParams(union_remesh_iterations=3))
     m = trimesh.creation.capsule(height=10.0, radius=1.0, count=[48, 48])
     t = from_mesh(m)
     assert _lost_nodes(m, t, 0.5) == []
@@ -397,12 +401,15 @@ def test_closed_ends_reach_the_centre_of_their_cap():
     assert np.abs(short.position[ends, 2]).min() < 4.8  # without the extension one end is short
 
 
-@pytest.mark.parametrize("seed", [0, 18])
+@pytest.mark.parametrize("seed", [0, 12, 18])
 def test_procedural_tree_round_trip_holds_the_surface_at_its_bifurcations(seed):
     # seed 0 (three bifurcations): with straight-line junction fits the round trip missed the surface
     # by 0.64 local radii next to a bifurcation; seed 18 (a wide trunk) misses it by 0.51 with the
     # bifurcation point on the branches' curves (junction_point="curves") and holds it (0.17) with
-    # the skeleton's node ("axis" and "skeleton"); the default "tubes" holds it too; the issue's bound is 0.3
+    # the skeleton's node ("axis" and "skeleton"); the default "tubes" holds it too; seed 12 (a thin
+    # daughter of a wide parent, far from the tree's centre): the volume-constrained Laplacian
+    # smoothing under-filled the daughter by 0.38 local radii, the HC Laplacian holds it (0.17 in
+    # benchmarks/bench_trees.py); the issue's bound is 0.3
     tree = generate_tree(seed)
     t = from_mesh(tree.mesh)
     m = to_mesh(t)

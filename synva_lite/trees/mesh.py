@@ -12,11 +12,14 @@
    with a convex filler per bifurcation (:func:`junction_hulls`, ``junction_fillers``): the edge
    hulls alone leave the crotch between the branches under-filled (and sometimes a small tunnel),
    and the fillers halved the round-trip Hausdorff distance there (``benchmarks/bench_trees.py``).
-   The union is then remeshed isotropically (``remesh_before_smoothing``): the hulls' long
+   The union is then remeshed isotropically (``union_remesh_iterations``): the hulls' long
    facets make Laplacian smoothing drift by up to a radius, where the paper smooths the regular
    meshes of its per-segment Poisson surfaces.
 4. **Local smoothing**: Laplacian then Taubin smoothing of the vertices within ``smooth_radii`` (3)
-   local radii of each bifurcation, which rounds the union's creases.
+   local radii of each bifurcation, which rounds the union's creases. The Laplacian pass is the
+   HC variant (Vollmer, Mencl and Mueller 1999, ``trimesh.smoothing.filter_humphrey``), which pulls
+   each vertex back towards where it was and so does not shrink a thin branch; Taubin's pass does
+   not shrink either.
 5. **Global pass**: screened Poisson reconstruction (pymeshlab) from the smoothed surface's points
    and normals, then isotropic remeshing (P1's remesher, see ``MeshParams.edge_length``); if the
    Poisson surface is not a closed genus-0 piece, the union is remeshed instead
@@ -53,7 +56,7 @@ class MeshParams:
     smooth_radii : float
         Radius of the smoothing balls around bifurcations, in local radii (paper: 3).
     laplacian_iterations, taubin_iterations : int
-        Smoothing passes inside those balls.
+        Smoothing passes inside those balls (HC Laplacian, then Taubin).
     poisson_depth : int
         Octree depth of the global screened-Poisson pass (0 switches the pass off).
     edge_length : float
@@ -64,8 +67,12 @@ class MeshParams:
     junction_fillers : bool
         Add the convex filler of every bifurcation to the union (False: only where the edge hulls
         leave a tunnel).
-    remesh_before_smoothing : bool
-        Remesh the union isotropically before the local smoothing.
+    union_remesh_iterations : int
+        Iterations of the isotropic remeshing of the union before the local smoothing (0: none).
+        One is enough to give the smoothing and the Poisson pass regular triangles: against three
+        (the final remeshing's number), the largest procedural trees reconstruct in 7 to 8 s
+        instead of 10 to 12.7 s, the round trip's mean distance grows by about 0.002 local radii
+        (``benchmarks/bench_trees.py``; the module's measurements are in the README).
     coarser_poisson : int
         When neither the Poisson surface nor the remeshed union is one closed genus-0 piece (the
         union has a handle, typically where two branches touch or junctions crowd), retry the Poisson
@@ -86,7 +93,7 @@ class MeshParams:
     edge_length: float = 0.3
     cut_offset: float = 0.0
     junction_fillers: bool = True
-    remesh_before_smoothing: bool = True
+    union_remesh_iterations: int = 1
     coarser_poisson: int = 2
     coarser_tolerance: float = 0.5
 
@@ -95,6 +102,7 @@ class MeshParams:
         check_range("smooth_radii", self.smooth_radii, 0.0)
         check_int("laplacian_iterations", self.laplacian_iterations, 0)
         check_int("taubin_iterations", self.taubin_iterations, 0)
+        check_int("union_remesh_iterations", self.union_remesh_iterations, 0)
         check_int("poisson_depth", self.poisson_depth, 0, 12)
         check_range("edge_length", self.edge_length, 0.0, lo_open=True)
         check_range("cut_offset", self.cut_offset, 0.0)
@@ -204,9 +212,10 @@ def to_mesh(tree: VesselTree, params: MeshParams | None = None, *, cut_ends: boo
     timings["union"] = time.perf_counter() - t
     radii = tree.radii
     r_ref = float(max(np.min(radii), 0.25 * np.max(radii)))
-    if params.remesh_before_smoothing:
+    if params.union_remesh_iterations:
         t = time.perf_counter()
-        mesh = isotropic_remesh(mesh, params.edge_length * r_ref, RemeshParams())
+        mesh = isotropic_remesh(mesh, params.edge_length * r_ref,
+                                RemeshParams(iterations=params.union_remesh_iterations))
         timings["union_remesh"] = time.perf_counter() - t
     t = time.perf_counter()
     bif = np.array([j for j, _ in tree.junctions()], np.int64)
@@ -217,7 +226,10 @@ def to_mesh(tree: VesselTree, params: MeshParams | None = None, *, cut_ends: boo
         mask = d < params.smooth_radii * radii[bif][k]
         if params.laplacian_iterations:
             keep = np.asarray(mesh.vertices)[~mask].copy()
-            trimesh.smoothing.filter_laplacian(mesh, lamb=0.5, iterations=params.laplacian_iterations)
+            # HC Laplacian: trimesh's filter_laplacian with its volume constraint rescaled the whole
+            # mesh about its centre of mass, which moved the smoothed vertices far from the centre
+            # sideways (procedural tree 12: a thin daughter under-filled by 0.38 of its radius)
+            trimesh.smoothing.filter_humphrey(mesh, alpha=0.1, beta=0.5, iterations=params.laplacian_iterations)
             v = np.asarray(mesh.vertices).copy()
             v[~mask] = keep
             mesh.vertices = v
