@@ -253,7 +253,7 @@ def main():
     if a.intra:
         files = sorted(REAL.glob("*.obj"))
         ok, reasons, secs, bifs = 0, Counter(), [], Counter()
-        meshed, unmeshed, rec_secs, depths = 0, [], [], Counter()
+        meshed, unmeshed, rec_secs, depths, union_its = 0, [], [], Counter(), Counter()
         spikes, wide_ends = [0, 0], [0, 0]
         for f in files:
             t0 = time.perf_counter()
@@ -276,6 +276,7 @@ def main():
                     to_mesh(tr, report=rep)
                     meshed += 1
                     depths[rep["poisson_depth"]] += 1
+                    union_its[rep["union_remesh_iterations"]] += 1
                 except SynVAError as exc:
                     unmeshed.append((f.stem, contact, str(exc)[:90]))
                 rec_secs.append(time.perf_counter() - t0)
@@ -294,6 +295,8 @@ def main():
                   "touch in the scan)")
             print("  final Poisson octree depth (0: the remeshed union): "
                   + ", ".join(f"{d}: {c}" for d, c in sorted(depths.items(), reverse=True)))
+            print("  iterations of the union's remeshing that gave the surface (MeshParams.retry_union_remesh): "
+                  + ", ".join(f"{d}: {c}" for d, c in sorted(union_its.items())))
             for name, contact, err in unmeshed:
                 print(f"  {name}{' (contacts)' if contact else ''}: {err}")
 

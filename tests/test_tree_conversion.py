@@ -229,6 +229,24 @@ def test_a_coarser_surface_that_drops_a_branch_is_refused(realdata):
     assert len(lost) == 1 and "radii out" in lost[0]
 
 
+def test_a_failed_surface_is_retried_with_another_remeshing_of_the_union(realdata):
+    """IntrA AN142-17 (no branch contact): after one iteration of the union's remeshing no Poisson
+    depth gives a genus-0 surface that holds the tree (31 nodes out at the coarser depths); after two
+    the depth-8 surface does. Without the retry the reconstruction fails; the retry list is checked."""
+    from synva_lite import SynVAGenerationError
+
+    t = from_mesh(realdata / "intra" / "generated" / "vessel" / "obj" / "ArteryObjAN142-17.obj")
+    rep = {}
+    m = to_mesh(t, report=rep)
+    assert rep["union_remesh_iterations"] == 2 and rep["poisson_depth"] == 8
+    assert len(rep["retries"]) == 1 and rep["retries"][0].startswith("union remeshed 1x")
+    assert m.is_watertight and m.euler_number == 2
+    with pytest.raises(SynVAGenerationError, match="nodes outside"):
+        to_mesh(t, MeshParams(retry_union_remesh=()))
+    with pytest.raises(SynVAInputError, match="retry_union_remesh"):
+        MeshParams(retry_union_remesh=[2, 3])
+
+
 def test_pockets_of_the_union_are_filled(realdata):
     """The convex pieces of IntrA AN215-6 enclose two pockets (inward-facing shells of the union):
     they are part of the solid and are filled, so the segment re-meshes as one closed genus-0 piece

@@ -25,7 +25,10 @@
    Poisson surface is not a closed genus-0 piece, the union is remeshed instead
    (``report["poisson"]`` says which); if neither is, the Poisson pass is retried at coarser depths
    (``coarser_poisson``, ``report["poisson_depth"]``), which close a handle of the union; such a
-   surface is kept only if it still holds every node of the tree (``coarser_tolerance``).
+   surface is kept only if it still holds every node of the tree (``coarser_tolerance``). When
+   that fails too, stages 3b to 5 are retried from the same union with other iteration counts of
+   its remeshing (``retry_union_remesh``, ``report["retries"]``), except for a tree whose branches
+   touch.
 
 With ``cut_ends=True`` every open end (leaves and the root) is cut flat ``cut_offset`` radii before
 the end node, as P1 cuts its openings, so the result can go into the ostium strategies, sac
@@ -73,6 +76,13 @@ class MeshParams:
         (the final remeshing's number), the largest procedural trees reconstruct in 7 to 8 s
         instead of 10 to 12.7 s, the round trip's mean distance grows by about 0.002 local radii
         (``benchmarks/bench_trees.py``; the module's measurements are in the README).
+    retry_union_remesh : tuple of int
+        When the surface fails (not one closed genus-0 piece that holds the tree, coarser depths
+        included), retry the stages after the union with these iteration counts of its remeshing:
+        another triangulation of the same union gives another Poisson surface, and whether a
+        borderline case closes is chaotic in it (IntrA AN142-17 closes after 2 iterations, not
+        after 1 or 3; AN203-19 after 3, not 1 or 2). Skipped for trees with branch contacts
+        (:func:`synva_lite.trees.branch_contacts`), whose union has a real handle. ``()``: no retry.
     coarser_poisson : int
         When neither the Poisson surface nor the remeshed union is one closed genus-0 piece (the
         union has a handle, typically where two branches touch or junctions crowd), retry the Poisson
@@ -94,6 +104,7 @@ class MeshParams:
     cut_offset: float = 0.0
     junction_fillers: bool = True
     union_remesh_iterations: int = 1
+    retry_union_remesh: tuple = (2, 3)
     coarser_poisson: int = 2
     coarser_tolerance: float = 0.5
 
@@ -103,6 +114,11 @@ class MeshParams:
         check_int("laplacian_iterations", self.laplacian_iterations, 0)
         check_int("taubin_iterations", self.taubin_iterations, 0)
         check_int("union_remesh_iterations", self.union_remesh_iterations, 0)
+        if not isinstance(self.retry_union_remesh, tuple):
+            raise SynVAInputError("retry_union_remesh must be a tuple of iteration counts, "
+                                  f"got {type(self.retry_union_remesh).__name__}")
+        for i in self.retry_union_remesh:
+            check_int("retry_union_remesh", i, 0)
         check_int("poisson_depth", self.poisson_depth, 0, 12)
         check_range("edge_length", self.edge_length, 0.0, lo_open=True)
         check_range("cut_offset", self.cut_offset, 0.0)
@@ -180,7 +196,9 @@ def to_mesh(tree: VesselTree, params: MeshParams | None = None, *, cut_ends: boo
         Cut every open end flat (one boundary loop per end); otherwise the surface is closed.
     report : dict, optional
         Receives per-stage ``timings``, whether the Poisson pass was used (``poisson``) and at which
-        octree depth (``poisson_depth``, 0 for the remeshed union).
+        octree depth (``poisson_depth``, 0 for the remeshed union), the union's remeshing iterations
+        that gave the surface (``union_remesh_iterations``) and the failed tries before it
+        (``retries``, absent when the first one held).
 
     Returns
     -------
@@ -192,10 +210,6 @@ def to_mesh(tree: VesselTree, params: MeshParams | None = None, *, cut_ends: boo
     SynVAGenerationError
         When the union or the remeshing does not give one closed piece.
     """
-    from ..geometry.meshing import clean_mesh
-    from ..geometry.noise import taubin
-    from ..geometry.remesh import RemeshParams, isotropic_remesh
-
     params = MeshParams() if params is None else params
     if not isinstance(tree, VesselTree):
         raise SynVAInputError(f"tree must be a VesselTree, got {type(tree).__name__}")
@@ -210,13 +224,52 @@ def to_mesh(tree: VesselTree, params: MeshParams | None = None, *, cut_ends: boo
     t = time.perf_counter()
     mesh = _union(tree, pairs, params, rep)
     timings["union"] = time.perf_counter() - t
+    tries = [params.union_remesh_iterations]
+    if params.retry_union_remesh:
+        from .features import branch_contacts
+
+        if not len(branch_contacts(tree)):  # a tree whose branches touch has a real handle
+            tries += [i for i in params.retry_union_remesh if i not in tries]
+    for k, iterations in enumerate(tries):
+        try:
+            final = _surface(tree, mesh, iterations, params, rep)
+        except SynVAGenerationError as e:
+            if k == len(tries) - 1:
+                raise
+            rep.setdefault("retries", []).append(f"union remeshed {iterations}x: {e}")
+        else:
+            rep["union_remesh_iterations"] = iterations
+            break
+    if cut_ends:
+        t = time.perf_counter()
+        final = _cut_ends(final, tree, params)
+        timings["cut_ends"] = time.perf_counter() - t
+    return final
+
+
+def _surface(tree: VesselTree, mesh: trimesh.Trimesh, iterations: int, params: MeshParams,
+             rep: dict) -> trimesh.Trimesh:
+    """Stages 3b to 5 from the union: its remeshing (``iterations``), the local smoothing, the
+    Poisson pass with its coarser retries and the final remeshing; raises unless the result is one
+    closed genus-0 piece that holds the tree. Per-stage timings add up over the retries."""
+    from ..geometry.meshing import clean_mesh
+    from ..geometry.noise import taubin
+    from ..geometry.remesh import RemeshParams, isotropic_remesh
+
+    timings = rep.setdefault("timings", {})
+
+    def clock(stage, t):
+        timings[stage] = timings.get(stage, 0.0) + time.perf_counter() - t
+
     radii = tree.radii
     r_ref = float(max(np.min(radii), 0.25 * np.max(radii)))
-    if params.union_remesh_iterations:
+    if not iterations:
+        mesh = mesh.copy()  # the smoothing below works in place; a retry starts from the union
+    else:
         t = time.perf_counter()
         mesh = isotropic_remesh(mesh, params.edge_length * r_ref,
-                                RemeshParams(iterations=params.union_remesh_iterations))
-        timings["union_remesh"] = time.perf_counter() - t
+                                RemeshParams(iterations=iterations))
+        clock("union_remesh", t)
     t = time.perf_counter()
     bif = np.array([j for j, _ in tree.junctions()], np.int64)
     if len(bif) and (params.laplacian_iterations or params.taubin_iterations):
@@ -234,7 +287,7 @@ def to_mesh(tree: VesselTree, params: MeshParams | None = None, *, cut_ends: boo
             v[~mask] = keep
             mesh.vertices = v
         taubin(mesh, iterations=params.taubin_iterations, mask=mask)
-    timings["smooth"] = time.perf_counter() - t
+    clock("smooth", t)
     t = time.perf_counter()
     rep["poisson"] = False
     out = None
@@ -242,7 +295,7 @@ def to_mesh(tree: VesselTree, params: MeshParams | None = None, *, cut_ends: boo
         out = _poisson(mesh, params.poisson_depth)
         if out is not None:
             rep["poisson"] = True
-    timings["poisson"] = time.perf_counter() - t
+    clock("poisson", t)
     from ..procedural.vessel import check_closed_surface
 
     def finish(surface):
@@ -251,7 +304,7 @@ def to_mesh(tree: VesselTree, params: MeshParams | None = None, *, cut_ends: boo
 
     t = time.perf_counter()
     final = finish(out if out is not None else mesh)
-    timings["remesh"] = time.perf_counter() - t
+    clock("remesh", t)
     bad = check_closed_surface(final)
     rep["poisson_depth"] = params.poisson_depth if rep["poisson"] else 0
     depths = range(params.poisson_depth - 1, max(params.poisson_depth - 1 - params.coarser_poisson, 0), -1)
@@ -261,17 +314,13 @@ def to_mesh(tree: VesselTree, params: MeshParams | None = None, *, cut_ends: boo
         if out is not None:
             final = finish(out)
             bad = check_closed_surface(final) or _lost_nodes(final, tree, params.coarser_tolerance)
-        timings["coarser_poisson"] = timings.get("coarser_poisson", 0.0) + time.perf_counter() - t
+        clock("coarser_poisson", t)
         if not bad:
             rep["poisson"], rep["poisson_depth"] = True, depth
             break
     if bad:
         raise SynVAGenerationError("tree reconstruction is not one closed genus-0 surface that holds the tree: "
                                    + "; ".join(bad))
-    if cut_ends:
-        t = time.perf_counter()
-        final = _cut_ends(final, tree, params)
-        timings["cut_ends"] = time.perf_counter() - t
     return final
 
 
