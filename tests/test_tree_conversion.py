@@ -186,7 +186,8 @@ def test_a_handle_of_the_union_is_closed_by_a_coarser_poisson_pass(realdata):
     fails. (AN190-9, then AN6-7, then AN208-8 with
     the default settings were this test's case until the open-end spurs were cut, the root's ring and
     the contour outlier floor were fixed, and elongated cuts refused: no default IntrA tree needs the
-    retry now, 143 of 151 mesh at depth 8, 1 from the remeshed union, the other 7 hold contacts.)"""
+    coarser retry now; 137 of 151 mesh at depth 8, 7 from the remeshed union (2 of the 144 after a
+    retry of the union's remeshing), the other 7 hold contacts.)"""
     from synva_lite import SynVAGenerationError
     from synva_lite.trees import branch_contacts
     from synva_lite.trees.mesh import MeshParams
@@ -215,8 +216,8 @@ def test_a_coarser_surface_that_drops_a_branch_is_refused(realdata):
     from synva_lite.trees.mesh import _lost_nodes
 
     # its tree without the elongated-cut check (with it the tree has no handle and re-meshes at depth 8);
-    # with three iterations of the union's remeshing: after one (the default) no coarser surface is
-    # genus-0 at all and the reconstruction fails on the genus instead (after three: 17 nodes out)
+    # with three iterations of the union's remeshing: after one (the default) the coarsest surface is
+    # not genus 0 either and the reconstruction fails on the genus instead (after three: 17 nodes out)
     t = from_mesh(realdata / "intra" / "generated" / "vessel" / "obj" / "ArteryObjAN188-8.obj",
                   ExtractParams(cut_elongation=0))
     with pytest.raises(SynVAGenerationError, match="tree nodes outside the surface"):
@@ -426,8 +427,8 @@ def test_procedural_tree_round_trip_holds_the_surface_at_its_bifurcations(seed):
     # bifurcation point on the branches' curves (junction_point="curves") and holds it (0.17) with
     # the skeleton's node ("axis" and "skeleton"); the default "tubes" holds it too; seed 12 (a thin
     # daughter of a wide parent, far from the tree's centre): the volume-constrained Laplacian
-    # smoothing under-filled the daughter by 0.38 local radii, the HC Laplacian holds it (0.17 in
-    # benchmarks/bench_trees.py); the issue's bound is 0.3
+    # smoothing under-filled the daughter by 0.38 local radii, the HC Laplacian holds it (Hausdorff
+    # 0.18 in benchmarks/bench_trees.py --per-case); the issue's bound is 0.3
     tree = generate_tree(seed)
     t = from_mesh(tree.mesh)
     m = to_mesh(t)
