@@ -153,11 +153,12 @@ def write(tables: Path) -> Path:
     runs = [json.loads(p.read_text()) for p in parts]
     md = ["# TreeFlowNet ablation at CPU scale (the paper's Table \"Full ablation\"; see figures/table_v1_ablation.py)",
           "", "MMD lower is better, 1-NNA best at 0.5, BifAngle and Murray best at the GT row's value, Chamfer (mesh; "
-          "after Kabsch alignment to the GT tree of the same topology, in GT mean radii; `meshed` of the first "
-          "trees) lower is better. Mean ± spread over the seeds.", ""]
+          "after Kabsch alignment to the GT tree of the same topology, in GT mean radii; `meshed`: how many of the "
+          "first trees meshed, mean over the seeds) lower is better. Mean ± spread over the seeds.", ""]
     for r in runs:
         m = r["meta"]
-        md.append(f"- `{m['command']}` (seed {m['seed']}): {m['minutes']:.1f} min, one core; {m['data']}")
+        md.append(f"- `{m['command']}` (seed {m['seed']}): {m['minutes']:.1f} min, one core; {m['data']}"
+                  + (f" ({m['note']})" if m.get("note") else ""))
     csv = ["source,row,seeds," + ",".join(f"{c}_mean,{c}_std" for c in COLS)]
     for src in sorted({r["meta"]["source"] for r in runs}):
         rs = [r for r in runs if r["meta"]["source"] == src]
@@ -167,7 +168,7 @@ def write(tables: Path) -> Path:
             with warnings.catch_warnings():  # a column without values (no mesh) stays empty
                 warnings.simplefilter("ignore", RuntimeWarning)
                 mu, sd = np.nanmean(a, axis=0), np.nanstd(a, axis=0)
-            fmt = ["{:.3f}", "{:.3f}", "{:.1f}", "{:.3f}", "{:.3f}", "{:.0f}"]
+            fmt = ["{:.3f}", "{:.3f}", "{:.1f}", "{:.3f}", "{:.3f}", "{:.1f}"]  # meshed: a mean over seeds
             cell = [(f.format(m) + (f" ± {f.format(s)}" if len(a) > 1 and c != "meshed" else "")) if np.isfinite(m)
                     else "" for f, m, s, c in zip(fmt, mu, sd, COLS)]
             md.append(f"| {row} | {len(a)} | " + " | ".join(cell) + " |")
