@@ -225,17 +225,13 @@ def to_mesh(tree: VesselTree, params: MeshParams | None = None, *, cut_ends: boo
     mesh = _union(tree, pairs, params, rep)
     timings["union"] = time.perf_counter() - t
     tries = [params.union_remesh_iterations]
-    if params.retry_union_remesh:
-        from .features import branch_contacts
-
-        if not len(branch_contacts(tree)):  # a tree whose branches touch has a real handle
-            tries += [i for i in params.retry_union_remesh if i not in tries]
+    tries += [i for i in params.retry_union_remesh if i not in tries]
     for k, iterations in enumerate(tries):
         try:
             final = _surface(tree, mesh, iterations, params, rep)
         except SynVAGenerationError as e:
-            if k == len(tries) - 1:
-                raise
+            if k == len(tries) - 1 or (k == 0 and _has_contacts(tree)):
+                raise  # a tree whose branches touch has a real handle: no retry can close it
             rep.setdefault("retries", []).append(f"union remeshed {iterations}x: {e}")
         else:
             rep["union_remesh_iterations"] = iterations
@@ -245,6 +241,12 @@ def to_mesh(tree: VesselTree, params: MeshParams | None = None, *, cut_ends: boo
         final = _cut_ends(final, tree, params)
         timings["cut_ends"] = time.perf_counter() - t
     return final
+
+
+def _has_contacts(tree: VesselTree) -> bool:
+    from .features import branch_contacts
+
+    return bool(len(branch_contacts(tree)))
 
 
 def _surface(tree: VesselTree, mesh: trimesh.Trimesh, iterations: int, params: MeshParams,
