@@ -222,6 +222,18 @@ def naive_voxels(mesh, pitch):
     return mesh.contains(g.centers(ijk)).reshape(g.inside.shape), g
 
 
+def embree_columns_seconds(mesh, g):
+    """The ray caster that ``inside_voxels`` used before: embree's multi-hit rays, one per grid column
+    (the rays alone, without the parity bookkeeping; not deterministic where a ray meets an edge)."""
+    nx, ny, _ = g.inside.shape
+    ii, jj = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
+    start = np.column_stack([g.origin[0] + g.pitch * ii.ravel(), g.origin[1] + g.pitch * jj.ravel(),
+                             np.full(ii.size, g.origin[2] - g.pitch)])
+    t0 = time.perf_counter()
+    mesh.ray.intersects_location(start, np.tile([0.0, 0.0, 1.0], (len(start), 1)), multiple_hits=True)
+    return time.perf_counter() - t0
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--p1", type=int, default=50)
@@ -242,8 +254,9 @@ def main():
     t0 = time.perf_counter()
     ref, _ = naive_voxels(v.mesh, pitch)
     slow = time.perf_counter() - t0 - fast
-    print(f"voxelise P1 seed 0 at pitch {pitch} ({g.inside.size} voxels): ray parity {fast:.3f} s, "
-          f"point-by-point contains {slow:.2f} s (x{slow / fast:.0f}); agreement {(ref == g.inside).mean():.5f}")
+    print(f"voxelise P1 seed 0 at pitch {pitch} ({g.inside.size} voxels): exact column parity {fast:.3f} s, "
+          f"point-by-point contains {slow:.2f} s (x{slow / fast:.0f}); agreement {(ref == g.inside).mean():.5f}; "
+          f"embree's column rays alone {embree_columns_seconds(v.mesh, g):.3f} s")
     if a.p1:  # 0 skips the set
         run_set("P1 vessels (noise on)", [generate_vessel(seed=s) for s in range(a.p1)], truth_of_vessel, params,
                 a.per_case)

@@ -42,6 +42,41 @@ def test_inside_voxels_agree_with_trimesh_contains():
     assert (want == got).mean() > 0.999
 
 
+def test_inside_voxels_are_exact_where_columns_run_through_edges_and_vertices():
+    """A box from -1 to 1 at pitch 0.25 puts grid columns exactly on its side faces, its vertical
+    edges, its corners and the diagonals of its triangulated top and bottom: the symbolically
+    perturbed column (x + e, y + e**2) is inside for x, y in [-1, 1) and the crossing at the top face
+    belongs to the voxel below it, so exactly 8 x 8 x 8 centres are inside, every time (embree's
+    rays, used before, read 648 here, and on IntrA AN209-3 gave one voxel more in a quarter of the
+    runs). Rotated by an arbitrary angle, a
+    box rasterises like point-by-point ``contains``. An open surface is refused."""
+    from synva_lite.geometry.skeleton import _orientation, column_crossings
+
+    box = trimesh.creation.box(extents=(2.0, 2.0, 2.0))
+    grids = [inside_voxels(box, 0.25) for _ in range(3)]
+    assert all(g.inside.sum() == 512 for g in grids)
+    assert all(np.array_equal(g.inside, grids[0].inside) for g in grids)
+    ijk = np.argwhere(grids[0].inside)
+    c = grids[0].centers(ijk)
+    assert c[:, :2].min() == -1.0 and c[:, :2].max() == 0.75 and c[:, 2].min() == -0.75 and c[:, 2].max() == 1.0
+    col, _ = column_crossings(box.vertices, box.faces, -1.5, -1.5, 0.25, 13, 13)
+    assert (np.bincount(col, minlength=169) % 2 == 0).all()
+    # the orientation sign is exact where float64 rounds the determinant to 0
+    e = 2.0 ** -52
+    a = np.array([1 + e]), np.array([1.0])
+    b = np.array([1 + 2 * e]), np.array([1 + e])
+    assert (a[0] * b[1] - a[1] * b[0])[0] == 0.0 and _orientation(a[0], a[1], b[0], b[1])[0] == 1
+    assert _orientation(b[0], b[1], a[0], a[1])[0] == -1
+    rot = box.copy()
+    rot.apply_transform(trimesh.transformations.rotation_matrix(0.4, [1.0, 2.0, 3.0]))
+    g = inside_voxels(rot, 0.1)
+    want = rot.contains(g.centers(np.argwhere(np.ones(g.inside.shape, bool))))
+    assert abs(int(g.inside.sum()) - 8000) < 300 and (want == g.inside.ravel()).mean() > 0.9999
+    with pytest.raises(SynVAInputError, match="closed surface"):
+        top = int(np.argmax(box.face_normals[:, 2]))  # a vertical side face would not change the parity
+        inside_voxels(trimesh.Trimesh(box.vertices, np.delete(box.faces, top, axis=0)), 0.25)
+
+
 def test_pinched_boundary_loops():
     # two triangles touching at vertex 0: a bowtie boundary
     f = np.array([[0, 1, 2], [0, 3, 4]])
@@ -492,7 +527,7 @@ def test_chain_outliers_flags_a_spike_and_a_missing_ring_but_not_a_step():
     assert off.tolist() == [i in (3, 6) for i in range(10)]
     assert ref[3] == pytest.approx(np.median(0.98 ** np.array([1, 2, 4, 5])))
     assert ref[6] == pytest.approx(np.median(0.98 ** np.array([4, 5, 7, 8])))
-    assert ref[5] == pytest.approx(np.median([r[3], r[4], r[7]]))  # the missing one skipped
+    assert ref[5] == pytest.approx(np.median([r[3], r[4], r[7], r[8]]))  # the missing one skipped
     step = np.r_[np.full(5, 1.5), np.full(5, 0.5)]
     step[5] = 0.55
     assert not chain_outliers(step, 1.5)[1].any()
@@ -501,6 +536,10 @@ def test_chain_outliers_flags_a_spike_and_a_missing_ring_but_not_a_step():
     assert not chain_outliers(np.array([3.0, 1.0, 1.0]), 1.5)[1][0]  # one side only: no spike
     ref, off = chain_outliers(np.array([1.0, np.nan, np.nan]), 1.5)  # fewer than two neighbours
     assert np.isnan(ref).all() and not off.any()
+    # two failed cuts in a row at the chain's end (IntrA AN120-8, before an opening): the last one
+    # takes the nearest two valid rings, not the one left in a window of two positions
+    ref, off = chain_outliers(np.array([1.6, 1.8, 1.7, 1.6, np.nan, np.nan]), 1.5)
+    assert off[4:].all() and ref[5] == pytest.approx(1.65) and ref[4] == pytest.approx(1.65)
     with pytest.raises(SynVAInputError, match="chain_ring_ratio"):
         ExtractParams(chain_ring_ratio=1.0)
 

@@ -2,11 +2,14 @@
 
 Three steps, each a maintained library doing the heavy part:
 
-1. :func:`inside_voxels` rasterises a closed surface by ray parity: one ray per (x, y) column of
-   the grid along +z (embree through trimesh), the voxel centres between successive hits are
-   inside. A column with an odd number of hits (a ray grazing an edge) is decided point by point
-   with :meth:`trimesh.Trimesh.contains`. About 40 ms for 20,000 columns, against seconds for a
-   point-by-point inside test of the whole grid.
+1. :func:`inside_voxels` rasterises a closed surface by column parity: the vertical line through
+   each (x, y) column of the grid crosses the surface an even number of times, and the voxel
+   centres between successive crossings are inside. The crossings come from an exact 2-D
+   point-in-triangle test (hand-written, see :func:`column_crossings`) rather than embree's rays:
+   embree's multi-hit casting counted a line through a mesh edge or vertex once or twice depending
+   on its multithreaded BVH build, so that one IntrA segment (AN209-3) rasterised to one voxel more
+   in a quarter of the runs and its tree had 16 nodes instead of 14. Marching-cubes meshes put
+   many edges on such lines. The exact test is the same on every run and every CPU.
 2. :func:`skeleton_graph` thins the inside voxels to a one-voxel-wide skeleton
    (:func:`skimage.morphology.skeletonize`, Lee's 3-D method) and takes the Euclidean distance
    transform (:func:`scipy.ndimage.distance_transform_edt`) as the local radius.
@@ -58,13 +61,100 @@ class VoxelGrid:
         return self.origin + self.pitch * np.asarray(ijk, float)
 
 
+_CCW_ERRBOUND = 3.3306690738754716e-16  # Shewchuk's ccwerrboundA, (3 + 16 eps) eps with eps = 2**-53
+
+
+def _orientation(ax, ay, bx, by) -> np.ndarray:
+    """Sign of ``ax * by - ay * bx``, exact: the orientation of the origin, symbolically moved to
+    ``(e, e**2)``, against the segment from ``a`` to ``b``, so that it is never 0 unless ``a == b``.
+
+    Float64 decides where the result is larger than its rounding-error bound (Shewchuk's
+    orient2d filter); the rare rest is computed with rationals. Swapping ``a`` and ``b`` negates the
+    result exactly, so the two triangles that share an edge always agree on which side of it a
+    column lies: a closed surface is crossed an even number of times by every column.
+    """
+    p, q = ax * by, ay * bx
+    det = p - q
+    sign = np.sign(det)
+    unsure = np.flatnonzero(np.abs(det) <= _CCW_ERRBOUND * (np.abs(p) + np.abs(q)))
+    if len(unsure):
+        from fractions import Fraction
+
+        sign[unsure] = [np.sign(Fraction(float(ax[k])) * Fraction(float(by[k]))
+                                - Fraction(float(ay[k])) * Fraction(float(bx[k]))) for k in unsure]
+    zero = sign == 0  # the origin on the line through a and b: the perturbation decides
+    if zero.any():
+        tie = np.sign(ay[zero] - by[zero])  # exact (a comparison); the e term
+        tie = np.where(tie == 0, np.sign(bx[zero] - ax[zero]), tie)  # the e**2 term
+        sign[zero] = tie
+    return sign
+
+
+def column_crossings(vertices, faces, x0: float, y0: float, pitch: float, nx: int, ny: int,
+                     max_pairs: int = 2_000_000):
+    """Where the vertical lines through the columns ``(x0 + pitch i, y0 + pitch j)`` cross a
+    triangle mesh: ``(column, z)`` with column ``i * ny + j``.
+
+    Hand-written (not a ray caster) for determinism: each (triangle, column) pair of the
+    triangle's bounding box is tested with exact orientation signs (:func:`_orientation`) and a
+    symbolic perturbation of the column, so that a line through an edge or a vertex crosses exactly
+    the triangles that a line an infinitesimal step away would: the same answer on every run and
+    every CPU, and an even number of crossings per column for a closed surface. Vectorised over
+    pairs, in chunks of at most ``max_pairs``.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+    x0, y0, pitch : float
+    nx, ny : int
+    max_pairs : int
+
+    Returns
+    -------
+    column : (h,) int
+    z : (h,) float
+    """
+    tri = np.asarray(vertices, float)[np.asarray(faces, np.int64)]
+    gx, gy = (tri[:, :, 0] - x0) / pitch, (tri[:, :, 1] - y0) / pitch
+    i0 = np.clip(np.floor(gx.min(axis=1)).astype(np.int64), 0, nx - 1)
+    i1 = np.clip(np.ceil(gx.max(axis=1)).astype(np.int64), 0, nx - 1)
+    j0 = np.clip(np.floor(gy.min(axis=1)).astype(np.int64), 0, ny - 1)
+    j1 = np.clip(np.ceil(gy.max(axis=1)).astype(np.int64), 0, ny - 1)
+    nj = j1 - j0 + 1
+    count = (i1 - i0 + 1) * nj
+    cols, zs = [], []
+    bounds = np.searchsorted(np.cumsum(count), np.arange(max_pairs, int(count.sum()), max_pairs))
+    for lo, hi in zip(np.r_[0, bounds], np.r_[bounds, len(tri)]):
+        if hi <= lo:
+            continue
+        c = count[lo:hi]
+        t = np.repeat(np.arange(lo, hi), c)
+        local = np.arange(len(t)) - np.repeat(np.cumsum(c) - c, c)
+        ci, cj = i0[t] + local // nj[t], j0[t] + local % nj[t]
+        dx = tri[t, :, 0] - (x0 + pitch * ci)[:, None]  # the vertices seen from the column
+        dy = tri[t, :, 1] - (y0 + pitch * cj)[:, None]
+        s = [_orientation(dx[:, a], dy[:, a], dx[:, b], dy[:, b]) for a, b in ((1, 2), (2, 0), (0, 1))]
+        hit = ((s[0] > 0) & (s[1] > 0) & (s[2] > 0)) | ((s[0] < 0) & (s[1] < 0) & (s[2] < 0))
+        if not hit.any():
+            continue
+        dx, dy, t = dx[hit], dy[hit], t[hit]
+        w = np.stack([dx[:, b] * dy[:, c] - dy[:, b] * dx[:, c] for b, c in ((1, 2), (2, 0), (0, 1))], axis=1)
+        cols.append(ci[hit] * ny + cj[hit])
+        zs.append((w * tri[t, :, 2]).sum(axis=1) / w.sum(axis=1))  # barycentric height
+    if not cols:
+        return np.zeros(0, np.int64), np.zeros(0)
+    return np.concatenate(cols), np.concatenate(zs)
+
+
 def inside_voxels(mesh: trimesh.Trimesh, pitch: float, *, pad: int = 2) -> VoxelGrid:
-    """Voxels whose centres lie inside the closed, outward-oriented surface ``mesh``.
+    """Voxels whose centres lie inside the closed surface ``mesh`` (by column parity, see the
+    module docstring; the orientation of the faces does not matter).
 
     Parameters
     ----------
     mesh : trimesh.Trimesh
-        Watertight surface (cap open ends first, e.g. :func:`synva_lite.geometry.surface.capped`).
+        Closed surface (cap open ends first, e.g. :func:`synva_lite.geometry.surface.capped`).
     pitch : float
         Voxel edge length (> 0).
     pad : int
@@ -73,6 +163,11 @@ def inside_voxels(mesh: trimesh.Trimesh, pitch: float, *, pad: int = 2) -> Voxel
     Returns
     -------
     VoxelGrid
+
+    Raises
+    ------
+    SynVAInputError
+        A column crosses the surface an odd number of times: it is not closed.
     """
     pitch = float(pitch)
     if not np.isfinite(pitch) or pitch <= 0:
@@ -81,25 +176,16 @@ def inside_voxels(mesh: trimesh.Trimesh, pitch: float, *, pad: int = 2) -> Voxel
     shape = np.ceil((hi - lo) / pitch).astype(int) + 1 + 2 * pad
     origin = lo - pad * pitch
     nx, ny, nz = (int(s) for s in shape)
-    ii, jj = np.meshgrid(np.arange(nx), np.arange(ny), indexing="ij")
-    cols = np.column_stack([ii.ravel(), jj.ravel()])
-    start = np.column_stack([origin[0] + pitch * cols[:, 0], origin[1] + pitch * cols[:, 1],
-                             np.full(len(cols), origin[2] - pitch)])
-    direction = np.tile([0.0, 0.0, 1.0], (len(cols), 1))
-    loc, ray, _ = mesh.ray.intersects_location(start, direction, multiple_hits=True)
-    hits = np.bincount(ray, minlength=len(cols))
-    odd = hits % 2 == 1
-    keep = ~odd[ray]
-    # a voxel centre above a hit has its parity toggled: k = first index with centre z > hit z
-    k = np.clip(np.floor((loc[keep, 2] - origin[2]) / pitch).astype(int) + 1, 0, nz)
-    toggles = np.zeros((len(cols), nz + 1), np.int32)
-    np.add.at(toggles, (ray[keep], k), 1)
-    inside = (np.cumsum(toggles[:, :nz], axis=1) % 2 == 1)
+    col, z = column_crossings(mesh.vertices, mesh.faces, origin[0], origin[1], pitch, nx, ny)
+    odd = np.bincount(col, minlength=nx * ny) % 2 == 1
     if odd.any():
-        bad = np.flatnonzero(odd)
-        z = origin[2] + pitch * np.arange(nz)
-        pts = np.column_stack([np.repeat(start[bad, 0], nz), np.repeat(start[bad, 1], nz), np.tile(z, len(bad))])
-        inside[bad] = mesh.contains(pts).reshape(len(bad), nz)
+        raise SynVAInputError(f"mesh must be a closed surface: {int(odd.sum())} of the {nx * ny} grid columns "
+                              "cross it an odd number of times")
+    # a voxel centre above a crossing has its parity toggled: k = first index with centre z > crossing z
+    k = np.clip(np.floor((z - origin[2]) / pitch).astype(int) + 1, 0, nz)
+    toggles = np.zeros((nx * ny, nz + 1), np.int32)
+    np.add.at(toggles, (col, k), 1)
+    inside = np.cumsum(toggles[:, :nz], axis=1) % 2 == 1
     return VoxelGrid(inside=inside.reshape(nx, ny, nz), origin=origin, pitch=pitch)
 
 
@@ -275,4 +361,5 @@ def _mask_matrix(A, mask):
     return coo_matrix((np.ones(int(m.sum())), (A.row[m], A.col[m])), shape=A.shape)
 
 
-__all__ = ["VoxelGrid", "inside_voxels", "Skeleton", "skeleton_graph", "BranchGraph", "trace_branches"]
+__all__ = ["VoxelGrid", "column_crossings", "inside_voxels", "Skeleton", "skeleton_graph", "BranchGraph",
+           "trace_branches"]

@@ -238,7 +238,11 @@ def area_centroid(p, tangent):
 def chain_outliers(radius, ratio: float, k: int = 2):
     """Rings along one chain that disagree with their neighbours: a ring whose area-equivalent radius
     is more than ``ratio`` times above, or below, the medians of up to ``k`` rings on *both* sides
-    (a spike; a step, where the vessel narrows, is off one side only), or a missing one (NaN).
+    (a spike; a step, where the vessel narrows, is off one side only), or a missing one (NaN). The
+    neighbours are the nearest valid rings, missing ones skipped: two failed cuts in a row before an
+    opening (the plane there crosses the opening's rim) still get a reference, where a window of
+    ``k`` positions held one valid ring and left the node to the distance transform, which shrinks
+    towards the opening (IntrA AN120-8: 0.63 between rings of 1.61 and an opening of 2.1).
 
     On the extracted IntrA segments 1.8 % of the chain rings are more than twice or less than half
     their neighbours' median (a cut that takes in a slit of a touching vessel, or a failed cut whose
@@ -257,7 +261,7 @@ def chain_outliers(radius, ratio: float, k: int = 2):
     Returns
     -------
     reference : (m,) float
-        The median of the valid neighbours on both sides (NaN with fewer than two).
+        The median of the valid neighbours on both sides (NaN with fewer than two in the chain).
     outlier : (m,) bool
         Where a reference exists: missing, or a spike against both sides.
     """
@@ -265,9 +269,10 @@ def chain_outliers(radius, ratio: float, k: int = 2):
     m = len(r)
     ref = np.full(m, np.nan)
     off = np.zeros(m, bool)
+    valid = np.flatnonzero(np.isfinite(r))
     for i in range(m):
-        left, right = r[max(i - k, 0):i], r[i + 1:i + 1 + k]
-        left, right = left[np.isfinite(left)], right[np.isfinite(right)]
+        at = np.searchsorted(valid, i)  # the nearest valid rings on each side, missing ones skipped
+        left, right = r[valid[max(at - k, 0):at]], r[valid[at + (at < len(valid) and valid[at] == i):][:k]]
         if len(left) + len(right) < 2:
             continue
         ref[i] = float(np.median(np.r_[left, right]))
