@@ -1,5 +1,6 @@
 """Vessel trees: extraction accuracy and speed against ground truth, reconstruction round trips,
-real IntrA conversion rate, and the ray-parity voxeliser against a point-by-point inside test.
+real IntrA conversion rate, and the exact column-parity voxeliser against a point-by-point inside test
+(and embree's rays).
 
     python benchmarks/bench_trees.py [--p1 50] [--trees 20] [--intra [--intra-mesh]] [--per-case]
         [--junction-point curves|skeleton|axis]

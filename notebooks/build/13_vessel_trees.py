@@ -45,7 +45,7 @@ from synva_lite.render import render_meshes, render_trees
 REAL = Path("../../shared/realdata/intra/generated/vessel/obj")""")
 md("""## 1. A P1 vessel: voxels, skeleton, tree
 
-The surface (open ends capped) is rasterised by ray parity at a quarter of its smallest radius;
+The surface (open ends capped) is rasterised by column parity at a quarter of its smallest radius;
 scikit-image thins the inside voxels to a one-voxel skeleton and the distance transform gives a
 radius at each skeleton voxel. The skeleton becomes a graph; spurs whose *reach* beyond the parent
 wall is below one local radius are pruned (the paper's length filter), each branch is smoothed and

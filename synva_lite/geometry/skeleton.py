@@ -98,9 +98,10 @@ def column_crossings(vertices, faces, x0: float, y0: float, pitch: float, nx: in
     Hand-written (not a ray caster) for determinism: each (triangle, column) pair of the
     triangle's bounding box is tested with exact orientation signs (:func:`_orientation`) and a
     symbolic perturbation of the column, so that a line through an edge or a vertex crosses exactly
-    the triangles that a line an infinitesimal step away would: the same answer on every run and
-    every CPU, and an even number of crossings per column for a closed surface. Vectorised over
-    pairs, in chunks of at most ``max_pairs``.
+    the triangles that a line an infinitesimal step away would: the same crossings on every run and
+    every CPU (the heights are elementwise float64 arithmetic), and an even number of them per
+    column for a closed surface. Vectorised over pairs, in chunks of at most ``max_pairs``; about
+    40 ms for a P1 vessel at pitch 0.1, where embree's rays took 8 ms of a 42 ms rasterisation.
 
     Parameters
     ----------
@@ -139,9 +140,11 @@ def column_crossings(vertices, faces, x0: float, y0: float, pitch: float, nx: in
         if not hit.any():
             continue
         dx, dy, t = dx[hit], dy[hit], t[hit]
-        w = np.stack([dx[:, b] * dy[:, c] - dy[:, b] * dx[:, c] for b, c in ((1, 2), (2, 0), (0, 1))], axis=1)
+        w0, w1, w2 = (dx[:, b] * dy[:, c] - dy[:, b] * dx[:, c] for b, c in ((1, 2), (2, 0), (0, 1)))
+        z = tri[t, :, 2]
         cols.append(ci[hit] * ny + cj[hit])
-        zs.append((w * tri[t, :, 2]).sum(axis=1) / w.sum(axis=1))  # barycentric height
+        # the barycentric height, written out (elementwise operations round the same on every CPU)
+        zs.append((w0 * z[:, 0] + w1 * z[:, 1] + w2 * z[:, 2]) / (w0 + w1 + w2))
     if not cols:
         return np.zeros(0, np.int64), np.zeros(0)
     return np.concatenate(cols), np.concatenate(zs)
