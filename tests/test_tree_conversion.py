@@ -211,6 +211,26 @@ def test_a_real_segment_that_loops_gives_branch_contacts_and_no_genus_0_surface(
     assert len(branch_contacts(t)) == 0 and to_mesh(t).is_watertight
 
 
+def test_missing_rings_before_an_oblique_opening_take_their_chain_neighbours(realdata):
+    """IntrA AN120-8: before two of its three openings both last cuts fail (the plane crosses the
+    opening's rim). The node next to the end had one valid ring in a window of two positions, no
+    reference, and kept the distance-transform circle, which shrinks towards the capped opening
+    (0.63 and 0.43 between rings of 1.6 and 1.3, ends of 2.1 and 1.43). With the nearest valid rings
+    as its neighbours every ring of the last 5 nodes before an end is within 2.5 times the end's
+    and within 1.5 times of the ring before it."""
+    t = from_mesh(realdata / "intra" / "generated" / "vessel" / "obj" / "ArteryObjAN120-8.obj")
+    r = t.radii
+    leaves = np.flatnonzero(t.child_count == 0)
+    assert len(leaves) == 3 and t.meta["openings_joined"] == 3
+    for leaf in leaves:
+        chain = [int(t.parent[leaf])]
+        while len(chain) < 5 and t.child_count[chain[-1]] == 1:
+            chain.append(int(t.parent[chain[-1]]))
+        rc = r[chain]
+        assert r[leaf] <= 2.5 * rc.min(), (leaf, r[leaf], rc)
+        assert np.all(np.abs(np.log(rc[:-1] / rc[1:])) < np.log(1.5)), rc
+
+
 def test_a_handle_of_the_union_is_closed_by_a_coarser_poisson_pass(realdata):
     """IntrA AN208-8's tree extracted without the elongated-cut check (``cut_elongation=0``) has no
     branch contact, but the union of its convex pieces holds a handle that the depth-8 Poisson
