@@ -149,8 +149,8 @@ in the paper). Every five steps it predicts the clean trees, finds their contact
 two segments of each apart by twice their overlap; the remaining flow steps carry the nudged state
 back towards the data. Below, the same 40 draws with `contact_guidance=0` (the paper's sampler)
 and with the default. With world-axis steps it lowered the share of trees that meet themselves in
-the V1 table from 0.30 to 0.08; with steps in parent frames it helps little (in the table 0.108
-plain against 0.081 guided; of 40 draws in the benchmark, 37 meshed with the plain sampler and 38
+the V1 table from 0.30 to 0.08; with steps in parent frames it helps less (in the table 0.189
+plain against 0.108 guided; of 40 draws in the benchmark, 37 meshed with the plain sampler and 39
 with the guided one). How many draws meet themselves varies from seed to seed (the 40 below: see
 the next cell).""")
 code("""# NBVAL_CHECK_OUTPUT
