@@ -160,12 +160,23 @@ try:
     print("post-processed sac: at least 30 faces, one opening:", rep["faces"] >= 30 and rep["holes_filled"] == 0)
 except synva_lite.SynVAError as exc:
     print("failed:", exc)
-from synva_lite.a2.generate import postprocess
+print("without the prefix, the sac does not come back:", not np.array_equal(without["tokens"], tokens[n_prefix:-1]))""")
+md("""Without its prefix the decoder still writes much of the sac it memorised, but not the sac, and what
+it writes depends on the last bits of the training: the model never saw a sequence that does not
+start with the prefix, and a rounding difference between two CPUs' matrix kernels (torch picks them
+at run time) sends the unprefixed decode down another path. Whether the result passes the
+post-processing is chance: two machines of the same kind with the same packages gave both answers
+(rejected, and a sac came out), so the cell below prints it and the share of the decoded faces that
+are faces of the sac, but nbval does not check them.""")
+code("""from synva_lite.a2.generate import postprocess
+sac_faces = T.face_set(*T.detokenize(tokens[n_prefix:-1]))
+mine = T.face_set(*T.detokenize(without["tokens"]))
+print(f"without the prefix: {len(mine)} faces decoded, {len(mine & sac_faces)} of them faces of the sac ({len(sac_faces)})")
 try:
-    postprocess(*T.detokenize(without["tokens"]), case, gen.params)
-    print("without the prefix: a sac came out")
+    _, _, rep_without = postprocess(*T.detokenize(without["tokens"]), case, gen.params)
+    print("post-processing kept", rep_without["faces"], "faces")
 except synva_lite.SynVAError as exc:
-    print("without the prefix: rejected by post-processing")""")
+    print("rejected by post-processing:", exc)""")
 md("""## Back to the vessel: inverse frame and stitching
 
 The sac leaves the A2 frame and is stitched onto the vessel's ostium with the same KD-tree +
