@@ -26,13 +26,19 @@ demo: $(STAMP)
 NBVAL := --nbval-lax notebooks --nbval-sanitize-with notebooks/sanitize.cfg
 
 # the unit tests and nbval on the default CPU, then nbval again under an emulated CPU without AVX-512
-# (tools/cross_cpu.py), so that no guarded notebook number depends on the processor
+# (tools/cross_cpu.py) and with each other torch kernel set the CPU runs, so that no guarded
+# notebook number depends on the processor
 test: $(STAMP)
 	$(PY) -m pytest -q tests $(if $(wildcard notebooks/*.ipynb),$(NBVAL),) -p no:cacheprovider
 	$(MAKE) --no-print-directory test-emulated-cpu
 
 test-emulated-cpu: $(STAMP)
 	$(PY) tools/cross_cpu.py run -- $(PY) -m pytest -q $(NBVAL) -p no:cacheprovider
+	@# torch's own kernel sets besides the one it picks here (avx2 on an AVX-512 machine, none on an
+	@# AVX2 one): a small training on each gives another model, and the stored outputs must hold on all
+	for k in $$($(PY) tools/cross_cpu.py torch-kernels); do \
+	  echo "nbval with torch's $$k kernels"; \
+	  ATEN_CPU_CAPABILITY=$$k $(PY) -m pytest -q $(NBVAL) -p no:cacheprovider || exit 1; done
 
 test-unit: $(STAMP)
 	$(PY) -m pytest -q tests -p no:cacheprovider

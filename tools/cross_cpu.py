@@ -9,6 +9,7 @@ vertices (normalised units) within ``--atol``.
     python tools/cross_cpu.py compare --seeds 0:200            # generate_sample(seed) for 200 seeds
     python tools/cross_cpu.py compare --dataset 0 --n 32       # the seeds of generate(root, 32, seed=0)
     python tools/cross_cpu.py run -- pytest notebooks --nbval-lax   # any command under the emulated CPU
+    python tools/cross_cpu.py torch-kernels     # torch kernel sets besides its own pick (avx2 on AVX-512)
 
 Exit status 1 when a discrete difference or a vertex difference above ``--atol`` is found.
 """
@@ -41,6 +42,26 @@ EMULATED = {
 }
 
 DISCRETE = ("faces", "labels", "ring", "attempts", "openings", "strategy", "bleb", "healthy")
+
+
+def torch_capability(env=None) -> str:
+    """The kernel set torch picks (``"AVX512"``, ``"AVX2"``, ``"DEFAULT"``...) under ``env``, read in a
+    fresh interpreter (torch reads ``ATEN_CPU_CAPABILITY`` once, at import)."""
+    code = "import torch; print(torch.backends.cpu.get_cpu_capability())"
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True, check=True)
+    return out.stdout.strip().upper()
+
+
+def other_torch_kernels() -> list[str]:
+    """torch's vectorised kernel sets (``avx512``, ``avx2``) that this CPU runs besides the one torch
+    picks by itself: on an AVX-512 machine ``["avx2"]``, on an AVX2 machine none (``default``, the
+    portable set, is what :data:`EMULATED` asks for). A notebook trained on one of them stores
+    outputs that the others must reproduce: notebook 15 stored the outcome of an unprefixed A2
+    decode made with AVX2 kernels, which AVX-512 kernels changed (CI failed on such a machine)."""
+    env = {k: v for k, v in os.environ.items() if k != "ATEN_CPU_CAPABILITY"}
+    own = torch_capability(env)
+    return [k for k in ("avx512", "avx2") if k.upper() != own and torch_capability({**env, "ATEN_CPU_CAPABILITY": k})
+            == k.upper()]
 
 
 def emulated_env(base=None) -> dict:
@@ -134,7 +155,11 @@ def main(argv=None) -> int:
             p.add_argument("--atol", type=float, default=1e-9)
     r = sub.add_parser("run", help="run a command under the emulated CPU")
     r.add_argument("command", nargs=argparse.REMAINDER)
+    sub.add_parser("torch-kernels", help="print torch's vectorised kernel sets this CPU runs besides its own pick")
     args = ap.parse_args(argv)
+    if args.cmd == "torch-kernels":
+        print(" ".join(other_torch_kernels()))
+        return 0
     if args.cmd == "run":
         cmd = args.command[1:] if args.command[:1] == ["--"] else args.command
         return subprocess.call(cmd, env=emulated_env())
