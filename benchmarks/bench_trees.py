@@ -267,7 +267,7 @@ def main():
     if a.intra:
         files = sorted(REAL.glob("*.obj"))
         ok, reasons, secs, bifs = 0, Counter(), [], Counter()
-        meshed, unmeshed, rec_secs, depths, union_its = 0, [], [], Counter(), Counter()
+        meshed, unmeshed, rec_secs, rec_names, depths, union_its = 0, [], [], [], Counter(), Counter()
         spikes, wide_ends = [0, 0], [0, 0]
         for f in files:
             t0 = time.perf_counter()
@@ -294,6 +294,7 @@ def main():
                 except SynVAError as exc:
                     unmeshed.append((f.stem, contact, str(exc)[:90]))
                 rec_secs.append(time.perf_counter() - t0)
+                rec_names.append(f.stem)
         print(f"\n== real IntrA segments: {ok}/{len(files)} converted ({100 * ok / max(len(files), 1):.1f} %), "
               f"extraction mean {np.mean(secs):.2f} s, max {np.max(secs):.2f} s ==")
         print("bifurcations per converted segment: " + ", ".join(f"{k}: {c}" for k, c in sorted(bifs.items())))
@@ -311,6 +312,11 @@ def main():
                   + ", ".join(f"{d}: {c}" for d, c in sorted(depths.items(), reverse=True)))
             print("  iterations of the union's remeshing that gave the surface (MeshParams.retry_union_remesh): "
                   + ", ".join(f"{d}: {c}" for d, c in sorted(union_its.items())))
+            slow = sorted(zip(rec_secs, rec_names), reverse=True)
+            over = [(t, n) for t, n in slow if t > 10.0]
+            print(f"  reconstructions over 10 s (the issue's budget): {len(over)} of {len(rec_secs)}"
+                  + "".join(f"; {n} {t:.1f} s" for t, n in over) + "; the five slowest: "
+                  + ", ".join(f"{n} {t:.1f} s" for t, n in slow[:5]))
             for name, contact, err in unmeshed:
                 print(f"  {name}{' (contacts)' if contact else ''}: {err}")
 
