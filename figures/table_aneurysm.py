@@ -24,6 +24,7 @@ the data, the models and every finished run, so an interrupted run resumes.
 from __future__ import annotations
 
 import json
+import multiprocessing as mp
 import time
 from concurrent.futures import FIRST_COMPLETED, ProcessPoolExecutor, wait
 from pathlib import Path
@@ -188,7 +189,9 @@ def run_all(ctx: dict, workers: int) -> list:
         else:
             todo[j["name"]] = j
     bar = tqdm(total=len(todo), desc="aneurysm runs", unit="run", disable=not todo)
-    with ProcessPoolExecutor(max_workers=workers) as pool:
+    # spawned workers: a fork would copy this process's embree thread pool (used by the conversion
+    # above) in whatever state it is in, and a forked worker can hang in its first ray query
+    with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
         running = {}
         while todo or running:
             for name, j in list(todo.items()):

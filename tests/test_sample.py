@@ -12,6 +12,10 @@ from synva_lite.procedural.ostium import Ostium
 from synva_lite.sample import FILES
 
 N_SEEDS = 200
+# Worker processes are spawned, not forked: a fork copies the parent's embree (trimesh's ray caster)
+# thread pool in whatever state earlier tests left it, and a forked worker hung for good inside
+# embree's first ray query (CI, session 25).
+SPAWN = mp.get_context("spawn")
 
 
 def _summary(seed, placement="paper"):
@@ -34,7 +38,7 @@ def _summary_neck(seed):
 
 @pytest.fixture(scope="module")
 def many():
-    with mp.get_context("fork").Pool(2) as pool:
+    with SPAWN.Pool(2) as pool:
         return pool.map(_summary, range(N_SEEDS), chunksize=4)
 
 
@@ -68,7 +72,7 @@ def test_default_placement_has_the_papers_shapes(many):
 def test_neck_placement_does_not():
     """The earlier default (the sac pushed out to a 0.7 neck) gives tall narrow-necked sacs: the same
     check fails, so it can fail."""
-    with mp.get_context("fork").Pool(2) as pool:
+    with SPAWN.Pool(2) as pool:
         neck = pool.map(_summary_neck, range(100), chunksize=4)
     st = _paper_statements(neck)
     assert not st["heights below widths"] and not st["broad necks"]
