@@ -36,7 +36,7 @@ test-emulated-cpu: $(STAMP)
 	$(PY) tools/cross_cpu.py run -- $(PY) -m pytest -q $(NBVAL) -p no:cacheprovider
 	@# torch's own kernel sets besides the one it picks here (avx2 on an AVX-512 machine, none on an
 	@# AVX2 one): a small training on each gives another model, and the stored outputs must hold on all
-	for k in $$($(PY) tools/cross_cpu.py torch-kernels); do \
+	ks=$$($(PY) tools/cross_cpu.py torch-kernels) || exit 1; for k in $$ks; do \
 	  echo "nbval with torch's $$k kernels"; \
 	  ATEN_CPU_CAPABILITY=$$k $(PY) -m pytest -q $(NBVAL) -p no:cacheprovider || exit 1; done
 

@@ -60,8 +60,8 @@ def other_torch_kernels() -> list[str]:
     decode made with AVX2 kernels, which AVX-512 kernels changed (CI failed on such a machine)."""
     env = {k: v for k, v in os.environ.items() if k != "ATEN_CPU_CAPABILITY"}
     own = torch_capability(env)
-    return [k for k in ("avx512", "avx2") if k.upper() != own and torch_capability({**env, "ATEN_CPU_CAPABILITY": k})
-            == k.upper()]
+    return [k for k in ("avx512", "avx2")
+            if k.upper() != own and torch_capability({**env, "ATEN_CPU_CAPABILITY": k}) == k.upper()]
 
 
 def emulated_env(base=None) -> dict:

@@ -170,10 +170,12 @@ post-processing is chance: two machines of the same kind with the same packages 
 are faces of the sac, but nbval does not check them.""")
 code("""from synva_lite.a2.generate import postprocess
 sac_faces = T.face_set(*T.detokenize(tokens[n_prefix:-1]))
-mine = T.face_set(*T.detokenize(without["tokens"]))
-print(f"without the prefix: {len(mine)} faces decoded, {len(mine & sac_faces)} of them faces of the sac ({len(sac_faces)})")
+decoded = T.detokenize(without["tokens"])
+mine = T.face_set(*decoded)
+print(f"without the prefix: {len(mine)} faces decoded, {len(mine & sac_faces)} of them faces of the sac",
+      f"({len(sac_faces)})")
 try:
-    _, _, rep_without = postprocess(*T.detokenize(without["tokens"]), case, gen.params)
+    _, _, rep_without = postprocess(*decoded, case, gen.params)
     print("post-processing kept", rep_without["faces"], "faces")
 except synva_lite.SynVAError as exc:
     print("rejected by post-processing:", exc)""")
