@@ -2,8 +2,12 @@
 real IntrA conversion rate, and the exact column-parity voxeliser against a point-by-point inside test
 (and embree's rays).
 
-    python benchmarks/bench_trees.py [--p1 50] [--trees 20] [--intra [--intra-mesh]] [--per-case]
-        [--junction-point curves|skeleton|axis]
+    python benchmarks/bench_trees.py [--p1 50] [--trees 20] [--intra [--intra-mesh [--cases FILE]]]
+        [--per-case] [--junction-point curves|skeleton|axis]
+
+``--cases FILE`` writes each IntrA segment's reconstruction (status, octree depth, iterations of the
+union's remeshing, retries, seconds, per-stage timings and a SHA-256 of the surface's vertex and face
+bytes) as JSON, so that two versions of the code can be compared case by case.
 
 Accuracy is in local radii: per extracted node, the distance to the nearest true centerline over
 that centerline's radius, leaving out nodes within one radius of an open end; "outside junctions"
@@ -14,6 +18,8 @@ The bifurcation points' error is split along the daughters' mean direction and a
 from __future__ import annotations
 
 import argparse
+import hashlib
+import json
 import sys
 import time
 from collections import Counter
@@ -27,7 +33,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from synva_lite import SynVAError, generate_vessel  # noqa: E402
 from synva_lite.geometry.proximity import closest_faces  # noqa: E402
-from synva_lite.geometry.skeleton import inside_voxels  # noqa: E402
+from synva_lite.geometry.skeleton import inside_voxels, points_inside  # noqa: E402
 from synva_lite.procedural.tree import generate_tree  # noqa: E402
 from synva_lite.trees import ExtractParams, branch_contacts, from_mesh, to_mesh  # noqa: E402
 from synva_lite.trees.junctions import JUNCTION_POINTS  # noqa: E402
@@ -242,10 +248,13 @@ def main():
     ap.add_argument("--intra", action="store_true", help="also convert every real IntrA segment")
     ap.add_argument("--intra-mesh", action="store_true",
                     help="with --intra, also reconstruct every converted segment (about 12 minutes)")
+    ap.add_argument("--cases", type=Path, help="with --intra-mesh, write each segment's reconstruction to this JSON")
     ap.add_argument("--per-case", action="store_true", help="also print each P1 vessel's and tree's numbers")
     ap.add_argument("--junction-point", choices=JUNCTION_POINTS, default=ExtractParams.junction_point,
                     help="ExtractParams.junction_point (default: %(default)s)")
     a = ap.parse_args()
+    if a.cases and not (a.intra and a.intra_mesh):
+        ap.error("--cases needs --intra --intra-mesh")
     params = ExtractParams(junction_point=a.junction_point)
     v = generate_vessel(seed=0)
     pitch = 0.1
@@ -258,6 +267,15 @@ def main():
     print(f"voxelise P1 seed 0 at pitch {pitch} ({g.inside.size} voxels): exact column parity {fast:.3f} s, "
           f"point-by-point contains {slow:.2f} s (x{slow / fast:.0f}); agreement {(ref == g.inside).mean():.5f}; "
           f"embree's column rays alone {embree_columns_seconds(v.mesh, g):.3f} s")
+    q = np.random.default_rng(0).uniform(v.mesh.bounds[0] - 0.2, v.mesh.bounds[1] + 0.2, (20000, 3))
+    t0 = time.perf_counter()
+    ours = points_inside(q, v.mesh.vertices, v.mesh.faces)
+    exact = time.perf_counter() - t0
+    t0 = time.perf_counter()
+    theirs = v.mesh.contains(q)
+    ray = time.perf_counter() - t0
+    print(f"inside test of 20000 random points around P1 seed 0: exact ray parity (points_inside) {exact:.3f} s, "
+          f"embree's contains {ray:.3f} s; agreement {(ours == theirs).mean():.5f}")
     if a.p1:  # 0 skips the set
         run_set("P1 vessels (noise on)", [generate_vessel(seed=s) for s in range(a.p1)], truth_of_vessel, params,
                 a.per_case)
@@ -269,6 +287,7 @@ def main():
         ok, reasons, secs, bifs = 0, Counter(), [], Counter()
         meshed, unmeshed, rec_secs, rec_names, depths, union_its = 0, [], [], [], Counter(), Counter()
         spikes, wide_ends = [0, 0], [0, 0]
+        cases = {}
         for f in files:
             t0 = time.perf_counter()
             try:
@@ -285,16 +304,22 @@ def main():
             if a.intra_mesh and tr is not None:
                 contact = len(branch_contacts(tr)) > 0
                 t0 = time.perf_counter()
+                rep = {}
                 try:
-                    rep = {}
-                    to_mesh(tr, report=rep)
+                    m = to_mesh(tr, report=rep)
                     meshed += 1
                     depths[rep["poisson_depth"]] += 1
                     union_its[rep["union_remesh_iterations"]] += 1
+                    case = {"status": "ok", "depth": rep["poisson_depth"], "iterations": rep["union_remesh_iterations"],
+                            "digest": hashlib.sha256(np.ascontiguousarray(m.vertices).tobytes()
+                                                     + np.ascontiguousarray(m.faces).tobytes()).hexdigest()}
                 except SynVAError as exc:
                     unmeshed.append((f.stem, contact, str(exc)[:90]))
+                    case = {"status": "failed", "error": str(exc), "contacts": contact}
                 rec_secs.append(time.perf_counter() - t0)
                 rec_names.append(f.stem)
+                cases[f.stem] = {**case, "retries": rep.get("retries", []), "seconds": round(rec_secs[-1], 3),
+                                 "timings": {k: round(v, 3) for k, v in rep.get("timings", {}).items()}}
         print(f"\n== real IntrA segments: {ok}/{len(files)} converted ({100 * ok / max(len(files), 1):.1f} %), "
               f"extraction mean {np.mean(secs):.2f} s, max {np.max(secs):.2f} s ==")
         print("bifurcations per converted segment: " + ", ".join(f"{k}: {c}" for k, c in sorted(bifs.items())))
@@ -319,6 +344,11 @@ def main():
                   + ", ".join(f"{n} {t:.1f} s" for t, n in slow[:5]))
             for name, contact, err in unmeshed:
                 print(f"  {name}{' (contacts)' if contact else ''}: {err}")
+            if a.cases:
+                tmp = a.cases.with_name(a.cases.name + ".tmp")
+                tmp.write_text(json.dumps(cases, indent=1))
+                tmp.replace(a.cases)
+                print(f"  per-case reconstructions written to {a.cases}")
 
 
 if __name__ == "__main__":

@@ -77,6 +77,31 @@ def test_inside_voxels_are_exact_where_columns_run_through_edges_and_vertices():
         inside_voxels(trimesh.Trimesh(box.vertices, np.delete(box.faces, top, axis=0)), 0.25)
 
 
+def test_points_inside_is_exact_on_rays_through_edges_and_vertices_and_agrees_with_contains():
+    """``points_inside`` (the sign of ``signed_distance``): points of the box from -1 to 1 on a
+    0.25 grid, whose vertical rays run along its side faces, edges, corners and the diagonals of its
+    triangulated top, are inside exactly where the perturbed ray (x + e, y + e**2) is: -1 <= x, y < 1
+    and |z| < 1. On random points around a P1 vessel it agrees with ``trimesh.contains`` (embree)
+    away from the surface, in chunks of any size."""
+    from synva_lite.geometry.skeleton import points_inside
+    from synva_lite.geometry.surface import signed_distance
+
+    box = trimesh.creation.box(extents=(2.0, 2.0, 2.0))
+    g = np.arange(-1.5, 1.51, 0.25)
+    x, y, z = (a.ravel() for a in np.meshgrid(g, g, [-1.5, -0.5, 0.0, 0.5, 0.875, 1.5], indexing="ij"))
+    p = np.column_stack([x, y, z])
+    want = (x >= -1) & (x < 1) & (y >= -1) & (y < 1) & (np.abs(z) < 1)
+    assert np.array_equal(points_inside(p, box.vertices, box.faces), want)
+    m = generate_vessel(seed=0).mesh
+    rng = np.random.default_rng(0)
+    q = rng.uniform(m.bounds[0] - 0.2, m.bounds[1] + 0.2, (6000, 3))
+    got = points_inside(q, m.vertices, m.faces)
+    assert 300 < got.sum() < 5700 and np.array_equal(got, m.contains(q))
+    assert np.array_equal(points_inside(q, m.vertices, m.faces, max_pairs=500), got)
+    sd = signed_distance(q, m)
+    assert np.array_equal(sd > 0, got) and np.allclose(np.abs(sd), trimesh.proximity.closest_point(m, q)[1])
+
+
 def test_pinched_boundary_loops():
     # two triangles touching at vertex 0: a bowtie boundary
     f = np.array([[0, 1, 2], [0, 3, 4]])
@@ -302,6 +327,29 @@ def test_a_failed_surface_is_retried_with_another_remeshing_of_the_union(realdat
     with pytest.raises(SynVAInputError, match="retry_union_remesh"):
         MeshParams(retry_union_remesh=[2, 3])
 
+
+def test_every_remeshing_of_the_union_is_tried_at_full_depth_before_a_coarser_one(realdata, monkeypatch):
+    """IntrA AN208-15 (no branch contact): after one iteration of the union's remeshing neither the
+    depth-8 Poisson surface nor the union is genus 0 (the union holds a handle), and depth 7 of that
+    remeshing closes it; after two, depth 8 does. The full-depth surfaces of all remeshings come
+    first, so the depth-8 one is kept, and the union with its handle is not remeshed for nothing:
+    the finishing remeshing runs once (it ran twice, with depth 7 kept, when each remeshing went
+    through its coarser depths before the next was tried). Without the retry list depth 7 is kept."""
+    import synva_lite.trees.mesh as tm
+
+    t = from_mesh(realdata / "intra" / "generated" / "vessel" / "obj" / "ArteryObjAN208-15.obj")
+    finish = tm._finish
+    calls = []
+    monkeypatch.setattr(tm, "_finish", lambda *a: calls.append(1) or finish(*a))
+    rep = {}
+    m = to_mesh(t, report=rep)
+    assert (rep["poisson_depth"], rep["union_remesh_iterations"]) == (8, 2)
+    assert len(rep["retries"]) == 1 and "Euler characteristic" in rep["retries"][0]
+    assert len(calls) == 1 and m.is_watertight and m.euler_number == 2
+    rep = {}
+    to_mesh(t, MeshParams(retry_union_remesh=()), report=rep)
+    assert (rep["poisson_depth"], rep["union_remesh_iterations"]) == (7, 1)
+    assert len(calls) == 2
 
 def test_pockets_of_the_union_are_filled(realdata):
     """The convex pieces of IntrA AN215-6 enclose two pockets (inward-facing shells of the union):

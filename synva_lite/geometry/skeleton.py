@@ -90,6 +90,26 @@ def _orientation(ax, ay, bx, by) -> np.ndarray:
     return sign
 
 
+def _line_crossings(tri: np.ndarray, t: np.ndarray, qx: np.ndarray, qy: np.ndarray):
+    """For the pairs (triangle ``t[p]``, vertical line through ``(qx[p], qy[p])``): which cross, by
+    the exact orientation signs of :func:`_orientation`, and the crossing heights of those that do.
+
+    Returns
+    -------
+    hit : (p,) bool
+    z : (hit.sum(),) float
+    """
+    dx = tri[t, :, 0] - qx[:, None]  # the vertices seen from the line
+    dy = tri[t, :, 1] - qy[:, None]
+    s = [_orientation(dx[:, a], dy[:, a], dx[:, b], dy[:, b]) for a, b in ((1, 2), (2, 0), (0, 1))]
+    hit = ((s[0] > 0) & (s[1] > 0) & (s[2] > 0)) | ((s[0] < 0) & (s[1] < 0) & (s[2] < 0))
+    dx, dy, t = dx[hit], dy[hit], t[hit]
+    w0, w1, w2 = (dx[:, b] * dy[:, c] - dy[:, b] * dx[:, c] for b, c in ((1, 2), (2, 0), (0, 1)))
+    z = tri[t, :, 2]
+    # the barycentric height, written out (elementwise operations round the same on every CPU)
+    return hit, (w0 * z[:, 0] + w1 * z[:, 1] + w2 * z[:, 2]) / (w0 + w1 + w2)
+
+
 def column_crossings(vertices, faces, x0: float, y0: float, pitch: float, nx: int, ny: int,
                      max_pairs: int = 2_000_000):
     """Where the vertical lines through the columns ``(x0 + pitch i, y0 + pitch j)`` cross a
@@ -133,21 +153,74 @@ def column_crossings(vertices, faces, x0: float, y0: float, pitch: float, nx: in
         t = np.repeat(np.arange(lo, hi), c)
         local = np.arange(len(t)) - np.repeat(np.cumsum(c) - c, c)
         ci, cj = i0[t] + local // nj[t], j0[t] + local % nj[t]
-        dx = tri[t, :, 0] - (x0 + pitch * ci)[:, None]  # the vertices seen from the column
-        dy = tri[t, :, 1] - (y0 + pitch * cj)[:, None]
-        s = [_orientation(dx[:, a], dy[:, a], dx[:, b], dy[:, b]) for a, b in ((1, 2), (2, 0), (0, 1))]
-        hit = ((s[0] > 0) & (s[1] > 0) & (s[2] > 0)) | ((s[0] < 0) & (s[1] < 0) & (s[2] < 0))
-        if not hit.any():
-            continue
-        dx, dy, t = dx[hit], dy[hit], t[hit]
-        w0, w1, w2 = (dx[:, b] * dy[:, c] - dy[:, b] * dx[:, c] for b, c in ((1, 2), (2, 0), (0, 1)))
-        z = tri[t, :, 2]
-        cols.append(ci[hit] * ny + cj[hit])
-        # the barycentric height, written out (elementwise operations round the same on every CPU)
-        zs.append((w0 * z[:, 0] + w1 * z[:, 1] + w2 * z[:, 2]) / (w0 + w1 + w2))
+        hit, z = _line_crossings(tri, t, x0 + pitch * ci, y0 + pitch * cj)
+        cols.append((ci * ny + cj)[hit])
+        zs.append(z)
     if not cols:
         return np.zeros(0, np.int64), np.zeros(0)
     return np.concatenate(cols), np.concatenate(zs)
+
+
+def points_inside(points, vertices, faces, *, max_pairs: int = 2_000_000) -> np.ndarray:
+    """Which points lie inside a closed triangle surface, by the parity of the crossings of the
+    vertical ray above each point (the exact line test of :func:`column_crossings`).
+
+    Hand-written for determinism, in place of ``trimesh.Trimesh.contains`` (embree's rays): a ray
+    through an edge or a vertex crosses exactly the triangles that a ray an infinitesimal step away
+    would, so the answer is the same on every run and every CPU. A point on the surface (a crossing
+    at its own height, to the last bit) may go either way. The candidates of each point are the
+    triangles whose (x, y) bounding box holds it, found through a uniform 2-D grid of bins.
+
+    Parameters
+    ----------
+    points : (k, 3) float
+    vertices : (n, 3) float
+    faces : (m, 3) int
+        A closed surface (the orientation of its faces does not matter).
+    max_pairs : int
+        Largest number of (point, triangle) pairs tested at once.
+
+    Returns
+    -------
+    (k,) bool
+    """
+    q = np.asarray(points, float).reshape(-1, 3)
+    tri = np.asarray(vertices, float)[np.asarray(faces, np.int64)]
+    out = np.zeros(len(q), bool)
+    if not len(q) or not len(tri):
+        return out
+    lo, hi = tri[:, :, :2].min(axis=1), tri[:, :, :2].max(axis=1)
+    # bins about twice a typical triangle's extent wide; the same monotone map for boxes and points,
+    # so a box that holds a point in exact arithmetic covers the point's bin
+    origin = lo.min(axis=0)
+    h = max(2.0 * float(np.median((hi - lo).max(axis=1))), 1e-12 * float(np.ptp(tri[:, :, :2]) or 1.0))
+    nb = np.maximum(np.floor((hi.max(axis=0) - origin) / h).astype(np.int64) + 1, 1)
+    b0 = np.floor((lo - origin) / h).astype(np.int64)
+    b1 = np.floor((hi - origin) / h).astype(np.int64)
+    nj = b1[:, 1] - b0[:, 1] + 1
+    count = (b1[:, 0] - b0[:, 0] + 1) * nj
+    t = np.repeat(np.arange(len(tri)), count)
+    local = np.arange(len(t)) - np.repeat(np.cumsum(count) - count, count)
+    cell = (b0[t, 0] + local // nj[t]) * nb[1] + b0[t, 1] + local % nj[t]
+    order = np.argsort(cell, kind="stable")
+    cell, t = cell[order], t[order]
+    pb = np.floor((q[:, :2] - origin) / h).astype(np.int64)
+    valid = np.flatnonzero((pb >= 0).all(axis=1) & (pb < nb).all(axis=1))
+    pc = pb[valid, 0] * nb[1] + pb[valid, 1]
+    start, stop = np.searchsorted(cell, pc, "left"), np.searchsorted(cell, pc, "right")
+    n = stop - start
+    ends = np.cumsum(n)
+    bounds = np.searchsorted(ends, np.arange(max_pairs, int(ends[-1]) if len(ends) else 0, max_pairs))
+    crossings = np.zeros(len(q), np.int64)
+    for a, b in zip(np.r_[0, bounds], np.r_[bounds, len(valid)]):
+        if b <= a:
+            continue
+        c = n[a:b]
+        pid = np.repeat(valid[a:b], c)
+        k = np.repeat(start[a:b], c) + np.arange(int(c.sum())) - np.repeat(np.cumsum(c) - c, c)
+        hit, z = _line_crossings(tri, t[k], q[pid, 0], q[pid, 1])
+        np.add.at(crossings, pid[hit][z > q[pid[hit], 2]], 1)
+    return crossings % 2 == 1
 
 
 def inside_voxels(mesh: trimesh.Trimesh, pitch: float, *, pad: int = 2) -> VoxelGrid:

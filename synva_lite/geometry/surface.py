@@ -287,7 +287,8 @@ def capped(vertices, faces) -> trimesh.Trimesh:
 
 
 def signed_distance(points, closed: trimesh.Trimesh) -> np.ndarray:
-    """Distance to a closed surface, positive inside (embree ray parity for the sign).
+    """Distance to a closed surface, positive inside (exact, deterministic ray parity for the sign:
+    :func:`synva_lite.geometry.skeleton.points_inside`, not embree's rays).
 
     Parameters
     ----------
@@ -298,8 +299,10 @@ def signed_distance(points, closed: trimesh.Trimesh) -> np.ndarray:
     -------
     (k,) float
     """
+    from .skeleton import points_inside
+
     _, d = closest_faces(points, closed.vertices, closed.faces)
-    return np.where(closed.contains(np.asarray(points, float)), d, -d)
+    return np.where(points_inside(points, closed.vertices, closed.faces), d, -d)
 
 
 def keep_component(v, f, seed_vertex):

@@ -23,12 +23,18 @@
 5. **Global pass**: screened Poisson reconstruction (pymeshlab) from the smoothed surface's points
    and normals, then isotropic remeshing (P1's remesher, see ``MeshParams.edge_length``); if the
    Poisson surface is not a closed genus-0 piece, the union is remeshed instead
-   (``report["poisson"]`` says which); if neither is, the Poisson pass is retried at coarser depths
+   (``report["poisson"]`` says which). If neither is, stages 3b to 5 are retried from the same
+   union with other iteration counts of its remeshing (``retry_union_remesh``,
+   ``report["retries"]``), except for a tree whose branches touch; if none of those gives a
+   full-depth surface, the Poisson pass is retried at coarser depths on each of them in turn
    (``coarser_poisson``, ``report["poisson_depth"]``), which close a handle of the union; such a
-   surface is kept only if it still holds every node of the tree (``coarser_tolerance``). When
-   that fails too, stages 3b to 5 are retried from the same union with other iteration counts of
-   its remeshing (``retry_union_remesh``, ``report["retries"]``), except for a tree whose branches
-   touch.
+   surface is kept only if it still holds every node of the tree (``coarser_tolerance``). Full
+   depth comes first because each coarser try costs a Poisson pass and a remeshing: IntrA
+   AN203-19, whose first two remeshings of the union fail, took 17 s when each of them went
+   through its coarser depths before the next remeshing was tried, 9.9 s now. The surface kept
+   differs only where a coarser depth of an earlier remeshing was kept before (of the 151 IntrA
+   segments AN208-15: depth 8 after two iterations instead of depth 7 after one, median 0.031
+   local radii from the scan either way, mean 0.075 against 0.073).
 
 With ``cut_ends=True`` every open end (leaves and the root) is cut flat ``cut_offset`` radii before
 the end node, as P1 cuts its openings, so the result can go into the ostium strategies, sac
@@ -84,10 +90,11 @@ class MeshParams:
         after 1 or 3; AN203-19 after 3, not 1 or 2). Skipped for trees with branch contacts
         (:func:`synva_lite.trees.branch_contacts`), whose union has a real handle. ``()``: no retry.
     coarser_poisson : int
-        When neither the Poisson surface nor the remeshed union is one closed genus-0 piece (the
-        union has a handle, typically where two branches touch or junctions crowd), retry the Poisson
-        pass at up to this many coarser octree depths (``poisson_depth - 1``, ...), which close a
-        handle thinner than their cells; 0 raises at once.
+        When neither the Poisson surface nor the remeshed union is one closed genus-0 piece for any
+        remeshing of the union (the union has a handle, typically where two branches touch or
+        junctions crowd), retry the Poisson pass at up to this many coarser octree depths
+        (``poisson_depth - 1``, ...) on each remeshing in turn, which close a handle thinner than
+        their cells; 0 raises at once.
     coarser_tolerance : float
         A coarser surface is kept only if every node of the tree lies inside it or at most this many
         of its radii outside: a cell wider than a thin branch can drop the branch (IntrA AN188-8 at
@@ -197,8 +204,9 @@ def to_mesh(tree: VesselTree, params: MeshParams | None = None, *, cut_ends: boo
     report : dict, optional
         Receives per-stage ``timings``, whether the Poisson pass was used (``poisson``) and at which
         octree depth (``poisson_depth``, 0 for the remeshed union), the union's remeshing iterations
-        that gave the surface (``union_remesh_iterations``) and the failed tries before it
-        (``retries``, absent when the first one held).
+        that gave the surface (``union_remesh_iterations``) and the failed tries before it, in the
+        order they were made (``retries``: each remeshing of the union at full depth, then their
+        coarser depths; absent when the first one held).
 
     Returns
     -------
@@ -226,16 +234,31 @@ def to_mesh(tree: VesselTree, params: MeshParams | None = None, *, cut_ends: boo
     timings["union"] = time.perf_counter() - t
     tries = [params.union_remesh_iterations]
     tries += [i for i in params.retry_union_remesh if i not in tries]
+    # full resolution first: the depth-``poisson_depth`` surface of each remeshing of the union,
+    # then the coarser depths of each (a coarser cell loses detail and costs a finishing remesh)
+    smoothed, failed, kept = [], [], None
     for k, iterations in enumerate(tries):
-        try:
-            final = _surface(tree, mesh, iterations, params, rep)
-        except SynVAGenerationError as e:
-            if k == len(tries) - 1 or (k == 0 and _has_contacts(tree)):
-                raise  # a tree whose branches touch has a real handle: no retry can close it
-            rep.setdefault("retries", []).append(f"union remeshed {iterations}x: {e}")
-        else:
-            rep["union_remesh_iterations"] = iterations
+        if k == 1 and _has_contacts(tree):
+            break  # a tree whose branches touch has a real handle: another remeshing cannot close it
+        s = _smoothed_union(tree, mesh, iterations, params, rep)
+        final, bad = _full_depth_surface(tree, s, params, rep)
+        if not bad:
+            kept = iterations
             break
+        smoothed.append((iterations, s, bad))
+        failed.append(f"union remeshed {iterations}x: " + "; ".join(bad))
+    for iterations, s, bad in smoothed if kept is None else ():
+        final, bad = _coarser_surface(tree, s, params, rep, bad)
+        if not bad:
+            kept = iterations
+            break
+        failed.append(f"union remeshed {iterations}x, coarser depths: " + "; ".join(bad))
+    if kept is None:
+        raise SynVAGenerationError("tree reconstruction is not one closed genus-0 surface that holds the tree: "
+                                   + "; ".join(bad))
+    rep["union_remesh_iterations"] = kept
+    if failed:
+        rep["retries"] = failed
     if cut_ends:
         t = time.perf_counter()
         final = _cut_ends(final, tree, params)
@@ -249,29 +272,31 @@ def _has_contacts(tree: VesselTree) -> bool:
     return bool(len(branch_contacts(tree)))
 
 
-def _surface(tree: VesselTree, mesh: trimesh.Trimesh, iterations: int, params: MeshParams,
-             rep: dict) -> trimesh.Trimesh:
-    """Stages 3b to 5 from the union: its remeshing (``iterations``), the local smoothing, the
-    Poisson pass with its coarser retries and the final remeshing; raises unless the result is one
-    closed genus-0 piece that holds the tree. Per-stage timings add up over the retries."""
-    from ..geometry.meshing import clean_mesh
+def _clock(rep: dict, stage: str, t: float) -> None:
+    timings = rep.setdefault("timings", {})
+    timings[stage] = timings.get(stage, 0.0) + time.perf_counter() - t
+
+
+def _reference_radius(tree: VesselTree) -> float:
+    radii = tree.radii
+    return float(max(np.min(radii), 0.25 * np.max(radii)))
+
+
+def _smoothed_union(tree: VesselTree, mesh: trimesh.Trimesh, iterations: int, params: MeshParams,
+                    rep: dict) -> trimesh.Trimesh:
+    """Stages 3b and 4 from the union: its remeshing (``iterations``) and the local smoothing
+    (a new mesh; the union is left as it is). Per-stage timings add up over the retries."""
     from ..geometry.noise import taubin
     from ..geometry.remesh import RemeshParams, isotropic_remesh
 
-    timings = rep.setdefault("timings", {})
-
-    def clock(stage, t):
-        timings[stage] = timings.get(stage, 0.0) + time.perf_counter() - t
-
     radii = tree.radii
-    r_ref = float(max(np.min(radii), 0.25 * np.max(radii)))
     if not iterations:
         mesh = mesh.copy()  # the smoothing below works in place; a retry starts from the union
     else:
         t = time.perf_counter()
-        mesh = isotropic_remesh(mesh, params.edge_length * r_ref,
+        mesh = isotropic_remesh(mesh, params.edge_length * _reference_radius(tree),
                                 RemeshParams(iterations=iterations))
-        clock("union_remesh", t)
+        _clock(rep, "union_remesh", t)
     t = time.perf_counter()
     bif = np.array([j for j, _ in tree.junctions()], np.int64)
     if len(bif) and (params.laplacian_iterations or params.taubin_iterations):
@@ -289,41 +314,73 @@ def _surface(tree: VesselTree, mesh: trimesh.Trimesh, iterations: int, params: M
             v[~mask] = keep
             mesh.vertices = v
         taubin(mesh, iterations=params.taubin_iterations, mask=mask)
-    clock("smooth", t)
-    t = time.perf_counter()
-    rep["poisson"] = False
-    out = None
-    if params.poisson_depth:
-        out = _poisson(mesh, params.poisson_depth)
-        if out is not None:
-            rep["poisson"] = True
-    clock("poisson", t)
+    _clock(rep, "smooth", t)
+    return mesh
+
+
+def _finish(surface: trimesh.Trimesh, tree: VesselTree, params: MeshParams) -> trimesh.Trimesh:
+    """The final isotropic remeshing and cleaning."""
+    from ..geometry.meshing import clean_mesh
+    from ..geometry.remesh import RemeshParams, isotropic_remesh
+
+    r_ref = _reference_radius(tree)
+    return clean_mesh(isotropic_remesh(surface, params.edge_length * r_ref, RemeshParams()), merge_tol=1e-9 * r_ref)
+
+
+def _full_depth_surface(tree: VesselTree, mesh: trimesh.Trimesh, params: MeshParams, rep: dict):
+    """Stage 5 at full depth: the Poisson surface of the smoothed union or, when that is not one
+    closed genus-0 piece, the union itself, remeshed. Returns (surface or None, problems)."""
+    from ..geometry.meshing import euler_characteristic
     from ..procedural.vessel import check_closed_surface
 
-    def finish(surface):
-        return clean_mesh(isotropic_remesh(surface, params.edge_length * r_ref, RemeshParams()),
-                          merge_tol=1e-9 * r_ref)
-
     t = time.perf_counter()
-    final = finish(out if out is not None else mesh)
-    clock("remesh", t)
+    rep["poisson"], rep["poisson_depth"] = False, 0
+    out = _poisson(mesh, params.poisson_depth) if params.poisson_depth else None
+    _clock(rep, "poisson", t)
+    if out is None and mesh.is_watertight and euler_characteristic(mesh) != 2:
+        # the remeshing keeps the topology of a closed surface (its collapses test the link
+        # condition), so a union with a handle or a second piece is not remeshed for nothing (over
+        # the 171 IntrA and procedural trees' smoothed unions, 1 to 3 remeshing iterations each, the
+        # remeshing changed only the winding: procedural tree 11's, which it made consistent)
+        return None, check_closed_surface(mesh)
+    t = time.perf_counter()
+    final = _finish(out if out is not None else mesh, tree, params)
+    _clock(rep, "remesh", t)
     bad = check_closed_surface(final)
-    rep["poisson_depth"] = params.poisson_depth if rep["poisson"] else 0
-    depths = range(params.poisson_depth - 1, max(params.poisson_depth - 1 - params.coarser_poisson, 0), -1)
-    for depth in depths if bad and params.poisson_depth else ():
+    if not bad:
+        rep["poisson"], rep["poisson_depth"] = out is not None, params.poisson_depth if out is not None else 0
+    return final, bad
+
+
+def _coarser_surface(tree: VesselTree, mesh: trimesh.Trimesh, params: MeshParams, rep: dict, bad: list):
+    """Stage 5 at the coarser depths (``coarser_poisson``): the first surface that is one closed
+    genus-0 piece and holds the tree. Returns (surface or None, problems): the problems of the last
+    depth tried, ``bad`` (those at full depth) when none was."""
+    from ..procedural.vessel import check_closed_surface
+
+    if not params.poisson_depth:
+        return None, bad
+    final = None
+    for depth in range(params.poisson_depth - 1, max(params.poisson_depth - 1 - params.coarser_poisson, 0), -1):
         t = time.perf_counter()
         out = _poisson(mesh, depth)
         if out is not None:
-            final = finish(out)
-            bad = check_closed_surface(final) or _lost_nodes(final, tree, params.coarser_tolerance)
-        clock("coarser_poisson", t)
+            # a node far outside the raw surface stays outside the remeshed one (the remeshing
+            # moves the surface by a small fraction of an edge): refused before the remeshing
+            bad = _lost_nodes(out, tree, params.coarser_tolerance + _REMESH_MARGIN)
+            if not bad:
+                final = _finish(out, tree, params)
+                bad = check_closed_surface(final) or _lost_nodes(final, tree, params.coarser_tolerance)
+        _clock(rep, "coarser_poisson", t)
         if not bad:
             rep["poisson"], rep["poisson_depth"] = True, depth
-            break
-    if bad:
-        raise SynVAGenerationError("tree reconstruction is not one closed genus-0 surface that holds the tree: "
-                                   + "; ".join(bad))
-    return final
+            return final, bad
+    return None, bad
+
+
+# local radii by which the final remeshing may move the surface past a node, at most (a bound with
+# a wide margin: the remesher keeps its vertices on the surface and its edges at 0.3 reference radii)
+_REMESH_MARGIN = 0.5
 
 
 def _union(tree: VesselTree, pairs: list, params: MeshParams, rep: dict) -> trimesh.Trimesh:
