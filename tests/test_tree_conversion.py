@@ -230,7 +230,7 @@ def test_a_real_segment_that_loops_gives_branch_contacts_and_no_genus_0_surface(
     t = from_mesh(loop)
     c = branch_contacts(t)
     assert len(c) > 10
-    with pytest.raises(SynVAGenerationError, match="genus"):
+    with pytest.raises(SynVAGenerationError, match=f"genus.*the tree has {len(c)} branch contacts"):
         to_mesh(t)
     t = from_mesh(plain)
     assert len(branch_contacts(t)) == 0 and to_mesh(t).is_watertight
@@ -322,8 +322,9 @@ def test_a_failed_surface_is_retried_with_another_remeshing_of_the_union(realdat
     assert rep["union_remesh_iterations"] == 2 and rep["poisson_depth"] == 8
     assert len(rep["retries"]) == 1 and rep["retries"][0].startswith("union remeshed 1x")
     assert m.is_watertight and m.euler_number == 2
-    with pytest.raises(SynVAGenerationError, match="nodes outside"):
+    with pytest.raises(SynVAGenerationError, match="nodes outside") as e:
         to_mesh(t, MeshParams(retry_union_remesh=()))
+    assert "branch contacts" not in str(e.value)
     with pytest.raises(SynVAInputError, match="retry_union_remesh"):
         MeshParams(retry_union_remesh=[2, 3])
 

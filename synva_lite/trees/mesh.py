@@ -236,9 +236,9 @@ def to_mesh(tree: VesselTree, params: MeshParams | None = None, *, cut_ends: boo
     tries += [i for i in params.retry_union_remesh if i not in tries]
     # full resolution first: the depth-``poisson_depth`` surface of each remeshing of the union,
     # then the coarser depths of each (a coarser cell loses detail and costs a finishing remesh)
-    smoothed, failed, kept = [], [], None
+    smoothed, failed, kept, contacts = [], [], None, None
     for k, iterations in enumerate(tries):
-        if k == 1 and _has_contacts(tree):
+        if k == 1 and (contacts := _contacts(tree)):
             break  # a tree whose branches touch has a real handle: another remeshing cannot close it
         s = _smoothed_union(tree, mesh, iterations, params, rep)
         final, bad = _full_depth_surface(tree, s, params, rep)
@@ -254,8 +254,11 @@ def to_mesh(tree: VesselTree, params: MeshParams | None = None, *, cut_ends: boo
             break
         failed.append(f"union remeshed {iterations}x, coarser depths: " + "; ".join(bad))
     if kept is None:
+        contacts = _contacts(tree) if contacts is None else contacts
+        why = (f" (the tree has {contacts} branch contacts, trees.branch_contacts: vessels that touch, whose "
+               "union has a real handle)") if contacts else ""
         raise SynVAGenerationError("tree reconstruction is not one closed genus-0 surface that holds the tree: "
-                                   + "; ".join(bad))
+                                   + "; ".join(bad) + why)
     rep["union_remesh_iterations"] = kept
     if failed:
         rep["retries"] = failed
@@ -266,10 +269,10 @@ def to_mesh(tree: VesselTree, params: MeshParams | None = None, *, cut_ends: boo
     return final
 
 
-def _has_contacts(tree: VesselTree) -> bool:
+def _contacts(tree: VesselTree) -> int:
     from .features import branch_contacts
 
-    return bool(len(branch_contacts(tree)))
+    return int(len(branch_contacts(tree)))
 
 
 def _clock(rep: dict, stage: str, t: float) -> None:
