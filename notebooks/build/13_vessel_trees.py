@@ -123,6 +123,34 @@ code("""if REAL.is_dir():
                                titles=["real segment and its tree", "reconstructed from the tree"])))
 else:
     print("../shared/realdata is not present: skipped")""")
+md("""Not every real segment comes back: 143 of the 151 re-mesh as one closed genus-0 surface
+(`python benchmarks/bench_trees.py --p1 0 --trees 0 --intra --intra-mesh`). In 7 of the 8 others
+two vessels touch in the scan, as in AN34-17 below, whose own surface has a handle there. A tree
+cannot hold that loop, but the tubes of the two branches overlap where they met:
+`trees.branch_contacts` finds the place, and `to_mesh` refuses the surface (its union has the
+handle) and says why. A generator such as V1 can redraw such a tree before the costly meshing.""")
+code("""# NBVAL_CHECK_OUTPUT
+if REAL.is_dir():
+    f = REAL / "ArteryObjAN34-17.obj"
+    vv, ff = synva_lite.io.read_surface(f, single_piece=False, repair=True)
+    loop = trees.from_mesh(f)
+    contacts = trees.branch_contacts(loop)
+    print("branch contacts found:", len(contacts) > 0)
+    try:
+        trees.to_mesh(loop)
+        print("re-meshed")
+    except synva_lite.SynVAGenerationError as e:
+        print("refused, naming the contacts:", "branch contacts" in str(e))
+    c = np.unique(np.asarray(contacts).ravel())  # edge i runs from parent[i] to node i
+    near = np.unique(np.r_[c, loop.parent[c]])
+    d, k = cKDTree(loop.position[near]).query(vv)
+    at = (d < 1.5 * loop.radii[near][k]).astype(int)  # the scan's vertices around the overlapping edges
+    nodes = np.isin(np.arange(len(loop)), near).astype(int)
+    display(Image(render_meshes([(trimesh.Trimesh(vv, ff, process=False), at), (loop.position, nodes)],
+                                "trees_contact.png", window_size=(900, 420), point_size=6,
+                                titles=["AN34-17 around the contact", "its tree's nodes (contact edges coloured)"])))
+else:
+    print("../shared/realdata is not present: skipped")""")
 md("""The same round trip on the P1 vessel, where the truth is known: the surface distance between the
 original and the reconstruction, in local radii (leaving out 1.5 radii at the rounded ends).""")
 code("""# NBVAL_CHECK_OUTPUT
