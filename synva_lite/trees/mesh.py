@@ -234,8 +234,8 @@ def to_mesh(tree: VesselTree, params: MeshParams | None = None, *, cut_ends: boo
     timings["union"] = time.perf_counter() - t
     tries = [params.union_remesh_iterations]
     tries += [i for i in params.retry_union_remesh if i not in tries]
-    # full resolution first: the depth-``poisson_depth`` surface of each remeshing of the union,
-    # then the coarser depths of each (a coarser cell loses detail and costs a finishing remesh)
+    # full depth first: the depth-``poisson_depth`` surface of each remeshing of the union, then
+    # the coarser depths of each (every coarser try costs a Poisson pass and a finishing remesh)
     smoothed, failed, kept, contacts = [], [], None, None
     for k, iterations in enumerate(tries):
         if k == 1 and (contacts := _contacts(tree)):
