@@ -90,6 +90,13 @@ def _orientation(ax, ay, bx, by) -> np.ndarray:
     return sign
 
 
+def _ragged(counts: np.ndarray):
+    """Owner and rank of every item of a flattened ragged range where owner ``i`` holds
+    ``counts[i]`` items: ``owner = [0] * counts[0] + [1] * counts[1] + ...``, ``rank`` 0, 1, ... within each."""
+    owner = np.repeat(np.arange(len(counts)), counts)
+    return owner, np.arange(len(owner)) - np.repeat(np.cumsum(counts) - counts, counts)
+
+
 def _line_crossings(tri: np.ndarray, t: np.ndarray, qx: np.ndarray, qy: np.ndarray):
     """For the pairs (triangle ``t[p]``, vertical line through ``(qx[p], qy[p])``): which cross, by
     the exact orientation signs of :func:`_orientation`, and the crossing heights of those that do.
@@ -149,9 +156,8 @@ def column_crossings(vertices, faces, x0: float, y0: float, pitch: float, nx: in
     for lo, hi in zip(np.r_[0, bounds], np.r_[bounds, len(tri)]):
         if hi <= lo:
             continue
-        c = count[lo:hi]
-        t = np.repeat(np.arange(lo, hi), c)
-        local = np.arange(len(t)) - np.repeat(np.cumsum(c) - c, c)
+        t, local = _ragged(count[lo:hi])
+        t = t + lo
         ci, cj = i0[t] + local // nj[t], j0[t] + local % nj[t]
         hit, z = _line_crossings(tri, t, x0 + pitch * ci, y0 + pitch * cj)
         cols.append((ci * ny + cj)[hit])
@@ -186,9 +192,8 @@ def points_inside(points, vertices, faces, *, max_pairs: int = 2_000_000) -> np.
     """
     q = np.asarray(points, float).reshape(-1, 3)
     tri = np.asarray(vertices, float)[np.asarray(faces, np.int64)]
-    out = np.zeros(len(q), bool)
     if not len(q) or not len(tri):
-        return out
+        return np.zeros(len(q), bool)
     lo, hi = tri[:, :, :2].min(axis=1), tri[:, :, :2].max(axis=1)
     # bins about twice a typical triangle's extent wide; the same monotone map for boxes and points,
     # so a box that holds a point in exact arithmetic covers the point's bin
@@ -199,8 +204,7 @@ def points_inside(points, vertices, faces, *, max_pairs: int = 2_000_000) -> np.
     b1 = np.floor((hi - origin) / h).astype(np.int64)
     nj = b1[:, 1] - b0[:, 1] + 1
     count = (b1[:, 0] - b0[:, 0] + 1) * nj
-    t = np.repeat(np.arange(len(tri)), count)
-    local = np.arange(len(t)) - np.repeat(np.cumsum(count) - count, count)
+    t, local = _ragged(count)
     cell = (b0[t, 0] + local // nj[t]) * nb[1] + b0[t, 1] + local % nj[t]
     order = np.argsort(cell, kind="stable")
     cell, t = cell[order], t[order]
@@ -215,9 +219,9 @@ def points_inside(points, vertices, faces, *, max_pairs: int = 2_000_000) -> np.
     for a, b in zip(np.r_[0, bounds], np.r_[bounds, len(valid)]):
         if b <= a:
             continue
-        c = n[a:b]
-        pid = np.repeat(valid[a:b], c)
-        k = np.repeat(start[a:b], c) + np.arange(int(c.sum())) - np.repeat(np.cumsum(c) - c, c)
+        owner, rank = _ragged(n[a:b])
+        pid = valid[a:b][owner]
+        k = start[a:b][owner] + rank
         hit, z = _line_crossings(tri, t[k], q[pid, 0], q[pid, 1])
         np.add.at(crossings, pid[hit][z > q[pid[hit], 2]], 1)
     return crossings % 2 == 1
