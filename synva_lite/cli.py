@@ -255,7 +255,10 @@ def _cmd_trees_mesh(args):
     m = to_mesh(load_tree(args.tree), cut_ends=args.cut_ends, report=rep)
     write_ply_atomic(args.out, m.vertices, m.faces)
     stages = ", ".join(f"{k} {v:.2f} s" for k, v in rep["timings"].items())
-    print(f"wrote {args.out}: {len(m.vertices)} vertices, {len(m.faces)} faces ({stages})")
+    how = f"Poisson depth {rep['poisson_depth']}" if rep["poisson"] else "the remeshed union"
+    retries = rep.get("retries", [])
+    how += f", after {len(retries)} failed {'try' if len(retries) == 1 else 'tries'}" if retries else ""
+    print(f"wrote {args.out}: {len(m.vertices)} vertices, {len(m.faces)} faces; {how} ({stages})")
 
 
 def _cmd_trees_generate(args):

@@ -444,6 +444,7 @@ def test_reconstruction_gives_the_same_bytes_in_every_process(tmp_path):
         r = subprocess.run([sys.executable, "-m", "synva_lite.cli", "trees", "mesh", str(tmp_path / "t.npz"), "--out",
                             str(out)], capture_output=True, text=True, timeout=300)
         assert r.returncode == 0, r.stderr[-2000:]
+        assert "faces; Poisson depth 8 (" in r.stdout, r.stdout
         outs.append(trimesh.load(out, process=False))
     here = [to_mesh(tree) for _ in range(2)]
     for m in outs[1:] + here:
