@@ -352,6 +352,7 @@ def test_every_remeshing_of_the_union_is_tried_at_full_depth_before_a_coarser_on
     assert (rep["poisson_depth"], rep["union_remesh_iterations"]) == (7, 1)
     assert len(calls) == 2
 
+
 def test_pockets_of_the_union_are_filled(realdata):
     """The convex pieces of IntrA AN215-6 enclose two pockets (inward-facing shells of the union):
     they are part of the solid and are filled, so the segment re-meshes as one closed genus-0 piece
