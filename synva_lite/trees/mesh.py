@@ -350,9 +350,14 @@ def _full_depth_surface(tree: VesselTree, mesh: trimesh.Trimesh, params: MeshPar
     final = _finish(out if out is not None else mesh, tree, params)
     _clock(rep, "remesh", t)
     bad = check_closed_surface(final)
-    if not bad:
-        rep["poisson"], rep["poisson_depth"] = out is not None, params.poisson_depth if out is not None else 0
+    if not bad and out is not None:
+        rep["poisson"], rep["poisson_depth"] = True, params.poisson_depth
     return final, bad
+
+
+# local radii by which the final remeshing may move the surface past a node, at most (a bound with
+# a wide margin: the remesher keeps its vertices on the surface and its edges at 0.3 reference radii)
+_REMESH_MARGIN = 0.5
 
 
 def _coarser_surface(tree: VesselTree, mesh: trimesh.Trimesh, params: MeshParams, rep: dict, bad: list):
@@ -363,7 +368,6 @@ def _coarser_surface(tree: VesselTree, mesh: trimesh.Trimesh, params: MeshParams
 
     if not params.poisson_depth:
         return None, bad
-    final = None
     for depth in range(params.poisson_depth - 1, max(params.poisson_depth - 1 - params.coarser_poisson, 0), -1):
         t = time.perf_counter()
         out = _poisson(mesh, depth)
@@ -379,11 +383,6 @@ def _coarser_surface(tree: VesselTree, mesh: trimesh.Trimesh, params: MeshParams
             rep["poisson"], rep["poisson_depth"] = True, depth
             return final, bad
     return None, bad
-
-
-# local radii by which the final remeshing may move the surface past a node, at most (a bound with
-# a wide margin: the remesher keeps its vertices on the surface and its edges at 0.3 reference radii)
-_REMESH_MARGIN = 0.5
 
 
 def _union(tree: VesselTree, pairs: list, params: MeshParams, rep: dict) -> trimesh.Trimesh:
