@@ -3,7 +3,10 @@ real IntrA conversion rate, and the exact column-parity voxeliser against a poin
 (and embree's rays).
 
     python benchmarks/bench_trees.py [--p1 50] [--trees 20] [--intra [--intra-mesh [--cases FILE]]]
-        [--per-case] [--junction-point curves|skeleton|axis]
+        [--whole [--whole-mesh]] [--per-case] [--junction-point curves|skeleton|axis]
+
+``--whole`` converts every vessel piece (``trees.vessel_pieces``) of IntrA's six complete models,
+``--whole-mesh`` also reconstructs each (about 3 minutes).
 
 ``--cases FILE`` writes each IntrA segment's reconstruction (status, octree depth, iterations of the
 union's remeshing, retries, seconds, per-stage timings and a SHA-256 of the surface's vertex and face
@@ -35,10 +38,11 @@ from synva_lite import SynVAError, generate_vessel  # noqa: E402
 from synva_lite.geometry.proximity import closest_faces  # noqa: E402
 from synva_lite.geometry.skeleton import inside_voxels, points_inside  # noqa: E402
 from synva_lite.procedural.tree import generate_tree  # noqa: E402
-from synva_lite.trees import ExtractParams, branch_contacts, from_mesh, to_mesh  # noqa: E402
+from synva_lite.trees import ExtractParams, branch_contacts, from_mesh, to_mesh, vessel_pieces  # noqa: E402
 from synva_lite.trees.junctions import JUNCTION_POINTS  # noqa: E402
 
 REAL = Path(__file__).resolve().parents[2] / "shared" / "realdata" / "intra" / "generated" / "vessel" / "obj"
+WHOLE = Path(__file__).resolve().parents[2] / "shared" / "realdata" / "intra" / "complete"
 
 
 def truth_of_vessel(v):
@@ -249,12 +253,16 @@ def main():
     ap.add_argument("--intra-mesh", action="store_true",
                     help="with --intra, also reconstruct every converted segment (about 12 minutes)")
     ap.add_argument("--cases", type=Path, help="with --intra-mesh, write each segment's reconstruction to this JSON")
+    ap.add_argument("--whole", action="store_true", help="also convert every vessel piece of IntrA's complete models")
+    ap.add_argument("--whole-mesh", action="store_true", help="with --whole, also reconstruct each piece")
     ap.add_argument("--per-case", action="store_true", help="also print each P1 vessel's and tree's numbers")
     ap.add_argument("--junction-point", choices=JUNCTION_POINTS, default=ExtractParams.junction_point,
                     help="ExtractParams.junction_point (default: %(default)s)")
     a = ap.parse_args()
     if a.cases and not (a.intra and a.intra_mesh):
         ap.error("--cases needs --intra --intra-mesh")
+    if a.whole_mesh and not a.whole:
+        ap.error("--whole-mesh needs --whole")
     params = ExtractParams(junction_point=a.junction_point)
     v = generate_vessel(seed=0)
     pitch = 0.1
@@ -349,7 +357,57 @@ def main():
                 tmp.write_text(json.dumps(cases, indent=1))
                 tmp.replace(a.cases)
                 print(f"  per-case reconstructions written to {a.cases}")
+    if a.whole:
+        whole_models(params, a.whole_mesh)
 
+
+def whole_models(params, mesh: bool):
+    """Every vessel piece of IntrA's complete models: conversion, and with ``mesh`` reconstruction."""
+    files = sorted(WHOLE.glob("*.obj"))
+    print(f"\n== IntrA complete models: {len(files)} ==")
+    rows = []
+    for f in files:
+        sizes = vessel_pieces(f)
+        for k in range(len(sizes)):
+            row = {"case": f"{f.stem} piece {k}", "faces": int(sizes[k])}
+            t0 = time.perf_counter()
+            try:
+                tr = from_mesh(f, params, piece=k)
+            except SynVAError as exc:
+                row.update(status=f"failed: {str(exc)[:90]}", ext=time.perf_counter() - t0)
+                rows.append(row)
+                continue
+            row.update(status="ok", ext=time.perf_counter() - t0, nodes=len(tr), bifs=tr.meta["bifurcations"],
+                       share=tr.meta["piece_share"], pieces=tr.meta["pieces"], contacts=len(branch_contacts(tr)))
+            if mesh:
+                rep: dict = {}
+                t0 = time.perf_counter()
+                try:
+                    to_mesh(tr, report=rep)
+                    row["mesh"] = f"depth {rep['poisson_depth']}" if rep["poisson"] else "remeshed union"
+                except SynVAError:
+                    row["mesh"] = "failed"
+                row["rec"] = time.perf_counter() - t0
+            rows.append(row)
+            rec = f"; reconstruction {row['mesh']}, {row['rec']:.1f} s" if mesh else ""
+            print(f"  {row['case']}: {row['faces']} faces ({row['share']:.2f} of {row['pieces']} pieces' faces), "
+                  f"{row['nodes']} nodes, {row['bifs']} bifurcations, {row['contacts']} branch contacts, "
+                  f"extraction {row['ext']:.1f} s{rec}", flush=True)
+    ok = [r for r in rows if r["status"] == "ok"]
+    ext = np.array([r["ext"] for r in ok] or [np.nan])
+    print(f"vessel pieces (at least 5 % of the largest one's faces): {len(rows)}, converted {len(ok)}; "
+          f"extraction mean {ext.mean():.1f} s, max {ext.max():.1f} s; {sum(r['bifs'] for r in ok)} bifurcations")
+    for r in rows:
+        if r["status"] != "ok":
+            print(f"  {r['case']}: {r['status']}")
+    if mesh and ok:
+        good = [r for r in ok if r["mesh"] != "failed"]
+        kinds = sorted({r["mesh"] for r in good})
+        failed = ", ".join(f"{r['case']} with {r['contacts']} branch contacts" for r in ok if r["mesh"] == "failed")
+        rec = [r["rec"] for r in ok]
+        print(f"re-meshed: {len(good)}/{len(ok)} (failed: {failed or 'none'}); reconstruction mean "
+              f"{np.mean(rec):.1f} s, max {max(rec):.1f} s; surfaces: "
+              + ", ".join(f"{m} {sum(r['mesh'] == m for r in good)}" for m in kinds))
 
 if __name__ == "__main__":
     main()

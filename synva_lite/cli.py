@@ -236,8 +236,13 @@ def _cmd_segment_protocol(args):
 def _cmd_trees_extract(args):
     from .trees.batch import extract_directory
 
-    r = extract_directory(args.src, args.out)
+    r = extract_directory(args.src, args.out, pieces=args.pieces, min_fraction=args.min_fraction)
     print(f"trees: {r['ok']} converted, {r['failed']} failed -> {r['index']}")
+    if r["several_pieces"] and args.pieces == "largest":
+        names = r["several_pieces"]
+        print(f"  {len(names)} {'file holds' if len(names) == 1 else 'files hold'} more than one vessel piece, "
+              "of which only the largest was extracted "
+              f"({', '.join(names[:5])}{', ...' if len(names) > 5 else ''}): --pieces all extracts each")
     if r["failed"]:
         import pandas as pd
 
@@ -382,6 +387,11 @@ def build_parser() -> argparse.ArgumentParser:
     e = tsub.add_parser("extract", help="spline trees of a surface file or of every surface in a folder")
     e.add_argument("src", help="surface file or folder (.ply .stl .obj .vtp .vtk, searched recursively)")
     e.add_argument("--out", required=True, help="folder for <case>.npz and index.parquet (status, reason)")
+    e.add_argument("--pieces", choices=("largest", "all"), default="largest",
+                   help="one tree per file from its largest connected piece, or one per vessel piece "
+                        "(<case>_piece<k>: whole vessel models come in several pieces)")
+    e.add_argument("--min-fraction", type=float, default=0.05,
+                   help="a vessel piece has at least this fraction of the largest piece's faces (default 0.05)")
     e.set_defaults(func=_cmd_trees_extract)
     e = tsub.add_parser("mesh", help="reconstruct the surface of a tree file")
     e.add_argument("tree", help="a .npz tree")

@@ -8,7 +8,7 @@ import pytest
 import trimesh
 
 from synva_lite import SynVAError, SynVAInputError, editing, generate_vessel
-from synva_lite.geometry.surface import largest_piece, prepare_surface
+from synva_lite.geometry.surface import largest_piece, piece_sizes, prepare_surface
 from synva_lite.io import read_surface
 from synva_lite.morphology import compute_morphology
 
@@ -72,6 +72,27 @@ def test_largest_piece(closed_vessel):
     _, bv, bf, _ = _bad_inputs(v, f)[0]
     lv, lf = largest_piece(np.vstack([bv, [[0, 0, 0]]]), bf[: len(f) + 10])
     assert len(lf) == len(f) and len(lv) == len(v)
+
+
+def test_pieces_are_ranked_by_face_count_with_ties_in_vertex_order():
+    big, mid, small = (trimesh.creation.icosphere(subdivisions=2), trimesh.creation.icosphere(subdivisions=1),
+                       trimesh.creation.box())
+    parts = [small, big, mid, mid]  # the two equal spheres: the one whose vertices come first ranks first
+    shifts = [(0.0, 0, 0), (5.0, 0, 0), (10.0, 0, 0), (15.0, 0, 0)]
+    v, f, n = [], [], 0
+    for m, d in zip(parts, shifts):
+        v.append(np.asarray(m.vertices) + d)
+        f.append(np.asarray(m.faces) + n)
+        n += len(m.vertices)
+    v, f = np.vstack(v + [[[50.0, 0, 0]]]), np.vstack(f)  # and an unused vertex, which is no piece
+    assert piece_sizes(v, f).tolist() == [320, 80, 80, 12]
+    for rank, (x, nf) in enumerate([(5.0, 320), (10.0, 80), (15.0, 80), (0.0, 12)]):
+        pv, pf = largest_piece(v, f, rank)
+        assert len(pf) == nf and np.allclose(pv.mean(axis=0), [x, 0, 0], atol=1e-9)
+    assert np.array_equal(largest_piece(v, f)[1], largest_piece(v, f, 0)[1])
+    for bad in (4, -1, 1.0, True):
+        with pytest.raises(SynVAInputError, match="rank must be an integer from 0 to 3"):
+            largest_piece(v, f, bad)
 
 
 def test_add_aneurysm_on_a_closed_vessel(closed_vessel):

@@ -407,6 +407,64 @@ def test_cli_extract_writes_an_index_with_reasons(tmp_path):
     assert t.validate() == []
 
 
+def test_each_vessel_piece_of_a_surface_gives_its_own_tree(tmp_path, capsys):
+    """A surface in two pieces (two P1 vessels side by side, as a whole vessel model holds several
+    trees): ``piece=k`` extracts exactly the tree of the k-th largest piece alone, ``meta`` says what
+    was left out, and ``synva trees extract`` names the file and extracts both with ``--pieces all``."""
+    import pandas as pd
+
+    from synva_lite.cli import main
+    from synva_lite.trees import vessel_pieces
+
+    a, b = generate_vessel(seed=0).mesh, generate_vessel(seed=1).mesh
+    a, b = (a, b) if len(a.faces) >= len(b.faces) else (b, a)
+    b = b.copy()
+    b.apply_translation((200.0, 0.0, 0.0))
+    both = (np.vstack([b.vertices, a.vertices]), np.vstack([b.faces, a.faces + len(b.vertices)]))
+    assert vessel_pieces(both).tolist() == [len(a.faces), len(b.faces)]
+    assert vessel_pieces(both, min_fraction=min(1.0, 1.01 * len(b.faces) / len(a.faces))).tolist() == [len(a.faces)]
+    for k, alone in enumerate((a, b)):
+        t, want = from_mesh(both, piece=k), from_mesh(alone)
+        assert np.array_equal(t.position, want.position) and np.array_equal(t.control, want.control)
+        assert t.meta["piece"] == k and t.meta["pieces"] == 2
+        assert t.meta["piece_share"] == pytest.approx(len(alone.faces) / len(both[1]), abs=1e-4)
+    with pytest.raises(SynVAInputError, match="piece must be an integer from 0 to 1"):
+        from_mesh(both, piece=2)
+    src = tmp_path / "src"
+    src.mkdir()
+    trimesh.Trimesh(*both, process=False).export(src / "two.ply")
+    assert main(["trees", "extract", str(src), "--out", str(tmp_path / "one")]) == 0
+    assert "1 file holds more than one vessel piece" in capsys.readouterr().out
+    idx = pd.read_parquet(tmp_path / "one" / "index.parquet")
+    assert idx.case.tolist() == ["two"] and idx.pieces.tolist() == [2] and idx.piece.tolist() == [0]
+    assert main(["trees", "extract", str(src), "--out", str(tmp_path / "all"), "--pieces", "all"]) == 0
+    idx = pd.read_parquet(tmp_path / "all" / "index.parquet")
+    assert idx.case.tolist() == ["two_piece0", "two_piece1"] and idx.status.tolist() == ["ok", "ok"]
+    assert idx.piece.tolist() == [0, 1] and idx.pieces.tolist() == [2, 2]
+    t1 = load_tree(tmp_path / "all" / "two_piece1.npz")
+    assert np.allclose(t1.position, from_mesh(b).position, atol=1e-4)  # trimesh writes float32 PLY vertices
+
+
+def test_whole_intra_models_come_in_vessel_pieces_that_each_convert(realdata):
+    """IntrA's six complete models: 1 to 4 pieces with 5 % of the largest one's faces (AN171's second
+    is 78 % of its first). The second piece of AN166, a tree of 6 bifurcations, converts, and all its
+    nodes lie inside that piece and far from the other."""
+    from synva_lite.geometry.surface import capped, largest_piece, signed_distance
+    from synva_lite.trees import vessel_pieces
+    from synva_lite.trees.extract import _prepared_surface
+
+    base = realdata / "intra" / "complete"
+    counts = {p.stem: len(vessel_pieces(p)) for p in sorted(base.glob("*.obj"))}
+    assert counts == {"ArteryObjAN161": 1, "ArteryObjAN166": 2, "ArteryObjAN171": 2, "ArteryObjAN172": 2,
+                      "ArteryObjAN192": 4, "ArteryObjAN211": 3}
+    t = from_mesh(base / "ArteryObjAN166.obj", piece=1)
+    assert t.validate() == [] and t.meta["bifurcations"] == 6 and t.meta["pieces"] == 40
+    v, f, _, _ = _prepared_surface(base / "ArteryObjAN166.obj", "AN166")
+    own, other = (capped(*largest_piece(v, f, k)) for k in (1, 0))  # open ends capped
+    assert (signed_distance(t.position, own) > -0.5 * t.radii).all()  # inside, or within half a radius
+    assert (-signed_distance(t.position, other) > 3.0 * t.radii).all()  # outside the main tree
+
+
 def test_labeled_samples_on_procedural_trees():
     from synva_lite import generate_sample
     from synva_lite.procedural.tree import generate_tree

@@ -151,6 +151,27 @@ if REAL.is_dir():
                                 titles=["AN34-17 around the contact", "its tree's nodes (contact edges coloured)"])))
 else:
     print("../shared/realdata is not present: skipped")""")
+md("""A **whole vessel model** is several surfaces in one file: the segmentation leaves arteries that
+do not meet in the scan apart. `from_mesh` converts one connected piece (the largest, or the one
+`piece=k` names, by decreasing face count) and records what it left out (`meta["pieces"]`,
+`meta["piece_share"]`); `trees.vessel_pieces` lists the pieces with at least 5 % of the largest
+one's faces, and `synva trees extract MODEL --out DIR --pieces all` writes one tree per piece. Below,
+IntrA AN211, one of the six complete models (each piece's tree drawn over the whole model). These
+models still carry their aneurysms, so their trees are not healthy training data as they stand.""")
+code("""# NBVAL_CHECK_OUTPUT
+WHOLE = Path("../../shared/realdata/intra/complete")
+if WHOLE.is_dir():
+    f = WHOLE / "ArteryObjAN211.obj"
+    sizes = trees.vessel_pieces(f)
+    forest = [trees.from_mesh(f, piece=k) for k in range(len(sizes))]
+    print(forest[0].meta["pieces"], "connected pieces,", len(sizes), "vessel pieces")
+    for k, t in enumerate(forest):
+        print(f"piece {k}: {t.meta['piece_share']:.0%} of the faces, {t.meta['bifurcations']} bifurcations")
+    whole = trimesh.Trimesh(*synva_lite.io.read_surface(f, single_piece=False, repair=True), process=False)
+    display(Image(render_trees([(t, whole) for t in forest], "trees_whole.png", window_size=(1200, 400),
+                               rings=False, titles=[f"AN211 piece {k}" for k in range(len(forest))])))
+else:
+    print("../shared/realdata is not present: skipped")""")
 md("""The same round trip on the P1 vessel, where the truth is known: the surface distance between the
 original and the reconstruction, in local radii (leaving out 1.5 radii at the rounded ends).""")
 code("""# NBVAL_CHECK_OUTPUT

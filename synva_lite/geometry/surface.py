@@ -210,8 +210,8 @@ def repair_manifold(vertices, faces, *, passes: int = 3) -> tuple[np.ndarray, np
     return v, f, int(len(np.asarray(faces)) - len(f))
 
 
-def largest_piece(vertices, faces) -> tuple[np.ndarray, np.ndarray]:
-    """The connected piece with the most faces (unused vertices dropped, order otherwise kept).
+def piece_sizes(vertices, faces) -> np.ndarray:
+    """Face counts of the connected pieces, largest first (the ranks :func:`largest_piece` takes).
 
     Parameters
     ----------
@@ -220,14 +220,43 @@ def largest_piece(vertices, faces) -> tuple[np.ndarray, np.ndarray]:
 
     Returns
     -------
+    (k,) int
+    """
+    return _ranked_pieces(*check_arrays(vertices, faces))[2]
+
+
+def _ranked_pieces(v, f):
+    """Per face its piece label, the labels by decreasing face count (ties: the lower label, that is the
+    piece whose first vertex comes first) and those counts."""
+    k, comp = connected_components(vertex_adjacency(f, len(v)), directed=False)
+    fc = comp[f[:, 0]]
+    counts = np.bincount(fc, minlength=k)
+    order = np.argsort(-counts, kind="stable")
+    order = order[counts[order] > 0]  # isolated vertices are no piece
+    return fc, order, counts[order]
+
+
+def largest_piece(vertices, faces, rank: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """The connected piece with the most faces, or the ``rank``-th largest (unused vertices dropped,
+    order otherwise kept).
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+    rank : int
+        0 for the largest piece, 1 for the next (:func:`piece_sizes` gives their face counts).
+
+    Returns
+    -------
     vertices, faces
     """
     v, f = check_arrays(vertices, faces)
-    k, comp = connected_components(vertex_adjacency(f, len(v)), directed=False)
-    fc = comp[f[:, 0]]
-    big = int(np.argmax(np.bincount(fc)))
-    f = f[fc == big]
-    return extract_submesh(v, f)[:2]
+    fc, order, _ = _ranked_pieces(v, f)
+    if isinstance(rank, bool) or not isinstance(rank, (int, np.integer)) or not 0 <= rank < len(order):
+        raise SynVAInputError(f"rank must be an integer from 0 to {len(order) - 1} (the surface has {len(order)} "
+                              f"connected pieces), got {rank!r}")
+    return extract_submesh(v, f[fc == order[rank]])[:2]
 
 
 # ---- capping, inside tests, self-intersections ---------------------------------------------------
@@ -346,5 +375,5 @@ def self_intersections(vertices, faces) -> int:
 
 
 
-__all__ = ["prepare_surface", "repair_manifold", "check_arrays", "merge_duplicates", "largest_piece", "SurfaceReport", "capped",
+__all__ = ["prepare_surface", "repair_manifold", "check_arrays", "merge_duplicates", "largest_piece", "piece_sizes", "SurfaceReport", "capped",
            "outward_sign", "signed_distance", "keep_component", "self_intersections"]

@@ -10,13 +10,13 @@ from and to surfaces, and the per-tree features the metrics compare.
 """
 
 from .build import from_centerlines, tree_from_graph
-from .extract import ExtractParams, TreeExtractionError, from_mesh
+from .extract import ExtractParams, TreeExtractionError, from_mesh, vessel_pieces
 from .features import FEATURE_NAMES, branch_contacts, ring_alignment, tree_features
 from .mesh import MeshParams, to_mesh
 from .rings import fit_ring, ring_points, ring_radius
 from .tree import N_CHANNELS, TreeStats, VesselTree, load_tree
 
 __all__ = ["VesselTree", "TreeStats", "load_tree", "N_CHANNELS", "from_centerlines", "tree_from_graph",
-           "from_mesh", "ExtractParams", "TreeExtractionError", "to_mesh", "MeshParams",
+           "from_mesh", "vessel_pieces", "ExtractParams", "TreeExtractionError", "to_mesh", "MeshParams",
            "tree_features", "FEATURE_NAMES", "ring_alignment", "branch_contacts", "fit_ring", "ring_points",
            "ring_radius"]

@@ -4,7 +4,9 @@ generated with their ground truth.
 ``synva trees extract`` and ``synva trees generate`` call these functions; each writes ``index.parquet``.
 
 The index has one row per case: ``case``, ``status`` (``ok`` or ``failed``), ``reason`` (empty when
-ok), ``nodes``, ``bifurcations``, ``seconds`` and the ``tree`` file name. A case that fails never
+ok), ``nodes``, ``bifurcations``, ``seconds``, the ``tree`` file name, and for extracted surfaces the
+connected ``piece`` it came from (0: the largest) and the file's number of vessel ``pieces``
+(:func:`synva_lite.trees.vessel_pieces`; a whole vessel model has several). A case that fails never
 leaves a tree file behind; files are written atomically, so an interrupted run leaves whole files only.
 """
 
@@ -22,16 +24,19 @@ from ..io import write_bytes_atomic, write_ply_atomic
 SURFACE_SUFFIXES = (".ply", ".stl", ".obj", ".vtp", ".vtk")
 
 
-def _write_index(rows, out: Path) -> Path:
+_COLUMNS = ["case", "status", "reason", "nodes", "bifurcations", "seconds", "tree"]
+
+
+def _write_index(rows, out: Path, extra: tuple = ()) -> Path:
     import pandas as pd
 
     buf = io.BytesIO()
-    pd.DataFrame(rows, columns=["case", "status", "reason", "nodes", "bifurcations", "seconds", "tree"]).to_parquet(
-        buf, index=False)
+    pd.DataFrame(rows, columns=_COLUMNS + list(extra)).to_parquet(buf, index=False)
     return write_bytes_atomic(out / "index.parquet", buf.getvalue())
 
 
-def extract_directory(src, out, params=None, *, progress: bool = True) -> dict:
+def extract_directory(src, out, params=None, *, pieces: str = "largest", min_fraction: float = 0.05,
+                      progress: bool = True) -> dict:
     """Extract the spline tree of every surface file in ``src`` (or of one file) into ``out``.
 
     Parameters
@@ -41,18 +46,29 @@ def extract_directory(src, out, params=None, *, progress: bool = True) -> dict:
     out : str or Path
         Receives ``<case>.npz`` per converted case and ``index.parquet``.
     params : ExtractParams, optional
+    pieces : {"largest", "all"}
+        ``"largest"``: one tree per file, of its largest connected piece (case = the file's stem).
+        ``"all"``: one tree per vessel piece (:func:`synva_lite.trees.vessel_pieces`), cases
+        ``<stem>_piece<k>``; for whole vessel models, which come in several pieces.
+    min_fraction : float
+        Which pieces count as vessel pieces: those with at least this fraction of the largest one's
+        faces (``pieces`` says how many there are either way).
     progress : bool
         Show a progress bar.
 
     Returns
     -------
     dict
-        ``{"ok": int, "failed": int, "index": Path}``.
+        ``{"ok": int, "failed": int, "index": Path, "several_pieces": [file stems]}``; the last
+        lists the files with more than one vessel piece (with ``"largest"``: whose other pieces were
+        left out).
     """
     from tqdm.auto import tqdm
 
-    from .extract import from_mesh
+    from .extract import from_mesh, vessel_pieces
 
+    if pieces not in ("largest", "all"):
+        raise SynVAInputError(f"pieces must be 'largest' or 'all', got {pieces!r}")
     src, out = Path(src), Path(out)
     if src.is_file():
         files = [src]
@@ -63,20 +79,34 @@ def extract_directory(src, out, params=None, *, progress: bool = True) -> dict:
     if not files:
         raise SynVAInputError(f"src: no surface file ({', '.join(SURFACE_SUFFIXES)}) under {src}")
     out.mkdir(parents=True, exist_ok=True)
-    rows = []
-    for f in tqdm(files, desc="extract trees", unit="mesh", disable=not progress):
+    rows, several = [], []
+    bar = tqdm(total=len(files), desc="extract trees", unit="mesh", disable=not progress)
+    for f in files:
         t = time.perf_counter()
-        case = f.stem
         try:
-            tree = from_mesh(f, params, name=f.name)
-            tree.save(out / f"{case}.npz")
-            rows.append((case, "ok", "", len(tree), int(tree.meta["bifurcations"]), time.perf_counter() - t,
-                         f"{case}.npz"))
+            count = len(vessel_pieces(f, name=f.name, min_fraction=min_fraction))
         except (SynVAError, ValueError) as exc:
-            rows.append((case, "failed", f"{type(exc).__name__}: {exc}", 0, 0, time.perf_counter() - t, ""))
-    index = _write_index(rows, out)
+            rows.append((f.stem, "failed", f"{type(exc).__name__}: {exc}", 0, 0, time.perf_counter() - t, "", 0, 0))
+            bar.update()
+            continue
+        if count > 1:
+            several.append(f.stem)
+        for k in range(count if pieces == "all" else 1):
+            case = f.stem if pieces == "largest" else f"{f.stem}_piece{k}"
+            try:
+                tree = from_mesh(f, params, name=f.name if pieces == "largest" else f"{f.name} piece {k}", piece=k)
+                tree.save(out / f"{case}.npz")
+                rows.append((case, "ok", "", len(tree), int(tree.meta["bifurcations"]), time.perf_counter() - t,
+                             f"{case}.npz", k, count))
+            except (SynVAError, ValueError) as exc:
+                rows.append((case, "failed", f"{type(exc).__name__}: {exc}", 0, 0, time.perf_counter() - t, "",
+                             k, count))
+            t = time.perf_counter()
+        bar.update()
+    bar.close()
+    index = _write_index(rows, out, ("piece", "pieces"))
     ok = sum(r[1] == "ok" for r in rows)
-    return {"ok": ok, "failed": len(rows) - ok, "index": index}
+    return {"ok": ok, "failed": len(rows) - ok, "index": index, "several_pieces": several}
 
 
 def generate_directory(n: int, out, *, seed: int = 0, params=None, meshes: bool = True,

@@ -257,8 +257,10 @@ def to_mesh(tree: VesselTree, params: MeshParams | None = None, *, cut_ends: boo
         contacts = _contacts(tree) if contacts is None else contacts
         why = (f" (the tree has {contacts} branch contacts, trees.branch_contacts: vessels that touch, whose "
                "union has a real handle)") if contacts else ""
+        # every try, in order: the last alone hid the cause (a whole IntrA model with 10 branch
+        # contacts read "1657 tree nodes outside the surface", the coarser depth's problem)
         raise SynVAGenerationError("tree reconstruction is not one closed genus-0 surface that holds the tree: "
-                                   + "; ".join(bad) + why)
+                                   + "; ".join(failed) + why)
     rep["union_remesh_iterations"] = kept
     if failed:
         rep["retries"] = failed
