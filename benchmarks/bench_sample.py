@@ -1,14 +1,19 @@
 """Per-stage timings of generate_sample and the ratio to the paper-faithful dense pipeline.
 
-Run: .venv/bin/python benchmarks/bench_sample.py [--n 10]
+Run: .venv/bin/python benchmarks/bench_sample.py [--n 10] [--vessel p1|tree]
 The dense pipeline is this pipeline with the dense 200^3 SDF in place of the narrow band (its SDF
-time measured on a fraction of the grid, as in bench_vessel.py).
+time measured on a fraction of the grid, as in bench_vessel.py; P1 only).
+
+Every run also checks the samples' guarantees over its consecutive seeds: each is valid
+(``SynVASample.validate``) within its retries, with one opening per vessel end (``--vessel tree``
+with ``--n 200``: the issue's 200 consecutive seeds of aneurysms on multi-bifurcation trees).
 """
 
 from __future__ import annotations
 
 import argparse
 import os
+from collections import Counter
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
@@ -22,10 +27,20 @@ from _timing import dense_sdf_seconds, time_stages  # noqa: E402
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--n", type=int, default=10)
+    ap.add_argument("--vessel", choices=("p1", "tree"), default="p1")
     args = ap.parse_args()
-    generate_sample(seed=10_000)
-    s, stages, mean_total = time_stages(lambda seed: generate_sample(seed=seed), lambda s: s.meta["timings_seconds"],
-                                        range(args.n), "generate_sample")
+    generate_sample(seed=10_000, vessel=args.vessel)
+    made = []
+
+    def make(seed):
+        made.append(generate_sample(seed=seed, vessel=args.vessel))
+        return made[-1]
+
+    s, stages, mean_total = time_stages(make, lambda s: s.meta["timings_seconds"], range(args.n),
+                                        f"generate_sample(vessel={args.vessel!r})")
+    guarantees(made, args.vessel)
+    if args.vessel != "p1":
+        return
     p = SDFParams()
     cl = [np.asarray(c) * s.meta["normalization"]["scale"] + np.asarray(s.meta["normalization"]["center"])
           for c in s.centerlines]
@@ -37,6 +52,22 @@ def main():
     print(f"dense 200^3 SDF (scaled from {nz} slabs): {dense_full:7.1f} s")
     print(f"paper-faithful dense pipeline estimate:   {dense_pipeline:7.1f} s "
           f"-> ratio {dense_pipeline / mean_total:.0f}x")
+
+
+def guarantees(samples, vessel: str) -> None:
+    """Print how many samples are valid, how many vessel ends have one opening each, and the retries."""
+    valid = [x.validate() for x in samples]
+    ends = [x.meta["vessel_draws"]["n_bifurcations"] + 2 if vessel == "tree" else 3 for x in samples]
+    one_each = sum(v["boundary_loops"] == e for v, e in zip(valid, ends))
+    tries = Counter(x.meta["attempts"]["total"] for x in samples)
+    print(f"guarantees over seeds 0 to {len(samples) - 1}: valid {sum(v['ok'] for v in valid)}/{len(samples)}; "
+          f"one opening per vessel end {one_each}/{len(samples)}; attempts per sample "
+          + ", ".join(f"{k}: {c}" for k, c in sorted(tries.items())))
+    if vessel == "tree":
+        n = Counter(x.meta["vessel_draws"]["n_bifurcations"] for x in samples)
+        strat = Counter(x.meta["strategy"] for x in samples)
+        print("  bifurcations per tree " + ", ".join(f"{k}: {c}" for k, c in sorted(n.items()))
+              + "; strategies " + ", ".join(f"{k}: {c}" for k, c in sorted(strat.items())))
 
 
 if __name__ == "__main__":
