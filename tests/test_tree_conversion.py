@@ -451,7 +451,7 @@ def test_whole_intra_models_come_in_vessel_pieces_that_each_convert(realdata):
     nodes lie inside that piece and far from the other."""
     from synva_lite.geometry.surface import capped, largest_piece, signed_distance
     from synva_lite.trees import vessel_pieces
-    from synva_lite.trees.extract import _prepared_surface
+    from synva_lite.trees.pieces import prepared_surface
 
     base = realdata / "intra" / "complete"
     counts = {p.stem: len(vessel_pieces(p)) for p in sorted(base.glob("*.obj"))}
@@ -459,7 +459,7 @@ def test_whole_intra_models_come_in_vessel_pieces_that_each_convert(realdata):
                       "ArteryObjAN192": 4, "ArteryObjAN211": 3}
     t = from_mesh(base / "ArteryObjAN166.obj", piece=1)
     assert t.validate() == [] and t.meta["bifurcations"] == 6 and t.meta["pieces"] == 40
-    v, f, _, _ = _prepared_surface(base / "ArteryObjAN166.obj", "AN166")
+    v, f, _, _ = prepared_surface(base / "ArteryObjAN166.obj", "AN166")
     own, other = (capped(*largest_piece(v, f, k)) for k in (1, 0))  # open ends capped
     assert (signed_distance(t.position, own) > -0.5 * t.radii).all()  # inside, or within half a radius
     assert (-signed_distance(t.position, other) > 3.0 * t.radii).all()  # outside the main tree

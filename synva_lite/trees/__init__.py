@@ -10,9 +10,10 @@ from and to surfaces, and the per-tree features the metrics compare.
 """
 
 from .build import from_centerlines, tree_from_graph
-from .extract import ExtractParams, TreeExtractionError, from_mesh, vessel_pieces
+from .extract import ExtractParams, TreeExtractionError, from_mesh
 from .features import FEATURE_NAMES, branch_contacts, ring_alignment, tree_features
 from .mesh import MeshParams, to_mesh
+from .pieces import vessel_pieces
 from .rings import fit_ring, ring_points, ring_radius
 from .tree import N_CHANNELS, TreeStats, VesselTree, load_tree
 

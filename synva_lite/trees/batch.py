@@ -65,7 +65,8 @@ def extract_directory(src, out, params=None, *, pieces: str = "largest", min_fra
     """
     from tqdm.auto import tqdm
 
-    from .extract import from_mesh, vessel_pieces
+    from .extract import from_mesh
+    from .pieces import vessel_pieces
 
     if pieces not in ("largest", "all"):
         raise SynVAInputError(f"pieces must be 'largest' or 'all', got {pieces!r}")

@@ -58,7 +58,8 @@ from scipy.ndimage import gaussian_filter1d
 
 from ..errors import SynVAInputError, TreeExtractionError, check_int, check_range
 from ..geometry.skeleton import inside_voxels, skeleton_graph
-from ..geometry.surface import capped, largest_piece, piece_sizes
+from ..geometry.surface import capped
+from .pieces import one_piece, prepared_surface
 from .build import circle_ring, tree_from_graph
 from .frames import _unit
 from .junctions import JUNCTION_POINTS, fit_junctions
@@ -173,52 +174,6 @@ class ExtractParams:
 
 # ---- the whole pipeline ---------------------------------------------------------------------------
 
-def _prepared_surface(mesh, name: str):
-    """(vertices, faces, faces removed by the manifold repair, name) of a mesh, arrays or file."""
-    if isinstance(mesh, trimesh.Trimesh):
-        v, f = np.asarray(mesh.vertices, float), np.asarray(mesh.faces, np.int64)
-    elif isinstance(mesh, (tuple, list)) and len(mesh) == 2:
-        v, f = np.asarray(mesh[0], float), np.asarray(mesh[1], np.int64)
-    else:
-        from ..io import read_surface
-
-        v, f = read_surface(mesh, name=name, single_piece=False, repair=True)
-        name = str(mesh) if name == "mesh" else name
-    from ..geometry.surface import prepare_surface, repair_manifold
-
-    v, f, removed = repair_manifold(v, f)
-    v, f, _ = prepare_surface(v, f, name=name, single_piece=False)
-    return v, f, removed, name
-
-
-def vessel_pieces(mesh, *, name: str = "mesh", min_fraction: float = 0.05) -> np.ndarray:
-    """Face counts of a surface's vessel pieces: its connected pieces with at least ``min_fraction``
-    of the largest one's faces, largest first; piece ``k`` of the result is ``from_mesh(..., piece=k)``.
-
-    IntrA's six complete models have 10 to 44 pieces each (after the merge of duplicate vertices);
-    1 to 4 of them hold 5 % of the largest one's faces or more: the main trees (1,155 to 1,859
-    nodes) and trees of 3 to 13 bifurcations. The next ones (0.3 to 4.6 %) are short, thin
-    vessels on their own (radius about 0.3 to 0.5 against 1 to 2 at the main trunks), which also
-    convert (IntrA AN161's pieces 1 to 4: 0 to 2 bifurcations each); lower ``min_fraction`` to keep them.
-
-    Parameters
-    ----------
-    mesh : trimesh.Trimesh, (vertices, faces) or path
-    name : str
-        Used in messages.
-    min_fraction : float
-        In (0, 1].
-
-    Returns
-    -------
-    (k,) int
-    """
-    check_range("min_fraction", min_fraction, 0.0, 1.0, lo_open=True)
-    v, f, _, _ = _prepared_surface(mesh, name)
-    sizes = piece_sizes(v, f)
-    return sizes[sizes >= min_fraction * sizes[0]]
-
-
 def from_mesh(mesh, params: ExtractParams | None = None, *, name: str = "mesh", piece: int = 0) -> VesselTree:
     """The spline tree of a vessel surface.
 
@@ -232,9 +187,9 @@ def from_mesh(mesh, params: ExtractParams | None = None, *, name: str = "mesh", 
         Used in messages and stored as ``meta["source"]``.
     piece : int
         Which connected piece, by decreasing face count (0: the largest). A whole vessel model is
-        several pieces (IntrA's complete models: 2 to 4 with at least 5 % of the largest one's faces,
-        the second up to 78 % of the first); :func:`vessel_pieces` lists them, and ``synva trees
-        extract --pieces all`` extracts each.
+        several pieces (IntrA's complete models: 1 to 4 with at least 5 % of the largest one's
+        faces, AN171's second 78 % of its first); :func:`synva_lite.trees.vessel_pieces` lists
+        them, and ``synva trees extract --pieces all`` extracts each.
 
     Returns
     -------
@@ -253,12 +208,8 @@ def from_mesh(mesh, params: ExtractParams | None = None, *, name: str = "mesh", 
         raise SynVAInputError(f"params must be an ExtractParams, got {type(params).__name__}")
     timings: dict = {}
     t0 = time.perf_counter()
-    v, f, removed, name = _prepared_surface(mesh, name)
-    sizes = piece_sizes(v, f)
-    if isinstance(piece, bool) or not isinstance(piece, (int, np.integer)) or not 0 <= piece < len(sizes):
-        raise SynVAInputError(f"piece must be an integer from 0 to {len(sizes) - 1} ({name} has {len(sizes)} "
-                              f"connected pieces), got {piece!r}")
-    v, f = largest_piece(v, f, int(piece))
+    v, f, removed, name = prepared_surface(mesh, name)
+    v, f, sizes = one_piece(v, f, piece, name)
     surface = trimesh.Trimesh(v, f, process=False)
     closed = capped(v, f)
     openings = openings_of(v, f, 2.0 * abs(closed.volume) / closed.area)
@@ -544,4 +495,4 @@ def from_mesh(mesh, params: ExtractParams | None = None, *, name: str = "mesh", 
     return tree
 
 
-__all__ = ["from_mesh", "vessel_pieces", "ExtractParams", "TreeExtractionError"]
+__all__ = ["from_mesh", "ExtractParams", "TreeExtractionError"]
