@@ -415,6 +415,7 @@ def test_each_vessel_piece_of_a_surface_gives_its_own_tree(tmp_path, capsys):
 
     from synva_lite.cli import main
     from synva_lite.trees import vessel_pieces
+    from synva_lite.trees.batch import extract_directory
 
     a, b = generate_vessel(seed=0).mesh, generate_vessel(seed=1).mesh
     a, b = (a, b) if len(a.faces) >= len(b.faces) else (b, a)
@@ -441,6 +442,12 @@ def test_each_vessel_piece_of_a_surface_gives_its_own_tree(tmp_path, capsys):
     idx = pd.read_parquet(tmp_path / "all" / "index.parquet")
     assert idx.case.tolist() == ["two_piece0", "two_piece1"] and idx.status.tolist() == ["ok", "ok"]
     assert idx.piece.tolist() == [0, 1] and idx.pieces.tolist() == [2, 2]
+    for bad in (0.0, 1.5):
+        with pytest.raises(SynVAInputError, match="min_fraction"):
+            extract_directory(src, tmp_path / "bad", min_fraction=bad)
+    with pytest.raises(SynVAInputError, match="pieces must be 'largest' or 'all'"):
+        extract_directory(src, tmp_path / "bad", pieces="every")
+    assert not (tmp_path / "bad").exists()  # refused before anything is written
     t1 = load_tree(tmp_path / "all" / "two_piece1.npz")
     assert np.allclose(t1.position, from_mesh(b).position, atol=1e-4)  # trimesh writes float32 PLY vertices
 

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import SynVAError, SynVAInputError
+from ..errors import SynVAError, SynVAInputError, check_range
 from ..io import write_bytes_atomic, write_ply_atomic
 
 SURFACE_SUFFIXES = (".ply", ".stl", ".obj", ".vtp", ".vtk")
@@ -70,6 +70,7 @@ def extract_directory(src, out, params=None, *, pieces: str = "largest", min_fra
 
     if pieces not in ("largest", "all"):
         raise SynVAInputError(f"pieces must be 'largest' or 'all', got {pieces!r}")
+    check_range("min_fraction", min_fraction, 0.0, 1.0, lo_open=True)  # before any file is read
     src, out = Path(src), Path(out)
     if src.is_file():
         files = [src]
