@@ -472,6 +472,35 @@ def test_whole_intra_models_come_in_vessel_pieces_that_each_convert(realdata):
     assert (-signed_distance(t.position, other) > 3.0 * t.radii).all()  # outside the main tree
 
 
+def test_extraction_follows_the_surface_under_scale_shift_rotation_and_orientation(tmp_path):
+    """The tree of a surface moves with it: ten times larger (every threshold is in local radii or
+    pitches, none absolute), shifted far from the origin, with its faces wound the other way round
+    (the extraction orients the surface itself), as a float32 STL triangle soup, and rotated (another
+    voxel grid, so other nodes: the centerline itself stays; measured 0.005 radii median, 0.12 max)."""
+    from synva_lite.geometry.sdf import segment_distance
+
+    m = generate_vessel(seed=2).mesh
+    t0 = from_mesh(m)
+    shift = np.array([1000.0, -500.0, 250.0])
+    for v, f, scale, move, tol in ((m.vertices * 10.0, m.faces, 10.0, 0.0, 1e-9),
+                                   (m.vertices + shift, m.faces, 1.0, shift, 1e-9),
+                                   (m.vertices, m.faces[:, ::-1], 1.0, 0.0, 0.0)):
+        t = from_mesh((v, f))
+        assert len(t) == len(t0) and np.array_equal(t.parent, t0.parent)
+        assert np.abs(t.position - (t0.position * scale + move)).max() <= tol * max(1.0, np.abs(move).max())
+        assert np.allclose(t.radii, t0.radii * scale, rtol=1e-9)
+    m.export(tmp_path / "v.stl")
+    t = from_mesh(tmp_path / "v.stl")
+    assert len(t) == len(t0) and np.abs(t.position - t0.position).max() < 1e-5  # float32 vertices
+    rot = trimesh.transformations.rotation_matrix(0.7, [1.0, 2.0, 3.0])[:3, :3]
+    t = from_mesh((m.vertices @ rot.T, m.faces))
+    assert t.meta["bifurcations"] == 1 and abs(len(t) - len(t0)) <= 3
+    e, p = t0.edges, t0.position @ rot.T
+    d = segment_distance(t.position, p[e[:, 0]], p[e[:, 1]])
+    rel = d.min(axis=1) / t0.radii[e[d.argmin(axis=1), 1]]
+    assert np.median(rel) < 0.02 and rel.max() < 0.25
+
+
 def test_labeled_samples_on_procedural_trees():
     from synva_lite import generate_sample
     from synva_lite.procedural.tree import generate_tree
