@@ -71,8 +71,13 @@ def test_node_vectors_round_trip_and_files(p1_trees, tmp_path):
     with np.load(path, allow_pickle=False) as z:  # readable without synva_lite
         assert set(z.files) == {"header", "parent", "position", "control", "knots"}
     (tmp_path / "bad.npz").write_bytes(b"nope")
-    with pytest.raises(SynVAFormatError):
+    with pytest.raises(SynVAFormatError, match=r"not a synva_lite tree \(not a \.npz archive; expected a \.npz tree"):
         load_tree(tmp_path / "bad.npz")
+    np.savez(tmp_path / "other.npz", x=np.zeros(3))  # an archive, but not a tree
+    with pytest.raises(SynVAFormatError, match="not a synva_lite tree \\(KeyError"):
+        load_tree(tmp_path / "other.npz")
+    with pytest.raises(SynVAFormatError, match="no such file"):
+        load_tree(tmp_path / "missing.npz")
 
 
 def test_validate_catches_broken_trees(p1_trees):

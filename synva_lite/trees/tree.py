@@ -253,13 +253,20 @@ def load_tree(path) -> VesselTree:
     SynVAFormatError
         For a file that is not such a tree, of another format version, or invalid.
     """
+    import zipfile
+
     path = Path(path)
+    expected = "expected a .npz tree written by VesselTree.save or `synva trees extract`"
+    if not path.is_file():
+        raise SynVAFormatError(f"{path}: no such file ({expected})")
     try:
         with np.load(path, allow_pickle=False) as z:
             header = json.loads(str(z["header"]))
             arrays = {k: z[k] for k in ("parent", "position", "control", "knots")}
     except (OSError, ValueError, KeyError, json.JSONDecodeError) as exc:
-        raise SynVAFormatError(f"{path}: not a synva_lite tree ({exc})") from None
+        # numpy's own message for a text file suggests unpickling it, which is not the remedy here
+        why = "not a .npz archive" if not zipfile.is_zipfile(path) else f"{type(exc).__name__}: {exc}"
+        raise SynVAFormatError(f"{path}: not a synva_lite tree ({why}; {expected})") from None
     if header.get("format") != FORMAT:
         raise SynVAFormatError(f"{path}: format {header.get('format')!r}, expected {FORMAT!r}")
     tree = VesselTree(**arrays, meta=header.get("meta", {}))
