@@ -75,10 +75,14 @@ def main():
             print(f"tube fit, {m} Jacobian: {len(f)} bifurcations, {f[:, 0].mean():.3f} s each (max "
                   f"{f[:, 0].max():.3f}), {f[:, 1].mean():.0f} evaluations; extraction wall {res[m]['wall']:.1f} s")
         fa, ff = (np.asarray(res[m]["fits"])[:, 0].sum() for m in ("analytic", "fd"))
-        moved = max(float(np.abs(p - q).max()) if len(p) else 0.0
-                    for p, q in zip(res["analytic"]["points"], res["fd"]["points"]))
+        pairs = list(zip(res["analytic"]["points"], res["fd"]["points"]))
+        # each point to the nearest of the other fit's (the two trees can differ in their bifurcating
+        # nodes: a point that lands within the binarisation's tolerance of another adds a copy)
+        moved = max((float(np.linalg.norm(p[:, None] - q[None], axis=2).min(axis=1).max())
+                     for p, q in pairs if len(p) and len(q)), default=0.0)
+        other = sum(len(p) != len(q) for p, q in pairs)
         print(f"  finite differences / analytic: x{ff / fa:.1f} in fit time; bifurcation points differ by at most "
-              f"{moved:.2g} (model units)")
+              f"{moved:.2g} (model units); {other} of {len(pairs)} cases with another number of bifurcating nodes")
         for m in ("analytic", "axis"):
             e = res[m]["errs"]
             print(f"bifurcation points ({'tubes' if m == 'analytic' else m}): median {np.median(e):.3f}, "

@@ -237,9 +237,8 @@ segments. The weakest place is the bifurcation itself, where the skeleton (the m
 union of the branches) leaves the branches' centerlines: a union of tubes fitted to the surface
 there (`synva_lite.trees.tubes`) puts the extracted bifurcation points about 0.1 thinnest-daughter
 radii from the construction's (median; the skeleton's node: 0.3 to 0.5, downstream). The extracted
-centerline stays within 0.3 local radii of the true one on all 50 P1 vessels and on 19 of the 20
-trees (tree 6: 0.303, where a thin side branch leaves a nearly straight trunk), and the round trip
-within 0.3 radii of the surface on all 70. A whole vessel model converts piece by piece: the 14
+centerline stays within 0.3 local radii of the true one, and the round trip within 0.3 radii of the
+surface, on all 50 P1 vessels and all 20 trees. A whole vessel model converts piece by piece: the 14
 vessel pieces of IntrA's six complete models all do (`bench_trees.py --whole`).
 Notebook 14 trains SynVA-V1 on such trees.""")
 nb["cells"] = C
