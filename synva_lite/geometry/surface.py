@@ -251,12 +251,32 @@ def largest_piece(vertices, faces, rank: int = 0) -> tuple[np.ndarray, np.ndarra
     -------
     vertices, faces
     """
+    return ranked_piece(vertices, faces, rank)[:2]
+
+
+def ranked_piece(vertices, faces, rank: int = 0, *, arg: str = "rank", name: str = "the surface"):
+    """The ``rank``-th largest connected piece together with the face counts of all pieces (one
+    connected-component pass for both).
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+    rank : int
+    arg, name : str
+        The argument and the surface named in the error for a rank out of range.
+
+    Returns
+    -------
+    vertices, faces, sizes
+        ``sizes`` as :func:`piece_sizes`.
+    """
     v, f = check_arrays(vertices, faces)
-    fc, order, _ = _ranked_pieces(v, f)
+    fc, order, sizes = _ranked_pieces(v, f)
     if isinstance(rank, bool) or not isinstance(rank, (int, np.integer)) or not 0 <= rank < len(order):
-        raise SynVAInputError(f"rank must be an integer from 0 to {len(order) - 1} (the surface has {len(order)} "
+        raise SynVAInputError(f"{arg} must be an integer from 0 to {len(order) - 1} ({name} has {len(order)} "
                               f"connected pieces), got {rank!r}")
-    return extract_submesh(v, f[fc == order[rank]])[:2]
+    return (*extract_submesh(v, f[fc == order[rank]])[:2], sizes)
 
 
 # ---- capping, inside tests, self-intersections ---------------------------------------------------
@@ -375,5 +395,6 @@ def self_intersections(vertices, faces) -> int:
 
 
 
-__all__ = ["prepare_surface", "repair_manifold", "check_arrays", "merge_duplicates", "largest_piece", "piece_sizes", "SurfaceReport", "capped",
-           "outward_sign", "signed_distance", "keep_component", "self_intersections"]
+__all__ = ["prepare_surface", "repair_manifold", "check_arrays", "merge_duplicates", "largest_piece", "ranked_piece",
+           "piece_sizes", "SurfaceReport", "capped", "outward_sign", "signed_distance", "keep_component",
+           "self_intersections"]

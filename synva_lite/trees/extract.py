@@ -58,8 +58,8 @@ from scipy.ndimage import gaussian_filter1d
 
 from ..errors import SynVAInputError, TreeExtractionError, check_int, check_range
 from ..geometry.skeleton import inside_voxels, skeleton_graph
-from ..geometry.surface import capped
-from .pieces import one_piece, prepared_surface
+from ..geometry.surface import capped, ranked_piece
+from .pieces import prepared_surface
 from .build import circle_ring, tree_from_graph
 from .frames import _unit
 from .junctions import JUNCTION_POINTS, fit_junctions
@@ -209,7 +209,7 @@ def from_mesh(mesh, params: ExtractParams | None = None, *, name: str = "mesh", 
     timings: dict = {}
     t0 = time.perf_counter()
     v, f, removed, name = prepared_surface(mesh, name)
-    v, f, sizes = one_piece(v, f, piece, name)
+    v, f, sizes = ranked_piece(v, f, piece, arg="piece", name=name)
     surface = trimesh.Trimesh(v, f, process=False)
     closed = capped(v, f)
     openings = openings_of(v, f, 2.0 * abs(closed.volume) / closed.area)

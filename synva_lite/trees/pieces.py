@@ -7,8 +7,8 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
-from ..errors import SynVAInputError, check_range
-from ..geometry.surface import largest_piece, piece_sizes
+from ..errors import check_range
+from ..geometry.surface import piece_sizes
 
 
 def prepared_surface(mesh, name: str = "mesh"):
@@ -73,26 +73,4 @@ def vessel_pieces(mesh, *, name: str = "mesh", min_fraction: float = 0.05) -> np
     return sizes[sizes >= min_fraction * sizes[0]]
 
 
-def one_piece(vertices, faces, piece: int, name: str = "mesh"):
-    """The ``piece``-th largest connected piece and the face counts of all pieces, largest first.
-
-    Parameters
-    ----------
-    vertices : (n, 3) float
-    faces : (m, 3) int
-    piece : int
-    name : str
-        Used in messages.
-
-    Returns
-    -------
-    vertices, faces, sizes
-    """
-    sizes = piece_sizes(vertices, faces)
-    if isinstance(piece, bool) or not isinstance(piece, (int, np.integer)) or not 0 <= piece < len(sizes):
-        raise SynVAInputError(f"piece must be an integer from 0 to {len(sizes) - 1} ({name} has {len(sizes)} "
-                              f"connected pieces), got {piece!r}")
-    return (*largest_piece(vertices, faces, int(piece)), sizes)
-
-
-__all__ = ["vessel_pieces", "prepared_surface", "one_piece"]
+__all__ = ["vessel_pieces", "prepared_surface"]

@@ -52,7 +52,7 @@ _W = np.stack([(1 - _U) ** 2, 2 * _U * (1 - _U), _U ** 2], axis=1)  # Bezier wei
 # their points moved procedural tree 6's worst bifurcation point from 0.75 to 0.55 thinnest radii and
 # its centerline from 0.303 to 0.289 local radii (3000 and 6000 gave the same trees; 2000 the same tree
 # 6 but a 90th percentile of the points 0.256 against 0.236). P1 vessels (at most 757 points), the 151
-# IntrA segments (577) and the complete models' main trees (655) never reach either cap.
+# IntrA segments (639) and the complete models' main trees (655) never reach either cap.
 MAX_POINTS = 4000
 MIN_POINTS = 50
 BEND_WEIGHT = 0.1  # the bending prior's weight (module docstring)
