@@ -339,12 +339,16 @@ def convert(name: str, src, out, *, progress: bool = True, include_generated: bo
 
     from synva_lite.io import json_bytes, write_bytes_atomic
     from synva_lite.morphology import PARAMETERS
+    from synva_lite.output import check_output_dir, write_marker
 
     if name not in CONVERTERS:
         raise SynVAInputError(f"dataset must be one of {sorted(CONVERTERS)}, got {name!r}")
     src, out = Path(src), Path(out)
     if not src.exists():
         raise SynVAInputError(f"src: {src} does not exist")
+    check_output_dir(out, kind="converted", arg="out", mode="update")
+    out.mkdir(parents=True, exist_ok=True)
+    write_marker(out, "converted")
     kw = {"include_generated": include_generated} if name == "intra" else ({"exclude": exclude} if name == "aneux"
                                                                              else {})
     cases = list(CONVERTERS[name](src, **kw))

@@ -9,6 +9,7 @@ from pathlib import Path
 
 from synva_lite.errors import SynVAInputError
 from synva_lite.io import json_bytes, write_bytes_atomic
+from synva_lite.output import check_output_dir, mkdtemp, replace_dir, write_marker
 
 from .download import DownloadError, download, extract, sha256_file
 from .registry import dataset_info
@@ -47,16 +48,21 @@ def fetch(name: str, dest, *, archive=None, mirror: str | None = None, allow_unp
     if marker.is_file():
         log.info("%s already fetched into %s", name, root)
         return root
+    check_output_dir(root, kind="fetch", arg="dest", mode="update")  # never into a folder of the user's
     record = {"dataset": name, "files": {}}
     if archive is not None:
         a = Path(archive)
         if a.is_dir():
-            root.parent.mkdir(parents=True, exist_ok=True)
-            if root.exists():
-                shutil.rmtree(root)
-            shutil.copytree(a, root)
+            tmp = mkdtemp(root)  # copied beside and renamed: a half-copied folder never lands as ROOT
+            try:
+                shutil.copytree(a, tmp, dirs_exist_ok=True)
+                replace_dir(tmp, root)
+            except BaseException:
+                shutil.rmtree(tmp, ignore_errors=True)
+                raise
             record["source"] = f"folder {a}"
         elif a.is_file():
+            write_marker(root, "fetch")
             extract(a, root / a.name.split(".")[0])
             record["files"][a.name] = sha256_file(a)
             record["source"] = f"archive {a}"
@@ -74,6 +80,7 @@ def fetch(name: str, dest, *, archive=None, mirror: str | None = None, allow_unp
                                 f"--allow-unpinned to accept it (its SHA-256 will be printed for pinning)")
         path = download(url, downloads / fi["name"], sha256=fi["sha256"], progress=progress, timeout=timeout)
         record["files"][fi["name"]] = sha256_file(path)
+    write_marker(root, "fetch")
     for fname in record["files"]:
         extract(downloads / fname, root / fname.split(".")[0])
     record["source"] = mirror or "registry"

@@ -10,6 +10,9 @@ _EXTRAS = {
     "dask": "dask",
     "distributed": "dask",
     "matplotlib": "notebooks",
+    "trame": "web",
+    "trame_pyvista": "web",
+    "trame_vuetify": "web",
 }
 
 

@@ -113,8 +113,9 @@ def load_checkpoint(path, *, format: str) -> dict:
     except pickle.UnpicklingError as exc:
         raise SynVAInputError(f"path: {path} holds pickled objects, which a synva_lite checkpoint never does; "
                               "refusing to load it (unpickling could run code)") from exc
-    except (RuntimeError, EOFError, OSError) as exc:
-        raise SynVAInputError(f"path: {path} is not a readable checkpoint ({exc})") from exc
+    except (RuntimeError, EOFError, OSError, KeyError, ValueError, IndexError, TypeError, AttributeError) as exc:
+        # torch.load's errors on a file that is not a checkpoint (a text file gives KeyError)
+        raise SynVAInputError(f"path: {path} is not a readable checkpoint ({type(exc).__name__}: {exc})") from exc
     if not isinstance(ck, dict) or ck.get("format") != format:
         raise SynVAInputError(f"path: {path} is not a {format!r} checkpoint")
     return ck

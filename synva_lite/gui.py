@@ -22,7 +22,7 @@ import numpy as np
 
 from .editing import EditOstium, add_aneurysm, clip_ostium, place_ostium
 from .editing.ostium import _as_arrays
-from .errors import SynVAInputError, check_range
+from .errors import SynVAInputError, check_int, check_range
 
 log = logging.getLogger(__name__)
 _UNSET = object()
@@ -111,8 +111,14 @@ class OstiumEditor:
         Returns
         -------
         EditOstium
+
+        Raises
+        ------
+        SynVAInputError
+            Unless ``vertex`` is an integer in ``[0, n_vertices)`` (no negative indexing).
         """
-        return self.on_pick(self.vertices[int(vertex)])
+        vertex = check_int("vertex", vertex, lo=0, hi=len(self.vertices) - 1)
+        return self.on_pick(self.vertices[vertex])
 
     def set_radius_factor(self, value: float):
         """The slider callback: a new contour radius, relative to the local vessel radius.

@@ -8,13 +8,19 @@ coordinates, which trimesh, meshio, MeshLab, ParaView and Open3D read.
 from __future__ import annotations
 
 import json
+import logging
 import os
 import tempfile
+import warnings
 from pathlib import Path
 
 import numpy as np
 
-from .errors import SynVAFormatError
+from .errors import SynVAFormatError, SynVAInputError
+from .filecheck import check_surface_file
+
+#: Surface formats :func:`write_surface` writes, chosen by the file's extension.
+SURFACE_SUFFIXES = (".ply", ".stl", ".obj", ".vtp", ".vtk")
 
 _PLY_TYPES = {np.dtype("<f8"): "double", np.dtype("<f4"): "float", np.dtype("u1"): "uchar",
               np.dtype("i1"): "char", np.dtype("<i4"): "int", np.dtype("<u4"): "uint"}
@@ -23,11 +29,25 @@ _PLY_NAMES.update({"float64": np.dtype("<f8"), "float32": np.dtype("<f4"), "uint
                    "int8": np.dtype("i1"), "int32": np.dtype("<i4"), "uint32": np.dtype("<u4")})
 
 
+def umask() -> int:
+    """The process umask (read from ``/proc`` where possible, so that no thread sees it changed)."""
+    try:
+        for line in Path("/proc/self/status").read_text().splitlines():
+            if line.startswith("Umask:"):
+                return int(line.split()[1], 8)
+    except (OSError, ValueError):
+        pass
+    old = os.umask(0o022)
+    os.umask(old)
+    return old
+
+
 def write_bytes_atomic(path, data: bytes) -> Path:
     """Write ``data`` to ``path`` through a temporary file and an atomic rename.
 
     A reader never sees a half-written file, and an existing file is replaced only once the new
-    bytes are complete on disk.
+    bytes are complete on disk. The file gets the mode a plain ``open`` would give it (``0o666``
+    less the umask), not the temporary file's ``0o600``.
 
     Parameters
     ----------
@@ -44,6 +64,7 @@ def write_bytes_atomic(path, data: bytes) -> Path:
     try:
         with os.fdopen(fd, "wb") as fh:
             fh.write(data)
+        os.chmod(tmp, 0o666 & ~umask())
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
@@ -273,19 +294,32 @@ def read_surface(path, *, name: str = "mesh", single_piece: bool = True, repair:
     """
     import pyvista as pv
 
-    from .errors import SynVAInputError
     from .geometry.surface import prepare_surface
 
     p = Path(path)
     if not p.is_file():
         raise SynVAInputError(f"{name}: {p} does not exist or is not a file")
+    check_surface_file(p, name=name)
+    vtk_log = logging.getLogger()  # pyvista forwards VTK's reader errors to the root logger
+    level = vtk_log.level
     try:
-        m = pv.read(p)
-        if not isinstance(m, pv.PolyData):
-            m = m.extract_surface(algorithm=None)
-        m = m.triangulate()
+        vtk_log.setLevel(logging.CRITICAL)
+        with warnings.catch_warnings(record=True) as caught, pv.vtk_verbosity("off"):
+            warnings.simplefilter("always")
+            m = pv.read(p)
+            if not isinstance(m, pv.PolyData):
+                m = m.extract_surface(algorithm=None)
+            m = m.triangulate()
     except Exception as exc:  # vtk readers raise various errors
+        if "not able to be automatically read" in str(exc):
+            raise SynVAFormatError(f"{name}: {p}: no surface reader for the extension {p.suffix or '(none)'!r} "
+                                   f"(surface files: {', '.join(SURFACE_SUFFIXES)}, ...)") from None
         raise SynVAFormatError(f"{name}: cannot read {p} as a surface ({exc})") from exc
+    finally:
+        vtk_log.setLevel(level)
+    failed = [str(w.message).splitlines()[0] for w in caught if "error while reading" in str(w.message)]
+    if failed:
+        raise SynVAFormatError(f"{name}: {p} is damaged (VTK's reader failed: {failed[0]})")
     faces = np.asarray(m.faces)
     if faces.size == 0:
         raise SynVAFormatError(f"{name}: {p} holds no triangles")
@@ -298,5 +332,64 @@ def read_surface(path, *, name: str = "mesh", single_piece: bool = True, repair:
     return v, f
 
 
-__all__ = ["write_bytes_atomic", "json_bytes", "npy_bytes", "ply_bytes", "write_ply_atomic", "read_ply",
+def write_surface(path, vertices, faces, *, normals=None) -> Path:
+    """Write a triangle surface in the format its extension names, atomically.
+
+    ``.ply`` is synva_lite's binary PLY (float64, with normals when given); ``.stl`` binary STL,
+    ``.obj`` Wavefront OBJ (both through trimesh, vertex order kept); ``.vtp`` / ``.vtk`` VTK's
+    XML and legacy poly data (through pyvista).
+
+    Parameters
+    ----------
+    path : str or Path
+        Its extension (case-insensitive) picks the format: one of :data:`SURFACE_SUFFIXES`.
+    vertices : (n, 3) float
+    faces : (m, 3) int
+    normals : (n, 3) float, optional
+        Per-vertex normals (written to PLY, OBJ and VTK files; STL stores face normals only).
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    SynVAInputError
+        For an extension that is not a surface format, before anything is written.
+    """
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix not in SURFACE_SUFFIXES:
+        raise SynVAInputError(f"path: {path} has the extension {path.suffix or '(none)'!r}; "
+                              f"surface formats: {', '.join(SURFACE_SUFFIXES)}")
+    v, f = np.asarray(vertices, dtype=np.float64), np.asarray(faces, dtype=np.int64)
+    if suffix == ".ply":
+        return write_ply_atomic(path, v, f, normals=normals)
+    if suffix in (".stl", ".obj"):
+        import trimesh
+
+        kw = {} if normals is None else {"vertex_normals": np.asarray(normals, dtype=np.float64)}
+        m = trimesh.Trimesh(v, f, process=False, **kw)
+        data = m.export(file_type=suffix[1:], **({"include_normals": normals is not None} if suffix == ".obj" else {}))
+        return write_bytes_atomic(path, data if isinstance(data, bytes) else data.encode())
+    import pyvista as pv
+
+    pd = pv.PolyData(v, np.column_stack([np.full(len(f), 3), f]).ravel())
+    if normals is not None:
+        pd.point_data["Normals"] = np.asarray(normals, dtype=np.float64)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp" + suffix, dir=path.parent)
+    os.close(fd)
+    try:
+        pd.save(tmp, binary=True)
+        os.chmod(tmp, 0o666 & ~umask())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+    return path
+
+
+__all__ = ["SURFACE_SUFFIXES", "umask", "write_surface", "check_surface_file", "write_bytes_atomic", "json_bytes", "npy_bytes", "ply_bytes", "write_ply_atomic", "read_ply",
            "ply_xyz", "read_surface"]

@@ -88,9 +88,44 @@ def override(params, **changes):
             raise SynVAInputError(
                 f"unknown parameter {path!r} for {type(params).__name__}; allowed: {sorted(names)}")
         if rest:
+            if not dataclasses.is_dataclass(getattr(params, head)):
+                raise SynVAInputError(f"unknown parameter {path!r} for {type(params).__name__}: {head!r} has no fields")
             value = override(getattr(params, head), **{rest: value})
+        else:
+            value = _checked_value(params, head, value)
         params = dataclasses.replace(params, **{head: value})
     return params
+
+
+def _checked_value(params, name: str, value):
+    """``value`` for field ``name`` of ``params``, refused unless it has the current value's kind."""
+    import numbers
+
+    current = getattr(params, name)
+    where = f"{type(params).__name__}.{name}"
+    if isinstance(current, bool):
+        ok = isinstance(value, bool)
+        kind = "a bool"
+    elif isinstance(current, numbers.Real):
+        ok = isinstance(value, numbers.Real) and not isinstance(value, bool)
+        kind = "a number"
+    elif isinstance(current, str):
+        ok = isinstance(value, str)
+        kind = "a string"
+    elif isinstance(current, tuple):
+        numeric = all(isinstance(x, numbers.Real) for x in current)
+        ok = hasattr(value, "__len__") and not isinstance(value, (str, bytes, dict)) and (not numeric or all(
+            isinstance(x, numbers.Real) and not isinstance(x, bool) for x in value))
+        value = tuple(value) if ok else value
+        kind = f"a sequence like {current!r}"
+    elif dataclasses.is_dataclass(current):
+        ok = isinstance(value, type(current))
+        kind = f"a {type(current).__name__}"
+    else:
+        return value  # None or another kind: the dataclass's own checks decide
+    if not ok:
+        raise SynVAInputError(f"{where} must be {kind}, got {value!r} ({type(value).__name__})")
+    return value
 
 
 __all__ = ["to_dict", "from_dict", "override"]

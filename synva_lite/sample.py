@@ -23,9 +23,7 @@ Physical coordinates are ``x_phys = x * scale + center`` with ``scale`` and ``ce
 from __future__ import annotations
 
 import json
-import os
 import shutil
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -37,6 +35,7 @@ from .geometry.meshing import as_mesh
 from .geometry.topology import boundary_loops, check_labels
 from .io import json_bytes, npy_bytes, ply_bytes, ply_xyz, read_ply
 from .labeled import extract_submesh, normalize, ostium_frame, ostium_ring, submeshes
+from .output import check_output_dir, mkdtemp, replace_dir
 from .palette import label_rgb
 
 FILES = ("mesh.ply", "labels.npy", "pointcloud.ply", "vessel.ply", "vessel_labels.npy", "aneurysm.ply",
@@ -334,36 +333,38 @@ class SynVASample:
         }
         return out
 
-    def save(self, path) -> Path:
+    def save(self, path, *, overwrite: bool = True) -> Path:
         """Write the folder atomically: into a temporary sibling folder, then renamed into place.
 
-        An existing folder at ``path`` is replaced only once the new one is complete.
+        The output rule (:mod:`synva_lite.output`): an existing sample folder that synva_lite wrote
+        is replaced only once the new one is complete, and only when it holds nothing but the
+        sample's files; a regular file, or a non-empty folder synva_lite did not write, is refused
+        before anything is written.
 
         Parameters
         ----------
         path : str or Path
             The sample folder.
+        overwrite : bool
+            Replace an existing sample folder (``False``: refuse it too).
 
         Returns
         -------
         Path
             ``path``.
+
+        Raises
+        ------
+        SynVAInputError
+            For a path that the output rule refuses.
         """
-        path = Path(path)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent))
+        path = check_output_dir(path, kind="sample", arg="path", overwrite=overwrite,
+                                owned=lambda p: p.name in FILES)
+        tmp = mkdtemp(path)
         try:
             for name, data in self.file_bytes().items():
                 (tmp / name).write_bytes(data)
-            if path.exists():
-                old = path.with_name(f".{path.name}.old")
-                if old.exists():
-                    shutil.rmtree(old)
-                os.replace(path, old)
-                os.replace(tmp, path)
-                shutil.rmtree(old)
-            else:
-                os.replace(tmp, path)
+            replace_dir(tmp, path)
         except BaseException:
             shutil.rmtree(tmp, ignore_errors=True)
             raise
@@ -416,10 +417,15 @@ def load_sample(path) -> SynVASample:
     if labels.shape != (len(vertices),):
         raise SynVAFormatError(f"{path / 'labels.npy'}: {labels.shape[0] if labels.ndim else 0} labels for "
                                f"{len(vertices)} vertices")
-    for name in ("pointcloud.ply", "vessel.ply", "aneurysm.ply"):
-        read_ply(path / name)  # presence and integrity
-    for name in ("vessel_labels.npy", "aneurysm_labels.npy"):
-        _load_npy(path / name)
+    counts = {name: len(read_ply(path / name)["vertex"]) for name in ("pointcloud.ply", "vessel.ply", "aneurysm.ply")}
+    if counts["pointcloud.ply"] != len(vertices):
+        raise SynVAFormatError(f"{path / 'pointcloud.ply'}: {counts['pointcloud.ply']} points for the mesh's "
+                               f"{len(vertices)} vertices")
+    for part in ("vessel", "aneurysm"):  # each sub-mesh's labels, one per vertex of its PLY
+        lab = _load_npy(path / f"{part}_labels.npy")
+        if lab.shape != (counts[f"{part}.ply"],):
+            raise SynVAFormatError(f"{path / f'{part}_labels.npy'}: shape {lab.shape} for the "
+                                   f"{counts[f'{part}.ply']} vertices of {part}.ply")
     npz = path / "centerlines.npz"
     if not npz.is_file():
         raise SynVAFormatError(f"missing file: {npz}")

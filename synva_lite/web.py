@@ -51,8 +51,10 @@ class WebPicker:
     """
 
     def __init__(self, editor, *, export_dir="edited_sample", server=None, window_size=(900, 640)):
+        from ._optional import require
+
+        require("trame_pyvista.widgets")  # fails early, naming pip install "synva_lite[web]"
         from trame.app import get_server
-        from trame_pyvista.widgets import PyVistaRemoteView  # noqa: F401  (fails early when trame is missing)
 
         from .render import _pv
 
@@ -229,9 +231,18 @@ class WebPicker:
         open_browser : bool
             Open the page in the default browser.
         """
-        if not isinstance(port, int) or not 0 <= port < 65536:
+        if not isinstance(port, int) or isinstance(port, bool) or not 0 <= port < 65536:
             raise SynVAInputError(f"port must be an integer in [0, 65535], got {port!r}")
-        print(f"synva picker: http://{host}:{port or '<free port>'}/  (Ctrl+C stops it; exports go to "
+        if port == 0:  # pick the free port here, so that the printed address is the real one
+            import socket
+
+            with socket.socket(socket.AF_INET6 if ":" in host else socket.AF_INET) as sock:
+                try:
+                    sock.bind((host, 0))
+                except OSError as exc:
+                    raise SynVAInputError(f"host: cannot listen on {host!r} ({exc.strerror})") from None
+                port = sock.getsockname()[1]
+        print(f"synva picker: http://{host}:{port}/  (Ctrl+C stops it; exports go to "
               f"{self.export_dir})", flush=True)
         self.server.start(host=host, port=port, open_browser=open_browser, show_connection_info=True)
 

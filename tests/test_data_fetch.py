@@ -393,5 +393,6 @@ def test_intra_healthy_segments_convert_into_trees(tmp_path):
     assert idx.loc["ArteryObjAN1-1", "bifurcations"] == 1
     assert idx.loc["ArteryObjAN1-2", "status"] == "failed"
     assert "encloses no volume" in idx.loc["ArteryObjAN1-2", "reason"], idx.loc["ArteryObjAN1-2", "reason"]
-    assert main(["convert", "intra", str(tmp_path), str(tmp_path / "cli"), "--trees"]) == 0
+    # one of the two segments failed: exit status 1 (some items failed, each listed)
+    assert main(["convert", "intra", str(tmp_path), str(tmp_path / "cli"), "--trees"]) == 1
     assert (tmp_path / "cli" / "trees" / "ArteryObjAN1-1.npz").exists()

@@ -398,7 +398,7 @@ def test_cli_extract_writes_an_index_with_reasons(tmp_path):
     v = generate_vessel(seed=0)
     v.mesh.export(src / "good.ply")
     trimesh.creation.icosphere(subdivisions=2).export(src / "blob.ply")
-    assert main(["trees", "extract", str(src), "--out", str(tmp_path / "out")]) == 0
+    assert main(["trees", "extract", str(src), "--out", str(tmp_path / "out")]) == 1  # one of two failed
     idx = pd.read_parquet(tmp_path / "out" / "index.parquet").set_index("case")
     assert idx.loc["good", "status"] == "ok" and idx.loc["good", "bifurcations"] == 1
     assert idx.loc["blob", "status"] == "failed" and "TreeExtractionError" in idx.loc["blob", "reason"]

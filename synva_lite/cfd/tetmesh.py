@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import SynVAError, SynVAGenerationError, SynVAInputError, check_int, check_range
+from ..geometry.precision import unit_scale
 from ..geometry.proximity import closest_faces
 from ..geometry.tets import boundary_of_tets, tet_quality, tet_volumes
 from .openings import ANEURYSM, FLUID, INLET, WALL, close_surface, find_openings, outlet_tag
@@ -167,6 +168,14 @@ def tetrahedralize(source, params: TetParams | None = None, *, inlet: int | None
     pytetwild = require("pytetwild")
     timings = {}
     bar = tqdm(total=4, desc="tet export", disable=not progress, bar_format="{desc}: {n}/{total} {postfix}")
+    try:  # the bar is closed however the export ends, so an error message is the last line printed
+        return _tetrahedralize(source, params, inlet, pytetwild, timings, bar)
+    finally:
+        bar.close()
+
+
+def _tetrahedralize(source, params, inlet, pytetwild, timings, bar) -> TetMesh:
+    """The stages of :func:`tetrahedralize`, reporting to ``bar``."""
     t = time.perf_counter()
     bar.set_postfix_str("openings and caps")
     v, f, labels, inlet_point, desc = _surface_of(source)
@@ -207,13 +216,16 @@ def tetrahedralize(source, params: TetParams | None = None, *, inlet: int | None
         # for another folder: run it in a temporary one (the working directory is process-wide, so
         # do not tetrahedralize from several threads of one process at once)
         with tempfile.TemporaryDirectory(prefix="synva_tet_") as work, contextlib.chdir(work):
-            pts, tets = pytetwild.tetrahedralize(tv, tf.astype(np.int32), edge_length_abs=float(h),
+            # fTetWild has absolute tolerances: it works on the surface scaled exactly (a power of two)
+            # to millimetre size, and its points are scaled back
+            scale = unit_scale(tv)
+            pts, tets = pytetwild.tetrahedralize(tv * scale, tf.astype(np.int32), edge_length_abs=float(h * scale),
                                                  optimize=params.optimize, epsilon=params.epsilon,
                                                  num_opt_iter=params.num_opt_iter, num_threads=params.threads,
                                                  quiet=True)
     except Exception as exc:  # the C++ wrapper raises RuntimeError or ValueError
         raise SynVAGenerationError(f"pytetwild could not tetrahedralize the closed surface: {exc}") from exc
-    pts = np.asarray(pts, float)
+    pts = np.asarray(pts, float) / scale
     tets = np.asarray(tets, np.int64)
     if len(tets) == 0:
         raise SynVAGenerationError("pytetwild returned no tetrahedra")
@@ -271,10 +283,13 @@ def tetrahedralize(source, params: TetParams | None = None, *, inlet: int | None
         "quality": {"tets": int(len(tets)), "points": int(len(pts)), "nonpositive_tets": int((vol <= 0).sum()), **q},
     }
     bar.update(1)
-    bar.close()
     report["timings_seconds"] = {k: round(x, 3) for k, x in timings.items()}
     return TetMesh(points=pts, tets=tets, boundary_faces=bf, boundary_tags=btags, tag_ids=tag_ids,
                    surface_vertices=sv, surface_faces=sf, surface_tags=st, report=report)
+
+
+#: Tetrahedral mesh formats :func:`write_tet` writes (through meshio), by extension.
+TET_SUFFIXES = (".msh", ".vtu", ".vtk", ".xdmf", ".mesh", ".inp")
 
 
 def write_tet(tm: TetMesh, out) -> dict:
@@ -297,8 +312,9 @@ def write_tet(tm: TetMesh, out) -> dict:
     from ..io import json_bytes, write_bytes_atomic
 
     out = Path(out)
-    if not out.suffix:
-        raise SynVAInputError(f"out must have a file extension naming the format (.msh, .vtu, ...), got {out}")
+    if out.suffix.lower() not in TET_SUFFIXES:
+        raise SynVAInputError(f"out: {out} has the extension {out.suffix or '(none)'!r}; tetrahedral mesh "
+                              f"formats: {', '.join(TET_SUFFIXES)}")
     out.parent.mkdir(parents=True, exist_ok=True)
     cells = [("tetra", tm.tets.astype(np.int64)), ("triangle", tm.boundary_faces.astype(np.int64))]
     vol_tags = np.full(len(tm.tets), FLUID, dtype=np.int32)
@@ -349,6 +365,9 @@ def export_tet(source, out, params: TetParams | None = None, *, inlet: int | Non
     -------
     TetMesh
     """
+    if Path(out).suffix.lower() not in TET_SUFFIXES:  # before the minutes of tetrahedralisation
+        raise SynVAInputError(f"out: {out} has the extension {Path(out).suffix or '(none)'!r}; tetrahedral "
+                              f"mesh formats: {', '.join(TET_SUFFIXES)}")
     tm = tetrahedralize(source, params, inlet=inlet, progress=progress)
     write_tet(tm, out)
     return tm
@@ -377,4 +396,4 @@ def render_tet(tm: TetMesh, path, *, window_size=(1100, 480), view=(1.0, -1.0, 0
     return render_tet_mesh(tm, path, window_size=window_size, view=view)
 
 
-__all__ = ["TetParams", "COARSE", "TetMesh", "tetrahedralize", "write_tet", "export_tet", "render_tet"]
+__all__ = ["TET_SUFFIXES", "TetParams", "COARSE", "TetMesh", "tetrahedralize", "write_tet", "export_tet", "render_tet"]

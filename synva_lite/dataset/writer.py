@@ -27,6 +27,7 @@ from __future__ import annotations
 import hashlib
 import json
 import logging
+import re
 import shutil
 import time
 from concurrent.futures import ProcessPoolExecutor, as_completed
@@ -37,9 +38,11 @@ import numpy as np
 from .._rng import _entropy, derive_seed
 from ..errors import SynVAError, SynVAInputError, check_int, check_range
 from ..io import json_bytes, write_bytes_atomic
+from ..output import check_output_dir, is_temporary
 from .index import _read_record, read_records, write_index
 
 log = logging.getLogger(__name__)
+_SAMPLE_ID = re.compile(r"sample_\d{6,}")
 
 #: the configuration keys that must match when a dataset folder is resumed or extended
 CONFIG_KEYS = ("seed", "healthy_fraction", "params", "generator")
@@ -205,19 +208,21 @@ def _check_config(root: Path, config: dict):
 
 
 def _clean_strays(root: Path, done_ids: set) -> int:
-    """Remove temporary folders and sample folders without a complete record; returns the count."""
+    """Remove synva_lite's temporary folders and its sample folders without a complete record (only
+    names it writes: ``sample_NNNNNNN`` and temporary ``.NAME.XXXX.tmp``); returns the count."""
     n = 0
     sdir = root / "samples"
     if sdir.is_dir():
         for p in sdir.iterdir():
-            if p.name.startswith(".") or p.name not in done_ids:
+            if is_temporary(p.name) or (_SAMPLE_ID.fullmatch(p.name) and p.name not in done_ids):
                 shutil.rmtree(p, ignore_errors=True) if p.is_dir() else p.unlink()
                 n += 1
     rdir = root / "records"
     if rdir.is_dir():
-        for p in rdir.glob(".*"):
-            p.unlink()
-            n += 1
+        for p in rdir.iterdir():
+            if is_temporary(p.name):
+                p.unlink()
+                n += 1
     return n
 
 
@@ -244,6 +249,23 @@ def _run_pool(tasks, root, params_dict, workers):
         except BrokenProcessPool as exc:
             raise SynVAError(f"a worker process died ({exc}); the finished samples are kept, rerun to resume "
                              f"(with fewer workers if memory ran out)") from exc
+
+
+def _check_scheduler(scheduler):
+    """Refuse a scheduler that is not 'local' nor the address of a Dask scheduler that answers (5 s)."""
+    if scheduler is None or scheduler == "local":
+        return
+    m = re.fullmatch(r"(?:(?:tcp|tls)://)?\[?([^\]/]+?)\]?:(\d{1,5})", scheduler) if isinstance(scheduler, str) else None
+    if m is None:
+        raise SynVAInputError(f"scheduler: expected None, 'local' or a Dask scheduler address such as "
+                              f"'tcp://host:8786', got {scheduler!r}")
+    import socket
+
+    try:
+        socket.create_connection((m[1], int(m[2])), timeout=5).close()
+    except (OSError, OverflowError) as exc:
+        raise SynVAInputError(f"scheduler: nothing answers at {scheduler} ({getattr(exc, 'strerror', None) or exc}); "
+                              "start the scheduler (dask scheduler) or use 'local'") from None
 
 
 def _run_dask(tasks, root, params_dict, workers, scheduler):
@@ -330,9 +352,10 @@ def generate(out, n: int, *, seed: int = 0, workers: int = 1, scheduler: str | N
     if not isinstance(params, SampleParams):
         raise SynVAInputError(f"params must be a SampleParams, got {type(params).__name__}")
     _entropy(seed)
+    _check_scheduler(scheduler)
     if workers > 1 and scheduler is None:
         _check_spawnable(workers)
-    root = Path(out)
+    root = check_output_dir(out, kind="dataset", arg="out", mode="update")
     root.mkdir(parents=True, exist_ok=True)
     params_dict = to_dict(params)
     config = _config(seed, healthy_fraction, params_dict, vessel)

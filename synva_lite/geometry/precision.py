@@ -63,4 +63,35 @@ def snap(x, exponent: int) -> np.ndarray:
     return np.ldexp(np.rint(np.ldexp(a, -int(exponent))), int(exponent))
 
 
-__all__ = ["snap", "grid_exponent", "DEFAULT_BITS"]
+def unit_scale(points, *, lo: float = 2.0 ** -4, hi: float = 2.0 ** 12, target: float = 64.0) -> float:
+    """An exact power of two that brings a point set's size into the range where stages with
+    absolute tolerances (voxel grids, embree's float32 rays, fTetWild) behave as at millimetre scale.
+
+    Multiplying by a power of two is exact in floating point, so a caller scales in, works, and
+    scales back without changing any bit it did not compute. Surfaces whose bounding-box diagonal
+    already lies in ``[lo, hi]`` get 1 (their results are unchanged); others get the power of two
+    that brings the diagonal nearest ``target``.
+
+    Parameters
+    ----------
+    points : (n, 3) float
+    lo, hi : float
+        The diagonal range left as it is.
+    target : float
+        The diagonal others are brought to.
+
+    Returns
+    -------
+    float
+        ``2**k``; 1.0 for an empty or degenerate point set.
+    """
+    p = np.asarray(points, dtype=np.float64)
+    if p.size == 0:
+        return 1.0
+    diag = float(np.linalg.norm(p.max(axis=0) - p.min(axis=0)))
+    if not np.isfinite(diag) or diag == 0.0 or lo <= diag <= hi:
+        return 1.0
+    return float(2.0 ** round(math.log2(target / diag)))
+
+
+__all__ = ["unit_scale", "snap", "grid_exponent", "DEFAULT_BITS"]

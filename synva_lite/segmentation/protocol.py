@@ -27,6 +27,7 @@ from pathlib import Path
 
 from ..errors import SynVAInputError, check_int, check_range
 from ..io import json_bytes, write_bytes_atomic
+from ..output import check_output_dir, write_marker
 from .metrics import CLASS_NAMES
 from .train import TrainParams
 
@@ -265,8 +266,9 @@ def run_protocol(real_root, split: dict, synthetic: dict, out, params: ProtocolP
     overlap = set(split["train"]) & set(split["test"])
     if overlap:
         raise SynVAInputError(f"split: {len(overlap)} ids are in both train and test")
-    out = Path(out)
+    out = check_output_dir(out, kind="protocol", arg="out", mode="update")
     (out / "runs").mkdir(parents=True, exist_ok=True)
+    write_marker(out, "protocol")
     write_bytes_atomic(out / "split.json", json_bytes({"train": list(split["train"]), "test": list(split["test"])}))
     ctx = {"real_root": str(real_root), "split": {"train": list(split["train"]), "test": list(split["test"])},
            "synthetic": {k: str(v) for k, v in synthetic.items()}, "out": str(out), "params": params}

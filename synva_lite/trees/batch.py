@@ -18,10 +18,9 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import SynVAError, SynVAInputError, check_range
-from ..io import write_bytes_atomic, write_ply_atomic
-
-SURFACE_SUFFIXES = (".ply", ".stl", ".obj", ".vtp", ".vtk")
+from ..errors import SynVAError, SynVAInputError, check_int, check_range
+from ..io import SURFACE_SUFFIXES, write_bytes_atomic, write_ply_atomic
+from ..output import check_output_dir, write_marker
 
 
 _COLUMNS = ["case", "status", "reason", "nodes", "bifurcations", "seconds", "tree"]
@@ -65,14 +64,14 @@ def extract_directory(src, out, params=None, *, pieces: str = "largest", min_fra
     """
     from tqdm.auto import tqdm
 
-    from .extract import from_mesh
-    from .pieces import vessel_pieces
-
     if pieces not in ("largest", "all"):
         raise SynVAInputError(f"pieces must be 'largest' or 'all', got {pieces!r}")
     check_range("min_fraction", min_fraction, 0.0, 1.0, lo_open=True)  # before any file is read
     src, out = Path(src), Path(out)
     if src.is_file():
+        if src.suffix.lower() not in SURFACE_SUFFIXES:
+            raise SynVAInputError(f"src: {src} has the extension {src.suffix or '(none)'!r}; surface files: "
+                                  f"{', '.join(SURFACE_SUFFIXES)}")
         files = [src]
     elif src.is_dir():
         files = sorted(p for p in src.rglob("*") if p.suffix.lower() in SURFACE_SUFFIXES)
@@ -80,14 +79,30 @@ def extract_directory(src, out, params=None, *, pieces: str = "largest", min_fra
         raise SynVAInputError(f"src: {src} is neither a surface file nor a folder")
     if not files:
         raise SynVAInputError(f"src: no surface file ({', '.join(SURFACE_SUFFIXES)}) under {src}")
+    check_output_dir(out, kind="trees", arg="out", mode="update")
     out.mkdir(parents=True, exist_ok=True)
+    write_marker(out, "trees")
     rows, several = [], []
     bar = tqdm(total=len(files), desc="extract trees", unit="mesh", disable=not progress)
+    try:
+        _extract_files(files, out, params, pieces, min_fraction, rows, several, bar)
+    finally:  # the index of what was done, whatever stopped the loop
+        bar.close()
+        index = _write_index(rows, out, ("piece", "pieces"))
+    ok = sum(r[1] == "ok" for r in rows)
+    return {"ok": ok, "failed": len(rows) - ok, "index": index, "several_pieces": several}
+
+
+def _extract_files(files, out, params, pieces, min_fraction, rows, several, bar):
+    """The loop of :func:`extract_directory`: a file that fails is a row with its reason, never a stop."""
+    from .extract import from_mesh
+    from .pieces import vessel_pieces
+
     for f in files:
         t = time.perf_counter()
         try:
             count = len(vessel_pieces(f, name=f.name, min_fraction=min_fraction))
-        except (SynVAError, ValueError) as exc:
+        except Exception as exc:  # noqa: BLE001  (any failure of one file is recorded as that file's reason)
             rows.append((f.stem, "failed", f"{type(exc).__name__}: {exc}", 0, 0, time.perf_counter() - t, "", 0, 0))
             bar.update()
             continue
@@ -100,15 +115,11 @@ def extract_directory(src, out, params=None, *, pieces: str = "largest", min_fra
                 tree.save(out / f"{case}.npz")
                 rows.append((case, "ok", "", len(tree), int(tree.meta["bifurcations"]), time.perf_counter() - t,
                              f"{case}.npz", k, count))
-            except (SynVAError, ValueError) as exc:
+            except Exception as exc:  # noqa: BLE001  (recorded as this piece's reason)
                 rows.append((case, "failed", f"{type(exc).__name__}: {exc}", 0, 0, time.perf_counter() - t, "",
                              k, count))
             t = time.perf_counter()
         bar.update()
-    bar.close()
-    index = _write_index(rows, out, ("piece", "pieces"))
-    ok = sum(r[1] == "ok" for r in rows)
-    return {"ok": ok, "failed": len(rows) - ok, "index": index, "several_pieces": several}
 
 
 def generate_directory(n: int, out, *, seed: int = 0, params=None, meshes: bool = True,
@@ -141,10 +152,11 @@ def generate_directory(n: int, out, *, seed: int = 0, params=None, meshes: bool 
 
     from ..procedural.tree import generate_tree
 
-    if int(n) < 1:
-        raise SynVAInputError(f"n must be a positive count, got {n!r}")
-    out = Path(out)
+    n = check_int("n", n, lo=1)
+    check_int("seed", seed, lo=0)
+    out = check_output_dir(out, kind="trees", arg="out", mode="update")
     out.mkdir(parents=True, exist_ok=True)
+    write_marker(out, "trees")
     rows = []
     for s in tqdm(range(int(seed), int(seed) + int(n)), desc="generate trees", unit="tree", disable=not progress):
         t = time.perf_counter()

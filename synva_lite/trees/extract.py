@@ -57,6 +57,7 @@ import trimesh
 from scipy.ndimage import gaussian_filter1d
 
 from ..errors import SynVAInputError, TreeExtractionError, check_int, check_range
+from ..geometry.precision import unit_scale
 from ..geometry.skeleton import inside_voxels, skeleton_graph
 from ..geometry.surface import capped, ranked_piece
 from .pieces import prepared_surface
@@ -210,6 +211,7 @@ def from_mesh(mesh, params: ExtractParams | None = None, *, name: str = "mesh", 
     t0 = time.perf_counter()
     v, f, removed, name = prepared_surface(mesh, name)
     v, f, sizes = ranked_piece(v, f, piece, arg="piece", name=name)
+    v = v * (scale := unit_scale(v))  # exact (a power of two); 1 for millimetre-sized vessels
     surface = trimesh.Trimesh(v, f, process=False)
     closed = capped(v, f)
     openings = openings_of(v, f, 2.0 * abs(closed.volume) / closed.area)
@@ -492,7 +494,7 @@ def from_mesh(mesh, params: ExtractParams | None = None, *, name: str = "mesh", 
     problems = tree.validate()
     if problems:
         raise TreeExtractionError(f"{name}: invalid tree: " + "; ".join(problems))
-    return tree
+    return tree if scale == 1.0 else tree.scaled(1.0 / scale, meta={"unit_scale": scale})  # input units, exactly
 
 
 __all__ = ["from_mesh", "ExtractParams", "TreeExtractionError"]

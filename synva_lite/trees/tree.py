@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import SynVAFormatError, SynVAInputError
+from ..errors import SynVAFormatError, SynVAInputError, check_range
 from ..io import write_bytes_atomic
 from .rings import N_CONTROL, N_KNOTS, ring_radius
 
@@ -68,6 +68,37 @@ class VesselTree:
                                  ("knots", self.knots, (n, N_KNOTS))):
             if arr.shape != shape:
                 raise SynVAInputError(f"{name} must have shape {shape} for {n} nodes, got {arr.shape}")
+
+    def __repr__(self) -> str:  # a summary: the arrays hold thousands of numbers
+        cc = self.child_count
+        src = self.meta.get("source")
+        return (f"VesselTree({len(self)} nodes, {int((cc == 2).sum())} bifurcations, {int((cc == 0).sum())} ends"
+                + (f", source={src!r}" if src else "") + ")")
+
+    def scaled(self, factor: float, *, length_keys=("pitch", "r_min_estimate"), meta=None) -> "VesselTree":
+        """A copy with every length multiplied by ``factor`` (positions, ring control points, and the
+        ``meta`` entries in ``length_keys``); knots are parameters and do not change.
+
+        Parameters
+        ----------
+        factor : float
+            > 0. A power of two scales exactly.
+        length_keys : tuple of str
+            ``meta`` entries that are lengths.
+        meta : dict, optional
+            Entries added to the copy's ``meta``.
+
+        Returns
+        -------
+        VesselTree
+        """
+        factor = float(check_range("factor", factor, 0.0, lo_open=True))
+        new = dict(self.meta)
+        for k in length_keys:
+            if isinstance(new.get(k), (int, float)):
+                new[k] = float(new[k]) * factor
+        new.update(meta or {})
+        return VesselTree(self.parent.copy(), self.position * factor, self.control * factor, self.knots.copy(), new)
 
     # ---- structure -----------------------------------------------------------------------------
     def __len__(self) -> int:
@@ -263,11 +294,12 @@ def load_tree(path) -> VesselTree:
         with np.load(path, allow_pickle=False) as z:
             header = json.loads(str(z["header"]))
             arrays = {k: z[k] for k in ("parent", "position", "control", "knots")}
-    except (OSError, ValueError, KeyError, json.JSONDecodeError) as exc:
+    except (OSError, ValueError, KeyError, EOFError, zipfile.BadZipFile, json.JSONDecodeError) as exc:
         # numpy's own message for a text file suggests unpickling it, which is not the remedy here
         why = "not a .npz archive" if not zipfile.is_zipfile(path) else f"{type(exc).__name__}: {exc}"
         raise SynVAFormatError(f"{path}: not a synva_lite tree ({why}; {expected})") from None
-    if header.get("format") != FORMAT:
+    if not isinstance(header, dict) or header.get("format") != FORMAT:
+        header = header if isinstance(header, dict) else {}
         raise SynVAFormatError(f"{path}: format {header.get('format')!r}, expected {FORMAT!r}")
     tree = VesselTree(**arrays, meta=header.get("meta", {}))
     problems = tree.validate()
