@@ -21,7 +21,7 @@ $(STAMP): pyproject.toml constraints.txt
 	touch $(STAMP)
 
 demo: $(STAMP)
-	$(VENV)/bin/synva demo --n 4 --out out/demo --seed 0
+	$(VENV)/bin/synva demo --n 4 --out out/demo --seed 0 --overwrite
 
 NBVAL := --nbval-lax notebooks --nbval-sanitize-with notebooks/sanitize.cfg
 

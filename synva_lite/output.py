@@ -127,8 +127,9 @@ def check_output_file(path, *, arg: str = "out", overwrite: bool = False, suffix
 def read_marker(folder) -> dict | None:
     """The marker of a folder synva_lite wrote, or None.
 
-    A sample folder written before markers existed is recognised by its ``meta.json`` (which holds
-    ``synva_lite_version``), a dataset by its ``dataset.json`` card.
+    A sample folder is recognised by its ``meta.json`` (which holds ``synva_lite_version``), a
+    dataset by its ``dataset.json`` card, and a demo folder written before markers existed by
+    holding only ``demo.png`` and sample folders.
 
     Parameters
     ----------
@@ -151,6 +152,12 @@ def read_marker(folder) -> dict | None:
             continue
         if isinstance(data, dict) and key in data:
             return {"kind": kind or data.get("kind"), **({} if kind else data)}
+    # a demo folder written before markers existed: demo.png and sample folders only
+    entries = list(folder.iterdir()) if folder.is_dir() else []
+    if entries and any(e.name == "demo.png" for e in entries) and all(
+            e.name == "demo.png" or (re.fullmatch(r"sample_\d+", e.name) and e.is_dir()
+                                     and (read_marker(e) or {}).get("kind") == "sample") for e in entries):
+        return {"kind": "demo"}
     return None
 
 

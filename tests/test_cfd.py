@@ -207,8 +207,10 @@ def test_bad_input(tmp_path, tet):
         cfd.TetParams(flow_extensions=-1)
     with pytest.raises(SynVAInputError, match="extension"):
         cfd.write_tet(tet, tmp_path / "noext")
-    with pytest.raises(SynVAInputError, match="meshio"):
+    with pytest.raises(SynVAInputError, match="extension '.nosuchformat'; tetrahedral mesh formats: .msh"):
         cfd.write_tet(tet, tmp_path / "case.nosuchformat")
+    with pytest.raises(SynVAInputError, match="extension '.stl'"):  # before any tetrahedralisation
+        cfd.export_tet(tmp_path / "missing.vtp", tmp_path / "case.stl")
     assert not list(tmp_path.iterdir())
     # a surface with a non-manifold opening cannot be closed
     box = trimesh.creation.box()

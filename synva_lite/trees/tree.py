@@ -70,9 +70,9 @@ class VesselTree:
                 raise SynVAInputError(f"{name} must have shape {shape} for {n} nodes, got {arr.shape}")
 
     def __repr__(self) -> str:  # a summary: the arrays hold thousands of numbers
-        cc = self.child_count
+        deg = self.child_count + (np.arange(len(self)) > 0)  # undirected degree (the root may sit mid-vessel)
         src = self.meta.get("source")
-        return (f"VesselTree({len(self)} nodes, {int((cc == 2).sum())} bifurcations, {int((cc == 0).sum())} ends"
+        return (f"VesselTree({len(self)} nodes, {int((deg >= 3).sum())} bifurcations, {int((deg == 1).sum())} ends"
                 + (f", source={src!r}" if src else "") + ")")
 
     def scaled(self, factor: float, *, length_keys=("pitch", "r_min_estimate"), meta=None) -> "VesselTree":
