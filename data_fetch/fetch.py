@@ -49,6 +49,19 @@ def fetch(name: str, dest, *, archive=None, mirror: str | None = None, allow_unp
         log.info("%s already fetched into %s", name, root)
         return root
     check_output_dir(root, kind="fetch", arg="dest", mode="update")  # never into a folder of the user's
+    new_dest, new_root = not dest.exists(), not root.exists()
+    try:
+        return _fetch(name, info, dest, root, marker, archive, mirror, allow_unpinned, progress, timeout)
+    except BaseException:  # a failed fetch takes back the folders it made (partial downloads stay: resumable)
+        if new_root:
+            shutil.rmtree(root, ignore_errors=True)
+        if new_dest and dest.is_dir() and not any(dest.iterdir()):
+            dest.rmdir()
+        raise
+
+
+def _fetch(name, info, dest, root, marker, archive, mirror, allow_unpinned, progress, timeout) -> Path:
+    """The body of :func:`fetch`, once ``root`` is known to be new or synva_lite's."""
     record = {"dataset": name, "files": {}}
     if archive is not None:
         a = Path(archive)

@@ -71,11 +71,25 @@ def cmd_demo(args):
     print(f"wrote {args.n} samples and the picture {out / 'demo.png'}")
 
 
+def split_file(path) -> Path:
+    """A split file by path, or one shipped with the package (``data_fetch/splits/NAME.json``, also
+    as plain ``NAME``) when no such file is here: the documented commands work from a wheel too."""
+    p = Path(path)
+    if p.is_file():
+        return p
+    import data_fetch
+
+    shipped = Path(data_fetch.__file__).parent / "splits" / (p.name if p.suffix == ".json" else f"{p.name}.json")
+    return shipped if shipped.is_file() else p
+
+
 def read_json(path, arg: str):
     import json
 
     from .errors import SynVAInputError
 
+    if "split" in arg:
+        path = split_file(path)
     try:
         return json.loads(Path(path).read_text())
     except (OSError, ValueError) as exc:
@@ -240,7 +254,8 @@ def cmd_segment_eval(args):
     from .segmentation import evaluate, load_model
 
     if args.split_file:
-        ids = read_json(args.split_file, "--split-file").get(args.split)
+        data = read_json(args.split_file, "--split-file")
+        ids = data.get(args.split) if isinstance(data, dict) else None
         if ids is None:
             from .errors import SynVAInputError
 

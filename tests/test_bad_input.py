@@ -206,7 +206,18 @@ def test_every_command_on_the_corpus_ends_with_a_clear_error(corpus, tmp_path):
                       "tree-missing": ["trees", "mesh", "{W}/none.npz", "--out", "{W}/m.ply"],
                       "generate-user-folder": ["generate", "--n", "1", "--out", "{W}"],
                       "extract-user-folder": ["trees", "extract", str(corpus["surfaces"]["holed.ply"][0]),
-                                              "--out", "{W}"]}.items():
+                                              "--out", "{W}"],
+                      "pointcept-split": ["export", "pointcept", str(corpus["root"] / "samples"), "{W}/pc",
+                                          "--split", "{W}/sentinel.txt"],
+                      "convert-missing": ["convert", "intra", "{W}/nothing", "{W}/conv"],
+                      "fetch-bad-archive": ["fetch", "intra", "--dest", "{W}/dl", "--archive", "{W}/sentinel.txt"],
+                      "segment-train-nothing": ["segment", "train", "{W}/nothing", "--out", "{W}/m.pt"],
+                      "segment-train-ext": ["segment", "train", "{W}/nothing", "--out", "{W}/m.txt"],
+                      "trees-generate-zero": ["trees", "generate", "--n", "0", "--out", "{W}/t"],
+                      "tet-out-ext": ["export-tet", str(corpus["samples"]["bad_json"]), "--out", "{W}/m.stl"],
+                      "eval-split-file": ["segment", "eval", str(corpus["checkpoints"]["text.pt"]),
+                                          str(corpus["root"] / "samples"), "--split-file", "{W}/sentinel.txt"],
+                      }.items():
         add(f"arg:{cid}", argv, (2,))
     res = run_cases(cases, tmp_path)
     for cid, r in res.items():

@@ -58,6 +58,8 @@ def export_pointcept(root, out, *, split: dict | None = None, progress: bool = T
     if split is None:
         sp = root / "split.json"
         split = json.loads(sp.read_text()) if sp.is_file() else {"train": sorted(folders), "test": []}
+    if not isinstance(split, dict) or not all(isinstance(split.get(k, []), list) for k in SPLITS):
+        raise SynVAInputError(f"split must be a dict of id lists under {', '.join(SPLITS)}, got {type(split).__name__}")
     named = [i for k in SPLITS for i in split.get(k, [])]
     unknown = sorted(set(named) - set(folders))
     if unknown:

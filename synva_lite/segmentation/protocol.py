@@ -261,7 +261,7 @@ def run_protocol(real_root, split: dict, synthetic: dict, out, params: ProtocolP
     for src, root in synthetic.items():
         if not (Path(root) / "split.json").is_file():
             raise SynVAInputError(f"synthetic[{src!r}]: {root} has no split.json (make it with dataset.split)")
-    if not split.get("train") or not split.get("test"):
+    if not isinstance(split, dict) or not split.get("train") or not split.get("test"):
         raise SynVAInputError("split must have non-empty 'train' and 'test' id lists")
     overlap = set(split["train"]) & set(split["test"])
     if overlap:
