@@ -108,6 +108,13 @@ def load_checkpoint(path, *, format: str) -> dict:
     path = Path(path)
     if not path.is_file():
         raise SynVAInputError(f"path: {path} does not exist")
+    import zipfile
+
+    with open(path, "rb") as fh:
+        head = fh.read(2)
+    if not zipfile.is_zipfile(path) and head[:1] != b"\x80":  # neither torch's zip format nor a pickle
+        raise SynVAInputError(f"path: {path} is not a readable checkpoint (not a file torch.save wrote: "
+                              f"{'empty' if not head else 'its first bytes are ' + repr(head)})")
     try:
         ck = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as exc:

@@ -12,6 +12,7 @@ A few run as real ``synva`` processes too, end to end.
 from __future__ import annotations
 
 import json
+import os
 import shutil
 import subprocess
 import sys
@@ -288,3 +289,44 @@ def test_output_format_follows_the_extension(tmp_path):
     with pytest.raises(SynVAInputError, match="extension"):
         write_surface(tmp_path / "v.xyz", v, f)
     assert not (tmp_path / "v.xyz").exists()
+
+
+def test_library_entry_points_name_the_bad_argument(tmp_path):
+    """The same checks from Python: the argument, what came, what is allowed."""
+    import synva_lite
+    from synva_lite import SynVAInputError
+    from synva_lite.checkpoint import load_checkpoint
+    from synva_lite.gui import OstiumEditor
+
+    with pytest.raises(SynVAInputError, match=r"AneurysmParams.p_bleb must be a number, got 'x'"):
+        synva_lite.override(synva_lite.SampleParams(), **{"aneurysm.p_bleb": "x"})
+    for seed in (-1, 1.5, "3", True):
+        with pytest.raises(SynVAInputError, match="seed"):
+            synva_lite.generate_vessel(seed=seed)
+    v, f = _vessel()
+    ed = OstiumEditor((v, f))
+    for bad in (-1, len(v), 2.5):
+        with pytest.raises(SynVAInputError, match=rf"vertex must be an integer in \[0, {len(v) - 1}\]"):
+            ed.pick_vertex(bad)
+    (tmp_path / "c.pt").write_text("not a checkpoint")
+    with pytest.raises(SynVAInputError, match="not a readable checkpoint"):
+        load_checkpoint(tmp_path / "c.pt", format="segnet")
+    from synva_lite.dataset import generate
+
+    with pytest.raises(SynVAInputError, match="scheduler: nothing answers at tcp://127.0.0.1:9"):
+        generate(tmp_path / "ds", 1, scheduler="tcp://127.0.0.1:9", progress=False)
+    assert not (tmp_path / "ds").exists()  # refused before anything was written
+
+
+@pytest.mark.skipif(os.geteuid() == 0 if hasattr(os, "geteuid") else True,
+                    reason="root writes into read-only folders; the probe is tested where permissions hold")
+def test_a_read_only_folder_is_refused_before_any_work(tmp_path):
+    ro = tmp_path / "ro"
+    ro.mkdir()
+    ro.chmod(0o555)
+    try:
+        r = subprocess.run([sys.executable, "-m", "synva_lite.cli", "vessel", "--out", str(ro / "v.ply")],
+                           capture_output=True, text=True, timeout=120)
+        assert r.returncode == 2 and "does not accept new files" in r.stderr
+    finally:
+        ro.chmod(0o755)
