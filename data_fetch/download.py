@@ -16,13 +16,13 @@ import os
 import shutil
 import subprocess
 import tarfile
-import tempfile
 import urllib.error
 import urllib.request
 import zipfile
 from pathlib import Path, PurePosixPath
 
 from synva_lite.errors import SynVAError, SynVAInputError
+from synva_lite.output import mkdtemp
 
 log = logging.getLogger(__name__)
 
@@ -161,8 +161,7 @@ def extract(archive, dest) -> Path:
     archive, dest = Path(archive), Path(dest)
     if not archive.is_file():
         raise SynVAInputError(f"archive {archive} does not exist")
-    dest.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{dest.name}.", suffix=".tmp", dir=dest.parent))
+    tmp = mkdtemp(dest)  # the umask's mode, like a plain mkdir
     try:
         name = archive.name.lower()
         if zipfile.is_zipfile(archive):

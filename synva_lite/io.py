@@ -30,7 +30,13 @@ _PLY_NAMES.update({"float64": np.dtype("<f8"), "float32": np.dtype("<f4"), "uint
 
 
 def umask() -> int:
-    """The process umask (read from ``/proc`` where possible, so that no thread sees it changed)."""
+    """The process umask (read from ``/proc`` where possible, so that no thread sees it changed).
+
+    Returns
+    -------
+    int
+        The mask, e.g. ``0o022``.
+    """
     try:
         for line in Path("/proc/self/status").read_text().splitlines():
             if line.startswith("Umask:"):

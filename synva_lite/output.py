@@ -40,7 +40,12 @@ _TMP = re.compile(r"^\..+\.(tmp|old)(\..+)?$")
 
 
 def file_mode() -> int:
-    """The mode a new regular file gets from ``open``: ``0o666`` less the umask."""
+    """The mode a new regular file gets from ``open``: ``0o666`` less the umask.
+
+    Returns
+    -------
+    int
+    """
     return 0o666 & ~umask()
 
 
@@ -282,7 +287,17 @@ def replace_dir(tmp, path) -> Path:
 
 
 def is_temporary(name: str) -> bool:
-    """Whether ``name`` is one of synva_lite's temporary names (``.NAME.XXXX.tmp`` / ``.old``)."""
+    """Whether ``name`` is one of synva_lite's temporary names (``.NAME.XXXX.tmp`` / ``.old``).
+
+    Parameters
+    ----------
+    name : str
+        A file or folder name.
+
+    Returns
+    -------
+    bool
+    """
     return bool(_TMP.match(name))
 
 

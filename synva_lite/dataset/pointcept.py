@@ -11,13 +11,13 @@ from __future__ import annotations
 import json
 import os
 import shutil
-import tempfile
 from pathlib import Path
 
 import numpy as np
 
 from ..errors import SynVAInputError
 from ..io import json_bytes, npy_bytes, write_bytes_atomic
+from ..output import mkdtemp
 from ..sample import read_point_cloud
 
 CLASSES = ("vessel", "aneurysm", "ostium")
@@ -66,8 +66,7 @@ def export_pointcept(root, out, *, split: dict | None = None, progress: bool = T
         raise SynVAInputError(f"split names ids that are not ok samples of {root}: {unknown[:5]}")
     if len(named) != len(set(named)):
         raise SynVAInputError("split: an id appears in more than one part")
-    out.parent.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.", suffix=".tmp", dir=out.parent))
+    tmp = mkdtemp(out)  # the umask's mode, like a plain mkdir
     counts = np.zeros(len(CLASSES), np.int64)
     jobs = [(name, sid) for name in SPLITS for sid in sorted(split.get(name, []))]
     try:
