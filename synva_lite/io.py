@@ -7,6 +7,7 @@ coordinates, which trimesh, meshio, MeshLab, ParaView and Open3D read.
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import os
@@ -65,18 +66,42 @@ def write_bytes_atomic(path, data: bytes) -> Path:
     Path
     """
     path = Path(path)
+    with atomic_path(path) as tmp:
+        tmp.write_bytes(data)
+    return path
+
+
+@contextlib.contextmanager
+def atomic_path(path, *, keep_suffix: bool = False):
+    """A temporary name beside ``path`` to write to; renamed to ``path`` when the block ends well.
+
+    The file gets the mode a plain ``open`` would give it (``0o666`` less the umask); on an error
+    the temporary file is removed and ``path`` is left as it was.
+
+    Parameters
+    ----------
+    path : str or Path
+    keep_suffix : bool
+        End the temporary name in ``path``'s extension (for writers that pick the format by it).
+
+    Yields
+    ------
+    Path
+        The temporary file (it exists, empty).
+    """
+    path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp" + (path.suffix if keep_suffix else ""),
+                               dir=path.parent)
+    os.close(fd)
     try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
+        yield Path(tmp)
         os.chmod(tmp, 0o666 & ~umask())
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
-    return path
 
 
 def json_bytes(obj) -> bytes:
@@ -383,19 +408,10 @@ def write_surface(path, vertices, faces, *, normals=None) -> Path:
     pd = pv.PolyData(v, np.column_stack([np.full(len(f), 3), f]).ravel())
     if normals is not None:
         pd.point_data["Normals"] = np.asarray(normals, dtype=np.float64)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp" + suffix, dir=path.parent)
-    os.close(fd)
-    try:
+    with atomic_path(path, keep_suffix=True) as tmp:
         pd.save(tmp, binary=True)
-        os.chmod(tmp, 0o666 & ~umask())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
     return path
 
 
-__all__ = ["SURFACE_SUFFIXES", "umask", "write_surface", "check_surface_file", "write_bytes_atomic", "json_bytes", "npy_bytes", "ply_bytes", "write_ply_atomic", "read_ply",
+__all__ = ["SURFACE_SUFFIXES", "umask", "atomic_path", "write_surface", "check_surface_file", "write_bytes_atomic", "json_bytes", "npy_bytes", "ply_bytes", "write_ply_atomic", "read_ply",
            "ply_xyz", "read_surface"]
