@@ -41,4 +41,5 @@ dependencies:
       - nbval>=0.11
       - sphinx>=7.0
       - numpydoc>=1.6
+      - myst-parser>=3.0
       - selenium>=4.20

@@ -31,6 +31,18 @@ def test_readme_shows_the_two_commands_first():
     assert "make test" in (ROOT / ".ci" / "run").read_text()
 
 
+def test_readme_is_a_front_page_and_every_guide_page_is_in_the_guide():
+    """The README stays short (details live in docs/guide/), the pictures and files it names exist,
+    and every page under docs/guide/ is reachable from the guide's table of contents."""
+    text = (ROOT / "README.md").read_text()
+    assert len(text.splitlines()) <= 150
+    for path in re.findall(r"\]\(([^)#]+)\)", text):
+        assert (ROOT / path).exists(), path
+    toc = (ROOT / "docs" / "guide" / "index.md").read_text()
+    pages = sorted(p.stem for p in (ROOT / "docs" / "guide").glob("*.md") if p.stem != "index")
+    assert pages and all(f"\n{p}\n" in toc for p in pages), pages
+
+
 def test_missing_extra_names_the_fix(monkeypatch):
     import synva_lite._optional as opt
 

@@ -172,7 +172,7 @@ The V1 vessel is seen from one of its bifurcations, and the P1 stages run unchan
 strategy, sac with optional bleb, stitching, one opening per vessel end, labels 0 / 1 / 2.
 
 Here with the small model trained above on P1 trees. The real-data checkpoint gets there too
-(`labeled_sample(rng=r)` on it: see the README's V1 section for the measured seeds and times).""")
+(`labeled_sample(rng=r)` on it; some seeds take minutes: the user guide's SynVA-V1 page has the times).""")
 code("""# NBVAL_CHECK_OUTPUT
 s = small.labeled_sample(rng=0)
 rep = s.validate()
