@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import logging
 
-__version__ = "0.1.0"
+from .version import __version__  # noqa: E402
 
 from .errors import SynVAError, SynVAFormatError, SynVAGenerationError, SynVAInputError, TreeExtractionError  # noqa: E402
 from .params import override  # noqa: E402

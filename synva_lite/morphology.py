@@ -287,10 +287,8 @@ def compute_morphology(sample_or_vertices, faces=None, labels=None) -> Morpholog
     >>> m.V_A <= m.V_CH
     True
     """
-    from .sample import SynVASample
-
-    if isinstance(sample_or_vertices, SynVASample):
-        s = sample_or_vertices
+    if all(hasattr(sample_or_vertices, a) for a in ("vertices", "faces", "labels", "has_aneurysm")):
+        s = sample_or_vertices  # a SynVASample (read by its arrays: morphology sits below the sample class)
         if not s.has_aneurysm:
             raise SynVAInputError("the sample has no aneurysm (no vertex labeled 1)")
         return morphology_of_open_surface(s.vertices, _aneurysm_surface(s.vertices, s.faces, s.labels))

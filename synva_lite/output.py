@@ -179,7 +179,7 @@ def write_marker(folder, kind: str) -> Path:
     Path
         The marker file.
     """
-    from . import __version__
+    from .version import __version__
 
     return write_bytes_atomic(Path(folder) / MARKER, json_bytes({"written_by": "synva_lite", "kind": kind,
                                                                  "version": __version__}))

@@ -160,7 +160,7 @@ class SynVASample:
         healthy = not (lab >= 1).any()
         if expected_openings is None:
             expected_openings = len(boundary_loops(f))
-        from . import __version__
+        from .version import __version__
 
         full_meta = {**(meta or {}), "synva_lite_version": __version__, "generator": generator,
                      "normalization": {"center": center.tolist(), "scale": scale,

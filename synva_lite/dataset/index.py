@@ -14,7 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .. import __version__
+from ..version import __version__
 from ..io import json_bytes, write_bytes_atomic
 from ..morphology import PARAMETERS
 
