@@ -24,7 +24,7 @@ STAGES = {
 }
 
 
-def _entropy(seed) -> int:
+def check_seed(seed) -> int:
     if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) or seed < 0:
         raise SynVAInputError(f"seed must be a non-negative integer, got {seed!r}")
     return int(seed)
@@ -46,7 +46,7 @@ def stage_rng(seed: int, stage: str, *, attempt: int = 0, sub: int = 0) -> np.ra
     """
     if stage not in STAGES:
         raise SynVAInputError(f"stage must be one of {sorted(STAGES)}, got {stage!r}")
-    ss = np.random.SeedSequence(entropy=_entropy(seed), spawn_key=(STAGES[stage], int(attempt), int(sub)))
+    ss = np.random.SeedSequence(entropy=check_seed(seed), spawn_key=(STAGES[stage], int(attempt), int(sub)))
     return np.random.default_rng(ss)
 
 
@@ -56,5 +56,5 @@ def derive_seed(seed: int, index: int) -> int:
     Uses ``SeedSequence(seed).spawn``-style derivation (the spawn key is the index), so a
     sample's seed does not depend on the worker count or the order of completion.
     """
-    ss = np.random.SeedSequence(entropy=_entropy(seed), spawn_key=(int(index),))
+    ss = np.random.SeedSequence(entropy=check_seed(seed), spawn_key=(int(index),))
     return int(ss.generate_state(1, dtype=np.uint64)[0] >> np.uint64(1))

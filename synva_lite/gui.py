@@ -21,7 +21,7 @@ from pathlib import Path
 import numpy as np
 
 from .editing import EditOstium, add_aneurysm, clip_ostium, place_ostium
-from .editing.ostium import _as_arrays
+from .editing.ostium import as_arrays
 from .errors import SynVAInputError, check_int, check_range
 
 log = logging.getLogger(__name__)
@@ -48,7 +48,7 @@ class OstiumEditor:
     def __init__(self, mesh, *, radius_factor: float = 0.7, seed: int = 0, generator="p1", params=None):
         if isinstance(mesh, (str, Path)):
             mesh = _read_surface(mesh)
-        self.vertices, self.faces = _as_arrays(mesh)
+        self.vertices, self.faces = as_arrays(mesh)
         self.radius_factor = check_range("radius_factor", radius_factor, 0.0, 1.5, lo_open=True)
         self.seed = int(seed)
         self.generator, self.params = generator, params
@@ -249,9 +249,9 @@ class OstiumEditor:
         str or (h, w, 3) uint8
             The path, or the image when no path is given.
         """
-        from .render import _pv, finish, look
+        from .render import offscreen_pyvista, finish, look
 
-        pl = _pv().Plotter(off_screen=True, window_size=list(window_size))
+        pl = offscreen_pyvista().Plotter(off_screen=True, window_size=list(window_size))
         pl.set_background("white")
         self._add_actors(pl)
         look(pl, self._view())

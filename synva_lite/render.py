@@ -16,7 +16,7 @@ from .palette import LABEL_COLORS, LABEL_NAMES, label_rgb  # noqa: E402,F401  (r
 from .palette import TAG_COLORS as _TAG_COLORS  # noqa: E402
 
 
-def _pv():
+def offscreen_pyvista():
     import pyvista as pv
 
     pv.OFF_SCREEN = True
@@ -35,7 +35,7 @@ def to_polydata(vertices, faces):
     -------
     pyvista.PolyData
     """
-    pv = _pv()
+    pv = offscreen_pyvista()
     f = np.asarray(faces, dtype=np.int64)
     cells = np.hstack([np.full((len(f), 1), 3, dtype=np.int64), f]).ravel()
     return pv.PolyData(np.asarray(vertices, dtype=float), cells)
@@ -100,7 +100,7 @@ def render_scalars(mesh, values, path=None, *, window_size=(700, 500), view=(1.0
     str or (h, w, 3) uint8
         The path written, or the image when ``path`` is None.
     """
-    pv = _pv()
+    pv = offscreen_pyvista()
     pl = pv.Plotter(off_screen=True, window_size=list(window_size))
     pl.set_background("white")
     poly = to_polydata(mesh.vertices, mesh.faces)
@@ -144,7 +144,7 @@ def render_meshes(items, path=None, *, shape=None, window_size=(900, 600), view=
     str or (h, w, 3) uint8
         The path written, or the image when ``path`` is None.
     """
-    pv = _pv()
+    pv = offscreen_pyvista()
     items = list(items)
     if not items:
         from .errors import SynVAInputError
@@ -200,7 +200,7 @@ def render_trees(panels, path=None, *, shape=None, window_size=(1000, 500), view
     """
     from .trees.rings import ring_points
 
-    pv = _pv()
+    pv = offscreen_pyvista()
     panels = list(panels)
     shape = shape or (1, len(panels))
     pl = pv.Plotter(off_screen=True, shape=shape, window_size=list(window_size), border=False)
@@ -243,7 +243,7 @@ def render_tet_mesh(tm, path, *, window_size=(1100, 480), view=(1.0, -1.0, 0.6))
     str or (h, w, 3) uint8
         The path written, or the image when ``path`` is None.
     """
-    pv = _pv()
+    pv = offscreen_pyvista()
     pl = pv.Plotter(off_screen=True, shape=(1, 2), window_size=list(window_size), border=False)
     pl.set_background("white")
     names = {i: n for n, i in tm.tag_ids.items()}

@@ -56,9 +56,9 @@ class WebPicker:
         require("trame_pyvista.widgets")  # fails early, naming pip install "synva_lite[web]"
         from trame.app import get_server
 
-        from .render import _pv
+        from .render import offscreen_pyvista
 
-        pv = _pv()
+        pv = offscreen_pyvista()
         self.editor = editor
         self.export_dir = Path(export_dir)
         if server is None:

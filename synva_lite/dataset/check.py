@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from ..errors import SynVAError, SynVAInputError
-from .index import _read_record
+from .index import read_record
 from .writer import record_is_complete, sample_id
 
 
@@ -34,7 +34,7 @@ def validate_dataset(root, *, progress: bool = True, deep: bool = True) -> dict:
     from ..sample import load_sample
 
     root = Path(root)
-    card = _read_record(root / "dataset.json")
+    card = read_record(root / "dataset.json")
     if card is None:
         raise SynVAInputError(f"root: {root} has no readable dataset.json (not a dataset folder)")
     n = int(card.get("n", 0))
@@ -42,7 +42,7 @@ def validate_dataset(root, *, progress: bool = True, deep: bool = True) -> dict:
     ok = failed = 0
     for i in tqdm(range(n), desc="validate", unit="sample", disable=not progress):
         sid = sample_id(i)
-        rec = _read_record(root / "records" / f"{sid}.json")
+        rec = read_record(root / "records" / f"{sid}.json")
         if rec is None:
             problems.append({"id": sid, "problem": "no record (never generated, or interrupted)"})
             continue

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .._rng import _entropy
+from .._rng import check_seed
 from ..errors import SynVAInputError, check_int, check_range
 from ..io import json_bytes, write_bytes_atomic
 
@@ -100,7 +100,7 @@ def split(root_or_index, *, test: int | float = 0.2, seed: int = 0, write: bool 
         n_test = check_int("test", test, lo=0)
         if n_test > len(ids):
             raise SynVAInputError(f"test must be at most the {len(ids)} ok samples, got {n_test}")
-    perm = np.random.default_rng(np.random.SeedSequence(entropy=_entropy(seed), spawn_key=(0x5E1,))).permutation(len(ids))
+    perm = np.random.default_rng(np.random.SeedSequence(entropy=check_seed(seed), spawn_key=(0x5E1,))).permutation(len(ids))
     test_ids = sorted(ids[i] for i in perm[:n_test])
     tset = set(test_ids)
     out = {"seed": int(seed), "train": [i for i in ids if i not in tset], "test": test_ids}

@@ -23,7 +23,7 @@ INDEX_COLUMNS = ("id", "index", "seed", "status", "healthy", "strategy", "bleb",
                  "error", "seconds")
 
 
-def _read_record(path: Path):
+def read_record(path: Path):
     try:
         return json.loads(Path(path).read_text())
     except (OSError, ValueError):
@@ -43,7 +43,7 @@ def read_records(root) -> list:
         Sorted by index; unreadable (half-written) records are skipped.
     """
     root = Path(root)
-    recs = [_read_record(p) for p in sorted((root / "records").glob("sample_*.json"))]
+    recs = [read_record(p) for p in sorted((root / "records").glob("sample_*.json"))]
     return sorted((r for r in recs if r is not None), key=lambda r: r["index"])
 
 
@@ -130,7 +130,7 @@ def write_index(root, *, config: dict | None = None, n: int | None = None, secon
     """
 
     root = Path(root)
-    old = _read_record(root / "dataset.json") or {}
+    old = read_record(root / "dataset.json") or {}
     config = config or old.get("config")
     n = int(n if n is not None else old.get("n", 0))
     df = records_frame(read_records(root))

@@ -35,11 +35,11 @@ from pathlib import Path
 
 import numpy as np
 
-from .._rng import _entropy, derive_seed
+from .._rng import check_seed, derive_seed
 from ..errors import SynVAError, SynVAInputError, check_int, check_range
 from ..io import json_bytes, write_bytes_atomic
 from ..output import check_output_dir, is_temporary
-from .index import _read_record, read_records, write_index
+from .index import read_record, read_records, write_index
 
 log = logging.getLogger(__name__)
 _SAMPLE_ID = re.compile(r"sample_\d{6,}")
@@ -78,7 +78,7 @@ def sample_plan(seed: int, index: int, healthy_fraction: float) -> dict:
         ``index``, ``id``, the sample ``seed`` and ``healthy``.
     """
     s = derive_seed(seed, index)
-    ss = np.random.SeedSequence(entropy=_entropy(seed), spawn_key=(int(index), 1))
+    ss = np.random.SeedSequence(entropy=check_seed(seed), spawn_key=(int(index), 1))
     healthy = bool(np.random.default_rng(ss).random() < healthy_fraction)
     return {"index": int(index), "id": sample_id(index), "seed": int(s), "healthy": healthy}
 
@@ -351,7 +351,7 @@ def generate(out, n: int, *, seed: int = 0, workers: int = 1, scheduler: str | N
     params = SampleParams() if params is None else params
     if not isinstance(params, SampleParams):
         raise SynVAInputError(f"params must be a SampleParams, got {type(params).__name__}")
-    _entropy(seed)
+    check_seed(seed)
     _check_scheduler(scheduler)
     if workers > 1 and scheduler is None:
         _check_spawnable(workers)
@@ -362,20 +362,20 @@ def generate(out, n: int, *, seed: int = 0, workers: int = 1, scheduler: str | N
     _check_config(root, config)
     t0 = time.perf_counter()
     # the card is written first, so that a resumed run can check its settings
-    prev = _read_record(root / "dataset.json") or {}
+    prev = read_record(root / "dataset.json") or {}
     write_bytes_atomic(root / "dataset.json", json_bytes({**prev, "config": config,
                                                           "n": max(n, int(prev.get("n", 0))),
                                                           "complete": False}))
 
     done = {}
     for i in range(n):
-        rec = _read_record(root / "records" / f"{sample_id(i)}.json")
+        rec = read_record(root / "records" / f"{sample_id(i)}.json")
         if record_is_complete(root, rec, verify=verify):
             done[sample_id(i)] = rec
     # keep complete records beyond n too (a dataset that was generated larger)
     for p in sorted((root / "records").glob("sample_*.json")) if (root / "records").is_dir() else []:
         if p.stem not in done:
-            rec = _read_record(p)
+            rec = read_record(p)
             if rec is not None and rec.get("index", n) >= n and record_is_complete(root, rec, verify=verify):
                 done[p.stem] = rec
             else:

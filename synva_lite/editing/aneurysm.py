@@ -10,7 +10,7 @@ from ..errors import SynVAGenerationError, SynVAInputError
 from ..geometry.cut import cut_levelset
 from ..geometry.surface import capped, keep_component, signed_distance
 from ..geometry.topology import boundary_loops, k_ring, region_components, vertex_adjacency
-from .ostium import EditOstium, _as_arrays, clip_ostium
+from .ostium import EditOstium, as_arrays, clip_ostium
 from .stitching import stitch
 
 
@@ -153,7 +153,7 @@ def add_aneurysm(mesh, ostium: EditOstium, generator="p1", rng=0, *, params=None
 
     if not isinstance(ostium, EditOstium):
         raise SynVAInputError(f"ostium must be an EditOstium (from place_ostium), got {type(ostium).__name__}")
-    v, f = _as_arrays(mesh)
+    v, f = as_arrays(mesh)
     rng = np.random.default_rng(rng)
     if generator == "p1":
         ov, of, loop, av, af, info = p1_aneurysm(v, f, ostium, rng, params)
@@ -163,7 +163,7 @@ def add_aneurysm(mesh, ostium: EditOstium, generator="p1", rng=0, *, params=None
             out = generator(ostium, rng, vessel=(ov, of, loop))
         else:
             out = generator(ostium, rng)
-        av, af = _as_arrays((out[0], out[1]))
+        av, af = as_arrays((out[0], out[1]))
         info = {"generator": getattr(generator, "__name__", "callable")}
     else:
         raise SynVAInputError(f"generator must be 'p1' or a callable(ostium, rng) -> (vertices, faces), got {generator!r}")

@@ -65,7 +65,7 @@ class EditOstium:
                       info={"vertex": self.vertex, "contour_radius": self.radius})
 
 
-def _as_arrays(mesh, *, name: str = "mesh", report: bool = False):
+def as_arrays(mesh, *, name: str = "mesh", report: bool = False):
     """Vertices and faces of a trimesh, a SynVASample or a (vertices, faces) pair, checked and with
     duplicate vertices merged (:func:`synva_lite.geometry.surface.prepare_surface`); with ``report``,
     also the vertex map from the given to the merged ids (``None`` when nothing was merged)."""
@@ -116,7 +116,7 @@ def place_ostium(mesh, vertex_or_point, radius: float | None = None, *, radius_f
     EditOstium
         ``info["radius"]`` says which radius estimate was used and why.
     """
-    v, f, vmap = _as_arrays(mesh, report=True)
+    v, f, vmap = as_arrays(mesh, report=True)
     check_range("radius_factor", radius_factor, 0.0, 2.0, lo_open=True)
     check_range("normal_radius", normal_radius, 0.0, 5.0, lo_open=True)
     if isinstance(vertex_or_point, (int, np.integer)) and not isinstance(vertex_or_point, bool):
@@ -197,7 +197,7 @@ def clip_ostium(mesh, ostium: EditOstium, *, labels=None):
         When the contour does not give exactly one new opening (a radius that reaches another
         opening or wraps around the vessel).
     """
-    v, f = _as_arrays(mesh)
+    v, f = as_arrays(mesh)
     lab = np.zeros(len(v), np.int8) if labels is None else np.asarray(labels)
     try:
         before = len(boundary_loops(f))

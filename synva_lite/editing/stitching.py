@@ -10,7 +10,7 @@ from scipy.spatial import cKDTree
 from ..errors import SynVAGenerationError, SynVAInputError, check_int
 from ..geometry.loops import match_loops, resample_loop
 from ..geometry.topology import boundary_loops, k_ring, vertex_adjacency
-from .ostium import _as_arrays
+from .ostium import as_arrays
 
 
 def stitch(vessel_vertices, vessel_faces, vessel_loop, an_vertices, an_faces, an_loop=None, *,
@@ -41,7 +41,7 @@ def stitch(vessel_vertices, vessel_faces, vessel_loop, an_vertices, an_faces, an
     vv = np.asarray(vessel_vertices, float)
     vf = np.asarray(vessel_faces, np.int64)
     vl = np.asarray(vessel_loop, np.int64)
-    av, af = _as_arrays((an_vertices, an_faces))
+    av, af = as_arrays((an_vertices, an_faces))
     if an_loop is None:
         loops = boundary_loops(af)
         if not loops:

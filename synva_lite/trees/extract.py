@@ -62,10 +62,10 @@ from ..geometry.skeleton import inside_voxels, skeleton_graph
 from ..geometry.surface import capped, ranked_piece
 from .pieces import prepared_surface
 from .build import circle_ring, tree_from_graph
-from .frames import _unit
+from .frames import unit_or_none
 from .junctions import JUNCTION_POINTS, fit_junctions
-from .network import openings_of, path_length, prune_skeleton, _resample_branch, _trim_open_ends, voxel_pitch
-from .sections import FaceIndex, _chain_consistency, area_centroid, cross_section, resample_closed, ring_agrees
+from .network import openings_of, path_length, prune_skeleton, resample_branch, trim_open_ends, voxel_pitch
+from .sections import FaceIndex, chain_consistency, area_centroid, cross_section, resample_closed, ring_agrees
 from .tree import VesselTree
 
 
@@ -124,7 +124,7 @@ class ExtractParams:
         (:func:`synva_lite.trees.junctions.fit_junctions`, which gives the measured trade-offs).
     chain_ring_ratio : float
         A chain ring missing or more than this factor off its neighbours on both sides is cut
-        again, or becomes a circle (0: off; :func:`synva_lite.trees.sections._chain_consistency`).
+        again, or becomes a circle (0: off; :func:`synva_lite.trees.sections.chain_consistency`).
     """
 
     voxels_per_radius: float = 4.0
@@ -264,7 +264,7 @@ def from_mesh(mesh, params: ExtractParams | None = None, *, name: str = "mesh", 
         deg2[a] += 1
         deg2[b] += 1
     if params.open_end_trim:
-        branches = _trim_open_ends(branches, node_pos, node_r, deg2, openings, skel, params, report)
+        branches = trim_open_ends(branches, node_pos, node_r, deg2, openings, skel, params, report)
     timings["graph"] = time.perf_counter() - t
 
     # nodes: event nodes first, then the interior nodes of each branch
@@ -288,7 +288,7 @@ def from_mesh(mesh, params: ExtractParams | None = None, *, name: str = "mesh", 
             pts = w * sm + (1 - w) * pts
             rr = gaussian_filter1d(rr, sig, mode="nearest")
         s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))]
-        q = _resample_branch(pts, rr, params, deg2[a] >= 3, deg2[b] >= 3)
+        q = resample_branch(pts, rr, params, deg2[a] >= 3, deg2[b] >= 3)
         qp = np.stack([np.interp(q, s, pts[:, d]) for d in range(3)], axis=1)
         qr = np.interp(q, s, rr)
         ids = [a]
@@ -348,7 +348,7 @@ def from_mesh(mesh, params: ExtractParams | None = None, *, name: str = "mesh", 
 
         caster = None
         for i in [i for i in range(len(node_pos)) if kind[i] == "end" and i in used_nodes]:
-            tt = _unit(np.asarray(tangent[i], float))
+            tt = unit_or_none(np.asarray(tangent[i], float))
             caster = caster or RayMeshIntersector(closed)
             loc, _, _ = caster.intersects_location(positions[i][None], tt[None], multiple_hits=False)
             if not len(loc):
@@ -444,7 +444,7 @@ def from_mesh(mesh, params: ExtractParams | None = None, *, name: str = "mesh", 
             if not ring_agrees(rings[i], node_tangent(i), positions[i], r_ref, params.zone_ring_ratio):
                 rings[i] = None
                 report["zone_rings_replaced"] = report.get("zone_rings_replaced", 0) + 1
-    chain_ref = _chain_consistency(chains, extensions, rings, kind, keep, ring_override, node_tangent, params, report,
+    chain_ref = chain_consistency(chains, extensions, rings, kind, keep, ring_override, node_tangent, params, report,
                                    lambda i, r0: cross_section(surface, kd, positions[i], node_tangent(i), r0, params),
                                    positions)
     for i in range(n):

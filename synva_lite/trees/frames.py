@@ -40,14 +40,14 @@ from .tree import VesselTree
 _EPS = 1e-9
 
 
-def _unit(x):
+def unit_or_none(x):
     n = float(np.linalg.norm(x))
     return x / n if n > _EPS else None
 
 
 def _perp(u, t):
     """``u`` made square to the unit ``t`` and unit length, or None when ``u`` is along ``t``."""
-    return _unit(u - (u @ t) * t)
+    return unit_or_none(u - (u @ t) * t)
 
 
 def _transport(u, a, b):
@@ -78,7 +78,7 @@ def node_frames(tree: VesselTree) -> np.ndarray:
     kids = np.flatnonzero(par == 0)
     t0 = None
     for k in kids:  # the root's first child with a non-zero edge, in pre-order
-        t0 = _unit(pos[k] - pos[0])
+        t0 = unit_or_none(pos[k] - pos[0])
         if t0 is not None:
             break
     t0 = np.array([0.0, 0.0, 1.0]) if t0 is None else t0
@@ -135,7 +135,7 @@ def from_frame(tree: VesselTree) -> VesselTree:
 def _step_frame(fp, step):
     """The frame after ``fp`` (rows ``u, v, t``) along ``step``: ``t`` turned onto the step by the
     smallest rotation, ``u`` transported with it; ``fp`` itself for a step of no length."""
-    t = _unit(step)
+    t = unit_or_none(step)
     if t is None:
         return fp
     u = _perp(_transport(fp[0], fp[2], t), t)
@@ -226,7 +226,7 @@ class RotatedSteps:
             q = par[i]
             self.steps[i] = frames[q] @ self.world_step[i]
             frames[i] = _step_frame(frames[q], self.world_step[i])
-            world[i] = world[q] and _unit(self.world_step[i]) is None
+            world[i] = world[q] and unit_or_none(self.world_step[i]) is None
             head[i] = -1 if world[i] else (i if world[q] else head[q])
         self.frames = frames
         self.in_world = np.r_[False, world[par[1:]]]  # steps written in world axes

@@ -159,7 +159,7 @@ def prune_skeleton(skel, params, report: dict):
 
 
 
-def _resample_branch(points, radius, params, dense_a: bool, dense_b: bool):
+def resample_branch(points, radius, params, dense_a: bool, dense_b: bool):
     """Arc-length positions of the nodes along one branch (both ends included)."""
     s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(points, axis=0), axis=1))]
     L = s[-1]
@@ -181,7 +181,7 @@ def _resample_branch(points, radius, params, dense_a: bool, dense_b: bool):
     return np.clip(q, 0.0, L)
 
 
-def _trim_open_ends(branches, node_pos, node_r, deg2, openings, skel, params, report):
+def trim_open_ends(branches, node_pos, node_r, deg2, openings, skel, params, report):
     """Step 6's open ends, first half: the skeleton of a capped open end (cut obliquely, or wider
     than the vessel) can run on past the axis into a corner of the cap, a spur that moves away from
     the opening's centre (on IntrA, thin tips of one or two voxels whose joined end ring was up to

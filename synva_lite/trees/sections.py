@@ -308,7 +308,7 @@ def ring_agrees(ring, tangent, node, r_ref: float, ratio: float) -> bool:
                 and np.linalg.norm(ring - node, axis=1).max() <= ratio ** 2 * r_ref)
 
 
-def _chain_consistency(chains, extensions, rings, kind, keep, ring_override, node_tangent, params, report, recut,
+def chain_consistency(chains, extensions, rings, kind, keep, ring_override, node_tangent, params, report, recut,
                        positions):
     """Step 5's check along the chains (outside junction zones, with the nodes an end was extended
     by, but not the new end itself): a ring missing or more than ``chain_ring_ratio`` off the median
