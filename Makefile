@@ -29,7 +29,7 @@ NBVAL := --nbval-lax notebooks --nbval-sanitize-with notebooks/sanitize.cfg
 # (tools/cross_cpu.py) and with each other torch kernel set the CPU runs, so that no guarded
 # notebook number depends on the processor
 test: $(STAMP)
-	$(PY) -m pytest -q tests $(if $(wildcard notebooks/*.ipynb),$(NBVAL),) -p no:cacheprovider
+	$(PY) -m pytest -q tests $(if $(wildcard notebooks/*.ipynb),$(NBVAL),) -p no:cacheprovider --durations=15
 	$(MAKE) --no-print-directory test-emulated-cpu
 
 test-emulated-cpu: $(STAMP)

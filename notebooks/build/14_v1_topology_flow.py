@@ -186,6 +186,20 @@ TreeFlowNet variants on procedural trees and on the IntrA trees, with two seeds,
 generated sets with held-out ones. The training set itself is the memorisation bound (how low
 1-NNA can go at this set size); P1's single-bifurcation trees are a model-free baseline.""")
 code("""display(Markdown(Path("../figures/tables/v1.md").read_text()))""")
+md("""## Take-aways
+
+- The topology model writes a tree as a sequence of events, and the grammar mask makes every
+  sampled sequence a valid rooted binary tree: the GPT learns which valid tree, never whether.
+- TreeFlowNet turns a topology into node positions and rings by flow matching; here each node's
+  step is learned in its parent's frame and the rings in rotation-minimising frames (in the
+  paper's world axes the rings tilted and the chains wandered).
+- Some generated trees meet themselves (branches that touch) and then do not mesh as one genus-0
+  surface; the contact guidance lowers their share, and `V1Generator.vessels` redraws the rest.
+- A V1 vessel goes through the P1 stages unchanged and becomes a labeled sample in the standard
+  format.
+- At this scale the table above is the honest measure: on the IntrA trees the TreeFlowNet variants
+  sit within their seed spread of each other; on the procedural trees none reaches the model-free
+  P1 trees on MMD, and their radii follow Murray's law less closely than the data.""")
 nb["cells"] = C
 nb["metadata"]["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
 nbf.write(nb, "14_v1_topology_flow.ipynb")

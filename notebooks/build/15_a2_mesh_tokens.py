@@ -227,6 +227,18 @@ if table.is_file():
     display(Markdown(table.read_text()))
 else:
     print("figures/tables/aneurysm.md is not there yet: run `make tables`")""")
+md("""## Take-aways
+
+- A2 writes a sac as mesh tokens (AMT strips: 4.2 tokens per face for the sac above, against 9 for
+  plain triangles, with an exact round trip) and grows it from the ostium: the vessel faces around
+  the ring are a prefix the model continues.
+- The one-sac model above memorises its sac and, given the prefix, decodes it exactly; without the
+  prefix it does not come back. Tokenisation, training, decoding and stitching work end to end.
+- **At CPU scale A2 does not yet grow a valid sac for an unseen ostium.** In the stored table A2
+  reaches 0 valid sacs of 200 decodes: its validation loss stays near 4 nats per sac token
+  (uniform: 5.6), and the decodes either never return to the ostium ring or leave too few faces
+  there. The paper trains OPT-350M for 400 epochs on GPUs and reports 66 %. SynVA-A1 (notebook 12)
+  is the learned sac generator that works at this scale.""")
 md("""## Exercises
 
 1. Tokenise the same sac at resolution 128 and 512: how do the tokens per face and the number of
