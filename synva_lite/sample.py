@@ -196,6 +196,13 @@ class SynVASample:
     def has_aneurysm(self) -> bool:
         return bool((self.labels == 1).any())
 
+    def __repr__(self) -> str:  # a summary: print(sample) should not dump the arrays
+        counts = np.bincount(np.asarray(self.labels, np.int64), minlength=3)[:3]
+        seed, strategy = self.meta.get("seed"), self.meta.get("strategy")
+        return (f"SynVASample({len(self.vertices)} vertices, {len(self.faces)} faces, labels vessel/aneurysm/ostium "
+                f"{counts[0]}/{counts[1]}/{counts[2]}, generator={self.meta.get('generator')!r}"
+                + (f", seed={seed}" if seed is not None else "") + (f", strategy={strategy!r}" if strategy else "") + ")")
+
     def point_cloud(self, label=None):
         """Vertices and normals of the whole sample or of one class.
 

@@ -163,3 +163,10 @@ def test_tet_export_works_at_a_millionth_of_the_size(sample):
     assert abs(got["volume"]["relative_difference"]) < 0.02
     # fTetWild meshes a surface that differs in the last bits differently: counts agree within 20 %
     assert got["quality"]["tets"] == pytest.approx(ref["quality"]["tets"], rel=0.2)
+
+
+def test_printing_a_sample_gives_one_summary_line(sample):
+    r = repr(sample)
+    counts = np.bincount(sample.labels, minlength=3)
+    assert "\n" not in r and len(r) < 200
+    assert f"{len(sample.vertices)} vertices" in r and f"{counts[0]}/{counts[1]}/{counts[2]}" in r

@@ -109,6 +109,10 @@ class TetMesh:
     surface_tags: np.ndarray
     report: dict
 
+    def __repr__(self) -> str:  # a summary: the arrays hold hundreds of thousands of numbers
+        return (f"TetMesh({len(self.tets)} tets, {len(self.points)} points, {len(self.boundary_faces)} boundary faces, "
+                f"tags {', '.join(self.tag_ids)})")
+
 
 # ---- the pipeline ------------------------------------------------------------------------------
 
