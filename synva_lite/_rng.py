@@ -30,6 +30,19 @@ def check_seed(seed) -> int:
     return int(seed)
 
 
+def as_generator(rng, *, name: str = "rng") -> np.random.Generator:
+    """``rng`` as a :class:`numpy.random.Generator`: a generator is returned as it is (its stream goes
+    on), a non-negative integer seeds a new one. Anything else, ``None`` included (fresh OS entropy
+    would make the result irreproducible), is refused with a message naming ``name``."""
+    if isinstance(rng, np.random.Generator):
+        return rng
+    if isinstance(rng, np.random.SeedSequence):
+        return np.random.default_rng(rng)
+    if isinstance(rng, (bool, np.bool_)) or not isinstance(rng, (int, np.integer)) or rng < 0:
+        raise SynVAInputError(f"{name} must be a non-negative integer seed or a numpy.random.Generator, got {rng!r}")
+    return np.random.default_rng(int(rng))
+
+
 def stage_rng(seed: int, stage: str, *, attempt: int = 0, sub: int = 0) -> np.random.Generator:
     """Return the generator of one stage (and retry attempt, and sub-stream) of one sample.
 

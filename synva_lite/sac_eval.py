@@ -20,6 +20,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .errors import SynVAError, SynVAInputError
+from ._rng import as_generator
 
 #: the nine independent parameters of the paper's Tables "A1 vs A2", in its row order
 SAC_PARAMETERS = ("A_A", "A_CH", "D_max", "H_max", "H_ortho", "V_A", "V_CH", "W_max", "W_ortho")
@@ -114,7 +115,7 @@ def chamfer(a_vertices, a_faces, b_vertices, b_faces, *, n_points: int = 2000, r
     import trimesh
     from scipy.spatial import cKDTree
 
-    r = np.random.default_rng(rng)
+    r = as_generator(rng)
     pa = trimesh.sample.sample_surface(trimesh.Trimesh(a_vertices, a_faces, process=False), n_points,
                                        seed=int(r.integers(2**31 - 1)))[0]
     pb = trimesh.sample.sample_surface(trimesh.Trimesh(b_vertices, b_faces, process=False), n_points,

@@ -330,3 +330,18 @@ def test_a_read_only_folder_is_refused_before_any_work(tmp_path):
         assert r.returncode == 2 and "does not accept new files" in r.stderr
     finally:
         ro.chmod(0o755)
+
+
+def test_rng_arguments_take_a_seed_or_a_generator_and_name_themselves():
+    from synva_lite import SynVAInputError
+    from synva_lite._rng import as_generator
+    from synva_lite.geometry.noise import apply_noise
+
+    g = np.random.default_rng(5)
+    assert as_generator(g) is g  # a generator's stream goes on
+    assert as_generator(7).random() == np.random.default_rng(7).random()
+    for bad in (-1, 1.5, None, "3", True):
+        with pytest.raises(SynVAInputError, match=r"rng must be a non-negative integer seed or a numpy.random.Generator"):
+            as_generator(bad)
+    with pytest.raises(SynVAInputError, match="rng must be"):  # numpy's "expected non-negative integer" before
+        apply_noise(trimesh.creation.icosphere(2), -1, reference_radius=1.0)

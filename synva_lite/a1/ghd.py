@@ -17,6 +17,7 @@ from .._optional import require
 from ..errors import SynVAInputError, check_int
 from ..geometry.caps import plane_fit
 from ..geometry.topology import boundary_loops
+from .._rng import as_generator
 
 
 @dataclass
@@ -275,7 +276,7 @@ def fit_ghd(canonical_vertices, basis, rim, target: Aligned, *, iterations: int 
     Phi = torch.tensor(basis, dtype=torch.float32)
     used = np.unique(target.faces)
     if len(used) > max_points:
-        used = np.sort(np.random.default_rng(seed).choice(used, max_points, replace=False))
+        used = np.sort(as_generator(seed, name="seed").choice(used, max_points, replace=False))
     T = torch.tensor(target.vertices[used], dtype=torch.float32)
     # the target ring resampled by arc length to the rim count, then matched cyclically
     ring = target.vertices[target.ring]

@@ -32,6 +32,7 @@ import numpy as np
 from .._optional import require
 from ..errors import SynVAInputError, check_int
 from .ghd import decode, rotation_to_z
+from .._rng import as_generator
 
 torch = require("torch")
 nn = torch.nn
@@ -346,7 +347,7 @@ class A1Generator:
         """
         st = self.stats
         c = torch.tensor(((np.asarray(condition) - st["cm"]) / st["cs"])[None], dtype=torch.float32)
-        z = torch.tensor(np.random.default_rng(rng).standard_normal((1, self.model.latent)), dtype=torch.float32)
+        z = torch.tensor(as_generator(rng).standard_normal((1, self.model.latent)), dtype=torch.float32)
         extra = None
         if self.params.vessel_branch:
             if vessel_inputs is None:
@@ -357,7 +358,7 @@ class A1Generator:
         return decode(self.canonical_vertices, self.basis, x[: 3 * k].reshape(k, 3), np.exp(x[-1]))
 
     def __call__(self, ostium, rng, morphology=None, vessel=None):
-        rng = np.random.default_rng(rng)
+        rng = as_generator(rng)
         if morphology is None:
             cond = self.conditions[int(rng.integers(len(self.conditions)))].copy()
         else:  # descriptors in the vessel's units -> ostium-radius units, as the training conditions

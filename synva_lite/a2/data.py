@@ -23,6 +23,7 @@ from ..errors import SynVAInputError
 from ..geometry.topology import boundary_loops
 from ..labeled import extract_submesh, split_at_ostium
 from . import tokenizer as T
+from .._rng import as_generator
 
 
 @dataclass(frozen=True)
@@ -189,7 +190,7 @@ def crop_cloud(vertices, faces, n_points: int, rng, *, half: float = 1.0):
     if not keep.any():
         raise SynVAInputError("no vessel face lies inside the conditioning box")
     m = trimesh.Trimesh(v, f[keep], process=False)
-    seed = int(np.random.default_rng(rng).integers(2**31 - 1))
+    seed = int(as_generator(rng).integers(2**31 - 1))
     pts, fid = trimesh.sample.sample_surface(m, n_points, seed=seed)
     return np.asarray(pts, float), np.asarray(m.face_normals[fid], float)
 

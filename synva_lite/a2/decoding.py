@@ -17,6 +17,7 @@ from .._optional import require
 from ..errors import SynVAGenerationError, SynVAInputError
 from . import tokenizer as T
 from .model import A2Model, groups
+from .._rng import as_generator
 
 torch = require("torch")
 nn = torch.nn
@@ -226,7 +227,7 @@ def decode(model, case, *, sample: bool = False, rng=0, temperature: float = 1.0
     hi = min(hi, room)
     if hi <= 0:
         raise SynVAGenerationError(f"the prefix ({head.shape[1]} tokens) fills the model's {p.max_tokens} positions")
-    gen = torch.Generator().manual_seed(int(np.random.default_rng(rng).integers(2**63 - 1)))
+    gen = torch.Generator().manual_seed(int(as_generator(rng).integers(2**63 - 1)))
     threads = torch.get_num_threads()
     torch.set_num_threads(1)  # one token at a time: more threads only add synchronisation
     try:

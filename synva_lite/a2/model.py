@@ -33,6 +33,7 @@ import numpy as np
 from .._optional import require
 from ..errors import SynVAInputError, check_int, check_range
 from . import tokenizer as T
+from .._rng import as_generator
 
 torch = require("torch")
 nn = torch.nn
@@ -303,7 +304,7 @@ class A2Generator:
         if vessel is None:
             raise SynVAInputError("SynVA-A2 needs the opened vessel: call it through editing.add_aneurysm")
         v, f, loop = vessel
-        rng = np.random.default_rng(rng)
+        rng = as_generator(rng)
         case = case_from_parts(v, f, loop, ostium.normal, params=self.params, rng=rng)
         sv, sf, rep = self.generate(case, rng=rng, sample=sample)
         self.last_report = rep

@@ -12,6 +12,7 @@ from ..geometry.surface import capped, keep_component, signed_distance
 from ..geometry.topology import boundary_loops, k_ring, region_components, vertex_adjacency
 from .ostium import EditOstium, as_arrays, clip_ostium
 from .stitching import stitch
+from .._rng import as_generator
 
 
 def p1_aneurysm(vessel_vertices, vessel_faces, ostium: EditOstium, rng, params=None, *, attempts: int = 5):
@@ -57,7 +58,7 @@ def p1_aneurysm(vessel_vertices, vessel_faces, ostium: EditOstium, rng, params=N
     from ..procedural.aneurysm import AneurysmParams, generate_sac
 
     params = AneurysmParams() if params is None else params
-    rng = np.random.default_rng(rng)
+    rng = as_generator(rng)
     v = np.asarray(vessel_vertices, float)
     f = np.asarray(vessel_faces, np.int64)
     lo, hi = params.radius_factor
@@ -154,7 +155,7 @@ def add_aneurysm(mesh, ostium: EditOstium, generator="p1", rng=0, *, params=None
     if not isinstance(ostium, EditOstium):
         raise SynVAInputError(f"ostium must be an EditOstium (from place_ostium), got {type(ostium).__name__}")
     v, f = as_arrays(mesh)
-    rng = np.random.default_rng(rng)
+    rng = as_generator(rng)
     if generator == "p1":
         ov, of, loop, av, af, info = p1_aneurysm(v, f, ostium, rng, params)
     elif callable(generator):

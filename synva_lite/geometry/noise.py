@@ -19,6 +19,7 @@ from opensimplex.internals import _init as _os_init
 from opensimplex.internals import _noise3 as _os_noise3
 
 from ..errors import SynVAInputError, check_int, check_range
+from .._rng import as_generator
 
 
 @njit(cache=True)
@@ -138,7 +139,7 @@ def apply_noise(mesh: trimesh.Trimesh, rng, params: NoiseParams = NoiseParams(),
     trimesh.Trimesh
         ``mesh``.
     """
-    rng = np.random.default_rng(rng)
+    rng = as_generator(rng)
     check_range("reference_radius", reference_radius, 0.0, lo_open=True)
     n = len(mesh.vertices)
     lr = np.full(n, float(reference_radius)) if local_radius is None else np.asarray(local_radius, float)

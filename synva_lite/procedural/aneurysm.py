@@ -20,6 +20,7 @@ from ..geometry.meshing import as_mesh, clean_mesh
 from ..geometry.noise import NoiseParams, apply_noise, taubin
 from ..geometry.remesh import RemeshParams, isotropic_remesh
 from .ostium import Ostium
+from .._rng import as_generator
 
 
 @dataclass(frozen=True)
@@ -204,7 +205,7 @@ def generate_sac(ostium: Ostium, rng, params: AneurysmParams = AneurysmParams(),
     Sac
         The closed sac mesh, its radius and every draw.
     """
-    rng = np.random.default_rng(rng)
+    rng = as_generator(rng)
     bleb_rng = rng if bleb_rng is None else np.random.default_rng(bleb_rng)
     n = ostium.normal
     R = float(ostium.radius * rng.uniform(*params.radius_factor))

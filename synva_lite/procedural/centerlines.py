@@ -17,6 +17,7 @@ from scipy import interpolate
 
 from ..geometry.precision import grid_exponent, snap
 from ..errors import SynVAInputError, check_int, check_interval, check_range
+from .._rng import as_generator
 
 BRANCH_NAMES = ("parent", "child1", "child2")
 
@@ -280,7 +281,7 @@ def control_points(direction, *, n_control: int, jitter: float, length: float, p
     -------
     (n_control, 3) float
     """
-    rng = np.random.default_rng(rng)
+    rng = as_generator(rng)
     direction = np.asarray(direction, dtype=float)
     direction = direction / np.linalg.norm(direction)
     n = int(n_control)

@@ -14,6 +14,7 @@ from scipy.spatial import cKDTree
 from ..errors import SynVAGenerationError, SynVAInputError, check_range
 from ..geometry.curvature import mean_curvature, measure_mean_curvature
 from .centerlines import Centerlines, curvature
+from .._rng import as_generator
 
 STRATEGIES = ("bifurcation", "curvature")
 
@@ -194,7 +195,7 @@ def curvature_ostium(mesh, centerlines: Centerlines, curv, params: OstiumParams,
     if not ok.any():
         raise SynVAGenerationError("curvature strategy: no surface vertex near the chosen centerline point")
     idx = np.flatnonzero(ok)
-    outward = bool(np.random.default_rng(rng).random() < params.p_outward)
+    outward = bool(as_generator(rng).random() < params.p_outward)
     i = int(idx[np.argmax(curv[idx])] if outward else idx[np.argmin(curv[idx])])
     return Ostium(point=v[i], normal=v[i] - c, radius=r, strategy="curvature",
                   info=dict(vertex=i, outward=outward, branch=int(b),
@@ -278,7 +279,7 @@ def select_ostium(mesh, centerlines: Centerlines, params: OstiumParams = OstiumP
     An unbranched vessel (centerlines with one branch, e.g. a SynVA-V1 draw without bifurcation)
     always gets the curvature strategy; forcing ``"bifurcation"`` on it is an input error.
     """
-    rng = np.random.default_rng(rng)
+    rng = as_generator(rng)
     u_strategy, u_side = rng.random(), rng.integers(0, 2**31 - 1)
     strategy = params.strategy or ("bifurcation" if u_strategy < params.p_bifurcation else "curvature")
     if len(centerlines.points) < 3:  # no bifurcation to place the ostium at

@@ -23,6 +23,7 @@ from .._optional import require
 from ..errors import SynVAInputError, check_int, check_range
 from .metrics import CLASS_NAMES, confusion, scores
 from .transforms import AugmentParams, augment, center, grid_sample
+from .._rng import as_generator
 
 torch = require("torch")
 
@@ -320,7 +321,7 @@ def predict(model, points, normals, *, n_points: int | None = None, seed: int = 
     n_points = (p.n_points if p is not None else n) if n_points is None else check_int("n_points", n_points, lo=2)
     voxel = p.voxel if p is not None else 0.0
     frags = grid_sample(pts, voxel, mode="test") if voxel > 0 else [np.arange(n)]
-    rng = np.random.default_rng(seed)
+    rng = as_generator(seed, name="seed")
     acc = np.zeros((n, N_CLASSES), np.float64)
     for frag in frags:
         groups = max(1, int(round(len(frag) / n_points)))

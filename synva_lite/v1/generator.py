@@ -21,6 +21,7 @@ from ..trees.tree import TreeStats, VesselTree
 from .flow import CONTACT_GUIDANCE, GUIDANCE_FROM, sample_geometry
 from .treeflownet import FlowParams, build_flow_model
 from .topology import TopologyParams, build_model, sample_topologies
+from .._rng import as_generator
 
 FORMAT = "synva-v1-1"
 #: V1 vessels with more faces than this are redrawn before the sample stages (whose remeshing scales
@@ -77,7 +78,7 @@ class V1Generator:
         list of VesselTree
         """
         check_int("n", n, 1)
-        seed = int(np.random.default_rng(rng).integers(2**31 - 1))
+        seed = int(as_generator(rng).integers(2**31 - 1))
         parents: list = []
         k = 0
         while len(parents) < n:
@@ -118,7 +119,7 @@ class V1Generator:
         rep = {} if report is None else report
         for key in ("drawn", "contacts", "mesh_failed"):
             rep.setdefault(key, 0)
-        g = np.random.default_rng(rng)
+        g = as_generator(rng)
         for _ in range(max_tries):
             for t in self.sample(n - len(out), int(g.integers(2**31 - 1))):
                 rep["drawn"] += 1
@@ -156,7 +157,7 @@ class V1Generator:
         from ..procedural.assemble import SampleParams, generate_sample_on
 
         params = SampleParams() if params is None else params
-        g = np.random.default_rng(rng)
+        g = as_generator(rng)
         last = None
         for _ in range(max_tries):
             try:
@@ -230,7 +231,7 @@ def _tree_vessel(tree: VesselTree, mesh, seed: int):
         return path
 
     if junctions:
-        j = junctions[int(np.random.default_rng(seed).integers(len(junctions)))]
+        j = junctions[int(as_generator(seed, name="seed").integers(len(junctions)))]
         nbs = kids[j] + ([tree.parent[j]] if tree.parent[j] >= 0 else [])
         branches = [walk(j, b) for b in nbs]
         branches.sort(key=lambda p: -radii[p[1]])  # the widest is the parent
