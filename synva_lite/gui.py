@@ -58,7 +58,7 @@ class OstiumEditor:
         self.plotter = None
         self.history: list = []
         self.status_in_scene = True  # the web page shows the status beside the view instead
-        self._centerline = _UNSET  # extracted once, on the first pick (synva_lite.vessel_radius)
+        self._centerline = _UNSET  # extracted once, on the first pick (synva_lite.editing.vessel_radius)
 
     # ---- the actions (what clicks, sliders and keys call) ----------------------------------------
     def on_pick(self, point, *args):
@@ -94,7 +94,7 @@ class OstiumEditor:
             None where extraction failed; the local radius then is the inscribed ball's.
         """
         if self._centerline is _UNSET:
-            from .vessel_radius import vessel_centerline
+            from .editing.vessel_radius import vessel_centerline
 
             self._centerline, reason = vessel_centerline((self.vertices, self.faces))
             if reason:

@@ -8,7 +8,7 @@ import trimesh
 
 from synva_lite import SynVAInputError, generate_sample
 from synva_lite import editing as E
-from synva_lite.vessel_radius import (CENTERLINE_BALL_RANGE, centerline_radius, local_vessel_radius,
+from synva_lite.editing.vessel_radius import (CENTERLINE_BALL_RANGE, centerline_radius, local_vessel_radius,
                                       vessel_centerline, vessel_radius_at)
 
 

@@ -68,7 +68,7 @@ def test_web_picker_in_headless_chromium(tmp_path):
         _need(False, "the browser test needs selenium (pip install selenium)")
     _need(bool(shutil.which("chromium") and shutil.which("chromedriver")),
           "no Chromium for the browser test (Debian: apt-get install chromium chromium-driver)")
-    from synva_lite.web import PickerPage, serve_in_subprocess
+    from web_page import PickerPage, serve_in_subprocess
 
     hv = generate_vessel(seed=0)
     mesh = trimesh.Trimesh(hv.mesh.vertices, hv.mesh.faces, process=False)

@@ -3,7 +3,7 @@
     python tools/web_picker_screenshot.py            # writes notebooks/images/web_picker.png
 
 Serves `synva edit vessel.ply --web` for the P1 vessel of seed 0, opens it in headless Chromium
-(`synva_lite.web.PickerPage`), clicks the vessel pixel nearest the view centre, generates the
+(the page object in `tests/web_page.py`), clicks the vessel pixel nearest the view centre, generates the
 aneurysm and saves the page.
 """
 
@@ -21,8 +21,12 @@ def main(argv=None):
     ap.add_argument("--out", default=str(ROOT / "notebooks" / "images" / "web_picker.png"))
     ap.add_argument("--seed", type=int, default=0, help="P1 vessel seed")
     args = ap.parse_args(argv)
+    import sys
+
+    sys.path.insert(0, str(ROOT / "tests"))
+    from web_page import PickerPage, serve_in_subprocess
+
     from synva_lite import generate_vessel
-    from synva_lite.web import PickerPage, serve_in_subprocess
 
     tmp = Path(tempfile.mkdtemp())
     ply = tmp / "vessel.ply"

@@ -44,7 +44,7 @@ the signed volume of the capped surface). The local vessel radius is the distanc
 to the vessel's centerline (extracted with `synva_lite.trees.from_mesh`), checked against the
 largest ball inside the vessel that touches the wall at the point (the "shrinking ball": the
 smallest `|q - p|^2 / (2 (q - p) . n)` over the surface points q in front of the wall); the larger
-of the two is taken while the centerline lies within 2.5 ball radii (`synva_lite.vessel_radius`).
+of the two is taken while the centerline lies within 2.5 ball radii (`synva_lite.editing.vessel_radius`).
 The contour radius is 0.7 local radii by default (the P1 neck fraction).""")
 code("""# NBVAL_CHECK_OUTPUT
 ost = E.place_ostium((v, f), vid)

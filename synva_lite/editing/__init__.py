@@ -4,7 +4,7 @@ The three steps, each usable on its own:
 
 - :func:`place_ostium` -- an ostium at a surface point: centroid, outward/inward normals from the
   local geometry, the local vessel radius (the distance to the vessel's centerline, checked against
-  the largest inscribed ball touching the wall there: :mod:`synva_lite.vessel_radius`), and the
+  the largest inscribed ball touching the wall there: :mod:`synva_lite.editing.vessel_radius`), and the
   contour: the points of the surface at distance ``radius`` from the centroid's normal axis, on the
   near wall;
 - :func:`clip_ostium` -- cut the surface exactly along that contour (a level-set cut, as
@@ -24,7 +24,7 @@ call works on a P1 vessel in millimetres and on an IntrA case at ten times that 
 
 from ..geometry.loops import match_loops, resample_loop
 from ..geometry.surface import capped, self_intersections, signed_distance
-from ..vessel_radius import local_vessel_radius
+from .vessel_radius import local_vessel_radius
 from .aneurysm import add_aneurysm, p1_aneurysm
 from .ostium import EditOstium, clip_ostium, place_ostium
 from .stitching import stitch

@@ -14,7 +14,7 @@ from ..geometry.cut import cut_levelset
 from ..geometry.proximity import closest_faces
 from ..geometry.surface import outward_sign
 from ..geometry.topology import boundary_loops, k_ring, region_components, vertex_adjacency
-from ..vessel_radius import local_vessel_radius, vessel_radius_at
+from .vessel_radius import local_vessel_radius, vessel_radius_at
 
 
 @dataclass

@@ -24,7 +24,7 @@ import logging
 import numpy as np
 import trimesh
 
-from .errors import SynVAError, SynVAInputError
+from ..errors import SynVAError, SynVAInputError
 
 log = logging.getLogger(__name__)
 
@@ -123,7 +123,7 @@ def vessel_centerline(mesh):
     reason : str or None
         Why there are no segments (None when there are).
     """
-    from .trees import from_mesh
+    from ..trees import from_mesh
 
     v, f = (np.asarray(mesh.vertices, float), np.asarray(mesh.faces)) if hasattr(mesh, "vertices") else mesh
     try:
