@@ -129,12 +129,23 @@ def check_output_file(path, *, arg: str = "out", overwrite: bool = False, suffix
     return p
 
 
+#: Folders of each resumable kind written before markers existed, recognised by what only synva_lite
+#: writes there together (a work folder of ``segment protocol``, ``convert``, ``trees extract``).
+_LEGACY = {
+    "protocol": lambda d: (d / "split.json").is_file() and (d / "runs").is_dir(),
+    "converted": lambda d: any(d.glob("convert_*.json")) and any(d.glob("index_*.parquet")),
+    "trees": lambda d: (d / "index.parquet").is_file() and any(d.glob("*.npz")),
+}
+
+
 def read_marker(folder) -> dict | None:
     """The marker of a folder synva_lite wrote, or None.
 
     A sample folder is recognised by its ``meta.json`` (which holds ``synva_lite_version``), a
-    dataset by its ``dataset.json`` card, and a demo folder written before markers existed by
-    holding only ``demo.png`` and sample folders.
+    dataset by its ``dataset.json`` card; folders written before markers existed by the files
+    synva_lite writes there together (a protocol's ``split.json`` and ``runs/``, a conversion's
+    ``convert_*.json`` and ``index_*.parquet``, trees' ``index.parquet`` and ``*.npz``, a demo's
+    ``demo.png`` and sample folders only).
 
     Parameters
     ----------
@@ -157,6 +168,10 @@ def read_marker(folder) -> dict | None:
             continue
         if isinstance(data, dict) and key in data:
             return {"kind": kind or data.get("kind"), **({} if kind else data)}
+    # folders written before markers existed, by the files only synva_lite puts there together
+    for kind, signature in _LEGACY.items():
+        if folder.is_dir() and signature(folder):
+            return {"kind": kind}
     # a demo folder written before markers existed: demo.png and sample folders only
     entries = list(folder.iterdir()) if folder.is_dir() else []
     if entries and any(e.name == "demo.png" for e in entries) and all(

@@ -170,3 +170,19 @@ def test_printing_a_sample_gives_one_summary_line(sample):
     counts = np.bincount(sample.labels, minlength=3)
     assert "\n" not in r and len(r) < 200
     assert f"{len(sample.vertices)} vertices" in r and f"{counts[0]}/{counts[1]}/{counts[2]}" in r
+
+
+def test_resumable_folders_written_before_markers_are_recognised(tmp_path):
+    proto = tmp_path / "protocol"
+    (proto / "runs").mkdir(parents=True)
+    (proto / "split.json").write_text("{}")
+    assert read_marker(proto) == {"kind": "protocol"}
+    assert check_output_dir(proto, kind="protocol", mode="update") == proto
+    conv = tmp_path / "conv"
+    conv.mkdir()
+    (conv / "convert_intra.json").write_text("{}")
+    assert read_marker(conv) is None  # one of the two files alone is not enough
+    (conv / "index_intra.parquet").write_bytes(b"")
+    assert read_marker(conv) == {"kind": "converted"}
+    with pytest.raises(SynVAInputError, match="holds a converted"):
+        check_output_dir(conv, kind="trees", mode="update")
