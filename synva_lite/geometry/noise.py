@@ -115,7 +115,7 @@ def taubin(mesh: trimesh.Trimesh, *, iterations: int, lamb: float = 0.5, mu: flo
     return mesh
 
 
-def apply_noise(mesh: trimesh.Trimesh, rng, params: NoiseParams = NoiseParams(), *, reference_radius: float,
+def apply_noise(mesh: trimesh.Trimesh, rng, params: NoiseParams | None = None, *, reference_radius: float,
                 local_radius=None, record=None) -> trimesh.Trimesh:
     """Displace ``mesh`` (in place) by multi-scale OpenSimplex noise along vertex normals.
 
@@ -139,6 +139,7 @@ def apply_noise(mesh: trimesh.Trimesh, rng, params: NoiseParams = NoiseParams(),
     trimesh.Trimesh
         ``mesh``.
     """
+    params = NoiseParams() if params is None else params
     rng = as_generator(rng)
     check_range("reference_radius", reference_radius, 0.0, lo_open=True)
     n = len(mesh.vertices)

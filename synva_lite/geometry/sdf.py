@@ -146,7 +146,7 @@ def capsule_sdf(points, polylines, radii, *, chunk: int = 4096) -> np.ndarray:
     return phi
 
 
-def tight_box(polylines, radii, params: SDFParams = SDFParams()):
+def tight_box(polylines, radii, params: SDFParams | None = None):
     """The window of the paper's lattice that holds the vessel plus ``pad``.
 
     Parameters
@@ -161,6 +161,7 @@ def tight_box(polylines, radii, params: SDFParams = SDFParams()):
         The window's first lattice index.
     shape : (3,) int
     """
+    params = SDFParams() if params is None else params
     polylines, radii = _check_polylines(polylines, radii)
     h = params.voxel
     lo_xyz = np.min([p.min(axis=0) - r for p, r in zip(polylines, radii)], axis=0)
@@ -170,7 +171,7 @@ def tight_box(polylines, radii, params: SDFParams = SDFParams()):
     return lo, hi - lo + 1
 
 
-def narrow_band_sdf(polylines, radii, params: SDFParams = SDFParams()) -> Grid:
+def narrow_band_sdf(polylines, radii, params: SDFParams | None = None) -> Grid:
     """Capsule-union SDF on a tight window of the paper's lattice, exact within the band.
 
     Each segment updates only the grid points in its bounding box grown by ``radius + band``
@@ -188,6 +189,7 @@ def narrow_band_sdf(polylines, radii, params: SDFParams = SDFParams()) -> Grid:
     Grid
         ``values`` are clipped to at most ``band * voxel``.
     """
+    params = SDFParams() if params is None else params
     polylines, radii = _check_polylines(polylines, radii)
     h = params.voxel
     lo, shape = tight_box(polylines, radii, params)
@@ -229,7 +231,7 @@ def _band_update(values, poly, r, origin, h, cap):
                         values[i, j, k] = d
 
 
-def dense_sdf(polylines, radii, params: SDFParams = SDFParams(), *, window=None) -> Grid:
+def dense_sdf(polylines, radii, params: SDFParams | None = None, *, window=None) -> Grid:
     """Dense reference: every grid point of a window, every segment (the paper's computation).
 
     Parameters
@@ -244,6 +246,7 @@ def dense_sdf(polylines, radii, params: SDFParams = SDFParams(), *, window=None)
     -------
     Grid
     """
+    params = SDFParams() if params is None else params
     polylines, radii = _check_polylines(polylines, radii)
     h = params.voxel
     if window is None:

@@ -182,7 +182,7 @@ def _ray_hit(mesh: trimesh.Trimesh, origin, direction) -> np.ndarray:
     return np.asarray(locs[0])
 
 
-def generate_sac(ostium: Ostium, rng, params: AneurysmParams = AneurysmParams(), *, bleb_rng=None,
+def generate_sac(ostium: Ostium, rng, params: AneurysmParams | None = None, *, bleb_rng=None,
                  edge_length: float | None = None) -> Sac:
     """Generate the closed sac (with an optional bleb) for an ostium.
 
@@ -205,6 +205,7 @@ def generate_sac(ostium: Ostium, rng, params: AneurysmParams = AneurysmParams(),
     Sac
         The closed sac mesh, its radius and every draw.
     """
+    params = AneurysmParams() if params is None else params
     rng = as_generator(rng)
     bleb_rng = rng if bleb_rng is None else np.random.default_rng(bleb_rng)
     n = ostium.normal

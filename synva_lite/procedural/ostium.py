@@ -218,7 +218,8 @@ class CurvatureField:
         ``curvature_method``, ``curvature_radius``, ``filter_scale``.
     """
 
-    def __init__(self, mesh, centerlines: Centerlines, params: OstiumParams = OstiumParams()):
+    def __init__(self, mesh, centerlines: Centerlines, params: OstiumParams | None = None):
+        params = OstiumParams() if params is None else params
         self.mesh = mesh
         self.params = params
         self.radius = params.curvature_radius * float(centerlines.radii[0])
@@ -237,7 +238,7 @@ class CurvatureField:
         return self.values[idx]
 
 
-def vessel_curvature(mesh, centerlines: Centerlines, params: OstiumParams = OstiumParams()) -> CurvatureField:
+def vessel_curvature(mesh, centerlines: Centerlines, params: OstiumParams | None = None) -> CurvatureField:
     """Lazy per-vertex mean curvature of a vessel with the method and scale of ``params``.
 
     Parameters
@@ -250,10 +251,11 @@ def vessel_curvature(mesh, centerlines: Centerlines, params: OstiumParams = Osti
     -------
     CurvatureField
     """
+    params = OstiumParams() if params is None else params
     return CurvatureField(mesh, centerlines, params)
 
 
-def select_ostium(mesh, centerlines: Centerlines, params: OstiumParams = OstiumParams(), *, rng=0,
+def select_ostium(mesh, centerlines: Centerlines, params: OstiumParams | None = None, *, rng=0,
                   curv=None) -> Ostium:
     """Choose the ostium of a healthy vessel by the bifurcation or the curvature strategy.
 
@@ -279,6 +281,7 @@ def select_ostium(mesh, centerlines: Centerlines, params: OstiumParams = OstiumP
     An unbranched vessel (centerlines with one branch, e.g. a SynVA-V1 draw without bifurcation)
     always gets the curvature strategy; forcing ``"bifurcation"`` on it is an input error.
     """
+    params = OstiumParams() if params is None else params
     rng = as_generator(rng)
     u_strategy, u_side = rng.random(), rng.integers(0, 2**31 - 1)
     strategy = params.strategy or ("bifurcation" if u_strategy < params.p_bifurcation else "curvature")
