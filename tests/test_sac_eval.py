@@ -10,17 +10,25 @@ from synva_lite.errors import SynVAGenerationError
 
 
 @pytest.fixture(scope="module")
-def case():
-    return E.HeldOutCase.from_sample(generate_sample(seed=1), "seed1")
+def sample():
+    return generate_sample(seed=1)
 
 
-def test_chamfer_is_zero_on_itself_and_the_shift_for_a_moved_plane():
+@pytest.fixture(scope="module")
+def case(sample):
+    return E.HeldOutCase.from_sample(sample, "seed1")
+
+
+def test_chamfer_is_zero_on_itself_and_the_gap_for_a_moved_plane_and_concentric_spheres():
     m = trimesh.creation.box((1.0, 1.0, 1e-9))
     v, f = np.asarray(m.vertices), np.asarray(m.faces)
     assert E.chamfer(v, f, v, f, n_points=4000) < 0.02  # two samplings of one surface
-    big = trimesh.creation.box((1.0, 1.0, 1e-9))
-    bv = np.asarray(big.vertices) + [0, 0, 0.3]
-    assert E.chamfer(v, f, bv, np.asarray(big.faces), n_points=4000) == pytest.approx(0.3, abs=0.02)
+    moved = np.asarray(m.vertices) + [0, 0, 0.3]  # the same square, 0.3 above: every nearest distance is 0.3
+    assert E.chamfer(v, f, moved, f, n_points=4000) == pytest.approx(0.3, abs=0.02)
+    # concentric spheres of radii 1 and 1.5: every point's nearest point on the other lies 0.5 away
+    inner, outer = trimesh.creation.icosphere(4, radius=1.0), trimesh.creation.icosphere(4, radius=1.5)
+    d = E.chamfer(inner.vertices, inner.faces, outer.vertices, outer.faces, n_points=4000)
+    assert d == pytest.approx(0.5, abs=0.02)
 
 
 def test_the_true_sac_is_a_success_with_zero_differences(case):
@@ -50,8 +58,15 @@ def test_summary_counts_success_rates_and_the_common_subset(case):
     assert E.common_successes(rows, ["a"]) == {"seed1"} and E.common_successes(rows, ["a", "b"]) == set()
 
 
-def test_p1_method_grows_a_sac_at_the_true_ostium(case):
+def test_p1_method_grows_a_sac_at_the_true_ostium(case, sample):
     row = E.evaluate_case(case, E.p1_method(), name="P1", rng=0)
     assert row["success"], row["error"]
     o = case.edit_ostium()
-    assert o.radius > 0 and o.local_radius > 0 and np.allclose(np.linalg.norm(o.normal), 1.0)
+    # independent references: the contour radius against the disc of the ostium's projected area
+    # (the morphology's A_O2, from the ring by another route; the ring is not a circle), and the local
+    # vessel radius between the thinnest and the thickest vessel radius P1 drew (normalised units)
+    assert o.radius == pytest.approx(np.sqrt(sample.morphology["A_O2"] / np.pi), rel=0.2)
+    scale = sample.meta["normalization"]["scale"]
+    radii = [sample.meta["vessel_draws"][k] / 2 / scale for k in ("d0", "d1", "d2")]
+    assert min(radii) < o.local_radius < max(radii)
+    assert o.normal @ np.asarray(sample.ostium["normal"]) > 0.99
