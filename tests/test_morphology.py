@@ -11,6 +11,31 @@ from synva_lite.shapes import KINDS, analytic_sac
 INDICES = ("EI", "NSI", "UI")
 
 
+def _trimesh_reference(v, f, labels):
+    """V_A, A_A, V_CH, A_CH and the three indices by another route: the aneurysm faces (no vessel
+    vertex) closed by a fan at the mean of their boundary vertices, measured by trimesh, and the hull
+    by trimesh (qhull)."""
+    sac = trimesh.Trimesh(v, f[(np.asarray(labels)[f] != 0).all(axis=1)], process=False)
+    directed = sac.edges  # every face's edges in its own direction
+    once = trimesh.grouping.group_rows(sac.edges_sorted, require_count=1)
+    a, b = directed[once].T
+    centre = v[np.unique(directed[once])].mean(axis=0)
+    cap = np.column_stack([b, a, np.full(len(a), len(v))])  # each boundary edge reversed, to the centre
+    closed = trimesh.Trimesh(np.vstack([v, centre]), np.vstack([sac.faces, cap]), process=False)
+    assert closed.is_watertight
+    hull = trimesh.Trimesh(v[np.unique(sac.faces)], process=False).convex_hull
+    c = (18 * np.pi) ** (1 / 3)  # Raghavan et al.'s constant: 0 for an open hemisphere (V = 2/3 pi r^3, A = 2 pi r^2)
+    V, A = abs(closed.volume), sac.area
+    return {"V_A": V, "A_A": A, "V_CH": hull.volume, "A_CH": hull.area, "NSI": 1 - c * V ** (2 / 3) / A,
+            "UI": 1 - V / hull.volume, "EI": 1 - c * hull.volume ** (2 / 3) / hull.area}
+
+
+def _agrees_with_trimesh(m, v, f, labels):
+    ref = _trimesh_reference(v, f, labels)
+    for k, want in ref.items():
+        assert getattr(m, k) == pytest.approx(want, rel=1e-9, abs=1e-12), k
+
+
 def _errors(m, ref):
     vals = m.values()
     return {k: (abs(vals[k] - ref[k]) if k in INDICES else abs(vals[k] - ref[k]) / abs(ref[k])) for k in ref}
@@ -66,7 +91,7 @@ def test_rigid_motion_and_scaling(sample):
 
 def test_sample_morphology_consistent(sample):
     m = compute_morphology(sample)
-    assert 0 <= m.NSI < 1 and 0 <= m.UI < 1 and 0 <= m.EI < 1
+    _agrees_with_trimesh(m, sample.vertices, sample.faces, sample.labels)  # NSI can be < 0 on an open sac
     assert m.V_A <= m.V_CH and m.A_O2 <= m.A_O1 + 1e-12
     assert m.H_ortho <= m.H_max + 1e-12 and m.N_avg <= m.N_max + 1e-12 and m.H_max <= m.D_max + 1e-12
     # the sample's stored ostium frame agrees with the morphology's
@@ -82,10 +107,16 @@ def test_sample_morphology_consistent(sample):
 
 
 def test_generated_sample_carries_morphology():
+    """The stored D_max, normalised and physical, against brute force over every pair of aneurysm
+    vertices (the code searches hull vertices only)."""
+    from scipy.spatial.distance import pdist
+
     s = synva_lite.generate_sample(seed=1)
     assert set(PARAMETERS) <= set(s.morphology)
-    scale = s.meta["normalization"]["scale"]
-    assert s.morphology["physical"]["D_max"] == pytest.approx(s.morphology["D_max"] * scale)
+    f = s.faces[(s.labels[s.faces] != 0).all(axis=1)]
+    pts = s.vertices[np.unique(f)]
+    assert s.morphology["D_max"] == pytest.approx(pdist(pts).max(), rel=1e-12)
+    assert s.morphology["physical"]["D_max"] == pytest.approx(pdist(s.to_physical(pts)).max(), rel=1e-9)
 
 
 def test_open_surface_without_closure_uses_convex_hull_flag():
@@ -105,7 +136,7 @@ def test_intra_real_cases(realdata):
         m = compute_morphology(np.asarray(mesh.vertices), np.asarray(mesh.faces), labels)
         vals = m.values()
         assert all(np.isfinite(x) for x in vals.values()), vals
-        assert 0 <= m.NSI < 1 and 0 <= m.UI < 1
+        _agrees_with_trimesh(m, np.asarray(mesh.vertices), np.asarray(mesh.faces), labels)
         assert m.V_A <= m.V_CH + 1e-9
         assert m.A_A > 0 and m.N_max > 0
 
