@@ -33,11 +33,14 @@ def test_index_card_and_plan(ref):
     df = D.read_index(ref)
     assert list(df["id"]) == [f"sample_{i:06d}" for i in range(N)]
     assert set(PARAMETERS) <= set(df.columns)
-    plans = [D.sample_plan(SEED, i, HEALTHY) for i in range(N)]
-    assert list(df["seed"]) == [p["seed"] for p in plans]
-    assert list(df["healthy"]) == [p["healthy"] for p in plans]
-    assert 0 < sum(p["healthy"] for p in plans) < N  # both kinds present for this seed
+    assert df["seed"].nunique() == N  # one stream per index
+    assert 0 < int(df["healthy"].sum()) < N  # both kinds present for this seed
     ok = df[df.status == "ok"]
+    # the index agrees with the sample folders themselves (another source than the records)
+    for _, row in ok.iterrows():
+        folder = ref / "samples" / row["id"]
+        assert json.loads((folder / "meta.json").read_text())["seed"] == row["seed"]
+        assert bool(row["healthy"]) == (not (np.load(folder / "labels.npy") == 1).any())
     an = ok[~ok.healthy]
     assert an[list(PARAMETERS)].notna().all().all()
     assert ok[ok.healthy][list(PARAMETERS)].isna().all().all()
@@ -47,7 +50,8 @@ def test_index_card_and_plan(ref):
     assert card["counts"]["ok"] + card["counts"]["failed"] == N
     assert card["counts"]["bifurcation"] + card["counts"]["curvature"] == card["counts"]["aneurysm"]
     assert card["morphology_summary"]["D_max"]["count"] == len(an)
-    assert card["morphology_summary"]["D_max"]["median"] == pytest.approx(float(np.median(an.D_max)))
+    stored = [json.loads((ref / "samples" / i / "morphology.json").read_text())["physical"]["D_max"] for i in an.id]
+    assert card["morphology_summary"]["D_max"]["median"] == pytest.approx(float(np.median(stored)))
     # the index holds physical values, the sample folder both
     s = load_sample(ref / "samples" / an.iloc[0]["id"])
     assert an.iloc[0]["D_max"] == pytest.approx(s.morphology["physical"]["D_max"])

@@ -42,12 +42,17 @@ def test_place_ostium_normal_and_local_radius(vessel):
     radial = v[vid] - cl[j]
     assert np.dot(o.normal, radial / np.linalg.norm(radial)) > 0.9
     assert o.local_radius == pytest.approx(r_cl[j], rel=0.2)
-    assert o.radius == pytest.approx(0.7 * o.local_radius)
     assert np.allclose(o.inward, -o.normal)
     # a point off the surface snaps to a nearby vertex
     o2 = E.place_ostium((v, f), v[vid] + 0.01 * o.normal)
     assert np.linalg.norm(v[o2.vertex] - v[vid]) < 2 * o.edge_length
-    assert E.place_ostium((v, f), vid, radius=0.5).radius == 0.5
+    # the contour radius is what the cut does: the opening's loop lies that far from the centroid, in the
+    # tangent plane (0.7 local radii by default, or the radius asked for)
+    for ost, want in ((o, 0.7 * r_cl[j]), (E.place_ostium((v, f), vid, radius=0.5), 0.5)):
+        ov, _, loop, _ = E.clip_ostium((v, f), ost)
+        p = np.asarray(ov)[loop] - ost.centroid
+        p -= np.outer(p @ ost.normal, ost.normal)
+        assert np.linalg.norm(p, axis=1).mean() == pytest.approx(want, rel=0.25 if ost is o else 0.05)
 
 
 def test_clip_ostium_cuts_along_the_contour(vessel):

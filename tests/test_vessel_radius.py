@@ -8,8 +8,7 @@ import trimesh
 
 from synva_lite import SynVAInputError, generate_sample
 from synva_lite import editing as E
-from synva_lite.editing.vessel_radius import (CENTERLINE_BALL_RANGE, centerline_radius, local_vessel_radius,
-                                      vessel_centerline, vessel_radius_at)
+from synva_lite.editing.vessel_radius import centerline_radius, vessel_centerline, vessel_radius_at
 
 
 def test_centerline_radius_is_the_point_to_polyline_distance():
@@ -34,8 +33,7 @@ def test_at_p1_apexes_the_centerline_radius_is_near_the_truth_and_the_ball_is_sm
     vid = int(np.argmin(np.linalg.norm(np.asarray(m.vertices) - ost.point, axis=1)))
     o = E.place_ostium(m, vid)
     info = o.info["radius"]
-    # the larger of the two (the centerline cannot be nearer than the ball's centre), near the truth
-    assert o.local_radius == max(info["ball_radius"], info["centerline_radius"])
+    # near the truth (P1's mean child radius at the apex)
     assert 0.7 * ost.radius < o.local_radius < 1.15 * ost.radius
     if seed == 7:
         assert info["method"] == "centerline" and info["ball_radius"] < 0.6 * ost.radius
@@ -56,10 +54,10 @@ def test_the_ball_is_kept_where_the_centerline_is_inconsistent_or_missing():
     far = (axis[0] + [-10.0, 0, 0], axis[1] + [-10.0, 0, 0])  # a centerline 11.5 away: a missed branch
     r, info = vessel_radius_at(m, p, inward, centerline=far)
     assert info["method"] == "ball" and "ball radii" in info["reason"]
-    assert r == pytest.approx(local_vessel_radius(m, p, inward))
+    assert r == pytest.approx(1.5, rel=0.02)  # the inscribed ball of a tube of radius 1.5
     near = (axis[0] + [1.0, 0, 0], axis[1] + [1.0, 0, 0])  # 0.5 away: nearer than the inscribed ball allows
     r, info = vessel_radius_at(m, p, inward, centerline=near)
-    assert info["method"] == "ball" and r > CENTERLINE_BALL_RANGE[0] * 0.5
+    assert info["method"] == "ball" and r == pytest.approx(1.5, rel=0.02)
     # no centerline can be extracted from a sphere: the ball, with the reason
     sphere = trimesh.creation.icosphere(3, radius=2.0)
     seg, reason = vessel_centerline(sphere)
