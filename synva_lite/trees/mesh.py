@@ -81,7 +81,7 @@ class MeshParams:
         One is enough to give the smoothing and the Poisson pass regular triangles: against three
         (the final remeshing's number), the largest procedural trees reconstruct in 7 to 8 s
         instead of 10 to 12.7 s, the round trip's mean distance grows by about 0.002 local radii
-        (``benchmarks/bench_trees.py``; the module's measurements are in benchmarks/trees_log.md).
+        (``benchmarks/bench_trees.py``; the design notes with their measurements are in docs/guide/trees_design.md).
     retry_union_remesh : tuple of int
         When the surface fails (not one closed genus-0 piece that holds the tree, coarser depths
         included), retry the stages after the union with these iteration counts of its remeshing:
