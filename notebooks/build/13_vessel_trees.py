@@ -57,10 +57,8 @@ v = synva_lite.generate_vessel(seed=3)
 tree = trees.from_mesh(v.mesh)
 grid = inside_voxels(trimesh.Trimesh(v.mesh.vertices, v.mesh.faces), tree.meta["pitch"])
 skel = skeleton_graph(grid)
-print("grid", grid.inside.shape, "| inside voxels > 10,000:", grid.inside.sum() > 10_000,
-      "| skeleton voxels > 100:", len(skel.points) > 100)
-print("tree nodes > 20:", len(tree) > 20, "| bifurcations:", tree.meta["bifurcations"],
-      "| valid:", tree.validate() == [])""")
+print("grid", grid.inside.shape, "|", int(grid.inside.sum()), "voxels inside |", len(skel.points), "skeleton voxels")
+print(len(tree), "tree nodes |", tree.meta["bifurcations"], "bifurcation | problems:", tree.validate())""")
 code("""display(Image(render_meshes([(skel.points, np.zeros(len(skel.points), int)), v.mesh], "trees_skeleton.png",
                             titles=["voxel skeleton", "surface"], window_size=(900, 420), point_size=5)))
 display(Image(render_trees([(tree, v.mesh)], "trees_p1.png", window_size=(700, 480),
@@ -77,8 +75,8 @@ for p, rr in zip(cl.points, cl.radii):
     best[b], r[b] = d[b], rr
 far = np.min([np.linalg.norm(tree.position - p[-1], axis=1) / rr for p, rr in zip(cl.points, cl.radii)], axis=0) > 1
 err = best / r
-print("mean centerline error below 0.1 radius:", err[far].mean() < 0.1)
-print("median radius error below 10 %:", np.median(np.abs(tree.radii - r)[far] / r[far]) < 0.10)""")
+print(f"centerline error: mean {err[far].mean():.3f}, max {err[far].max():.2f} local radii (target: mean below 0.1)")
+print(f"radius error: median {100 * np.median(np.abs(tree.radii - r)[far] / r[far]):.0f} % (target: below 10 %)")""")
 md("""## 2. Cross-sections and their splines
 
 A ring is a closed periodic cubic B-spline: 8 control points and 12 knots in the paper's 39-channel
@@ -186,7 +184,7 @@ def rel(x, y):  # exact point-to-surface distance over the local radius
     return d[keep]
 e = np.r_[rel(a, back), rel(b, v.mesh)]
 print("closed:", back.is_watertight, "| Poisson pass used:", rep["poisson"])
-print("mean distance below 0.05 radius:", e.mean() < 0.05, "| Hausdorff below 0.6 radius:", e.max() < 0.6)""")
+print(f"distance to the original: mean {e.mean():.2f}, Hausdorff {e.max():.1f} local radii (targets: 0.05 and 0.6)")""")
 code("""display(Image(render_meshes([v.mesh, back], "trees_roundtrip.png", titles=["P1 vessel", "mesh -> tree -> mesh"],
                             window_size=(900, 420))))""")
 md("""## 4. Multi-bifurcation procedural trees
