@@ -24,9 +24,10 @@ STAGES = {
 }
 
 
-def check_seed(seed) -> int:
+def check_seed(seed, *, name: str = "seed", allowed: str = "a non-negative integer") -> int:
+    """``seed`` as an int, refused (naming ``name`` and what is ``allowed``) unless an integer >= 0."""
     if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)) or seed < 0:
-        raise SynVAInputError(f"seed must be a non-negative integer, got {seed!r}")
+        raise SynVAInputError(f"{name} must be {allowed}, got {seed!r}")
     return int(seed)
 
 
@@ -38,9 +39,8 @@ def as_generator(rng, *, name: str = "rng") -> np.random.Generator:
         return rng
     if isinstance(rng, np.random.SeedSequence):
         return np.random.default_rng(rng)
-    if isinstance(rng, (bool, np.bool_)) or not isinstance(rng, (int, np.integer)) or rng < 0:
-        raise SynVAInputError(f"{name} must be a non-negative integer seed or a numpy.random.Generator, got {rng!r}")
-    return np.random.default_rng(int(rng))
+    return np.random.default_rng(check_seed(rng, name=name,
+                                            allowed="a non-negative integer seed or a numpy.random.Generator"))
 
 
 def stage_rng(seed: int, stage: str, *, attempt: int = 0, sub: int = 0) -> np.random.Generator:

@@ -19,7 +19,6 @@ def _int_type(lo: int, what: str):
         if value < lo:
             raise argparse.ArgumentTypeError(f"expected {what}, got {text!r}")
         return value
-    parse.__name__ = what
     return parse
 
 
@@ -61,7 +60,7 @@ def build_parser() -> argparse.ArgumentParser:
     _overwrite_flag(p)
     p.set_defaults(func=C.cmd_demo)
 
-    p = sub.add_parser("vessel", help="generate one healthy P1 vessel as a PLY file")
+    p = sub.add_parser("vessel", help="generate one healthy P1 vessel as a surface file (.ply, .stl, .obj, .vtp, .vtk)")
     p.add_argument("--seed", type=_SEED, default=0)
     p.add_argument("--out", required=True)
     _overwrite_flag(p)

@@ -22,17 +22,11 @@ def cmd_vessel(args):
     print(f"wrote {out} ({len(v.mesh.vertices)} vertices, {v.timings['total']:.2f} s)")
 
 
-def sample_dir(path, overwrite):
-    from .output import check_output_dir
-    from .sample import FILES
-
-    return check_output_dir(path, kind="sample", arg="--out", overwrite=overwrite, owned=lambda p: p.name in FILES)
-
-
 def cmd_sample(args):
     from . import generate_sample
+    from .sample import check_sample_folder
 
-    out = sample_dir(args.out, args.overwrite)
+    out = check_sample_folder(args.out, arg="--out", overwrite=args.overwrite)
     s = generate_sample(seed=args.seed, aneurysm=not args.healthy)
     s.save(out)
     print(f"wrote {args.out}: {len(s.vertices)} vertices, strategy={s.meta.get('strategy')}, "
@@ -88,8 +82,6 @@ def read_json(path, arg: str):
 
     from .errors import SynVAInputError
 
-    if "split" in arg:
-        path = split_file(path)
     try:
         return json.loads(Path(path).read_text())
     except (OSError, ValueError) as exc:
@@ -150,16 +142,15 @@ def cmd_split(args):
 def cmd_export(args):
     from .dataset import export_pointcept
 
-    split = read_json(args.split, "--split") if args.split else None
+    split = read_json(split_file(args.split), "--split") if args.split else None
     s = export_pointcept(args.dir, args.out, split=split)
     print(f"{args.out}: {s['train']} train, {s['val']} val and {s['test']} test samples, {s['points']} points")
 
 
 def cmd_export_tet(args):
-    from .cfd import COARSE, TetParams, export_tet
-
     from dataclasses import replace
 
+    from .cfd import COARSE, TetParams, export_tet
     from .cfd.tetmesh import TET_SUFFIXES
     from .output import check_output_file
 
@@ -184,8 +175,9 @@ def cmd_export_tet(args):
 def cmd_edit(args):
     from .gui import OstiumEditor
     from .output import check_output_file
+    from .sample import check_sample_folder
 
-    sample_dir(args.out, args.overwrite)
+    check_sample_folder(args.out, arg="--out", overwrite=args.overwrite)
     if args.png:
         check_output_file(args.png, arg="--png", overwrite=args.overwrite, suffixes=(".png",))
     ed = OstiumEditor(args.mesh, radius_factor=args.radius_factor, seed=args.seed)
@@ -254,7 +246,7 @@ def cmd_segment_eval(args):
     from .segmentation import evaluate, load_model
 
     if args.split_file:
-        data = read_json(args.split_file, "--split-file")
+        data = read_json(split_file(args.split_file), "--split-file")
         ids = data.get(args.split) if isinstance(data, dict) else None
         if ids is None:
             from .errors import SynVAInputError
@@ -274,7 +266,7 @@ def cmd_segment_protocol(args):
 
     out = Path(args.out)
     if args.split:
-        split = read_json(args.split, "--split")
+        split = read_json(split_file(args.split), "--split")
     else:
         split = stratified_split(load_clouds(args.real), test=args.test_fraction, seed=0)
         print(f"stratified split: {len(split['train'])} train, {len(split['test'])} test")

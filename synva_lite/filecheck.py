@@ -19,7 +19,6 @@ from .errors import SynVAFormatError
 
 _PLY_SIZES = {"char": 1, "int8": 1, "uchar": 1, "uint8": 1, "short": 2, "int16": 2, "ushort": 2, "uint16": 2,
               "int": 4, "int32": 4, "uint": 4, "uint32": 4, "float": 4, "float32": 4, "double": 8, "float64": 8}
-_PLY_CODES = {1: "u1", 2: "u2", 4: "u4"}
 
 
 def _ply_header(data: bytes, where: str):
@@ -66,6 +65,7 @@ def _ply_binary_size(data: bytes, fmt: str, elements, off: int, where: str) -> i
     """The offset where the binary body of a PLY ends, walking list properties (vectorised when every
     list of an element has the same length, as triangle meshes do)."""
     order = "<" if fmt == "binary_little_endian" else ">"
+    byteorder = "little" if order == "<" else "big"
     for name, count, props in elements:
         if count == 0:
             continue
@@ -78,8 +78,7 @@ def _ply_binary_size(data: bytes, fmt: str, elements, off: int, where: str) -> i
             if kind == "list":
                 if pos + _PLY_SIZES[ct] > len(data):
                     raise SynVAFormatError(f"{where}: truncated (the header announces {count} {name} rows)")
-                n = int(np.frombuffer(data, dtype=order + _PLY_CODES[_PLY_SIZES[ct]], count=1, offset=pos)[0]) \
-                    if _PLY_SIZES[ct] in _PLY_CODES else int(data[pos])
+                n = int.from_bytes(data[pos:pos + _PLY_SIZES[ct]], byteorder)
                 layout.append((row, _PLY_SIZES[ct], n))
                 row += _PLY_SIZES[ct] + n * _PLY_SIZES[t]
                 pos += _PLY_SIZES[ct] + n * _PLY_SIZES[t]
@@ -92,8 +91,7 @@ def _ply_binary_size(data: bytes, fmt: str, elements, off: int, where: str) -> i
         block = np.frombuffer(data, dtype=np.uint8, count=count * row, offset=off).reshape(count, row)
         uniform = True
         for start, size, n in layout:
-            got = block[:, start:start + size].copy().view(order + _PLY_CODES[size]).ravel() if size > 1 \
-                else block[:, start]
+            got = block[:, start:start + size].copy().view(f"{order}u{size}").ravel()
             uniform &= bool(np.all(got == n))
         if uniform:
             off += count * row
@@ -103,7 +101,7 @@ def _ply_binary_size(data: bytes, fmt: str, elements, off: int, where: str) -> i
                 if kind == "list":
                     if off + _PLY_SIZES[ct] > len(data):
                         raise SynVAFormatError(f"{where}: truncated inside the {name} rows")
-                    n = int.from_bytes(data[off:off + _PLY_SIZES[ct]], "little" if order == "<" else "big")
+                    n = int.from_bytes(data[off:off + _PLY_SIZES[ct]], byteorder)
                     off += _PLY_SIZES[ct] + n * _PLY_SIZES[t]
                 else:
                     off += _PLY_SIZES[t]

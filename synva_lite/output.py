@@ -31,22 +31,12 @@ import tempfile
 from pathlib import Path
 
 from .errors import SynVAInputError
-from .io import SURFACE_SUFFIXES, json_bytes, umask, write_bytes_atomic
+from .io import json_bytes, umask, write_bytes_atomic
 
 #: The marker file of a folder synva_lite wrote (JSON: ``written_by``, ``kind``, ``version``).
 MARKER = ".synva_lite.json"
 
 _TMP = re.compile(r"^\..+\.(tmp|old)(\..+)?$")
-
-
-def file_mode() -> int:
-    """The mode a new regular file gets from ``open``: ``0o666`` less the umask.
-
-    Returns
-    -------
-    int
-    """
-    return 0o666 & ~umask()
 
 
 def mkdtemp(beside: Path) -> Path:
@@ -202,12 +192,12 @@ def write_marker(folder, kind: str) -> Path:
 
 def _foreign(folder: Path, owned) -> list:
     """Entries of ``folder`` that synva_lite would not have written there (``owned``: a predicate)."""
-    return sorted(p.name for p in folder.iterdir() if p.name != MARKER and not _TMP.match(p.name)
+    return sorted(p.name for p in folder.iterdir() if p.name != MARKER and not is_temporary(p.name)
                   and not owned(p))
 
 
 def check_output_dir(path, *, kind: str, arg: str = "out", overwrite: bool = False, mode: str = "replace",
-                     owned=None) -> Path:
+                     owned=None, probe: bool = True) -> Path:
     """Check an output folder before any work (the output rule of this module).
 
     Parameters
@@ -227,6 +217,9 @@ def check_output_dir(path, *, kind: str, arg: str = "out", overwrite: bool = Fal
         ``owned(path) -> bool`` for the entries synva_lite writes into such a folder; with
         ``mode="replace"``, a marked folder that holds anything else is refused even with
         ``overwrite`` (those files are the user's).
+    probe : bool
+        Try creating a file where the folder goes (a read-only place is refused before any work);
+        a caller that is about to write there anyway passes False.
 
     Returns
     -------
@@ -248,7 +241,7 @@ def check_output_dir(path, *, kind: str, arg: str = "out", overwrite: bool = Fal
     if p.exists() or p.is_symlink():
         if not p.is_dir() or p.is_symlink():
             raise _problem(arg, p, f"exists and is not a folder; choose a new folder name for the {kind}")
-        entries = [e for e in p.iterdir() if not _TMP.match(e.name)]
+        entries = [e for e in p.iterdir() if not is_temporary(e.name)]
         if entries:
             marker = read_marker(p)
             if marker is None:
@@ -266,7 +259,8 @@ def check_output_dir(path, *, kind: str, arg: str = "out", overwrite: bool = Fal
                 if foreign:
                     raise _problem(arg, p, f"holds files synva_lite did not write ({', '.join(foreign[:3])}"
                                            f"{', ...' if len(foreign) > 3 else ''}); move them away first")
-    _writable_ancestor(p / "x", arg)
+    if probe:
+        _writable_ancestor(p / "x", arg)
     return p
 
 
@@ -316,5 +310,5 @@ def is_temporary(name: str) -> bool:
     return bool(_TMP.match(name))
 
 
-__all__ = ["MARKER", "SURFACE_SUFFIXES", "umask", "file_mode", "mkdtemp", "check_output_file", "check_output_dir",
-           "read_marker", "write_marker", "replace_dir", "is_temporary"]
+__all__ = ["MARKER", "mkdtemp", "check_output_file", "check_output_dir", "read_marker", "write_marker",
+           "replace_dir", "is_temporary"]

@@ -365,8 +365,7 @@ class SynVASample:
         SynVAInputError
             For a path that the output rule refuses.
         """
-        path = check_output_dir(path, kind="sample", arg="path", overwrite=overwrite,
-                                owned=lambda p: p.name in FILES)
+        path = check_sample_folder(path, overwrite=overwrite, probe=False)  # mkdtemp below is the probe
         tmp = mkdtemp(path)
         try:
             for name, data in self.file_bytes().items():
@@ -376,6 +375,28 @@ class SynVASample:
             shutil.rmtree(tmp, ignore_errors=True)
             raise
         return path
+
+
+def check_sample_folder(path, *, arg: str = "path", overwrite: bool = True, probe: bool = True) -> Path:
+    """Check a sample folder's path against the output rule (:func:`synva_lite.output.check_output_dir`):
+    new, empty, or a sample folder synva_lite wrote that holds only the sample's :data:`FILES`.
+
+    Parameters
+    ----------
+    path : str or Path
+    arg : str
+        The argument's name in messages (``"--out"`` from the command line).
+    overwrite : bool
+        Allow replacing an existing sample folder.
+    probe : bool
+        Refuse a place where no file can be created (before any work).
+
+    Returns
+    -------
+    Path
+    """
+    return check_output_dir(path, kind="sample", arg=arg, overwrite=overwrite, owned=lambda p: p.name in FILES,
+                            probe=probe)
 
 
 def _load_json(path: Path):
@@ -469,4 +490,4 @@ def read_point_cloud(folder):
     return ply_xyz(rec), nrm, np.asarray(rec["label"], dtype=np.int64)
 
 
-__all__ = ["SynVASample", "load_sample", "read_point_cloud", "FILES", "META_KEYS"]
+__all__ = ["SynVASample", "check_sample_folder", "load_sample", "read_point_cloud", "FILES", "META_KEYS"]

@@ -296,6 +296,15 @@ def _tetrahedralize(source, params, inlet, pytetwild, timings, bar) -> TetMesh:
 TET_SUFFIXES = (".msh", ".vtu", ".vtk", ".xdmf", ".mesh", ".inp")
 
 
+def _tet_path(out) -> Path:
+    """``out`` as a Path, refused unless its extension is one of :data:`TET_SUFFIXES`."""
+    out = Path(out)
+    if out.suffix.lower() not in TET_SUFFIXES:
+        raise SynVAInputError(f"out: {out} has the extension {out.suffix or '(none)'!r}; tetrahedral mesh "
+                              f"formats: {', '.join(TET_SUFFIXES)}")
+    return out
+
+
 def write_tet(tm: TetMesh, out) -> dict:
     """Write ``out`` through meshio (``.msh``: gmsh 2.2 with physical groups) and ``<out>.json``.
 
@@ -315,10 +324,7 @@ def write_tet(tm: TetMesh, out) -> dict:
 
     from ..io import json_bytes, write_bytes_atomic
 
-    out = Path(out)
-    if out.suffix.lower() not in TET_SUFFIXES:
-        raise SynVAInputError(f"out: {out} has the extension {out.suffix or '(none)'!r}; tetrahedral mesh "
-                              f"formats: {', '.join(TET_SUFFIXES)}")
+    out = _tet_path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     cells = [("tetra", tm.tets.astype(np.int64)), ("triangle", tm.boundary_faces.astype(np.int64))]
     vol_tags = np.full(len(tm.tets), FLUID, dtype=np.int32)
@@ -369,9 +375,7 @@ def export_tet(source, out, params: TetParams | None = None, *, inlet: int | Non
     -------
     TetMesh
     """
-    if Path(out).suffix.lower() not in TET_SUFFIXES:  # before the minutes of tetrahedralisation
-        raise SynVAInputError(f"out: {out} has the extension {Path(out).suffix or '(none)'!r}; tetrahedral "
-                              f"mesh formats: {', '.join(TET_SUFFIXES)}")
+    _tet_path(out)  # before the minutes of tetrahedralisation
     tm = tetrahedralize(source, params, inlet=inlet, progress=progress)
     write_tet(tm, out)
     return tm

@@ -18,6 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
+from .._rng import check_seed
 from ..errors import SynVAError, SynVAInputError, check_int, check_range
 from ..io import SURFACE_SUFFIXES, write_bytes_atomic, write_ply_atomic
 from ..output import check_output_dir, write_marker
@@ -153,7 +154,7 @@ def generate_directory(n: int, out, *, seed: int = 0, params=None, meshes: bool 
     from ..procedural.tree import generate_tree
 
     n = check_int("n", n, lo=1)
-    check_int("seed", seed, lo=0)
+    check_seed(seed)
     out = check_output_dir(out, kind="trees", arg="out", mode="update")
     out.mkdir(parents=True, exist_ok=True)
     write_marker(out, "trees")

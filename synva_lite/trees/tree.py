@@ -298,9 +298,9 @@ def load_tree(path) -> VesselTree:
         # numpy's own message for a text file suggests unpickling it, which is not the remedy here
         why = "not a .npz archive" if not zipfile.is_zipfile(path) else f"{type(exc).__name__}: {exc}"
         raise SynVAFormatError(f"{path}: not a synva_lite tree ({why}; {expected})") from None
-    if not isinstance(header, dict) or header.get("format") != FORMAT:
-        header = header if isinstance(header, dict) else {}
-        raise SynVAFormatError(f"{path}: format {header.get('format')!r}, expected {FORMAT!r}")
+    fmt = header.get("format") if isinstance(header, dict) else None
+    if fmt != FORMAT:
+        raise SynVAFormatError(f"{path}: format {fmt!r}, expected {FORMAT!r}")
     tree = VesselTree(**arrays, meta=header.get("meta", {}))
     problems = tree.validate()
     if problems:
