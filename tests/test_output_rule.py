@@ -161,8 +161,10 @@ def test_tet_export_works_at_a_millionth_of_the_size(sample):
     assert sorted(got["tags"]) == sorted(ref["tags"])
     assert got["volume"]["tets"] / 1e-18 == pytest.approx(ref["volume"]["tets"], rel=5e-3)
     assert abs(got["volume"]["relative_difference"]) < 0.02
-    # fTetWild meshes a surface that differs in the last bits differently: counts agree within 20 %
-    assert got["quality"]["tets"] == pytest.approx(ref["quality"]["tets"], rel=0.2)
+    # the tet count is no measure here: fTetWild's count varies from run to run at one scale (3,076 to
+    # 3,861 over 8 runs of this sample; 3,327 to 4,300 at 1e-6), so the check is that every tet is valid
+    for rep in (ref, got):
+        assert rep["quality"]["nonpositive_tets"] == 0 and rep["quality"]["min_dihedral_deg"] > 1.0
 
 
 def test_printing_a_sample_gives_one_summary_line(sample):
