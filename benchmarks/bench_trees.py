@@ -39,7 +39,7 @@ from synva_lite.geometry.proximity import closest_faces  # noqa: E402
 from synva_lite.geometry.skeleton import inside_voxels, points_inside  # noqa: E402
 from synva_lite.procedural.tree import generate_tree  # noqa: E402
 from synva_lite.trees import ExtractParams, branch_contacts, from_mesh, to_mesh, vessel_pieces  # noqa: E402
-from synva_lite.trees.junctions import JUNCTION_POINTS  # noqa: E402
+from synva_lite.trees.extraction.junctions import JUNCTION_POINTS  # noqa: E402
 
 REAL = Path(__file__).resolve().parents[2] / "shared" / "realdata" / "intra" / "generated" / "vessel" / "obj"
 WHOLE = Path(__file__).resolve().parents[2] / "shared" / "realdata" / "intra" / "complete"

@@ -1,4 +1,4 @@
-"""The union-of-tubes bifurcation fit (synva_lite.trees.tubes): seconds per bifurcation with its
+"""The union-of-tubes bifurcation fit (synva_lite.trees.extraction.tubes): seconds per bifurcation with its
 analytic Jacobian against scipy's finite differences (the naive baseline), the two fits' agreement,
 and the bifurcation points' error against the truth next to the skeleton-based "axis" point.
 
@@ -25,7 +25,7 @@ from bench_trees import junction_errors  # noqa: E402
 from synva_lite import generate_vessel  # noqa: E402
 from synva_lite.procedural.tree import generate_tree  # noqa: E402
 from synva_lite.trees import ExtractParams, from_mesh  # noqa: E402
-from synva_lite.trees.tubes import union_sdf  # noqa: E402
+from synva_lite.trees.extraction.tubes import union_sdf  # noqa: E402
 
 _least_squares = scipy.optimize.least_squares
 FITS: list = []  # (seconds, function evaluations) per bifurcation of the current run

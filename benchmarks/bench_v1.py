@@ -29,7 +29,7 @@ from synva_lite.v1 import topology as T  # noqa: E402
 from synva_lite.v1.flow import _batch_loss, node_vectors, sample_geometry  # noqa: E402
 from synva_lite.checkpoint import n_parameters  # noqa: E402
 from synva_lite.v1.treeflownet import FlowParams, build_flow_model  # noqa: E402
-from synva_lite.trees.tree import TreeStats  # noqa: E402
+from synva_lite.trees.representation.tree import TreeStats  # noqa: E402
 
 
 def naive_sampling(model, n, max_events, seed=0):
@@ -108,7 +108,7 @@ def main():
           f"{10 * (time.perf_counter() - t) / dt:.1f} faster per tree than 10 at a time)")
     from scipy.spatial.transform import Rotation
 
-    from synva_lite.trees.frames import RotatedSteps, encode_steps
+    from synva_lite.trees.representation.frames import RotatedSteps, encode_steps
     from synva_lite.v1.flow import centred, rotated
 
     rng = np.random.default_rng(0)

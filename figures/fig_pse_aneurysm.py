@@ -13,7 +13,7 @@ from figures._common import parse, size
 def make(out, *, scale: float = 1.0, seed: int = 0) -> Path:
     import numpy as np
 
-    from synva_lite.explore import ANEURYSM_SWEEPS, aneurysm_sweep
+    from synva_lite.procedural.sweeps import ANEURYSM_SWEEPS, aneurysm_sweep
     from synva_lite.render import render_meshes
 
     import trimesh

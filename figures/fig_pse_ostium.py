@@ -13,7 +13,7 @@ from figures._common import parse, size
 def make(out, *, scale: float = 1.0, seed: int = 0) -> Path:
     import numpy as np
 
-    from synva_lite.explore import ostium_cases
+    from synva_lite.procedural.sweeps import ostium_cases
     from synva_lite.render import render_meshes
 
     cases = ostium_cases(seed=seed)

@@ -11,7 +11,7 @@ from figures._common import parse, size
 
 
 def make(out, *, scale: float = 1.0, seed: int = 3) -> Path:
-    from synva_lite.explore import VESSEL_SWEEPS, vessel_sweep
+    from synva_lite.procedural.sweeps import VESSEL_SWEEPS, vessel_sweep
     from synva_lite.render import render_meshes
 
     items, titles = [], []

@@ -6,7 +6,7 @@ Run: python -m figures.table_aneurysm [--n-p1 220] [--n-p1-test 20] [--seeds 2] 
 
 - Held-out ostia: ``--n-p1-test`` SynVA-P1 samples (a split of ``--n-p1`` generated ones) and the 20
   real IntrA test cases of ``data_fetch/splits/intra_annotated.json``; every method is conditioned on
-  the ground-truth ostium (ring and normal) and vessel of the case (:mod:`synva_lite.sac_eval`).
+  the ground-truth ostium (ring and normal) and vessel of the case (:mod:`synva_lite.evaluation.sacs`).
 - Training: SynVA-P1 training sacs (synthetic), then the 60 real training cases (fine-tuning at a
   tenth of the learning rate), as the paper does for both models; 10 % of each training set is held
   out for validation (the epoch with the lowest validation loss is kept for A2).
@@ -102,7 +102,7 @@ def run_job(job: dict, ctx: dict) -> dict:
     """Train (or load) one model, evaluate it on every held-out case, store the rows."""
     import torch
 
-    from synva_lite import sac_eval as E
+    from synva_lite.evaluation import sacs as E
 
     torch.set_num_threads(1)
     out = Path(ctx["work"])
@@ -216,7 +216,7 @@ def summarise(results: list):
     and P1 all succeeded (on a case, every seed of a method must succeed)."""
     import pandas as pd
 
-    from synva_lite import sac_eval as E
+    from synva_lite.evaluation import sacs as E
 
     rows = [dict(r, method=_label(r["kind"])) for res in results for r in res["rows"]]
     df = pd.DataFrame(rows)
@@ -239,7 +239,7 @@ def summarise(results: list):
 
 
 def write(table, cases, tables: Path, header: list, runs: list) -> Path:
-    from synva_lite.sac_eval import SAC_PARAMETERS
+    from synva_lite.evaluation.sacs import SAC_PARAMETERS
 
     order = list(METHODS.values())
     md = list(header)

@@ -34,7 +34,7 @@ from figures._common import HERE, parse, record_checkpoint
 REAL = HERE.parent.parent / "shared" / "realdata" / "intra" / "generated" / "vessel" / "obj"
 MODELS = HERE.parent / "models"
 # (row, variant, ring frame, position frame): the paper's three variants with rings in centerline
-# frames and steps in parent frames (the defaults, synva_lite.trees.frames), and Align once more with
+# frames and steps in parent frames (the defaults, synva_lite.trees.representation.frames), and Align once more with
 # the paper's world-axis rings, once more with its world-axis steps
 VARIANTS = (("Base", "base", "centerline", "parent"), ("Depth", "depth", "centerline", "parent"),
             ("Align", "align", "centerline", "parent"), ("Align, world-axis rings (paper)", "align", "world", "parent"),
@@ -44,7 +44,7 @@ VARIANTS = (("Base", "base", "centerline", "parent"), ("Depth", "depth", "center
 def drop_nodes(tree, drop):
     """The tree without the single-child nodes marked in ``drop``: each dropped node's child is
     re-attached to its nearest kept ancestor (pre-order kept)."""
-    from synva_lite.trees.tree import VesselTree
+    from synva_lite.trees.representation.tree import VesselTree
 
     par = tree.parent.copy()
     for k in range(1, len(tree)):

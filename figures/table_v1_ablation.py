@@ -64,7 +64,7 @@ COLS = ("MMD", "1-NNA", "BifAngle", "Murray", "Chamfer", "meshed")
 
 def _angle_murray(trees):
     from synva_lite.trees import tree_features
-    from synva_lite.trees.features import FEATURE_NAMES
+    from synva_lite.trees.representation.features import FEATURE_NAMES
 
     F = np.array([tree_features(t) for t in trees])
     ia, im = FEATURE_NAMES.index("bifurcation_angle"), FEATURE_NAMES.index("murray_deviation")
@@ -89,7 +89,7 @@ def moved_onto(tree, ref):
 def mesh_chamfer(gen, ref, ref_meshes: dict, k: int) -> float:
     """The Chamfer distance of column ``Chamfer`` for pair ``k`` (NaN where a tree does not mesh)."""
     from synva_lite import SynVAError
-    from synva_lite.sac_eval import chamfer
+    from synva_lite.evaluation.sacs import chamfer
     from synva_lite.trees import to_mesh
 
     try:

@@ -20,6 +20,10 @@ from .procedural.vessel import HealthyVessel, VesselParams, generate_vessel  # n
 
 logging.getLogger(__name__).addHandler(logging.NullHandler())
 
+from ._moved import install as _install_moved  # noqa: E402
+
+_install_moved()  # old module paths (shapes, explore, sac_eval, gui, web, trees.*) keep working
+
 
 def __getattr__(name):  # lazy: keep `import synva_lite` light
     if name in ("generate_sample", "SampleParams"):

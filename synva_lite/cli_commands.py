@@ -173,7 +173,7 @@ def cmd_export_tet(args):
 
 
 def cmd_edit(args):
-    from .gui import OstiumEditor
+    from .editing.gui import OstiumEditor
     from .output import check_output_file
     from .sample import check_sample_folder
 

@@ -198,7 +198,7 @@ def render_trees(panels, path=None, *, shape=None, window_size=(1000, 500), view
     str or (h, w, 3) uint8
         The path written, or the image when ``path`` is None.
     """
-    from .trees.rings import ring_points
+    from .trees.representation.rings import ring_points
 
     pv = offscreen_pyvista()
     panels = list(panels)

@@ -296,7 +296,7 @@ def test_library_entry_points_name_the_bad_argument(tmp_path):
     import synva_lite
     from synva_lite import SynVAInputError
     from synva_lite.checkpoint import load_checkpoint
-    from synva_lite.gui import OstiumEditor
+    from synva_lite.editing.gui import OstiumEditor
 
     with pytest.raises(SynVAInputError, match=r"AneurysmParams.p_bleb must be a number, got 'x'"):
         synva_lite.override(synva_lite.SampleParams(), **{"aneurysm.p_bleb": "x"})

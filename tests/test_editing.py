@@ -207,7 +207,7 @@ def test_custom_generator_interface(vessel):
 
 
 def test_gui_click_path_and_export(vessel, tmp_path):
-    from synva_lite.gui import OstiumEditor
+    from synva_lite.editing.gui import OstiumEditor
 
     v, f, _ = vessel
     ed = OstiumEditor((v, f), seed=5)

@@ -1,6 +1,6 @@
-"""The import graph the code keeps: no cycle between modules and no private name taken from another
-module, read from the source with ``ast`` (function-local imports included, since they hide the
-real graph)."""
+"""The import graph the code keeps: layers imported only downwards, no cycle between modules and no
+private name taken from another module, read from the source with ``ast`` (function-local imports
+included, since they hide the real graph)."""
 
 from __future__ import annotations
 
@@ -14,6 +14,35 @@ KNOWN_CYCLES = {
     # A2Params lives in model.py and the model decodes and post-processes its own samples
     frozenset({"synva_lite.a2.data", "synva_lite.a2.decoding", "synva_lite.a2.generate", "synva_lite.a2.model"}),
 }
+
+
+#: The layers, lowest first (ARCHITECTURE.md, "Layers"). A module belongs to the layer of its longest
+#: listed prefix (relative to ``synva_lite``; ``""`` is the package's ``__init__``) and may import only
+#: from its own layer or a lower one.
+LAYERS = [
+    ("base", ["errors", "version", "_optional", "_rng", "_moved", "params", "palette", "metrics"]),
+    ("arrays and files", ["geometry", "filecheck", "io", "output", "checkpoint"]),
+    ("representations", ["labeled", "morphology", "trees.representation"]),
+    ("samples, pictures, tree conversions", ["sample", "render", "trees", "trees.extraction",
+                                             "trees.reconstruction"]),
+    ("SynVA-P1", ["procedural"]),
+    ("applications", ["editing", "dataset", "cfd", "trees.batch"]),
+    ("learned models", ["v1", "a1", "a2", "segmentation"]),
+    ("evaluation", ["evaluation"]),
+    ("entry points", ["cli", "cli_commands", ""]),
+]
+
+
+def layer_of(module: str) -> int | None:
+    """Index in :data:`LAYERS` of ``module`` (a full ``synva_lite.`` name), or None if unlisted."""
+    rel = module.split(".", 1)[1] if "." in module else ""
+    best, rank = -1, None
+    for i, (_, prefixes) in enumerate(LAYERS):
+        for pre in prefixes:
+            hit = rel == pre or (pre and rel.startswith(pre + ".")) or (pre == "" and rel == "")
+            if hit and len(pre) > best:
+                best, rank = len(pre), i
+    return rank
 
 
 def _modules(pkg: str = "synva_lite") -> dict:
@@ -101,3 +130,27 @@ def test_no_import_cycle_between_modules():
 def test_no_private_name_is_taken_from_another_module():
     private = import_graph()[1]
     assert not private, private
+
+
+def upward_imports(edges) -> list:
+    """(module, imported module) pairs where the import goes to a higher layer."""
+    return sorted((m, t) for m, ts in edges.items() for t in ts if layer_of(t) > layer_of(m))
+
+
+def test_the_layer_rule_flags_an_upward_import_and_passes_a_downward_one():
+    down = {"synva_lite.procedural.vessel": {"synva_lite.geometry.sdf"}}
+    up = {"synva_lite.geometry.sdf": {"synva_lite.procedural.vessel"}, "synva_lite.trees.representation.tree":
+          {"synva_lite.trees.extraction.build"}}
+    assert upward_imports(down) == []
+    assert upward_imports(up) == sorted(up_pair for m, ts in up.items() for up_pair in [(m, t) for t in ts])
+    assert layer_of("synva_lite") == len(LAYERS) - 1 and layer_of("synva_lite.trees.batch") == 5
+
+
+def test_every_module_has_a_layer():
+    unplaced = sorted(m for m in import_graph()[0] if layer_of(m) is None)
+    assert not unplaced, f"place these modules in LAYERS: {unplaced}"
+
+
+def test_no_module_imports_a_higher_layer():
+    up = upward_imports(import_graph()[0])
+    assert not up, "\n".join(f"{m} ({LAYERS[layer_of(m)][0]}) imports {t} ({LAYERS[layer_of(t)][0]})" for m, t in up)

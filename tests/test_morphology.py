@@ -6,7 +6,7 @@ from scipy.spatial.transform import Rotation
 import synva_lite
 from synva_lite import SynVAInputError
 from synva_lite.morphology import PARAMETERS, compute_morphology
-from synva_lite.shapes import KINDS, analytic_sac
+from synva_lite.geometry.analytic_sacs import KINDS, analytic_sac
 
 INDICES = ("EI", "NSI", "UI")
 

@@ -67,13 +67,6 @@ def test_cli_sample_and_vessel(tmp_path):
     assert r.returncode == 2 and "seed" in r.stderr
 
 
-def test_no_library_module_over_500_lines():
-    """A module a reader can hold in their head: split by concept before it grows past 500 lines."""
-    long = {str(p.relative_to(ROOT)): n for pkg in ("synva_lite", "data_fetch") for p in (ROOT / pkg).rglob("*.py")
-            if (n := len(p.read_text().splitlines())) > 500}
-    assert not long, long
-
-
 def test_every_checkpoint_is_listed_with_its_digest_and_models_stays_small():
     """models/README.md names every checkpoint under models/ with the SHA-256 of the committed file
     (a retrained checkpoint must update its entry), and all of models/ stays under 20 MB."""

@@ -5,7 +5,7 @@ import pytest
 import trimesh
 
 from synva_lite import generate_sample
-from synva_lite import sac_eval as E
+from synva_lite.evaluation import sacs as E
 from synva_lite.errors import SynVAGenerationError
 
 

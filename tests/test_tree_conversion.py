@@ -15,8 +15,8 @@ from synva_lite.geometry.skeleton import inside_voxels
 from synva_lite.geometry.topology import boundary_loops
 from synva_lite.procedural.tree import TreeParams, generate_tree
 from synva_lite.trees import from_mesh, load_tree, to_mesh
-from synva_lite.trees.mesh import MeshParams
-from synva_lite.trees.extract import ExtractParams
+from synva_lite.trees.reconstruction.mesh import MeshParams
+from synva_lite.trees.extraction.extract import ExtractParams
 from tree_builders import line, tube_tree
 
 
@@ -270,7 +270,7 @@ def test_a_handle_of_the_union_is_closed_by_a_coarser_poisson_pass(realdata):
     retry of the union's remeshing), the other 7 hold contacts.)"""
     from synva_lite import SynVAGenerationError
     from synva_lite.trees import branch_contacts
-    from synva_lite.trees.mesh import MeshParams
+    from synva_lite.trees.reconstruction.mesh import MeshParams
 
     path = realdata / "intra" / "generated" / "vessel" / "obj" / "ArteryObjAN208-8.obj"
     t = from_mesh(path, ExtractParams(cut_elongation=0))
@@ -293,7 +293,7 @@ def test_a_coarser_surface_that_drops_a_branch_is_refused(realdata):
     surface is refused and the reconstruction fails, as it did before the retry. The criterion on a
     capsule: its own tree lies inside it, and inside a capsule half as long its end nodes do not."""
     from synva_lite import SynVAGenerationError
-    from synva_lite.trees.mesh import _lost_nodes
+    from synva_lite.trees.reconstruction.mesh import _lost_nodes
 
     # its tree without the elongated-cut check (with it the tree has no handle and re-meshes at depth 8);
     # with three iterations of the union's remeshing: after one (the default) the coarsest surface is
@@ -336,7 +336,7 @@ def test_every_remeshing_of_the_union_is_tried_at_full_depth_before_a_coarser_on
     first, so the depth-8 one is kept, and the union with its handle is not remeshed for nothing:
     the finishing remeshing runs once (it ran twice, with depth 7 kept, when each remeshing went
     through its coarser depths before the next was tried). Without the retry list depth 7 is kept."""
-    import synva_lite.trees.mesh as tm
+    import synva_lite.trees.reconstruction.mesh as tm
 
     t = from_mesh(realdata / "intra" / "generated" / "vessel" / "obj" / "ArteryObjAN208-15.obj")
     finish = tm._finish
@@ -361,7 +361,7 @@ def test_pockets_of_the_union_are_filled(realdata):
     tree must still fail); without ``voids`` the inner box stays."""
     from synva_lite.geometry.boolean import _drop_shells, hull_sweep
     from synva_lite.geometry.meshing import euler_characteristic
-    from synva_lite.trees.mesh import junction_hulls, ring_pairs
+    from synva_lite.trees.reconstruction.mesh import junction_hulls, ring_pairs
 
     # with the curves' bifurcation points and without the open-end cut, the chain-ring check and the
     # elongated-cut check: the tree whose union holds the two pockets
@@ -458,7 +458,7 @@ def test_whole_intra_models_come_in_vessel_pieces_that_each_convert(realdata):
     nodes lie inside that piece and far from the other."""
     from synva_lite.geometry.surface import capped, largest_piece, signed_distance
     from synva_lite.trees import vessel_pieces
-    from synva_lite.trees.pieces import prepared_surface
+    from synva_lite.trees.extraction.pieces import prepared_surface
 
     base = realdata / "intra" / "complete"
     counts = {p.stem: len(vessel_pieces(p)) for p in sorted(base.glob("*.obj"))}
@@ -548,7 +548,7 @@ def test_reconstruction_gives_the_same_bytes_in_every_process(tmp_path):
 
 
 def test_walk_loop_orders_shuffled_segments():
-    from synva_lite.trees.sections import walk_loop
+    from synva_lite.trees.extraction.sections import walk_loop
 
     rng = np.random.default_rng(0)
     n = 40
@@ -573,7 +573,7 @@ def test_a_cut_through_a_non_star_shaped_lumen_keeps_its_area():
     from shapely.geometry import Polygon
 
     from synva_lite.trees import ExtractParams
-    from synva_lite.trees.sections import FaceIndex, area_centroid, cross_section
+    from synva_lite.trees.extraction.sections import FaceIndex, area_centroid, cross_section
 
     a = np.linspace(0.25 * np.pi, 1.75 * np.pi, 60)
     outer = np.column_stack([2 * np.cos(a), 2 * np.sin(a)])
@@ -592,7 +592,7 @@ def test_the_sweep_union_has_no_flat_shells():
     real inner void (an inverted tetrahedron inside a box) is kept."""
     from synva_lite.geometry.boolean import _drop_shells, hull_sweep
     from synva_lite.geometry.meshing import euler_characteristic
-    from synva_lite.trees.mesh import ring_pairs
+    from synva_lite.trees.reconstruction.mesh import ring_pairs
 
     m = hull_sweep(ring_pairs(from_mesh(generate_tree(2).mesh)))
     assert len(m.split(only_watertight=False)) == 1 and euler_characteristic(m) == 2
@@ -684,7 +684,7 @@ def test_chain_outliers_flags_a_spike_and_a_missing_ring_but_not_a_step():
     """A tapering chain (radii 1.0 down by 2 % a node) with one ring cut twice too wide and one cut
     missing: exactly those two are flagged, against the median of their two neighbours on either
     side; a step (the vessel narrowing to a third) is not a spike; the ratio bound is inclusive."""
-    from synva_lite.trees.sections import chain_outliers
+    from synva_lite.trees.extraction.sections import chain_outliers
 
     r = 0.98 ** np.arange(10)
     r[3], r[6] = 2.0 * r[3], np.nan
@@ -730,7 +730,7 @@ def test_a_smooth_bump_of_the_contour_is_not_cut_off_as_an_outlier():
     """A clean cut through a circle with a bump of 8 % of the radius: every ring point lies on the
     wall (within the chord error of 160 facets). With the MAD alone (``outlier_floor=0``) the bump's
     points are dropped and the resampling bridges them by a chord well inside the wall."""
-    from synva_lite.trees.sections import FaceIndex, cross_section
+    from synva_lite.trees.extraction.sections import FaceIndex, cross_section
 
     mesh, radius = _bumped_tube()
     kd = FaceIndex(mesh)

@@ -1,4 +1,4 @@
-"""The union-of-tubes fit of bifurcation points (synva_lite.trees.tubes): its signed distance against
+"""The union-of-tubes fit of bifurcation points (synva_lite.trees.extraction.tubes): its signed distance against
 the capsule SDF, its Jacobian against finite differences, and the fitted points of P1 vessels and of a
 T junction against their true bifurcations."""
 
@@ -10,8 +10,8 @@ import pytest
 from synva_lite import generate_vessel
 from synva_lite.geometry.sdf import capsule_sdf
 from synva_lite.trees import from_mesh
-from synva_lite.trees.extract import ExtractParams
-from synva_lite.trees.tubes import union_sdf
+from synva_lite.trees.extraction.extract import ExtractParams
+from synva_lite.trees.extraction.tubes import union_sdf
 
 
 def _branches(rng, bent: bool):
@@ -77,7 +77,7 @@ def test_p1_bifurcation_points_lie_on_the_true_junction():
 def test_a_junction_the_fit_cannot_take_keeps_its_nodes_and_is_counted():
     """Two incident branches with reliable nodes (a third without any) and a junction whose ball
     holds no surface: both fall back (the caller keeps "axis"), nothing moves, both are counted."""
-    from synva_lite.trees.tubes import fit_junction_tubes
+    from synva_lite.trees.extraction.tubes import fit_junction_tubes
 
     positions = np.array([[0.0, 0, 0], [0.5, 0, 0], [1.0, 0, 0], [1.5, 0, 0], [2.0, 0, 0], [2.5, 0, 0]])
     radius = np.full(len(positions), 0.5)
@@ -98,7 +98,7 @@ def test_a_junction_the_fit_cannot_take_keeps_its_nodes_and_is_counted():
 def test_the_bending_prior_adds_its_residuals_with_an_exact_jacobian():
     """Per branch three residuals, ``weight sqrt(n)`` times J's offset from the tangent line at P
     (zero along T); their Jacobian (J only) against finite differences."""
-    from synva_lite.trees.tubes import _Evaluations
+    from synva_lite.trees.extraction.tubes import _Evaluations
 
     rng = np.random.default_rng(2)
     br = _branches(rng, bent=True)

@@ -9,8 +9,8 @@ import pytest
 from synva_lite import SynVAFormatError, SynVAInputError, generate_vessel
 from synva_lite.trees import (FEATURE_NAMES, N_CHANNELS, TreeStats, VesselTree, fit_ring, from_centerlines, load_tree,
                               ring_points, ring_radius, tree_features, tree_from_graph)
-from synva_lite.trees.build import circle_ring
-from synva_lite.trees.rings import N_FREE
+from synva_lite.trees.extraction.build import circle_ring
+from synva_lite.trees.representation.rings import N_FREE
 from tree_builders import line, tube_tree
 
 
@@ -183,7 +183,7 @@ def test_centerline_frames_of_a_planar_arc_stay_in_its_plane():
     """Analytic: along a planar curve the rotation-minimising frame does not spin, so ``v`` stays
     the plane's normal (+-y) at every node and ``u`` lies in the plane; a zero-length edge takes its
     parent's frame; every frame is a rotation (orthonormal, det +1)."""
-    from synva_lite.trees.frames import node_frames
+    from synva_lite.trees.representation.frames import node_frames
 
     tree = _planar_arc_tree()
     F = node_frames(tree)
@@ -208,7 +208,7 @@ def test_ring_coordinates_in_centerline_frames_turn_with_the_vessel():
     from scipy.spatial.transform import Rotation
 
     from synva_lite.procedural.tree import generate_tree
-    from synva_lite.trees.frames import from_frame, to_frame
+    from synva_lite.trees.representation.frames import from_frame, to_frame
 
     for tree in (from_centerlines(generate_vessel(seed=3).centerlines, spacing=1.0), generate_tree(2).to_tree()):
         local = to_frame(tree)
@@ -229,7 +229,7 @@ def test_counterclockwise_runs_the_same_ring_backwards():
     is left as it is."""
     from scipy.spatial import cKDTree
 
-    from synva_lite.trees.rings import counterclockwise
+    from synva_lite.trees.representation.rings import counterclockwise
 
     a = np.linspace(0, 2 * np.pi, 40, endpoint=False)
     pts = np.column_stack([2 * np.cos(a), np.sin(a) + 0.3 * np.cos(2 * a), 0.1 * np.sin(3 * a)])
@@ -251,7 +251,7 @@ def test_steps_in_parent_frames_of_a_planar_arc():
     angle ``d`` between successive chords, so in its parent's step frame it is ``(+-c sin d, 0,
     c cos d)`` (the arc lies in the xz-plane, the root's frame is the world axes, so ``v = y``); the
     zero-length edge is the step 0 and the step after it still turns by ``d``; decode_steps inverts."""
-    from synva_lite.trees.frames import decode_steps, encode_steps
+    from synva_lite.trees.representation.frames import decode_steps, encode_steps
 
     a = np.linspace(0.0, 2.0, 30)
     pos = np.column_stack([8.0 * np.sin(a), np.zeros(30), 8.0 * (1 - np.cos(a))])
@@ -279,7 +279,7 @@ def test_steps_in_parent_frames_turn_with_the_vessel():
     from scipy.spatial.transform import Rotation
 
     from synva_lite.procedural.tree import generate_tree
-    from synva_lite.trees.frames import RotatedSteps, decode_steps, encode_steps
+    from synva_lite.trees.representation.frames import RotatedSteps, decode_steps, encode_steps
 
     for tree in (from_centerlines(generate_vessel(seed=3).centerlines, spacing=1.0), generate_tree(2).to_tree()):
         tree = VesselTree(parent=tree.parent, position=tree.position - tree.position[0], control=tree.control,
@@ -304,7 +304,7 @@ def test_steps_in_parent_frames_turn_with_the_vessel():
 
 def test_branch_contacts_find_loops_and_crossings_but_not_fused_daughters():
     from synva_lite.trees import branch_contacts
-    from synva_lite.trees.features import segment_pair_distance
+    from synva_lite.trees.representation.features import segment_pair_distance
 
     straight = tube_tree([line([0, 0, 0], [20, 0, 0])])
     assert branch_contacts(straight).shape == (0, 2)
@@ -347,7 +347,7 @@ def test_branch_contacts_find_loops_and_crossings_but_not_fused_daughters():
 
 
 def test_segment_pair_distance_matches_dense_sampling():
-    from synva_lite.trees.features import segment_pair_distance
+    from synva_lite.trees.representation.features import segment_pair_distance
 
     rng = np.random.default_rng(3)
     a0, a1, b0, b1 = (rng.normal(size=(400, 3)) for _ in range(4))

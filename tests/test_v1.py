@@ -146,7 +146,7 @@ def test_radius_consistency_counts_only_continuation_edges():
 def test_flow_training_ignores_where_the_vessel_sits(small_v1):
     """Moving every training tree by tens of millimetres (where IntrA's trees sit in the scanner)
     changes neither the normalisation of the parent-relative steps nor the training history."""
-    from synva_lite.trees.tree import VesselTree
+    from synva_lite.trees.representation.tree import VesselTree
     from synva_lite.v1 import FlowParams, train_flow
 
     trees = small_v1[0][:4]
@@ -165,7 +165,7 @@ def test_centerline_rings_do_not_see_the_vessels_orientation(small_v1):
     of the training trees (the node frames turn with the vessel); with the paper's world axes it is not."""
     from scipy.spatial.transform import Rotation
 
-    from synva_lite.trees.tree import VesselTree
+    from synva_lite.trees.representation.tree import VesselTree
     from synva_lite.v1 import FlowParams, train_flow
     from synva_lite.v1.treeflownet import CTRL
 
@@ -211,7 +211,7 @@ def test_sampled_chains_are_as_straight_as_the_data(small_v1):
     measured 1.01 to 1.05 on these 8 draws; the data 1.01 to 1.04). The same training with the
     paper's world-axis steps gave 1.15 to 1.64."""
     from synva_lite.trees import tree_features
-    from synva_lite.trees.features import FEATURE_NAMES
+    from synva_lite.trees.representation.features import FEATURE_NAMES
     from synva_lite.v1 import sample_geometry
 
     trees, fp, _, gen = small_v1
@@ -282,7 +282,7 @@ def test_a_labeled_sample_on_a_v1_vessel(small_v1):
 def _arc_tree(n=40, bend=1.2, radius=1.0, rise=0.0):
     """An unbranched, bent tube (a circular arc, 40 units long; with ``rise`` per turn along y, a
     helix) as a spline tree."""
-    from synva_lite.trees.build import circle_ring, tree_from_graph
+    from synva_lite.trees.extraction.build import circle_ring, tree_from_graph
 
     a = np.linspace(0.0, bend, n)
     R = 40.0 / bend
@@ -346,7 +346,7 @@ def test_vessels_redraw_trees_whose_branches_meet_without_meshing_them(small_v1,
     """A vessel that winds over itself (a helix over 400 degrees, 0.8 apart where it overlaps,
     radius 1) touches itself: the contact check skips it before the meshing; meshed anyway, it
     fails as a genus-1 surface."""
-    import synva_lite.trees.mesh as tm
+    import synva_lite.trees.reconstruction.mesh as tm
     from synva_lite.errors import SynVAGenerationError
     from synva_lite.trees import branch_contacts
 
@@ -400,7 +400,7 @@ def test_the_contact_push_in_parent_frames_moves_the_same_nodes():
     """With steps in parent frames the guidance adds the push as changes of the steps
     (_steps_shift): decoding the shifted steps gives the positions the world-axis shifts give."""
     from synva_lite.trees import VesselTree
-    from synva_lite.trees.frames import decode_steps, encode_steps
+    from synva_lite.trees.representation.frames import decode_steps, encode_steps
     from synva_lite.v1.flow import _contact_push, _steps_shift
 
     tree = _arc_tree(n=140, bend=np.radians(400), rise=0.8)
@@ -430,7 +430,7 @@ def test_guided_sampling_repeats_and_is_off_by_default(small_v1):
 
 def test_chain_limits_for_the_grammar():
     from figures.table_v1 import limit_chains, thin
-    from synva_lite.trees.build import circle_ring, tree_from_graph
+    from synva_lite.trees.extraction.build import circle_ring, tree_from_graph
 
     # a long straight vessel with one side branch: chains of 150 and 40 nodes
     pos = [np.array([0.0, 0.0, z]) for z in np.arange(151.0)]

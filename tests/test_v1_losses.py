@@ -1,5 +1,5 @@
 """TreeFlowNet's ablation knobs: the physiological terms and the anti-curl-back hinge on hand-made
-bifurcations with known values, the frame decoding against synva_lite.trees.frames, the flat
+bifurcations with known values, the frame decoding against synva_lite.trees.representation.frames, the flat
 Transformer backbone, and the settings' checks."""
 
 from __future__ import annotations
@@ -11,8 +11,8 @@ import pytest
 import torch
 
 from synva_lite import SynVAInputError
-from synva_lite.trees.rings import N_CONTROL, N_FREE
-from synva_lite.trees.tree import N_CHANNELS
+from synva_lite.trees.representation.rings import N_CONTROL, N_FREE
+from synva_lite.trees.representation.tree import N_CHANNELS
 from synva_lite.v1 import losses
 from synva_lite.v1.treeflownet import CTRL, POS
 
@@ -73,7 +73,7 @@ def test_a_daughter_of_no_length_leaves_its_bifurcation_out():
 
 
 def _tree_from_world_steps(phys):
-    from synva_lite.trees.tree import VesselTree
+    from synva_lite.trees.representation.tree import VesselTree
 
     steps = phys[:, POS].numpy()
     pos = steps.copy()
@@ -88,10 +88,10 @@ def test_curl_back_is_zero_for_parting_daughters_and_the_same_in_parent_frames()
     """Daughters at a right angle, 2 sin(45) apart at their first nodes: going straight on they part
     (hinge 0); with each second step turned back by 1.2 in x they are 2 (2 sin(45) - 1.2) apart at
     the second nodes, and the hinge is (1 - d2 / d1)^2 = 0.49. The same geometry written in parent
-    frames (synva_lite.trees.frames.encode_steps, after a random turn) gives the same value."""
+    frames (synva_lite.trees.representation.frames.encode_steps, after a random turn) gives the same value."""
     from scipy.spatial.transform import Rotation
 
-    from synva_lite.trees.frames import encode_steps
+    from synva_lite.trees.representation.frames import encode_steps
     from synva_lite.v1.flow import rotated
 
     straight = _y(90.0, 0.5, 0.5)
@@ -111,7 +111,7 @@ def test_curl_back_is_zero_for_parting_daughters_and_the_same_in_parent_frames()
 
 
 def test_world_step_is_the_step_frame_of_decode_steps():
-    from synva_lite.trees.frames import _step_frame
+    from synva_lite.trees.representation.frames import _step_frame
 
     rng = np.random.default_rng(0)
     steps = rng.normal(size=(50, 3))

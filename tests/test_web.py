@@ -134,7 +134,7 @@ def test_web_picker_in_headless_chromium(tmp_path):
 def test_web_picker_starts_as_a_task_in_a_running_event_loop(tmp_path):
     """The JupyterLab path: `await app.ready` starts the server inside the kernel's loop on a free port."""
     _need_trame()
-    from synva_lite.gui import OstiumEditor
+    from synva_lite.editing.gui import OstiumEditor
 
     hv = generate_vessel(seed=1)
     app = OstiumEditor(hv.mesh).web(export_dir=tmp_path / "out")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from synva_lite.trees.build import circle_ring, tree_from_graph
+from synva_lite.trees.extraction.build import circle_ring, tree_from_graph
 
 
 def tube_tree(polylines, radius=1.0):

@@ -22,7 +22,7 @@ import numpy as np
 from IPython.display import Image, display
 
 from synva_lite import generate_vessel, override
-from synva_lite.explore import ostium_cases
+from synva_lite.procedural.sweeps import ostium_cases
 from synva_lite.geometry.curvature import mean_curvature
 from synva_lite.procedural.ostium import OstiumParams, select_ostium, vessel_curvature
 from synva_lite.render import render_meshes, render_scalars
@@ -71,7 +71,7 @@ marks = [ob.point, oc.point]
 display(Image(render_scalars(mesh, H, "ostia.png", title="mean curvature", clim=(-0.3, 0.6), markers=marks)))""")
 md("""## The three cases of Figure PSEOstium
 
-The same vessel with the aneurysm grown at each ostium (`synva_lite.explore.ostium_cases`, also
+The same vessel with the aneurysm grown at each ostium (`synva_lite.procedural.sweeps.ostium_cases`, also
 what `figures/fig_pse_ostium.py` draws).""")
 code("""# NBVAL_CHECK_OUTPUT
 cases = ostium_cases(seed=seed)

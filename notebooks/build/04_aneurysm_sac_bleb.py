@@ -24,7 +24,7 @@ from IPython.display import Image, display
 
 from synva_lite import generate_vessel, override
 from synva_lite._rng import stage_rng
-from synva_lite.explore import ANEURYSM_SWEEPS, aneurysm_sweep
+from synva_lite.procedural.sweeps import ANEURYSM_SWEEPS, aneurysm_sweep
 from synva_lite.procedural.aneurysm import AneurysmParams, generate_sac, sac_offset, stretched_sphere
 from synva_lite.procedural.ostium import OstiumParams, select_ostium
 from synva_lite.render import render_meshes
@@ -80,7 +80,7 @@ display(Image(render_meshes([plain.mesh, bleb.mesh], "sac_bleb.png", window_size
                             titles=["sac", "sac + bleb"], view=np.cross(ostium.normal, [0, 0, 1.0]) + 0.3 * ostium.normal)))""")
 md("""## Figure PSEAneurysm
 
-One vessel, one ostium, one parameter fixed at a time (`synva_lite.explore.aneurysm_sweep`; the
+One vessel, one ostium, one parameter fixed at a time (`synva_lite.procedural.sweeps.aneurysm_sweep`; the
 figure script is `figures/fig_pse_aneurysm.py`). The sac draws come from their own stream, the
 bleb from another, so fixing the stretch changes nothing else.""")
 code("""# NBVAL_CHECK_OUTPUT

@@ -22,7 +22,7 @@ from IPython.display import Image, display
 
 import synva_lite
 from synva_lite.morphology import PARAMETERS, compute_morphology
-from synva_lite.shapes import analytic_sac
+from synva_lite.geometry.analytic_sacs import analytic_sac
 from synva_lite.render import render_meshes
 
 seed = 0   # the one seed of this notebook""")

@@ -169,7 +169,7 @@ ostium, drag the slider to change the contour radius, `g` generates, `e` exports
 since a static picture cannot be clicked). Below, the click callback is called with a point, as a
 click would.""")
 code("""# NBVAL_CHECK_OUTPUT
-from synva_lite.gui import OstiumEditor
+from synva_lite.editing.gui import OstiumEditor
 
 ed = OstiumEditor((v, f), seed=seed)
 ed.on_pick(v[vid])            # what a click on this vertex calls

@@ -23,7 +23,7 @@ reports (Appendix "SynVA-V1", "Data Pre-processing" and the mesh reconstruction 
 
 Where this differs from the paper: the paper extracts centerlines with VMTK (which failed on 40 of
 its 100 test vessels); here a voxel skeleton replaces it. Per-segment surfaces are convex-hull sweeps
-through the rings rather than per-segment Poisson fits (see `synva_lite.trees.mesh`).""")
+through the rings rather than per-segment Poisson fits (see `synva_lite.trees.reconstruction.mesh`).""")
 code("""import os
 os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
 from pathlib import Path
@@ -82,9 +82,9 @@ md("""## 2. Cross-sections and their splines
 A ring is a closed periodic cubic B-spline: 8 control points and 12 knots in the paper's 39-channel
 node vector, of which 5 control points and 4 knots are free (the rest repeat by periodicity). Below,
 the cut contour at a few nodes (points) and the fitted spline (line), in each ring's own plane.""")
-code("""from synva_lite.trees.rings import ring_points
-from synva_lite.trees.sections import FaceIndex, cross_section, plane_basis_along
-from synva_lite.trees.extract import ExtractParams
+code("""from synva_lite.trees.representation.rings import ring_points
+from synva_lite.trees.extraction.sections import FaceIndex, cross_section, plane_basis_along
+from synva_lite.trees.extraction.extract import ExtractParams
 fi = FaceIndex(v.mesh)
 fig, axes = plt.subplots(1, 4, figsize=(11, 3))
 chain = [i for i in range(len(tree)) if tree.child_count[i] == 1][3::7][:4]
@@ -214,7 +214,7 @@ display(Image(render_meshes([(trimesh.Trimesh(s.vertices, s.faces, process=False
 md("""## 5. Tree metrics
 
 Each tree becomes 13 geometry features (lengths, radius statistics, bifurcation angle, Murray
-deviation, tapering, symmetry, span, compactness, tortuosity; `synva_lite.trees.features`). MMD,
+deviation, tapering, symmetry, span, compactness, tortuosity; `synva_lite.trees.representation.features`). MMD,
 COV and 1-NNA compare two sets of such vectors. Two halves of one distribution should give 1-NNA
 near 0.5; P1 vessels against multi-bifurcation trees should be told apart (1-NNA near 1). The
 sets are small (ground-truth trees of 12 + 12 vessels), so the numbers are noisy.""")
@@ -233,7 +233,7 @@ the exact number of bifurcations, and all 151 healthy IntrA segments (the paper'
 60 %); `benchmarks/bench_trees.py` measures accuracy and speed on 50 P1 vessels, 20 trees and the real
 segments. The weakest place is the bifurcation itself, where the skeleton (the medial axis of the
 union of the branches) leaves the branches' centerlines: a union of tubes fitted to the surface
-there (`synva_lite.trees.tubes`) puts the extracted bifurcation points about 0.1 thinnest-daughter
+there (`synva_lite.trees.extraction.tubes`) puts the extracted bifurcation points about 0.1 thinnest-daughter
 radii from the construction's (median; the skeleton's node: 0.3 to 0.5, downstream). The extracted
 centerline stays within 0.3 local radii of the true one, and the round trip within 0.3 radii of the
 surface, on all 50 P1 vessels and all 20 trees. A whole vessel model converts piece by piece: the 14

@@ -90,7 +90,7 @@ model does not learn it: its chains wander. `tortuosity` (one of the 13 tree fea
 length over its chord; the same 8 topologies are drawn from both models, with the same noise.""")
 code("""from dataclasses import replace
 
-from synva_lite.trees.features import FEATURE_NAMES
+from synva_lite.trees.representation.features import FEATURE_NAMES
 
 fp_world = replace(fp, position_frame="world")
 flow_w, stats_w, _ = train_flow(train, fp_world, progress=False)
@@ -113,7 +113,7 @@ md("""## 3. The trained checkpoint: sampled vessels beside real ones
 from TreeFlowNet (Align variant), surfaces from the spline-tree reconstruction of notebook 13.
 The sampled centerlines follow the real ones in length, radius and branching (the table in
 section 5). TreeFlowNet learns the ring control points in frames carried along the centerline
-(`synva_lite.trees.frames`), so a sampled ring lies square to its vessel: `trees.ring_alignment`
+(`synva_lite.trees.representation.frames`), so a sampled ring lies square to its vessel: `trees.ring_alignment`
 gives the |cos| between each ring's normal and the edge into its node (1 is square, 0.5 a random
 tilt). With the paper's world axes the same training gave 0.51 and surfaces like blades.""")
 code("""# NBVAL_CHECK_OUTPUT

@@ -184,9 +184,9 @@ md("""## Back to the vessel: inverse frame and stitching
 The sac leaves the A2 frame and is stitched onto the vessel's ostium with the same KD-tree +
 Hungarian matching as every other generator (notebook 05).""")
 code("""# NBVAL_CHECK_OUTPUT
-from synva_lite import sac_eval
-held = sac_eval.HeldOutCase.from_sample(sample, "seed 2")
-stitched = sac_eval.stitched_sample(held, case.frame.from_frame(sv), sf, "SynVA-A2")
+from synva_lite.evaluation import sacs
+held = sacs.HeldOutCase.from_sample(sample, "seed 2")
+stitched = sacs.stitched_sample(held, case.frame.from_frame(sv), sf, "SynVA-A2")
 rep = stitched.validate()
 print("valid sample:", rep["ok"], "| ostium ring vertices:", rep["ostium_ring_vertices"] == len(held.ring))
 from synva_lite.render import render_meshes

@@ -15,7 +15,7 @@ import numpy as np
 
 from .._optional import require
 from ..errors import SynVAInputError, check_int
-from ..geometry.caps import plane_fit
+from ..geometry.caps import plane_fit, rotation_to_z
 from ..geometry.topology import boundary_loops
 from .._rng import as_generator
 
@@ -56,27 +56,6 @@ class Aligned:
         (..., 3) float
         """
         return (np.asarray(x) * self.s) @ self.R + self.t
-
-
-def rotation_to_z(n) -> np.ndarray:
-    """The rotation taking unit vector ``n`` to +z (Rodrigues).
-
-    Parameters
-    ----------
-    n : (3,) float
-
-    Returns
-    -------
-    (3, 3) float
-    """
-    n = np.asarray(n, float) / np.linalg.norm(n)
-    z = np.array([0.0, 0.0, 1.0])
-    v = np.cross(n, z)
-    c = float(n @ z)
-    if np.linalg.norm(v) < 1e-12:
-        return np.eye(3) if c > 0 else np.diag([1.0, -1.0, -1.0])
-    vx = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
-    return np.eye(3) + vx + vx @ vx / (1 + c)
 
 
 def align_sac(vertices, faces) -> Aligned:

@@ -51,7 +51,7 @@ class OstiumFrame:
         """The frame of an ostium ring (ordered points) and its normal towards the aneurysm."""
         from scipy.spatial.distance import pdist
 
-        from ..a1.ghd import rotation_to_z
+        from ..geometry.caps import rotation_to_z
 
         p = np.asarray(ring_points, float)
         if p.ndim != 2 or p.shape[1] != 3 or len(p) < 3:

@@ -115,4 +115,25 @@ def cap_loop(points, loop, center, normal):
     return center[None].copy(), faces
 
 
-__all__ = ["cap_loop", "plane_basis", "plane_fit"]
+def rotation_to_z(n) -> np.ndarray:
+    """The rotation taking unit vector ``n`` to +z (Rodrigues).
+
+    Parameters
+    ----------
+    n : (3,) float
+
+    Returns
+    -------
+    (3, 3) float
+    """
+    n = np.asarray(n, float) / np.linalg.norm(n)
+    z = np.array([0.0, 0.0, 1.0])
+    v = np.cross(n, z)
+    c = float(n @ z)
+    if np.linalg.norm(v) < 1e-12:
+        return np.eye(3) if c > 0 else np.diag([1.0, -1.0, -1.0])
+    vx = np.array([[0, -v[2], v[1]], [v[2], 0, -v[0]], [-v[1], v[0], 0]])
+    return np.eye(3) + vx + vx @ vx / (1 + c)
+
+
+__all__ = ["cap_loop", "plane_basis", "plane_fit", "rotation_to_z"]

@@ -75,4 +75,35 @@ def cut_levelset(vertices, faces, labels, s, local=None, *, eps: float = 0.0):
     return v3, f3, l2[ids]
 
 
-__all__ = ["cut_levelset"]
+def cut_plane(vertices, faces, labels, *, origin, normal, local_center, local_radius):
+    """Remove the part of the surface beyond a plane, only among faces near ``local_center``.
+
+    Faces with a vertex within ``local_radius`` of ``local_center`` are clipped against the plane
+    (``(x - origin) . normal > 0`` is removed); other faces are left untouched. New vertices on
+    cut edges take the label of the kept end.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+    labels : (n,) int
+    origin, normal : (3,) float
+        The plane; the side ``normal`` points to is removed.
+    local_center : (3,) float
+    local_radius : float
+        Only faces with a vertex within this distance of ``local_center`` are cut.
+
+    Returns
+    -------
+    vertices, faces, labels
+        The cut surface.
+    """
+    v = np.asarray(vertices, float)
+    f = np.asarray(faces, np.int64)
+    n = np.asarray(normal, float)
+    n = n / np.linalg.norm(n)
+    near = np.linalg.norm(v - local_center, axis=1) < local_radius
+    return cut_levelset(v, f, labels, (v - origin) @ n, near[f].any(axis=1), eps=1e-9 * max(local_radius, 1e-12))
+
+
+__all__ = ["cut_levelset", "cut_plane"]

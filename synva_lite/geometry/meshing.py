@@ -121,4 +121,33 @@ def euler_characteristic(mesh: trimesh.Trimesh) -> int:
     return int(len(mesh.vertices) - len(mesh.edges_unique) + len(mesh.faces))
 
 
-__all__ = ["as_mesh", "marching_cubes", "clean_mesh", "euler_characteristic"]
+def check_closed_surface(mesh: trimesh.Trimesh) -> list[str]:
+    """Problems that make a vessel unusable.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+
+    Returns
+    -------
+    list of str
+        Empty when the mesh is watertight, consistently wound, one piece and genus 0.
+    """
+    problems = []
+    if not mesh.is_watertight:
+        problems.append("not watertight")
+    if not mesh.is_winding_consistent:
+        problems.append("inconsistent winding")
+    ncomp = int(trimesh.graph.connected_components(mesh.edges, nodes=np.arange(len(mesh.vertices)),
+                                                   min_len=1).__len__())
+    if ncomp != 1:
+        problems.append(f"{ncomp} connected components")
+    chi = euler_characteristic(mesh)
+    if chi != 2:
+        problems.append(f"Euler characteristic {chi} (genus-0 needs 2)")
+    if not mesh.is_watertight or mesh.volume <= 0:
+        problems.append("normals not outward (non-positive volume)")
+    return problems
+
+
+__all__ = ["as_mesh", "marching_cubes", "clean_mesh", "euler_characteristic", "check_closed_surface"]

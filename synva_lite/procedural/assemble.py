@@ -22,7 +22,7 @@ import trimesh
 from .._rng import stage_rng
 from ..errors import SynVAGenerationError, SynVAInputError, check_int, check_range
 from ..geometry.boolean import union_with_provenance
-from ..geometry.cut import cut_levelset
+from ..geometry.cut import cut_plane
 from ..geometry.meshing import as_mesh, clean_mesh
 from ..geometry.noise import taubin
 from ..geometry.remesh import isotropic_remesh
@@ -116,37 +116,6 @@ class SampleParams:
 # ---------------------------------------------------------------------------------------------
 # openings
 # ---------------------------------------------------------------------------------------------
-
-def cut_plane(vertices, faces, labels, *, origin, normal, local_center, local_radius):
-    """Remove the part of the surface beyond a plane, only among faces near ``local_center``.
-
-    Faces with a vertex within ``local_radius`` of ``local_center`` are clipped against the plane
-    (``(x - origin) . normal > 0`` is removed); other faces are left untouched. New vertices on
-    cut edges take the label of the kept end.
-
-    Parameters
-    ----------
-    vertices : (n, 3) float
-    faces : (m, 3) int
-    labels : (n,) int
-    origin, normal : (3,) float
-        The plane; the side ``normal`` points to is removed.
-    local_center : (3,) float
-    local_radius : float
-        Only faces with a vertex within this distance of ``local_center`` are cut.
-
-    Returns
-    -------
-    vertices, faces, labels
-        The cut surface.
-    """
-    v = np.asarray(vertices, float)
-    f = np.asarray(faces, np.int64)
-    n = np.asarray(normal, float)
-    n = n / np.linalg.norm(n)
-    near = np.linalg.norm(v - local_center, axis=1) < local_radius
-    return cut_levelset(v, f, labels, (v - origin) @ n, near[f].any(axis=1), eps=1e-9 * max(local_radius, 1e-12))
-
 
 def cut_openings(vertices, faces, labels, centerlines: Centerlines, params: AssembleParams):
     """One opening per centerline end: a plane along the end tangent, local to ``2 r`` of the end.

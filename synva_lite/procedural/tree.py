@@ -204,7 +204,7 @@ class ProceduralTree(HealthyVessel):
         -------
         VesselTree
         """
-        from ..trees.build import circle_ring, resample_polyline, tree_from_graph
+        from ..trees.extraction.build import circle_ring, resample_polyline, tree_from_graph
 
         h = min(b.r_end for b in self.branches) if spacing is None else float(spacing)
         # graph nodes: the junctions, then the interior and end nodes of each branch

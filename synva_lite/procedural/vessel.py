@@ -16,7 +16,7 @@ from scipy.spatial import cKDTree
 
 from .._rng import stage_rng
 from ..errors import SynVAGenerationError, SynVAInputError, check_int
-from ..geometry.meshing import clean_mesh, euler_characteristic, marching_cubes
+from ..geometry.meshing import check_closed_surface, clean_mesh, marching_cubes
 from ..geometry.noise import NoiseParams, apply_noise
 from ..geometry.remesh import RemeshParams, isotropic_remesh
 from ..geometry.sdf import SDFParams, narrow_band_sdf
@@ -112,35 +112,6 @@ def local_radius(vertices, centerlines: Centerlines, *, softness: float = 0.5) -
     d = np.stack([cKDTree(p).query(v)[0] for p in centerlines.points], axis=1)
     w = np.exp(-(d - d.min(axis=1, keepdims=True)) / (softness * centerlines.radii[0]))
     return (w * centerlines.radii[None, :]).sum(axis=1) / w.sum(axis=1)
-
-
-def check_closed_surface(mesh: trimesh.Trimesh) -> list[str]:
-    """Problems that make a vessel unusable.
-
-    Parameters
-    ----------
-    mesh : trimesh.Trimesh
-
-    Returns
-    -------
-    list of str
-        Empty when the mesh is watertight, consistently wound, one piece and genus 0.
-    """
-    problems = []
-    if not mesh.is_watertight:
-        problems.append("not watertight")
-    if not mesh.is_winding_consistent:
-        problems.append("inconsistent winding")
-    ncomp = int(trimesh.graph.connected_components(mesh.edges, nodes=np.arange(len(mesh.vertices)),
-                                                   min_len=1).__len__())
-    if ncomp != 1:
-        problems.append(f"{ncomp} connected components")
-    chi = euler_characteristic(mesh)
-    if chi != 2:
-        problems.append(f"Euler characteristic {chi} (genus-0 needs 2)")
-    if not mesh.is_watertight or mesh.volume <= 0:
-        problems.append("normals not outward (non-positive volume)")
-    return problems
 
 
 def mesh_centerlines(centerlines: Centerlines, params: VesselParams, noise_rng, timings: dict,

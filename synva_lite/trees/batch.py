@@ -96,8 +96,8 @@ def extract_directory(src, out, params=None, *, pieces: str = "largest", min_fra
 
 def _extract_files(files, out, params, pieces, min_fraction, rows, several, bar):
     """The loop of :func:`extract_directory`: a file that fails is a row with its reason, never a stop."""
-    from .extract import from_mesh
-    from .pieces import vessel_pieces
+    from .extraction.extract import from_mesh
+    from .extraction.pieces import vessel_pieces
 
     for f in files:
         t = time.perf_counter()

@@ -7,15 +7,15 @@ and the batching of trees): typed tree message passing with global attention; se
 **Data.** Training trees are first moved so that their root sits at the origin (:func:`centred`):
 the root's position channel is absolute, and where a vessel sits is no part of its shape. With
 ``ring_frame="centerline"`` (the default) the ring control points are then written in the
-rotation-minimising node frames of :mod:`synva_lite.trees.frames` (:func:`~synva_lite.trees.frames.to_frame`),
+rotation-minimising node frames of :mod:`synva_lite.trees.representation.frames` (:func:`~synva_lite.trees.representation.frames.to_frame`),
 and a sampled tree's rings go back to world axes in the frames of its sampled positions. The
 paper's world-axis rings (``ring_frame="world"``) come out tilted across the vessel at this scale:
 the model does not learn "the ring lies square to the step" under the rotation augmentation,
 whereas in the node frame that relation is the same numbers for every orientation.
 With ``position_frame="parent"`` (the default) each node's step from its parent is written in
-the parent's step frame (:func:`~synva_lite.trees.frames.encode_steps`: rotation-minimising, the
+the parent's step frame (:func:`~synva_lite.trees.representation.frames.encode_steps`: rotation-minimising, the
 root's the world axes) and sampled positions are rebuilt from the root down
-(:func:`~synva_lite.trees.frames.decode_steps`). In the paper's world axes (``"world"``) a smooth
+(:func:`~synva_lite.trees.representation.frames.decode_steps`). In the paper's world axes (``"world"``) a smooth
 vessel and a daughter's branching angle are relations between the 3 numbers of neighbouring
 nodes that hold only up to the rotation of the whole tree; in parent frames they are near-constant
 numbers (a continuation step is about ``(0, 0, spacing)``). Measured with the table's small models
@@ -64,9 +64,9 @@ from dataclasses import replace
 import numpy as np
 
 from ..errors import SynVAInputError, check_int
-from ..trees.frames import RotatedSteps, decode_steps, encode_steps, from_frame, to_frame
-from ..trees.rings import N_CONTROL, N_FREE, align_start, counterclockwise
-from ..trees.tree import N_CHANNELS, TreeStats, VesselTree
+from ..trees.representation.frames import RotatedSteps, decode_steps, encode_steps, from_frame, to_frame
+from ..trees.representation.rings import N_CONTROL, N_FREE, align_start, counterclockwise
+from ..trees.representation.tree import N_CHANNELS, TreeStats, VesselTree
 from .treeflownet import CTRL, KNOT, POS, FlowParams, build_flow_model, collate, structure
 
 
@@ -79,8 +79,8 @@ def aligned(tree: VesselTree) -> VesselTree:
     ----------
     tree : VesselTree
         Rings in world axes, or in node frames (``meta["ring_frame"] == "centerline"``, from
-        :func:`~synva_lite.trees.frames.to_frame`): there every ring is first made to run
-        counterclockwise about the frame's tangent (:func:`~synva_lite.trees.rings.counterclockwise`,
+        :func:`~synva_lite.trees.representation.frames.to_frame`): there every ring is first made to run
+        counterclockwise about the frame's tangent (:func:`~synva_lite.trees.representation.rings.counterclockwise`,
         the same curve), and the start is the control point nearest the frame's ``u`` axis, a
         direction shared along the centerline; in world axes it is the one nearest the ring's own
         principal axis (a ring plane has no signed normal there, so no common direction).
@@ -99,7 +99,7 @@ def aligned(tree: VesselTree) -> VesselTree:
 
 def node_vectors(tree: VesselTree, params: FlowParams, steps: np.ndarray | None = None) -> np.ndarray:
     """The (n, 39) vectors TreeFlowNet learns: :meth:`VesselTree.node_vectors`, with the position
-    channels as steps in the parents' step frames (:func:`~synva_lite.trees.frames.encode_steps`)
+    channels as steps in the parents' step frames (:func:`~synva_lite.trees.representation.frames.encode_steps`)
     when ``params.position_frame == "parent"``.
 
     Parameters
@@ -108,7 +108,7 @@ def node_vectors(tree: VesselTree, params: FlowParams, steps: np.ndarray | None 
     params : FlowParams
     steps : (n, 3) float, optional
         The tree's steps in parent frames when already known (from
-        :class:`~synva_lite.trees.frames.RotatedSteps`).
+        :class:`~synva_lite.trees.representation.frames.RotatedSteps`).
 
     Returns
     -------
@@ -454,7 +454,7 @@ def _steps_shift(trees: list, shift: np.ndarray) -> np.ndarray:
 def _contact_push(trees: list, strength: float):
     """Parent-relative position shifts (physical units, all trees stacked) that push the two
     segments of every branch contact apart by ``strength`` times their overlap; None without any."""
-    from ..trees.features import branch_contacts, segment_pair_distance
+    from ..trees.representation.features import branch_contacts, segment_pair_distance
 
     shifts, any_contact = [], False
     for tree in trees:

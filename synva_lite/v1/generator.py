@@ -17,7 +17,7 @@ from dataclasses import asdict
 import numpy as np
 
 from ..errors import SynVAError, SynVAGenerationError, check_int
-from ..trees.tree import TreeStats, VesselTree
+from ..trees.representation.tree import TreeStats, VesselTree
 from .flow import CONTACT_GUIDANCE, GUIDANCE_FROM, sample_geometry
 from .treeflownet import FlowParams, build_flow_model
 from .topology import TopologyParams, build_model, sample_topologies
@@ -112,8 +112,8 @@ class V1Generator:
         -------
         list of (VesselTree, trimesh.Trimesh)
         """
-        from ..trees.features import branch_contacts
-        from ..trees.mesh import to_mesh
+        from ..trees.representation.features import branch_contacts
+        from ..trees.reconstruction.mesh import to_mesh
 
         out: list = []
         rep = {} if report is None else report

@@ -24,7 +24,7 @@ was binarised) is left out of both groups: it has no direction.
 
 from __future__ import annotations
 
-from ..trees.rings import N_CONTROL, N_FREE
+from ..trees.representation.rings import N_CONTROL, N_FREE
 from .treeflownet import CTRL, KNOT, POS
 
 
@@ -187,7 +187,7 @@ def physiological(phys, parent_index, pairs, angle_deg: float) -> dict:
 
 def _world_step(step, local):
     """``local`` (written in the step frame after the world axes along ``step``, as
-    :func:`synva_lite.trees.frames.decode_steps` builds it) in the world axes; rows are batches."""
+    :func:`synva_lite.trees.representation.frames.decode_steps` builds it) in the world axes; rows are batches."""
     import torch
 
     t = step / (step.norm(dim=1, keepdim=True) + 1e-8)

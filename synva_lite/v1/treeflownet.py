@@ -21,8 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import SynVAInputError, check_int, check_range
-from ..trees.rings import N_CONTROL
-from ..trees.tree import N_CHANNELS, VesselTree
+from ..trees.representation.rings import N_CONTROL
+from ..trees.representation.tree import N_CHANNELS, VesselTree
 
 POS, CTRL, KNOT = slice(0, 3), slice(3, 3 + 3 * N_CONTROL), slice(3 + 3 * N_CONTROL, N_CHANNELS)
 VARIANTS = ("base", "depth", "align")
@@ -73,14 +73,14 @@ class FlowParams:
         Integration steps at sampling.
     ring_frame : {"centerline", "world"}
         The axes the ring control points are learned in: ``"centerline"`` (default), the
-        rotation-minimising node frames of :mod:`synva_lite.trees.frames`, which turn with the
+        rotation-minimising node frames of :mod:`synva_lite.trees.representation.frames`, which turn with the
         vessel, so that "the ring lies square to the centerline" is the same numbers for every
         orientation of the rotation augmentation; ``"world"``, the scanner axes of the paper's
         layout (measured: its sampled rings lie tilted, median ``|cos|`` 0.5 against 0.99 in the
         data, see ``figures/tables/v1.md``).
     position_frame : {"parent", "world"}
         The axes of the position channels (each node's step from its parent): ``"parent"``
-        (default), the parent's step frame of :func:`synva_lite.trees.frames.encode_steps`, in
+        (default), the parent's step frame of :func:`synva_lite.trees.representation.frames.encode_steps`, in
         which a step along the vessel is about ``(0, 0, spacing)`` and a daughter's bifurcation
         angle is its angle to the third axis, whatever the orientation; ``"world"``, the scanner
         axes of the paper's layout (measured with the table's models, ``figures/tables/v1.md``: on

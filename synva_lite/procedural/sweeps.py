@@ -6,7 +6,7 @@ single value changes only what depends on it: the vessel of an aneurysm sweep st
 
 from __future__ import annotations
 
-from .params import override
+from ..params import override
 
 #: the paper's Figure PSEVessel: sampling intervals of the centerlines, each fixed in turn
 VESSEL_SWEEPS = {
@@ -43,7 +43,7 @@ def vessel_sweep(name: str, values, *, seed: int = 3, params=None):
     -------
     list of (value, HealthyVessel)
     """
-    from .procedural.vessel import VesselParams, generate_vessel
+    from .vessel import VesselParams, generate_vessel
 
     base = VesselParams() if params is None else params
     out = []
@@ -69,7 +69,7 @@ def aneurysm_sweep(name: str, values, *, seed: int = 0, strategy: str = "curvatu
     -------
     list of (value, SynVASample)
     """
-    from .procedural.assemble import SampleParams, generate_sample
+    from .assemble import SampleParams, generate_sample
 
     base = SampleParams() if params is None else params
     out = []
@@ -93,7 +93,7 @@ def ostium_cases(*, seed: int = 0, params=None):
     dict
         ``{"bifurcation": sample, "curvature, outward": sample, "curvature, inward": sample}``.
     """
-    from .procedural.assemble import SampleParams, generate_sample
+    from .assemble import SampleParams, generate_sample
 
     base = SampleParams() if params is None else params
     cases = {"bifurcation": {"ostium.strategy": "bifurcation"},

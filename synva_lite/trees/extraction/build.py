@@ -13,10 +13,10 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from ..errors import SynVAInputError
-from .rings import fit_ring, plane_frame
+from ...errors import SynVAInputError
+from ..representation.rings import fit_ring, plane_frame
 from .sections import plane_basis_along
-from .tree import VesselTree
+from ..representation.tree import VesselTree
 
 
 def resample_polyline(points, spacing: float) -> np.ndarray:

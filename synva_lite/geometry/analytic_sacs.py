@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from scipy import integrate
 
-from .errors import SynVAInputError
+from ..errors import SynVAInputError
 
 KINDS = {
     "hemisphere": dict(a=1.0, c=1.0, phi0=0.0),

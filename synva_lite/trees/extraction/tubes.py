@@ -1,5 +1,5 @@
 """Bifurcation points fitted as the meeting point of a union of tubes (the default
-``junction_point="tubes"`` of :class:`synva_lite.trees.extract.ExtractParams`).
+``junction_point="tubes"`` of :class:`synva_lite.trees.extraction.extract.ExtractParams`).
 
 Near a bifurcation the skeleton, the medial axis of the *union* of the branches, leaves the
 branches' own centerlines, and curves fitted to each branch's reliable nodes and extrapolated miss
@@ -25,7 +25,7 @@ out, which changes the Gauss-Newton step only). The fitted bifurcation point rep
 node, the junction-zone nodes go to the Bezier at their arc-length fraction, and the fitted radius
 there is the radius of a zone node's circle ring where its cut is rejected. A bifurcation with fewer
 than three incident branches that have reliable nodes, or too few surface points, keeps the
-``"axis"`` placement (:func:`synva_lite.trees.junctions.fit_junctions`).
+``"axis"`` placement (:func:`synva_lite.trees.extraction.junctions.fit_junctions`).
 
 **The bending prior.** Near the crotch the meshed, noisy and remeshed surface is rounder than the
 union of tubes, and a fit free to bend the Beziers explains that fillet by moving ``J``: on procedural
@@ -187,7 +187,7 @@ def fit_junction_tubes(positions, curves, radius, vertices, report: dict) -> dic
         Node positions, changed in place (bifurcation points and their junction-zone nodes).
     curves : dict
         Per junction node: ``(seq, qs, rel, coefficients or None)`` of each incident branch with
-        reliable nodes (:func:`synva_lite.trees.junctions.fit_junctions`).
+        reliable nodes (:func:`synva_lite.trees.extraction.junctions.fit_junctions`).
     radius : sequence of float
         Distance-transform radius per node (the starting radii; ``J`` may move 2 of them).
     vertices : (v, 3) float

@@ -13,7 +13,7 @@ import trimesh
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from ..geometry.caps import plane_basis
+from ...geometry.caps import plane_basis
 
 
 def plane_basis_along(t, reference=(0.0, 0.0, 1.0)):
@@ -312,7 +312,7 @@ def chain_consistency(chains, extensions, rings, kind, keep, ring_override, node
                        positions):
     """Step 5's check along the chains (outside junction zones, with the nodes an end was extended
     by, but not the new end itself): a ring missing or more than ``chain_ring_ratio`` off the median
-    of its neighbours (:func:`synva_lite.trees.sections.chain_outliers`) is cut again with that
+    of its neighbours (:func:`synva_lite.trees.extraction.sections.chain_outliers`) is cut again with that
     median as the radius guess; the new cut is kept if it agrees with the median and lies on the
     node, else the ring is dropped. Returns ``{node: median}`` for the rings examined (the circle
     that replaces a dropped ring takes that radius)."""

@@ -5,7 +5,7 @@ A :class:`VesselTree` holds its nodes in pre-order. Per node: the parent index (
 the child count ``k`` in {0, 1, 2}, the depth, the child slot (1 or 2 under a bifurcating parent, 1
 under a single-child parent, 0 for the root), the absolute position (3), and the cross-section ring
 as a periodic cubic B-spline (8 control points relative to the node position, 12 knots; see
-:mod:`synva_lite.trees.rings` for how many of those numbers are free).
+:mod:`synva_lite.trees.representation.rings` for how many of those numbers are free).
 
 The model's node vector is the paper's 39 channels ``(p, c, s)``: the position relative to the
 parent (the root's relative to the origin), the 24 control-point coordinates, the 12 knots
@@ -26,8 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import SynVAFormatError, SynVAInputError, check_range
-from ..io import write_bytes_atomic
+from ...errors import SynVAFormatError, SynVAInputError, check_range
+from ...io import write_bytes_atomic
 from .rings import N_CONTROL, N_KNOTS, ring_radius
 
 N_CHANNELS = 3 + 3 * N_CONTROL + N_KNOTS  # 39

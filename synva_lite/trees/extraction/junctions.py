@@ -1,5 +1,5 @@
 """Bifurcation points and the nodes next to them, from the branches' reliable nodes (a step of
-:func:`synva_lite.trees.extract.from_mesh`)."""
+:func:`synva_lite.trees.extraction.extract.from_mesh`)."""
 
 from __future__ import annotations
 
@@ -64,7 +64,7 @@ def fit_junctions(positions, chains, deg2, radius, n_fit: int, report: dict, *, 
 
     - ``"tubes"`` (the default): starting from ``"axis"``, the bifurcation point and its zone nodes
       are fitted as the meeting point and the axes of the union of the branches' tubes that best
-      matches the surface vertices around it (:mod:`synva_lite.trees.tubes`); a bifurcation that the
+      matches the surface vertices around it (:mod:`synva_lite.trees.extraction.tubes`); a bifurcation that the
       fit cannot take (fewer than three branches with reliable nodes, or fewer than 50 surface
       vertices near it) keeps ``"axis"``. It removes
       the downstream pull of the other three: the bifurcation points of the 50 P1 vessels are 0.10
@@ -82,7 +82,7 @@ def fit_junctions(positions, chains, deg2, radius, n_fit: int, report: dict, *, 
     curves        - / 42               - / 9 (0.308)          136 (before the coarser Poisson retry)
     skeleton      - / 48               - / 14 (0.243)         133 (before the retry)
     axis          44 / 48 (0.181)      8 / 14 (0.243)         139 (with the retry of
-                                                              :class:`synva_lite.trees.mesh.MeshParams`)
+                                                              :class:`synva_lite.trees.reconstruction.mesh.MeshParams`)
     tubes         50 / 50 (0.133)      19 / 19 (0.159)        144 (the 7 others: branch contacts)
     ============  ===================  =====================  ====================================
 
@@ -91,7 +91,7 @@ def fit_junctions(positions, chains, deg2, radius, n_fit: int, report: dict, *, 
     positions : (n, 3) float
         Node positions, changed in place (bifurcation points and junction-zone nodes).
     chains : list of (a, b, ids, q, zone)
-        Per branch of :func:`synva_lite.trees.extract.from_mesh`: its end nodes, node ids, arc
+        Per branch of :func:`synva_lite.trees.extraction.extract.from_mesh`: its end nodes, node ids, arc
         lengths and junction-zone mask.
     deg2 : (m,) int
         Degree of each event node (3 or more: a junction).

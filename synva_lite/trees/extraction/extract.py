@@ -26,7 +26,7 @@ skeleton (:mod:`synva_lite.geometry.skeleton`) and then follows the paper's step
    (``refine_iterations``): that puts the centerline at sub-voxel accuracy. Bifurcation points and
    the nodes within ``dense_zone`` radii of them come from a union of tubes fitted to the surface
    around each bifurcation, anchored at each branch's first reliable node
-   (:mod:`synva_lite.trees.tubes`, :func:`synva_lite.trees.junctions.fit_junctions`); a zone node
+   (:mod:`synva_lite.trees.extraction.tubes`, :func:`synva_lite.trees.extraction.junctions.fit_junctions`); a zone node
    whose cut is rejected gets a circle of the fitted tube's radius there. Where no sensible
    contour exists (junction nodes, where the plane cuts several branches) the ring is the circle of
    the distance-transform radius; their number is recorded in ``meta["circle_rings"]``. Near a
@@ -41,7 +41,7 @@ skeleton (:mod:`synva_lite.geometry.skeleton`) and then follows the paper's step
    (``open_end_trim``). At a closed end the skeleton stops up to two radii short of the tip; the end
    node goes along its tangent to one end radius before the wall that a ray meets
    (the centre of a hemispherical cap; ``closed_end_extension``).
-7. **The tree**: :func:`synva_lite.trees.build.tree_from_graph` (nodes with more than two children
+7. **The tree**: :func:`synva_lite.trees.extraction.build.tree_from_graph` (nodes with more than two children
    binarised, the root at the midpoint of the longest path, pre-order).
 
 A case that cannot be converted raises :class:`TreeExtractionError` with the reason.
@@ -56,17 +56,17 @@ import numpy as np
 import trimesh
 from scipy.ndimage import gaussian_filter1d
 
-from ..errors import SynVAInputError, TreeExtractionError, check_int, check_range
-from ..geometry.precision import unit_scale
-from ..geometry.skeleton import inside_voxels, skeleton_graph
-from ..geometry.surface import capped, ranked_piece
+from ...errors import SynVAInputError, TreeExtractionError, check_int, check_range
+from ...geometry.precision import unit_scale
+from ...geometry.skeleton import inside_voxels, skeleton_graph
+from ...geometry.surface import capped, ranked_piece
 from .pieces import prepared_surface
 from .build import circle_ring, tree_from_graph
-from .frames import unit_or_none
+from ..representation.frames import unit_or_none
 from .junctions import JUNCTION_POINTS, fit_junctions
 from .network import openings_of, path_length, prune_skeleton, resample_branch, trim_open_ends, voxel_pitch
 from .sections import FaceIndex, chain_consistency, area_centroid, cross_section, resample_closed, ring_agrees
-from .tree import VesselTree
+from ..representation.tree import VesselTree
 
 
 @dataclass(frozen=True)
@@ -119,12 +119,12 @@ class ExtractParams:
         Reliable nodes per branch that the junction fit uses (step 5).
     junction_point : {"tubes", "curves", "skeleton", "axis"}
         Each bifurcation point: (the default) the meeting point of the union of tubes fitted to the
-        surface around it (:mod:`synva_lite.trees.tubes`), the mean of its branches' fitted curves,
+        surface around it (:mod:`synva_lite.trees.extraction.tubes`), the mean of its branches' fitted curves,
         the skeleton's junction node, or that node projected onto a T junction's bar
-        (:func:`synva_lite.trees.junctions.fit_junctions`, which gives the measured trade-offs).
+        (:func:`synva_lite.trees.extraction.junctions.fit_junctions`, which gives the measured trade-offs).
     chain_ring_ratio : float
         A chain ring missing or more than this factor off its neighbours on both sides is cut
-        again, or becomes a circle (0: off; :func:`synva_lite.trees.sections.chain_consistency`).
+        again, or becomes a circle (0: off; :func:`synva_lite.trees.extraction.sections.chain_consistency`).
     """
 
     voxels_per_radius: float = 4.0

@@ -1,6 +1,6 @@
 """Centerline frames of a spline tree: ring control points in coordinates that turn with the vessel.
 
-A :class:`~synva_lite.trees.tree.VesselTree` stores each ring's control points in world axes
+A :class:`~synva_lite.trees.representation.tree.VesselTree` stores each ring's control points in world axes
 (relative to the node). That is the paper's layout, but it hides the one relation every real
 cross-section obeys, that the ring lies square to the centerline, behind the orientation of the
 whole vessel: under the rotation augmentation SynVA-V1 trains with, a model has to tie the 24 ring

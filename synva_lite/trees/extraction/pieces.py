@@ -7,8 +7,8 @@ from __future__ import annotations
 import numpy as np
 import trimesh
 
-from ..errors import check_range
-from ..geometry.surface import piece_sizes
+from ...errors import check_range
+from ...geometry.surface import piece_sizes
 
 
 def prepared_surface(mesh, name: str = "mesh"):
@@ -34,11 +34,11 @@ def prepared_surface(mesh, name: str = "mesh"):
     elif isinstance(mesh, (tuple, list)) and len(mesh) == 2:
         v, f = np.asarray(mesh[0], float), np.asarray(mesh[1], np.int64)
     else:
-        from ..io import read_surface
+        from ...io import read_surface
 
         v, f = read_surface(mesh, name=name, single_piece=False, repair=True)
         name = str(mesh) if name == "mesh" else name
-    from ..geometry.surface import prepare_surface, repair_manifold
+    from ...geometry.surface import prepare_surface, repair_manifold
 
     v, f, removed = repair_manifold(v, f)
     v, f, _ = prepare_surface(v, f, name=name, single_piece=False)

@@ -1,4 +1,4 @@
-"""The ostium picker in a web page: trame (pyvista's web framework) around one :class:`~synva_lite.gui.OstiumEditor`.
+"""The ostium picker in a web page: trame (pyvista's web framework) around one :class:`~synva_lite.editing.gui.OstiumEditor`.
 
 ``synva edit MESH --web`` serves it on 127.0.0.1; in JupyterLab the same page sits in a cell::
 
@@ -23,7 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import SynVAError, SynVAInputError
+from ..errors import SynVAError, SynVAInputError
 
 log = logging.getLogger(__name__)
 
@@ -36,7 +36,7 @@ def _camera(pl) -> dict:
 
 
 class WebPicker:
-    """A trame application that drives an :class:`~synva_lite.gui.OstiumEditor` from a browser.
+    """A trame application that drives an :class:`~synva_lite.editing.gui.OstiumEditor` from a browser.
 
     Parameters
     ----------
@@ -52,12 +52,12 @@ class WebPicker:
     """
 
     def __init__(self, editor, *, export_dir="edited_sample", server=None, window_size=(900, 640)):
-        from ._optional import require
+        from .._optional import require
 
         require("trame_pyvista.widgets")  # fails early, naming pip install "synva_lite[web]"
         from trame.app import get_server
 
-        from .render import offscreen_pyvista
+        from ..render import offscreen_pyvista
 
         pv = offscreen_pyvista()
         self.editor = editor
@@ -80,7 +80,7 @@ class WebPicker:
 
     # ---- actions -----------------------------------------------------------------------------------
     def _reset_view(self):
-        from .render import look
+        from ..render import look
 
         look(self.plotter, self.editor._view())
 

@@ -1,15 +1,15 @@
 """The centerline network of a voxel skeleton: openings, the voxel pitch, the paper's pruning
-(see :mod:`synva_lite.trees.extract` for the rules)."""
+(see :mod:`synva_lite.trees.extraction.extract` for the rules)."""
 
 from __future__ import annotations
 
 import numpy as np
 import trimesh
 
-from ..errors import TreeExtractionError
-from ..geometry.caps import plane_fit
-from ..geometry.skeleton import trace_branches
-from ..geometry.topology import boundary_loops
+from ...errors import TreeExtractionError
+from ...geometry.caps import plane_fit
+from ...geometry.skeleton import trace_branches
+from ...geometry.topology import boundary_loops
 
 
 # ---- openings and the voxel pitch ------------------------------------------------------------------

@@ -7,7 +7,7 @@ One class, :class:`OstiumEditor`, holds the state and does the work; three front
   ``g`` (generate the aneurysm), ``e`` (export the sample), ``c`` (clear);
 - a web page (``synva edit MESH --web`` or ``OstiumEditor(mesh).web().serve()``) and the same page in a
   JupyterLab cell (``app = OstiumEditor(mesh).web(); await app.ready; app.ui``): trame renders the
-  scene on the server and a click on the surface places the ostium (:mod:`synva_lite.web`);
+  scene on the server and a click on the surface places the ostium (:mod:`synva_lite.editing.web`);
 - JupyterLab without trame (``OstiumEditor(mesh).widget()``): ipywidgets controls (vertex id, radius
   slider, buttons) around a static off-screen rendering, so the point is entered rather than clicked;
 - code and tests: :meth:`OstiumEditor.on_pick` is the very callback a click triggers.
@@ -20,9 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
-from .editing import EditOstium, add_aneurysm, clip_ostium, place_ostium
-from .editing.ostium import as_arrays
-from .errors import SynVAInputError, check_int, check_range
+from . import EditOstium, add_aneurysm, clip_ostium, place_ostium
+from .ostium import as_arrays
+from ..errors import SynVAInputError, check_int, check_range
 
 log = logging.getLogger(__name__)
 _UNSET = object()
@@ -94,7 +94,7 @@ class OstiumEditor:
             None where extraction failed; the local radius then is the inscribed ball's.
         """
         if self._centerline is _UNSET:
-            from .editing.vessel_radius import vessel_centerline
+            from .vessel_radius import vessel_centerline
 
             self._centerline, reason = vessel_centerline((self.vertices, self.faces))
             if reason:
@@ -188,7 +188,7 @@ class OstiumEditor:
 
     # ---- pictures --------------------------------------------------------------------------------
     def _add_actors(self, pl):
-        from .render import LABEL_COLORS, to_polydata
+        from ..render import LABEL_COLORS, to_polydata
 
         pl.clear_actors()
         if self.sample is not None:
@@ -249,7 +249,7 @@ class OstiumEditor:
         str or (h, w, 3) uint8
             The path, or the image when no path is given.
         """
-        from .render import offscreen_pyvista, finish, look
+        from ..render import offscreen_pyvista, finish, look
 
         pl = offscreen_pyvista().Plotter(off_screen=True, window_size=list(window_size))
         pl.set_background("white")
@@ -322,11 +322,11 @@ class OstiumEditor:
         export_dir : str or Path
             Where the Export button saves the sample.
         **kwargs
-            Passed to :class:`synva_lite.web.WebPicker` (``server``, ``window_size``).
+            Passed to :class:`synva_lite.editing.web.WebPicker` (``server``, ``window_size``).
 
         Returns
         -------
-        synva_lite.web.WebPicker
+        synva_lite.editing.web.WebPicker
         """
         from .web import WebPicker
 
@@ -383,11 +383,11 @@ class OstiumEditor:
 
 
 def _read_surface(path):
-    from .io import read_surface
+    from ..io import read_surface
 
     p = Path(path)
     if p.is_dir():
-        from .sample import load_sample
+        from ..sample import load_sample
 
         return load_sample(p)
     return read_surface(p)

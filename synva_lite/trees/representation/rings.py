@@ -19,8 +19,8 @@ from __future__ import annotations
 import numpy as np
 from scipy.interpolate import BSpline
 
-from ..errors import SynVAInputError
-from ..geometry.caps import plane_fit
+from ...errors import SynVAInputError
+from ...geometry.caps import plane_fit
 
 DEGREE = 3
 N_CONTROL = 8

@@ -49,9 +49,9 @@ from dataclasses import dataclass
 import numpy as np
 import trimesh
 
-from ..errors import SynVAGenerationError, SynVAInputError, check_int, check_range
-from .rings import ring_points
-from .tree import VesselTree
+from ...errors import SynVAGenerationError, SynVAInputError, check_int, check_range
+from ..representation.rings import ring_points
+from ..representation.tree import VesselTree
 
 
 @dataclass(frozen=True)
@@ -272,7 +272,7 @@ def to_mesh(tree: VesselTree, params: MeshParams | None = None, *, cut_ends: boo
 
 
 def _contacts(tree: VesselTree) -> int:
-    from .features import branch_contacts
+    from ..representation.features import branch_contacts
 
     return int(len(branch_contacts(tree)))
 
@@ -291,8 +291,8 @@ def _smoothed_union(tree: VesselTree, mesh: trimesh.Trimesh, iterations: int, pa
                     rep: dict) -> trimesh.Trimesh:
     """Stages 3b and 4 from the union: its remeshing (``iterations``) and the local smoothing
     (a new mesh; the union is left as it is). Per-stage timings add up over the retries."""
-    from ..geometry.noise import taubin
-    from ..geometry.remesh import RemeshParams, isotropic_remesh
+    from ...geometry.noise import taubin
+    from ...geometry.remesh import RemeshParams, isotropic_remesh
 
     radii = tree.radii
     if not iterations:
@@ -325,8 +325,8 @@ def _smoothed_union(tree: VesselTree, mesh: trimesh.Trimesh, iterations: int, pa
 
 def _finish(surface: trimesh.Trimesh, tree: VesselTree, params: MeshParams) -> trimesh.Trimesh:
     """The final isotropic remeshing and cleaning."""
-    from ..geometry.meshing import clean_mesh
-    from ..geometry.remesh import RemeshParams, isotropic_remesh
+    from ...geometry.meshing import clean_mesh
+    from ...geometry.remesh import RemeshParams, isotropic_remesh
 
     r_ref = _reference_radius(tree)
     return clean_mesh(isotropic_remesh(surface, params.edge_length * r_ref, RemeshParams()), merge_tol=1e-9 * r_ref)
@@ -335,8 +335,8 @@ def _finish(surface: trimesh.Trimesh, tree: VesselTree, params: MeshParams) -> t
 def _full_depth_surface(tree: VesselTree, mesh: trimesh.Trimesh, params: MeshParams, rep: dict):
     """Stage 5 at full depth: the Poisson surface of the smoothed union or, when that is not one
     closed genus-0 piece, the union itself, remeshed. Returns (surface or None, problems)."""
-    from ..geometry.meshing import euler_characteristic
-    from ..procedural.vessel import check_closed_surface
+    from ...geometry.meshing import euler_characteristic
+    from ...geometry.meshing import check_closed_surface
 
     t = time.perf_counter()
     rep["poisson"], rep["poisson_depth"] = False, 0
@@ -366,7 +366,7 @@ def _coarser_surface(tree: VesselTree, mesh: trimesh.Trimesh, params: MeshParams
     """Stage 5 at the coarser depths (``coarser_poisson``): the first surface that is one closed
     genus-0 piece and holds the tree. Returns (surface or None, problems): the problems of the last
     depth tried, ``bad`` (those at full depth) when none was."""
-    from ..procedural.vessel import check_closed_surface
+    from ...geometry.meshing import check_closed_surface
 
     if not params.poisson_depth:
         return None, bad
@@ -398,8 +398,8 @@ def _union(tree: VesselTree, pairs: list, params: MeshParams, rep: dict) -> trim
     --intra-mesh``): one of the 16 that did not re-mesh (ArteryObjAN215-6, two pockets) does now;
     the unions of the benchmark's P1 vessels and procedural trees have no pockets.
     """
-    from ..geometry.boolean import hull_sweep
-    from ..geometry.meshing import euler_characteristic
+    from ...geometry.boolean import hull_sweep
+    from ...geometry.meshing import euler_characteristic
 
     fill = params.junction_fillers and bool(tree.bifurcating.any())
     mesh = hull_sweep(pairs + (junction_hulls(tree, params) if fill else []), fill_voids=True)
@@ -413,7 +413,7 @@ def _union(tree: VesselTree, pairs: list, params: MeshParams, rep: dict) -> trim
 def _lost_nodes(mesh: trimesh.Trimesh, tree: VesselTree, tolerance: float) -> list:
     """A problem (list of one message) when a node of the tree lies more than ``tolerance`` of its
     radii outside the closed surface (a branch the surface dropped); else an empty list."""
-    from ..geometry.surface import signed_distance
+    from ...geometry.surface import signed_distance
 
     out = -signed_distance(tree.position, mesh) / tree.radii  # positive outside
     worst = int(np.argmax(out))
@@ -427,8 +427,8 @@ def _poisson(mesh: trimesh.Trimesh, depth: int):
     """Screened Poisson surface from the mesh's vertices and normals; None unless closed genus 0."""
     import pymeshlab
 
-    from ..geometry.meshing import clean_mesh
-    from ..procedural.vessel import check_closed_surface
+    from ...geometry.meshing import clean_mesh
+    from ...geometry.meshing import check_closed_surface
 
     ms = pymeshlab.MeshSet()
     ms.add_mesh(pymeshlab.Mesh(np.asarray(mesh.vertices, float), v_normals_matrix=np.asarray(mesh.vertex_normals)))
@@ -437,7 +437,7 @@ def _poisson(mesh: trimesh.Trimesh, depth: int):
     # different too); one thread gives the same bytes everywhere
     ms.generate_surface_reconstruction_screened_poisson(depth=int(depth), preclean=True, threads=1)
     m = ms.current_mesh()
-    from ..geometry.surface import largest_piece
+    from ...geometry.surface import largest_piece
 
     v, f = largest_piece(m.vertex_matrix(), m.face_matrix())
     out = clean_mesh(trimesh.Trimesh(v, f, process=False))
@@ -447,7 +447,7 @@ def _poisson(mesh: trimesh.Trimesh, depth: int):
 
 
 def _cut_ends(mesh: trimesh.Trimesh, tree: VesselTree, params: MeshParams) -> trimesh.Trimesh:
-    from ..procedural.assemble import cut_plane
+    from ...geometry.cut import cut_plane
 
     leaves = [i for i in range(len(tree)) if tree.child_count[i] == 0]
     ends = list(leaves)

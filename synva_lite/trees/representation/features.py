@@ -210,7 +210,7 @@ def branch_contacts(tree: VesselTree, *, reach: float = 2.0, depth: float = 0.9)
     from scipy.sparse import coo_matrix
     from scipy.sparse.csgraph import shortest_path
 
-    from ..errors import check_range
+    from ...errors import check_range
 
     check_range("reach", reach, 0.0)
     check_range("depth", depth, 0.0, 1.0, lo_open=True)

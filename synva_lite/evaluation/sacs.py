@@ -19,8 +19,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from .errors import SynVAError, SynVAInputError
-from ._rng import as_generator
+from ..errors import SynVAError, SynVAInputError
+from .._rng import as_generator
 
 #: the nine independent parameters of the paper's Tables "A1 vs A2", in its row order
 SAC_PARAMETERS = ("A_A", "A_CH", "D_max", "H_max", "H_ortho", "V_A", "V_CH", "W_max", "W_ortho")
@@ -54,7 +54,7 @@ class HeldOutCase:
     @classmethod
     def from_sample(cls, sample, case_id: str = "") -> "HeldOutCase":
         """The held-out ostium of a labeled sample with an aneurysm (its stored ring and normal)."""
-        from .labeled import split_at_ostium
+        from ..labeled import split_at_ostium
 
         ring = np.asarray(sample.ostium.get("ring", []), np.int64)
         if len(ring) < 3:
@@ -75,7 +75,7 @@ class HeldOutCase:
         -------
         EditOstium
         """
-        from .editing import EditOstium, local_vessel_radius
+        from ..editing import EditOstium, local_vessel_radius
 
         p = self.vessel_vertices[self.ring]
         c = p.mean(axis=0)
@@ -137,7 +137,7 @@ def sac_parameters(vertices, faces) -> dict:
     dict
         :data:`SAC_PARAMETERS` to values.
     """
-    from .morphology import morphology_of_open_surface
+    from ..morphology import morphology_of_open_surface
 
     m = morphology_of_open_surface(vertices, faces).values()
     return {k: m[k] for k in SAC_PARAMETERS}
@@ -160,9 +160,9 @@ def stitched_sample(case: HeldOutCase, sac_vertices, sac_faces, generator: str, 
     SynVASample
         Validated or not: the caller reads ``validate()``.
     """
-    from .editing import stitch
-    from .geometry.topology import boundary_loops
-    from .sample import SynVASample
+    from ..editing import stitch
+    from ..geometry.topology import boundary_loops
+    from ..sample import SynVASample
 
     st = stitch(case.vessel_vertices, case.vessel_faces, case.ring, sac_vertices, sac_faces)
     if info is not None:
@@ -200,7 +200,7 @@ def evaluate_case(case: HeldOutCase, method, *, name: str = "method", rng=0, n_p
     try:
         from scipy.spatial.distance import pdist
 
-        from .geometry.surface import self_intersections
+        from ..geometry.surface import self_intersections
 
         out = method(case, rng)
         sv, sf = out[0], out[1]
@@ -292,7 +292,7 @@ def a2_method(generator, *, sample: bool = False):
     callable
         ``method(case, rng) -> (vertices, faces)``.
     """
-    from .a2.data import case_from_parts
+    from ..a2.data import case_from_parts
 
     def run(case: HeldOutCase, rng):
         c = case_from_parts(case.vessel_vertices, case.vessel_faces, case.ring, case.normal,
@@ -343,9 +343,9 @@ def p1_method(params=None):
     """
     import trimesh
 
-    from .editing import add_aneurysm
-    from .geometry.caps import cap_loop
-    from .labeled import extract_submesh, submeshes
+    from ..editing import add_aneurysm
+    from ..geometry.caps import cap_loop
+    from ..labeled import extract_submesh, submeshes
 
     def run(case: HeldOutCase, rng):
         v, f, ring = case.vessel_vertices, case.vessel_faces, case.ring
