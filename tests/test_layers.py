@@ -154,3 +154,25 @@ def test_every_module_has_a_layer():
 def test_no_module_imports_a_higher_layer():
     up = upward_imports(import_graph()[0])
     assert not up, "\n".join(f"{m} ({LAYERS[layer_of(m)][0]}) imports {t} ({LAYERS[layer_of(t)][0]})" for m, t in up)
+
+
+def test_old_import_paths_forward_to_the_moved_modules_with_a_warning():
+    import importlib
+    import subprocess
+    import sys
+
+    from synva_lite._moved import MOVED
+
+    for old, new in MOVED.items():
+        assert new in _modules() and old not in _modules(), (old, new)
+        importlib.import_module(new)
+    # a fresh interpreter, so the warning is raised by the first import of the old paths
+    code = ("import warnings; warnings.simplefilter('error', DeprecationWarning)\n"
+            "try:\n    import synva_lite.trees.extract\nexcept DeprecationWarning as w:\n    print('warned', w)\n"
+            "warnings.simplefilter('ignore')\n"
+            "from synva_lite.trees.extract import from_mesh\nfrom synva_lite.shapes import analytic_sac\n"
+            "import synva_lite.trees.extraction.extract as e, synva_lite.geometry.analytic_sacs as a\n"
+            "print(from_mesh is e.from_mesh, analytic_sac is a.analytic_sac)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert "warned synva_lite.trees.extract moved to synva_lite.trees.extraction.extract" in out
+    assert out.strip().endswith("True True")
