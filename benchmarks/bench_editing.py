@@ -100,16 +100,16 @@ def main():
         label = "P1" if vkind == "p1" else "tree"
         todo = [(f"{label} apex", vid_apex)]
         if vkind == "p1":
-            todo.append((f"{label} wall", random_wall_vertex(v, f, rng, 3 * ost.radius)))
+            todo.append((f"{label} wall", random_wall_vertex(v, f, rng, 3 * ost.vessel_radius)))
         for kind, vid in todo:
             try:
                 o, e = edit(m, vid, seed, times, cl)
                 results.append((kind, seed, None))
                 if kind.endswith("apex"):
-                    own = s.morphology["physical"]["D_max"] / ost.radius
+                    own = s.morphology["physical"]["D_max"] / ost.vessel_radius
                     rng_p1 = p1_range(s.parts["vessel"], a.p1_draws) if a.p1_draws else np.array([own])
-                    apex.append((label, o.local_radius / ost.radius, o.radius / ost.radius,
-                                 e.morphology["physical"]["D_max"] / ost.radius, rng_p1.min(), rng_p1.max(),
+                    apex.append((label, o.vessel_radius / ost.vessel_radius, o.contour_radius / ost.vessel_radius,
+                                 e.morphology["physical"]["D_max"] / ost.vessel_radius, rng_p1.min(), rng_p1.max(),
                                  o.info["radius"]["method"]))
             except SynVAError as exc:
                 results.append((kind, seed, f"{type(exc).__name__}: {exc}"))

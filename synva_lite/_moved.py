@@ -65,3 +65,31 @@ def install() -> None:
     """Put the finder at the end of :data:`sys.meta_path` (once)."""
     if not any(isinstance(f, MovedModuleFinder) for f in sys.meta_path):
         sys.meta_path.append(MovedModuleFinder())
+
+
+def renamed_fields(mapping: dict):
+    """Class decorator: attributes and constructor keywords renamed ``old -> new`` keep working under
+    their old names with a ``DeprecationWarning`` (a read-only property, and a keyword mapped on)."""
+
+    def deco(cls):
+        init = cls.__init__
+
+        def __init__(self, *args, **kwargs):
+            for old, new in mapping.items():
+                if old in kwargs:
+                    if new in kwargs:
+                        raise TypeError(f"{cls.__name__}: give {new}, not both {old} and {new}")
+                    warnings.warn(f"{cls.__name__}({old}=...) is now {new}=", DeprecationWarning, stacklevel=2)
+                    kwargs[new] = kwargs.pop(old)
+            init(self, *args, **kwargs)
+
+        __init__.__doc__, __init__.__wrapped__ = init.__doc__, init
+        cls.__init__ = __init__
+        for old, new in mapping.items():
+            def getter(self, _old=old, _new=new):
+                warnings.warn(f"{type(self).__name__}.{_old} is now .{_new}", DeprecationWarning, stacklevel=2)
+                return getattr(self, _new)
+            setattr(cls, old, property(getter, doc=f"Deprecated name of :attr:`{new}`."))
+        return cls
+
+    return deco

@@ -111,10 +111,10 @@ def test_cvae_trains_repeats_and_generates(prepared, trained, tmp_path):
     rim = av[boundary_loops(af)[0]]
     rel = rim - o.centroid
     perp = np.linalg.norm(rel - np.outer(rel @ o.normal, o.normal), axis=1)
-    assert perp.mean() == pytest.approx(o.radius * np.linalg.norm(prepared["canonical_vertices"][prepared["rim"], :2],
+    assert perp.mean() == pytest.approx(o.contour_radius * np.linalg.norm(prepared["canonical_vertices"][prepared["rim"], :2],
                                                                     axis=1).mean(), rel=0.3)
     assert ((av - o.centroid) @ o.normal).mean() > 0  # grows outwards
-    s = E.add_aneurysm((v, f), o, generator=gen, rng=0)
+    s = E.add_aneurysm((v, f), o, sac=gen, rng=0)
     rep = s.validate()
     assert rep["ok"], rep["problems"]
     assert E.self_intersections(s.vertices, s.faces) == 0
@@ -185,14 +185,14 @@ def test_paper_parts_vessel_branch_and_interface_losses(sacs, tmp_path):
 
     vid = int(np.argsort(cKDTree(v[np.unique(boundary_edges(f))]).query(v)[0])[-200])
     o = E.place_ostium((v, f), vid)
-    s = E.add_aneurysm((v, f), o, generator=gen, rng=0)
+    s = E.add_aneurysm((v, f), o, sac=gen, rng=0)
     assert s.validate()["ok"]
     with pytest.raises(SynVAInputError, match="vessel"):
         gen(o, 0)
     back = a1.A1Generator.load(gen.save(tmp_path / "a1p.pt"))
     ov, of, loop, _ = E.clip_ostium((v, f), o)
     assert np.allclose(back(o, 3, vessel=(ov, of, loop))[0], gen(o, 3, vessel=(ov, of, loop))[0])
-    moved = ov + 0.5 * o.radius * np.sin(ov)  # a different vessel around the same opening
+    moved = ov + 0.5 * o.contour_radius * np.sin(ov)  # a different vessel around the same opening
     assert not np.allclose(gen(o, 3, vessel=(moved, of, loop))[0], gen(o, 3, vessel=(ov, of, loop))[0])
     # the canonical ring order: counter-clockwise from +x, whatever the input's start and direction
     t = np.linspace(0, 2 * np.pi, 30, endpoint=False)

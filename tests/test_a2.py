@@ -286,7 +286,7 @@ def test_a2_generator_plugs_into_editing_on_a_healthy_vessel(overfit):
     # the memorised sac fits only an opening close to its training prefix: the contour from the
     # inscribed ball (the default centerline radius is 12 % wider here; notebook 15 says the same)
     o = E.place_ostium((v, f), vid, centerline=None)
-    s = E.add_aneurysm((v, f), o, generator=gen, rng=0, morphology=False)
+    s = E.add_aneurysm((v, f), o, sac=gen, rng=0, morphology=False)
     rep = s.validate()
     assert rep["ok"], rep
     assert s.meta["edit"]["sac"]["generator"] == "SynVA-A2" and gen.last_report["faces"] >= 30

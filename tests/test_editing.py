@@ -41,7 +41,7 @@ def test_place_ostium_normal_and_local_radius(vessel):
     j = cKDTree(cl).query(v[vid])[1]
     radial = v[vid] - cl[j]
     assert np.dot(o.normal, radial / np.linalg.norm(radial)) > 0.9
-    assert o.local_radius == pytest.approx(r_cl[j], rel=0.2)
+    assert o.vessel_radius == pytest.approx(r_cl[j], rel=0.2)
     assert np.allclose(o.inward, -o.normal)
     # a point off the surface snaps to a nearby vertex
     o2 = E.place_ostium((v, f), v[vid] + 0.01 * o.normal)
@@ -62,10 +62,10 @@ def test_clip_ostium_cuts_along_the_contour(vessel):
     assert len(boundary_loops(of)) == len(boundary_loops(f)) + 1
     rel = ov[loop] - o.centroid
     perp = np.linalg.norm(rel - np.outer(rel @ o.normal, o.normal), axis=1)
-    assert np.abs(perp - o.radius).max() < 0.06 * o.edge_length  # linear interpolation along cut edges
+    assert np.abs(perp - o.contour_radius).max() < 0.06 * o.edge_length  # linear interpolation along cut edges
     assert len(lab) == len(ov) and not lab.any()
     # nothing changed away from the ostium
-    far = np.linalg.norm(v - o.centroid, axis=1) > 3 * o.radius
+    far = np.linalg.norm(v - o.centroid, axis=1) > 3 * o.contour_radius
     assert cKDTree(ov).query(v[far])[0].max() == 0.0
 
 
@@ -188,7 +188,7 @@ def test_custom_generator_interface(vessel):
     o = E.place_ostium((v, f), _interior_vertex(v, f))
 
     def dome(ostium, rng):  # an open hemisphere on the contour: the interface learned generators use
-        s = trimesh.creation.icosphere(3, radius=ostium.radius)
+        s = trimesh.creation.icosphere(3, radius=ostium.contour_radius)
         sv, sf = np.asarray(s.vertices), np.asarray(s.faces)
         keep = (sv[sf][:, :, 2] > -1e-9).all(axis=1)
         d = trimesh.Trimesh(sv, sf[keep], process=True)
@@ -198,12 +198,17 @@ def test_custom_generator_interface(vessel):
         R = np.column_stack([x, np.cross(z, x), z])
         return np.asarray(d.vertices) @ R.T + ostium.centroid, np.asarray(d.faces)
 
-    s = E.add_aneurysm((v, f), o, generator=dome, rng=0)
+    s = E.add_aneurysm((v, f), o, sac=dome, rng=0)
     rep = s.validate()
     assert rep["ok"], rep["problems"]
     assert s.meta["generator"] == "edit/callable"
-    with pytest.raises(SynVAInputError, match="generator"):
-        E.add_aneurysm((v, f), o, generator="a2")
+    with pytest.raises(SynVAInputError, match="sac must be 'p1'"):
+        E.add_aneurysm((v, f), o, sac="a2")
+    with pytest.raises(SynVAInputError, match="sac must be 'p1'"):
+        E.add_aneurysm((v, f), o, sac=3)
+    with pytest.warns(DeprecationWarning, match="sac="):  # the old keyword still works
+        old = E.add_aneurysm((v, f), o, generator=dome, rng=0)
+    assert old.file_bytes() == s.file_bytes()
 
 
 def test_gui_click_path_and_export(vessel, tmp_path):
@@ -218,7 +223,7 @@ def test_gui_click_path_and_export(vessel, tmp_path):
     o = ed.on_pick(v[vid] + 1e-3)  # what a click calls, with the picked point
     assert o.vertex == vid and ed.opened is not None
     ed.set_radius_factor(0.5)  # the slider callback
-    assert ed.ostium.radius == pytest.approx(0.5 * ed.ostium.local_radius)
+    assert ed.ostium.contour_radius == pytest.approx(0.5 * ed.ostium.vessel_radius)
     img = pl.screenshot(return_img=True)
     assert img.shape[2] == 3 and (img < 250).any()
     s = ed.generate()
@@ -308,13 +313,13 @@ def test_local_radius_is_the_inscribed_ball_on_tubes_spheres_and_at_apexes():
     side = np.abs(v[:, 2]) < 9.999
     v[side, :2] *= 1.5 / np.linalg.norm(v[side, :2], axis=1, keepdims=True)  # every vertex on the cylinder
     o = E.place_ostium((v, f), np.array([1.5, 0.0, 0.0]))
-    assert o.local_radius == pytest.approx(1.5, rel=0.02)
+    assert o.vessel_radius == pytest.approx(1.5, rel=0.02)
     # the top of a T: the inward normal runs down the parent (a ray finds the far end of the parent,
     # 6 away), while the largest ball touching the wall there has the bar's radius
     v, f = _t_junction(R=1.0, r_bar=1.2)
     o = E.place_ostium((v, f), np.array([0.0, 0.0, 3.2]))
     assert np.dot(o.normal, [0, 0, 1]) > 0.99
-    assert o.local_radius == pytest.approx(1.2, rel=0.1)
+    assert o.vessel_radius == pytest.approx(1.2, rel=0.1)
     with pytest.raises(SynVAInputError, match="inward"):
         E.local_vessel_radius(sphere, p, p)  # outward: nothing in front
 
@@ -325,12 +330,12 @@ def test_apex_of_p1_vessels_gets_a_vessel_sized_ostium_and_sac():
         s = generate_sample(seed, strategy="bifurcation", keep_parts=True)
         ost, m = s.parts["ostium"], s.parts["vessel"].mesh
         o = E.place_ostium(m, int(np.argmin(np.linalg.norm(np.asarray(m.vertices) - ost.point, axis=1))))
-        assert 0.7 * ost.radius < o.local_radius < 1.15 * ost.radius
-        assert o.radius <= 1.2 * ost.radius
+        assert 0.7 * ost.vessel_radius < o.vessel_radius < 1.15 * ost.vessel_radius
+        assert o.contour_radius <= 1.2 * ost.vessel_radius
         e = E.add_aneurysm(m, o, rng=seed)
         assert e.validate()["ok"]
         # P1's own sacs on 20 such vessels: D_max 1.87 to 4.64 vessel radii (bench_editing.py --p1-draws 8)
-        assert 1.5 < e.morphology["physical"]["D_max"] / ost.radius < 4.8
+        assert 1.5 < e.morphology["physical"]["D_max"] / ost.vessel_radius < 4.8
 
 
 def test_apex_of_the_vmtk4aneurysms_t_junction(realdata):
@@ -343,8 +348,8 @@ def test_apex_of_the_vmtk4aneurysms_t_junction(realdata):
     apex = int(cKDTree(healthy.vertices).query(sac.mean(axis=0))[1])
     o = E.place_ostium(healthy, apex)
     r_vessel = 0.5 * float(np.ptp(healthy.vertices[:, 1]))  # the bar's radius (its y extent / 2)
-    assert 0.7 * r_vessel < o.local_radius < 1.2 * r_vessel  # the inward ray gave 3.3 vessel radii
-    assert o.radius <= 1.2 * o.local_radius
+    assert 0.7 * r_vessel < o.vessel_radius < 1.2 * r_vessel  # the inward ray gave 3.3 vessel radii
+    assert o.contour_radius <= 1.2 * o.vessel_radius
     s = E.add_aneurysm(healthy, o, rng=0)
     assert s.validate()["ok"]
     assert 0.5 * d_real < s.morphology["physical"]["D_max"] < 2.0 * d_real  # was 16.3, three times the real one

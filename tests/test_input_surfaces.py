@@ -114,7 +114,7 @@ def test_editing_a_triangle_soup_equals_editing_the_merged_mesh(closed_vessel):
     o1 = editing.place_ostium((v, f), vid)
     o2 = editing.place_ostium((sv, sf), soup_vid)
     # the same surface point (ids differ: the merged soup keeps the soup's order of first copies)
-    assert np.array_equal(o2.centroid, o1.centroid) and o2.radius == pytest.approx(o1.radius)
+    assert np.array_equal(o2.centroid, o1.centroid) and o2.contour_radius == pytest.approx(o1.contour_radius)
     np.testing.assert_allclose(o2.normal, o1.normal, atol=1e-9)
 
 

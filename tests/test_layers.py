@@ -20,7 +20,7 @@ KNOWN_CYCLES = {
 #: listed prefix (relative to ``synva_lite``; ``""`` is the package's ``__init__``) and may import only
 #: from its own layer or a lower one.
 LAYERS = [
-    ("base", ["errors", "version", "_optional", "_rng", "_moved", "params", "palette", "metrics"]),
+    ("base", ["errors", "version", "_optional", "_rng", "_moved", "params", "palette", "metrics", "torch_state"]),
     ("arrays and files", ["geometry", "filecheck", "io", "output", "checkpoint"]),
     ("representations", ["labeled", "morphology", "trees.representation"]),
     ("samples, pictures, tree conversions", ["sample", "render", "trees", "trees.extraction",
@@ -176,3 +176,18 @@ def test_old_import_paths_forward_to_the_moved_modules_with_a_warning():
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert "warned synva_lite.trees.extract moved to synva_lite.trees.extraction.extract" in out
     assert out.strip().endswith("True True")
+
+
+def test_renamed_ostium_fields_keep_their_old_names_with_a_warning():
+    import numpy as np
+    import pytest
+
+    from synva_lite.procedural.ostium import Ostium
+
+    with pytest.warns(DeprecationWarning, match="vessel_radius"):
+        o = Ostium(point=np.zeros(3), normal=[0, 0, 2.0], radius=1.5)
+    assert o.vessel_radius == 1.5 and np.allclose(o.normal, [0, 0, 1])
+    with pytest.warns(DeprecationWarning, match=r"Ostium\.radius is now \.vessel_radius"):
+        assert o.radius == 1.5
+    with pytest.raises(TypeError, match="not both"):
+        Ostium(point=np.zeros(3), normal=[0, 0, 1.0], radius=1.0, vessel_radius=2.0)

@@ -65,8 +65,8 @@ def test_p1_method_grows_a_sac_at_the_true_ostium(case, sample):
     # independent references: the contour radius against the disc of the ostium's projected area
     # (the morphology's A_O2, from the ring by another route; the ring is not a circle), and the local
     # vessel radius between the thinnest and the thickest vessel radius P1 drew (normalised units)
-    assert o.radius == pytest.approx(np.sqrt(sample.morphology["A_O2"] / np.pi), rel=0.2)
+    assert o.contour_radius == pytest.approx(np.sqrt(sample.morphology["A_O2"] / np.pi), rel=0.2)
     scale = sample.meta["normalization"]["scale"]
     radii = [sample.meta["vessel_draws"][k] / 2 / scale for k in ("d0", "d1", "d2")]
-    assert min(radii) < o.local_radius < max(radii)
+    assert min(radii) < o.vessel_radius < max(radii)
     assert o.normal @ np.asarray(sample.ostium["normal"]) > 0.99

@@ -138,7 +138,7 @@ def test_forced_strategy_and_manual_ostium():
     assert s.meta["strategy"] == "bifurcation"
     v = synva_lite.generate_vessel(seed=4)
     i = int(np.argmax(v.mesh.vertex_normals[:, 0]))
-    ost = Ostium(point=v.mesh.vertices[i], normal=v.mesh.vertex_normals[i], radius=float(v.radii[0]))
+    ost = Ostium(point=v.mesh.vertices[i], normal=v.mesh.vertex_normals[i], vessel_radius=float(v.radii[0]))
     m = generate_sample(seed=4, ostium=ost, morphology=False)
     assert m.meta["strategy"] == "manual" and m.validate()["ok"]
 
@@ -227,7 +227,7 @@ def test_dome_placement_keeps_p1s_height_on_a_narrower_neck():
     from synva_lite.procedural.ostium import Ostium
 
     quiet = synva_lite.override(AneurysmParams(), **{"noise.iterations": 0, "p_bleb": 0.0})
-    o = Ostium(point=np.zeros(3), normal=np.array([0.0, 0.0, 1.0]), radius=1.0, strategy="manual")
+    o = Ostium(point=np.zeros(3), normal=np.array([0.0, 0.0, 1.0]), vessel_radius=1.0, strategy="manual")
     for seed in range(5):
         paper = generate_sac(o, seed, quiet)
         dome = generate_sac(o, seed, synva_lite.override(quiet, placement="dome", neck_fraction=0.6))

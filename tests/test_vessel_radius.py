@@ -34,11 +34,11 @@ def test_at_p1_apexes_the_centerline_radius_is_near_the_truth_and_the_ball_is_sm
     o = E.place_ostium(m, vid)
     info = o.info["radius"]
     # near the truth (P1's mean child radius at the apex)
-    assert 0.7 * ost.radius < o.local_radius < 1.15 * ost.radius
+    assert 0.7 * ost.vessel_radius < o.vessel_radius < 1.15 * ost.vessel_radius
     if seed == 7:
-        assert info["method"] == "centerline" and info["ball_radius"] < 0.6 * ost.radius
+        assert info["method"] == "centerline" and info["ball_radius"] < 0.6 * ost.vessel_radius
     ball = E.place_ostium(m, vid, centerline=None)
-    assert ball.info["radius"]["method"] == "ball" and ball.local_radius == pytest.approx(info["ball_radius"])
+    assert ball.info["radius"]["method"] == "ball" and ball.vessel_radius == pytest.approx(info["ball_radius"])
 
 
 def test_the_ball_is_kept_where_the_centerline_is_inconsistent_or_missing():

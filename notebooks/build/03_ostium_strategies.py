@@ -55,7 +55,7 @@ ob = select_ostium(mesh, cl, override(OstiumParams(), strategy="bifurcation"), r
 flow = cl.flow_direction()
 ang = np.degrees(np.arccos(np.dot(ob.normal, flow)))
 print(f"vertex {ob.info['vertex']}, H = {curv[ob.info['vertex']][0]:.3f}, angle to the flow {ang:.1f} deg, "
-      f"local radius {ob.radius:.3f}")""")
+      f"local radius {ob.vessel_radius:.3f}")""")
 md("""## The curvature strategy
 
 The centerline point of largest curvature (times the branch radius), away from the branch ends,

@@ -53,7 +53,7 @@ the sample is regenerated. The alternative `placement="neck"` moves the centre o
 meets the wall's tangent plane in a circle of radius `0.7 min(R, r)`: it never crosses the lumen,
 but gives tall, narrow-necked sacs, unlike the paper's dataset.""")
 code("""# NBVAL_CHECK_OUTPUT
-r = ostium.radius
+r = ostium.vessel_radius
 for R, s in ((0.8 * r, 0.0), (2.0 * r, 0.7)):
     for placement in ("paper", "neck"):
         off = sac_offset(R, s, r, 0.7, placement=placement)

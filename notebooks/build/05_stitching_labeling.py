@@ -37,7 +37,7 @@ sac (physical units) next to the finished sample.""")
 code("""# NBVAL_CHECK_OUTPUT
 s = synva_lite.generate_sample(seed=seed, keep_parts=True)
 vessel, ostium, sac = s.parts["vessel"], s.parts["ostium"], s.parts["sac"]
-print(f"strategy {ostium.strategy}, local radius {ostium.radius:.3f}, sac radius {sac.radius:.3f}, bleb {sac.draws['bleb']}")
+print(f"strategy {ostium.strategy}, local radius {ostium.vessel_radius:.3f}, sac radius {sac.radius:.3f}, bleb {sac.draws['bleb']}")
 print(f"vessel: {len(vessel.mesh.vertices)} vertices, sac: {len(sac.mesh.vertices)} vertices")""")
 md("""## Union with provenance
 

@@ -50,7 +50,7 @@ code("""# NBVAL_CHECK_OUTPUT
 ost = E.place_ostium((v, f), vid)
 print("vertex", ost.vertex, "centroid", np.round(ost.centroid, 3))
 print("outward normal", np.round(ost.normal, 3))
-print(f"local radius {ost.local_radius:.3f}, contour radius {ost.radius:.3f}, edge length {ost.edge_length:.3f}")
+print(f"local radius {ost.vessel_radius:.3f}, contour radius {ost.contour_radius:.3f}, edge length {ost.edge_length:.3f}")
 print("local radius from the", ost.info["radius"]["method"], "| inscribed ball", round(ost.info["radius"]["ball_radius"], 3))""")
 md("""## Opening the wall
 
@@ -72,7 +72,7 @@ gives the correspondence, from which direction and rotation are fixed so that th
 cyclic; the rim snaps onto the opening (the displacement fading over a few rings); the duplicate
 vertices are merged; the seam is smoothed by N-hop neighbourhood averaging.""")
 code("""# NBVAL_CHECK_OUTPUT
-s = trimesh.creation.icosphere(3, radius=ost.radius)
+s = trimesh.creation.icosphere(3, radius=ost.contour_radius)
 sv, sf = np.asarray(s.vertices), np.asarray(s.faces)
 dome = trimesh.Trimesh(sv, sf[(sv[sf][:, :, 2] > -1e-9).all(axis=1)], process=True)
 z = ost.normal; x = np.cross(z, [1.0, 0, 0]); x /= np.linalg.norm(x)
@@ -90,12 +90,12 @@ print("openings after stitching:", len(boundary_loops(st["faces"])),
       "| self-intersecting faces:", E.self_intersections(st["vertices"], st["faces"]))""")
 md("""## A P1 aneurysm on this vessel
 
-`add_aneurysm(..., generator="p1")` draws a P1 sac for the ostium (radius, stretch, noise, bleb as
+`add_aneurysm(..., sac="p1")` draws a P1 sac for the ostium (radius, stretch, noise, bleb as
 in notebook 04), then cuts the vessel along its intersection with the sac and the sac along its
 intersection with the vessel: the two loops lie on one curve, so the stitch barely moves anything.
 The result is a labeled sample in the standard format.""")
 code("""# NBVAL_CHECK_OUTPUT
-sample = E.add_aneurysm((v, f), ost, generator="p1", rng=seed)
+sample = E.add_aneurysm((v, f), ost, sac="p1", rng=seed)
 rep = sample.validate()
 print("valid:", rep["ok"], "| labels:", rep["label_counts"], "| ostium ring:", rep["ostium_ring_vertices"])
 print(f"snap mean / edge length: {sample.meta['edit']['snap']['mean'] / ost.edge_length:.2f}")
@@ -134,8 +134,8 @@ if REAL.is_dir():
     hits, ray_id, _ = t_healthy.ray.intersects_location(o_apex.centroid + 1e-4 * dirs, dirs, multiple_hits=False)
     print(f"rays in the cone that hit a wall: {len(hits)} of 9 (the central one leaves through the parent's open end); "
           f"half their median distance: {0.5 * np.median(np.linalg.norm(hits - o_apex.centroid, axis=1)):.1f}")
-    print(f"local radius {o_apex.local_radius:.2f} (from the {o_apex.info['radius']['method']}; inscribed ball "
-          f"{o_apex.info['radius']['ball_radius']:.2f}), contour radius {o_apex.radius:.2f}")
+    print(f"local radius {o_apex.vessel_radius:.2f} (from the {o_apex.info['radius']['method']}; inscribed ball "
+          f"{o_apex.info['radius']['ball_radius']:.2f}), contour radius {o_apex.contour_radius:.2f}")
     apex_sample = E.add_aneurysm(t_healthy, o_apex, rng=0)
     print(f"edited sac D_max {apex_sample.morphology['physical']['D_max']:.1f} | the real aneurysm: {d_real:.1f} across")
 else:
@@ -143,7 +143,7 @@ else:
 code("""# NBVAL_CHECK_OUTPUT
 if REAL.is_dir():
     r_vessel = 0.5 * float(np.ptp(t_healthy.vertices[:, 1]))
-    print("local radius within 20 % of the vessel radius:", abs(o_apex.local_radius / r_vessel - 1) < 0.2)
+    print("local radius within 20 % of the vessel radius:", abs(o_apex.vessel_radius / r_vessel - 1) < 0.2)
     print("D_max within half to twice the real aneurysm's:",
           0.5 < apex_sample.morphology["physical"]["D_max"] / d_real < 2.0, "| valid:", apex_sample.validate()["ok"])
     display(Image(render_meshes([real, (apex_sample.mesh, apex_sample.labels)], "editing_apex.png",
@@ -159,7 +159,7 @@ code("""# NBVAL_CHECK_OUTPUT
 def dome_generator(ostium, rng):
     return dv, np.asarray(dome.faces)
 
-s2 = E.add_aneurysm((v, f), ost, generator=dome_generator, rng=0)
+s2 = E.add_aneurysm((v, f), ost, sac=dome_generator, rng=0)
 print("valid:", s2.validate()["ok"], "| generator:", s2.meta["generator"])""")
 md("""## The ostium picker
 

@@ -12,7 +12,7 @@ after AneuG), at a scale that trains on 2 CPU cores, and use it to edit a vessel
 - how sacs are brought into a common ostium frame and averaged into a canonical sac (ray medians);
 - graph harmonic deformation: a sac as coefficients of the smoothest Laplacian eigenvectors;
 - a conditional GHD-VAE: posterior reconstruction, KL with free bits, prior-path calibration;
-- how a learned generator plugs into `editing.add_aneurysm(..., generator=...)`.
+- how a learned generator plugs into `editing.add_aneurysm(..., sac=...)`.
 
 **Prerequisites:** notebooks 06 and 08. **Runtime:** about 2 minutes on 2 cores.
 
@@ -89,7 +89,7 @@ healthy = synva_lite.generate_sample(seed=seed + 100, aneurysm=False)
 v, f = healthy.to_physical(healthy.vertices), healthy.faces
 vid = int(np.argsort(cKDTree(v[np.unique(boundary_edges(f))]).query(v)[0])[-200])
 ost = editing.place_ostium((v, f), vid)
-samples = [editing.add_aneurysm((v, f), ost, generator=gen, rng=k) for k in range(3)]
+samples = [editing.add_aneurysm((v, f), ost, sac=gen, rng=k) for k in range(3)]
 # the count of self-intersecting face pairs moves with the CPU (4 here, 9 without AVX-512 for draw 0):
 # the model's weights differ in their last bits, so a guarded cell prints a bound
 for k, s in enumerate(samples):

@@ -58,10 +58,11 @@ ostium normal to +z, the largest ostium diameter N_max becomes 0.25, and the who
 around the ostium, cropped to [-1, 1]^3, becomes a point cloud with normals: the condition.""")
 code("""# NBVAL_CHECK_OUTPUT
 from scipy.spatial.distance import pdist
-print("ring centroid at (0, 0, -0.3):", bool(np.allclose(ring.mean(axis=0), [0, 0, -0.3], atol=1e-9)))
-print("N_max = 0.25:", bool(abs(pdist(ring).max() - 0.25) < 1e-9))
-print("sac inside the cube:", bool(np.abs(case.sac_vertices).max() <= 0.5))
-print("cloud inside [-1, 1]:", bool(np.abs(case.cloud).max() <= 1.0))""")
+c0 = np.round(ring.mean(axis=0), 3) + 0.0  # + 0.0: no "-0.000"
+print("ring centroid: ({:.3f}, {:.3f}, {:.3f})  (target (0, 0, -0.3))".format(*c0))
+print(f"N_max: {pdist(ring).max():.3f}  (target 0.25)")
+print(f"sac: largest |coordinate| {np.abs(case.sac_vertices).max():.2f}  (the cube's half-width: 0.5)")
+print(f"cloud: {len(case.cloud)} points, largest |coordinate| {np.abs(case.cloud).max():.1f}  (cropped to [-1, 1])")""")
 code("""fig = plt.figure(figsize=(9, 4.2))
 ax = fig.add_subplot(1, 2, 1, projection="3d")
 c = case.cloud[::2]
@@ -98,8 +99,9 @@ code("""# NBVAL_CHECK_OUTPUT
 tk = T.tokenize(case.sac_vertices, case.sac_faces, 256)
 seq, strip_of = T.strips(tk.faces, return_strip_of_face=True)
 dv, df = T.detokenize(tk.tokens, 256, strict=True)
-print("tokens per face below 5 (naive: 9):", bool(tk.tokens_per_face < 5))
-print("round trip returns the same faces:", T.face_set(dv, df) == T.face_set_levels(tk.levels, tk.faces))""")
+print(f"tokens per face: {tk.tokens_per_face:.2f}  (naive: 9)")
+back, orig = T.face_set(dv, df), T.face_set_levels(tk.levels, tk.faces)
+print(f"round trip: {len(back & orig)} of {len(orig)} faces back, {len(back - orig)} new")""")
 code("""print("faces:", len(tk.faces), "| strips:", int(strip_of.max()) + 1, "| tokens:", len(tk.tokens),
       f"({tk.tokens_per_face:.2f} per face)")
 print("first 12 tokens:", tk.tokens[:12].tolist(), "(x, y, z levels + 3)")""")
@@ -128,8 +130,8 @@ p = a2.A2Params(hidden=64, layers=2, heads=2, ffn=128, cond_groups=8, group_size
 tokens, n_prefix = a2.sequence(case)
 it = TR.encode_case(case, p)
 tok, mask, _ = TR.collate([it], [M.groups(case.cloud, p.cond_groups, p.group_size)])
-print("sequence:", len(tokens) > n_prefix > 1, "| prefix share below one half:", bool(n_prefix < len(tokens) / 2))
-print("tokens in the loss = sac + EOS:", int(mask.sum()) == len(tokens) - n_prefix)""")
+print(f"sequence: {len(tokens)} tokens, of them {n_prefix} BOS + prefix + separator ({n_prefix / len(tokens):.0%})")
+print(f"tokens in the loss: {int(mask.sum())}  (sac + EOS: {len(tokens) - n_prefix})")""")
 md("""## Training a tiny model on this one case
 
 A 2-layer, 64-wide OPT with an 8-group point encoder, 120 steps of AdamW with warm-up and cosine decay.
@@ -139,7 +141,7 @@ default.)""")
 code("""# NBVAL_CHECK_OUTPUT
 gen, hist = a2.train_a2([case], p, progress=False)
 print("parameters:", n_parameters(gen.model))
-print("masked loss fell tenfold:", hist["loss"][-1] < 0.1 * hist["loss"][0])
+print(f"masked loss: {hist['loss'][0]:.1f} at the first step, {hist['loss'][-1]:.2f} at the last")
 fig, ax = plt.subplots(figsize=(5, 2.6))
 ax.semilogy(hist["loss"]); ax.set_xlabel("step"); ax.set_ylabel("masked cross entropy"); ax.grid(alpha=0.3)
 fig.tight_layout(); fig.savefig("a2_loss.png", dpi=100); plt.close(fig)
@@ -153,11 +155,13 @@ model has no boundary to continue from.""")
 code("""# NBVAL_CHECK_OUTPUT
 with_prefix = a2.decode(gen.model, case)
 without = a2.decode(gen.model, case, prefix=False, max_new_tokens=len(tokens))
-print("with the prefix, the sac's tokens come back exactly:", np.array_equal(with_prefix["tokens"], tokens[n_prefix:-1]))
+truth = tokens[n_prefix:-1]
+same = int((with_prefix["tokens"][:len(truth)] == truth[:len(with_prefix["tokens"])]).sum())
+print(f"with the prefix: {len(with_prefix['tokens'])} tokens decoded, {same} of the sac's {len(truth)} in place")
 print("grammar kept:", DEC.grammar_mask(with_prefix["tokens"], 256), DEC.grammar_mask(without["tokens"], 256))
 try:
     sv, sf, rep = gen.generate(case)
-    print("post-processed sac: at least 30 faces, one opening:", rep["faces"] >= 30 and rep["holes_filled"] == 0)
+    print(f"post-processed sac: {rep['faces']} faces, {rep['holes_filled']} holes filled")
 except synva_lite.SynVAError as exc:
     print("failed:", exc)
 print("without the prefix, the sac does not come back:", not np.array_equal(without["tokens"], tokens[n_prefix:-1]))""")
@@ -188,14 +192,14 @@ from synva_lite.evaluation import sacs
 held = sacs.HeldOutCase.from_sample(sample, "seed 2")
 stitched = sacs.stitched_sample(held, case.frame.from_frame(sv), sf, "SynVA-A2")
 rep = stitched.validate()
-print("valid sample:", rep["ok"], "| ostium ring vertices:", rep["ostium_ring_vertices"] == len(held.ring))
+print("valid sample:", rep["ok"], f"| ostium ring: {rep['ostium_ring_vertices']} vertices (the held-out ring: {len(held.ring)})")
 from synva_lite.render import render_meshes
 render_meshes([(stitched.mesh, stitched.labels), (sample.mesh, sample.labels)], "a2_stitched.png",
               titles=["A2 sac stitched on", "ground truth"], window_size=(900, 420))
 display(Image("a2_stitched.png"))""")
 md("""## A2 in editing
 
-`A2Generator` plugs into `editing.add_aneurysm(..., generator=gen)`: editing opens the vessel at the
+`A2Generator` plugs into `editing.add_aneurysm(..., sac=gen)`: editing opens the vessel at the
 chosen ostium and hands the generator the opened vessel, whose opening becomes the prefix and whose
 surroundings become the condition. The memorised sac, placed in the new ostium's frame, stitches.
 A model that memorised one sequence reproduces its sac only for an opening close to the prefix it
@@ -212,7 +216,7 @@ v, f = h.to_physical(h.vertices), h.faces
 b = np.unique(boundary_edges(f))
 o = editing.place_ostium((v, f), int(np.argsort(cKDTree(v[b]).query(v)[0])[-200]), centerline=None)
 try:
-    edited = editing.add_aneurysm((v, f), o, generator=gen, rng=0, morphology=False)
+    edited = editing.add_aneurysm((v, f), o, sac=gen, rng=0, morphology=False)
     print("edited sample valid:", edited.validate()["ok"], "| generator:", edited.meta["edit"]["sac"]["generator"])
 except synva_lite.SynVAError as exc:
     print("editing failed:", exc)""")

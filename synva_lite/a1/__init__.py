@@ -2,7 +2,7 @@
 
 >>> from synva_lite.a1 import prepare_cases, train_a1, sacs_from_dataset   # doctest: +SKIP
 >>> gen, hist = train_a1(prepare_cases(sacs_from_dataset("data/p1")))     # doctest: +SKIP
->>> sample = synva_lite.editing.add_aneurysm(vessel, ostium, generator=gen, rng=0)  # doctest: +SKIP
+>>> sample = synva_lite.editing.add_aneurysm(vessel, ostium, sac=gen, rng=0)  # doctest: +SKIP
 """
 
 from .ghd import align_sac, canonical_sac, fit_ghd, hemisphere, laplacian_basis

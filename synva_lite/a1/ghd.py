@@ -18,6 +18,7 @@ from ..errors import SynVAInputError, check_int
 from ..geometry.caps import plane_fit, rotation_to_z
 from ..geometry.topology import boundary_loops
 from .._rng import as_generator
+from ..torch_state import torch_state
 
 
 @dataclass
@@ -250,42 +251,42 @@ def fit_ghd(canonical_vertices, basis, rim, target: Aligned, *, iterations: int 
     from ..geometry.loops import match_loops
 
     w = {"chamfer": 1.5, "rim": 8.0, "laplacian": 0.12, **(weights or {})}
-    torch.manual_seed(seed)
-    V0 = torch.tensor(canonical_vertices, dtype=torch.float32)
-    Phi = torch.tensor(basis, dtype=torch.float32)
-    used = np.unique(target.faces)
-    if len(used) > max_points:
-        used = np.sort(as_generator(seed, name="seed").choice(used, max_points, replace=False))
-    T = torch.tensor(target.vertices[used], dtype=torch.float32)
-    # the target ring resampled by arc length to the rim count, then matched cyclically
-    ring = target.vertices[target.ring]
-    seg = np.linalg.norm(np.diff(np.vstack([ring, ring[:1]]), axis=0), axis=1)
-    s = np.concatenate([[0], np.cumsum(seg)])
-    q = np.linspace(0, s[-1], len(rim), endpoint=False)
-    rs = np.column_stack([np.interp(q, s, np.append(ring[:, j], ring[0, j])) for j in range(3)])
-    order = match_loops(canonical_vertices[rim], rs)["order"]
-    RT = torch.tensor(rs[order], dtype=torch.float32)
-    C = torch.zeros((Phi.shape[1], 3), dtype=torch.float32, requires_grad=True)
-    log_s = torch.zeros(1, dtype=torch.float32, requires_grad=True)
-    opt = torch.optim.Adam([C, log_s], lr=lr)
-    evals = torch.arange(Phi.shape[1], dtype=torch.float32) / Phi.shape[1]  # smoother modes cost less
-    for _ in range(int(iterations)):
-        V = torch.exp(log_s) * (V0 + Phi @ C)
-        d = torch.cdist(V, T)
-        chamfer = d.min(dim=1)[0].mean() + d.min(dim=0)[0].mean()
-        rim_l = ((V[rim] - RT) ** 2).sum(dim=1).mean()
-        smooth = (evals[:, None] * C ** 2).sum()
-        loss = w["chamfer"] * chamfer + w["rim"] * rim_l + w["laplacian"] * smooth
-        opt.zero_grad()
-        loss.backward()
-        opt.step()
-    with torch.no_grad():
-        V = torch.exp(log_s) * (V0 + Phi @ C)
-        d = torch.cdist(V, T)
-        chamfer = float(0.5 * (d.min(dim=1)[0].mean() + d.min(dim=0)[0].mean()))
-        rim_err = float(((V[rim] - RT) ** 2).sum(dim=1).sqrt().mean())
-    return {"coeffs": C.detach().numpy().copy(), "scale": float(torch.exp(log_s.detach())), "chamfer": chamfer,
-            "rim": rim_err}
+    with torch_state(seed=seed):
+        V0 = torch.tensor(canonical_vertices, dtype=torch.float32)
+        Phi = torch.tensor(basis, dtype=torch.float32)
+        used = np.unique(target.faces)
+        if len(used) > max_points:
+            used = np.sort(as_generator(seed, name="seed").choice(used, max_points, replace=False))
+        T = torch.tensor(target.vertices[used], dtype=torch.float32)
+        # the target ring resampled by arc length to the rim count, then matched cyclically
+        ring = target.vertices[target.ring]
+        seg = np.linalg.norm(np.diff(np.vstack([ring, ring[:1]]), axis=0), axis=1)
+        s = np.concatenate([[0], np.cumsum(seg)])
+        q = np.linspace(0, s[-1], len(rim), endpoint=False)
+        rs = np.column_stack([np.interp(q, s, np.append(ring[:, j], ring[0, j])) for j in range(3)])
+        order = match_loops(canonical_vertices[rim], rs)["order"]
+        RT = torch.tensor(rs[order], dtype=torch.float32)
+        C = torch.zeros((Phi.shape[1], 3), dtype=torch.float32, requires_grad=True)
+        log_s = torch.zeros(1, dtype=torch.float32, requires_grad=True)
+        opt = torch.optim.Adam([C, log_s], lr=lr)
+        evals = torch.arange(Phi.shape[1], dtype=torch.float32) / Phi.shape[1]  # smoother modes cost less
+        for _ in range(int(iterations)):
+            V = torch.exp(log_s) * (V0 + Phi @ C)
+            d = torch.cdist(V, T)
+            chamfer = d.min(dim=1)[0].mean() + d.min(dim=0)[0].mean()
+            rim_l = ((V[rim] - RT) ** 2).sum(dim=1).mean()
+            smooth = (evals[:, None] * C ** 2).sum()
+            loss = w["chamfer"] * chamfer + w["rim"] * rim_l + w["laplacian"] * smooth
+            opt.zero_grad()
+            loss.backward()
+            opt.step()
+        with torch.no_grad():
+            V = torch.exp(log_s) * (V0 + Phi @ C)
+            d = torch.cdist(V, T)
+            chamfer = float(0.5 * (d.min(dim=1)[0].mean() + d.min(dim=0)[0].mean()))
+            rim_err = float(((V[rim] - RT) ** 2).sum(dim=1).sqrt().mean())
+        return {"coeffs": C.detach().numpy().copy(), "scale": float(torch.exp(log_s.detach())), "chamfer": chamfer,
+                "rim": rim_err}
 
 
 def decode(canonical_vertices, basis, coeffs, scale):

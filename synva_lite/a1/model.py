@@ -365,8 +365,8 @@ class A1Generator:
             missing = [k for k in CONDITION if k not in morphology]
             if missing:
                 raise SynVAInputError(f"morphology lacks {missing}")
-            cond = np.array([morphology[k] / ostium.radius ** _DIM[k] for k in CONDITION] + [0.0], float)
-        cond[-1] = np.log(ostium.radius)
+            cond = np.array([morphology[k] / ostium.contour_radius ** _DIM[k] for k in CONDITION] + [0.0], float)
+        cond[-1] = np.log(ostium.contour_radius)
         R = rotation_to_z(ostium.normal)
         vin = None
         if self.params.vessel_branch:
@@ -374,11 +374,11 @@ class A1Generator:
                 raise SynVAInputError("this A1 model conditions on the vessel: call it through editing.add_aneurysm "
                                       "or with vessel=(vertices, faces, loop)")
             vv, _, loop = vessel
-            to_frame = lambda x: ((np.asarray(x, float) - ostium.centroid) @ R.T) / ostium.radius  # noqa: E731
+            to_frame = lambda x: ((np.asarray(x, float) - ostium.centroid) @ R.T) / ostium.contour_radius  # noqa: E731
             vin = vessel_condition(to_frame(np.asarray(vv)[np.asarray(loop)]), to_frame(vv), self.params)
         v = self.sample_frame(cond, rng, vin)
         # the frame's unit ring sits on the contour: scale by the contour radius
-        return (v * ostium.radius) @ R + ostium.centroid, self.canonical_faces.copy()
+        return (v * ostium.contour_radius) @ R + ostium.centroid, self.canonical_faces.copy()
 
     def save(self, path):
         """Write the model to ``path`` atomically, as tensors, numbers, strings, lists and dicts only,

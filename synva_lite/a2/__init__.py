@@ -3,7 +3,7 @@
 >>> from synva_lite.a2 import A2Params, case_from_sample, train_a2      # doctest: +SKIP
 >>> cases = [case_from_sample(s) for s in training_samples]              # doctest: +SKIP
 >>> gen, hist = train_a2(cases, A2Params(epochs=12))                     # doctest: +SKIP
->>> sample = synva_lite.editing.add_aneurysm(vessel, ostium, generator=gen)  # doctest: +SKIP
+>>> sample = synva_lite.editing.add_aneurysm(vessel, ostium, sac=gen)  # doctest: +SKIP
 
 - :mod:`~synva_lite.a2.tokenizer`: MeshAnything V2's Adjacent Mesh Tokenization and its decoder;
 - :mod:`~synva_lite.a2.data`: the paper's A2 frame, sac simplification, ostium prefix, cropped cloud;

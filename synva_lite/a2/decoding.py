@@ -18,6 +18,7 @@ from ..errors import SynVAGenerationError, SynVAInputError
 from . import tokenizer as T
 from .model import A2Model, groups
 from .._rng import as_generator
+from ..torch_state import torch_state
 
 torch = require("torch")
 nn = torch.nn
@@ -228,12 +229,8 @@ def decode(model, case, *, sample: bool = False, rng=0, temperature: float = 1.0
     if hi <= 0:
         raise SynVAGenerationError(f"the prefix ({head.shape[1]} tokens) fills the model's {p.max_tokens} positions")
     gen = torch.Generator().manual_seed(int(as_generator(rng).integers(2**63 - 1)))
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)  # one token at a time: more threads only add synchronisation
-    try:
+    with torch_state(threads=1):  # one token at a time: more threads only add synchronisation
         return _decode_loop(model, head, cond, lo, hi, sample, gen, temperature, top_p)
-    finally:
-        torch.set_num_threads(threads)
 
 
 def _decode_loop(model, head, cond, lo, hi, sample, gen, temperature, top_p) -> dict:

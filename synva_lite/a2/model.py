@@ -260,7 +260,7 @@ class A2Model(nn.Module):
 
 
 class A2Generator:
-    """A trained SynVA-A2 model, usable as ``editing.add_aneurysm(..., generator=gen)``.
+    """A trained SynVA-A2 model, usable as ``editing.add_aneurysm(..., sac=gen)`` (an :class:`~synva_lite.editing.generators.AneurysmGenerator`).
 
     Editing calls ``gen(ostium, rng, vessel=(vertices, faces, loop))`` with the vessel opened at the
     ostium (``needs_vessel``): the opening is the ostium ring, its faces the prefix, the vessel

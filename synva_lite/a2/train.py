@@ -17,6 +17,7 @@ from .._optional import require
 from ..errors import SynVAInputError
 from . import tokenizer as T
 from .model import A2Generator, A2Model, A2Params, groups
+from ..torch_state import torch_state
 
 torch = require("torch")
 nn = torch.nn
@@ -206,62 +207,61 @@ def train_a2(cases, params: A2Params | None = None, *, val=None, init=None, prog
     _check_cases(cases, "cases")
     if val is not None:
         _check_cases(val, "val")
-    torch.set_num_threads(p.threads)
-    torch.manual_seed(p.seed)
-    rng = np.random.default_rng(p.seed)
-    if init is not None:
-        src = init.model if isinstance(init, A2Generator) else init
-        if not isinstance(src, A2Model):
-            raise SynVAInputError(f"init must be an A2Generator or A2Model, got {type(init).__name__}")
-        arch = ("resolution", "hidden", "layers", "heads", "ffn", "cond_groups", "use_condition", "max_tokens")
-        bad = [k for k in arch if getattr(src.params, k) != getattr(p, k)]
-        if bad:
-            raise SynVAInputError(f"init differs from params in {bad}: fine-tuning needs the same architecture")
-    model = A2Model(p)
-    if init is not None:
-        model.load_state_dict(src.state_dict())
-    grouping = [groups(c.cloud, p.cond_groups, p.group_size) for c in cases]
-    opt = torch.optim.AdamW(model.parameters(), lr=p.lr, weight_decay=p.weight_decay)
-    per_epoch = math.ceil(len(cases) / p.batch_size)
-    total = per_epoch * p.epochs
-    hist = {"loss": [], "val_loss": [], "best_epoch": None, "steps": 0}
-    best, best_state = math.inf, None
-    t0, n_tok = time.perf_counter(), 0
-    bar = tqdm(range(p.epochs), desc="A2 epochs", disable=not progress)
-    step = 0
-    for ep in bar:
-        model.train()
-        order = rng.permutation(len(cases))
-        losses = []
-        for b in range(per_epoch):
-            idx = order[b * p.batch_size:(b + 1) * p.batch_size]
-            items = [encode_case(cases[i], p, rng) for i in idx]
-            tok, mask, cond = collate(items, [grouping[i] for i in idx])
-            for g in opt.param_groups:
-                g["lr"] = _lr_at(step, total, p, p.lr)
-            loss = masked_loss(model, tok, mask, cond if p.use_condition else None)
-            opt.zero_grad(set_to_none=True)
-            loss.backward()
-            nn.utils.clip_grad_norm_(model.parameters(), p.grad_clip)
-            opt.step()
-            losses.append(float(loss.detach()))
-            n_tok += int(tok.numel())
-            step += 1
-        hist["loss"].append(float(np.mean(losses)))
-        score = hist["loss"][-1]
-        if val is not None:
-            score = evaluate_loss(model, val, p)
-            hist["val_loss"].append(score)
-        if val is None or score < best:
-            best, hist["best_epoch"] = score, ep
-            best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
-        bar.set_postfix(loss=f"{hist['loss'][-1]:.3f}", **({"val": f"{score:.3f}"} if val is not None else {}))
-    model.load_state_dict(best_state)
-    model.eval()
-    hist["steps"] = step
-    hist["seconds"] = time.perf_counter() - t0
-    hist["tokens_per_second"] = n_tok / max(1e-9, hist["seconds"])
-    return A2Generator(model), hist
+    with torch_state(threads=p.threads, seed=p.seed):
+        rng = np.random.default_rng(p.seed)
+        if init is not None:
+            src = init.model if isinstance(init, A2Generator) else init
+            if not isinstance(src, A2Model):
+                raise SynVAInputError(f"init must be an A2Generator or A2Model, got {type(init).__name__}")
+            arch = ("resolution", "hidden", "layers", "heads", "ffn", "cond_groups", "use_condition", "max_tokens")
+            bad = [k for k in arch if getattr(src.params, k) != getattr(p, k)]
+            if bad:
+                raise SynVAInputError(f"init differs from params in {bad}: fine-tuning needs the same architecture")
+        model = A2Model(p)
+        if init is not None:
+            model.load_state_dict(src.state_dict())
+        grouping = [groups(c.cloud, p.cond_groups, p.group_size) for c in cases]
+        opt = torch.optim.AdamW(model.parameters(), lr=p.lr, weight_decay=p.weight_decay)
+        per_epoch = math.ceil(len(cases) / p.batch_size)
+        total = per_epoch * p.epochs
+        hist = {"loss": [], "val_loss": [], "best_epoch": None, "steps": 0}
+        best, best_state = math.inf, None
+        t0, n_tok = time.perf_counter(), 0
+        bar = tqdm(range(p.epochs), desc="A2 epochs", disable=not progress)
+        step = 0
+        for ep in bar:
+            model.train()
+            order = rng.permutation(len(cases))
+            losses = []
+            for b in range(per_epoch):
+                idx = order[b * p.batch_size:(b + 1) * p.batch_size]
+                items = [encode_case(cases[i], p, rng) for i in idx]
+                tok, mask, cond = collate(items, [grouping[i] for i in idx])
+                for g in opt.param_groups:
+                    g["lr"] = _lr_at(step, total, p, p.lr)
+                loss = masked_loss(model, tok, mask, cond if p.use_condition else None)
+                opt.zero_grad(set_to_none=True)
+                loss.backward()
+                nn.utils.clip_grad_norm_(model.parameters(), p.grad_clip)
+                opt.step()
+                losses.append(float(loss.detach()))
+                n_tok += int(tok.numel())
+                step += 1
+            hist["loss"].append(float(np.mean(losses)))
+            score = hist["loss"][-1]
+            if val is not None:
+                score = evaluate_loss(model, val, p)
+                hist["val_loss"].append(score)
+            if val is None or score < best:
+                best, hist["best_epoch"] = score, ep
+                best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
+            bar.set_postfix(loss=f"{hist['loss'][-1]:.3f}", **({"val": f"{score:.3f}"} if val is not None else {}))
+        model.load_state_dict(best_state)
+        model.eval()
+        hist["steps"] = step
+        hist["seconds"] = time.perf_counter() - t0
+        hist["tokens_per_second"] = n_tok / max(1e-9, hist["seconds"])
+        return A2Generator(model), hist
 
 
 __all__ = ["train_a2", "evaluate_loss", "encode_case", "collate", "masked_loss", "sac_noise"]

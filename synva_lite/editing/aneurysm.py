@@ -4,12 +4,15 @@ whole edit (:func:`add_aneurysm`) with any generator; see :mod:`synva_lite.editi
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 
 from ..errors import SynVAGenerationError, SynVAInputError
 from ..geometry.cut import cut_levelset
 from ..geometry.surface import capped, keep_component, signed_distance
 from ..geometry.topology import boundary_loops, k_ring, region_components, vertex_adjacency
+from .generators import OpenedVessel, as_aneurysm_generator
 from .ostium import EditOstium, as_arrays, clip_ostium
 from .stitching import stitch
 from .._rng import as_generator
@@ -62,9 +65,9 @@ def p1_aneurysm(vessel_vertices, vessel_faces, ostium: EditOstium, rng, params=N
     v = np.asarray(vessel_vertices, float)
     f = np.asarray(vessel_faces, np.int64)
     lo, hi = params.radius_factor
-    lo = max(lo, 1.05 * ostium.radius / ostium.local_radius)
+    lo = max(lo, 1.05 * ostium.contour_radius / ostium.vessel_radius)
     pr = replace(params, radius_factor=(lo, max(hi, lo)),
-                 placement="dome", neck_fraction=float(np.clip(ostium.radius / ostium.local_radius, 0.05, 0.95)))
+                 placement="dome", neck_fraction=float(np.clip(ostium.contour_radius / ostium.vessel_radius, 0.05, 0.95)))
     vessel_closed = capped(v, f)
     before = len(boundary_loops(f))
     problems = []
@@ -118,8 +121,8 @@ def p1_aneurysm(vessel_vertices, vessel_faces, ostium: EditOstium, rng, params=N
     raise SynVAGenerationError(f"no valid sac for this ostium in {attempts} draws: {problems}")
 
 
-def add_aneurysm(mesh, ostium: EditOstium, generator="p1", rng=0, *, params=None, smooth_hops=None,
-                 morphology: bool = True):
+def add_aneurysm(mesh, ostium: EditOstium, sac="p1", rng=0, *, params=None, smooth_hops=None,
+                 morphology: bool = True, generator=None):
     """Grow an aneurysm at ``ostium`` on ``mesh`` and return a labeled :class:`SynVASample`.
 
     Parameters
@@ -128,13 +131,14 @@ def add_aneurysm(mesh, ostium: EditOstium, generator="p1", rng=0, *, params=None
         The healthy vessel (open ends allowed; they stay as they are).
     ostium : EditOstium
         From :func:`place_ostium`.
-    generator : "p1" or callable
-        ``"p1"``: the procedural sac (:func:`p1_aneurysm`) with ``params`` (an ``AneurysmParams``);
-        the vessel is opened where the sac enters it. A callable ``generator(ostium, rng) ->
-        (vertices, faces)`` must return an open aneurysm surface whose boundary is (near) the
-        ostium contour; the vessel is opened along the contour (:func:`clip_ostium`). A generator
-        with ``needs_vessel = True`` (SynVA-A2) is called as ``generator(ostium, rng,
-        vessel=(vertices, faces, loop))`` with the opened vessel and its opening.
+    sac : "p1", AneurysmGenerator or callable
+        The sac generator. ``"p1"``: the procedural sac (:func:`p1_aneurysm`) with ``params`` (an
+        ``AneurysmParams``); the vessel is opened where the sac enters it. Otherwise the vessel is
+        opened along the contour (:func:`clip_ostium`) and the sac comes from an
+        :class:`~synva_lite.editing.generators.AneurysmGenerator` (SynVA-A1, SynVA-A2: called as
+        ``sac(ostium, rng, vessel=OpenedVessel(...))`` when it ``needs_vessel``) or a plain
+        ``callable(ostium, rng) -> (vertices, faces)``; either returns an open surface whose
+        boundary is (near) the ostium contour.
     rng : int or numpy.random.Generator
         Seeds the generator (default 0: the same aneurysm every call; never fresh OS entropy).
     params : AneurysmParams, optional
@@ -143,6 +147,8 @@ def add_aneurysm(mesh, ostium: EditOstium, generator="p1", rng=0, *, params=None
         Seam smoothing rings (see :func:`stitch`).
     morphology : bool
         Compute the morphological parameters of the new sample.
+    generator : optional
+        Deprecated name of ``sac``.
 
     Returns
     -------
@@ -154,28 +160,30 @@ def add_aneurysm(mesh, ostium: EditOstium, generator="p1", rng=0, *, params=None
 
     if not isinstance(ostium, EditOstium):
         raise SynVAInputError(f"ostium must be an EditOstium (from place_ostium), got {type(ostium).__name__}")
+    if generator is not None:
+        warnings.warn("add_aneurysm(generator=...) is now sac=...", DeprecationWarning, stacklevel=2)
+        sac = generator
     v, f = as_arrays(mesh)
     rng = as_generator(rng)
-    if generator == "p1":
+    if isinstance(sac, str):
+        if sac != "p1":
+            raise SynVAInputError(f"sac must be 'p1', an AneurysmGenerator or a callable(ostium, rng) -> "
+                                  f"(vertices, faces), got {sac!r}")
         ov, of, loop, av, af, info = p1_aneurysm(v, f, ostium, rng, params)
-    elif callable(generator):
-        ov, of, loop, _ = clip_ostium((v, f), ostium)
-        if getattr(generator, "needs_vessel", False):  # SynVA-A2 conditions on the vessel around the opening
-            out = generator(ostium, rng, vessel=(ov, of, loop))
-        else:
-            out = generator(ostium, rng)
-        av, af = as_arrays((out[0], out[1]))
-        info = {"generator": getattr(generator, "__name__", "callable")}
     else:
-        raise SynVAInputError(f"generator must be 'p1' or a callable(ostium, rng) -> (vertices, faces), got {generator!r}")
+        gen = as_aneurysm_generator(sac)
+        ov, of, loop, _ = clip_ostium((v, f), ostium)
+        out = gen(ostium, rng, vessel=OpenedVessel(ov, of, loop) if gen.needs_vessel else None)
+        av, af = as_arrays((out[0], out[1]))
+        info = {"generator": getattr(sac, "__name__", "callable")}
     st = stitch(ov, of, loop, av, af, smooth_hops=smooth_hops)
     meta = {"edit": {"vertex": ostium.vertex, "centroid": ostium.centroid.tolist(), "normal": ostium.normal.tolist(),
-                     "contour_radius": ostium.radius, "local_radius": ostium.local_radius,
+                     "contour_radius": ostium.contour_radius, "local_radius": ostium.vessel_radius,
                      "match": {k: st["match"][k] for k in ("reversed", "shift", "hungarian_agreement")},
                      "snap": st["snap"], "sac": {k: info[k] for k in info if k != "draws"}},
             "strategy": "manual", "bleb": bool(info.get("draws", {}).get("bleb", False))}
     return SynVASample.from_labeled_mesh(st["vertices"], st["faces"], st["labels"],
-                                         generator="edit/" + (generator if isinstance(generator, str) else "callable"),
+                                         generator="edit/" + (sac if isinstance(sac, str) else "callable"),
                                          meta=meta, ring=st["ring"], ostium={"strategy": "manual"},
                                          morphology=morphology)
 

@@ -151,7 +151,7 @@ class OstiumEditor:
         if self.ostium is None:
             raise SynVAInputError("pick an ostium point first")
         s = self.seed if seed is None else int(seed)
-        self.sample = add_aneurysm((self.vertices, self.faces), self.ostium, generator=self.generator, rng=s,
+        self.sample = add_aneurysm((self.vertices, self.faces), self.ostium, sac=self.generator, rng=s,
                                    params=self.params)
         if seed is None:
             self.seed += 1
@@ -222,8 +222,8 @@ class OstiumEditor:
         if self.ostium is None:
             return f"pick a point (radius factor {self.radius_factor:.2f})"
         o = self.ostium
-        txt = (f"ostium at vertex {o.vertex}: contour radius {o.radius:.3g} "
-               f"(x{self.radius_factor:.2f} of the local radius {o.local_radius:.3g})")
+        txt = (f"ostium at vertex {o.vertex}: contour radius {o.contour_radius:.3g} "
+               f"(x{self.radius_factor:.2f} of the local radius {o.vessel_radius:.3g})")
         if self.sample is not None:
             c = self.sample.meta["validation"]  # the report add_aneurysm stored
             txt += f"\naneurysm: {c['label_counts']['1']} vertices, ring {c.get('ostium_ring_vertices', 0)}, valid {c['ok']}"

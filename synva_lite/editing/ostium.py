@@ -14,9 +14,11 @@ from ..geometry.cut import cut_levelset
 from ..geometry.proximity import closest_faces
 from ..geometry.surface import outward_sign
 from ..geometry.topology import boundary_loops, k_ring, region_components, vertex_adjacency
+from .._moved import renamed_fields
 from .vessel_radius import local_vessel_radius, vessel_radius_at
 
 
+@renamed_fields({"radius": "contour_radius", "local_radius": "vessel_radius"})
 @dataclass
 class EditOstium:
     """An ostium placed on a vessel mesh (in the mesh's coordinates).
@@ -27,10 +29,10 @@ class EditOstium:
         The surface point the ostium is centred on.
     normal : (3,) float
         Outward unit normal (the growth direction); ``inward = -normal``.
-    radius : float
-        Contour radius (distance from the normal axis).
-    local_radius : float
-        Local vessel radius (:func:`synva_lite.vessel_radius.vessel_radius_at`: the centerline distance, or the
+    contour_radius : float
+        Contour radius (distance of the ostium contour from the normal axis; ``radius`` before).
+    vessel_radius : float
+        Local vessel radius (``local_radius`` before; :func:`synva_lite.editing.vessel_radius.vessel_radius_at`: the centerline distance, or the
         largest inscribed ball touching the wall where no consistent centerline exists).
     vertex : int
         The mesh vertex nearest the centroid.
@@ -40,8 +42,8 @@ class EditOstium:
 
     centroid: np.ndarray
     normal: np.ndarray
-    radius: float
-    local_radius: float
+    contour_radius: float
+    vessel_radius: float
     vertex: int
     edge_length: float
     info: dict = field(default_factory=dict)
@@ -61,8 +63,8 @@ class EditOstium:
         """
         from ..procedural.ostium import Ostium
 
-        return Ostium(point=self.centroid, normal=self.normal, radius=self.local_radius, strategy="manual",
-                      info={"vertex": self.vertex, "contour_radius": self.radius})
+        return Ostium(point=self.centroid, normal=self.normal, vessel_radius=self.vessel_radius, strategy="manual",
+                      info={"vertex": self.vertex, "contour_radius": self.contour_radius})
 
 
 def as_arrays(mesh, *, name: str = "mesh", report: bool = False):
@@ -153,7 +155,7 @@ def place_ostium(mesh, vertex_or_point, radius: float | None = None, *, radius_f
     if rad >= 1.5 * r_loc:
         raise SynVAInputError(f"radius {rad:.4g} is too large for the local vessel radius {r_loc:.4g} "
                               f"(at most 1.5 times it)")
-    return EditOstium(centroid=c.copy(), normal=n, radius=float(rad), local_radius=r_loc, vertex=vid, edge_length=h,
+    return EditOstium(centroid=c.copy(), normal=n, contour_radius=float(rad), vessel_radius=r_loc, vertex=vid, edge_length=h,
                       info={"orientation_sign": sign, "radius": rinfo})
 
 
@@ -162,9 +164,9 @@ def _contour_function(v, f, ost: EditOstium):
     rel = v - ost.centroid
     along = rel @ ost.normal
     perp = np.linalg.norm(rel - np.outer(along, ost.normal), axis=1)
-    s = ost.radius - perp
+    s = ost.contour_radius - perp
     # the near wall only: the connected patch of the centre vertex among near-side vertices
-    cand = (along > -0.9 * ost.local_radius) & (perp < ost.radius + 3 * ost.edge_length)
+    cand = (along > -0.9 * ost.vessel_radius) & (perp < ost.contour_radius + 3 * ost.edge_length)
     A = vertex_adjacency(f, len(v))
     _, comp = region_components(A, cand)
     patch = cand & (comp == comp[ost.vertex])

@@ -91,8 +91,8 @@ class WebPicker:
         st.actions = int(st.actions or 0) + 1
         o = ed.ostium
         st.ostium = None if o is None else {
-            "vertex": int(o.vertex), "centroid": [float(x) for x in o.centroid], "radius": float(o.radius),
-            "local_radius": float(o.local_radius), "edge_length": float(o.edge_length)}
+            "vertex": int(o.vertex), "centroid": [float(x) for x in o.centroid], "radius": float(o.contour_radius),
+            "local_radius": float(o.vessel_radius), "edge_length": float(o.edge_length)}
         if ed.sample is not None:
             rep = ed.sample.meta["validation"]  # the report add_aneurysm stored
             st.aneurysm_vertices, st.valid = int(rep["label_counts"]["1"]), bool(rep["ok"])

@@ -19,6 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..editing.generators import OpenedVessel
 from ..errors import SynVAError, SynVAInputError
 from .._rng import as_generator
 
@@ -320,7 +321,7 @@ def a1_method(generator, *, morphology: bool = True):
 
     def run(case: HeldOutCase, rng):
         m = sac_parameters(case.sac_vertices, case.sac_faces) if morphology else None
-        vessel = (case.vessel_vertices, case.vessel_faces, case.ring) if getattr(generator, "needs_vessel", False) else None
+        vessel = OpenedVessel(case.vessel_vertices, case.vessel_faces, case.ring) if generator.needs_vessel else None
         return generator(case.edit_ostium(), rng, morphology=m, vessel=vessel)
 
     return run

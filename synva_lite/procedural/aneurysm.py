@@ -209,21 +209,21 @@ def generate_sac(ostium: Ostium, rng, params: AneurysmParams | None = None, *, b
     rng = as_generator(rng)
     bleb_rng = rng if bleb_rng is None else np.random.default_rng(bleb_rng)
     n = ostium.normal
-    R = float(ostium.radius * rng.uniform(*params.radius_factor))
+    R = float(ostium.vessel_radius * rng.uniform(*params.radius_factor))
     s = float(rng.uniform(*params.stretch))
     noise_rng = np.random.default_rng(rng.integers(0, 2**63 - 1))
     shape = s
     if params.placement == "dome":  # P1's dome (lateral radius R, height R (1 + s)) on a narrower neck
-        k = float(np.sqrt(max(0.0, 1.0 - (params.neck_fraction * min(R, ostium.radius) / R) ** 2)))
+        k = float(np.sqrt(max(0.0, 1.0 - (params.neck_fraction * min(R, ostium.vessel_radius) / R) ** 2)))
         shape = (1.0 + s) / (1.0 + k) - 1.0
         offset = R * (1.0 + shape) * k
     else:
-        offset = sac_offset(R, s, ostium.radius, params.neck_fraction, placement=params.placement)
+        offset = sac_offset(R, s, ostium.vessel_radius, params.neck_fraction, placement=params.placement)
     center = ostium.point + offset * n
     mesh = stretched_sphere(center, R, n, shape, subdivisions=params.subdivisions)
     rec: list = []
     apply_noise(mesh, noise_rng, params.noise, reference_radius=R, record=rec)
-    draws = dict(radius=R, radius_factor=R / ostium.radius, stretch=s, offset=offset, noise=rec, bleb=False)
+    draws = dict(radius=R, radius_factor=R / ostium.vessel_radius, stretch=s, offset=offset, noise=rec, bleb=False)
     if params.placement == "dome":
         draws["shape_stretch"] = shape
 

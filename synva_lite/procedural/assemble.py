@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import logging
 import time
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
@@ -241,7 +242,7 @@ def _ostium_from_arg(ostium, vessel: HealthyVessel) -> Ostium:
     else:  # local radius: the nearest branch
         d = [np.min(np.linalg.norm(np.asarray(p) - point, axis=1)) for p in vessel.centerlines.points]
         radius = float(vessel.centerlines.radii[int(np.argmin(d))])
-    return Ostium(point=point, normal=normal, radius=radius, strategy="manual")
+    return Ostium(point=point, normal=normal, vessel_radius=radius, strategy="manual")
 
 
 def generate_sample(seed: int = 0, params: SampleParams | None = None, *, aneurysm: bool = True,
@@ -368,17 +369,18 @@ def _aneurysm_attempts(seed, params, vessel, va, history, timings, t_all, *, ane
     return None
 
 
-def generate_sample_on(vessel, params: SampleParams | None = None, *, seed: int = 0, aneurysm: bool = True,
-                       morphology: bool = True, generator: str = "SynVA-P1") -> SynVASample:
+def generate_sample_on(healthy=None, params: SampleParams | None = None, *, seed: int = 0, aneurysm: bool = True,
+                       morphology: bool = True, generator: str = "SynVA-P1", vessel=None) -> SynVASample:
     """A labeled sample on a given healthy vessel (a HealthyVessel: closed mesh and centerlines).
 
     The same stages as :func:`generate_sample` after the vessel: ostium strategy, sac, stitching,
-    openings (``vessel.centerlines.open_ends()``), labels, validation, with up to
+    openings (``healthy.centerlines.open_ends()``), labels, validation, with up to
     ``params.aneurysm_attempts`` ostia. Learned vessel generators (SynVA-V1) use it.
 
     Parameters
     ----------
-    vessel : HealthyVessel
+    healthy : HealthyVessel
+        The vessel (``vessel=`` before; in :func:`generate_sample` ``vessel`` names a vessel source).
     params : SampleParams, optional
     seed : int
         Seeds the ostium and sac draws.
@@ -388,6 +390,8 @@ def generate_sample_on(vessel, params: SampleParams | None = None, *, seed: int 
         Compute the morphological parameters.
     generator : str
         Recorded as the sample's generator.
+    vessel : HealthyVessel, optional
+        Deprecated name of ``healthy``.
 
     Returns
     -------
@@ -398,6 +402,12 @@ def generate_sample_on(vessel, params: SampleParams | None = None, *, seed: int 
     SynVAGenerationError
         When no attempt gives a valid sample.
     """
+    if vessel is not None:
+        warnings.warn("generate_sample_on(vessel=...) is now healthy=...", DeprecationWarning, stacklevel=2)
+        healthy = vessel
+    if not isinstance(healthy, HealthyVessel):
+        raise SynVAInputError(f"healthy must be a HealthyVessel (closed mesh and centerlines), got {type(healthy).__name__}")
+    vessel = healthy
     params = SampleParams() if params is None else params
     history: list = []
     got = _aneurysm_attempts(seed, params, vessel, 0, history, {}, time.perf_counter(), aneurysm=aneurysm,

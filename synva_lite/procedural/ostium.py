@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.spatial import cKDTree
 
+from .._moved import renamed_fields
 from ..errors import SynVAGenerationError, SynVAInputError, check_range
 from ..geometry.curvature import mean_curvature, measure_mean_curvature
 from .centerlines import Centerlines, curvature
@@ -78,6 +79,7 @@ class OstiumParams:
         check_range("curvature_radius", self.curvature_radius, 0.0, lo_open=True)
 
 
+@renamed_fields({"radius": "vessel_radius"})
 @dataclass
 class Ostium:
     """A chosen ostium.
@@ -88,8 +90,8 @@ class Ostium:
         Surface point (a mesh vertex for the automatic strategies).
     normal : (3,) float
         Unit growth direction (outward from the vessel).
-    radius : float
-        Local vessel radius at the ostium.
+    vessel_radius : float
+        Local vessel radius at the ostium (``radius`` before).
     strategy : str
         ``"bifurcation"``, ``"curvature"`` or ``"manual"``.
     info : dict
@@ -98,7 +100,7 @@ class Ostium:
 
     point: np.ndarray
     normal: np.ndarray
-    radius: float
+    vessel_radius: float
     strategy: str = "manual"
     info: dict = field(default_factory=dict)
 
@@ -111,7 +113,7 @@ class Ostium:
         if nn < 1e-12:
             raise SynVAInputError("ostium normal must be a non-zero vector")
         self.normal = n / nn
-        check_range("ostium radius", self.radius, 0.0, lo_open=True)
+        check_range("ostium vessel_radius", self.vessel_radius, 0.0, lo_open=True)
 
 
 def bifurcation_ostium(mesh, centerlines: Centerlines, curv, params: OstiumParams) -> Ostium:
@@ -143,7 +145,7 @@ def bifurcation_ostium(mesh, centerlines: Centerlines, curv, params: OstiumParam
     i = int(idx[np.argmin(curv[idx])])
     normal = v[i] - j
     # local radius at the carina: the mean of the two child radii
-    return Ostium(point=v[i], normal=normal, radius=float(np.mean(centerlines.radii[1:])),
+    return Ostium(point=v[i], normal=normal, vessel_radius=float(np.mean(centerlines.radii[1:])),
                   strategy="bifurcation", info=dict(vertex=i))
 
 
@@ -197,7 +199,7 @@ def curvature_ostium(mesh, centerlines: Centerlines, curv, params: OstiumParams,
     idx = np.flatnonzero(ok)
     outward = bool(as_generator(rng).random() < params.p_outward)
     i = int(idx[np.argmax(curv[idx])] if outward else idx[np.argmin(curv[idx])])
-    return Ostium(point=v[i], normal=v[i] - c, radius=r, strategy="curvature",
+    return Ostium(point=v[i], normal=v[i] - c, vessel_radius=r, strategy="curvature",
                   info=dict(vertex=i, outward=outward, branch=int(b),
                             centerline_index=k, score=best[0]))
 

@@ -30,6 +30,7 @@ from ..io import json_bytes, write_bytes_atomic
 from ..output import check_output_dir, write_marker
 from .metrics import CLASS_NAMES
 from .train import TrainParams
+from ..torch_state import torch_state
 
 #: the real-data fractions of the paper's table
 FRACTIONS = (0.1, 0.25, 0.5, 0.75, 1.0)
@@ -189,41 +190,39 @@ def run_job(job: dict, ctx: dict) -> dict:
     dict
         The run's row (also written to ``out/runs/<name>.json``).
     """
-    import torch
-
     from .data import fraction, holdout, load_clouds
     from .train import evaluate, load_model, save_model, train
 
-    torch.set_num_threads(1)
-    params: ProtocolParams = ctx["params"]
-    p = _recipe(job, params)
-    out = Path(ctx["out"])
-    t0 = time.perf_counter()
-    init = None
-    if job["kind"] == "synthetic":
-        root = ctx["synthetic"][job["source"]]
-        tr, va = load_clouds(root, split="train"), load_clouds(root, split="test")
-        va = evenly_spaced(va, params.synthetic_val_max)
-    else:
-        ids = fraction(ctx["split"]["train"], job["fraction"])
-        tr_ids, va_ids = holdout(ids, params.val_fraction)
-        tr, va = load_clouds(ctx["real_root"], tr_ids), load_clouds(ctx["real_root"], va_ids)
-        if job["kind"] == "finetune":
-            init = load_model(out / "models" / f"{job['requires']}.pt")
-    model, hist = train(tr, p, val=va or None, init=init, progress=False)
-    if job["kind"] == "synthetic":
-        save_model(model, out / "models" / f"{job['name']}.pt")
-    rep = evaluate(model, load_clouds(ctx["real_root"], ctx["split"]["test"]))
-    row = {**{k: job[k] for k in ("name", "kind", "source", "fraction", "seed")},
-           "config": label(job["kind"], job["source"], job["fraction"]), "n_train": len(tr), "n_val": len(va),
-           "epochs": p.epochs, "steps": hist["steps"], "best_epoch": hist["best_epoch"],
-           "seconds": round(time.perf_counter() - t0, 1), "points_per_second": round(hist["points_per_second"]),
-           "miou": rep["miou"], "macc": rep["macc"], "allacc": rep["allacc"],
-           **{f"iou_{c}": rep["iou"][c] for c in CLASS_NAMES}, **{f"acc_{c}": rep["acc"][c] for c in CLASS_NAMES},
-           "test_cases": rep["samples"], "digest": job["digest"]}
-    data = json_bytes(row)
-    write_bytes_atomic(out / "runs" / f"{job['name']}.json", data)
-    return json.loads(data)  # the row exactly as a resumed run reads it
+    with torch_state(threads=1):
+        params: ProtocolParams = ctx["params"]
+        p = _recipe(job, params)
+        out = Path(ctx["out"])
+        t0 = time.perf_counter()
+        init = None
+        if job["kind"] == "synthetic":
+            root = ctx["synthetic"][job["source"]]
+            tr, va = load_clouds(root, split="train"), load_clouds(root, split="test")
+            va = evenly_spaced(va, params.synthetic_val_max)
+        else:
+            ids = fraction(ctx["split"]["train"], job["fraction"])
+            tr_ids, va_ids = holdout(ids, params.val_fraction)
+            tr, va = load_clouds(ctx["real_root"], tr_ids), load_clouds(ctx["real_root"], va_ids)
+            if job["kind"] == "finetune":
+                init = load_model(out / "models" / f"{job['requires']}.pt")
+        model, hist = train(tr, p, val=va or None, init=init, progress=False)
+        if job["kind"] == "synthetic":
+            save_model(model, out / "models" / f"{job['name']}.pt")
+        rep = evaluate(model, load_clouds(ctx["real_root"], ctx["split"]["test"]))
+        row = {**{k: job[k] for k in ("name", "kind", "source", "fraction", "seed")},
+               "config": label(job["kind"], job["source"], job["fraction"]), "n_train": len(tr), "n_val": len(va),
+               "epochs": p.epochs, "steps": hist["steps"], "best_epoch": hist["best_epoch"],
+               "seconds": round(time.perf_counter() - t0, 1), "points_per_second": round(hist["points_per_second"]),
+               "miou": rep["miou"], "macc": rep["macc"], "allacc": rep["allacc"],
+               **{f"iou_{c}": rep["iou"][c] for c in CLASS_NAMES}, **{f"acc_{c}": rep["acc"][c] for c in CLASS_NAMES},
+               "test_cases": rep["samples"], "digest": job["digest"]}
+        data = json_bytes(row)
+        write_bytes_atomic(out / "runs" / f"{job['name']}.json", data)
+        return json.loads(data)  # the row exactly as a resumed run reads it
 
 
 def run_protocol(real_root, split: dict, synthetic: dict, out, params: ProtocolParams | None = None, *,

@@ -24,6 +24,7 @@ from ..errors import SynVAInputError, check_int, check_range
 from .metrics import CLASS_NAMES, confusion, scores
 from .transforms import AugmentParams, augment, center, grid_sample
 from .._rng import as_generator
+from ..torch_state import torch_state
 
 torch = require("torch")
 
@@ -211,79 +212,78 @@ def train(data, params: TrainParams | None = None, *, val=None, init=None, split
     clouds = _as_clouds(data, split, all_without_split=True)
     if not clouds:
         raise SynVAInputError("data: no training clouds")
-    torch.set_num_threads(p.threads)
-    torch.manual_seed(p.seed)
-    model = SegNet(k=p.k, width=p.width, n_classes=N_CLASSES)
-    if init is not None:
-        ip = getattr(init, "synva_params", None)
-        if ip is not None and (ip.k, ip.width) != (p.k, p.width):
-            raise SynVAInputError(f"init: a k={ip.k}, width={ip.width} model cannot start a k={p.k}, "
-                                  f"width={p.width} run")
-        model.load_state_dict(init.state_dict())
-    counts = np.zeros(N_CLASSES)
-    for c in clouds:
-        counts += np.bincount(c.labels[c.labels >= 0], minlength=N_CLASSES)[:N_CLASSES]
-    freq = counts / counts.sum()
-    w = 1.0 / np.sqrt(np.maximum(freq, 1e-6)) if p.class_weighting else np.ones(N_CLASSES)
-    w = w / w.sum() * N_CLASSES
-    from .losses import SegLoss
+    with torch_state(threads=p.threads, seed=p.seed):
+        model = SegNet(k=p.k, width=p.width, n_classes=N_CLASSES)
+        if init is not None:
+            ip = getattr(init, "synva_params", None)
+            if ip is not None and (ip.k, ip.width) != (p.k, p.width):
+                raise SynVAInputError(f"init: a k={ip.k}, width={ip.width} model cannot start a k={p.k}, "
+                                      f"width={p.width} run")
+            model.load_state_dict(init.state_dict())
+        counts = np.zeros(N_CLASSES)
+        for c in clouds:
+            counts += np.bincount(c.labels[c.labels >= 0], minlength=N_CLASSES)[:N_CLASSES]
+        freq = counts / counts.sum()
+        w = 1.0 / np.sqrt(np.maximum(freq, 1e-6)) if p.class_weighting else np.ones(N_CLASSES)
+        w = w / w.sum() * N_CLASSES
+        from .losses import SegLoss
 
-    loss_fn = SegLoss(ce_weight=p.ce_weight, lovasz_weight=p.lovasz_weight,
-                      class_weights=w if p.class_weighting else None)
-    opt = torch.optim.AdamW(model.parameters(), lr=p.lr, weight_decay=p.weight_decay)
-    per_epoch = int(np.ceil(len(clouds) / p.batch_size))
-    sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=p.lr, total_steps=p.epochs * per_epoch,
-                                                pct_start=p.pct_start, anneal_strategy="cos",
-                                                div_factor=p.div_factor, final_div_factor=p.final_div_factor)
-    hist = {"loss": [], "accuracy": [], "val_miou": [], "seconds": [], "class_weights": w.tolist(),
-            "class_frequency": freq.tolist(), "best_epoch": None, "steps": p.epochs * per_epoch}
-    best, best_state = -1.0, None
-    n_seen, t_train = 0, 0.0
-    bar = tqdm(range(p.epochs), desc="train", unit="epoch", disable=not progress)
-    for epoch in bar:
-        t0 = time.perf_counter()
-        rng = np.random.default_rng(np.random.SeedSequence(entropy=p.seed, spawn_key=(0x5E9, epoch)))
-        model.train()
-        order = rng.permutation(len(clouds))
-        losses, correct, total = [], 0, 0
-        for b in range(0, len(clouds), p.batch_size):
-            idx = [int(i) for i in order[b:b + p.batch_size]]
-            if len(idx) == 1 and p.batch_size > 1:
-                idx = idx + [int(order[0])]  # BatchNorm needs two clouds
-            views = [training_view(clouds[i], p, rng) for i in idx]
-            x = torch.stack([v[0] for v in views])
-            y = torch.stack([v[1] for v in views])
-            logits = model(x)
-            loss = loss_fn(logits, y)
-            opt.zero_grad()
-            loss.backward()
-            if p.grad_clip > 0:
-                torch.nn.utils.clip_grad_norm_(model.parameters(), p.grad_clip)
-            opt.step()
-            sched.step()
-            losses.append(float(loss.detach()))
-            correct += int((logits.argmax(1) == y).sum())
-            total += y.numel()
-        t_train += time.perf_counter() - t0
-        n_seen += total
-        hist["loss"].append(float(np.mean(losses)))
-        hist["accuracy"].append(correct / total)
-        if val:
-            model.synva_params = p
-            m = evaluate(model, val)["miou"]
-            hist["val_miou"].append(m)
-            if m > best:
-                best, best_state, hist["best_epoch"] = m, copy.deepcopy(model.state_dict()), epoch
-        hist["seconds"].append(time.perf_counter() - t0)
-        bar.set_postfix(loss=f"{hist['loss'][-1]:.3f}", refresh=False)
-    if best_state is not None:
-        model.load_state_dict(best_state)
-    else:
-        hist["best_epoch"] = p.epochs - 1
-    hist["points_per_second"] = n_seen / max(t_train, 1e-9)
-    model.eval()
-    model.synva_params = p
-    return model, hist
+        loss_fn = SegLoss(ce_weight=p.ce_weight, lovasz_weight=p.lovasz_weight,
+                          class_weights=w if p.class_weighting else None)
+        opt = torch.optim.AdamW(model.parameters(), lr=p.lr, weight_decay=p.weight_decay)
+        per_epoch = int(np.ceil(len(clouds) / p.batch_size))
+        sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=p.lr, total_steps=p.epochs * per_epoch,
+                                                    pct_start=p.pct_start, anneal_strategy="cos",
+                                                    div_factor=p.div_factor, final_div_factor=p.final_div_factor)
+        hist = {"loss": [], "accuracy": [], "val_miou": [], "seconds": [], "class_weights": w.tolist(),
+                "class_frequency": freq.tolist(), "best_epoch": None, "steps": p.epochs * per_epoch}
+        best, best_state = -1.0, None
+        n_seen, t_train = 0, 0.0
+        bar = tqdm(range(p.epochs), desc="train", unit="epoch", disable=not progress)
+        for epoch in bar:
+            t0 = time.perf_counter()
+            rng = np.random.default_rng(np.random.SeedSequence(entropy=p.seed, spawn_key=(0x5E9, epoch)))
+            model.train()
+            order = rng.permutation(len(clouds))
+            losses, correct, total = [], 0, 0
+            for b in range(0, len(clouds), p.batch_size):
+                idx = [int(i) for i in order[b:b + p.batch_size]]
+                if len(idx) == 1 and p.batch_size > 1:
+                    idx = idx + [int(order[0])]  # BatchNorm needs two clouds
+                views = [training_view(clouds[i], p, rng) for i in idx]
+                x = torch.stack([v[0] for v in views])
+                y = torch.stack([v[1] for v in views])
+                logits = model(x)
+                loss = loss_fn(logits, y)
+                opt.zero_grad()
+                loss.backward()
+                if p.grad_clip > 0:
+                    torch.nn.utils.clip_grad_norm_(model.parameters(), p.grad_clip)
+                opt.step()
+                sched.step()
+                losses.append(float(loss.detach()))
+                correct += int((logits.argmax(1) == y).sum())
+                total += y.numel()
+            t_train += time.perf_counter() - t0
+            n_seen += total
+            hist["loss"].append(float(np.mean(losses)))
+            hist["accuracy"].append(correct / total)
+            if val:
+                model.synva_params = p
+                m = evaluate(model, val)["miou"]
+                hist["val_miou"].append(m)
+                if m > best:
+                    best, best_state, hist["best_epoch"] = m, copy.deepcopy(model.state_dict()), epoch
+            hist["seconds"].append(time.perf_counter() - t0)
+            bar.set_postfix(loss=f"{hist['loss'][-1]:.3f}", refresh=False)
+        if best_state is not None:
+            model.load_state_dict(best_state)
+        else:
+            hist["best_epoch"] = p.epochs - 1
+        hist["points_per_second"] = n_seen / max(t_train, 1e-9)
+        model.eval()
+        model.synva_params = p
+        return model, hist
 
 
 @torch.no_grad()

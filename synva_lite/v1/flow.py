@@ -68,6 +68,7 @@ from ..trees.representation.frames import RotatedSteps, decode_steps, encode_ste
 from ..trees.representation.rings import N_CONTROL, N_FREE, align_start, counterclockwise
 from ..trees.representation.tree import N_CHANNELS, TreeStats, VesselTree
 from .treeflownet import CTRL, KNOT, POS, FlowParams, build_flow_model, collate, structure
+from ..torch_state import torch_state
 
 
 # ---- data, loss, training -------------------------------------------------------------------------
@@ -311,8 +312,7 @@ def train_flow(trees, params: FlowParams | None = None, *, progress: bool = True
     stats_t = (torch.as_tensor(stats.mean, dtype=torch.float32), torch.as_tensor(stats.scale, dtype=torch.float32))
     g = torch.Generator().manual_seed(p.seed)
     hist: dict = {"loss": [], "fm": []}
-    with torch.random.fork_rng():
-        torch.manual_seed(p.seed)
+    with torch_state(seed=p.seed):
         model.train()
         for _ in tqdm(range(p.epochs), desc=f"TreeFlowNet {p.variant}", unit="epoch", disable=not progress):
             order = rng.permutation(len(trees))

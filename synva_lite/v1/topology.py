@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from ..errors import SynVAInputError, check_int, check_range
+from ..torch_state import torch_state
 
 N_LENGTH = 64
 DEG0 = 64  # degree token d -> DEG0 + d
@@ -326,15 +327,13 @@ def build_model(params: TopologyParams | None = None):
     -------
     transformers.GPT2LMHeadModel
     """
-    import torch
     from transformers import GPT2Config, GPT2LMHeadModel
 
     p = TopologyParams() if params is None else params
     cfg = GPT2Config(vocab_size=VOCAB, n_positions=p.max_tokens, n_embd=p.n_embd, n_layer=p.n_layer,
                      n_head=p.n_head, resid_pdrop=p.dropout, embd_pdrop=p.dropout, attn_pdrop=p.dropout,
                      bos_token_id=BOS, eos_token_id=EOS, pad_token_id=PAD)
-    with torch.random.fork_rng():
-        torch.manual_seed(p.seed)
+    with torch_state(seed=p.seed):
         return GPT2LMHeadModel(cfg)
 
 
@@ -384,8 +383,7 @@ def train_topology(parents, params: TopologyParams | None = None, *, progress: b
     sched = get_cosine_schedule_with_warmup(opt, num_warmup_steps=min(100, steps // 10), num_training_steps=steps)
     g = torch.Generator().manual_seed(p.seed)
     hist = {"loss": []}
-    with torch.random.fork_rng(), _quiet_transformers():
-        torch.manual_seed(p.seed)
+    with torch_state(seed=p.seed), _quiet_transformers():
         model.train()
         for _ in tqdm(range(p.epochs), desc="topology", unit="epoch", disable=not progress):
             order = torch.randperm(len(seqs), generator=g).tolist()
@@ -434,8 +432,7 @@ def sample_topologies(model, n: int, *, seed: int = 0, top_p: float = 0.95, temp
                               f"{model.config.n_positions}")
     out = []
     proc = LogitsProcessorList([GrammarMask(max_events)])
-    with torch.random.fork_rng(), torch.no_grad(), _quiet_transformers():
-        torch.manual_seed(int(seed))
+    with torch_state(seed=int(seed)), torch.no_grad(), _quiet_transformers():
         for s in range(0, n, batch_size):
             b = min(batch_size, n - s)
             ids = torch.full((b, 1), BOS, dtype=torch.long)

@@ -23,6 +23,7 @@ import numpy as np
 from ..errors import SynVAInputError, check_int, check_range
 from ..trees.representation.rings import N_CONTROL
 from ..trees.representation.tree import N_CHANNELS, VesselTree
+from ..torch_state import torch_state
 
 POS, CTRL, KNOT = slice(0, 3), slice(3, 3 + 3 * N_CONTROL), slice(3 + 3 * N_CONTROL, N_CHANNELS)
 VARIANTS = ("base", "depth", "align")
@@ -336,11 +337,8 @@ def build_flow_model(params: FlowParams | None = None):
     -------
     torch.nn.Module
     """
-    import torch
-
     p = FlowParams() if params is None else params
-    with torch.random.fork_rng():
-        torch.manual_seed(p.seed)
+    with torch_state(seed=p.seed):
         return _build_modules()(p)
 
 
