@@ -58,7 +58,8 @@ class V1Generator:
     # ---- drawing ----------------------------------------------------------------------------------
     def sample(self, n: int, rng: int = 0, *, max_events: int = 48, min_nodes: int = 4,
                contact_guidance: float = CONTACT_GUIDANCE) -> list:
-        """``n`` spline trees: topologies from the GPT, geometry from TreeFlowNet (seeded by ``rng``).
+        """``n`` spline trees: topologies from the GPT, geometry from TreeFlowNet (seeded by ``rng``,
+        which is split into one independent stream per stage).
 
         Topologies with fewer than ``min_nodes`` nodes are redrawn (a vessel needs a few nodes).
 
@@ -78,17 +79,19 @@ class V1Generator:
         list of VesselTree
         """
         check_int("n", n, 1)
-        seed = int(as_generator(rng).integers(2**31 - 1))
+        # one independent stream per stage: the topologies' draws never share bits with the geometry's
+        topology_rng, geometry_rng = as_generator(rng).spawn(2)
         parents: list = []
         k = 0
         while len(parents) < n:
-            draws = sample_topologies(self.topology_model, max(n - len(parents), 8), seed=seed + k,
-                                      max_events=max_events)
+            draws = sample_topologies(self.topology_model, max(n - len(parents), 8),
+                                      seed=int(topology_rng.integers(2**31 - 1)), max_events=max_events)
             parents += [p for p in draws if len(p) >= min_nodes][: n - len(parents)]
             k += 1
             if k > 50:
                 raise SynVAGenerationError(f"the topology model gives no tree of >= {min_nodes} nodes in 50 tries")
-        return sample_geometry(self.flow_model, self.stats, parents, self.flow_params, seed=seed,
+        return sample_geometry(self.flow_model, self.stats, parents, self.flow_params,
+                               seed=int(geometry_rng.integers(2**31 - 1)),
                                contact_guidance=contact_guidance, guidance_from=GUIDANCE_FROM)
 
     def vessels(self, n: int, rng: int = 0, *, max_tries: int = 4, skip_contacts: bool = True,
