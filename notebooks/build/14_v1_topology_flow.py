@@ -75,12 +75,14 @@ tp = TopologyParams(n_layer=2, n_embd=32, n_head=2, epochs=60, batch_size=8, lr=
 topo, th = train_topology([t.parent for t in train], tp, progress=False)
 fp = FlowParams(width=48, layers=4, epochs=100, lr=2e-3, warmup_steps=20, batch_trees=4, group_size=4)
 flow, stats, fh = train_flow(train, fp, progress=False)""")
+code("""# the losses depend on the last bits of the training (torch picks its kernels per CPU): shown, not checked
+print(f"topology loss: {th['loss'][0]:.2f} in the first epoch, {th['loss'][-1]:.2f} in the last")
+print(f"flow-matching loss: {fh['fm'][0]:.2f} in the first epoch, {fh['fm'][-1]:.2f} in the last")""")
 code("""# NBVAL_CHECK_OUTPUT
-print("topology loss fell below half:", th["loss"][-1] < 0.5 * th["loss"][0])
-print("flow-matching loss fell below half:", fh["fm"][-1] < 0.5 * fh["fm"][0])
+print("both losses fell below half of their first epoch's:", th["loss"][-1] < 0.5 * th["loss"][0] and fh["fm"][-1] < 0.5 * fh["fm"][0])
 small = V1Generator(topo, tp, flow, fp, stats)
 draws = small.sample(6, rng=0)
-print("sampled trees valid:", all(t.validate() == [] for t in draws))""")
+print(f"sampled trees valid: {sum(t.validate() == [] for t in draws)} of {len(draws)}")""")
 md("""### 2b. Why the steps are learned in parent frames
 
 The same training once more, with each step in world axes as the paper's node vector holds it.
@@ -121,9 +123,9 @@ ckpt = Path("../models/v1_real.pt")
 gen = V1Generator.load(ckpt)
 print("trained on", gen.meta["train_trees"], "real trees | TreeFlowNet variant:", gen.flow_params.variant)
 pairs = gen.vessels(3, rng=0)
-print("closed surfaces:", all(m.is_watertight for _, m in pairs))
+print(f"closed surfaces: {sum(m.is_watertight for _, m in pairs)} of {len(pairs)}")
 cos = np.concatenate([trees.ring_alignment(t) for t in gen.sample(20, rng=1)])
-print("median ring |cos| of 20 sampled trees above 0.9:", bool(np.median(cos) > 0.9))""")
+print(f"median ring |cos| of 20 sampled trees: {np.median(cos):.2f} (1: square to the vessel, 0.5: random)")""")
 code("""REAL = Path("../../shared/realdata/intra/generated/vessel/obj")
 real = [trimesh.load(p, process=False) for p in sorted(REAL.glob("*.obj"))[:3]]  # none where realdata is absent
 panels = [(t, m) for t, m in pairs] + [(trees.from_mesh(m), m) for m in real]
