@@ -60,6 +60,8 @@ docs: $(STAMP)
 # the tables behind the paper's statements (outputs committed under figures/tables/ with their command);
 # the V1 table's two halves run side by side, one core each (about 24 min; one after the other: 37)
 tables: $(STAMP)
+	@# the real rows need IntrA in the data root: stop here, with the fetch command, if it is missing
+	$(PY) -c 'from figures._common import real_data; real_data("intra")'
 	$(PY) -m figures.fig_morphology_boxplot --n 200
 	OMP_NUM_THREADS=1 $(PY) -m figures.table_v1 --seeds 2 --topo-epochs 40 --flow-epochs 80 --source procedural & pid=$$!; \
 	OMP_NUM_THREADS=1 $(PY) -m figures.table_v1 --seeds 2 --topo-epochs 40 --flow-epochs 80 --source real; rb=$$?; \
@@ -71,7 +73,7 @@ tables: $(STAMP)
 	$(PY) -m figures.table_aneurysm --n-p1 220 --n-p1-test 20 --seeds 2 --a2-epochs 30 --a2-ft-epochs 20
 
 bench: $(STAMP)
-	for f in benchmarks/bench_*.py; do $(PY) $$f || exit 1; done
+	$(PY) benchmarks/run_all.py
 
 clean:
 	rm -rf out .pytest_cache

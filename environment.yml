@@ -26,6 +26,7 @@ dependencies:
       - pandas>=2.0
       - pyarrow>=14
       - tqdm>=4.66
+      - platformdirs>=3.0
       - pytetwild>=0.1
       - jupyterlab>=4.0
       - ipywidgets>=8.0

@@ -1,6 +1,6 @@
 """SynVA-A2 speed on one core: tokenisation, pre-processing, a training step, decoding.
 
-    python benchmarks/bench_a2.py [--real ../shared/realdata/intra] [--cases 20]
+    python benchmarks/bench_a2.py [--real IntrA_FOLDER] [--cases 20]   # default: the data root's IntrA
 
 Per stage, on real IntrA sacs: the AMT encoding against MeshAnything V2's literal search (networkx-free
 but the same linear scan of unvisited faces, ``tests/test_a2.py::brute_force_strips``), the case
@@ -25,6 +25,7 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tests"))
 
+from synva_lite import data  # noqa: E402
 from synva_lite.a2 import data as D  # noqa: E402
 from synva_lite.a2 import decoding as DEC  # noqa: E402
 from synva_lite.a2 import model as M  # noqa: E402
@@ -60,9 +61,10 @@ def hf_decode(model, case, n, *, cache=True):
 
 def main():
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--real", default=str(ROOT.parent / "shared" / "realdata" / "intra"))
+    ap.add_argument("--real", default=None, help="IntrA folder (default: the data root's, synva fetch intra)")
     ap.add_argument("--cases", type=int, default=20)
     a = ap.parse_args()
+    a.real = a.real or str(data.locate("intra"))  # the error names the fetch command
     torch.set_num_threads(1)
     from data_fetch.convert import intra_cases
     from test_a2 import brute_force_strips

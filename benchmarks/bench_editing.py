@@ -6,7 +6,7 @@ sizes against P1's, and per-stage timings.
 - P1 vessels (``generate_sample(strategy="bifurcation", keep_parts=True)``, seeds 0..): one edit at
   P1's own apex ostium (truth: the mean child radius) and one at a random wall vertex away from the
   open ends; the apex's local radius and D_max are compared with the truth and with P1's own sac.
-- Real IntrA healthy segments (``../shared/realdata/intra/generated/vessel``), read with
+- Real IntrA healthy segments (the data root's ``intra/generated/vessel``), read with
   ``read_surface(repair=True)`` (some have non-manifold edges): one edit at a random wall vertex each.
 
 Prints the valid rate, each failure as its error, the local radius over the truth at the apexes,
@@ -26,13 +26,13 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from synva_lite import data  # noqa: E402
 from synva_lite import editing as E  # noqa: E402
 from synva_lite.errors import SynVAError  # noqa: E402
 from synva_lite.geometry.topology import boundary_edges  # noqa: E402
 from synva_lite.io import read_surface  # noqa: E402
 from synva_lite.procedural.assemble import generate_sample  # noqa: E402
 
-REAL = ROOT.parent / "shared" / "realdata" / "intra" / "generated" / "vessel" / "obj"
 
 
 def random_wall_vertex(v, f, rng, keep_off: float):
@@ -113,7 +113,7 @@ def main():
                                  o.info["radius"]["method"]))
             except SynVAError as exc:
                 results.append((kind, seed, f"{type(exc).__name__}: {exc}"))
-    objs = sorted(REAL.glob("*.obj"))[: a.real] if REAL.is_dir() else []
+    objs = sorted((data.locate("intra") / "generated" / "vessel" / "obj").glob("*.obj"))[: a.real] if a.real else []
     for k, p in enumerate(objs):
         try:
             # as a user reads a patient surface: non-manifold edges repaired (IntrA has some)

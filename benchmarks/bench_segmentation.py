@@ -1,7 +1,7 @@
 """Segmentation speed on one core: the data path, a training step, an epoch, prediction, and the two
 hand-written pieces against their naive baselines.
 
-    python benchmarks/bench_segmentation.py [--real ../shared/realdata/intra]
+    python benchmarks/bench_segmentation.py [--real IntrA_FOLDER]   # default: the data root's IntrA
 
 Per stage: loading the clouds, one training view (centre, Pointcept augmentation, grid sampling,
 1024 points), a training step (batch 4 x 1024, forward + backward + AdamW) on 1 and 2 threads, an
@@ -25,6 +25,7 @@ import torch
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
+from synva_lite import data  # noqa: E402
 from synva_lite.checkpoint import n_parameters  # noqa: E402
 from synva_lite import segmentation as S  # noqa: E402
 from synva_lite.segmentation.losses import lovasz_reference  # noqa: E402
@@ -48,11 +49,13 @@ def clock(f, n=1):
 
 def main():
     ap = argparse.ArgumentParser()
-    ap.add_argument("--real", default=str(ROOT.parent / "shared" / "realdata" / "intra"))
+    ap.add_argument("--real", default=None, help="IntrA folder (default: the data root's, synva fetch intra)")
     a = ap.parse_args()
+    if a.real is None and data.available("intra"):
+        a.real = str(data.locate("intra"))
     torch.set_num_threads(1)
     work = Path(tempfile.mkdtemp(prefix="bench_seg_"))
-    if Path(a.real).is_dir():
+    if a.real and Path(a.real).is_dir():
         from data_fetch import convert
 
         dt, _ = clock(lambda: convert("intra", a.real, work / "real", progress=False))

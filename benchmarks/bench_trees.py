@@ -34,6 +34,7 @@ from scipy.spatial import cKDTree
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
+from synva_lite import data  # noqa: E402
 from synva_lite import SynVAError, generate_vessel  # noqa: E402
 from synva_lite.geometry.proximity import closest_faces  # noqa: E402
 from synva_lite.geometry.skeleton import inside_voxels, points_inside  # noqa: E402
@@ -41,8 +42,6 @@ from synva_lite.procedural.tree import generate_tree  # noqa: E402
 from synva_lite.trees import ExtractParams, branch_contacts, from_mesh, to_mesh, vessel_pieces  # noqa: E402
 from synva_lite.trees.extraction.junctions import JUNCTION_POINTS  # noqa: E402
 
-REAL = Path(__file__).resolve().parents[2] / "shared" / "realdata" / "intra" / "generated" / "vessel" / "obj"
-WHOLE = Path(__file__).resolve().parents[2] / "shared" / "realdata" / "intra" / "complete"
 
 
 def truth_of_vessel(v):
@@ -291,7 +290,7 @@ def main():
         run_set("procedural trees (noise on)", [generate_tree(seed=s) for s in range(a.trees)], truth_of_tree, params,
                 a.per_case)
     if a.intra:
-        files = sorted(REAL.glob("*.obj"))
+        files = sorted((data.locate("intra") / "generated" / "vessel" / "obj").glob("*.obj"))
         ok, reasons, secs, bifs = 0, Counter(), [], Counter()
         meshed, unmeshed, rec_secs, rec_names, depths, union_its = 0, [], [], [], Counter(), Counter()
         spikes, wide_ends = [0, 0], [0, 0]
@@ -363,7 +362,7 @@ def main():
 
 def whole_models(params, mesh: bool):
     """Every vessel piece of IntrA's complete models: conversion, and with ``mesh`` reconstruction."""
-    files = sorted(WHOLE.glob("*.obj"))
+    files = sorted((data.locate("intra") / "complete").glob("*.obj"))
     print(f"\n== IntrA complete models: {len(files)} ==")
     rows = []
     for f in files:

@@ -42,3 +42,15 @@ def record_checkpoint(path: Path, description: str) -> str:
     tmp.write_text(text)
     tmp.replace(readme)
     return digest
+
+
+def real_data(name: str = "intra") -> Path:
+    """The folder of a real dataset in the data root (:func:`synva_lite.data.locate`), or a stop up front
+    that gives the command that fetches it (a table never silently drops its real rows)."""
+    from synva_lite import data
+    from synva_lite.errors import SynVAInputError
+
+    try:
+        return data.locate(name)
+    except SynVAInputError as exc:
+        raise SystemExit(f"this table needs real data: {exc}") from None

@@ -31,9 +31,8 @@ from pathlib import Path
 
 import numpy as np
 
-from figures._common import HERE, parse
+from figures._common import HERE, parse, real_data
 
-REAL = HERE.parent.parent / "shared" / "realdata" / "intra"
 SPLIT = HERE.parent / "data_fetch" / "splits" / "intra_annotated.json"
 #: the paper's Table "A1 vs A2" on real test cases: (SynVA-A1 N=100, SynVA-A1 n=66, SynVA-A2 n=66)
 PAPER = {
@@ -305,7 +304,7 @@ def main():
                  "workers": (int, 2, "runs side by side (one thread each)"),
                  "finished-only": (int, 0, "1: write the table from the runs finished so far, start none"),
                  "work": (str, str(HERE.parent / "out" / "aneurysm"), "work folder (resumable)"),
-                 "real": (str, str(REAL), "IntrA folder with annotated/obj and annotated/ad")})
+                 "real": (str, "", "IntrA folder with annotated/obj and annotated/ad (default: the data root's, synva fetch intra)")})
     from data_fetch import convert
     from synva_lite import dataset as D
 
@@ -313,7 +312,7 @@ def main():
     work = Path(a.work)
     real = work / "real"
     if not (real / "index_intra.parquet").is_file():
-        convert("intra", a.real, real, progress=True)
+        convert("intra", a.real or real_data("intra"), real, progress=True)
     p1 = work / "p1"
     if not (p1 / "split.json").is_file():
         D.generate(p1, a.n_p1, seed=0, workers=a.workers, progress=True)

@@ -4,7 +4,7 @@
 Run: python -m figures.table_downstream [--n-synthetic 400] [--n-trees 150] [--seeds 3]
      [--real-epochs 20] [--pretrain-epochs 6] [--workers 2]
 
-- Real cases: the 80 IntrA annotated segments of ``../shared/realdata/intra`` converted with
+- Real cases: the 80 IntrA annotated segments of the data root (``synva fetch intra``) converted with
   ``synva convert intra``, split by ``data_fetch/splits/intra_annotated.json`` (60 train in a
   stratified order whose prefixes are the 10/25/50/75/100 % subsets, 20 test).
 - Synthetic: ``--n-synthetic`` SynVA-P1 samples (80 % train / 20 % validation, the paper's
@@ -28,9 +28,8 @@ import time
 from pathlib import Path
 
 
-from figures._common import HERE, parse, record_checkpoint
+from figures._common import HERE, parse, real_data, record_checkpoint
 
-REAL = HERE.parent.parent / "shared" / "realdata" / "intra"
 SPLIT = HERE.parent / "data_fetch" / "splits" / "intra_annotated.json"
 MODELS = HERE.parent / "models"
 #: the paper's table (percent): mIoU, mAcc, allAcc, vessel, aneurysm, ostium IoU
@@ -115,7 +114,7 @@ def main():
                  "workers": (int, 2, "runs side by side"),
                  "synthetic-val-max": (int, 16, "synthetic validation clouds predicted per pretraining epoch"),
                  "work": (str, str(HERE.parent / "out" / "downstream"), "work folder (resumable)"),
-                 "real": (str, str(REAL), "IntrA folder with annotated/obj and annotated/ad")})
+                 "real": (str, "", "IntrA folder with annotated/obj and annotated/ad (default: the data root's, synva fetch intra)")})
     from data_fetch import convert
     from synva_lite.segmentation import TrainParams
     from synva_lite.segmentation import protocol as P
@@ -126,7 +125,7 @@ def main():
     tables.mkdir(parents=True, exist_ok=True)
     real = work / "real"
     if not (real / "index_intra.parquet").is_file():
-        convert("intra", a.real, real, progress=True)
+        convert("intra", a.real or real_data("intra"), real, progress=True)
     split = json.loads(SPLIT.read_text())
     synthetic = {"p1": _synthetic(work / "p1", a.n_synthetic, "p1", a.workers)}
     if a.n_trees:

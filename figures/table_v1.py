@@ -4,8 +4,8 @@ Run: python -m figures.table_v1 [--seeds 2] [--topo-epochs 40] [--flow-epochs 80
 
 Two training sources, each with a fixed held-out split (every fourth case, by seed or by sorted
 file name): procedural multi-bifurcation trees (``generate_tree``, nodes every 1.0 length unit) and
-the spline trees extracted from the 151 healthy IntrA segments in ``../shared/realdata`` (when
-present). Rows: the three TreeFlowNet variants on the held-out ground-truth topologies (Base, Depth,
+the spline trees extracted from the 151 healthy IntrA segments of the data root (``synva fetch intra``;
+without it the real source stops up front with that command). Rows: the three TreeFlowNet variants on the held-out ground-truth topologies (Base, Depth,
 Align; rings learned in centerline frames, steps in parent frames), Align with the paper's world-axis
 rings, Align with its world-axis steps, the full V1
 (topologies sampled from the GPT, Align geometry), the same with the contact guidance of
@@ -29,9 +29,8 @@ from pathlib import Path
 
 import numpy as np
 
-from figures._common import HERE, parse, record_checkpoint
+from figures._common import HERE, parse, real_data, record_checkpoint
 
-REAL = HERE.parent.parent / "shared" / "realdata" / "intra" / "generated" / "vessel" / "obj"
 MODELS = HERE.parent / "models"
 # (row, variant, ring frame, position frame): the paper's three variants with rings in centerline
 # frames and steps in parent frames (the defaults, synva_lite.trees.representation.frames), and Align once more with
@@ -123,7 +122,7 @@ def real_trees(cache: Path):
     from synva_lite import SynVAError
     from synva_lite.trees import from_mesh, load_tree
 
-    files = sorted(REAL.glob("*.obj"))
+    files = sorted((real_data("intra") / "generated" / "vessel" / "obj").glob("*.obj"))
     train, test = [], []
     cache.mkdir(parents=True, exist_ok=True)
     for k, f in enumerate(files):
@@ -253,6 +252,8 @@ def main():
     a = parse(__doc__.splitlines()[0], seeds=(int, 2, "training seeds"), **{
         "topo-epochs": (int, 40, "topology GPT epochs"), "flow-epochs": (int, 80, "TreeFlowNet epochs"),
         "source": (str, "both", "procedural, real or both"), "n-procedural": (int, 64, "procedural trees")})
+    if a.source in ("real", "both"):
+        real_data("intra")  # stops here, with the fetch command, when IntrA is not in the data root
     lines: list = []
 
     def log(s):
@@ -264,9 +265,6 @@ def main():
     tables = Path(a.out) / "tables"
     for name in ("procedural", "IntrA"):
         if a.source not in (name.lower() if name == "procedural" else "real", "both"):
-            continue
-        if name == "IntrA" and not REAL.is_dir():
-            log("../shared/realdata is not present: the IntrA rows are skipped")
             continue
         t_src = time.perf_counter()
         lines.clear()

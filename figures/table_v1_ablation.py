@@ -36,7 +36,8 @@ from pathlib import Path
 import numpy as np
 
 from figures._common import HERE, parse
-from figures.table_v1 import REAL, extraction_digest, procedural_trees, real_trees
+from figures._common import real_data
+from figures.table_v1 import extraction_digest, procedural_trees, real_trees
 
 DATA_ANGLE = "data"  # physio_angle placeholder: the training trees' median bifurcation angle
 # (row, FlowParams settings); the paper's order, its physiological block on top of Depth
@@ -196,8 +197,7 @@ def main():
         train, test = procedural_trees(a.n_procedural)
         name = "procedural"
     else:
-        if not REAL.is_dir():
-            raise SystemExit("../shared/realdata is not present: no IntrA trees")
+        real_data("intra")  # stops here, with the fetch command, when IntrA is not in the data root
         train, test = real_trees(HERE.parent / "out" / f"v1_real_trees_{extraction_digest()}")
         name = "IntrA"
     data = f"{name}: {len(train)} train, {len(test)} test trees ({time.perf_counter() - t_data:.0f} s)"

@@ -137,10 +137,15 @@ def build_parser() -> argparse.ArgumentParser:
     _overwrite_flag(p)
     p.set_defaults(func=C.cmd_edit)
 
-    p = sub.add_parser("fetch", help="download (or take a local archive of) aneux, intra or cmha")
-    p.add_argument("name", choices=("aneux", "intra", "cmha"))
-    p.add_argument("--dest", required=True, help="download folder; the dataset lands in DEST/NAME")
-    p.add_argument("--archive", default=None, help="a local archive or unpacked folder instead of downloading")
+    p = sub.add_parser("fetch", help="put a public dataset into the data root: download it, or import a local copy",
+                       description="Download a dataset (or import a local copy with --from) into the data root "
+                                   "($SYNVA_DATA, else the per-user data folder; --dest overrides), verified "
+                                   "against the registry's checksums.")
+    p.add_argument("name", choices=("intra", "vmtk4aneurysms", "aneurisk", "aneux", "cmha"))
+    p.add_argument("--dest", default=None, help="the data root to fill (default: $SYNVA_DATA or the per-user "
+                                                "data folder); the dataset lands in DEST/NAME")
+    p.add_argument("--from", "--archive", dest="archive", default=None, metavar="PATH",
+                   help="a local archive or unpacked folder instead of downloading (checked against the layout)")
     p.add_argument("--mirror", default=None, help="base URL serving the registry's file names")
     p.add_argument("--allow-unpinned", action="store_true", help="accept files without a recorded checksum")
     p.set_defaults(func=C.cmd_fetch)

@@ -5,15 +5,23 @@ import pytest
 
 os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
 
-REALDATA = Path(__file__).resolve().parents[1].parent / "shared" / "realdata"
+class RealData:
+    """The real datasets of the data root (synva_lite.data): ``realdata / "intra"`` is the fetched IntrA
+    folder, or a skip that names the command that fetches it."""
+
+    def __truediv__(self, name):
+        from synva_lite import data
+
+        try:
+            return data.locate(str(name))
+        except Exception as exc:  # SynVAInputError: not fetched
+            pytest.skip(str(exc))
 
 
 @pytest.fixture(scope="session")
 def realdata():
-    """The shared real meshes, or a skip when the folder is absent."""
-    if not REALDATA.is_dir():
-        pytest.skip("../shared/realdata is not present")
-    return REALDATA
+    """The real datasets of the data root (``realdata / "intra"``), each a skip when not fetched."""
+    return RealData()
 
 
 #: A module longer than this is worth a look (split by concept); the layers test guards the structure,

@@ -364,7 +364,7 @@ def test_fetch_from_a_mirror_then_convert(server, aneux_src, tmp_path, monkeypat
 
 
 def test_fetch_manual_datasets_need_an_archive(intra_src, tmp_path):
-    with pytest.raises(SynVAInputError, match="--archive"):
+    with pytest.raises(SynVAInputError, match="--from"):
         fetch("intra", tmp_path / "dl", progress=False)
     with pytest.raises(SynVAInputError, match="dataset must be one of"):
         fetch("adam", tmp_path / "dl", progress=False)
@@ -396,3 +396,21 @@ def test_intra_healthy_segments_convert_into_trees(tmp_path):
     # one of the two segments failed: exit status 1 (some items failed, each listed)
     assert main(["convert", "intra", str(tmp_path), str(tmp_path / "cli"), "--trees"]) == 1
     assert (tmp_path / "cli" / "trees" / "ArteryObjAN1-1.npz").exists()
+
+
+def test_an_unpinned_checksum_is_recorded_at_the_first_download_and_checked_after(server, aneux_src, tmp_path):
+    url, h = server
+    good = {"data-v1.0.zip": _zip_folder(aneux_src / "data-v1.0"), "models-v1.0.zip": _zip_folder(aneux_src / "models-v1.0")}
+    h.files.update(good)
+    root = fetch("aneux", tmp_path / "r", mirror=url, allow_unpinned=True, progress=False)
+    seen = json.loads((tmp_path / "r" / ".synva-checksums.json").read_text())
+    assert seen["aneux/data-v1.0.zip"] == hashlib.sha256(good["data-v1.0.zip"]).hexdigest()
+    # the mirror now serves other bytes: a new fetch into the same root refuses them, without the flag too
+    import shutil
+    shutil.rmtree(root)
+    shutil.rmtree(tmp_path / "r" / ".downloads")
+    h.files["data-v1.0.zip"] = _zip_folder(aneux_src / "models-v1.0")
+    with pytest.raises(DownloadError, match="(?i)sha-?256|checksum"):
+        fetch("aneux", tmp_path / "r", mirror=url, progress=False)
+    assert not (tmp_path / "r" / "aneux").exists()
+    assert json.loads((tmp_path / "r" / ".synva-checksums.json").read_text()) == seen

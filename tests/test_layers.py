@@ -20,7 +20,8 @@ KNOWN_CYCLES = {
 #: listed prefix (relative to ``synva_lite``; ``""`` is the package's ``__init__``) and may import only
 #: from its own layer or a lower one.
 LAYERS = [
-    ("base", ["errors", "version", "_optional", "_rng", "_moved", "params", "palette", "metrics", "torch_state"]),
+    ("base", ["errors", "version", "_optional", "_rng", "_moved", "params", "palette", "metrics", "torch_state",
+              "data"]),
     ("arrays and files", ["geometry", "filecheck", "io", "output", "checkpoint"]),
     ("representations", ["labeled", "morphology", "trees.representation"]),
     ("samples, pictures, tree conversions", ["sample", "render", "trees", "trees.extraction",

@@ -79,3 +79,23 @@ def test_every_checkpoint_is_listed_with_its_digest_and_models_stays_small():
     for p in files:
         assert hashlib.sha256(p.read_bytes()).hexdigest() == listed[p.name], p.name
     assert sum(p.stat().st_size for p in models.rglob("*") if p.is_file()) < 20e6
+
+
+def test_every_benchmark_has_a_committed_output_that_the_guide_includes():
+    """make bench (benchmarks/run_all.py) runs every benchmarks/bench_*.py; each has its output under
+    benchmarks/results/ with the command and machine in its header, and the guide includes it."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("run_all", ROOT / "benchmarks" / "run_all.py")
+    run_all = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(run_all)
+    scripts = {p.stem for p in (ROOT / "benchmarks").glob("bench_*.py")}
+    assert set(run_all.RUNS) == scripts
+    page = (ROOT / "docs" / "guide" / "benchmarks.md").read_text()
+    for name, args in run_all.RUNS.items():
+        out = ROOT / "benchmarks" / "results" / f"{name}.txt"
+        assert out.is_file(), f"run `python benchmarks/run_all.py {name}` and commit {out.name}"
+        head = out.read_text().splitlines()[:2]
+        assert head[0] == "# " + " ".join(["python", f"benchmarks/{name}.py", *args]), head
+        assert " s wall; " in head[1] and "cores" in head[1]
+        assert f"benchmarks/results/{name}.txt" in page

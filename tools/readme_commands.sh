@@ -3,7 +3,7 @@
 # installed from a fresh wheel:
 #   python3 -m venv /tmp/wv && /tmp/wv/bin/pip install torch==2.13.0 && /tmp/wv/bin/pip wheel --no-deps -w /tmp/whl . \
 #     && /tmp/wv/bin/pip install -c constraints.txt "$(ls /tmp/whl/*.whl)[all]"
-#   tools/readme_commands.sh /tmp/wv/bin/synva ../shared/realdata
+#   tools/readme_commands.sh /tmp/wv/bin/synva FOLDER_WITH_intra
 set -u
 # usage: tools/readme_commands.sh SYNVA REALDATA WORKDIR  (e.g. a synva installed from a fresh wheel)
 S=${1:?the synva executable}; REAL=${2:?the realdata folder (intra/ inside)}; W=${3:-/tmp/synva_readme}
@@ -33,6 +33,6 @@ run $S trees extract vessel.ply --out trees
 run $S trees mesh trees/vessel.npz --out m.stl
 run $S trees generate --n 2 --out ptrees
 (cd "$REAL" && zip -qr "$W/IntrA.zip" intra/annotated/ad)
-run $S fetch intra --dest dl --archive IntrA.zip
+run $S fetch intra --dest dl --from IntrA.zip
 echo "$fails commands failed"
 [ "$fails" -eq 0 ]

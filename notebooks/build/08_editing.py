@@ -117,8 +117,9 @@ to 0.96 of the true radius, the centerline 0.74 to 1.06: `benchmarks/bench_editi
 is drawn with P1's law relative to that radius and rises as high as P1's sac would, on the chosen
 neck (`placement="dome"`). The vmtk4aneurysms example pairs a healthy T-junction with the same vessel carrying a real
 aneurysm at the top of the T (about 5 across on a vessel of radius 1.75).""")
-code("""REAL = Path("../../shared/realdata/vmtk4aneurysms")
-if REAL.is_dir():
+code("""from synva_lite import data
+REAL = data.locate("vmtk4aneurysms") if data.available("vmtk4aneurysms") else None
+if REAL is not None:
     t_healthy = trimesh.load(REAL / "aneurysm_model_healthy_vasculature.stl")
     real = trimesh.load(REAL / "aneurysm_vascular_model.stl")
     real_sac = np.asarray(real.vertices)[cKDTree(t_healthy.vertices).query(real.vertices)[0] > 0.3]
@@ -139,9 +140,9 @@ if REAL.is_dir():
     apex_sample = E.add_aneurysm(t_healthy, o_apex, rng=0)
     print(f"edited sac D_max {apex_sample.morphology['physical']['D_max']:.1f} | the real aneurysm: {d_real:.1f} across")
 else:
-    print("../shared/realdata is not present: skipped")""")
+    print("vmtk4aneurysms is not in the data root, skipped; get it with:", data.fetch_command("vmtk4aneurysms"))""")
 code("""# NBVAL_CHECK_OUTPUT
-if REAL.is_dir():
+if REAL is not None:
     r_vessel = 0.5 * float(np.ptp(t_healthy.vertices[:, 1]))
     print("local radius within 20 % of the vessel radius:", abs(o_apex.vessel_radius / r_vessel - 1) < 0.2)
     print("D_max within half to twice the real aneurysm's:",

@@ -101,7 +101,7 @@ md("""## Summary
 ## Exercises
 1. Export at the default edge length and compare the radius-ratio histograms.
 2. Try `remesh_surface=0.5`: how much faster, and how much volume is lost?
-3. Export `../../shared/realdata/aneurisk/artery.vtp` (if present) with `inlet=` set to each loop in turn.""")
+3. Export the Aneurisk artery (`synva fetch aneurisk`, then `synva_lite.data.locate("aneurisk") / "artery.vtp"`) with `inlet=` set to each loop in turn.""")
 nb["cells"] = C
 nb["metadata"]["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}
 nbf.write(nb, "09_cfd.ipynb")

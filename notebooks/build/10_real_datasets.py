@@ -113,7 +113,7 @@ md("""## With the real data
 
 On a machine with the datasets: `synva fetch aneux --dest data` downloads the two Zenodo archives
 (resuming after interruptions); IntrA and CMHA need a browser download first (`--archive`). The
-tests convert the real IntrA cases in `../shared/realdata` when that folder is present and check
+tests convert the real IntrA cases of the data root when they have been fetched (`synva fetch intra --from ...`) and check
 that their labels survive exactly.
 
 ## Summary
@@ -123,7 +123,7 @@ that their labels survive exactly.
 
 ## Exercises
 1. Write an `.ad` file with two rows fewer than the OBJ has vertices and convert: what does the index say?
-2. Convert the IntrA cases of `../../shared/realdata/intra` (if present) with `include_generated=True`.
+2. Convert the IntrA cases of the data root (`synva_lite.data.locate("intra")`) with `include_generated=True`.
 3. Join the index of a converted dataset with its published morphology table and compare `D_max`.""")
 nb["cells"] = C
 nb["metadata"]["kernelspec"] = {"name": "python3", "display_name": "Python 3", "language": "python"}

@@ -37,10 +37,11 @@ from synva_lite import segmentation as S
 from synva_lite.sample import load_sample
 from synva_lite.render import render_meshes
 
-REAL = Path("../../shared/realdata/intra")
+from synva_lite import data
+REAL = data.locate("intra") if data.available("intra") else None
 SPLIT = Path("../data_fetch/splits/intra_annotated.json")
 work = Path("out/11_segmentation"); shutil.rmtree(work, ignore_errors=True)
-HAVE_REAL = (REAL / "annotated").is_dir()
+HAVE_REAL = REAL is not None
 print("real IntrA cases present:", HAVE_REAL)""")
 md("""## The recipe, piece by piece
 
@@ -85,7 +86,7 @@ fig.tight_layout(); fig.savefig("seg_augment.png", dpi=80); plt.close(fig)
 display(Image("seg_augment.png"))""")
 md("""## Real cases and the fixed split
 
-The 80 labeled IntrA aneurysm segments of `../shared/realdata` (IntrA has 116; the paper used 762 real
+The 80 labeled IntrA aneurysm segments of the data root (`synva fetch intra`) (IntrA has 116; the paper used 762 real
 cases) are converted with `synva convert intra`. The split in `data_fetch/splits/intra_annotated.json`
 (made by `stratified_split(..., test=0.25, seed=0)`) holds out 20 test cases, stratified by the
 aneurysm's share of the points; its 60 training ids are ordered so that each prefix is stratified too,
@@ -104,7 +105,7 @@ if HAVE_REAL:
     test = [clouds[i] for i in split["test"]]
     print("10 %:", len(few), "training cases and", len(val), "for validation;", len(test), "test cases")
 else:
-    print("../shared/realdata is not present: the real-data cells below are skipped")""")
+    print("IntrA is not in the data root, the real-data cells below are skipped; get it with:", data.fetch_command("intra"))""")
 md("""## Three models on the same real test cases
 
 1. **Synthetic only**: the SegNet pretrained on 320 P1 samples for 6 epochs (the table's seed-0 model,

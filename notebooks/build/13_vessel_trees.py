@@ -42,7 +42,8 @@ from synva_lite.geometry.skeleton import inside_voxels, skeleton_graph
 from synva_lite.procedural.tree import generate_tree
 from synva_lite.render import render_meshes, render_trees
 
-REAL = Path("../../shared/realdata/intra/generated/vessel/obj")""")
+from synva_lite import data
+REAL = data.locate("intra") / "generated" / "vessel" / "obj" if data.available("intra") else None""")
 md("""## 1. A P1 vessel: voxels, skeleton, tree
 
 The surface (open ends capped) is rasterised by column parity at a quarter of its smallest radius;
@@ -107,9 +108,9 @@ IntrA's healthy segments are cut out of whole models: ragged open ends, a few no
 joins each end node to its opening's centre and keeps the opening's contour as the end ring.
 The reconstruction interpolates 64-point rings, sweeps convex hulls between consecutive rings
 (manifold3d unions them), smooths around bifurcations, runs a screened Poisson pass and remeshes;
-`cut_ends=True` cuts the open ends flat, as P1 does. (This cell runs when `../shared/realdata` is
+`cut_ends=True` cuts the open ends flat, as P1 does. (This cell runs when IntrA is in the data root,
 present.)""")
-code("""if REAL.is_dir():
+code("""if REAL is not None:
     f = REAL / "ArteryObjAN144-12.obj"
     vv, ff = synva_lite.io.read_surface(f, single_piece=False, repair=True)
     real = trimesh.Trimesh(vv, ff, process=False)
@@ -120,7 +121,7 @@ code("""if REAL.is_dir():
     display(Image(render_trees([(rt, real), (None, rec)], "trees_real.png", window_size=(1000, 450),
                                titles=["real segment and its tree", "reconstructed from the tree"])))
 else:
-    print("../shared/realdata is not present: skipped")""")
+    print("IntrA is not in the data root, skipped; get it with:", data.fetch_command("intra"))""")
 md("""Not every real segment comes back: 143 of the 151 re-mesh as one closed genus-0 surface
 (`python benchmarks/bench_trees.py --p1 0 --trees 0 --intra --intra-mesh`). In 7 of the 8 others
 two vessels touch in the scan, as in AN34-17 below, whose own surface has a handle there. A tree
@@ -128,7 +129,7 @@ cannot hold that loop, but the tubes of the two branches overlap where they met:
 `trees.branch_contacts` finds the place, and `to_mesh` refuses the surface (its union has the
 handle) and says why. A generator such as V1 can redraw such a tree before the costly meshing.""")
 code("""# NBVAL_CHECK_OUTPUT
-if REAL.is_dir():
+if REAL is not None:
     f = REAL / "ArteryObjAN34-17.obj"
     vv, ff = synva_lite.io.read_surface(f, single_piece=False, repair=True)
     loop = trees.from_mesh(f)
@@ -148,7 +149,7 @@ if REAL.is_dir():
                                 "trees_contact.png", window_size=(900, 420), point_size=6,
                                 titles=["AN34-17 around the contact", "its tree's nodes (contact edges coloured)"])))
 else:
-    print("../shared/realdata is not present: skipped")""")
+    print("IntrA is not in the data root, skipped; get it with:", data.fetch_command("intra"))""")
 md("""A **whole vessel model** is several surfaces in one file: the segmentation leaves arteries that
 do not meet in the scan apart. `from_mesh` converts one connected piece (the largest, or the one
 `piece=k` names, by decreasing face count) and records what it left out (`meta["pieces"]`,
@@ -157,8 +158,8 @@ one's faces, and `synva trees extract MODEL --out DIR --pieces all` writes one t
 IntrA AN211, one of the six complete models (each piece's tree drawn over the whole model). These
 models still carry their aneurysms, so their trees are not healthy training data as they stand.""")
 code("""# NBVAL_CHECK_OUTPUT
-WHOLE = Path("../../shared/realdata/intra/complete")
-if WHOLE.is_dir():
+WHOLE = data.locate("intra") / "complete" if data.available("intra") else None
+if WHOLE is not None and WHOLE.is_dir():
     f = WHOLE / "ArteryObjAN211.obj"
     sizes = trees.vessel_pieces(f)
     forest = [trees.from_mesh(f, piece=k) for k in range(len(sizes))]
@@ -169,7 +170,7 @@ if WHOLE.is_dir():
     display(Image(render_trees([(t, whole) for t in forest], "trees_whole.png", window_size=(1200, 400),
                                rings=False, titles=[f"AN211 piece {k}" for k in range(len(forest))])))
 else:
-    print("../shared/realdata is not present: skipped")""")
+    print("IntrA is not in the data root, skipped; get it with:", data.fetch_command("intra"))""")
 md("""The same round trip on the P1 vessel, where the truth is known: the surface distance between the
 original and the reconstruction, in local radii (leaving out 1.5 radii at the rounded ends).""")
 code("""# NBVAL_CHECK_OUTPUT

@@ -126,8 +126,11 @@ pairs = gen.vessels(3, rng=0)
 print(f"closed surfaces: {sum(m.is_watertight for _, m in pairs)} of {len(pairs)}")
 cos = np.concatenate([trees.ring_alignment(t) for t in gen.sample(20, rng=1)])
 print(f"median ring |cos| of 20 sampled trees: {np.median(cos):.2f} (1: square to the vessel, 0.5: random)")""")
-code("""REAL = Path("../../shared/realdata/intra/generated/vessel/obj")
-real = [trimesh.load(p, process=False) for p in sorted(REAL.glob("*.obj"))[:3]]  # none where realdata is absent
+code("""from synva_lite import data
+REAL = data.locate("intra") / "generated" / "vessel" / "obj" if data.available("intra") else None
+real = [trimesh.load(p, process=False) for p in sorted(REAL.glob("*.obj"))[:3]] if REAL is not None else []  # none without IntrA
+if REAL is None:
+    print("IntrA is not in the data root, so no real vessels beside the samples; get it with:", data.fetch_command("intra"))
 panels = [(t, m) for t, m in pairs] + [(trees.from_mesh(m), m) for m in real]
 titles = ["V1 sample"] * len(pairs) + ["real (IntrA)"] * len(real)
 display(Image(render_trees(panels, "v1_samples.png", shape=(1, len(panels)), window_size=(300 * len(panels), 320),
@@ -139,9 +142,9 @@ itself: then the tubes overlap away from any junction, the union has a handle, a
 reconstruction is no genus-0 surface. `trees.branch_contacts` finds these places from the
 centerline segments and radii alone, in milliseconds (each vessel end is cut flat, and two
 daughters that stay fused after their junction are no contact). `V1Generator.vessels` redraws such
-trees before meshing them: of 40 plain draws of this checkpoint 3 had contacts (none of them
-meshed), and all 37 others meshed
-(`benchmarks/bench_v1.py --draws 40`; before the steps were learned in parent frames, 6 to 8 of
+trees before meshing them: of 40 plain draws of this checkpoint 9 had contacts (3 of them
+meshed all the same), and all 31 others meshed
+(`benchmarks/bench_v1.py --draws 40`, output in `benchmarks/results/bench_v1.txt`; before the steps were learned in parent frames, 6 to 8 of
 40 draws had contacts and none of those meshed). The IntrA
 segments themselves hold such places: 24 of the 151 surfaces have genus 1 to 3 (vessels that touch
 in the scan), and `figures/table_v1.py` leaves the training trees with contacts out.
@@ -152,7 +155,7 @@ two segments of each apart by twice their overlap; the remaining flow steps carr
 back towards the data. Below, the same 40 draws with `contact_guidance=0` (the paper's sampler)
 and with the default. With world-axis steps it lowered the share of trees that meet themselves in
 the V1 table from 0.30 to 0.08; with steps in parent frames it helps less (in the table 0.189
-plain against 0.108 guided; of 40 draws in the benchmark, 37 meshed with the plain sampler and 39
+plain against 0.108 guided; of 40 draws in the benchmark, 34 meshed with the plain sampler and 35
 with the guided one). How many draws meet themselves varies from seed to seed (the 40 below: see
 the next cell).""")
 code("""# NBVAL_CHECK_OUTPUT

@@ -37,7 +37,14 @@ class OpenedVessel(NamedTuple):
 
 @runtime_checkable
 class AneurysmGenerator(Protocol):
-    """Anything :func:`~synva_lite.editing.add_aneurysm` can grow a sac with (see the module text)."""
+    """Anything :func:`~synva_lite.editing.add_aneurysm` can grow a sac with (see the module text).
+
+    Parameters
+    ----------
+    *args, **kwargs
+        Not used: a protocol is not instantiated; any object with ``needs_vessel`` and this
+        ``__call__`` satisfies it (``isinstance`` checks both).
+    """
 
     needs_vessel: bool
 

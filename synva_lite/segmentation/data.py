@@ -97,7 +97,9 @@ def load_clouds(root, ids=None, *, split: str | None = None, progress: bool = Fa
     ids = list(folders) if ids is None else list(ids)
     missing = [i for i in ids if i not in folders]
     if missing:
-        raise SynVAInputError(f"ids: {len(missing)} not among the ok samples of {root}, e.g. {missing[:3]}")
+        shown = ", ".join(missing[:20]) + (f" and {len(missing) - 20} more" if len(missing) > 20 else "")
+        raise SynVAInputError(f"ids: {len(missing)} not among the ok samples of {root}: {shown} (a split names the "
+                              "source's own case ids, e.g. IntrA's AN1 as intra_annotated_AN1: convert those cases)")
     return [load_cloud(folders[i], i) for i in tqdm(ids, desc="load", unit="cloud", disable=not progress)]
 
 
