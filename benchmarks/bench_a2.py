@@ -64,7 +64,10 @@ def main():
     ap.add_argument("--real", default=None, help="IntrA folder (default: the data root's, synva fetch intra)")
     ap.add_argument("--cases", type=int, default=20)
     a = ap.parse_args()
-    a.real = a.real or str(data.locate("intra"))  # the error names the fetch command
+    if a.real is None:
+        if not data.available("intra"):
+            raise SystemExit(f"bench_a2 needs the IntrA cases: get them with {data.fetch_command('intra')}, or pass --real")
+        a.real = str(data.locate("intra"))
     torch.set_num_threads(1)
     from data_fetch.convert import intra_cases
     from test_a2 import brute_force_strips

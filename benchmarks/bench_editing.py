@@ -113,7 +113,10 @@ def main():
                                  o.info["radius"]["method"]))
             except SynVAError as exc:
                 results.append((kind, seed, f"{type(exc).__name__}: {exc}"))
-    objs = sorted((data.locate("intra") / "generated" / "vessel" / "obj").glob("*.obj"))[: a.real] if a.real else []
+    if a.real and not data.available("intra"):
+        print(f"IntrA is not in the data root: the IntrA walls are skipped (get it with: {data.fetch_command('intra')})")
+    objs = (sorted((data.locate("intra") / "generated" / "vessel" / "obj").glob("*.obj"))[: a.real]
+            if a.real and data.available("intra") else [])
     for k, p in enumerate(objs):
         try:
             # as a user reads a patient surface: non-manifold edges repaired (IntrA has some)

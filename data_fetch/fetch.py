@@ -88,6 +88,11 @@ def _import_copy(name: str, a: Path, root: Path, record: dict) -> None:
             raise SynVAInputError(f"archive: {a} does not hold the {name} layout (missing "
                                   f"{data.missing_parts(name, src)}, at its top or up to 3 folders down)")
         record["surfaces"] = _case_count(found)
+        if name == "intra":
+            record["missing_split_cases"] = missing = missing_split_cases(found)
+            if missing:
+                log.warning("intra: %d of the annotated cases data_fetch/splits/intra_annotated.json names are not in "
+                            "%s: %s (the segmentation split needs them)", len(missing), a, ", ".join(missing))
         tmp = mkdtemp(root)  # copied beside and renamed: a half-copied folder never lands as ROOT
         try:
             _copy_files(found, tmp)
@@ -98,6 +103,27 @@ def _import_copy(name: str, a: Path, root: Path, record: dict) -> None:
     finally:
         if unpacked is not None:
             shutil.rmtree(unpacked, ignore_errors=True)
+
+
+def missing_split_cases(folder) -> list[str]:
+    """IntrA case ids (``AN1``, ``AN119-1``) that the shipped split names but ``folder/annotated/obj`` lacks.
+
+    The split is by IntrA's own case ids, so a copy with all 116 annotated cases gives the same 80-case
+    split; a copy with fewer cases is told which are missing.
+
+    Parameters
+    ----------
+    folder : str or Path
+        An IntrA copy (with ``annotated/obj/<case>_full.obj``).
+
+    Returns
+    -------
+    list of str
+    """
+    split = json.loads((Path(__file__).parent / "splits" / "intra_annotated.json").read_text())
+    wanted = [i.removeprefix("intra_annotated_") for i in [*split["train"], *split["test"]]]
+    have = {p.name.removesuffix("_full.obj") for p in (Path(folder) / "annotated" / "obj").glob("*_full.obj")}
+    return sorted((c for c in wanted if c not in have), key=lambda c: (len(c), c))
 
 
 def _copy_files(src: Path, dst: Path) -> None:
@@ -175,4 +201,4 @@ def fetched(dest, name: str) -> dict | None:
     return json.loads(p.read_text()) if p.is_file() else None
 
 
-__all__ = ["fetch", "fetched", "CHECKSUMS"]
+__all__ = ["fetch", "fetched", "missing_split_cases", "CHECKSUMS"]

@@ -66,6 +66,11 @@ def test_fetch_from_a_folder_checks_the_layout_and_copies_only_the_dataset(tmp_p
     assert not (root / "notes.txt").exists() and not (root / "IntrA").exists()
     rec = json.loads((root / data.RECORD).read_text())
     assert rec["surfaces"] == 3 and str(tmp_path / "download") in rec["source"]
+    # the shipped split names 80 IntrA cases by IntrA's ids; this copy has two of them, AN1 and AN2
+    split = json.loads((Path(__file__).resolve().parents[1] / "data_fetch/splits/intra_annotated.json").read_text())
+    named = {i.removeprefix("intra_annotated_") for i in split["train"] + split["test"]}
+    assert len(named) == 80 and {"AN1", "AN2"} <= named
+    assert set(rec["missing_split_cases"]) == named - {"AN1", "AN2"} and len(rec["missing_split_cases"]) == 78
     # a read-only source gives a writable copy (copytree would copy the source's modes)
     assert (root / "annotated").stat().st_mode & 0o200 and (root / "annotated" / "obj").stat().st_mode & 0o200
     for d in [p for p in src.rglob("*") if p.is_dir()] + [src]:
