@@ -25,20 +25,33 @@ demo: $(STAMP)
 
 NBVAL := --nbval-lax notebooks --nbval-sanitize-with notebooks/sanitize.cfg
 
-# the unit tests and nbval on the default CPU, then nbval again under an emulated CPU without AVX-512
-# (tools/cross_cpu.py) and with each other torch kernel set the CPU runs, so that no guarded
-# notebook number depends on the processor
+# the unit tests and nbval on the default CPU (two pytest-xdist workers, one file each at a time), then
+# nbval again, side by side, on the notebooks whose stored outputs can depend on the processor: under
+# an emulated CPU without AVX-512 (tools/cross_cpu.py) and with each other torch kernel set the CPU
+# runs. CPU_NOTEBOOKS train or sample torch models (11, 12, 14, 15) or print counts of floating-point
+# geometry that moved between CPUs (08: the KD-tree/Hungarian agreement, 12: self-intersections, 13:
+# 1-NNA). Strict nbval (every cell) of the others under the emulated CPU fails on the same three cells
+# as on the default CPU, which change from run to run anyway (a timing in 02, fTetWild's tet counts in
+# 09); tests/test_reproducibility.py compares P1's samples across the two CPUs
+CPU_NOTEBOOKS := $(addprefix notebooks/,08_editing.ipynb 11_segmentation.ipynb 12_a1_ghd_vae.ipynb \
+  13_vessel_trees.ipynb 14_v1_topology_flow.ipynb 15_a2_mesh_tokens.ipynb)
+TORCH_NOTEBOOKS := $(addprefix notebooks/,11_segmentation.ipynb 12_a1_ghd_vae.ipynb 14_v1_topology_flow.ipynb \
+  15_a2_mesh_tokens.ipynb)
+NBVAL_OPTS := --nbval-lax --nbval-sanitize-with notebooks/sanitize.cfg -p no:cacheprovider
+
 test: $(STAMP)
-	$(PY) -m pytest -q tests $(if $(wildcard notebooks/*.ipynb),$(NBVAL),) -p no:cacheprovider --durations=15
+	$(PY) -m pytest -q -n 2 --dist loadfile tests $(if $(wildcard notebooks/*.ipynb),$(NBVAL),) -p no:cacheprovider --durations=15
 	$(MAKE) --no-print-directory test-emulated-cpu
 
 test-emulated-cpu: $(STAMP)
-	$(PY) tools/cross_cpu.py run -- $(PY) -m pytest -q $(NBVAL) -p no:cacheprovider
 	@# torch's own kernel sets besides the one it picks here (avx2 on an AVX-512 machine, none on an
 	@# AVX2 one): a small training on each gives another model, and the stored outputs must hold on all
-	ks=$$($(PY) tools/cross_cpu.py torch-kernels) || exit 1; for k in $$ks; do \
-	  echo "nbval with torch's $$k kernels"; \
-	  ATEN_CPU_CAPABILITY=$$k $(PY) -m pytest -q $(NBVAL) -p no:cacheprovider || exit 1; done
+	ks=$$($(PY) tools/cross_cpu.py torch-kernels) || exit 1; \
+	$(PY) tools/cross_cpu.py run -- $(PY) -m pytest -q $(NBVAL_OPTS) $(CPU_NOTEBOOKS) > .emulated.log 2>&1 & pe=$$!; \
+	rk=0; for k in $$ks; do echo "nbval with torch's $$k kernels"; \
+	  ATEN_CPU_CAPABILITY=$$k $(PY) -m pytest -q $(NBVAL_OPTS) $(TORCH_NOTEBOOKS) || rk=1; done; \
+	wait $$pe; re=$$?; echo "nbval under the emulated CPU:"; cat .emulated.log; rm -f .emulated.log; \
+	[ $$re -eq 0 ] && [ $$rk -eq 0 ]
 
 test-unit: $(STAMP)
 	$(PY) -m pytest -q tests -p no:cacheprovider

@@ -38,6 +38,7 @@ dependencies:
       - trame-vuetify>=2.7
       - trame-pyvista>=0.2
       - pytest>=7.4
+      - pytest-xdist>=3.5
       - hypothesis>=6.80
       - nbval>=0.11
       - sphinx>=7.0
