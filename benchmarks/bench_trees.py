@@ -294,13 +294,15 @@ def main():
         ok, reasons, secs, bifs = 0, Counter(), [], Counter()
         meshed, unmeshed, rec_secs, rec_names, depths, union_its = 0, [], [], [], Counter(), Counter()
         spikes, wide_ends = [0, 0], [0, 0]
-        cases = {}
+        cases, coverage, dropped = {}, [], []
         for f in files:
             t0 = time.perf_counter()
             try:
                 tr = from_mesh(f, params)
                 ok += 1
                 bifs[tr.meta["bifurcations"]] += 1
+                coverage.append(tr.meta["coverage"])
+                dropped.append(tr.meta["skeleton_pieces_dropped"])
                 for acc, got in ((spikes, ring_spikes(tr)), (wide_ends, wide_end_rings(tr))):
                     acc[0] += got[0]
                     acc[1] += got[1]
@@ -330,6 +332,11 @@ def main():
         print(f"\n== real IntrA segments: {ok}/{len(files)} converted ({100 * ok / max(len(files), 1):.1f} %), "
               f"extraction mean {np.mean(secs):.2f} s, max {np.max(secs):.2f} s ==")
         print("bifurcations per converted segment: " + ", ".join(f"{k}: {c}" for k, c in sorted(bifs.items())))
+        cv, dr = np.array(coverage), np.array(dropped)
+        print("coverage (share of the surface within 1.5 local radii of the tree): quantiles 0/1/5/10/25/50 % "
+              + " ".join(f"{q:.3f}" for q in np.quantile(cv, [0, .01, .05, .1, .25, .5]))
+              + f"; below 0.95: {(cv < 0.95).sum()} ({((cv < 0.95) & (dr > 0)).sum()} with dropped skeleton pieces), "
+              f"below 0.98: {(cv < 0.98).sum()} of {len(cv)}")
         for r, c in reasons.most_common():
             print(f"  {c} x {r}")
         print(f"chain rings more than 2x off the median of their 2 + 2 neighbours: {spikes[0]} of {spikes[1]}; "

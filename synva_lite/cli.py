@@ -170,6 +170,9 @@ def build_parser() -> argparse.ArgumentParser:
                         "(<case>_piece<k>: whole vessel models come in several pieces)")
     e.add_argument("--min-fraction", type=float, default=0.05,
                    help="a vessel piece has at least this fraction of the largest piece's faces (default 0.05)")
+    e.add_argument("--min-coverage", type=float, default=0.95,
+                   help="a tree covering less of its surface (within 1.5 local radii) is reported partial "
+                        "(default 0.95)")
     e.set_defaults(func=C.cmd_trees_extract)
     e = tsub.add_parser("mesh", help="reconstruct the surface of a tree file")
     e.add_argument("tree", help="a .npz tree")

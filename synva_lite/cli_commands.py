@@ -291,19 +291,21 @@ def cmd_segment_protocol(args):
 def cmd_trees_extract(args):
     from .trees.batch import extract_directory
 
-    r = extract_directory(args.src, args.out, pieces=args.pieces, min_fraction=args.min_fraction)
-    print(f"trees: {r['ok']} converted, {r['failed']} failed -> {r['index']}")
+    r = extract_directory(args.src, args.out, pieces=args.pieces, min_fraction=args.min_fraction,
+                          min_coverage=args.min_coverage)
+    print(f"trees: {r['ok']} converted, {r['partial']} partial (written, but covering less than "
+          f"{args.min_coverage:.0%} of their surface), {r['failed']} failed -> {r['index']}")
     if r["several_pieces"] and args.pieces == "largest":
         names = r["several_pieces"]
         print(f"  {len(names)} {'file holds' if len(names) == 1 else 'files hold'} more than one vessel piece, "
               "of which only the largest was extracted "
               f"({', '.join(names[:5])}{', ...' if len(names) > 5 else ''}): --pieces all extracts each")
-    if r["failed"]:
+    if r["failed"] or r["partial"]:
         import pandas as pd
 
         idx = pd.read_parquet(r["index"])
         for _, row in idx[idx.status != "ok"].iterrows():
-            print(f"  {row.case}: {row.reason}")
+            print(f"  {row.case} ({row.status}): {row.reason}")
     return 1 if r["failed"] else 0
 
 

@@ -454,8 +454,9 @@ def test_each_vessel_piece_of_a_surface_gives_its_own_tree(tmp_path, capsys):
 
 def test_whole_intra_models_come_in_vessel_pieces_that_each_convert(realdata):
     """IntrA's six complete models: 1 to 4 pieces with 5 % of the largest one's faces (AN171's second
-    is 78 % of its first). The second piece of AN166, a tree of 6 bifurcations, converts, and all its
-    nodes lie inside that piece and far from the other."""
+    is 78 % of its first). The second piece of AN166, a tree of 10 junctions (the skeleton graph
+    counted 6 before its junctions were fitted; meta now reads the tree), converts, and all its nodes lie
+    inside that piece and far from the other."""
     from synva_lite.geometry.surface import capped, largest_piece, signed_distance
     from synva_lite.trees import vessel_pieces
     from synva_lite.trees.extraction.pieces import prepared_surface
@@ -465,7 +466,7 @@ def test_whole_intra_models_come_in_vessel_pieces_that_each_convert(realdata):
     assert counts == {"ArteryObjAN161": 1, "ArteryObjAN166": 2, "ArteryObjAN171": 2, "ArteryObjAN172": 2,
                       "ArteryObjAN192": 4, "ArteryObjAN211": 3}
     t = from_mesh(base / "ArteryObjAN166.obj", piece=1)
-    assert t.validate() == [] and t.meta["bifurcations"] == 6 and t.meta["pieces"] == 40
+    assert t.validate() == [] and t.meta["bifurcations"] == len(t.junctions()) == 10 and t.meta["pieces"] == 40
     v, f, _, _ = prepared_surface(base / "ArteryObjAN166.obj", "AN166")
     own, other = (capped(*largest_piece(v, f, k)) for k in (1, 0))  # open ends capped
     assert (signed_distance(t.position, own) > -0.5 * t.radii).all()  # inside, or within half a radius
@@ -761,3 +762,94 @@ def test_a_root_beside_a_bifurcation_keeps_its_own_ring():
     out = capsule_sdf(np.asarray(m.vertices), [trunk, thin, side], [1.5, 0.6, 0.9])
     near = np.linalg.norm(m.vertices - t.position[0], axis=1) < 1.5
     assert out[near].max() < 0.2 * 0.6, out[near].max()
+
+
+def _without_subtree(tree, child):
+    """The tree with the subtree rooted at ``child`` removed (pre-order: one contiguous block)."""
+    from synva_lite.trees import VesselTree
+
+    n, parent = len(tree), tree.parent
+    end = child + 1
+    while end < n and parent[end] >= child:  # descendants follow their root in pre-order
+        end += 1
+    keep = np.r_[0:child, end:n]
+    remap = -np.ones(n, int)
+    remap[keep] = np.arange(len(keep))
+    newp = np.array([-1] + [remap[parent[i]] for i in keep[1:]])
+    return VesselTree(newp, tree.position[keep], tree.control[keep], tree.knots[keep], dict(tree.meta))
+
+
+def test_coverage_holds_a_whole_vessel_and_drops_when_a_branch_is_lost(tmp_path, monkeypatch):
+    """A P1 vessel's tree covers its surface; the same tree without one daughter branch covers much
+    less, and `synva trees extract` then reports it partial, with the share, instead of ok."""
+    import pandas as pd
+
+    from synva_lite.trees.extraction import extract as X
+    from synva_lite.trees.extraction.coverage import surface_coverage
+
+    v = generate_vessel(seed=0)
+    t = from_mesh(v.mesh)
+    assert t.meta["coverage"] >= 0.99
+    assert t.meta["skeleton_pieces_dropped"] == 0 and t.meta["skeleton_voxels_dropped"] == 0
+    # the daughter branch: the child of the junction with the smaller subtree
+    j = t.junctions()[0][0]
+    kids = [c for c in range(1, len(t)) if t.parent[c] == j]
+    sizes = [len(_without_subtree(t, c)) for c in kids]
+    gone = kids[int(np.argmax(sizes))]
+    cut = _without_subtree(t, gone)  # keeps the most nodes: drops the smaller branch
+    lost = surface_coverage(cut, v.mesh.vertices, v.mesh.faces)["share"]
+    assert 0.5 < lost < 0.9, lost
+    # independently: what went missing is at most the surface nearest to the removed branch's nodes (by
+    # brute force over all nodes; near the junction some of that is still within reach of the parent)
+    # and most of it
+    from scipy.spatial.distance import cdist
+
+    removed = np.setdiff1d(np.arange(len(t)), [i for i in range(len(t)) if not (gone <= i < gone + len(t) - len(cut))])
+    nearest = cdist(np.asarray(v.mesh.vertices), t.position).argmin(axis=1)
+    area = v.mesh.area_faces.repeat(3) / 3.0
+    near_removed = np.bincount(v.mesh.faces.ravel(), weights=area, minlength=len(v.mesh.vertices))[
+        np.isin(nearest, removed)].sum() / v.mesh.area
+    assert 0.6 * near_removed < 1 - lost <= near_removed, (1 - lost, near_removed)
+    assert cut.counts()["ends"] == 2 and t.counts() == {"nodes": len(t), "bifurcations": 1, "ends": 3}
+
+    real_from_mesh = X.from_mesh
+
+    def lossy(*a, **k):
+        tr = real_from_mesh(*a, **k)
+        jj = tr.junctions()[0][0]
+        kk = [c for c in range(1, len(tr)) if tr.parent[c] == jj]
+        out = _without_subtree(tr, kk[int(np.argmax([len(_without_subtree(tr, c)) for c in kk]))])
+        out.meta["coverage"] = round(surface_coverage(out, v.mesh.vertices, v.mesh.faces)["share"], 4)
+        return out
+
+    monkeypatch.setattr(X, "from_mesh", lossy)
+    src = tmp_path / "src"
+    src.mkdir()
+    v.mesh.export(src / "vessel.ply")
+    from synva_lite.cli import main
+
+    assert main(["trees", "extract", str(src), "--out", str(tmp_path / "out")]) == 0
+    row = pd.read_parquet(tmp_path / "out" / "index.parquet").set_index("case").loc["vessel"]
+    assert row.status == "partial" and "of the surface (< 95%)" in row.reason
+    assert row.coverage == pytest.approx(lost, abs=1e-3) and row.bifurcations == 0 and row.ends == 2
+
+
+def test_counts_in_meta_and_index_are_the_returned_trees(tmp_path):
+    """meta["bifurcations"] and the index read the tree: its junctions and ends, not the skeleton's."""
+    import pandas as pd
+
+    from synva_lite.trees.batch import extract_directory
+
+    src = tmp_path / "src"
+    src.mkdir()
+    for s in (0, 3):
+        generate_vessel(seed=s).mesh.export(src / f"v{s}.ply")
+    r = extract_directory(src, tmp_path / "out", progress=False)
+    assert r["ok"] == 2 and r["partial"] == 0
+    idx = pd.read_parquet(r["index"]).set_index("case")
+    for case in ("v0", "v3"):
+        t = load_tree(tmp_path / "out" / f"{case}.npz")
+        leaves = int((t.child_count == 0).sum()) + int(t.child_count[0] == 1)
+        assert t.meta["bifurcations"] == len(t.junctions()) == idx.loc[case, "bifurcations"]
+        assert t.meta["ends"] == leaves == idx.loc[case, "ends"] and idx.loc[case, "nodes"] == len(t)
+        assert idx.loc[case, "coverage"] == pytest.approx(t.meta["coverage"])

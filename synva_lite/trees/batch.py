@@ -3,10 +3,15 @@ generated with their ground truth.
 
 ``synva trees extract`` and ``synva trees generate`` call these functions; each writes ``index.parquet``.
 
-The index has one row per case: ``case``, ``status`` (``ok`` or ``failed``), ``reason`` (empty when
-ok), ``nodes``, ``bifurcations``, ``seconds``, the ``tree`` file name, and for extracted surfaces the
-connected ``piece`` it came from (0: the largest) and the file's number of vessel ``pieces``
-(:func:`synva_lite.trees.vessel_pieces`; a whole vessel model has several). A case that fails never
+The index has one row per case: ``case``, ``status``, ``reason`` (empty when ok), ``nodes``,
+``bifurcations``, ``seconds``, the ``tree`` file name, and for extracted surfaces the connected
+``piece`` it came from (0: the largest), the file's number of vessel ``pieces``
+(:func:`synva_lite.trees.vessel_pieces`; a whole vessel model has several), the tree's vessel
+``ends``, its ``coverage`` (the share of the surface within 1.5 local radii of the tree's tubes,
+:func:`synva_lite.trees.extraction.coverage.surface_coverage`) and the ``skeleton_pieces_dropped``.
+``status`` is ``ok``, ``partial`` (a tree was written but covers less than ``min_coverage`` of the
+surface: the reason says how much and what the skeleton lost) or ``failed``. Counts are read from
+the written tree. A case that fails never
 leaves a tree file behind; files are written atomically, so an interrupted run leaves whole files only.
 """
 
@@ -25,6 +30,11 @@ from ..output import check_output_dir, write_marker
 
 
 _COLUMNS = ["case", "status", "reason", "nodes", "bifurcations", "seconds", "tree"]
+_EXTRACT_COLUMNS = ("piece", "pieces", "ends", "coverage", "skeleton_pieces_dropped")
+
+#: below this share of the surface within 1.5 local radii of its tree, an extracted tree is "partial"
+#: (set from the 151 IntrA healthy segments: see :func:`extract_directory`)
+MIN_COVERAGE = 0.95
 
 
 def _write_index(rows, out: Path, extra: tuple = ()) -> Path:
@@ -36,7 +46,7 @@ def _write_index(rows, out: Path, extra: tuple = ()) -> Path:
 
 
 def extract_directory(src, out, params=None, *, pieces: str = "largest", min_fraction: float = 0.05,
-                      progress: bool = True) -> dict:
+                      min_coverage: float = MIN_COVERAGE, progress: bool = True) -> dict:
     """Extract the spline tree of every surface file in ``src`` (or of one file) into ``out``.
 
     Parameters
@@ -53,13 +63,15 @@ def extract_directory(src, out, params=None, *, pieces: str = "largest", min_fra
     min_fraction : float
         Which pieces count as vessel pieces: those with at least this fraction of the largest one's
         faces (``pieces`` says how many there are either way).
+    min_coverage : float
+        A tree whose coverage is below this is reported ``partial`` (its file is still written).
     progress : bool
         Show a progress bar.
 
     Returns
     -------
     dict
-        ``{"ok": int, "failed": int, "index": Path, "several_pieces": [file stems]}``; the last
+        ``{"ok": int, "partial": int, "failed": int, "index": Path, "several_pieces": [file stems]}``; the last
         lists the files with more than one vessel piece (with ``"largest"``: whose other pieces were
         left out).
     """
@@ -68,6 +80,7 @@ def extract_directory(src, out, params=None, *, pieces: str = "largest", min_fra
     if pieces not in ("largest", "all"):
         raise SynVAInputError(f"pieces must be 'largest' or 'all', got {pieces!r}")
     check_range("min_fraction", min_fraction, 0.0, 1.0, lo_open=True)  # before any file is read
+    check_range("min_coverage", min_coverage, 0.0, 1.0)
     src, out = Path(src), Path(out)
     if src.is_file():
         if src.suffix.lower() not in SURFACE_SUFFIXES:
@@ -86,15 +99,15 @@ def extract_directory(src, out, params=None, *, pieces: str = "largest", min_fra
     rows, several = [], []
     bar = tqdm(total=len(files), desc="extract trees", unit="mesh", disable=not progress)
     try:
-        _extract_files(files, out, params, pieces, min_fraction, rows, several, bar)
+        _extract_files(files, out, params, pieces, min_fraction, min_coverage, rows, several, bar)
     finally:  # the index of what was done, whatever stopped the loop
         bar.close()
-        index = _write_index(rows, out, ("piece", "pieces"))
-    ok = sum(r[1] == "ok" for r in rows)
-    return {"ok": ok, "failed": len(rows) - ok, "index": index, "several_pieces": several}
+        index = _write_index(rows, out, _EXTRACT_COLUMNS)
+    n = {s: sum(r[1] == s for r in rows) for s in ("ok", "partial", "failed")}
+    return {**n, "index": index, "several_pieces": several}
 
 
-def _extract_files(files, out, params, pieces, min_fraction, rows, several, bar):
+def _extract_files(files, out, params, pieces, min_fraction, min_coverage, rows, several, bar):
     """The loop of :func:`extract_directory`: a file that fails is a row with its reason, never a stop."""
     from .extraction.extract import from_mesh
     from .extraction.pieces import vessel_pieces
@@ -104,7 +117,8 @@ def _extract_files(files, out, params, pieces, min_fraction, rows, several, bar)
         try:
             count = len(vessel_pieces(f, name=f.name, min_fraction=min_fraction))
         except Exception as exc:  # noqa: BLE001  (any failure of one file is recorded as that file's reason)
-            rows.append((f.stem, "failed", f"{type(exc).__name__}: {exc}", 0, 0, time.perf_counter() - t, "", 0, 0))
+            rows.append((f.stem, "failed", f"{type(exc).__name__}: {exc}", 0, 0, time.perf_counter() - t, "", 0, 0,
+                         0, 0.0, 0))
             bar.update()
             continue
         if count > 1:
@@ -114,11 +128,17 @@ def _extract_files(files, out, params, pieces, min_fraction, rows, several, bar)
             try:
                 tree = from_mesh(f, params, name=f.name if pieces == "largest" else f"{f.name} piece {k}", piece=k)
                 tree.save(out / f"{case}.npz")
-                rows.append((case, "ok", "", len(tree), int(tree.meta["bifurcations"]), time.perf_counter() - t,
-                             f"{case}.npz", k, count))
+                c, m = tree.counts(), tree.meta
+                status, reason = "ok", ""
+                if m["coverage"] < min_coverage:
+                    status = "partial"
+                    reason = (f"covers {m['coverage']:.1%} of the surface (< {min_coverage:.0%}); the skeleton lost "
+                              f"{m['skeleton_pieces_dropped']} pieces ({m['skeleton_voxels_dropped']} voxels)")
+                rows.append((case, status, reason, c["nodes"], c["bifurcations"], time.perf_counter() - t,
+                             f"{case}.npz", k, count, c["ends"], float(m["coverage"]), int(m["skeleton_pieces_dropped"])))
             except Exception as exc:  # noqa: BLE001  (recorded as this piece's reason)
                 rows.append((case, "failed", f"{type(exc).__name__}: {exc}", 0, 0, time.perf_counter() - t, "",
-                             k, count))
+                             k, count, 0, 0.0, 0))
             t = time.perf_counter()
         bar.update()
 

@@ -60,6 +60,7 @@ from ...errors import SynVAInputError, TreeExtractionError, check_int, check_ran
 from ...geometry.precision import unit_scale
 from ...geometry.skeleton import inside_voxels, skeleton_graph
 from ...geometry.surface import capped, ranked_piece
+from .coverage import COVERAGE_WITHIN, surface_coverage
 from .pieces import prepared_surface
 from .build import circle_ring, tree_from_graph
 from ..representation.frames import unit_or_none
@@ -494,6 +495,10 @@ def from_mesh(mesh, params: ExtractParams | None = None, *, name: str = "mesh", 
     problems = tree.validate()
     if problems:
         raise TreeExtractionError(f"{name}: invalid tree: " + "; ".join(problems))
+    tree.meta.update(tree.counts())  # read from the returned tree, not from the skeleton graph
+    cov = surface_coverage(tree, v, f, within=COVERAGE_WITHIN)
+    tree.meta["coverage"] = round(cov["share"], 4)
+    tree.meta["timings"]["coverage"] = round(time.perf_counter() - t0 - timings["total"], 4)
     return tree if scale == 1.0 else tree.scaled(1.0 / scale, meta={"unit_scale": scale})  # input units, exactly
 
 

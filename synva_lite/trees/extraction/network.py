@@ -117,6 +117,7 @@ def prune_skeleton(skel, params, report: dict):
     big = np.argmax(np.bincount(comp))
     alive = comp == big
     report["skeleton_pieces_dropped"] = int(len(np.unique(comp)) - 1)
+    report["skeleton_voxels_dropped"] = int((~alive).sum())  # their size: skeleton voxels (x pitch: length)
     report["spurs_pruned"] = 0
     report["cycles_broken"] = 0
     for _ in range(200):

@@ -166,6 +166,26 @@ class VesselTree:
         """
         return self._junction_groups()[1]
 
+    def counts(self) -> dict:
+        """The tree's structure in numbers a reader checks against a picture of it.
+
+        Returns
+        -------
+        dict
+            ``nodes``; ``bifurcations``: the :meth:`junctions` (a trifurcation, binarised into two
+            nodes, counts once); ``ends``: the vessel ends, where one branch stops (leaves, and the root
+            when it has one child).
+        """
+        group = self._junction_groups()[0]
+        nbrs: dict[int, set] = {}
+        for c in range(1, len(self)):
+            a, b = int(group[self.parent[c]]), int(group[c])
+            if a != b:
+                nbrs.setdefault(a, set()).add(b)
+                nbrs.setdefault(b, set()).add(a)
+        return {"nodes": int(len(self)), "bifurcations": int(sum(len(s) >= 3 for s in nbrs.values())),
+                "ends": int(sum(len(s) == 1 for s in nbrs.values()))}
+
     @property
     def bifurcating(self) -> np.ndarray:
         """(n,) bool: the nodes of :meth:`junctions` and their zero-length copies."""
