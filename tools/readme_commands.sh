@@ -32,7 +32,7 @@ run $S edit vessel.ply --vertex 100 --out edited --png edited.png
 run $S trees extract vessel.ply --out trees
 run $S trees mesh trees/vessel.npz --out m.stl
 run $S trees generate --n 2 --out ptrees
-(cd "$REAL" && zip -qr "$W/IntrA.zip" intra/annotated/ad)
+(cd "$REAL" && zip -qr "$W/IntrA.zip" intra/annotated intra/generated/vessel/obj)
 run $S fetch intra --dest dl --from IntrA.zip
 echo "$fails commands failed"
 [ "$fails" -eq 0 ]
