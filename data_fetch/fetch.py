@@ -174,9 +174,9 @@ def _fetch(name, info, dest, root, marker, archive, mirror, allow_unpinned, prog
             tmp = root / f".{fname}.tmp"
             shutil.copyfile(downloads / fname, tmp)
             tmp.replace(root / fname)
-    missing = data.missing_parts(name, root)
-    if missing and data.find_copy(name, root) is None:
-        raise SynVAInputError(f"{name}: the downloaded files do not give the expected layout (missing {missing})")
+    if data.find_copy(name, root) is None:
+        raise SynVAInputError(f"{name}: the downloaded files do not give the expected layout "
+                              f"(missing {data.missing_parts(name, root)})")
     record["source"] = mirror or "registry"
     write_bytes_atomic(marker, json_bytes(record))
     for fname, digest in record["files"].items():

@@ -127,3 +127,7 @@ def test_the_registry_pins_every_file_of_the_repository_datasets_to_a_commit_and
             commit = f["url"].split("/")[5]
             assert len(commit) == 40 and all(c in "0123456789abcdef" for c in commit), f["url"]
     assert set(data.LAYOUTS) == set(DATASETS)
+    for name, lay in data.LAYOUTS.items():  # synva_lite.data cannot import data_fetch: the two must agree
+        assert lay["manual"] == DATASETS[name]["manual"], name
+        if lay["manual"]:
+            assert lay["archive"] == DATASETS[name]["files"][0]["name"], name

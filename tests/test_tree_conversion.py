@@ -819,7 +819,7 @@ def test_coverage_holds_a_whole_vessel_and_drops_when_a_branch_is_lost(tmp_path,
         jj = tr.junctions()[0][0]
         kk = [c for c in range(1, len(tr)) if tr.parent[c] == jj]
         out = _without_subtree(tr, kk[int(np.argmax([len(_without_subtree(tr, c)) for c in kk]))])
-        out.meta["coverage"] = round(surface_coverage(out, v.mesh.vertices, v.mesh.faces)["share"], 4)
+        out.meta.update(out.counts(), coverage=round(surface_coverage(out, v.mesh.vertices, v.mesh.faces)["share"], 4))
         return out
 
     monkeypatch.setattr(X, "from_mesh", lossy)

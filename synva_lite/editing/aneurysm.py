@@ -165,13 +165,10 @@ def add_aneurysm(mesh, ostium: EditOstium, sac="p1", rng=0, *, params=None, smoo
         sac = generator
     v, f = as_arrays(mesh)
     rng = as_generator(rng)
-    if isinstance(sac, str):
-        if sac != "p1":
-            raise SynVAInputError(f"sac must be 'p1', an AneurysmGenerator or a callable(ostium, rng) -> "
-                                  f"(vertices, faces), got {sac!r}")
+    if isinstance(sac, str) and sac == "p1":
         ov, of, loop, av, af, info = p1_aneurysm(v, f, ostium, rng, params)
     else:
-        gen = as_aneurysm_generator(sac)
+        gen = as_aneurysm_generator(sac)  # refuses any other string, naming what sac may be
         ov, of, loop, _ = clip_ostium((v, f), ostium)
         out = gen(ostium, rng, vessel=OpenedVessel(ov, of, loop) if gen.needs_vessel else None)
         av, af = as_arrays((out[0], out[1]))

@@ -128,14 +128,14 @@ def _extract_files(files, out, params, pieces, min_fraction, min_coverage, rows,
             try:
                 tree = from_mesh(f, params, name=f.name if pieces == "largest" else f"{f.name} piece {k}", piece=k)
                 tree.save(out / f"{case}.npz")
-                c, m = tree.counts(), tree.meta
+                m = tree.meta  # from_mesh put the tree's counts and coverage there
                 status, reason = "ok", ""
                 if m["coverage"] < min_coverage:
                     status = "partial"
                     reason = (f"covers {m['coverage']:.1%} of the surface (< {min_coverage:.0%}); the skeleton lost "
                               f"{m['skeleton_pieces_dropped']} pieces ({m['skeleton_voxels_dropped']} voxels)")
-                rows.append((case, status, reason, c["nodes"], c["bifurcations"], time.perf_counter() - t,
-                             f"{case}.npz", k, count, c["ends"], float(m["coverage"]), int(m["skeleton_pieces_dropped"])))
+                rows.append((case, status, reason, m["nodes"], m["bifurcations"], time.perf_counter() - t,
+                             f"{case}.npz", k, count, m["ends"], float(m["coverage"]), int(m["skeleton_pieces_dropped"])))
             except Exception as exc:  # noqa: BLE001  (recorded as this piece's reason)
                 rows.append((case, "failed", f"{type(exc).__name__}: {exc}", 0, 0, time.perf_counter() - t, "",
                              k, count, 0, 0.0, 0))

@@ -483,7 +483,7 @@ def from_mesh(mesh, params: ExtractParams | None = None, *, name: str = "mesh", 
     meta = {"source": name, "extractor": "voxel skeleton", "repair_removed_faces": removed,
             "pitch": float(pitch), "r_min_estimate": float(r_min),
             "voxels": int(grid.inside.size), "openings": len(openings), "circle_rings": circle,
-            "bifurcations": int((deg2 >= 3).sum()), "piece": int(piece), "pieces": int(len(sizes)),
+            "piece": int(piece), "pieces": int(len(sizes)),
             "piece_share": round(float(sizes[piece] / sizes.sum()), 4), **report}
     try:
         tree = tree_from_graph(positions[idx], e, [rings[i] for i in idx], meta=meta)
@@ -495,10 +495,10 @@ def from_mesh(mesh, params: ExtractParams | None = None, *, name: str = "mesh", 
     problems = tree.validate()
     if problems:
         raise TreeExtractionError(f"{name}: invalid tree: " + "; ".join(problems))
-    tree.meta.update(tree.counts())  # read from the returned tree, not from the skeleton graph
-    cov = surface_coverage(tree, v, f, within=COVERAGE_WITHIN)
-    tree.meta["coverage"] = round(cov["share"], 4)
-    tree.meta["timings"]["coverage"] = round(time.perf_counter() - t0 - timings["total"], 4)
+    tree.meta.update(tree.counts())  # nodes, bifurcations, ends: read from the returned tree, not the skeleton
+    t = time.perf_counter()
+    tree.meta["coverage"] = round(surface_coverage(tree, v, f, within=COVERAGE_WITHIN)["share"], 4)
+    tree.meta["timings"]["coverage"] = round(time.perf_counter() - t, 4)
     return tree if scale == 1.0 else tree.scaled(1.0 / scale, meta={"unit_scale": scale})  # input units, exactly
 
 
