@@ -38,3 +38,41 @@ def dense_sdf_seconds(polylines, radii, params, n_slabs: int) -> float:
     t = time.perf_counter()
     dense_sdf(polylines, radii, params, window=((0, 0, r // 2), (r, r, n_slabs)))
     return (time.perf_counter() - t) * r / n_slabs
+
+
+def baseline_output(rev: str, script: str, argv: list) -> str:
+    """Run ``script`` with ``argv`` against the package as committed at ``rev`` and return its output.
+
+    ``synva_lite/`` at ``rev`` is unpacked (``git archive``) into a temporary folder that goes first on
+    ``PYTHONPATH`` (ahead of the editable install); the script itself is today's, so both runs
+    measure the same thing on the same machine, one after the other.
+    """
+    import os
+    import subprocess
+    import sys
+    import tempfile
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parent.parent
+    with tempfile.TemporaryDirectory(prefix="synva-baseline-") as tmp:
+        archive = subprocess.run(["git", "-C", str(root), "archive", rev, "synva_lite"], capture_output=True)
+        if archive.returncode != 0:
+            raise SystemExit(f"--baseline: git archive {rev} failed: {archive.stderr.decode().strip()}")
+        subprocess.run(["tar", "-x", "-C", tmp], input=archive.stdout, check=True)
+        env = dict(os.environ, PYTHONPATH=os.pathsep.join([tmp, os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep))
+        r = subprocess.run([sys.executable, script, *argv], capture_output=True, text=True, env=env, cwd=root)
+        if r.returncode != 0:
+            raise SystemExit(f"--baseline: the run at {rev} failed:\n{r.stderr[-2000:]}")
+        return r.stdout
+
+
+def summary_value(text: str, key: str) -> float:
+    """The number after ``key=`` on the output's ``summary:`` line."""
+    import re
+
+    for line in text.splitlines():
+        if line.startswith("summary:"):
+            m = re.search(rf"{re.escape(key)}=([0-9.eE+-]+)", line)
+            if m:
+                return float(m.group(1))
+    raise ValueError(f"no summary {key}= in the output")

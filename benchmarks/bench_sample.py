@@ -1,6 +1,8 @@
 """Per-stage timings of generate_sample and the ratio to the paper-faithful dense pipeline.
 
-Run: .venv/bin/python benchmarks/bench_sample.py [--n 10] [--vessel p1|tree]
+Run: .venv/bin/python benchmarks/bench_sample.py [--n 10] [--vessel p1|tree] [--baseline REV]
+``--baseline REV`` first runs the same measurement against the package as committed at ``REV`` and
+prints both, with the ratio of the mean seconds per sample (retries included).
 The dense pipeline is this pipeline with the dense 200^3 SDF in place of the narrow band (its SDF
 time measured on a fraction of the grid, as in bench_vessel.py; P1 only).
 
@@ -21,14 +23,18 @@ import numpy as np  # noqa: E402
 
 from synva_lite import generate_sample  # noqa: E402
 from synva_lite.geometry.sdf import SDFParams  # noqa: E402
-from _timing import dense_sdf_seconds, time_stages  # noqa: E402
+from _timing import baseline_output, dense_sdf_seconds, summary_value, time_stages  # noqa: E402
 
 
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--n", type=int, default=10)
     ap.add_argument("--vessel", choices=("p1", "tree"), default="p1")
+    ap.add_argument("--baseline", metavar="REV", help="also time the package as committed at REV (git)")
     args = ap.parse_args()
+    if args.baseline:
+        old = baseline_output(args.baseline, __file__, ["--n", str(args.n), "--vessel", args.vessel])
+        print(f"--- synva_lite at {args.baseline} ---\n{old}\n--- synva_lite here ---")
     generate_sample(seed=10_000, vessel=args.vessel)
     made = []
 
@@ -39,6 +45,10 @@ def main():
     s, stages, mean_total = time_stages(make, lambda s: s.meta["timings_seconds"], range(args.n),
                                         f"generate_sample(vessel={args.vessel!r})")
     guarantees(made, args.vessel)
+    print(f"summary: mean={mean_total:.4f} s per sample over {args.n} consecutive seeds, retries included")
+    if args.baseline:
+        before = summary_value(old, "mean")
+        print(f"against {args.baseline}: {before:.3f} -> {mean_total:.3f} s per sample ({before / mean_total:.2f}x)")
     if args.vessel != "p1":
         return
     p = SDFParams()

@@ -24,10 +24,11 @@ HERE = Path(__file__).resolve().parent
 #: script -> the arguments its committed output was made with (the defaults unless the figure needs more)
 RUNS = {
     "bench_vessel": [],
-    "bench_sample": [],
+    "bench_sample": ["--n", "100", "--baseline", "fd2d334"],
+    "bench_placement_check": ["--n", "500"],
     "bench_proximity": [],
     "bench_morphology": [],
-    "bench_dataset": [],
+    "bench_dataset": ["--n", "100", "--baseline", "fd2d334"],
     "bench_cfd": [],
     "bench_trees": [],
     "bench_tubes": ["--p1", "10", "--trees", "5"],

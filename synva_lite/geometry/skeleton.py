@@ -195,6 +195,13 @@ def points_inside(points, vertices, faces, *, max_pairs: int = 2_000_000) -> np.
     if not len(q) or not len(tri):
         return np.zeros(len(q), bool)
     lo, hi = tri[:, :, :2].min(axis=1), tri[:, :, :2].max(axis=1)
+    # only triangles whose (x, y) box meets the points' (x, y) box can be crossed (exact; it keeps a
+    # query of a few points against a large surface cheap)
+    near = (hi >= q[:, :2].min(axis=0)).all(axis=1) & (lo <= q[:, :2].max(axis=0)).all(axis=1)
+    if not near.any():
+        return np.zeros(len(q), bool)
+    if not near.all():
+        tri, lo, hi = tri[near], lo[near], hi[near]
     # bins about twice a typical triangle's extent wide; the same monotone map for boxes and points,
     # so a box that holds a point in exact arithmetic covers the point's bin
     origin = lo.min(axis=0)

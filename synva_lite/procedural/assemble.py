@@ -35,6 +35,7 @@ from .aneurysm import AneurysmParams, generate_sac
 from .centerlines import Centerlines
 from .labeling import make_consistent, raycast_labels, transfer_face_labels
 from .ostium import Ostium, OstiumParams, select_ostium, vessel_curvature
+from .placement_check import placement_problems
 from .vessel import HealthyVessel, VesselParams, check_closed_surface, generate_vessel
 
 log = logging.getLogger(__name__)
@@ -247,7 +248,8 @@ def _ostium_from_arg(ostium, vessel: HealthyVessel) -> Ostium:
 
 def generate_sample(seed: int = 0, params: SampleParams | None = None, *, aneurysm: bool = True,
                     ostium=None, strategy: str | None = None, morphology: bool = True,
-                    keep_parts: bool = False, vessel: str = "p1", tree_params=None) -> SynVASample:
+                    keep_parts: bool = False, vessel: str = "p1", tree_params=None,
+                    precheck: bool = True) -> SynVASample:
     """Generate one complete labeled SynVA-P1 sample.
 
     Parameters
@@ -273,6 +275,11 @@ def generate_sample(seed: int = 0, params: SampleParams | None = None, *, aneury
         bifurcations, drawn uniformly per vessel attempt, and every tree end gets an opening.
     tree_params : TreeParams, optional
         With ``vessel="tree"``; by default ``TreeParams(vessel=params.vessel)``.
+    precheck : bool
+        Reject a sac that would surface away from its ostium before the union
+        (:mod:`synva_lite.procedural.placement_check`; about 10 ms against 0.15 s for the union and
+        its checks). It only rejects draws the assembly rejects too, so the accepted sample is the
+        same; ``False`` lets the assembly alone decide (for comparison).
 
     Returns
     -------
@@ -318,7 +325,7 @@ def generate_sample(seed: int = 0, params: SampleParams | None = None, *, aneury
             vessel = generate_vessel(seed, params.vessel, attempt_offset=va * params.vessel.max_attempts)
         timings.update({f"vessel_{k}": x for k, x in vessel.timings.items()})
         got = _aneurysm_attempts(seed, params, vessel, va, history, timings, t_all, aneurysm=aneurysm,
-                                 ostium=ostium, morphology=morphology)
+                                 ostium=ostium, morphology=morphology, precheck=precheck)
         if got is None:
             continue
         s, ost, sac = got
@@ -332,7 +339,7 @@ def generate_sample(seed: int = 0, params: SampleParams | None = None, *, aneury
 
 
 def _aneurysm_attempts(seed, params, vessel, va, history, timings, t_all, *, aneurysm=True, ostium=None,
-                       morphology=True, generator="SynVA-P1"):
+                       morphology=True, generator="SynVA-P1", precheck=True):
     """Up to ``params.aneurysm_attempts`` ostia and sacs on one vessel: ``(sample, ostium, sac)`` or None."""
     curv = None
     n_an = params.aneurysm_attempts if aneurysm else 1
@@ -356,7 +363,15 @@ def _aneurysm_attempts(seed, params, vessel, va, history, timings, t_all, *, ane
                                    edge_length=params.vessel.remesh.relative_edge_length
                                    * vessel.centerlines.reference_radius)
                 timings["aneurysm"] = time.perf_counter() - t
-            built, problems = assemble_sample(vessel, sac.mesh if sac else None, params, timings=timings)
+            problems = []
+            if precheck and sac is not None:
+                t = time.perf_counter()
+                problems = placement_problems(vessel.mesh, sac.mesh)
+                timings["precheck"] = time.perf_counter() - t
+            if problems:
+                built = None
+            else:
+                built, problems = assemble_sample(vessel, sac.mesh if sac else None, params, timings=timings)
         except SynVAGenerationError as exc:
             built, problems = None, [str(exc)]
         history.append(dict(vessel_attempt=va, aneurysm_attempt=aa, problems=problems))
@@ -370,7 +385,8 @@ def _aneurysm_attempts(seed, params, vessel, va, history, timings, t_all, *, ane
 
 
 def generate_sample_on(healthy=None, params: SampleParams | None = None, *, seed: int = 0, aneurysm: bool = True,
-                       morphology: bool = True, generator: str = "SynVA-P1", vessel=None) -> SynVASample:
+                       morphology: bool = True, generator: str = "SynVA-P1", vessel=None,
+                       precheck: bool = True) -> SynVASample:
     """A labeled sample on a given healthy vessel (a HealthyVessel: closed mesh and centerlines).
 
     The same stages as :func:`generate_sample` after the vessel: ostium strategy, sac, stitching,
@@ -392,6 +408,8 @@ def generate_sample_on(healthy=None, params: SampleParams | None = None, *, seed
         Recorded as the sample's generator.
     vessel : HealthyVessel, optional
         Deprecated name of ``healthy``.
+    precheck : bool
+        As for :func:`generate_sample`.
 
     Returns
     -------
@@ -411,7 +429,7 @@ def generate_sample_on(healthy=None, params: SampleParams | None = None, *, seed
     params = SampleParams() if params is None else params
     history: list = []
     got = _aneurysm_attempts(seed, params, vessel, 0, history, {}, time.perf_counter(), aneurysm=aneurysm,
-                             morphology=morphology, generator=generator)
+                             morphology=morphology, generator=generator, precheck=precheck)
     if got is None:
         raise SynVAGenerationError(f"no valid sample on this vessel after {len(history)} attempts; last problems: "
                                    f"{history[-1]['problems']}")
