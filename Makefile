@@ -39,19 +39,31 @@ TORCH_NOTEBOOKS := $(addprefix notebooks/,11_segmentation.ipynb 12_a1_ghd_vae.ip
   15_a2_mesh_tokens.ipynb)
 NBVAL_OPTS := --nbval-lax --nbval-sanitize-with notebooks/sanitize.cfg -p no:cacheprovider
 
+# The side passes start first, in the background, so that they fill the cores whenever the default
+# pass leaves one idle (its last files, the tests that wait on a browser or a server); their output
+# follows the default pass's. OMP_WAIT_POLICY=PASSIVE: torch's threads sleep instead of spinning
+# when a core is taken (the results do not depend on it).
 test: $(STAMP)
-	$(PY) -m pytest -q -n 2 --dist loadfile tests $(if $(wildcard notebooks/*.ipynb),$(NBVAL),) -p no:cacheprovider --durations=15
-	$(MAKE) --no-print-directory test-emulated-cpu
+	@OMP_WAIT_POLICY=PASSIVE $(MAKE) --no-print-directory test-emulated-cpu > .side-passes.log 2>&1 & side=$$!; \
+	OMP_WAIT_POLICY=PASSIVE $(PY) -m pytest -q -n 2 --dist loadfile tests $(if $(wildcard notebooks/*.ipynb),$(NBVAL),) \
+	  -p no:cacheprovider --durations=15; rd=$$?; \
+	wait $$side; rs=$$?; echo "== the side passes (emulated CPU, other torch kernels) =="; cat .side-passes.log; \
+	rm -f .side-passes.log; [ $$rd -eq 0 ] && [ $$rs -eq 0 ]
 
 test-emulated-cpu: $(STAMP)
 	@# torch's own kernel sets besides the one it picks here (avx2 on an AVX-512 machine, none on an
 	@# AVX2 one): a small training on each gives another model, and the stored outputs must hold on all
+	@# each pass runs on its own copy of the notebooks (tools/nb_sandbox.py), so that passes running at
+	@# the same time never clear or overwrite each other's working files
 	ks=$$($(PY) tools/cross_cpu.py torch-kernels) || exit 1; \
-	$(PY) tools/cross_cpu.py run -- $(PY) -m pytest -q $(NBVAL_OPTS) $(CPU_NOTEBOOKS) > .emulated.log 2>&1 & pe=$$!; \
+	em=$$($(PY) tools/nb_sandbox.py .nbsandbox/emulated) || exit 1; \
+	$(PY) tools/cross_cpu.py run -- $(PY) -m pytest -q $(NBVAL_OPTS) $(addprefix $$em/,$(notdir $(CPU_NOTEBOOKS))) \
+	  > .emulated.log 2>&1 & pe=$$!; \
 	rk=0; for k in $$ks; do echo "nbval with torch's $$k kernels"; \
-	  ATEN_CPU_CAPABILITY=$$k $(PY) -m pytest -q $(NBVAL_OPTS) $(TORCH_NOTEBOOKS) || rk=1; done; \
+	  tk=$$($(PY) tools/nb_sandbox.py .nbsandbox/$$k) || exit 1; \
+	  ATEN_CPU_CAPABILITY=$$k $(PY) -m pytest -q $(NBVAL_OPTS) $(addprefix $$tk/,$(notdir $(TORCH_NOTEBOOKS))) || rk=1; done; \
 	wait $$pe; re=$$?; echo "nbval under the emulated CPU:"; cat .emulated.log; rm -f .emulated.log; \
-	[ $$re -eq 0 ] && [ $$rk -eq 0 ]
+	rm -rf .nbsandbox; [ $$re -eq 0 ] && [ $$rk -eq 0 ]
 
 test-unit: $(STAMP)
 	$(PY) -m pytest -q tests -p no:cacheprovider

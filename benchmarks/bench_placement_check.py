@@ -63,6 +63,7 @@ def one(args):
     return dict(seed=seed, same=_same(old, new), t_old=t_old, t_new=t_new,
                 att_old=old.meta["attempts"]["total"], att_new=new.meta["attempts"]["total"],
                 pre=len(pre), pre_wrong=sum(k not in old_rej for k in pre), missed=missed,
+                pre_other=sum(k in old_rej and not any(any(t in p for t in THROUGH) for p in old_rej[k]) for k in pre),
                 through_old=through_old)
 
 
@@ -84,14 +85,15 @@ def main():
     pre = sum(r["pre"] for r in rows)
     wrong = sum(r["pre_wrong"] for r in rows)
     missed = sum(r["missed"] for r in rows)
+    other = sum(r["pre_other"] for r in rows)
     through = sum(r["through_old"] for r in rows)
     print(f"generate_sample(vessel={args.vessel!r}) over seeds 0 to {args.n - 1}, "
           f"precheck=False (assembly alone) against precheck=True, {args.workers} workers, one core each:")
     print(f"  same sample (geometry, labels, morphology, meta but messages and timings): {same}/{len(rows)}")
     print(f"  attempts: {a_old.sum()} and {a_new.sum()} ({a_old.mean():.2f} and {a_new.mean():.2f} per sample)")
     print(f"  rejected as through or around the vessel by the assembly alone: {through}")
-    print(f"  rejected by the check before the union: {pre}; of these accepted by the assembly: {wrong}; "
-          f"missed by the check, rejected after the union: {missed}")
+    print(f"  rejected by the check before the union: {pre}; of these accepted by the assembly: {wrong}, "
+          f"rejected by it for another reason: {other}; missed by the check, rejected after the union: {missed}")
     print(f"  seconds per sample, mean: {t_old.mean():.3f} (assembly alone) and {t_new.mean():.3f} (with the check)"
           f" -> {t_old.mean() / t_new.mean():.2f}x; median {np.median(t_old):.3f} and {np.median(t_new):.3f}")
     if same != len(rows):

@@ -277,7 +277,10 @@ CONVERTERS = {"intra": intra_cases, "aneux": aneux_cases, "cmha": cmha_cases}
 def to_sample(vertices, faces, labels, *, dataset: str, case_id: str, meta: dict | None = None):
     """A :class:`SynVASample` from a labeled real mesh (labels kept exactly as given).
 
-    A case whose aneurysm has several ostium rings is :class:`Excluded` (the paper's filter).
+    A case whose aneurysm has several ostium rings is :class:`Excluded` (the paper's filter). A small
+    hole of the surface inside the aneurysm (IntrA AN27's dome misses one triangle) is not an ostium
+    ring: holes of up to ``synva_lite.labeled.MAX_HOLE`` edges are filled with a fan
+    (``meta["filled_holes"]`` gives their sizes).
 
     Parameters
     ----------
@@ -293,7 +296,7 @@ def to_sample(vertices, faces, labels, *, dataset: str, case_id: str, meta: dict
     SynVASample
     """
     from synva_lite.geometry.topology import check_labels
-    from synva_lite.labeled import ostium_ring
+    from synva_lite.labeled import aneurysm_holes, fill_holes, ostium_ring
     from synva_lite.sample import SynVASample
 
     v = np.asarray(vertices, float)
@@ -303,7 +306,12 @@ def to_sample(vertices, faces, labels, *, dataset: str, case_id: str, meta: dict
     lab = check_labels(labels, len(v))
     healthy = not (lab >= 1).any()
     ring = None
+    filled = []
     if not healthy:
+        holes = aneurysm_holes(f, lab)
+        if holes:
+            f = fill_holes(f, holes)
+            filled = [len(h) for h in holes]
         ring, problems = ostium_ring(f, lab)
         if ring is None:
             if any("ostium rings" in p for p in problems):
@@ -311,7 +319,7 @@ def to_sample(vertices, faces, labels, *, dataset: str, case_id: str, meta: dict
             raise SynVAInputError("no ostium ring: " + "; ".join(problems))
     return SynVASample.from_labeled_mesh(v, f, lab, generator=f"real/{dataset}", ring=ring,
                                          meta={"dataset": dataset, "case_id": case_id, "source": meta or {},
-                                               "healthy": healthy})
+                                               "healthy": healthy, **({"filled_holes": filled} if filled else {})})
 
 
 def convert(name: str, src, out, *, progress: bool = True, include_generated: bool = False, exclude=()) -> dict:

@@ -12,7 +12,7 @@ import numpy as np
 
 from .errors import SynVAInputError
 from .geometry.caps import plane_fit
-from .geometry.topology import extract_submesh, boundary_loops
+from .geometry.topology import boundary_edges, boundary_loops, extract_submesh
 
 
 def submeshes(faces, labels):
@@ -36,6 +36,10 @@ def submeshes(faces, labels):
     return vessel, ~vessel
 
 
+#: holes of the surface inside the aneurysm part up to this many edges are holes, not ostium rings
+MAX_HOLE = 8
+
+
 def ostium_ring(faces, labels, *, min_vertices: int = 3):
     """The ordered ostium ring: the single boundary loop of the aneurysm part, all labeled 2.
 
@@ -53,6 +57,10 @@ def ostium_ring(faces, labels, *, min_vertices: int = 3):
         or open loops, a loop with non-ostium vertices, fewer than ``min_vertices``).
     problems : list of str
 
+    A small hole of the surface inside the aneurysm part (up to ``MAX_HOLE`` edges, every edge on
+    one face only: a missing triangle in a scanned dome) is not a ring; see :func:`aneurysm_holes`.
+    A larger loop of open edges counts as a ring (a vessel opening inside the aneurysm part).
+
     The ring holds exactly the ostium vertices that have a vessel neighbour on an aneurysm face.
     Other ostium vertices can exist: a human annotation may mark a few one step inside the
     aneurysm (IntrA AN157, AN185, AN19 and AN55 each have one), and some P1 samples (10 of the 50 of
@@ -63,9 +71,8 @@ def ostium_ring(faces, labels, *, min_vertices: int = 3):
     labels = np.asarray(labels)
     if not (labels == 1).any():
         return None, ["no aneurysm vertex"]
-    _, amask = submeshes(faces, labels)
     try:
-        loops = boundary_loops(np.asarray(faces)[amask])
+        loops, _ = _aneurysm_loops(faces, labels)
     except SynVAInputError as exc:
         return None, [f"aneurysm boundary: {exc}"]
     if len(loops) != 1:
@@ -75,6 +82,81 @@ def ostium_ring(faces, labels, *, min_vertices: int = 3):
     if len(loops[0]) < min_vertices:
         return None, [f"only {len(loops[0])} ostium vertices (< {min_vertices})"]
     return loops[0], []
+
+
+def _aneurysm_loops(faces, labels, max_hole: int = MAX_HOLE):
+    """The aneurysm part's boundary loops, split into rings and holes: a hole is a loop of at most
+    ``max_hole`` edges that the surface itself leaves open (every edge on one face only)."""
+    f = np.asarray(faces)
+    _, amask = submeshes(f, labels)
+    loops = boundary_loops(f[amask])
+    be = boundary_edges(f) if len(f) else np.zeros((0, 2), np.int64)
+    n = int(f.max()) + 1 if len(f) else 0
+    open_edges = set((np.minimum(be[:, 0], be[:, 1]) * n + np.maximum(be[:, 0], be[:, 1])).tolist())
+
+    def is_hole(loop):
+        if len(loop) > max_hole:
+            return False
+        a, b = np.asarray(loop), np.roll(np.asarray(loop), -1)
+        return all(int(k) in open_edges for k in np.minimum(a, b) * n + np.maximum(a, b))
+
+    rings = [lp for lp in loops if not is_hole(lp)]
+    holes = [lp for lp in loops if is_hole(lp)]
+    return rings, holes
+
+
+def aneurysm_holes(faces, labels, *, max_edges: int = MAX_HOLE) -> list[np.ndarray]:
+    """Small holes of the surface inside the aneurysm part: boundary loops of the aneurysm faces, of at
+    most ``max_edges`` edges, that the surface leaves open (a missing triangle in a scanned dome).
+
+    :func:`ostium_ring` does not count them as ostium rings; a sample with one still fails
+    ``validate()`` (an opening that no vessel end explains) until it is filled
+    (:func:`fill_holes`).
+
+    Parameters
+    ----------
+    faces : (m, 3) int
+    labels : (n,) int
+    max_edges : int
+        Larger open loops are not holes (:func:`ostium_ring` counts them as rings).
+
+    Returns
+    -------
+    list of (k,) int
+        Ordered vertex ids of each hole.
+    """
+    return _aneurysm_loops(faces, labels, max_edges)[1]
+
+
+def fill_holes(faces, loops) -> np.ndarray:
+    """Close each loop with a fan of triangles from its first vertex, wound like the faces around it.
+
+    Meant for small holes (a few edges), which are flat enough for a fan; a missing triangle comes
+    back as that triangle.
+
+    Parameters
+    ----------
+    faces : (m, 3) int
+    loops : list of (k,) int
+        Boundary loops of ``faces`` (e.g. :func:`aneurysm_holes`), ``k >= 3``.
+
+    Returns
+    -------
+    (m + sum(k - 2), 3) int64
+        ``faces`` followed by the new triangles.
+    """
+    f = np.asarray(faces, np.int64)
+    be = {(int(a), int(b)) for a, b in boundary_edges(f)}
+    new = []
+    for loop in loops:
+        lp = [int(i) for i in loop]
+        if len(lp) < 3:
+            raise SynVAInputError(f"loops: a hole needs at least 3 vertices, got {len(lp)}")
+        if (lp[0], lp[1]) not in be:  # walk the loop along the faces' own direction
+            lp = lp[::-1]
+        # each new triangle runs along a boundary edge backwards, as a face across it would
+        new += [(lp[0], lp[i + 1], lp[i]) for i in range(1, len(lp) - 1)]
+    return np.vstack([f, np.asarray(new, np.int64).reshape(-1, 3)])
 
 
 def split_at_ostium(vertices, faces, labels, ring):
@@ -163,4 +245,4 @@ def ostium_frame(vertices, labels, ring=None):
     return c, nrm / np.linalg.norm(nrm)
 
 
-__all__ = ["submeshes", "ostium_ring", "extract_submesh", "split_at_ostium", "normalize", "ostium_frame"]
+__all__ = ["submeshes", "ostium_ring", "aneurysm_holes", "fill_holes", "extract_submesh", "split_at_ostium", "normalize", "ostium_frame"]

@@ -414,3 +414,44 @@ def test_an_unpinned_checksum_is_recorded_at_the_first_download_and_checked_afte
         fetch("aneux", tmp_path / "r", mirror=url, progress=False)
     assert not (tmp_path / "r" / "aneux").exists()
     assert json.loads((tmp_path / "r" / ".synva-checksums.json").read_text()) == seen
+
+
+def test_a_missing_triangle_in_the_dome_is_filled_not_a_second_ostium_ring(p1):
+    """IntrA AN27: one ostium ring and a 3-edge hole in the dome, which ostium_ring used to count as a
+    second ring (the case was excluded). The hole is found, filled with that very triangle, and the
+    case converts; a larger hole excludes the case by its size."""
+    from scipy.spatial import cKDTree
+
+    from data_fetch.convert import Excluded, to_sample
+    from synva_lite.labeled import aneurysm_holes, ostium_ring
+
+    v, f, lab = p1
+    inner = np.flatnonzero((lab[f] == 1).all(axis=1))
+    k = int(inner[len(inner) // 2])
+    holed = np.delete(f, k, axis=0)
+    (hole,) = aneurysm_holes(holed, lab)
+    assert sorted(hole.tolist()) == sorted(f[k].tolist())
+    ring, problems = ostium_ring(holed, lab)
+    assert problems == [] and np.array_equal(ring, ostium_ring(f, lab)[0])
+    s = to_sample(v, holed, lab, dataset="intra", case_id="AN27")
+    assert s.meta["filled_holes"] == [3] and s.validate()["ok"]
+    # the filled triangle is the deleted one, wound the same way (up to a rotation of its corners)
+    back = s.faces[-1].tolist()
+    assert back in [np.roll(f[k], r).tolist() for r in range(3)]
+    assert np.array_equal(np.sort(np.sort(s.faces, axis=1), axis=0), np.sort(np.sort(f, axis=1), axis=0))
+    # a vertex's fan (a hexagon or so) is filled too; a wide hole (the faces within a few edges of a
+    # dome point) is not a hole but another ring: the case is excluded as before
+    centre = int(f[k, 0])
+    fan = (f == centre).any(axis=1)
+    assert (lab[f[fan]] == 1).all()
+    s6 = to_sample(v, f[~fan], lab, dataset="intra", case_id="X6")
+    assert s6.meta["filled_holes"] == [int(fan.sum())] and s6.validate()["ok"]
+    cen = v[f].mean(axis=1)
+    edge = np.linalg.norm(v[f[:, 0]] - v[f[:, 1]], axis=1).mean()
+    dome = np.flatnonzero(lab == 1)
+    apex = dome[np.argmax(cKDTree(v[ring]).query(v[dome])[0])]  # farthest from the ostium
+    wide = f[np.linalg.norm(cen - v[apex], axis=1) > 2.5 * edge]
+    assert aneurysm_holes(wide, lab) == []
+    assert "2 ostium rings" in ostium_ring(wide, lab)[1][0]
+    with pytest.raises(Excluded, match="2 ostium rings"):
+        to_sample(v, wide, lab, dataset="intra", case_id="X")

@@ -71,9 +71,10 @@ def test_default_placement_has_the_papers_shapes(many):
 
 def test_neck_placement_does_not():
     """The earlier default (the sac pushed out to a 0.7 neck) gives tall narrow-necked sacs: the same
-    check fails, so it can fail."""
+    check fails, so it can fail. 40 seeds are enough: on 200 the shares are 0.36 and 0.46 (the check
+    wants 0.85) and the median neck ratio 0.53 (it wants 0.7), several standard errors away at n = 40."""
     with SPAWN.Pool(2) as pool:
-        neck = pool.map(_summary_neck, range(100), chunksize=4)
+        neck = pool.map(_summary_neck, range(40), chunksize=4)
     st = _paper_statements(neck)
     assert not st["heights below widths"] and not st["broad necks"]
 

@@ -84,3 +84,29 @@ def test_bad_vessel_parameters(path, value, word):
 def test_bad_seed():
     with pytest.raises(SynVAInputError, match="seed"):
         synva_lite.generate_vessel(seed=-3)
+
+
+def test_unique_rows_is_numpys_unique_by_rows():
+    """clean_mesh's lexsort-based row deduplication gives numpy's first occurrences and inverse."""
+    from synva_lite.geometry.meshing import unique_rows
+
+    rng = np.random.default_rng(0)
+    for _ in range(100):
+        a = rng.integers(-3, 3, size=(int(rng.integers(1, 300)), int(rng.integers(1, 4))))
+        _, first, inverse = np.unique(a, axis=0, return_index=True, return_inverse=True)
+        got_first, got_inverse = unique_rows(a)
+        assert np.array_equal(got_first, first) and np.array_equal(got_inverse, inverse.reshape(-1))
+    assert [len(x) for x in unique_rows(np.zeros((0, 3), np.int64))] == [0, 0]
+
+
+def test_taubin_with_a_given_laplacian_is_the_same_smoothing():
+    import trimesh
+
+    from synva_lite.geometry.noise import taubin
+
+    m = trimesh.creation.icosphere(3)
+    m.vertices = m.vertices * (1 + 0.1 * np.sin(5 * m.vertices[:, :1]))
+    a, b = m.copy(), m.copy()
+    taubin(a, iterations=4)
+    taubin(b, iterations=4, laplacian=trimesh.smoothing.laplacian_calculation(b))
+    assert np.array_equal(a.vertices, b.vertices) and not np.array_equal(a.vertices, m.vertices)

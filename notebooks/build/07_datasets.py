@@ -34,7 +34,8 @@ from synva_lite.render import render_meshes
 
 seed = 0                      # the master seed of this notebook's dataset
 root = Path("out/07_dataset")
-shutil.rmtree("out", ignore_errors=True)""")
+for d in ("07_dataset", "07_pointcept", "07_dask"):  # only this notebook's folders: others may be running
+    shutil.rmtree(Path("out") / d, ignore_errors=True)""")
 md("""## Seeds per index
 
 Sample `i` gets its seed from `SeedSequence(seed)` with `i` as its spawn key, and whether it is

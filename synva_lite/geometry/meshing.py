@@ -62,6 +62,37 @@ def marching_cubes(grid: Grid, *, level: float = 0.0) -> trimesh.Trimesh:
     return mesh
 
 
+def unique_rows(a) -> tuple[np.ndarray, np.ndarray]:
+    """``np.unique(a, axis=0, return_index=True, return_inverse=True)`` for an integer (n, k) array,
+    without the unique rows themselves: ``(first, inverse)``.
+
+    The same lexicographic order and the same first occurrences (a stable sort), through
+    ``np.lexsort`` instead of numpy's structured-view sort, which is about five times slower on the
+    vertex keys of a marching-cubes mesh.
+
+    Parameters
+    ----------
+    a : (n, k) int
+
+    Returns
+    -------
+    first : (u,) int64
+        Index of the first occurrence of each distinct row, in the rows' sorted order.
+    inverse : (n,) int64
+        Position of each row's value among the distinct rows.
+    """
+    a = np.asarray(a)
+    if len(a) == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    order = np.lexsort(a.T[::-1])
+    s = a[order]
+    new = np.ones(len(a), bool)
+    new[1:] = (s[1:] != s[:-1]).any(axis=1)
+    inverse = np.empty(len(a), np.int64)
+    inverse[order] = np.cumsum(new) - 1
+    return order[new].astype(np.int64), inverse
+
+
 def clean_mesh(mesh: trimesh.Trimesh, *, merge_tol: float = 1e-6) -> trimesh.Trimesh:
     """Merge close vertices, drop degenerate and duplicate faces, unreferenced vertices, non-finite
     values; fix the winding so that normals point outwards; recompute vertex normals.
@@ -90,16 +121,21 @@ def clean_mesh(mesh: trimesh.Trimesh, *, merge_tol: float = 1e-6) -> trimesh.Tri
         f = f[finite[f].all(axis=1)]
     key = np.round(v / merge_tol).astype(np.int64)
     key[~finite] = np.iinfo(np.int64).min
-    _, first, inverse = np.unique(key, axis=0, return_index=True, return_inverse=True)
-    f = inverse.reshape(-1)[f]
+    first, inverse = unique_rows(key)
+    f = inverse[f]
     v = v[first]
     ok = (f[:, 0] != f[:, 1]) & (f[:, 1] != f[:, 2]) & (f[:, 0] != f[:, 2])
     f = f[ok]
-    _, uniq = np.unique(np.sort(f, axis=1), axis=0, return_index=True)
+    uniq, _ = unique_rows(np.sort(f, axis=1))
     f = f[np.sort(uniq)]
     out = as_mesh(*extract_submesh(v, f)[:2])
     if out.is_watertight:
-        trimesh.repair.fix_normals(out)
+        # trimesh.repair.fix_normals, with the volume's sign from the same formula but without the
+        # inertia tensor that mesh.volume also computes (a third of clean_mesh's time)
+        trimesh.repair.fix_winding(out)
+        if trimesh.triangles.mass_properties(out.triangles, crosses=out.triangles_cross,
+                                             skip_inertia=True).volume < 0.0:
+            out.invert()
     else:
         trimesh.repair.fix_winding(out)
     out._cache.clear()
@@ -150,4 +186,4 @@ def check_closed_surface(mesh: trimesh.Trimesh) -> list[str]:
     return problems
 
 
-__all__ = ["as_mesh", "marching_cubes", "clean_mesh", "euler_characteristic", "check_closed_surface"]
+__all__ = ["unique_rows", "as_mesh", "marching_cubes", "clean_mesh", "euler_characteristic", "check_closed_surface"]

@@ -86,7 +86,7 @@ class NoiseParams:
 
 
 def taubin(mesh: trimesh.Trimesh, *, iterations: int, lamb: float = 0.5, mu: float = 0.53,
-           mask=None) -> trimesh.Trimesh:
+           mask=None, laplacian=None) -> trimesh.Trimesh:
     """Taubin (lambda|mu) smoothing in place; with ``mask`` only the masked vertices move.
 
     Parameters
@@ -95,6 +95,9 @@ def taubin(mesh: trimesh.Trimesh, *, iterations: int, lamb: float = 0.5, mu: flo
     iterations : int
     lamb, mu : float
     mask : (n,) bool, optional
+    laplacian : scipy.sparse matrix, optional
+        ``trimesh.smoothing.laplacian_calculation(mesh)``, when the caller smooths the same
+        connectivity several times (it depends on the faces only; the result is the same).
 
     Returns
     -------
@@ -104,11 +107,13 @@ def taubin(mesh: trimesh.Trimesh, *, iterations: int, lamb: float = 0.5, mu: flo
     if iterations <= 0:
         return mesh
     if mask is None:
-        trimesh.smoothing.filter_taubin(mesh, lamb=lamb, nu=mu, iterations=int(iterations))
+        trimesh.smoothing.filter_taubin(mesh, lamb=lamb, nu=mu, iterations=int(iterations),
+                                        laplacian_operator=laplacian)
         return mesh
     mask = np.asarray(mask, bool)
     keep = np.asarray(mesh.vertices)[~mask].copy()
-    trimesh.smoothing.filter_taubin(mesh, lamb=lamb, nu=mu, iterations=int(iterations))
+    trimesh.smoothing.filter_taubin(mesh, lamb=lamb, nu=mu, iterations=int(iterations),
+                                    laplacian_operator=laplacian)
     v = np.asarray(mesh.vertices).copy()
     v[~mask] = keep
     mesh.vertices = v
@@ -146,6 +151,8 @@ def apply_noise(mesh: trimesh.Trimesh, rng, params: NoiseParams | None = None, *
     lr = np.full(n, float(reference_radius)) if local_radius is None else np.asarray(local_radius, float)
     if lr.shape != (n,):
         raise SynVAInputError(f"local_radius must have shape ({n},), got {lr.shape}")
+    # the displacement moves vertices only, so one Laplacian serves every iteration's smoothing
+    lap = trimesh.smoothing.laplacian_calculation(mesh) if params.iterations and params.taubin_iterations else None
     for i in range(int(params.iterations)):
         seed = int(rng.integers(0, 2**31 - 1))
         a_r = params.reduction_start + i * params.reduction_step
@@ -155,7 +162,8 @@ def apply_noise(mesh: trimesh.Trimesh, rng, params: NoiseParams | None = None, *
         nrm = np.asarray(mesh.vertex_normals)
         disp = amp * lr * simplex_noise(v * freq, seed)
         mesh.vertices = v + nrm * disp[:, None]
-        taubin(mesh, iterations=params.taubin_iterations, lamb=params.taubin_lambda, mu=params.taubin_mu)
+        taubin(mesh, iterations=params.taubin_iterations, lamb=params.taubin_lambda, mu=params.taubin_mu,
+               laplacian=lap)
         if record is not None:
             record.append(dict(seed=seed, frequency=freq, amplitude=amp, reduction=a_r))
     return mesh
