@@ -21,13 +21,21 @@ def time_stages(make, timings_of, seeds, title: str):
         totals.append(time.perf_counter() - t)
         for k, x in timings_of(out).items():
             stages.setdefault(k, []).append(x)
+    # make() may also have done other work (a baseline's turn): the stage "total" is the sample's own
+    if "total" in stages:
+        totals = list(stages["total"])
+    return out, stages, print_stages(stages, totals, title)
+
+
+def print_stages(stages: dict, totals, title: str) -> float:
+    """Print mean/max seconds per stage and of ``totals``; return the mean of ``totals``."""
     width = max(len(k) for k in [*stages, "wall"]) + 2
     print(f"{title} over {len(totals)} seeds (one core):")
     for k, xs in stages.items():
         print(f"  {k:{width}s} mean {np.mean(xs):7.3f} s   max {np.max(xs):7.3f} s")
     mean_wall = float(np.mean(totals))
     print(f"  {'wall':{width}s} mean {mean_wall:7.3f} s   max {np.max(totals):7.3f} s")
-    return out, stages, mean_wall
+    return mean_wall
 
 
 def dense_sdf_seconds(polylines, radii, params, n_slabs: int) -> float:
@@ -64,6 +72,57 @@ def baseline_output(rev: str, script: str, argv: list) -> str:
         if r.returncode != 0:
             raise SystemExit(f"--baseline: the run at {rev} failed:\n{r.stderr[-2000:]}")
         return r.stdout
+
+
+class _Worker:
+    def __init__(self, proc):
+        self.proc = proc
+
+    def __call__(self, seed: int) -> dict:
+        import json
+
+        self.proc.stdin.write(f"{int(seed)}\n")
+        self.proc.stdin.flush()
+        line = self.proc.stdout.readline()
+        if not line:
+            raise SystemExit(f"--baseline: the worker stopped:\n{self.proc.stderr.read()[-2000:]}")
+        return json.loads(line)
+
+
+def baseline_worker(rev, script: str, argv: list):
+    """Context manager: a worker process running ``script argv`` against the package at ``rev``
+    (as :func:`baseline_output`), called with a seed and returning its JSON reply; ``None`` without
+    ``rev``."""
+    import contextlib
+    import os
+    import subprocess
+    import sys
+    import tempfile
+    from pathlib import Path
+
+    @contextlib.contextmanager
+    def cm():
+        if not rev:
+            yield None
+            return
+        root = Path(__file__).resolve().parent.parent
+        with tempfile.TemporaryDirectory(prefix="synva-baseline-") as tmp:
+            archive = subprocess.run(["git", "-C", str(root), "archive", rev, "synva_lite"], capture_output=True)
+            if archive.returncode != 0:
+                raise SystemExit(f"--baseline: git archive {rev} failed: {archive.stderr.decode().strip()}")
+            subprocess.run(["tar", "-x", "-C", tmp], input=archive.stdout, check=True)
+            env = dict(os.environ, PYTHONPATH=os.pathsep.join([tmp, os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep))
+            proc = subprocess.Popen([sys.executable, script, *argv], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                    stderr=subprocess.PIPE, text=True, env=env, cwd=root)
+            try:
+                if proc.stdout.readline().strip() != "ready":
+                    raise SystemExit(f"--baseline: the worker at {rev} did not start:\n{proc.stderr.read()[-2000:]}")
+                yield _Worker(proc)
+            finally:
+                proc.stdin.close()
+                proc.wait(timeout=60)
+
+    return cm()
 
 
 def summary_value(text: str, key: str) -> float:

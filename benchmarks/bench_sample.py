@@ -1,8 +1,10 @@
 """Per-stage timings of generate_sample and the ratio to the paper-faithful dense pipeline.
 
 Run: .venv/bin/python benchmarks/bench_sample.py [--n 10] [--vessel p1|tree] [--baseline REV]
-``--baseline REV`` first runs the same measurement against the package as committed at ``REV`` and
-prints both, with the ratio of the mean seconds per sample (retries included).
+``--baseline REV`` times the package as committed at ``REV`` on the same seeds, interleaved with this
+one (a worker process under the old code; for each seed one sample from each, taking turns at going
+first), so that a change of the machine's speed during the run affects both alike; it prints both
+tables and the ratio of the mean seconds per sample (retries included).
 The dense pipeline is this pipeline with the dense 200^3 SDF in place of the narrow band (its SDF
 time measured on a fraction of the grid, as in bench_vessel.py; P1 only).
 
@@ -14,7 +16,10 @@ with ``--n 200``: the issue's 200 consecutive seeds of aneurysms on multi-bifurc
 from __future__ import annotations
 
 import argparse
+import json
 import os
+import sys
+import time
 from collections import Counter
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
@@ -23,7 +28,18 @@ import numpy as np  # noqa: E402
 
 from synva_lite import generate_sample  # noqa: E402
 from synva_lite.geometry.sdf import SDFParams  # noqa: E402
-from _timing import baseline_output, dense_sdf_seconds, summary_value, time_stages  # noqa: E402
+from _timing import baseline_worker, dense_sdf_seconds, print_stages, time_stages  # noqa: E402
+
+
+def serve(vessel: str) -> None:
+    """Worker of ``--baseline``: one seed per line in, its wall time and stage times as JSON out."""
+    generate_sample(seed=10_000, vessel=vessel)
+    print("ready", flush=True)
+    for line in sys.stdin:
+        t = time.perf_counter()
+        x = generate_sample(seed=int(line), vessel=vessel)
+        print(json.dumps({"wall": time.perf_counter() - t, "stages": x.meta["timings_seconds"],
+                          "attempts": x.meta["attempts"]["total"]}), flush=True)
 
 
 def main():
@@ -31,24 +47,33 @@ def main():
     ap.add_argument("--n", type=int, default=10)
     ap.add_argument("--vessel", choices=("p1", "tree"), default="p1")
     ap.add_argument("--baseline", metavar="REV", help="also time the package as committed at REV (git)")
+    ap.add_argument("--serve", action="store_true", help=argparse.SUPPRESS)
     args = ap.parse_args()
-    if args.baseline:
-        old = baseline_output(args.baseline, __file__, ["--n", str(args.n), "--vessel", args.vessel])
-        print(f"--- synva_lite at {args.baseline} ---\n{old}\n--- synva_lite here ---")
+    if args.serve:
+        return serve(args.vessel)
     generate_sample(seed=10_000, vessel=args.vessel)
-    made = []
+    made, old = [], []
+    with baseline_worker(args.baseline, __file__, ["--serve", "--vessel", args.vessel]) as ask:
 
-    def make(seed):
-        made.append(generate_sample(seed=seed, vessel=args.vessel))
-        return made[-1]
+        def make(seed):
+            if ask is not None and seed % 2:
+                old.append(ask(seed))
+            made.append(generate_sample(seed=seed, vessel=args.vessel))
+            if ask is not None and not seed % 2:
+                old.append(ask(seed))
+            return made[-1]
 
-    s, stages, mean_total = time_stages(make, lambda s: s.meta["timings_seconds"], range(args.n),
-                                        f"generate_sample(vessel={args.vessel!r})")
+        s, stages, mean_total = time_stages(make, lambda s: s.meta["timings_seconds"], range(args.n),
+                                            f"generate_sample(vessel={args.vessel!r})")
     guarantees(made, args.vessel)
     print(f"summary: mean={mean_total:.4f} s per sample over {args.n} consecutive seeds, retries included")
     if args.baseline:
-        before = summary_value(old, "mean")
-        print(f"against {args.baseline}: {before:.3f} -> {mean_total:.3f} s per sample ({before / mean_total:.2f}x)")
+        before = float(np.mean([r["wall"] for r in old]))
+        print_stages({k: [r["stages"][k] for r in old if k in r["stages"]] for k in old[0]["stages"]},
+                     [r["wall"] for r in old], f"the same seeds with synva_lite at {args.baseline}, interleaved")
+        same = sum(r["attempts"] == x.meta["attempts"]["total"] for r, x in zip(old, made))
+        print(f"against {args.baseline}: {before:.3f} -> {mean_total:.3f} s per sample ({before / mean_total:.2f}x); "
+              f"same attempts on {same}/{len(made)} seeds")
     if args.vessel != "p1":
         return
     p = SDFParams()

@@ -130,11 +130,12 @@ def clean_mesh(mesh: trimesh.Trimesh, *, merge_tol: float = 1e-6) -> trimesh.Tri
     f = f[np.sort(uniq)]
     out = as_mesh(*extract_submesh(v, f)[:2])
     if out.is_watertight:
-        # trimesh.repair.fix_normals, with the volume's sign from the same formula but without the
-        # inertia tensor that mesh.volume also computes (a third of clean_mesh's time)
+        # trimesh.repair.fix_normals, with the volume's sign from the divergence theorem (sum of
+        # v0 . (v1 - v0) x (v2 - v0)) instead of mesh.volume's full mass properties (a third of
+        # clean_mesh's time); the sign is the same unless the volume is within rounding of zero
         trimesh.repair.fix_winding(out)
-        if trimesh.triangles.mass_properties(out.triangles, crosses=out.triangles_cross,
-                                             skip_inertia=True).volume < 0.0:
+        tri = out.triangles
+        if np.einsum("ij,ij->", tri[:, 0], np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])) < 0.0:
             out.invert()
     else:
         trimesh.repair.fix_winding(out)

@@ -202,6 +202,9 @@ def points_inside(points, vertices, faces, *, max_pairs: int = 2_000_000) -> np.
         return np.zeros(len(q), bool)
     if not near.all():
         tri, lo, hi = tri[near], lo[near], hi[near]
+    # a triangle wholly below a point cannot cross the ray above it (the margin covers the rounding
+    # of the interpolated crossing height)
+    ztop = tri[:, :, 2].max(axis=1) + 1e-9 * float(np.ptp(tri[:, :, 2]) or 1.0)
     # bins about twice a typical triangle's extent wide; the same monotone map for boxes and points,
     # so a box that holds a point in exact arithmetic covers the point's bin
     origin = lo.min(axis=0)
@@ -229,6 +232,8 @@ def points_inside(points, vertices, faces, *, max_pairs: int = 2_000_000) -> np.
         owner, rank = _ragged(n[a:b])
         pid = valid[a:b][owner]
         k = start[a:b][owner] + rank
+        above = ztop[t[k]] > q[pid, 2]
+        pid, k = pid[above], k[above]
         hit, z = _line_crossings(tri, t[k], q[pid, 0], q[pid, 1])
         np.add.at(crossings, pid[hit][z > q[pid[hit], 2]], 1)
     return crossings % 2 == 1
