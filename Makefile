@@ -25,16 +25,17 @@ demo: $(STAMP)
 
 NBVAL := --nbval-lax notebooks --nbval-sanitize-with notebooks/sanitize.cfg
 
-# the unit tests and nbval on the default CPU (two pytest-xdist workers, one file each at a time), then
-# nbval again, side by side, on the notebooks whose stored outputs can depend on the processor: under
-# an emulated CPU without AVX-512 (tools/cross_cpu.py) and with each other torch kernel set the CPU
-# runs. CPU_NOTEBOOKS train or sample torch models (11, 12, 14, 15) or print counts of floating-point
-# geometry that moved between CPUs (08: the KD-tree/Hungarian agreement, 12: self-intersections, 13:
-# 1-NNA). Strict nbval (every cell) of the others under the emulated CPU fails on the same three cells
-# as on the default CPU, which change from run to run anyway (a timing in 02, fTetWild's tet counts in
-# 09); tests/test_reproducibility.py compares P1's samples across the two CPUs
+# the unit tests and nbval on the default CPU (two pytest-xdist workers, one file each at a time), and
+# beside them nbval on the notebooks whose stored outputs can depend on the processor: under an
+# emulated CPU without AVX-512 (tools/cross_cpu.py) and with each other torch kernel set the CPU runs.
+# CPU_NOTEBOOKS train or sample torch models (11, 12, 14, 15) or print counts of floating-point
+# geometry that moved between CPUs (08: the KD-tree/Hungarian agreement, 12: self-intersections).
+# Strict nbval (every cell) of the others under the emulated CPU fails on the same three cells as on
+# the default CPU, which change from run to run anyway (a timing in 02, fTetWild's tet counts in 09),
+# and on none of 13's 14 cells (13 printed a 1-NNA that moved with the CPU; it now prints that value's
+# robust comparisons); tests/test_reproducibility.py compares P1's samples across the two CPUs
 CPU_NOTEBOOKS := $(addprefix notebooks/,08_editing.ipynb 11_segmentation.ipynb 12_a1_ghd_vae.ipynb \
-  13_vessel_trees.ipynb 14_v1_topology_flow.ipynb 15_a2_mesh_tokens.ipynb)
+  14_v1_topology_flow.ipynb 15_a2_mesh_tokens.ipynb)
 TORCH_NOTEBOOKS := $(addprefix notebooks/,11_segmentation.ipynb 12_a1_ghd_vae.ipynb 14_v1_topology_flow.ipynb \
   15_a2_mesh_tokens.ipynb)
 NBVAL_OPTS := --nbval-lax --nbval-sanitize-with notebooks/sanitize.cfg -p no:cacheprovider
