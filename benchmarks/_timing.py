@@ -2,7 +2,15 @@
 
 from __future__ import annotations
 
+import contextlib
+import json
+import os
+import re
+import subprocess
+import sys
+import tempfile
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -48,30 +56,33 @@ def dense_sdf_seconds(polylines, radii, params, n_slabs: int) -> float:
     return (time.perf_counter() - t) * r / n_slabs
 
 
-def baseline_output(rev: str, script: str, argv: list) -> str:
-    """Run ``script`` with ``argv`` against the package as committed at ``rev`` and return its output.
+ROOT = Path(__file__).resolve().parent.parent
 
-    ``synva_lite/`` at ``rev`` is unpacked (``git archive``) into a temporary folder that goes first on
-    ``PYTHONPATH`` (ahead of the editable install); the script itself is today's, so both runs
-    measure the same thing on the same machine, one after the other.
+
+@contextlib.contextmanager
+def _package_at(rev: str):
+    """An environment whose ``PYTHONPATH`` puts ``synva_lite/`` as committed at ``rev`` first.
+
+    The package is unpacked (``git archive``) into a temporary folder, ahead of the editable install;
+    the benchmark script itself stays today's, so both runs measure the same thing on the same
+    machine.
     """
-    import os
-    import subprocess
-    import sys
-    import tempfile
-    from pathlib import Path
-
-    root = Path(__file__).resolve().parent.parent
     with tempfile.TemporaryDirectory(prefix="synva-baseline-") as tmp:
-        archive = subprocess.run(["git", "-C", str(root), "archive", rev, "synva_lite"], capture_output=True)
+        archive = subprocess.run(["git", "-C", str(ROOT), "archive", rev, "synva_lite"], capture_output=True)
         if archive.returncode != 0:
             raise SystemExit(f"--baseline: git archive {rev} failed: {archive.stderr.decode().strip()}")
         subprocess.run(["tar", "-x", "-C", tmp], input=archive.stdout, check=True)
-        env = dict(os.environ, PYTHONPATH=os.pathsep.join([tmp, os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep))
-        r = subprocess.run([sys.executable, script, *argv], capture_output=True, text=True, env=env, cwd=root)
-        if r.returncode != 0:
-            raise SystemExit(f"--baseline: the run at {rev} failed:\n{r.stderr[-2000:]}")
-        return r.stdout
+        yield dict(os.environ, PYTHONPATH=os.pathsep.join([tmp, os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep))
+
+
+def baseline_output(rev: str, script: str, argv: list) -> str:
+    """Run ``script`` with ``argv`` against the package as committed at ``rev`` (after this one's
+    run or before it, not interleaved) and return its output."""
+    with _package_at(rev) as env:
+        r = subprocess.run([sys.executable, script, *argv], capture_output=True, text=True, env=env, cwd=ROOT)
+    if r.returncode != 0:
+        raise SystemExit(f"--baseline: the run at {rev} failed:\n{r.stderr[-2000:]}")
+    return r.stdout
 
 
 class _Worker:
@@ -79,8 +90,6 @@ class _Worker:
         self.proc = proc
 
     def __call__(self, seed: int) -> dict:
-        import json
-
         self.proc.stdin.write(f"{int(seed)}\n")
         self.proc.stdin.flush()
         line = self.proc.stdout.readline()
@@ -89,45 +98,27 @@ class _Worker:
         return json.loads(line)
 
 
+@contextlib.contextmanager
 def baseline_worker(rev, script: str, argv: list):
-    """Context manager: a worker process running ``script argv`` against the package at ``rev``
-    (as :func:`baseline_output`), called with a seed and returning its JSON reply; ``None`` without
-    ``rev``."""
-    import contextlib
-    import os
-    import subprocess
-    import sys
-    import tempfile
-    from pathlib import Path
-
-    @contextlib.contextmanager
-    def cm():
-        if not rev:
-            yield None
-            return
-        root = Path(__file__).resolve().parent.parent
-        with tempfile.TemporaryDirectory(prefix="synva-baseline-") as tmp:
-            archive = subprocess.run(["git", "-C", str(root), "archive", rev, "synva_lite"], capture_output=True)
-            if archive.returncode != 0:
-                raise SystemExit(f"--baseline: git archive {rev} failed: {archive.stderr.decode().strip()}")
-            subprocess.run(["tar", "-x", "-C", tmp], input=archive.stdout, check=True)
-            env = dict(os.environ, PYTHONPATH=os.pathsep.join([tmp, os.environ.get("PYTHONPATH", "")]).rstrip(os.pathsep))
-            proc = subprocess.Popen([sys.executable, script, *argv], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
-                                    stderr=subprocess.PIPE, text=True, env=env, cwd=root)
-            try:
-                if proc.stdout.readline().strip() != "ready":
-                    raise SystemExit(f"--baseline: the worker at {rev} did not start:\n{proc.stderr.read()[-2000:]}")
-                yield _Worker(proc)
-            finally:
-                proc.stdin.close()
-                proc.wait(timeout=60)
-
-    return cm()
+    """A worker process running ``script argv`` against the package at ``rev``: called with a seed,
+    it returns the script's JSON reply; ``None`` without ``rev``."""
+    if not rev:
+        yield None
+        return
+    with _package_at(rev) as env:
+        proc = subprocess.Popen([sys.executable, script, *argv], stdin=subprocess.PIPE, stdout=subprocess.PIPE,
+                                stderr=subprocess.PIPE, text=True, env=env, cwd=ROOT)
+        try:
+            if proc.stdout.readline().strip() != "ready":
+                raise SystemExit(f"--baseline: the worker at {rev} did not start:\n{proc.stderr.read()[-2000:]}")
+            yield _Worker(proc)
+        finally:
+            proc.stdin.close()
+            proc.wait(timeout=60)
 
 
 def summary_value(text: str, key: str) -> float:
     """The number after ``key=`` on the output's ``summary:`` line."""
-    import re
 
     for line in text.splitlines():
         if line.startswith("summary:"):
