@@ -29,6 +29,7 @@ RUNS = {
     "bench_proximity": [],
     "bench_morphology": [],
     "bench_dataset": ["--n", "100", "--baseline", "fd2d334"],
+    "bench_growth": ["--pool", "1000", "3000", "--dask", "1000"],
     "bench_cfd": [],
     "bench_trees": [],
     "bench_tubes": ["--p1", "10", "--trees", "5"],

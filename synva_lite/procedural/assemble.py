@@ -278,8 +278,10 @@ def generate_sample(seed: int = 0, params: SampleParams | None = None, *, aneury
     precheck : bool
         Reject a sac that would surface away from its ostium before the union
         (:mod:`synva_lite.procedural.placement_check`; about 10 ms against 0.15 s for the union and
-        its checks). It only rejects draws the assembly rejects too, so the accepted sample is the
-        same; ``False`` lets the assembly alone decide (for comparison).
+        its checks). It is meant to reject only draws the assembly rejects too, so that the accepted
+        sample is the same: on 500 consecutive P1 seeds it rejected 266 draws, none of which the
+        assembly accepts, and gave the same 500 samples (``benchmarks/bench_placement_check.py``).
+        ``False`` lets the assembly alone decide (for comparison).
 
     Returns
     -------
