@@ -90,18 +90,14 @@ def _aneurysm_loops(faces, labels, max_hole: int = MAX_HOLE):
     f = np.asarray(faces)
     _, amask = submeshes(f, labels)
     loops = boundary_loops(f[amask])
-    be = boundary_edges(f) if len(f) else np.zeros((0, 2), np.int64)
-    n = int(f.max()) + 1 if len(f) else 0
-    open_edges = set((np.minimum(be[:, 0], be[:, 1]) * n + np.maximum(be[:, 0], be[:, 1])).tolist())
-
-    def is_hole(loop):
-        if len(loop) > max_hole:
-            return False
-        a, b = np.asarray(loop), np.roll(np.asarray(loop), -1)
-        return all(int(k) in open_edges for k in np.minimum(a, b) * n + np.maximum(a, b))
-
-    rings = [lp for lp in loops if not is_hole(lp)]
-    holes = [lp for lp in loops if is_hole(lp)]
+    short = [len(lp) <= max_hole for lp in loops]
+    # the surface's own open edges, only when a loop is short enough to be a hole (rings rarely are:
+    # ostium_ring runs on every P1 attempt)
+    open_edges = {frozenset(map(int, e)) for e in boundary_edges(f)} if any(short) else set()
+    rings, holes = [], []
+    for loop, maybe in zip(loops, short):
+        hole = maybe and all(frozenset((int(a), int(b))) in open_edges for a, b in zip(loop, np.roll(loop, -1)))
+        (holes if hole else rings).append(loop)
     return rings, holes
 
 

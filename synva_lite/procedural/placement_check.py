@@ -23,22 +23,9 @@ verdict beside the assembly's on every attempt).
 from __future__ import annotations
 
 import numpy as np
-import scipy.sparse as sp
-from scipy.sparse.csgraph import connected_components
 
 from ..geometry.skeleton import points_inside
-
-
-def _pieces(n: int, edges: np.ndarray, mask: np.ndarray) -> int:
-    """Connected components of the vertices in ``mask`` through ``edges`` with both ends in it."""
-    k = int(mask.sum())
-    if k == 0:
-        return 0
-    idx = np.full(n, -1, np.int64)
-    idx[mask] = np.arange(k)
-    e = edges[mask[edges[:, 0]] & mask[edges[:, 1]]]
-    g = sp.coo_matrix((np.ones(len(e), np.int8), (idx[e[:, 0]], idx[e[:, 1]])), shape=(k, k))
-    return int(connected_components(g, directed=False)[0])
+from ..geometry.topology import region_components, vertex_adjacency
 
 
 def sac_split(vessel_mesh, sac_mesh) -> tuple[int, int]:
@@ -55,10 +42,9 @@ def sac_split(vessel_mesh, sac_mesh) -> tuple[int, int]:
         Vertex-connected pieces; ``(1, 1)`` for a sac that meets the vessel in one neck.
     """
     sv = np.asarray(sac_mesh.vertices, float)
-    sf = np.asarray(sac_mesh.faces, np.int64)
     inside = points_inside(sv, vessel_mesh.vertices, vessel_mesh.faces)
-    edges = np.concatenate([sf[:, [0, 1]], sf[:, [1, 2]], sf[:, [2, 0]]])
-    return _pieces(len(sv), edges, ~inside), _pieces(len(sv), edges, inside)
+    adjacency = vertex_adjacency(np.asarray(sac_mesh.faces, np.int64), len(sv))
+    return region_components(adjacency, ~inside)[0], region_components(adjacency, inside)[0]
 
 
 def placement_problems(vessel_mesh, sac_mesh) -> list[str]:
