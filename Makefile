@@ -54,16 +54,16 @@ test: $(STAMP)
 test-emulated-cpu: $(STAMP)
 	@# torch's own kernel sets besides the one it picks here (avx2 on an AVX-512 machine, none on an
 	@# AVX2 one): a small training on each gives another model, and the stored outputs must hold on all
-	@# each pass runs on its own copy of the notebooks (tools/nb_sandbox.py), so that passes running at
-	@# the same time never clear or overwrite each other's working files
+	@# each pass runs on its own copy of the notebooks (tools/nb_sandbox.py), so that a pass never
+	@# clears or overwrites another's working files; the passes run one after the other: beside the
+	@# default pass's two workers a third process fills the cores, a fourth only adds switching
 	ks=$$($(PY) tools/cross_cpu.py torch-kernels) || exit 1; \
 	em=$$($(PY) tools/nb_sandbox.py .nbsandbox/emulated) || exit 1; \
-	$(PY) tools/cross_cpu.py run -- $(PY) -m pytest -q $(NBVAL_OPTS) $(addprefix $$em/,$(notdir $(CPU_NOTEBOOKS))) \
-	  > .emulated.log 2>&1 & pe=$$!; \
+	echo "nbval under the emulated CPU"; \
+	$(PY) tools/cross_cpu.py run -- $(PY) -m pytest -q $(NBVAL_OPTS) $(addprefix $$em/,$(notdir $(CPU_NOTEBOOKS))); re=$$?; \
 	rk=0; for k in $$ks; do echo "nbval with torch's $$k kernels"; \
 	  tk=$$($(PY) tools/nb_sandbox.py .nbsandbox/$$k) || exit 1; \
 	  ATEN_CPU_CAPABILITY=$$k $(PY) -m pytest -q $(NBVAL_OPTS) $(addprefix $$tk/,$(notdir $(TORCH_NOTEBOOKS))) || rk=1; done; \
-	wait $$pe; re=$$?; echo "nbval under the emulated CPU:"; cat .emulated.log; rm -f .emulated.log; \
 	rm -rf .nbsandbox; [ $$re -eq 0 ] && [ $$rk -eq 0 ]
 
 test-unit: $(STAMP)

@@ -3,6 +3,8 @@ analytic tubes, P1 vessels, procedural trees and real IntrA segments, reconstruc
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
 import pytest
 import trimesh
@@ -268,9 +270,7 @@ def test_a_handle_of_the_union_is_closed_by_a_coarser_poisson_pass(realdata):
     the contour outlier floor were fixed, and elongated cuts refused: no default IntrA tree needs the
     coarser retry now; 137 of 151 mesh at depth 8, 7 from the remeshed union (2 of the 144 after a
     retry of the union's remeshing), the other 7 hold contacts.)"""
-    from synva_lite import SynVAGenerationError
     from synva_lite.trees import branch_contacts
-    from synva_lite.trees.reconstruction.mesh import MeshParams
 
     path = realdata / "intra" / "generated" / "vessel" / "obj" / "ArteryObjAN208-8.obj"
     t = from_mesh(path, ExtractParams(cut_elongation=0))
@@ -283,8 +283,14 @@ def test_a_handle_of_the_union_is_closed_by_a_coarser_poisson_pass(realdata):
     x = trimesh.sample.sample_surface(m, 6000, seed=0)[0]
     d = closest_faces(x, orig.vertices, orig.faces)[1] / t.radii[cKDTree(t.position).query(x)[1]]
     assert np.median(d) < 0.06 and np.mean(d) < 0.1, (np.median(d), np.mean(d))
-    with pytest.raises(SynVAGenerationError, match="genus"):
-        to_mesh(t, MeshParams(coarser_poisson=0))
+    # without the retry the reconstruction fails: every remeshing of the union was tried at full
+    # depth, and failed on the handle, before a coarser depth (what MeshParams(coarser_poisson=0)
+    # would raise; test_every_remeshing_of_the_union_is_tried_at_full_depth_before_a_coarser_one
+    # checks that order, so the report of this one run says it without a second reconstruction)
+    tries = {MeshParams().union_remesh_iterations, *MeshParams().retry_union_remesh}
+    full = [f for f in rep["retries"] if "coarser" not in f]
+    euler = [int(re.search(r"Euler characteristic (-?\d+)", f).group(1)) for f in full]
+    assert len(full) == len(tries) and max(euler) < 2, rep["retries"]
 
 
 def test_a_coarser_surface_that_drops_a_branch_is_refused(realdata):

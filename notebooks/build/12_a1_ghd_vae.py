@@ -50,7 +50,7 @@ Each sac is moved so that its ostium centroid is the origin, rotated so that its
 leave every aligned sac at some distance; the per-ray median over the training sacs places the
 canonical sac's vertices (its rim is the per-azimuth median of the rings).""")
 code("""# NBVAL_CHECK_OUTPUT
-params = a1.A1Params(k=96, fit_iterations=150, epochs=300, seed=seed)
+params = a1.A1Params(k=96, fit_iterations=150, epochs=300, seed=seed, threads=1)  # small tensors: one thread is faster
 data = a1.prepare_cases(sacs, params, progress=False)
 cv, cf, rim, B = data["canonical_vertices"], data["canonical_faces"], data["rim"], data["basis"]
 print("canonical sac:", len(cv), "vertices,", len(cf), "faces; basis", B.shape)
@@ -90,7 +90,7 @@ v, f = healthy.to_physical(healthy.vertices), healthy.faces
 vid = int(np.argsort(cKDTree(v[np.unique(boundary_edges(f))]).query(v)[0])[-200])
 ost = editing.place_ostium((v, f), vid)
 samples = [editing.add_aneurysm((v, f), ost, sac=gen, rng=k) for k in range(3)]
-# the count of self-intersecting face pairs moves with the CPU (4 here, 9 without AVX-512 for draw 0):
+# the count of self-intersecting face pairs moves with the CPU (draw 0: 4 on one machine, 9 on another):
 # the model's weights differ in their last bits, so a guarded cell prints a bound
 for k, s in enumerate(samples):
     print(f"draw {k}: valid {s.validate()['ok']}, fewer than 30 self-intersecting face pairs: "

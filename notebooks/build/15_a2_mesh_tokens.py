@@ -44,7 +44,7 @@ from synva_lite.a2 import train as TR
 from synva_lite.checkpoint import n_parameters
 from synva_lite.a2 import tokenizer as T
 
-torch.set_num_threads(2)
+torch.set_num_threads(1)  # small tensors: a second thread adds CPU, not speed
 sample = synva_lite.generate_sample(seed=2)
 case = a2.case_from_sample(sample, params=a2.A2Params())
 ring = case.prefix_vertices[case.ring]
@@ -126,7 +126,7 @@ learns to continue from the boundary. In training the loss counts only the sac t
 code("""# NBVAL_CHECK_OUTPUT
 p = a2.A2Params(hidden=64, layers=2, heads=2, ffn=128, cond_groups=8, group_size=16, batch_size=1, lr=3e-3,
                 warmup_steps=10, noise_amplitude=0.0, rotate=False, min_new_tokens=0, max_new_tokens=900,
-                epochs=120, threads=2, seed=0)
+                epochs=120, threads=1, seed=0)
 tokens, n_prefix = a2.sequence(case)
 it = TR.encode_case(case, p)
 tok, mask, _ = TR.collate([it], [M.groups(case.cloud, p.cond_groups, p.group_size)])
