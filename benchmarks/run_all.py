@@ -37,6 +37,7 @@ RUNS = {
     "bench_segmentation": [],
     "bench_a2": [],
     "bench_editing": [],
+    "bench_sources": ["--intra"],
 }
 
 

@@ -10,7 +10,6 @@
 
 from __future__ import annotations
 
-import hashlib
 import logging
 import os
 import shutil
@@ -22,6 +21,7 @@ import zipfile
 from pathlib import Path, PurePosixPath
 
 from synva_lite.errors import SynVAError, SynVAInputError
+from synva_lite.io import file_sha256
 from synva_lite.output import mkdtemp
 
 log = logging.getLogger(__name__)
@@ -44,11 +44,7 @@ def sha256_file(path, *, chunk: int = 1 << 20) -> str:
     str
         Hex digest.
     """
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(chunk), b""):
-            h.update(block)
-    return h.hexdigest()
+    return file_sha256(path, chunk=chunk)
 
 
 def download(url: str, dest, *, sha256: str | None = None, resume: bool = True, progress: bool = True,

@@ -146,6 +146,7 @@ def run_job(job: dict, ctx: dict) -> dict:
             data = a1.prepare_cases(_a1_sacs(_samples(Path(ctx["real"]), sp["real_train"])), ft, progress=False,
                                     reference=gen)
             gen, hist = a1.train_a1(data, ft, progress=False, init=gen)
+            gen.save(models / f"{job['name']}.pt")
         info.update(train_seconds=round(hist["seconds"], 1))
         method = E.a1_method(gen)
     rows = []
@@ -294,6 +295,22 @@ def write(table, cases, tables: Path, header: list, runs: list) -> Path:
     return tables / "aneurysm.md"
 
 
+def prepare(work: Path, n_p1: int, n_p1_test: int, workers: int, real_src: str = "") -> dict:
+    """The runs' data in ``work`` (made once, reused): the converted real IntrA cases and a split P1
+    dataset; returns the context every run reads."""
+    from data_fetch import convert
+    from synva_lite import dataset as D
+
+    real = work / "real"
+    if not (real / "index_intra.parquet").is_file():
+        convert("intra", real_src or real_data("intra"), real, progress=True)
+    p1 = work / "p1"
+    if not (p1 / "split.json").is_file():
+        D.generate(p1, n_p1, seed=0, workers=workers, progress=True)
+        D.split(p1, test=n_p1_test, seed=0)
+    return {"work": str(work), "real": str(real), "p1": str(p1), "split": str(SPLIT), "n_p1_test": n_p1_test}
+
+
 def main():
     a = parse(__doc__.splitlines()[0],
               **{"n-p1": (int, 220, "SynVA-P1 samples generated (train + test)"),
@@ -305,21 +322,10 @@ def main():
                  "finished-only": (int, 0, "1: write the table from the runs finished so far, start none"),
                  "work": (str, str(HERE.parent / "out" / "aneurysm"), "work folder (resumable)"),
                  "real": (str, "", "IntrA folder with annotated/obj and annotated/ad (default: the data root's, synva fetch intra)")})
-    from data_fetch import convert
-    from synva_lite import dataset as D
-
     t0 = time.perf_counter()
-    work = Path(a.work)
-    real = work / "real"
-    if not (real / "index_intra.parquet").is_file():
-        convert("intra", a.real or real_data("intra"), real, progress=True)
-    p1 = work / "p1"
-    if not (p1 / "split.json").is_file():
-        D.generate(p1, a.n_p1, seed=0, workers=a.workers, progress=True)
-        D.split(p1, test=a.n_p1_test, seed=0)
+    ctx = prepare(Path(a.work), a.n_p1, a.n_p1_test, a.workers, a.real)
+    ctx.update(seeds=a.seeds, a2_epochs=a.a2_epochs, a2_ft_epochs=a.a2_ft_epochs)
     t_data = time.perf_counter() - t0
-    ctx = {"work": str(work), "real": str(real), "p1": str(p1), "split": str(SPLIT), "n_p1_test": a.n_p1_test,
-           "seeds": a.seeds, "a2_epochs": a.a2_epochs, "a2_ft_epochs": a.a2_ft_epochs}
     t1 = time.perf_counter()
     if a.finished_only:
         runs_dir = work / "runs"

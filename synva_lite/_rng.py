@@ -21,6 +21,7 @@ STAGES = {
     "assemble": 6,
     "sample": 7,
     "tree": 8,
+    "source": 9,
 }
 
 

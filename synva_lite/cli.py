@@ -85,8 +85,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--verify", choices=("hash", "size"), default="hash",
                    help="how a rerun checks existing samples")
     p.add_argument("--max-new", type=_INDEX, default=None, help="stop after this many new samples")
-    p.add_argument("--vessel", choices=("p1", "tree"), default="p1",
-                   help="P1's single bifurcation or multi-bifurcation procedural trees")
+    p.add_argument("--vessel", default="p1", metavar="SOURCE",
+                   help="p1 (P1's single bifurcation), tree (multi-bifurcation procedural trees) or "
+                        "dir:FOLDER (healthy vessel surfaces, one drawn per sample)")
+    p.add_argument("--sac", default="p1", metavar="GENERATOR",
+                   help="p1 (P1's sac law), a1:CHECKPOINT (SynVA-A1) or a2:CHECKPOINT (SynVA-A2)")
     p.set_defaults(func=C.cmd_generate)
 
     p = sub.add_parser("validate", help="check every sample of a dataset folder")

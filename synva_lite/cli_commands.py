@@ -95,12 +95,32 @@ def load_params(path):
     return None if path is None else from_dict(SampleParams, read_json(path, "--params"))
 
 
+def load_sac(spec: str):
+    """``--sac``: ``"p1"``, or a learned sac generator loaded from ``a1:PATH`` or ``a2:PATH``."""
+    from .errors import SynVAInputError
+
+    kind, _, path = spec.partition(":")
+    if spec == "p1":
+        return "p1"
+    if kind not in ("a1", "a2") or not path:
+        raise SynVAInputError(f"--sac must be p1, a1:CHECKPOINT or a2:CHECKPOINT, got {spec!r}")
+    if not Path(path).is_file():
+        raise SynVAInputError(f"--sac: the checkpoint {path} does not exist")
+    if kind == "a1":
+        from .a1 import A1Generator
+
+        return A1Generator.load(path)
+    from .a2 import A2Generator
+
+    return A2Generator.load(path)
+
+
 def cmd_generate(args):
     from .dataset import generate
 
     card = generate(args.out, args.n, seed=args.seed, workers=args.workers, scheduler=args.scheduler,
                     healthy_fraction=args.healthy_fraction, params=load_params(args.params),
-                    verify=args.verify, max_new=args.max_new, vessel=args.vessel)
+                    verify=args.verify, max_new=args.max_new, vessel=args.vessel, sac=load_sac(args.sac))
     c = card["counts"]
     print(f"{args.out}: {c['ok']} ok ({c['aneurysm']} with aneurysm, {c['healthy']} healthy), {c['failed']} failed, "
           f"complete={card['complete']}")

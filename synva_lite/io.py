@@ -104,6 +104,28 @@ def atomic_path(path, *, keep_suffix: bool = False):
         raise
 
 
+def file_sha256(path, *, chunk: int = 1 << 20) -> str:
+    """The SHA-256 of a file's bytes, read in blocks of ``chunk`` bytes.
+
+    Parameters
+    ----------
+    path : str or Path
+    chunk : int
+
+    Returns
+    -------
+    str
+        Hex digest.
+    """
+    import hashlib
+
+    h = hashlib.sha256()
+    with open(path, "rb") as f:
+        for block in iter(lambda: f.read(chunk), b""):
+            h.update(block)
+    return h.hexdigest()
+
+
 def json_bytes(obj) -> bytes:
     """Deterministic JSON (sorted keys, NumPy scalars and arrays as numbers and lists).
 
@@ -414,4 +436,4 @@ def write_surface(path, vertices, faces, *, normals=None) -> Path:
 
 
 __all__ = ["SURFACE_SUFFIXES", "umask", "atomic_path", "write_surface", "check_surface_file", "write_bytes_atomic", "json_bytes", "npy_bytes", "ply_bytes", "write_ply_atomic", "read_ply",
-           "ply_xyz", "read_surface"]
+           "ply_xyz", "read_surface", "file_sha256"]

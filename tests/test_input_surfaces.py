@@ -156,3 +156,38 @@ def test_vmtk4aneurysms_soup_edits(realdata):
     o = editing.place_ostium(m, len(m.vertices) // 2)
     s = editing.add_aneurysm(m, o, rng=0)
     assert s.validate()["ok"] and (s.labels == 1).any()
+
+
+def test_unpinch_splits_a_vertex_where_boundary_loops_touch(realdata):
+    """Two fans meeting at one vertex (a bowtie of two triangles; IntrA AN140-18's ragged cut) get
+    one vertex each: the boundary then reads as separate loops, with the same loops the pinched
+    walk finds, every face keeps its corners' positions within a millionth of an edge, and the
+    copy survives the merge of exact duplicates; a surface without pinches is returned as it is."""
+    from synva_lite.geometry.surface import unpinch
+    from synva_lite.geometry.topology import boundary_loops
+
+    v = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [-1, 0, 0], [-1, -1, 0]], float)
+    f = np.array([[0, 1, 2], [0, 3, 4]])
+    with pytest.raises(SynVAInputError, match="non-manifold boundary"):
+        boundary_loops(f)
+    v2, f2, k = unpinch(v, f)
+    assert k == 1 and len(v2) == 6 and f2[0, 0] == 0 and f2[1, 0] == 5
+    np.testing.assert_allclose(v2[f2], v[f], atol=2e-6)
+    assert sorted(map(len, boundary_loops(f2))) == [3, 3]
+    assert len(prepare_surface(v2, f2, single_piece=False)[0]) == 6
+    # a chain of three triangles pinched at two vertices, the middle one last: its second pinch
+    # vertex is split after its first has become a copy
+    v = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [-1, 0, 0], [-1, -1, 0], [-2, 0, 0], [-2, 1, 0]], float)
+    f = np.array([[0, 1, 2], [3, 5, 6], [0, 3, 4]])
+    v2, f2, k = unpinch(v, f)
+    assert k == 2 and f2[2].tolist() == [7, 8, 4]
+    np.testing.assert_allclose(v2[f2], v[f], atol=3e-6)
+    assert sorted(map(len, boundary_loops(f2))) == [3, 3, 3]
+    path = realdata / "intra" / "generated" / "vessel" / "obj" / "ArteryObjAN140-18.obj"
+    v, f = read_surface(path, repair=True)
+    v2, f2, k = unpinch(v, f)
+    assert k >= 1
+    np.testing.assert_allclose(v2[f2], v[f], atol=1e-5)
+    assert sorted(map(len, boundary_loops(f2))) == sorted(map(len, boundary_loops(f, pinched=True)))
+    same = unpinch(v2, f2)
+    assert same[2] == 0 and np.array_equal(same[1], f2)

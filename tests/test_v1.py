@@ -243,12 +243,14 @@ def test_v1_samples_mesh_and_the_checkpoint_round_trips(small_v1, tmp_path):
     trees = gen.sample(8, rng=1)
     assert all(t.validate() == [] for t in trees)
     ok = 0
-    for t in trees:
+    for t in trees:  # at least 3 of the 8 mesh (the loop stops at the third: each costs seconds)
         try:
             m = to_mesh(t)
             ok += m.is_watertight
         except Exception:  # noqa: BLE001 - counted below
             pass
+        if ok == 3:
+            break
     assert ok >= 3, ok  # a 12-tree, 100-epoch model; V1Generator.vessels redraws the rest
     path = gen.save(tmp_path / "v1.pt")
     again = V1Generator.load(path)

@@ -14,6 +14,7 @@ training code.
 - what `index.parquet` and the dataset card hold (the data behind the paper's morphology boxplots);
 - the deterministic train/test split, the torch `SynVADataset` with a `DataLoader`, the Pointcept export;
 - the same run on a Dask `LocalCluster` (a real cluster only changes the scheduler address).
+- datasets from other vessel sources (a folder of real vessels) and sac generators (SynVA-A1).
 
 **Prerequisites:** notebooks 05 and 06. **Runtime:** about 1 minute on 2 cores.
 
@@ -34,7 +35,7 @@ from synva_lite.render import render_meshes
 
 seed = 0                      # the master seed of this notebook's dataset
 root = Path("out/07_dataset")
-for d in ("07_dataset", "07_pointcept", "07_dask"):  # only this notebook's folders: others may be running
+for d in ("07_dataset", "07_pointcept", "07_dask", "07_sources"):  # only this notebook's folders: others may be running
     shutil.rmtree(Path("out") / d, ignore_errors=True)""")
 md("""## Seeds per index
 
@@ -127,11 +128,49 @@ fig.tight_layout()
 fig.savefig("dataset_boxplot.png", dpi=80)
 plt.close(fig)
 display(Image("dataset_boxplot.png"))""")
+md("""## Other vessel sources and sac generators
+
+SynVA is modular: healthy vessels from any source, aneurysms from the procedural law or a learned
+generator, stitched at an ostium P1's strategies choose. `vessel="dir:<folder>"` draws one surface of
+a folder per sample (here three real healthy IntrA segments when IntrA is in the data root, else
+three healthy P1 vessels written as STL), extracts its centerlines and grows P1's sac on it;
+`sac=A1Generator.load(...)` grows SynVA-A1 sacs instead (the committed `models/a1_p1_real.pt`, P1
+pretraining and IntrA fine-tuning). The card records the folder's and the checkpoint's SHA-256, so
+resuming on other files is refused. From a shell: `synva generate --vessel dir:FOLDER` and
+`--sac a1:models/a1_p1_real.pt`.""")
+code("""# NBVAL_CHECK_OUTPUT
+from synva_lite import data, generate_sample
+from synva_lite.a1 import A1Generator
+from synva_lite.io import write_surface
+
+vessels = Path("out/07_sources/vessels"); vessels.mkdir(parents=True, exist_ok=True)
+if data.available("intra"):
+    src = data.locate("intra") / "generated" / "vessel" / "obj"
+    for name in ("ArteryObjAN1-0.obj", "ArteryObjAN11-16.obj", "ArteryObjAN116-16.obj"):
+        shutil.copy(src / name, vessels / name)
+else:
+    for k in range(3):
+        h = generate_sample(seed=100 + k, aneurysm=False, morphology=False)
+        write_surface(vessels / f"p1_{k}.stl", h.to_physical(h.vertices), h.faces)
+real_card = D.generate("out/07_sources/folder", 4, seed=seed, vessel=f"dir:{vessels}", progress=False)
+a1 = A1Generator.load("../models/a1_p1_real.pt")
+a1_card = D.generate("out/07_sources/p1_a1", 4, seed=seed, sac=a1, progress=False)
+for card in (real_card, a1_card):
+    print(card["config"]["generator"], "|", card["counts"]["ok"], "of 4 valid |",
+          len(card["config"]["source"].get("surfaces", {})), "surfaces recorded")
+print("A1 checkpoint recorded:", a1_card["config"]["source"]["checkpoint_sha256"] == a1.checkpoint_sha256)""")
+code("""picks = [load_sample(Path(r) / "samples" / "sample_000000") for r in ("out/07_sources/folder", "out/07_sources/p1_a1")]
+print("first samples:", picks[0].meta["source"]["file"], "with a", picks[0].meta["strategy"], "ostium |",
+      picks[1].meta["source"]["sac"], "on the P1 vessel of seed", picks[1].meta["source"]["seed"])
+display(Image(render_meshes([(s.mesh, s.labels) for s in picks], "07_sources.png",
+                            window_size=(800, 360), titles=["P1 sac on a folder's vessel", "SynVA-A1 sac on P1"])))""")
 md("""## Summary
 - Sample `i` depends on the master seed and `i` only: 1 or 2 workers, a pool or Dask, in any order,
   give the same files (timings aside, under keys named `*seconds*`).
 - A dataset folder is resumable: records prove completion, hashes detect damage, reruns redo only
   what is missing or damaged.
+- `vessel="dir:<folder>"` and `sac=<generator>` make datasets from any healthy vessels and any sac
+  generator, recorded with their files' SHA-256.
 - `index.parquet`, `dataset.json`, `split.json` are plain files any tool reads; `SynVADataset` and
   the Pointcept export feed training.
 

@@ -318,6 +318,10 @@ class A1Generator:
     params : A1Params
     """
 
+    __name__ = "SynVA-A1"
+    # the SHA-256 of the checkpoint file it was loaded from (None for a model trained in this process)
+    checkpoint_sha256 = None
+
     def __init__(self, *, model, canonical_vertices, canonical_faces, rim, basis, stats, conditions, params):
         self.model, self.canonical_vertices, self.canonical_faces = model, canonical_vertices, canonical_faces
         self.rim, self.basis, self.stats, self.conditions, self.params = rim, basis, stats, conditions, params
@@ -405,6 +409,7 @@ class A1Generator:
     def load(cls, path):
         """Read a model written by :meth:`save`; a file that needs anything beyond plain data is refused."""
         from ..checkpoint import load_checkpoint, to_arrays
+        from ..io import file_sha256
 
         try:
             ck = load_checkpoint(path, format="synva-a1-2")
@@ -420,8 +425,10 @@ class A1Generator:
                        vessel=p.vessel_branch)
         m.load_state_dict(ck["state_dict"])
         m.eval()
-        return cls(model=m, canonical_vertices=ck["canonical_vertices"], canonical_faces=ck["canonical_faces"],
-                   rim=ck["rim"], basis=ck["basis"], stats=ck["stats"], conditions=ck["conditions"], params=p)
+        gen = cls(model=m, canonical_vertices=ck["canonical_vertices"], canonical_faces=ck["canonical_faces"],
+                  rim=ck["rim"], basis=ck["basis"], stats=ck["stats"], conditions=ck["conditions"], params=p)
+        gen.checkpoint_sha256 = file_sha256(path)  # a dataset records which model grew its sacs
+        return gen
 
 
 __all__ = ["A1Params", "CondGHDVAE", "VesselOstiumNet", "vessel_condition", "A1Generator", "sac_condition",

@@ -274,6 +274,8 @@ class A2Generator:
 
     needs_vessel = True
     __name__ = "SynVA-A2"
+    # the SHA-256 of the checkpoint file it was loaded from (None for a model trained in this process)
+    checkpoint_sha256 = None
 
     def __init__(self, model: A2Model):
         self.model = model
@@ -330,11 +332,15 @@ class A2Generator:
     def load(cls, path) -> "A2Generator":
         from ..checkpoint import load_checkpoint
 
+        from ..io import file_sha256
+
         ck = load_checkpoint(path, format="synva-a2-1")
         m = A2Model(A2Params(**ck["params"]))
         m.load_state_dict(ck["state_dict"])
         m.eval()
-        return cls(m)
+        gen = cls(m)
+        gen.checkpoint_sha256 = file_sha256(path)  # a dataset records which model grew its sacs
+        return gen
 
     def with_params(self, **kw) -> "A2Generator":
         """The same weights with other decoding settings.

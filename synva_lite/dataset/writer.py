@@ -37,7 +37,7 @@ import numpy as np
 
 from .._rng import check_seed, derive_seed
 from ..errors import SynVAError, SynVAInputError, check_int, check_range
-from ..io import json_bytes, write_bytes_atomic
+from ..io import file_sha256, json_bytes, write_bytes_atomic
 from ..output import check_output_dir, is_temporary
 from .index import read_record, read_records, write_index
 
@@ -45,7 +45,7 @@ log = logging.getLogger(__name__)
 _SAMPLE_ID = re.compile(r"sample_\d{6,}")
 
 #: the configuration keys that must match when a dataset folder is resumed or extended
-CONFIG_KEYS = ("seed", "healthy_fraction", "params", "generator")
+CONFIG_KEYS = ("seed", "healthy_fraction", "params", "generator", "source")
 #: columns of ``index.parquet`` before the morphological parameters
 def sample_id(index: int) -> str:
     """The folder and record name of a dataset index.
@@ -83,14 +83,6 @@ def sample_plan(seed: int, index: int, healthy_fraction: float) -> dict:
     return {"index": int(index), "id": sample_id(index), "seed": int(s), "healthy": healthy}
 
 
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as f:
-        for block in iter(lambda: f.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
 def folder_hashes(folder: Path) -> dict:
     """The SHA-256 of every file of a sample folder.
 
@@ -103,10 +95,10 @@ def folder_hashes(folder: Path) -> dict:
     dict
         File name to hex digest.
     """
-    return {p.name: _sha256(p) for p in sorted(Path(folder).iterdir()) if p.is_file()}
+    return {p.name: file_sha256(p) for p in sorted(Path(folder).iterdir()) if p.is_file()}
 
 
-def make_one(root: str, plan: dict, params_dict: dict) -> dict:
+def make_one(root: str, plan: dict, params_dict: dict, sac="p1") -> dict:
     """Generate, save and record one sample (runs in a worker).
 
     Parameters
@@ -117,6 +109,8 @@ def make_one(root: str, plan: dict, params_dict: dict) -> dict:
         From :func:`sample_plan`.
     params_dict : dict
         ``SampleParams`` as a dict (picklable across processes).
+    sac : "p1" or AneurysmGenerator
+        The sac generator (:mod:`synva_lite.dataset.sources`).
 
     Returns
     -------
@@ -135,8 +129,13 @@ def make_one(root: str, plan: dict, params_dict: dict) -> dict:
            "n_vertices": 0, "morphology": None, "files": None}
     try:
         params = from_dict(SampleParams, params_dict)
-        s = generate_sample(seed=plan["seed"], params=params, aneurysm=not plan["healthy"],
-                            vessel=plan.get("vessel", "p1"))
+        if plan.get("vessel", "p1").startswith("dir:") or not isinstance(sac, str):  # dataset.sources
+            from .sources import make_sample
+
+            s = make_sample(plan["seed"], params, plan.get("vessel", "p1"), sac)
+        else:
+            s = generate_sample(seed=plan["seed"], params=params, aneurysm=not plan["healthy"],
+                                vessel=plan.get("vessel", "p1"))
         s.save(folder)
         rec.update(strategy=s.meta.get("strategy"), bleb=bool(s.meta.get("bleb")),
                    attempts=int(s.meta["attempts"]["total"]), n_vertices=int(len(s.vertices)),
@@ -180,17 +179,26 @@ def record_is_complete(root: Path, rec, *, verify: str = "hash") -> bool:
         p = folder / name
         if not p.is_file():
             return False
-        if verify == "hash" and _sha256(p) != digest:
+        if verify == "hash" and file_sha256(p) != digest:
             return False
     return True
 
 
-GENERATORS = {"p1": "SynVA-P1", "tree": "SynVA-P1 on procedural trees"}
+GENERATORS = {"p1": "SynVA-P1", "tree": "SynVA-P1 on procedural trees", "dir": "SynVA-P1 sacs on vessel surfaces"}
 
 
-def _config(seed, healthy_fraction, params_dict, vessel: str = "p1") -> dict:
-    return {"seed": int(seed), "healthy_fraction": float(healthy_fraction), "params": params_dict,
-            "generator": GENERATORS[vessel]}
+def _config(seed, healthy_fraction, params_dict, vessel: str = "p1", sac="p1") -> dict:
+    config = {"seed": int(seed), "healthy_fraction": float(healthy_fraction), "params": params_dict,
+              "generator": GENERATORS.get(vessel, GENERATORS["dir"])}
+    if vessel not in GENERATORS or not isinstance(sac, str):  # the folder's surfaces, the sac model's digest
+        from .sources import describe, sac_description
+
+        d = sac_description(sac)
+        config["source"] = {**describe(vessel), **d}
+        if d["sac"] != "p1":
+            where = {"p1": "SynVA-P1 vessels", "tree": "procedural trees"}.get(vessel, "vessel surfaces")
+            config["generator"] = f"{d['sac']} sacs on {where}"
+    return config
 
 
 def _check_config(root: Path, config: dict):
@@ -236,13 +244,13 @@ def _check_spawnable(workers: int):
                               f"from {main_file}; run it from a file or a notebook, or use workers=1")
 
 
-def _run_pool(tasks, root, params_dict, workers):
+def _run_pool(tasks, root, params_dict, workers, sac="p1"):
     import multiprocessing as mp
     from concurrent.futures.process import BrokenProcessPool
 
     # spawn: numba, pymeshlab and torch threads do not survive a fork reliably
     with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as ex:
-        futs = [ex.submit(make_one, str(root), t, params_dict) for t in tasks]
+        futs = [ex.submit(make_one, str(root), t, params_dict, sac) for t in tasks]
         try:
             for f in as_completed(futs):
                 yield f.result()
@@ -268,7 +276,7 @@ def _check_scheduler(scheduler):
                               "start the scheduler (dask scheduler) or use 'local'") from None
 
 
-def _run_dask(tasks, root, params_dict, workers, scheduler):
+def _run_dask(tasks, root, params_dict, workers, scheduler, sac="p1"):
     from .._optional import require
 
     require("distributed")
@@ -290,8 +298,9 @@ def _run_dask(tasks, root, params_dict, workers, scheduler):
     else:
         client = Client(scheduler)
     try:
+        sac_arg = sac if isinstance(sac, str) else client.scatter(sac, broadcast=True)  # sent once per worker
         futs = client.map(make_one, [str(root)] * len(tasks), tasks, [params_dict] * len(tasks),
-                          key=[f"synva-{t['id']}-{t['seed']}" for t in tasks], pure=False)
+                          [sac_arg] * len(tasks), key=[f"synva-{t['id']}-{t['seed']}" for t in tasks], pure=False)
         for f in das_completed(futs):
             yield f.result()
     finally:
@@ -302,8 +311,8 @@ def _run_dask(tasks, root, params_dict, workers, scheduler):
 
 def generate(out, n: int, *, seed: int = 0, workers: int = 1, scheduler: str | None = None,
              healthy_fraction: float = 0.0, params=None, progress: bool = True, verify: str = "hash",
-             max_new: int | None = None, vessel: str = "p1") -> dict:
-    """Generate (or resume, or extend) a dataset of ``n`` SynVA-P1 samples in the folder ``out``.
+             max_new: int | None = None, vessel: str = "p1", sac="p1") -> dict:
+    """Generate (or resume, or extend) a dataset of ``n`` labeled samples in the folder ``out``.
 
     Parameters
     ----------
@@ -329,9 +338,16 @@ def generate(out, n: int, *, seed: int = 0, workers: int = 1, scheduler: str | N
         Show a progress bar.
     max_new : int, optional
         Stop after this many new samples (for demonstrations of resuming).
-    vessel : {"p1", "tree"}
-        P1's single-bifurcation vessels, or multi-bifurcation procedural trees
-        (``generate_sample(vessel="tree")``); part of the dataset's configuration.
+    vessel : str
+        The vessel source (:mod:`synva_lite.dataset.sources`): ``"p1"`` (P1's single
+        bifurcation), ``"tree"`` (multi-bifurcation procedural trees) or ``"dir:<folder>"`` (the
+        healthy vessel surfaces of a folder, one drawn per sample, with P1's ostium strategies and
+        sac); part of the configuration, which for a folder records its surfaces' SHA-256, so that
+        a resume on other files is refused.
+    sac : "p1" or AneurysmGenerator
+        P1's sac law, or a learned generator such as ``synva_lite.a1.A1Generator.load(path)`` (its
+        name and checkpoint SHA-256 go into the configuration); the ostium is then placed with P1's
+        strategies and the sac grown with :func:`synva_lite.editing.add_aneurysm`.
 
     Returns
     -------
@@ -346,8 +362,17 @@ def generate(out, n: int, *, seed: int = 0, workers: int = 1, scheduler: str | N
     check_range("healthy_fraction", healthy_fraction, 0.0, 1.0)
     if verify not in ("hash", "size"):
         raise SynVAInputError(f"verify must be 'hash' or 'size', got {verify!r}")
-    if vessel not in GENERATORS:
-        raise SynVAInputError(f"vessel must be one of {sorted(GENERATORS)}, got {vessel!r}")
+    from .sources import parse_vessel
+
+    from .sources import sac_description
+
+    _, folder = parse_vessel(vessel)  # clear errors before any work
+    sac_name = sac_description(sac)["sac"]
+    if folder is not None:
+        vessel = f"dir:{folder}"  # resolved: the workers and a resume read the same files
+    if (folder is not None or sac_name != "p1") and healthy_fraction > 0:
+        raise SynVAInputError(f"healthy_fraction must be 0 with vessel={vessel!r} and sac={sac_name!r} (healthy "
+                              "samples come from P1 with its own sacs only)")
     params = SampleParams() if params is None else params
     if not isinstance(params, SampleParams):
         raise SynVAInputError(f"params must be a SampleParams, got {type(params).__name__}")
@@ -358,7 +383,7 @@ def generate(out, n: int, *, seed: int = 0, workers: int = 1, scheduler: str | N
     root = check_output_dir(out, kind="dataset", arg="out", mode="update")
     root.mkdir(parents=True, exist_ok=True)
     params_dict = to_dict(params)
-    config = _config(seed, healthy_fraction, params_dict, vessel)
+    config = _config(seed, healthy_fraction, params_dict, vessel, sac)
     _check_config(root, config)
     t0 = time.perf_counter()
     # the card is written first, so that a resumed run can check its settings
@@ -382,8 +407,8 @@ def generate(out, n: int, *, seed: int = 0, workers: int = 1, scheduler: str | N
                 p.unlink()
     redone = _clean_strays(root, set(done))
     todo = [sample_plan(seed, i, healthy_fraction) for i in range(n) if sample_id(i) not in done]
-    if vessel != "p1":
-        todo = [{**t, "vessel": vessel} for t in todo]
+    if vessel != "p1" or sac_name != "p1":
+        todo = [{**t, "vessel": vessel, **({"sac": sac_name} if sac_name != "p1" else {})} for t in todo]
     if max_new is not None:
         todo = todo[:check_int("max_new", max_new, lo=0)]
     log.info("dataset %s: %d done, %d to generate, %d stray entries removed", root, len(done), len(todo), redone)
@@ -396,11 +421,11 @@ def generate(out, n: int, *, seed: int = 0, workers: int = 1, scheduler: str | N
         if not todo:
             it = iter(())
         elif scheduler is not None:
-            it = _run_dask(todo, root, params_dict, workers, scheduler)
+            it = _run_dask(todo, root, params_dict, workers, scheduler, sac)
         elif workers == 1:
-            it = (make_one(str(root), t, params_dict) for t in todo)
+            it = (make_one(str(root), t, params_dict, sac) for t in todo)
         else:
-            it = _run_pool(todo, root, params_dict, workers)
+            it = _run_pool(todo, root, params_dict, workers, sac)
         for rec in it:
             done[rec["id"]] = rec
             failures += rec["status"] == "failed"

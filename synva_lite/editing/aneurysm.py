@@ -106,6 +106,9 @@ def p1_aneurysm(vessel_vertices, vessel_faces, ostium: EditOstium, rng, params=N
         av, af = np.asarray(sac_mesh.vertices), np.asarray(sac_mesh.faces)
         sa = signed_distance(av, vessel_closed)
         cv, cf, _ = cut_levelset(av, af, np.zeros(len(av), np.int8), sa, eps=eps)
+        if len(cf) == 0:  # a small sac on a wide, curved wall can lie wholly inside the vessel
+            problems.append("the sac lies inside the vessel")
+            continue
         top = int(np.argmax((cv - ostium.centroid) @ ostium.normal))
         cv, cf, _ = keep_component(cv, cf, top)
         try:

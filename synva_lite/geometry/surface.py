@@ -17,6 +17,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
 import trimesh
@@ -210,6 +211,65 @@ def repair_manifold(vertices, faces, *, passes: int = 3) -> tuple[np.ndarray, np
     return v, f, int(len(np.asarray(faces)) - len(f))
 
 
+def unpinch(vertices, faces) -> tuple[np.ndarray, np.ndarray, int]:
+    """Split the pinch vertices of a surface's boundary: one copy of the vertex per fan of faces.
+
+    A raggedly cut real segment can have boundary vertices where two boundary loops touch (or one
+    loop touches itself): such a vertex has several outgoing boundary edges, and the faces around it
+    form several fans that meet only there. Each fan after the first (by face order) gets its own
+    copy of the vertex, so that every boundary vertex lies on one loop. The copy moves a millionth of
+    the way towards its fan's other vertices, so that a reader that merges exact duplicates
+    (:func:`merge_duplicates`, as every entry point does) keeps it apart; the faces' order is
+    unchanged.
+
+    Parameters
+    ----------
+    vertices : (n, 3) float
+    faces : (m, 3) int
+        Manifold edges (each edge in at most two faces).
+
+    Returns
+    -------
+    vertices : (n + k, 3) float
+        The input vertices, then the ``k`` copies.
+    faces : (m, 3) int64
+    k : int
+        Copies added.
+    """
+    from .topology import boundary_edges
+
+    v = np.asarray(vertices, float)
+    f = np.array(faces, dtype=np.int64)
+    be = boundary_edges(f)
+    if len(be) == 0:
+        return v, f, 0
+    starts, counts = np.unique(be[:, 0], return_counts=True)
+    copies = []
+    shift = 1e-6  # of the fan's mean distance from p
+    for p in starts[counts > 1]:
+        around = np.nonzero((f == p).any(axis=1))[0]
+        rows, cols = [], []
+        first = {}
+        for k, face in enumerate(f[around]):  # faces around p sharing an edge (p, q) are one fan
+            for q in face[face != p]:
+                if int(q) in first:
+                    rows.append(first[int(q)])
+                    cols.append(k)
+                else:
+                    first[int(q)] = k
+        n_fans, fan = connected_components(coo_matrix((np.ones(len(rows)), (rows, cols)),
+                                                      shape=(len(around), len(around))), directed=False)
+        for j in range(1, n_fans):
+            ids = around[fan == j]  # scipy numbers the fans by their first face: fan 0 keeps p
+            others = np.unique(f[ids][f[ids] != p])
+            c = np.concatenate([v, np.reshape(copies, (-1, 3))])[others].mean(axis=0)  # others may be copies
+            f[ids] = np.where(f[ids] == p, len(v) + len(copies), f[ids])
+            copies.append(v[p] + shift * (c - v[p]))
+    if not copies:
+        return v, f, 0
+    return np.concatenate([v, np.asarray(copies)]), f, len(copies)
+
+
 def piece_sizes(vertices, faces) -> np.ndarray:
     """Face counts of the connected pieces, largest first (the ranks :func:`largest_piece` takes).
 
@@ -397,4 +457,4 @@ def self_intersections(vertices, faces) -> int:
 
 __all__ = ["prepare_surface", "repair_manifold", "check_arrays", "merge_duplicates", "largest_piece", "ranked_piece",
            "piece_sizes", "SurfaceReport", "capped", "outward_sign", "signed_distance", "keep_component",
-           "self_intersections"]
+           "self_intersections", "unpinch"]

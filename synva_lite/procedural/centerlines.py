@@ -140,7 +140,8 @@ class Centerlines:
         """
         p = np.asarray(self.points[0])
         d = np.diff(p[: n + 1], axis=0)
-        d /= np.linalg.norm(d, axis=1, keepdims=True)
+        length = np.linalg.norm(d, axis=1, keepdims=True)
+        d = d[length[:, 0] > 0] / length[length[:, 0] > 0]  # a real tree can repeat a node's position
         v = -d.mean(axis=0)
         return v / np.linalg.norm(v)
 

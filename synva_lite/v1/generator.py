@@ -214,55 +214,16 @@ class V1Generator:
 
 
 def _tree_vessel(tree: VesselTree, mesh, seed: int):
-    """A HealthyVessel of a V1 tree for the P1 sample stages (centerlines seen from a bifurcation)."""
-    from ..procedural.tree import TreeCenterlines
-    from ..procedural.vessel import HealthyVessel
+    """A HealthyVessel of a V1 tree for the P1 sample stages (:func:`synva_lite.procedural.tree.tree_vessel`),
+    refusing an implausible draw."""
+    from ..procedural.from_tree import tree_vessel
 
-    pos = tree.position
     radii = tree.radii
-    kids = [[] for _ in range(len(tree))]
-    for i in range(1, len(tree)):
-        kids[tree.parent[i]].append(i)
-    deg = np.array([len(k) + (tree.parent[i] >= 0) for i, k in enumerate(kids)])
-    junctions = [i for i in range(len(tree)) if deg[i] >= 3]
-
-    def walk(a, b):  # from node a through b until an end or junction
-        path = [a, b]
-        while deg[path[-1]] == 2:
-            nxt = [x for x in kids[path[-1]] + [tree.parent[path[-1]]] if x >= 0 and x != path[-2]]
-            path.append(nxt[0])
-        return path
-
-    if junctions:
-        j = junctions[int(as_generator(seed, name="seed").integers(len(junctions)))]
-        nbs = kids[j] + ([tree.parent[j]] if tree.parent[j] >= 0 else [])
-        branches = [walk(j, b) for b in nbs]
-        branches.sort(key=lambda p: -radii[p[1]])  # the widest is the parent
-    else:  # one unbranched vessel: a single branch from end to end (only the curvature strategy applies)
-        a = next(i for i in range(len(tree)) if deg[i] == 1)
-        branches = [walk(a, kids[a][0] if kids[a] else tree.parent[a])]
-    seen = {(min(a, b), max(a, b)) for p in branches for a, b in zip(p[:-1], p[1:])}
-    for i in range(1, len(tree)):  # the other branches, from every junction or end outward
-        e = (min(i, tree.parent[i]), max(i, tree.parent[i]))
-        if e not in seen:
-            p = walk(tree.parent[i], i)
-            seen |= {(min(a, b), max(a, b)) for a, b in zip(p[:-1], p[1:])}
-            branches.append(p)
-    ends = []
-    for i in range(len(tree)):
-        if deg[i] == 1:
-            nb = kids[i][0] if kids[i] else tree.parent[i]
-            t = pos[i] - pos[nb]
-            ends.append((pos[i], t / np.linalg.norm(t), float(radii[i])))
-    pts = [pos[p] for p in branches]
-    br = np.array([radii[p].mean() for p in branches])
     r_ref = float(max(radii.min(), 0.5 * np.median(radii)))
     if radii.max() > 12 * r_ref or len(mesh.faces) > MAX_FACES:
         raise SynVAGenerationError(f"an implausible V1 vessel (radii {radii.min():.2g} to {radii.max():.2g}, "
                                    f"{len(mesh.faces)} faces)")
-    cl = TreeCenterlines(points=tuple(pts), radii=br, draws={}, ends=tuple(ends), meshing_radius=r_ref,
-                         bifurcation=0)
-    return HealthyVessel(mesh=mesh, centerlines=cl, seed=seed, draws={"vessel": "V1"})
+    return tree_vessel(tree, mesh, seed, draws={"vessel": "V1"})
 
 
 __all__ = ["V1Generator", "FORMAT"]

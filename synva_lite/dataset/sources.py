@@ -1,0 +1,304 @@
+"""Where a dataset's vessels and sacs come from (the paper's modular SynVA).
+
+A dataset names its *vessel source* (``dataset.generate(vessel=...)``, ``synva generate --vessel``):
+
+- ``"p1"``: P1's single bifurcation; ``"tree"``: multi-bifurcation procedural trees;
+- ``"dir:<folder>"``: the healthy vessel surfaces of a folder (PLY, STL, OBJ, VTP, VTK; open or
+  closed, any scale). Each sample draws one surface (uniformly, from its seed) and extracts its
+  centerlines (:func:`synva_lite.trees.from_mesh`, once per surface and worker); the surface
+  keeps the openings it has;
+
+and its *sac generator* (``sac=``, ``synva generate --sac``): ``"p1"`` (P1's law) or any
+:class:`~synva_lite.editing.generators.AneurysmGenerator`, such as SynVA-A1 or SynVA-A2 loaded from
+a checkpoint (``A1Generator.load(path)``; ``--sac a1:PATH``).
+
+P1 and tree vessels with P1's sac go through :func:`synva_lite.generate_sample` (the union of the
+sac with the closed vessel). Every other pair places the ostium with P1's strategies (bifurcation
+or curvature, drawn as P1 draws them) on the vessel's centerlines and grows the sac on the healthy
+surface with :func:`synva_lite.editing.add_aneurysm` (a P1 or tree vessel: the healthy sample of
+the seed, with its openings). The dataset's configuration records the folder with the SHA-256 of
+each of its surfaces and the sac generator with its checkpoint's SHA-256, so that a resumed run on
+other files or another model is refused.
+"""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import SynVAError, SynVAGenerationError, SynVAInputError
+from ..io import file_sha256
+
+#: surface files a ``dir:`` source reads
+SURFACE_SUFFIXES = (".ply", ".stl", ".obj", ".vtp", ".vtk")
+
+
+def surface_files(folder) -> list[Path]:
+    """The surface files of a folder (not its subfolders, not hidden ones), sorted by name.
+
+    Parameters
+    ----------
+    folder : path
+
+    Returns
+    -------
+    list of Path
+    """
+    return sorted(p for p in Path(folder).iterdir() if p.is_file() and p.suffix.lower() in SURFACE_SUFFIXES
+                  and not p.name.startswith("."))
+
+
+def parse_vessel(spec) -> tuple[str, Path | None]:
+    """``(kind, folder)`` of a vessel source: ``"p1"``, ``"tree"`` or ``"dir:<folder>"``.
+
+    Parameters
+    ----------
+    spec : str
+
+    Returns
+    -------
+    (str, Path or None)
+        The folder resolved to an absolute path.
+    """
+    expected = "'p1', 'tree' or 'dir:<folder of vessel surfaces>'"
+    if not isinstance(spec, str):
+        raise SynVAInputError(f"vessel must be {expected}, got {spec!r}")
+    kind, _, rest = spec.partition(":")
+    if kind in ("p1", "tree") and not rest:
+        return kind, None
+    if kind == "dir" and rest:
+        path = Path(rest).expanduser()
+        if not path.is_dir():
+            raise SynVAInputError(f"vessel: {spec!r} names no folder ({path} does not exist or is not a folder)")
+        if not surface_files(path):
+            raise SynVAInputError(f"vessel: the folder {path} holds no surface file ({', '.join(SURFACE_SUFFIXES)})")
+        return kind, path.resolve()
+    raise SynVAInputError(f"vessel must be {expected}, got {spec!r}")
+
+
+def describe(vessel: str) -> dict:
+    """The configuration entry of a ``dir:`` source: the folder and its surfaces' SHA-256.
+
+    Parameters
+    ----------
+    vessel : str
+
+    Returns
+    -------
+    dict
+        ``vessel`` (the resolved spec) and ``surfaces`` (file name to SHA-256).
+    """
+    kind, path = parse_vessel(vessel)
+    if path is None:
+        return {"vessel": kind}
+    return {"vessel": f"{kind}:{path}", "surfaces": {p.name: file_sha256(p) for p in surface_files(path)}}
+
+
+def _largest_part(m):
+    """The largest edge-connected part of a surface (parts that touch only at a vertex are apart).
+    trimesh's ``split`` is not used: on some IntrA segments its part held more faces than the mesh."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    from ..geometry.topology import extract_submesh
+
+    adj = np.asarray(m.face_adjacency)
+    n = len(m.faces)
+    _, label = connected_components(coo_matrix((np.ones(len(adj)), (adj[:, 0], adj[:, 1])), shape=(n, n)),
+                                    directed=False)
+    keep = label == np.argmax(np.bincount(label))
+    return extract_submesh(np.asarray(m.vertices), np.asarray(m.faces), keep)
+
+
+@lru_cache(maxsize=64)
+def _surface(path: str, digest: str):
+    """Vertices, faces and tree of one surface (``digest`` keys the cache on the file's content)."""
+    import trimesh
+
+    from ..geometry.surface import largest_piece, outward_sign, unpinch
+    from ..io import read_surface
+    from ..trees import from_mesh
+
+    name = Path(path).name
+    # real scans: non-manifold edges repaired; the largest edge-connected part (parts that touch at
+    # a vertex come apart), its faces wound consistently and outward; boundary vertices where cut
+    # loops touch split (geometry.surface.unpinch)
+    m = trimesh.Trimesh(*read_surface(path, name="vessel", repair=True, single_piece=False), process=False)
+    m = trimesh.Trimesh(*_largest_part(m)[:2], process=False)
+    trimesh.repair.fix_winding(m)
+    if not m.is_winding_consistent:
+        raise SynVAInputError(f"vessel {name}: its faces cannot be wound consistently (a non-orientable patch)")
+    v, f = np.asarray(m.vertices, float), np.asarray(m.faces, np.int64)
+    if outward_sign(v, f) < 0:
+        f = f[:, ::-1].copy()
+    v, f, _ = unpinch(v, f)
+    v, f = largest_piece(v, f)  # a pinch can have been a part's only link
+    return v, f, from_mesh((v, f), name=name)
+
+
+def sac_description(sac) -> dict:
+    """The configuration entry of a sac generator: ``{"sac": "p1"}`` or its name and checkpoint digest.
+
+    Parameters
+    ----------
+    sac : "p1" or AneurysmGenerator
+
+    Returns
+    -------
+    dict
+        ``sac`` (a name) and, for a learned generator, ``checkpoint_sha256`` (None for a generator
+        that was not loaded from a file: a resume cannot check it).
+    """
+    if isinstance(sac, str):
+        if sac != "p1":
+            raise SynVAInputError(f"sac must be 'p1' or an aneurysm generator (e.g. A1Generator.load(path)), got {sac!r}")
+        return {"sac": "p1"}
+    from ..editing.generators import AneurysmGenerator
+
+    if not isinstance(sac, AneurysmGenerator):
+        raise SynVAInputError(f"sac must be 'p1' or an aneurysm generator (an object with needs_vessel that is "
+                              f"called as sac(ostium, rng, vessel=...)), got {type(sac).__name__}")
+    return {"sac": str(getattr(sac, "__name__", type(sac).__name__)),
+            "checkpoint_sha256": getattr(sac, "checkpoint_sha256", None)}
+
+
+def make_sample(seed: int, params, vessel: str, sac="p1"):
+    """One labeled sample from a vessel source and a sac generator other than P1 with P1's sac.
+
+    Parameters
+    ----------
+    seed : int
+    params : SampleParams
+    vessel : str
+        ``"p1"``, ``"tree"`` or ``"dir:<folder>"``.
+    sac : "p1" or AneurysmGenerator
+
+    Returns
+    -------
+    SynVASample
+    """
+    kind, folder = parse_vessel(vessel)
+    if folder is not None:
+        return folder_sample(seed, params, folder, sac=sac)
+    return procedural_sample(seed, params, kind, sac)
+
+
+def procedural_sample(seed: int, params, kind: str, sac):
+    """A sac from ``sac`` on the healthy P1 (or tree) sample of ``seed``, at an ostium P1's
+    strategies choose on its centerlines.
+
+    Parameters
+    ----------
+    seed : int
+    params : SampleParams
+    kind : {"p1", "tree"}
+    sac : "p1" or AneurysmGenerator
+
+    Returns
+    -------
+    SynVASample
+        ``meta["source"]`` names the vessel and its seed.
+    """
+    import numpy as np
+
+    from ..procedural.assemble import generate_sample
+
+    h = generate_sample(seed=seed, params=params, aneurysm=False, vessel=kind, keep_parts=True, morphology=False)
+    hv = h.parts["vessel"]
+    pts = hv.centerlines.points
+    segments = (np.concatenate([p[:-1] for p in pts]), np.concatenate([p[1:] for p in pts]))
+    v, f = h.to_physical(h.vertices), h.faces
+    rejected = []
+    for va in range(params.vessel_attempts):  # the seed's vessel, more ostia and sacs on it
+        s = _grow(seed, params, v, f, hv, segments, va, rejected, sac)
+        if s is not None:
+            s.meta["source"] = {"vessel": kind, "seed": int(seed), "sac": sac_description(sac)["sac"]}
+            return s
+    raise SynVAGenerationError(f"no valid sample for seed={seed} on its {kind} vessel after {len(rejected)} "
+                               f"attempts; last problems: {rejected[-1]['problems'] if rejected else []}")
+
+
+def folder_sample(seed: int, params, folder, *, sac="p1"):
+    """One labeled sample on a surface drawn from ``folder`` (see the module text).
+
+    Parameters
+    ----------
+    seed : int
+        The sample seed: it draws the surface, the ostium and the sac.
+    params : SampleParams
+        P1's parameters: the ostium strategies, the sac law and the attempts (up to
+        ``vessel_attempts`` surfaces, ``aneurysm_attempts`` ostia on each).
+    folder : path
+    sac : "p1" or AneurysmGenerator
+
+    Returns
+    -------
+    SynVASample
+        ``meta["source"]`` names the surface file and its SHA-256; ``meta["strategy"]`` the ostium
+        strategy; ``meta["attempts"]`` the attempts and the rejected ones' problems.
+
+    Raises
+    ------
+    SynVAGenerationError
+        When no valid sample results within the attempts.
+    """
+    import trimesh
+
+    from .._rng import stage_rng
+    from ..procedural.from_tree import tree_vessel
+
+    files = surface_files(folder)
+    rejected, attempt = [], 0
+    for va in range(params.vessel_attempts):
+        pick = stage_rng(seed, "source", attempt=va)  # the surface, then the bifurcation seen as P1's
+        path = files[int(pick.integers(len(files)))]
+        digest = file_sha256(path)
+        try:
+            v, f, tree = _surface(str(path), digest)
+            hv = tree_vessel(tree, trimesh.Trimesh(v, f, process=False), int(pick.integers(2**31 - 1)))
+        except SynVAError as exc:
+            attempt += 1
+            rejected.append({"vessel_attempt": va, "aneurysm_attempt": None, "problems": [f"{path.name}: {exc}"]})
+            continue
+        s = _grow(seed, params, v, f, hv, tree, va, rejected, sac)
+        if s is not None:
+            s.meta["source"] = {"file": path.name, "sha256": digest, "sac": sac_description(sac)["sac"]}
+            return s
+    raise SynVAGenerationError(f"no valid sample for seed={seed} from the surfaces of {folder} after "
+                               f"{len(rejected)} attempts; last problems: {rejected[-1]['problems'] if rejected else []}")
+
+
+def _grow(seed, params, v, f, hv, centerline, va, rejected, sac):
+    """Up to ``params.aneurysm_attempts`` ostia (P1's strategies) and sacs on one surface."""
+    from .._rng import stage_rng
+    from ..editing import add_aneurysm, place_ostium
+    from ..procedural.ostium import select_ostium, vessel_curvature
+
+    curv = None
+    for aa in range(params.aneurysm_attempts):
+        attempt = va * params.aneurysm_attempts + aa
+        try:
+            if curv is None:
+                curv = vessel_curvature(hv.mesh, hv.centerlines, params.ostium)
+            ost = select_ostium(hv.mesh, hv.centerlines, params.ostium,
+                                rng=stage_rng(seed, "ostium", attempt=attempt), curv=curv)
+            s = add_aneurysm((v, f), place_ostium((v, f), ost.point, centerline=centerline), sac,
+                             rng=stage_rng(seed, "aneurysm", attempt=attempt),
+                             params=params.aneurysm if isinstance(sac, str) else None)
+            report = s.validate()
+            problems = [] if report["ok"] else ["invalid sample: " + "; ".join(map(str, report.get("problems", [])))]
+        except SynVAError as exc:
+            problems = [str(exc)]
+        if problems:
+            rejected.append({"vessel_attempt": va, "aneurysm_attempt": aa, "problems": problems})
+            continue
+        s.meta["strategy"] = ost.strategy
+        s.meta["attempts"] = {"total": len(rejected) + 1, "rejected": list(rejected)}
+        return s
+    return None
+
+
+__all__ = ["SURFACE_SUFFIXES", "surface_files", "parse_vessel", "describe", "sac_description", "make_sample",
+           "procedural_sample", "folder_sample"]

@@ -1,0 +1,156 @@
+"""A dataset from a folder of healthy vessel surfaces (``dataset.generate(vessel="dir:<folder>")``)."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+import synva_lite
+from synva_lite import SynVAInputError
+from synva_lite import dataset as D
+from synva_lite.dataset import sources
+from synva_lite.io import write_surface
+
+N = 4
+
+
+@pytest.fixture(scope="module")
+def folder(tmp_path_factory):
+    """Two healthy P1 vessels with their openings, in physical units: one as PLY, one scaled by 10
+    as STL (a source is any format and any scale); a text file that is not a surface."""
+    d = tmp_path_factory.mktemp("vessels")
+    for seed, scale, name in ((3, 1.0, "a.ply"), (5, 10.0, "b.stl")):
+        h = synva_lite.generate_sample(seed=seed, aneurysm=False, morphology=False)
+        write_surface(d / name, scale * h.to_physical(h.vertices), h.faces)
+    (d / "notes.txt").write_text("not a surface")
+    return d
+
+
+@pytest.fixture(scope="module")
+def made(folder, tmp_path_factory):
+    root = tmp_path_factory.mktemp("ds") / "from_folder"
+    card = D.generate(root, N, seed=0, vessel=f"dir:{folder}", progress=False)
+    return root, card
+
+
+def test_every_sample_is_valid_and_names_its_surface(made, folder):
+    root, card = made
+    assert card["counts"]["ok"] == N and card["counts"]["failed"] == 0
+    assert card["config"]["source"]["vessel"] == f"dir:{folder.resolve()}"
+    assert set(card["config"]["source"]["surfaces"]) == {"a.ply", "b.stl"}
+    assert D.validate_dataset(root, progress=False)["ok"]
+    picked, strategies = set(), set()
+    for i in range(N):
+        folder_i = root / "samples" / f"sample_{i:06d}"
+        meta = json.loads((folder_i / "meta.json").read_text())
+        labels = np.load(folder_i / "labels.npy")
+        assert {0, 1, 2} <= set(np.unique(labels).tolist())
+        assert meta["source"]["sha256"] == card["config"]["source"]["surfaces"][meta["source"]["file"]]
+        picked.add(meta["source"]["file"])
+        strategies.add(meta["strategy"])
+    assert strategies <= {"bifurcation", "curvature"}
+    assert picked == {"a.ply", "b.stl"}  # seed 0's four draws use both surfaces
+
+
+def test_the_scaled_surface_gives_a_sac_of_its_scale(made):
+    """b.stl is a vessel ten times larger: its sacs are about ten times larger in physical units."""
+    root, _ = made
+    by_file = {}
+    for i in range(N):
+        f = root / "samples" / f"sample_{i:06d}"
+        meta = json.loads((f / "meta.json").read_text())
+        d_max = json.loads((f / "morphology.json").read_text())["physical"]["D_max"]
+        by_file.setdefault(meta["source"]["file"], []).append(d_max)
+    ratio = np.median(by_file["b.stl"]) / np.median(by_file["a.ply"])
+    assert 3 < ratio < 30, by_file
+
+
+def test_same_seed_same_sample_and_resume(made, folder, tmp_path):
+    """A second folder made in another process with the same settings holds the same samples; a
+    rerun on the first has nothing to do; a changed surface is refused before any work."""
+    root, _ = made
+    other = tmp_path / "again"
+    code = ("from synva_lite import dataset as D; "
+            f"D.generate({str(other)!r}, {N}, seed=0, vessel={'dir:' + str(folder)!r}, progress=False)")
+    subprocess.run([sys.executable, "-c", code], check=True)
+    assert D.content_digest(other) == D.content_digest(root)
+    before = {p.name: p.stat().st_mtime_ns for p in (root / "records").iterdir()}
+    D.generate(root, N, seed=0, vessel=f"dir:{folder}", progress=False)
+    assert {p.name: p.stat().st_mtime_ns for p in (root / "records").iterdir()} == before
+    changed = tmp_path / "changed"
+    shutil.copytree(folder, changed)
+    D.generate(tmp_path / "c", N, seed=0, vessel=f"dir:{changed}", max_new=0, progress=False)
+    shutil.copy(changed / "b.stl", changed / "a.ply")  # same name, other content
+    with pytest.raises(SynVAInputError, match="different source"):
+        D.generate(tmp_path / "c", N, seed=0, vessel=f"dir:{changed}", progress=False)
+
+
+def test_bad_sources_are_named(tmp_path):
+    with pytest.raises(SynVAInputError, match="vessel must be"):
+        D.generate(tmp_path / "x", 2, vessel="v2")
+    with pytest.raises(SynVAInputError, match="names no folder"):
+        D.generate(tmp_path / "x", 2, vessel=f"dir:{tmp_path / 'missing'}")
+    (tmp_path / "empty").mkdir()
+    with pytest.raises(SynVAInputError, match="no surface file"):
+        D.generate(tmp_path / "x", 2, vessel=f"dir:{tmp_path / 'empty'}")
+    assert not (tmp_path / "x").exists()
+
+
+def test_real_healthy_segments_give_valid_samples(realdata, tmp_path):
+    """Three real IntrA healthy segments (open, real scale) as a source."""
+    src = realdata / "intra" / "generated" / "vessel" / "obj"
+    d = tmp_path / "intra3"
+    d.mkdir()
+    for name in ("ArteryObjAN1-0.obj", "ArteryObjAN11-16.obj", "ArteryObjAN116-16.obj"):
+        shutil.copy(src / name, d / name)
+    ok = 0
+    for seed in range(3):
+        s = sources.folder_sample(seed, synva_lite.SampleParams(), d)
+        assert s.validate()["ok"] and s.meta["source"]["file"] in {p.name for p in d.iterdir()}
+        ok += 1
+    assert ok == 3
+
+
+def test_the_cli_takes_a_folder_and_names_a_bad_sac(folder, tmp_path, capsys):
+    from synva_lite.cli import main
+
+    out = tmp_path / "cli"
+    assert main(["generate", "--n", "1", "--out", str(out), "--vessel", f"dir:{folder}", "--seed", "3"]) == 0
+    assert "1 ok" in capsys.readouterr().out
+    assert main(["generate", "--n", "1", "--out", str(tmp_path / "bad"), "--sac", "a3:x.pt"]) == 2
+    assert "--sac must be p1, a1:CHECKPOINT or a2:CHECKPOINT" in capsys.readouterr().err
+    assert not (tmp_path / "bad").exists()
+
+
+def test_a1_sacs_from_the_committed_checkpoint_on_p1_vessels_and_a_folder(folder, tmp_path):
+    """``sac=A1Generator.load(models/a1_p1_real.pt)``: the card records the generator and the
+    checkpoint's SHA-256 (the one models/README.md gives); the samples are valid and name A1 as
+    their sac's generator, on P1 vessels and on a folder's surfaces."""
+    from pathlib import Path
+
+    from synva_lite.a1 import A1Generator
+    from synva_lite.io import file_sha256
+
+    ckpt = Path(__file__).resolve().parents[1] / "models" / "a1_p1_real.pt"
+    gen = A1Generator.load(ckpt)
+    assert gen.checkpoint_sha256 == file_sha256(ckpt)
+    assert gen.checkpoint_sha256 in (ckpt.parent / "README.md").read_text()
+    for vessel in ("p1", f"dir:{folder}"):
+        root = tmp_path / vessel[:3]
+        card = D.generate(root, 2, seed=1, vessel=vessel, sac=gen, progress=False)
+        assert card["counts"]["ok"] == 2, card["counts"]
+        src = card["config"]["source"]
+        assert (src["sac"], src["checkpoint_sha256"]) == ("SynVA-A1", gen.checkpoint_sha256)
+        assert card["config"]["generator"].startswith("SynVA-A1 sacs on ")
+        for i in range(2):
+            meta = json.loads((root / "samples" / f"sample_{i:06d}" / "meta.json").read_text())
+            assert meta["source"]["sac"] == "SynVA-A1" and meta["strategy"] in ("bifurcation", "curvature")
+    with pytest.raises(SynVAInputError, match="healthy_fraction must be 0"):
+        D.generate(tmp_path / "h", 2, sac=gen, healthy_fraction=0.5)
+    with pytest.raises(SynVAInputError, match="sac must be 'p1' or an aneurysm generator"):
+        D.generate(tmp_path / "h", 2, sac="a1")
