@@ -8,7 +8,8 @@ surface: one surface at a time, the sample seed is the segment's index). Prints 
 segments that give a valid sample on the first ostium and within the attempts, the strategies, the
 reasons of the failures and the seconds per segment (tree extraction included); then a dataset of
 ``--draws`` samples from the whole folder (``dataset.generate(vessel="dir:...")``, 2 workers), where a
-draw whose surface fails picks another.
+draw whose surface fails picks another, and its comparison with the P1 dataset of the same size
+(``synva compare``: morphology quartiles, strategy and bleb shares).
 """
 
 from __future__ import annotations
@@ -83,6 +84,10 @@ def main(argv=None) -> int:
             print(f"\na dataset of {args.draws} draws from the folder of {n} segments (seed 0, 2 workers; a draw whose "
                   f"surface fails picks another, up to {params.vessel_attempts}): {c['ok']} valid, {c['failed']} failed, "
                   f"{args.draws / (time.perf_counter() - t):.2f} samples/s")
+            from synva_lite.dataset.compare import compare, reference_p1
+
+            res = compare(Path(tmp) / "ds", reference_p1(Path(tmp) / "ds", workers=2), picture=False)
+            print("\n" + res["paths"]["markdown"].read_text().split("\n", 2)[2])
     print(f"summary: valid={len(ok)}/{n} wall={time.perf_counter() - t_all:.0f} s")
 
 

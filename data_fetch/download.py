@@ -31,20 +31,8 @@ class DownloadError(SynVAError, RuntimeError):
     """A download that failed, was truncated, or does not match its recorded checksum."""
 
 
-def sha256_file(path, *, chunk: int = 1 << 20) -> str:
-    """The SHA-256 of a file, read in chunks.
-
-    Parameters
-    ----------
-    path : str or Path
-    chunk : int
-
-    Returns
-    -------
-    str
-        Hex digest.
-    """
-    return file_sha256(path, chunk=chunk)
+#: the SHA-256 of a file (one implementation: :func:`synva_lite.io.file_sha256`)
+sha256_file = file_sha256
 
 
 def download(url: str, dest, *, sha256: str | None = None, resume: bool = True, progress: bool = True,

@@ -97,6 +97,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--quick", action="store_true", help="hashes and format only, skip the mesh checks")
     p.set_defaults(func=C.cmd_validate)
 
+    p = sub.add_parser("compare", help="a dataset's morphology and strategy/bleb shares beside a P1 dataset's "
+                                       "(DIR/comparison.md and .png)")
+    p.add_argument("dir")
+    p.add_argument("--reference", default=None,
+                   help="the dataset to compare with (default: a P1 dataset of the same size, seed and parameters, "
+                        "made in DIR/p1_reference)")
+    p.add_argument("--workers", type=int, default=1, help="workers for the P1 reference")
+    p.set_defaults(func=C.cmd_compare)
+
     p = sub.add_parser("split", help="write a deterministic train/test split (split.json)")
     p.add_argument("dir")
     p.add_argument("--test", default="0.2", help="test count (integer) or fraction (with a decimal point)")

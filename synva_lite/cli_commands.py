@@ -145,6 +145,18 @@ def cmd_validate(args):
     return 0 if rep["ok"] else 1
 
 
+def cmd_compare(args):
+    from .dataset.compare import compare, reference_p1
+
+    ref = args.reference or reference_p1(args.dir, workers=args.workers, progress=True)
+    res = compare(args.dir, ref)
+    a, b = res["this"], res["reference"]
+    for k in ("bifurcation", "bleb"):
+        print(f"{k}: {100 * a['shares'][k][0]:.1f} % here, {100 * b['shares'][k][0]:.1f} % in {ref}")
+    print("wrote", ", ".join(str(p) for p in res["paths"].values()))
+    return 0
+
+
 def cmd_split(args):
     from .dataset import split
 

@@ -154,3 +154,30 @@ def test_a1_sacs_from_the_committed_checkpoint_on_p1_vessels_and_a_folder(folder
         D.generate(tmp_path / "h", 2, sac=gen, healthy_fraction=0.5)
     with pytest.raises(SynVAInputError, match="sac must be 'p1' or an aneurysm generator"):
         D.generate(tmp_path / "h", 2, sac="a1")
+
+
+def test_the_comparison_card_against_a_p1_dataset_of_the_same_size(made):
+    """``reference_p1`` makes the P1 dataset with the folder dataset's n, seed and parameters;
+    ``compare`` writes one table row per parameter with both datasets' quartiles (read back from
+    the index) and the strategy and bleb shares inside their Wilson intervals, and the boxplots."""
+    from synva_lite.dataset.compare import compare, reference_p1, summary
+    from synva_lite.morphology import PARAMETERS
+
+    root, _ = made
+    ref = reference_p1(root)
+    assert D.read_index(ref)["seed"].tolist() == D.read_index(root)["seed"].tolist()
+    res = compare(root, ref)
+    text = (root / "comparison.md").read_text()
+    rows = [line for line in text.splitlines() if line.startswith("| ") and line.split(" | ")[0][2:] in PARAMETERS]
+    assert len(rows) == len(PARAMETERS)
+    df = D.read_index(root)
+    assert np.allclose(res["this"]["quartiles"]["D_max"], np.percentile(df.D_max, [25, 50, 75]))
+    for s in (res["this"], res["reference"]):
+        for share, lo, hi in s["shares"].values():
+            assert 0 <= lo <= share <= hi <= 1
+    assert (root / "comparison.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert summary(ref)["n"] == N
+    from synva_lite.cli import main
+
+    (root / "comparison.md").unlink()
+    assert main(["compare", str(root), "--reference", str(ref)]) == 0 and (root / "comparison.md").is_file()

@@ -164,6 +164,15 @@ print("first samples:", picks[0].meta["source"]["file"], "with a", picks[0].meta
       picks[1].meta["source"]["sac"], "on the P1 vessel of seed", picks[1].meta["source"]["seed"])
 display(Image(render_meshes([(s.mesh, s.labels) for s in picks], "07_sources.png",
                             window_size=(800, 360), titles=["P1 sac on a folder's vessel", "SynVA-A1 sac on P1"])))""")
+md("""What does a source change? `compare` puts a dataset's morphology quartiles and strategy/bleb shares
+beside those of the P1 dataset with the same size, seed and parameters (`reference_p1` makes it in
+the folder; from a shell: `synva compare DIR`), as `comparison.md` and `comparison.png`. Four samples
+only sketch it; the user guide's datasets page has the measured comparison over hundreds.""")
+code("""from synva_lite.dataset.compare import compare, reference_p1
+
+res = compare("out/07_sources/folder", reference_p1("out/07_sources/folder"))
+print("\\n".join(Path(res["paths"]["markdown"]).read_text().splitlines()[4:9]))
+display(Image(str(res["paths"]["picture"])))""")
 md("""## Summary
 - Sample `i` depends on the master seed and `i` only: 1 or 2 workers, a pool or Dask, in any order,
   give the same files (timings aside, under keys named `*seconds*`).
