@@ -250,7 +250,7 @@ def folder_sample(seed: int, params, folder, *, sac="p1"):
     from ..procedural.from_tree import tree_vessel
 
     files = surface_files(folder)
-    rejected, attempt = [], 0
+    rejected = []
     for va in range(params.vessel_attempts):
         pick = stage_rng(seed, "source", attempt=va)  # the surface, then the bifurcation seen as P1's
         path = files[int(pick.integers(len(files)))]
@@ -259,7 +259,6 @@ def folder_sample(seed: int, params, folder, *, sac="p1"):
             v, f, tree = _surface(str(path), digest)
             hv = tree_vessel(tree, trimesh.Trimesh(v, f, process=False), int(pick.integers(2**31 - 1)))
         except SynVAError as exc:
-            attempt += 1
             rejected.append({"vessel_attempt": va, "aneurysm_attempt": None, "problems": [f"{path.name}: {exc}"]})
             continue
         s = _grow(seed, params, v, f, hv, tree, va, rejected, sac)
