@@ -12,17 +12,14 @@ from pathlib import Path
 
 import numpy as np
 
-from ..errors import SynVAInputError
 from ..io import atomic_path, write_bytes_atomic
 from ..morphology import PARAMETERS
 from .index import wilson_interval
 
 
 def _aneurysms(root: Path):
-    from .folders import read_index
+    from .folders import read_index  # a clear error for a folder without an index
 
-    if not (root / "index.parquet").is_file():
-        raise SynVAInputError(f"{root} holds no index.parquet (not a dataset folder made by dataset.generate)")
     df = read_index(root)
     return df[(df.status == "ok") & ~df.healthy.astype(bool)]
 
@@ -41,7 +38,10 @@ def summary(root) -> dict:
         ``n``; ``quartiles``: parameter -> (q25, median, q75) in physical units; ``shares``:
         ``bifurcation`` and ``bleb`` -> (share, low, high), the 95 % Wilson interval.
     """
-    an = _aneurysms(Path(root))
+    return _summary_of(_aneurysms(Path(root)))
+
+
+def _summary_of(an) -> dict:
     n = len(an)
     q = {k: tuple(float(x) for x in np.nanpercentile(an[k].to_numpy(float), [25, 50, 75])) if n else (np.nan,) * 3
          for k in PARAMETERS}
@@ -100,7 +100,8 @@ def compare(root, reference, *, picture: bool = True) -> dict:
     import json
 
     root, reference = Path(root), Path(reference)
-    a, b = summary(root), summary(reference)
+    da, db = _aneurysms(root), _aneurysms(reference)  # each index read once
+    a, b = _summary_of(da), _summary_of(db)
     name = lambda r: json.loads((r / "dataset.json").read_text())["config"]["generator"]  # noqa: E731
     na, nb = name(root), name(reference)
     lines = [f"# {na} against {nb}", "",
@@ -117,17 +118,16 @@ def compare(root, reference, *, picture: bool = True) -> dict:
     md = write_bytes_atomic(root / "comparison.md", ("\n".join(lines) + "\n").encode())
     paths = {"markdown": md}
     if picture:
-        paths["picture"] = _boxplots(root, reference, na, nb)
+        paths["picture"] = _boxplots(root, da, db, na, nb)
     return {"this": a, "reference": b, "paths": paths}
 
 
-def _boxplots(root: Path, reference: Path, na: str, nb: str) -> Path:
+def _boxplots(root: Path, da, db, na: str, nb: str) -> Path:
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    da, db = _aneurysms(root), _aneurysms(reference)
     keys = list(PARAMETERS)
     fig, axes = plt.subplots(3, 6, figsize=(13, 6.5))
     for ax, k in zip(axes.ravel(), keys):

@@ -112,9 +112,15 @@ def _largest_part(m):
     return extract_submesh(np.asarray(m.vertices), np.asarray(m.faces), keep)
 
 
+def _surface(path: Path):
+    """SHA-256, vertices, faces and tree of one surface, read and extracted once per worker while the
+    file's size and modification time stay the same (a draw does not hash the file again)."""
+    st = path.stat()
+    return _prepared(str(path), st.st_size, st.st_mtime_ns)
+
+
 @lru_cache(maxsize=64)
-def _surface(path: str, digest: str):
-    """Vertices, faces and tree of one surface (``digest`` keys the cache on the file's content)."""
+def _prepared(path: str, size: int, mtime_ns: int):
     import trimesh
 
     from ..geometry.surface import largest_piece, outward_sign, unpinch
@@ -135,7 +141,7 @@ def _surface(path: str, digest: str):
         f = f[:, ::-1].copy()
     v, f, _ = unpinch(v, f)
     v, f = largest_piece(v, f)  # a pinch can have been a part's only link
-    return v, f, from_mesh((v, f), name=name)
+    return file_sha256(path), v, f, from_mesh((v, f), name=name)
 
 
 def sac_description(sac) -> dict:
@@ -254,9 +260,8 @@ def folder_sample(seed: int, params, folder, *, sac="p1"):
     for va in range(params.vessel_attempts):
         pick = stage_rng(seed, "source", attempt=va)  # the surface, then the bifurcation seen as P1's
         path = files[int(pick.integers(len(files)))]
-        digest = file_sha256(path)
         try:
-            v, f, tree = _surface(str(path), digest)
+            digest, v, f, tree = _surface(path)
             hv = tree_vessel(tree, trimesh.Trimesh(v, f, process=False), int(pick.integers(2**31 - 1)))
         except SynVAError as exc:
             rejected.append({"vessel_attempt": va, "aneurysm_attempt": None, "problems": [f"{path.name}: {exc}"]})
