@@ -86,8 +86,8 @@ def build_parser() -> argparse.ArgumentParser:
                    help="how a rerun checks existing samples")
     p.add_argument("--max-new", type=_INDEX, default=None, help="stop after this many new samples")
     p.add_argument("--vessel", default="p1", metavar="SOURCE",
-                   help="p1 (P1's single bifurcation), tree (multi-bifurcation procedural trees) or "
-                        "dir:FOLDER (healthy vessel surfaces, one drawn per sample)")
+                   help="p1 (P1's single bifurcation), tree (multi-bifurcation procedural trees), "
+                        "dir:FOLDER (healthy vessel surfaces, one drawn per sample) or v1:CHECKPOINT (SynVA-V1)")
     p.add_argument("--sac", default="p1", metavar="GENERATOR",
                    help="p1 (P1's sac law), a1:CHECKPOINT (SynVA-A1) or a2:CHECKPOINT (SynVA-A2)")
     p.set_defaults(func=C.cmd_generate)

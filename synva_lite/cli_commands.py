@@ -115,12 +115,27 @@ def load_sac(spec: str):
     return A2Generator.load(path)
 
 
+def load_vessel(spec: str):
+    """``--vessel``: a source name (``p1``, ``tree``, ``dir:FOLDER``), or SynVA-V1 loaded from ``v1:PATH``."""
+    from .errors import SynVAInputError
+
+    kind, _, path = spec.partition(":")
+    if kind != "v1":
+        return spec
+    if not path or not Path(path).is_file():
+        raise SynVAInputError(f"--vessel: v1:CHECKPOINT names no file ({path or 'empty'!s})")
+    from .v1 import V1Generator
+
+    return V1Generator.load(path)
+
+
 def cmd_generate(args):
     from .dataset import generate
 
     card = generate(args.out, args.n, seed=args.seed, workers=args.workers, scheduler=args.scheduler,
                     healthy_fraction=args.healthy_fraction, params=load_params(args.params),
-                    verify=args.verify, max_new=args.max_new, vessel=args.vessel, sac=load_sac(args.sac))
+                    verify=args.verify, max_new=args.max_new, vessel=load_vessel(args.vessel),
+                    sac=load_sac(args.sac))
     c = card["counts"]
     print(f"{args.out}: {c['ok']} ok ({c['aneurysm']} with aneurysm, {c['healthy']} healthy), {c['failed']} failed, "
           f"complete={card['complete']}")

@@ -1,4 +1,5 @@
-"""A dataset from a folder of healthy vessel surfaces (``dataset.generate(vessel="dir:<folder>")``)."""
+"""Datasets from other vessel sources: a folder of healthy vessel surfaces (``vessel="dir:<folder>"``)
+and SynVA-V1 (``vessel=V1Generator.load(path)``); and from learned sac generators."""
 
 from __future__ import annotations
 
@@ -6,6 +7,7 @@ import json
 import shutil
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -181,3 +183,78 @@ def test_the_comparison_card_against_a_p1_dataset_of_the_same_size(made):
 
     (root / "comparison.md").unlink()
     assert main(["compare", str(root), "--reference", str(ref)]) == 0 and (root / "comparison.md").is_file()
+
+
+V1_CKPT = Path(__file__).resolve().parents[1] / "models" / "v1_real.pt"
+
+
+def _v1():
+    from synva_lite.v1 import V1Generator
+
+    return V1Generator.load(V1_CKPT)
+
+
+def test_v1_vessels_from_the_committed_checkpoint_take_both_strategies(tmp_path):
+    """``vessel=V1Generator.load(models/v1_real.pt)``: valid samples whose strategies follow P1's
+    split per seed (seed 4 draws bifurcation, curvature, curvature), a card that records the
+    checkpoint's SHA-256, a resume that adds nothing, and the same sample again from its seed."""
+    from synva_lite.dataset.folders import read_index
+    from synva_lite.io import file_sha256
+
+    gen = _v1()
+    assert gen.checkpoint_sha256 == file_sha256(V1_CKPT)
+    root = tmp_path / "v1"
+    card = D.generate(root, 3, seed=4, vessel=gen, progress=False)
+    assert card["counts"]["ok"] == 3, card["counts"]
+    src = card["config"]["source"]
+    assert src["vessel"] == "SynVA-V1" and src["vessel_checkpoint_sha256"] == gen.checkpoint_sha256
+    assert card["config"]["generator"] == "SynVA-P1 sacs on SynVA-V1 vessels"
+    strategies = []
+    for i in range(3):
+        s = synva_lite.load_sample(root / "samples" / f"sample_{i:06d}")
+        assert s.validate()["ok"] and set(np.unique(s.labels)) == {0, 1, 2}
+        assert s.meta["source"]["vessel"] == "SynVA-V1" and s.meta["source"]["draws"]["drawn"] >= 1
+        strategies.append(s.meta["strategy"])
+    assert strategies == ["bifurcation", "curvature", "curvature"]
+    files = sorted(p.name for p in (root / "samples").iterdir())
+    card2 = D.generate(root, 3, seed=4, vessel=gen, progress=False)
+    assert card2["counts"]["ok"] == 3 and sorted(p.name for p in (root / "samples").iterdir()) == files
+    first = read_index(root).iloc[1]
+    again = gen.labeled_sample(int(first["seed"]))
+    s1 = synva_lite.load_sample(root / "samples" / "sample_000001")
+    np.testing.assert_array_equal(again.vertices, s1.vertices)
+    np.testing.assert_array_equal(again.labels, s1.labels)
+
+
+def test_the_openings_of_a_kinked_v1_end_are_fitted(tmp_path):
+    """Draw 9 of the committed V1 model has seven ends, one of which ends in a kink (its last segment,
+    a quarter radius long, turns 116 degrees from the branch): P1's opening cuts along the last
+    segments leave a non-manifold boundary. fit_openings moves the cuts that fail (another tangent
+    or further back) until each end opens one loop, and together they open one per end."""
+    from synva_lite.geometry.topology import boundary_loops
+    from synva_lite.procedural.assemble import AssembleParams, cut_ends
+    from synva_lite.procedural.from_tree import tree_vessel
+
+    tree, mesh = _v1().vessels(1, 9)[0]
+    plain = tree_vessel(tree, mesh, 0)
+    fitted = tree_vessel(tree, mesh, 0, openings=AssembleParams())
+    v, f = np.asarray(mesh.vertices), np.asarray(mesh.faces)
+    lab = np.zeros(len(v), np.int8)
+    n = len(plain.centerlines.open_ends())
+    assert n == len(fitted.centerlines.open_ends()) == 7
+    _, f0, _ = cut_ends(v, f, lab, plain.centerlines.open_ends(), AssembleParams())
+    _, f1, _ = cut_ends(v, f, lab, fitted.centerlines.open_ends(), AssembleParams())
+    with pytest.raises(SynVAInputError, match="non-manifold boundary"):
+        boundary_loops(f0)
+    assert len(boundary_loops(f1)) == n
+    moved = [not np.allclose(a[0], b[0]) or not np.allclose(a[1], b[1])
+             for a, b in zip(plain.centerlines.open_ends(), fitted.centerlines.open_ends())]
+    assert 1 <= sum(moved) < n  # the ends that opened cleanly keep P1's cut
+
+
+def test_the_cli_loads_a_v1_vessel_source_and_names_a_missing_one(tmp_path, capsys):
+    from synva_lite.cli import main
+
+    assert main(["generate", "--n", "1", "--out", str(tmp_path / "bad"), "--vessel", "v1:nowhere.pt"]) == 2
+    assert "--vessel: v1:CHECKPOINT names no file (nowhere.pt)" in capsys.readouterr().err
+    assert not (tmp_path / "bad").exists()

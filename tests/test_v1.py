@@ -296,52 +296,62 @@ def _arc_tree(n=40, bend=1.2, radius=1.0, rise=0.0):
 
 def test_an_unbranched_v1_vessel_gets_the_curvature_strategy(small_v1, monkeypatch):
     """A third of the IntrA trees (and of the real checkpoint's draws) have no bifurcation: the
-    vessel is one branch from end to end and the sample takes P1's curvature strategy."""
-    from synva_lite.trees import to_mesh
-    from synva_lite.v1.generator import _tree_vessel
+    vessel is one branch from end to end and the sample takes P1's curvature strategy; a draw of the
+    bifurcation strategy redraws it before meshing."""
+    import synva_lite.trees.reconstruction.mesh as tm
+    from synva_lite.errors import SynVAGenerationError
+    from synva_lite.procedural.assemble import SampleParams
+    from synva_lite.procedural.ostium import OstiumParams, select_ostium
 
     *_, gen = small_v1
     tree = _arc_tree()
     assert not any(len([c for c in range(len(tree)) if tree.parent[c] == i]) + (tree.parent[i] >= 0) >= 3
                    for i in range(len(tree)))
-    mesh = to_mesh(tree)
-    v = _tree_vessel(tree, mesh, 0)
+    monkeypatch.setattr(gen, "sample", lambda n, rng=0: [tree])
+    meshed = []
+    real = tm.to_mesh
+    monkeypatch.setattr(tm, "to_mesh", lambda t, *a, **k: meshed.append(t) or real(t, *a, **k))
+    rep: dict = {}
+    with pytest.raises(SynVAGenerationError, match="no usable V1 vessel in 3 draws"):
+        gen.healthy_vessel(0, bifurcation=True, max_tries=3, report=rep)
+    assert rep["drawn"] == rep["unbranched"] == 3 and meshed == []
+    v = gen.healthy_vessel(0)
     assert len(v.centerlines.points) == 1 and len(v.centerlines.points[0]) == len(tree)
     assert len(v.centerlines.open_ends()) == 2
-    monkeypatch.setattr(gen, "vessels", lambda n, rng=0: [(tree, mesh)])
-    s = gen.labeled_sample(rng=0)
+    s = gen.labeled_sample(rng=0, params=SampleParams(ostium=OstiumParams(strategy="curvature")))
     rep = s.validate()
     assert rep["ok"], rep["problems"]
     assert s.meta["strategy"] == "curvature" and s.meta["generator"] == "SynVA-V1"
     assert set(np.unique(s.labels)) == {0, 1, 2}
     assert len(s.meta["ostium_info"]) and s.meta["ostium_info"]["branch"] == 0
     # the rule sits in select_ostium: forcing the bifurcation strategy on one branch is an input error
-    from synva_lite.procedural.ostium import OstiumParams, select_ostium
-
     with pytest.raises(SynVAInputError, match="needs a bifurcation"):
-        select_ostium(mesh, v.centerlines, OstiumParams(strategy="bifurcation"))
+        select_ostium(v.mesh, v.centerlines, OstiumParams(strategy="bifurcation"))
 
 
-def test_a_round_of_unmeshable_draws_is_one_retry_of_labeled_sample(small_v1, monkeypatch):
-    """When every draw of one round fails to mesh (V1Generator.vessels raises), labeled_sample goes
-    on with the next vessel instead of giving up (the IntrA checkpoint: 8 of 20 draws do not mesh)."""
+def test_an_unmeshable_draw_is_redrawn(small_v1, monkeypatch):
+    """When a draw fails to mesh, healthy_vessel counts it and draws the next tree instead of giving
+    up (the IntrA checkpoint: about one draw in ten does not mesh)."""
+    import synva_lite.trees.reconstruction.mesh as tm
     from synva_lite.errors import SynVAGenerationError
-    from synva_lite.trees import to_mesh
 
     *_, gen = small_v1
     tree = _arc_tree()
-    mesh = to_mesh(tree)
+    monkeypatch.setattr(gen, "sample", lambda n, rng=0: [tree])
     calls = []
+    real = tm.to_mesh
 
-    def vessels(n, rng=0):
-        calls.append(rng)
+    def to_mesh(t, *a, **k):
+        calls.append(t)
         if len(calls) == 1:
-            raise SynVAGenerationError("only 0 of 1 V1 trees gave closed surfaces in 4 rounds")
-        return [(tree, mesh)]
+            raise SynVAGenerationError("tree reconstruction is not one closed genus-0 surface")
+        return real(t, *a, **k)
 
-    monkeypatch.setattr(gen, "vessels", vessels)
-    s = gen.labeled_sample(rng=0)
-    assert s.validate()["ok"] and len(calls) == 2
+    monkeypatch.setattr(tm, "to_mesh", to_mesh)
+    rep: dict = {}
+    v = gen.healthy_vessel(0, report=rep)
+    assert len(calls) == 2 and rep["drawn"] == 2 and rep["mesh_failed"] == 1
+    assert len(v.centerlines.open_ends()) == 2
 
 
 def test_vessels_redraw_trees_whose_branches_meet_without_meshing_them(small_v1, monkeypatch):

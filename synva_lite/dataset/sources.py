@@ -7,6 +7,11 @@ A dataset names its *vessel source* (``dataset.generate(vessel=...)``, ``synva g
   closed, any scale). Each sample draws one surface (uniformly, from its seed) and extracts its
   centerlines (:func:`synva_lite.trees.from_mesh`, once per surface and worker); the surface
   keeps the openings it has;
+- a *vessel generator*: an object with ``healthy_vessel(rng, *, bifurcation, openings)`` that
+  returns a closed :class:`~synva_lite.procedural.vessel.HealthyVessel`, such as SynVA-V1
+  (``V1Generator.load(path)``; ``--vessel v1:PATH``). Each sample draws its ostium strategy as P1
+  does (``params.ostium.p_bifurcation``, unless ``params.ostium.strategy`` forces one); a
+  bifurcation draw takes only branched vessels (:func:`generated_sample`);
 
 and its *sac generator* (``sac=``, ``synva generate --sac``): ``"p1"`` (P1's law) or any
 :class:`~synva_lite.editing.generators.AneurysmGenerator`, such as SynVA-A1 or SynVA-A2 loaded from
@@ -17,8 +22,8 @@ sac with the closed vessel). Every other pair places the ostium with P1's strate
 or curvature, drawn as P1 draws them) on the vessel's centerlines and grows the sac on the healthy
 surface with :func:`synva_lite.editing.add_aneurysm` (a P1 or tree vessel: the healthy sample of
 the seed, with its openings). The dataset's configuration records the folder with the SHA-256 of
-each of its surfaces and the sac generator with its checkpoint's SHA-256, so that a resumed run on
-other files or another model is refused.
+each of its surfaces, a vessel or sac generator with its checkpoint's SHA-256, so that a resumed
+run on other files or another model is refused.
 """
 
 from __future__ import annotations
@@ -170,6 +175,38 @@ def sac_description(sac) -> dict:
             "checkpoint_sha256": getattr(sac, "checkpoint_sha256", None)}
 
 
+def is_vessel_generator(vessel) -> bool:
+    """Whether ``vessel`` is a vessel generator (has ``healthy_vessel``), not a source name.
+
+    Parameters
+    ----------
+    vessel : str or object
+
+    Returns
+    -------
+    bool
+    """
+    return not isinstance(vessel, str) and callable(getattr(vessel, "healthy_vessel", None))
+
+
+def vessel_description(vessel) -> dict:
+    """The configuration entry of a vessel source: :func:`describe` for a name, or a generator's name
+    and checkpoint digest.
+
+    Parameters
+    ----------
+    vessel : str or vessel generator
+
+    Returns
+    -------
+    dict
+    """
+    if is_vessel_generator(vessel):
+        return {"vessel": str(getattr(vessel, "__name__", type(vessel).__name__)),
+                "vessel_checkpoint_sha256": getattr(vessel, "checkpoint_sha256", None)}
+    return describe(vessel)
+
+
 def make_sample(seed: int, params, vessel: str, sac="p1"):
     """One labeled sample from a vessel source and a sac generator other than P1 with P1's sac.
 
@@ -177,14 +214,16 @@ def make_sample(seed: int, params, vessel: str, sac="p1"):
     ----------
     seed : int
     params : SampleParams
-    vessel : str
-        ``"p1"``, ``"tree"`` or ``"dir:<folder>"``.
+    vessel : str or vessel generator
+        ``"p1"``, ``"tree"``, ``"dir:<folder>"`` or an object such as ``V1Generator``.
     sac : "p1" or AneurysmGenerator
 
     Returns
     -------
     SynVASample
     """
+    if is_vessel_generator(vessel):
+        return generated_sample(seed, params, vessel, sac=sac)
     kind, folder = parse_vessel(vessel)
     if folder is not None:
         return folder_sample(seed, params, folder, sac=sac)
@@ -274,6 +313,78 @@ def folder_sample(seed: int, params, folder, *, sac="p1"):
                                f"{len(rejected)} attempts; last problems: {rejected[-1]['problems'] if rejected else []}")
 
 
+def generated_sample(seed: int, params, vessels, *, sac="p1", max_tries: int = 20):
+    """One labeled sample on a vessel from a vessel generator (SynVA-V1 or any object with
+    ``healthy_vessel``).
+
+    The seed draws the ostium strategy as P1 does (``params.ostium.p_bifurcation``, unless
+    ``params.ostium.strategy`` forces one); up to ``params.vessel_attempts`` vessels are drawn
+    (``vessels.healthy_vessel``, branched ones only for the bifurcation strategy, each from up to
+    ``max_tries`` trees) and each gets up to ``params.aneurysm_attempts`` ostia and sacs: P1's
+    sac stitched by union (:func:`~synva_lite.procedural.assemble.generate_sample_on`), or a learned
+    sac grown on the opened healthy vessel (:func:`~synva_lite.editing.add_aneurysm`).
+
+    Parameters
+    ----------
+    seed : int
+    params : SampleParams
+    vessels : vessel generator
+    sac : "p1" or AneurysmGenerator
+    max_tries : int
+
+    Returns
+    -------
+    SynVASample
+        ``meta["source"]`` names the generator, the seed and the vessel draws (``draws``: trees drawn
+        and why the others were redrawn).
+
+    Raises
+    ------
+    SynVAGenerationError
+        When no valid sample results within the attempts.
+    """
+    from dataclasses import replace
+
+    from .._rng import stage_rng
+    from ..procedural.assemble import generate_sample_on
+
+    name = str(getattr(vessels, "__name__", type(vessels).__name__))
+    sac_name = sac_description(sac)["sac"]
+    op = params.ostium
+    strategy = op.strategy or ("bifurcation" if stage_rng(seed, "source").random() < op.p_bifurcation
+                               else "curvature")
+    p = replace(params, ostium=replace(op, strategy=strategy))
+    rejected, report = [], {}
+    for va in range(params.vessel_attempts):
+        try:
+            hv = vessels.healthy_vessel(stage_rng(seed, "source", attempt=va + 1), bifurcation=strategy == "bifurcation",
+                                        openings=params.assemble, max_tries=max_tries, report=report)
+        except SynVAGenerationError as exc:
+            rejected.append({"vessel_attempt": va, "aneurysm_attempt": None, "problems": [str(exc)]})
+            continue
+        if sac_name == "p1":
+            try:
+                s = generate_sample_on(hv, p, seed=seed, generator=name)
+            except SynVAGenerationError as exc:
+                rejected.append({"vessel_attempt": va, "aneurysm_attempt": None, "problems": [str(exc)]})
+                continue
+            done = s.meta["attempts"]
+            rejected += [{**r, "vessel_attempt": va} for r in done["rejected"]]
+        else:
+            h = generate_sample_on(hv, p, seed=seed, aneurysm=False, morphology=False, generator=name)
+            pts = hv.centerlines.points
+            segments = (np.concatenate([q[:-1] for q in pts]), np.concatenate([q[1:] for q in pts]))
+            s = _grow(seed, p, h.to_physical(h.vertices), h.faces, hv, segments, va, rejected, sac)
+            if s is None:
+                continue
+        s.meta["strategy"] = strategy
+        s.meta["attempts"] = {"total": len(rejected) + 1, "rejected": list(rejected)}
+        s.meta["source"] = {"vessel": name, "seed": int(seed), "sac": sac_name, "draws": dict(report)}
+        return s
+    raise SynVAGenerationError(f"no valid sample for seed={seed} on {name} vessels after {len(rejected)} "
+                               f"attempts; last problems: {rejected[-1]['problems'] if rejected else []}")
+
+
 def _grow(seed, params, v, f, hv, centerline, va, rejected, sac):
     """Up to ``params.aneurysm_attempts`` ostia (P1's strategies) and sacs on one surface."""
     from .._rng import stage_rng
@@ -304,5 +415,6 @@ def _grow(seed, params, v, f, hv, centerline, va, rejected, sac):
     return None
 
 
-__all__ = ["SURFACE_SUFFIXES", "surface_files", "parse_vessel", "describe", "sac_description", "make_sample",
-           "procedural_sample", "folder_sample"]
+__all__ = ["SURFACE_SUFFIXES", "surface_files", "parse_vessel", "describe", "sac_description",
+           "is_vessel_generator", "vessel_description", "make_sample", "procedural_sample", "folder_sample",
+           "generated_sample"]

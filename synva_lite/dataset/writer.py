@@ -98,7 +98,7 @@ def folder_hashes(folder: Path) -> dict:
     return {p.name: file_sha256(p) for p in sorted(Path(folder).iterdir()) if p.is_file()}
 
 
-def make_one(root: str, plan: dict, params_dict: dict, sac="p1") -> dict:
+def make_one(root: str, plan: dict, params_dict: dict, sac="p1", vessel=None) -> dict:
     """Generate, save and record one sample (runs in a worker).
 
     Parameters
@@ -111,6 +111,8 @@ def make_one(root: str, plan: dict, params_dict: dict, sac="p1") -> dict:
         ``SampleParams`` as a dict (picklable across processes).
     sac : "p1" or AneurysmGenerator
         The sac generator (:mod:`synva_lite.dataset.sources`).
+    vessel : vessel generator, optional
+        Draws the vessels instead of ``plan["vessel"]`` (which then holds its name).
 
     Returns
     -------
@@ -129,10 +131,10 @@ def make_one(root: str, plan: dict, params_dict: dict, sac="p1") -> dict:
            "n_vertices": 0, "morphology": None, "files": None}
     try:
         params = from_dict(SampleParams, params_dict)
-        if plan.get("vessel", "p1").startswith("dir:") or not isinstance(sac, str):  # dataset.sources
-            from .sources import make_sample
+        if vessel is not None or plan.get("vessel", "p1").startswith("dir:") or not isinstance(sac, str):
+            from .sources import make_sample  # the other vessel sources and sac generators
 
-            s = make_sample(plan["seed"], params, plan.get("vessel", "p1"), sac)
+            s = make_sample(plan["seed"], params, plan.get("vessel", "p1") if vessel is None else vessel, sac)
         else:
             s = generate_sample(seed=plan["seed"], params=params, aneurysm=not plan["healthy"],
                                 vessel=plan.get("vessel", "p1"))
@@ -187,17 +189,21 @@ def record_is_complete(root: Path, rec, *, verify: str = "hash") -> bool:
 GENERATORS = {"p1": "SynVA-P1", "tree": "SynVA-P1 on procedural trees", "dir": "SynVA-P1 sacs on vessel surfaces"}
 
 
-def _config(seed, healthy_fraction, params_dict, vessel: str = "p1", sac="p1") -> dict:
-    config = {"seed": int(seed), "healthy_fraction": float(healthy_fraction), "params": params_dict,
-              "generator": GENERATORS.get(vessel, GENERATORS["dir"])}
-    if vessel not in GENERATORS or not isinstance(sac, str):  # the folder's surfaces, the sac model's digest
-        from .sources import describe, sac_description
+def _config(seed, healthy_fraction, params_dict, vessel="p1", sac="p1") -> dict:
+    from .sources import is_vessel_generator, sac_description, vessel_description
 
+    named = not is_vessel_generator(vessel)
+    config = {"seed": int(seed), "healthy_fraction": float(healthy_fraction), "params": params_dict,
+              "generator": GENERATORS.get(vessel, GENERATORS["dir"]) if named else None}
+    if not named or vessel not in GENERATORS or not isinstance(sac, str):
+        # the folder's surfaces, the vessel or sac model's digest
         d = sac_description(sac)
-        config["source"] = {**describe(vessel), **d}
-        if d["sac"] != "p1":
-            where = {"p1": "SynVA-P1 vessels", "tree": "procedural trees"}.get(vessel, "vessel surfaces")
-            config["generator"] = f"{d['sac']} sacs on {where}"
+        v = vessel_description(vessel)
+        config["source"] = {**v, **d}
+        where = ({"p1": "SynVA-P1 vessels", "tree": "procedural trees"}.get(vessel, "vessel surfaces") if named
+                 else f"{v['vessel']} vessels")
+        if d["sac"] != "p1" or not named:
+            config["generator"] = f"{'SynVA-P1' if d['sac'] == 'p1' else d['sac']} sacs on {where}"
     return config
 
 
@@ -244,13 +250,13 @@ def _check_spawnable(workers: int):
                               f"from {main_file}; run it from a file or a notebook, or use workers=1")
 
 
-def _run_pool(tasks, root, params_dict, workers, sac="p1"):
+def _run_pool(tasks, root, params_dict, workers, sac="p1", vessel=None):
     import multiprocessing as mp
     from concurrent.futures.process import BrokenProcessPool
 
     # spawn: numba, pymeshlab and torch threads do not survive a fork reliably
     with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as ex:
-        futs = [ex.submit(make_one, str(root), t, params_dict, sac) for t in tasks]
+        futs = [ex.submit(make_one, str(root), t, params_dict, sac, vessel) for t in tasks]
         try:
             for f in as_completed(futs):
                 yield f.result()
@@ -276,7 +282,7 @@ def _check_scheduler(scheduler):
                               "start the scheduler (dask scheduler) or use 'local'") from None
 
 
-def _run_dask(tasks, root, params_dict, workers, scheduler, sac="p1"):
+def _run_dask(tasks, root, params_dict, workers, scheduler, sac="p1", vessel=None):
     from .._optional import require
 
     require("distributed")
@@ -299,8 +305,9 @@ def _run_dask(tasks, root, params_dict, workers, scheduler, sac="p1"):
         client = Client(scheduler)
     try:
         sac_arg = sac if isinstance(sac, str) else client.scatter(sac, broadcast=True)  # sent once per worker
+        vessel_arg = None if vessel is None else client.scatter(vessel, broadcast=True)
         futs = client.map(make_one, [str(root)] * len(tasks), tasks, [params_dict] * len(tasks),
-                          [sac_arg] * len(tasks), key=[f"synva-{t['id']}-{t['seed']}" for t in tasks], pure=False)
+                          [sac_arg] * len(tasks), [vessel_arg] * len(tasks), key=[f"synva-{t['id']}-{t['seed']}" for t in tasks], pure=False)
         for f in das_completed(futs):
             yield f.result()
     finally:
@@ -311,7 +318,7 @@ def _run_dask(tasks, root, params_dict, workers, scheduler, sac="p1"):
 
 def generate(out, n: int, *, seed: int = 0, workers: int = 1, scheduler: str | None = None,
              healthy_fraction: float = 0.0, params=None, progress: bool = True, verify: str = "hash",
-             max_new: int | None = None, vessel: str = "p1", sac="p1") -> dict:
+             max_new: int | None = None, vessel="p1", sac="p1") -> dict:
     """Generate (or resume, or extend) a dataset of ``n`` labeled samples in the folder ``out``.
 
     Parameters
@@ -338,12 +345,13 @@ def generate(out, n: int, *, seed: int = 0, workers: int = 1, scheduler: str | N
         Show a progress bar.
     max_new : int, optional
         Stop after this many new samples (for demonstrations of resuming).
-    vessel : str
+    vessel : str or vessel generator
         The vessel source (:mod:`synva_lite.dataset.sources`): ``"p1"`` (P1's single
-        bifurcation), ``"tree"`` (multi-bifurcation procedural trees) or ``"dir:<folder>"`` (the
+        bifurcation), ``"tree"`` (multi-bifurcation procedural trees), ``"dir:<folder>"`` (the
         healthy vessel surfaces of a folder, one drawn per sample, with P1's ostium strategies and
-        sac); part of the configuration, which for a folder records its surfaces' SHA-256, so that
-        a resume on other files is refused.
+        sac) or a vessel generator such as ``synva_lite.v1.V1Generator.load(path)``; part of the
+        configuration, which records a folder's surfaces' SHA-256 and a generator's checkpoint
+        SHA-256, so that a resume on other files or another model is refused.
     sac : "p1" or AneurysmGenerator
         P1's sac law, or a learned generator such as ``synva_lite.a1.A1Generator.load(path)`` (its
         name and checkpoint SHA-256 go into the configuration); the ostium is then placed with P1's
@@ -362,15 +370,14 @@ def generate(out, n: int, *, seed: int = 0, workers: int = 1, scheduler: str | N
     check_range("healthy_fraction", healthy_fraction, 0.0, 1.0)
     if verify not in ("hash", "size"):
         raise SynVAInputError(f"verify must be 'hash' or 'size', got {verify!r}")
-    from .sources import parse_vessel
+    from .sources import is_vessel_generator, parse_vessel, sac_description
 
-    from .sources import sac_description
-
-    _, folder = parse_vessel(vessel)  # clear errors before any work
+    vessel_gen = vessel if is_vessel_generator(vessel) else None
+    folder = None if vessel_gen is not None else parse_vessel(vessel)[1]  # clear errors before any work
     sac_name = sac_description(sac)["sac"]
     if folder is not None:
         vessel = f"dir:{folder}"  # resolved: the workers and a resume read the same files
-    if (folder is not None or sac_name != "p1") and healthy_fraction > 0:
+    if (folder is not None or vessel_gen is not None or sac_name != "p1") and healthy_fraction > 0:
         raise SynVAInputError(f"healthy_fraction must be 0 with vessel={vessel!r} and sac={sac_name!r} (healthy "
                               "samples come from P1 with its own sacs only)")
     params = SampleParams() if params is None else params
@@ -407,8 +414,9 @@ def generate(out, n: int, *, seed: int = 0, workers: int = 1, scheduler: str | N
                 p.unlink()
     redone = _clean_strays(root, set(done))
     todo = [sample_plan(seed, i, healthy_fraction) for i in range(n) if sample_id(i) not in done]
-    if vessel != "p1" or sac_name != "p1":
-        todo = [{**t, "vessel": vessel, **({"sac": sac_name} if sac_name != "p1" else {})} for t in todo]
+    if vessel_gen is not None or vessel != "p1" or sac_name != "p1":
+        name = vessel if vessel_gen is None else config["source"]["vessel"]
+        todo = [{**t, "vessel": name, **({"sac": sac_name} if sac_name != "p1" else {})} for t in todo]
     if max_new is not None:
         todo = todo[:check_int("max_new", max_new, lo=0)]
     log.info("dataset %s: %d done, %d to generate, %d stray entries removed", root, len(done), len(todo), redone)
@@ -421,11 +429,11 @@ def generate(out, n: int, *, seed: int = 0, workers: int = 1, scheduler: str | N
         if not todo:
             it = iter(())
         elif scheduler is not None:
-            it = _run_dask(todo, root, params_dict, workers, scheduler, sac)
+            it = _run_dask(todo, root, params_dict, workers, scheduler, sac, vessel_gen)
         elif workers == 1:
-            it = (make_one(str(root), t, params_dict, sac) for t in todo)
+            it = (make_one(str(root), t, params_dict, sac, vessel_gen) for t in todo)
         else:
-            it = _run_pool(todo, root, params_dict, workers, sac)
+            it = _run_pool(todo, root, params_dict, workers, sac, vessel_gen)
         for rec in it:
             done[rec["id"]] = rec
             failures += rec["status"] == "failed"

@@ -75,7 +75,7 @@ def cut_levelset(vertices, faces, labels, s, local=None, *, eps: float = 0.0):
     return v3, f3, l2[ids]
 
 
-def cut_plane(vertices, faces, labels, *, origin, normal, local_center, local_radius):
+def cut_plane(vertices, faces, labels, *, origin, normal, local_center, local_radius, connected: bool = False):
     """Remove the part of the surface beyond a plane, only among faces near ``local_center``.
 
     Faces with a vertex within ``local_radius`` of ``local_center`` are clipped against the plane
@@ -92,6 +92,11 @@ def cut_plane(vertices, faces, labels, *, origin, normal, local_center, local_ra
     local_center : (3,) float
     local_radius : float
         Only faces with a vertex within this distance of ``local_center`` are cut.
+    connected : bool
+        Cut only the piece beyond the plane that holds the vertex nearest ``local_center`` (the
+        vertices beyond the plane and within ``local_radius`` that are joined to it by edges), so
+        that another branch which crosses the plane near the end keeps its wall. For a vessel end
+        whose cap is the only surface beyond the plane nearby the cut is the same.
 
     Returns
     -------
@@ -102,8 +107,29 @@ def cut_plane(vertices, faces, labels, *, origin, normal, local_center, local_ra
     f = np.asarray(faces, np.int64)
     n = np.asarray(normal, float)
     n = n / np.linalg.norm(n)
+    eps = 1e-9 * max(local_radius, 1e-12)
+    s = (v - origin) @ n
     near = np.linalg.norm(v - local_center, axis=1) < local_radius
-    return cut_levelset(v, f, labels, (v - origin) @ n, near[f].any(axis=1), eps=1e-9 * max(local_radius, 1e-12))
+    local = near[f].any(axis=1)
+    if connected:
+        local = _beyond_piece(v, f, s >= eps, near, local_center)  # as cut_levelset counts "beyond"
+    return cut_levelset(v, f, labels, s, local, eps=eps)
 
 
-__all__ = ["cut_levelset", "cut_plane"]
+def _beyond_piece(v, f, beyond, near, center):
+    """Faces that touch the edge-connected piece of ``beyond & near`` vertices holding the one nearest
+    ``center`` (none when no vertex is beyond)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    cand = beyond & near
+    if not cand.any():
+        return np.zeros(len(f), bool)
+    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    e = e[cand[e[:, 0]] & cand[e[:, 1]]]
+    nv = len(v)
+    _, comp = connected_components(coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(nv, nv)), directed=False)
+    idx = np.flatnonzero(cand)
+    seed = idx[np.argmin(np.linalg.norm(v[idx] - center, axis=1))]
+    piece = cand & (comp == comp[seed])
+    return piece[f].any(axis=1)

@@ -122,6 +122,9 @@ class SampleParams:
 def cut_openings(vertices, faces, labels, centerlines: Centerlines, params: AssembleParams):
     """One opening per centerline end: a plane along the end tangent, local to ``2 r`` of the end.
 
+    Only the piece beyond the plane that holds the end's cap is cut (``cut_plane(connected=True)``):
+    a branch that passes near the end keeps its wall.
+
     Parameters
     ----------
     vertices, faces, labels
@@ -136,11 +139,27 @@ def cut_openings(vertices, faces, labels, centerlines: Centerlines, params: Asse
     vertices, faces, labels
         The opened surface.
     """
+    return cut_ends(vertices, faces, labels, centerlines.open_ends(), params)
+
+
+def cut_ends(vertices, faces, labels, ends, params: AssembleParams):
+    """:func:`cut_openings` at the given ends.
+
+    Parameters
+    ----------
+    vertices, faces, labels
+    ends : list of (point (3,), unit tangent (3,), radius)
+    params : AssembleParams
+
+    Returns
+    -------
+    vertices, faces, labels
+    """
     v, f, lab = vertices, faces, labels
-    for end, tangent, r in centerlines.open_ends():
+    for end, tangent, r in ends:
         origin = end - params.cut_offset * r * tangent
         v, f, lab = cut_plane(v, f, lab, origin=origin, normal=tangent, local_center=end,
-                              local_radius=params.local_cut_radius * r)
+                              local_radius=params.local_cut_radius * r, connected=True)
     return v, f, lab
 
 
@@ -468,4 +487,5 @@ def _finish(seed, params, vessel, ost, sac, built, history, timings, t_all, want
     return s
 
 
-__all__ = ["SampleParams", "AssembleParams", "generate_sample", "generate_sample_on", "cut_plane", "cut_openings"]
+__all__ = ["SampleParams", "AssembleParams", "generate_sample", "generate_sample_on", "cut_plane", "cut_openings",
+           "cut_ends"]

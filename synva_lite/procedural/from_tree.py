@@ -10,7 +10,7 @@ from .tree import TreeCenterlines
 from .vessel import HealthyVessel
 
 
-def tree_vessel(tree, mesh, seed: int, *, draws: dict | None = None) -> HealthyVessel:
+def tree_vessel(tree, mesh, seed: int, *, draws: dict | None = None, openings=None) -> HealthyVessel:
     """A vessel tree and its surface as a :class:`HealthyVessel` for P1's ostium and sac stages.
 
     The centerlines are seen from one of the tree's bifurcations (drawn with ``seed``): its widest
@@ -28,10 +28,19 @@ def tree_vessel(tree, mesh, seed: int, *, draws: dict | None = None) -> HealthyV
         Draws the bifurcation.
     draws : dict, optional
         Recorded as the vessel's draws.
+    openings : AssembleParams, optional
+        For a closed surface whose ends will be cut open (:func:`~synva_lite.procedural.assemble.cut_openings`):
+        fit each end's cut on the healthy surface first (:func:`fit_openings`), so that a vessel whose
+        ends cannot be opened is refused before any sac work.
 
     Returns
     -------
     HealthyVessel
+
+    Raises
+    ------
+    SynVAGenerationError
+        With ``openings``, when an end cannot be opened by a plane.
     """
 
     pos = tree.position
@@ -64,18 +73,93 @@ def tree_vessel(tree, mesh, seed: int, *, draws: dict | None = None) -> HealthyV
             p = walk(tree.parent[i], i)
             seen |= {(min(a, b), max(a, b)) for a, b in zip(p[:-1], p[1:])}
             branches.append(p)
-    ends = []
+    ends, end_paths = [], []
     for i in range(len(tree)):
         if deg[i] == 1:
-            nb = kids[i][0] if kids[i] else tree.parent[i]
-            t = pos[i] - pos[nb]
+            path = walk(i, kids[i][0] if kids[i] else tree.parent[i])
+            t = pos[i] - pos[path[1]]
             ends.append((pos[i], t / np.linalg.norm(t), float(radii[i])))
+            end_paths.append(pos[path])
     pts = [pos[p] for p in branches]
     br = np.array([radii[p].mean() for p in branches])
     r_ref = float(max(radii.min(), 0.5 * np.median(radii)))
+    if openings is not None:
+        ends = fit_openings(mesh, ends, end_paths, openings)
     cl = TreeCenterlines(points=tuple(pts), radii=br, draws={}, ends=tuple(ends), meshing_radius=r_ref,
                          bifurcation=0)
     return HealthyVessel(mesh=mesh, centerlines=cl, seed=seed, draws=dict(draws or {}))
 
 
-__all__ = ["tree_vessel"]
+#: The cuts :func:`fit_openings` tries at an end, in order: the tangent (the last segment, or the
+#: chord over this many end radii of the branch) and how far the end is moved back (end radii).
+OPENING_TRIES = tuple((chord, back) for back in (0.0, 0.5, 1.0) for chord in (0.0, 1.5, 3.0))
+
+
+def fit_openings(mesh, ends, end_paths, params) -> list:
+    """The ends of a closed tree surface, each moved so that P1's opening cut there leaves one loop.
+
+    A learned or extracted tree can end in a kink (a last segment at a large angle to the branch) or
+    near another branch, where the plane along the last segment cuts the wall twice. Each end tries
+    the cuts of :data:`OPENING_TRIES` on the healthy surface alone
+    (:func:`~synva_lite.geometry.cut.cut_plane` with ``connected=True``, as
+    :func:`~synva_lite.procedural.assemble.cut_openings` cuts): the first that opens one boundary loop
+    is kept. All the kept cuts together must then leave one loop per end.
+
+    Parameters
+    ----------
+    mesh : trimesh.Trimesh
+        The closed surface.
+    ends : list of (point (3,), unit tangent (3,), radius)
+    end_paths : list of (k, 3) float
+        Each end's branch, from the end inward.
+    params : AssembleParams
+        ``cut_offset`` and ``local_cut_radius``.
+
+    Returns
+    -------
+    list of (point, unit tangent, radius)
+
+    Raises
+    ------
+    SynVAGenerationError
+        When no tried cut opens an end with one loop, or the cuts together do not.
+    """
+    from ..errors import SynVAGenerationError, SynVAInputError
+    from ..geometry.cut import cut_plane
+    from ..geometry.topology import boundary_loops
+    from .assemble import cut_ends
+
+    v, f = np.asarray(mesh.vertices), np.asarray(mesh.faces)
+    lab = np.zeros(len(v), np.int8)
+
+    def loops(vv, ff):
+        try:
+            return len(boundary_loops(ff))
+        except SynVAInputError:  # a non-manifold boundary
+            return -1
+
+    out = []
+    for k, ((end, t, r), path) in enumerate(zip(ends, end_paths)):
+        arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
+        at = lambda x: np.array([np.interp(x, arc, path[:, c]) for c in range(3)])  # noqa: E731
+        for chord, back in OPENING_TRIES:
+            tt = t if chord == 0 else (path[0] - at(chord * r))
+            if np.linalg.norm(tt) < 1e-12 or back * r >= arc[-1]:
+                continue
+            tt = tt / np.linalg.norm(tt)
+            p = at(back * r)
+            vv, ff, _ = cut_plane(v, f, lab, origin=p - params.cut_offset * r * tt, normal=tt, local_center=p,
+                                  local_radius=params.local_cut_radius * r, connected=True)
+            if len(ff) < len(f) and loops(vv, ff) == 1:
+                out.append((p, tt, r))
+                break
+        else:
+            raise SynVAGenerationError(f"opening {k}: no plane cut of the end leaves one boundary loop "
+                                       f"({len(OPENING_TRIES)} tried)")
+    _, ff, _ = cut_ends(v, f, lab, out, params)
+    if loops(None, ff) != len(out):
+        raise SynVAGenerationError(f"the {len(out)} openings together leave {loops(None, ff)} boundary loops")
+    return out
+
+
+__all__ = ["tree_vessel", "fit_openings", "OPENING_TRIES"]

@@ -5,9 +5,12 @@ saved and loaded as one checkpoint (plain data, ``weights_only=True``), and turn
 
 - spline trees (:meth:`V1Generator.sample`),
 - healthy closed vessels (:meth:`V1Generator.vessels`, through :func:`synva_lite.trees.to_mesh`),
-- labeled samples with an aneurysm (:meth:`V1Generator.labeled_sample`): the vessel goes through the
-  P1 ostium strategies, the P1 sac, stitching, openings (one per tree end) and labeling, exactly as
-  a procedural tree does in ``generate_sample(vessel="tree")``.
+  and vessels ready for P1's sample stages (:meth:`V1Generator.healthy_vessel`: ends fitted for
+  opening, branched when the bifurcation strategy asks for it),
+- labeled samples with an aneurysm (:meth:`V1Generator.labeled_sample`, and datasets with
+  ``dataset.generate(vessel=V1Generator.load(path))``): the vessel goes through P1's ostium
+  strategies, the sac (P1's or a learned one), stitching, openings (one per tree end) and labeling,
+  as a procedural tree does in ``generate_sample(vessel="tree")``.
 """
 
 from __future__ import annotations
@@ -45,6 +48,10 @@ class V1Generator:
     meta : dict, optional
         Provenance (training data, epochs ...), stored in the checkpoint.
     """
+
+    __name__ = "SynVA-V1"
+    # set by load: a dataset records which model drew its vessels
+    checkpoint_sha256 = None
 
     def __init__(self, topology_model, topology_params: TopologyParams, flow_model, flow_params: FlowParams,
                  stats: TreeStats, *, meta: dict | None = None):
@@ -138,38 +145,111 @@ class V1Generator:
                 return out
         raise SynVAGenerationError(f"only {len(out)} of {n} V1 trees gave closed surfaces in {max_tries} rounds")
 
-    def labeled_sample(self, rng: int = 0, params=None, *, max_tries: int = 20):
-        """One labeled sample (standard format) on a V1 vessel with a P1 sac.
+    def healthy_vessel(self, rng: int = 0, *, bifurcation: bool = False, openings=None, max_tries: int = 20,
+                       report: dict | None = None):
+        """One closed V1 vessel for P1's sample stages, with its ends fitted for opening.
 
-        The vessel is meshed, seen from one of its bifurcations (drawn) when it has any, and goes
-        through :func:`synva_lite.procedural.assemble` 's ostium, sac, stitching, openings and labels.
-        An unbranched vessel is one branch from end to end, which
-        :func:`~synva_lite.procedural.ostium.select_ostium` gives the curvature strategy.
+        Draws are redrawn, cheapest test first: a tree without a bifurcation when ``bifurcation``
+        is asked (before meshing), branches that meet away from a junction
+        (:func:`synva_lite.trees.branch_contacts`), implausible radii, then, after
+        :func:`synva_lite.trees.to_mesh`, a surface that is not one closed piece, has more than
+        :data:`MAX_FACES` faces, or has an end that P1's opening cut cannot open with one loop
+        (:func:`synva_lite.procedural.from_tree.fit_openings`).
 
         Parameters
         ----------
         rng : int
+        bifurcation : bool
+            Only vessels with a bifurcation (for the bifurcation ostium strategy).
+        openings : AssembleParams, optional
+            The opening cut (P1's default when omitted).
+        max_tries : int
+            Trees drawn before giving up.
+        report : dict, optional
+            Receives counts ``drawn``, ``unbranched``, ``contacts``, ``implausible``,
+            ``mesh_failed``, ``openings_failed`` and the seconds spent meshing (``mesh_seconds``).
+
+        Returns
+        -------
+        HealthyVessel
+            ``draws`` holds ``vessel="V1"``.
+
+        Raises
+        ------
+        SynVAGenerationError
+            When no draw passes within ``max_tries``.
+        """
+        import time
+
+        from ..procedural.assemble import AssembleParams
+        from ..procedural.from_tree import tree_vessel
+        from ..trees.reconstruction.mesh import to_mesh
+        from ..trees.representation.features import branch_contacts
+
+        check_int("max_tries", max_tries, 1)
+        openings = AssembleParams() if openings is None else openings
+        rep = {} if report is None else report
+        for key in ("drawn", "unbranched", "contacts", "implausible", "mesh_failed", "openings_failed"):
+            rep.setdefault(key, 0)
+        rep.setdefault("mesh_seconds", 0.0)
+        g = as_generator(rng)
+        for _ in range(max_tries):
+            tree = self.sample(1, int(g.integers(2**31 - 1)))[0]
+            seed = int(g.integers(2**31 - 1))
+            rep["drawn"] += 1
+            deg = tree.child_count + (np.arange(len(tree)) > 0)
+            if bifurcation and not (deg >= 3).any():
+                rep["unbranched"] += 1
+                continue
+            if len(branch_contacts(tree)):
+                rep["contacts"] += 1
+                continue
+            if _implausible(tree):
+                rep["implausible"] += 1
+                continue
+            t = time.perf_counter()
+            try:
+                mesh = to_mesh(tree)
+            except (SynVAError, ValueError):
+                rep["mesh_failed"] += 1
+                continue
+            finally:
+                rep["mesh_seconds"] += time.perf_counter() - t
+            if len(mesh.faces) > MAX_FACES:
+                rep["implausible"] += 1
+                continue
+            try:
+                return tree_vessel(tree, mesh, seed, draws={"vessel": "V1"}, openings=openings)
+            except SynVAGenerationError:
+                rep["openings_failed"] += 1
+        raise SynVAGenerationError(f"no usable V1 vessel in {max_tries} draws: {rep}")
+
+    def labeled_sample(self, rng: int = 0, params=None, *, max_tries: int = 20, sac="p1"):
+        """One labeled sample (standard format) on a V1 vessel.
+
+        The sample of :func:`synva_lite.dataset.sources.generated_sample` with seed ``rng``: P1's
+        ostium strategy split (a bifurcation strategy draw takes only branched vessels), vessels
+        from :meth:`healthy_vessel`, then P1's sac, stitching, openings and labels, or a learned sac
+        grown on the opened vessel.
+
+        Parameters
+        ----------
+        rng : int
+            The sample seed.
         params : SampleParams, optional
         max_tries : int
-            Vessels drawn before giving up.
+            Trees drawn per vessel attempt (``params.vessel_attempts`` of them).
+        sac : "p1" or AneurysmGenerator
 
         Returns
         -------
         SynVASample
         """
-        from ..procedural.assemble import SampleParams, generate_sample_on
+        from ..dataset.sources import generated_sample
+        from ..procedural.assemble import SampleParams
 
         params = SampleParams() if params is None else params
-        g = as_generator(rng)
-        last = None
-        for _ in range(max_tries):
-            try:
-                tree, mesh = self.vessels(1, int(g.integers(2**31 - 1)))[0]
-                return generate_sample_on(_tree_vessel(tree, mesh, int(g.integers(2**31 - 1))), params,
-                                          seed=int(g.integers(2**31 - 1)), generator="SynVA-V1")
-            except SynVAGenerationError as exc:
-                last = exc
-        raise SynVAGenerationError(f"no valid labeled V1 sample in {max_tries} vessels: {last}")
+        return generated_sample(int(rng), params, self, sac=sac, max_tries=max_tries)
 
     # ---- files ------------------------------------------------------------------------------------
     def save(self, path):
@@ -194,6 +274,7 @@ class V1Generator:
     def load(cls, path) -> "V1Generator":
         """Read a checkpoint written by :meth:`save` (``weights_only=True``)."""
         from ..checkpoint import load_checkpoint
+        from ..io import file_sha256
 
         d = load_checkpoint(path, format=FORMAT)
         tp = TopologyParams(**d["topology_params"])
@@ -210,20 +291,16 @@ class V1Generator:
         flow.eval()
         st = d["stats"]
         stats = TreeStats.from_dict({k: (np.asarray(v) if k != "clip" else v) for k, v in st.items()})
-        return cls(topo, tp, flow, fp, stats, meta=d.get("meta", {}))
+        gen = cls(topo, tp, flow, fp, stats, meta=d.get("meta", {}))
+        gen.checkpoint_sha256 = file_sha256(path)
+        return gen
 
 
-def _tree_vessel(tree: VesselTree, mesh, seed: int):
-    """A HealthyVessel of a V1 tree for the P1 sample stages (:func:`synva_lite.procedural.tree.tree_vessel`),
-    refusing an implausible draw."""
-    from ..procedural.from_tree import tree_vessel
-
+def _implausible(tree: VesselTree) -> bool:
+    """Radii spread too wide for one vessel (an undertrained model's few huge rings)."""
     radii = tree.radii
     r_ref = float(max(radii.min(), 0.5 * np.median(radii)))
-    if radii.max() > 12 * r_ref or len(mesh.faces) > MAX_FACES:
-        raise SynVAGenerationError(f"an implausible V1 vessel (radii {radii.min():.2g} to {radii.max():.2g}, "
-                                   f"{len(mesh.faces)} faces)")
-    return tree_vessel(tree, mesh, seed, draws={"vessel": "V1"})
+    return bool(radii.max() > 12 * r_ref)
 
 
 __all__ = ["V1Generator", "FORMAT"]
