@@ -173,11 +173,15 @@ display(Image(render_trees([(touching[0], None), (clean, None)], "v1_contacts.pn
                            titles=[f"contacts at {len(trees.branch_contacts(touching[0]))} edge pairs", "no contact"])))""")
 md("""## 4. From a generated vessel to a labeled sample
 
-The V1 vessel is seen from one of its bifurcations, and the P1 stages run unchanged: ostium
-strategy, sac with optional bleb, stitching, one opening per vessel end, labels 0 / 1 / 2.
+The sample's seed draws P1's ostium strategy (half bifurcation, half curvature); a bifurcation
+draw takes only branched vessels. The V1 vessel is seen from one of its bifurcations, each end's
+opening cut is fitted on the healthy surface (a kinked end gets another plane), and the P1 stages
+run unchanged: ostium, sac with optional bleb, stitching, one opening per vessel end, labels
+0 / 1 / 2.
 
-Here with the small model trained above on P1 trees. The real-data checkpoint gets there too
-(`labeled_sample(rng=r)` on it; some seeds take minutes: the user guide's SynVA-V1 page has the times).""")
+Here with the small model trained above on P1 trees. The real-data checkpoint gets there too,
+in about 5 s per sample, and feeds datasets: `dataset.generate(root, n, vessel=V1Generator.load(path))`
+or `synva generate --vessel v1:models/v1_real.pt` (the user guide's SynVA-V1 page has the times).""")
 code("""# NBVAL_CHECK_OUTPUT
 s = small.labeled_sample(rng=0)
 rep = s.validate()
