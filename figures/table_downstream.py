@@ -1,7 +1,7 @@
 """``make tables``: the paper's Table "point-wise semantic segmentation ... on the held out real test set"
 (Appendix "Downstream Task") at CPU scale.
 
-Run: python -m figures.table_downstream [--n-synthetic 400] [--n-trees 150] [--seeds 3]
+Run: python -m figures.table_downstream [--n-synthetic 400] [--n-trees 150] [--n-sources 150] [--seeds 3]
      [--real-epochs 20] [--pretrain-epochs 6] [--workers 2]
 
 - Real cases: the 80 IntrA annotated segments of the data root (``synva fetch intra``) converted with
@@ -10,8 +10,14 @@ Run: python -m figures.table_downstream [--n-synthetic 400] [--n-trees 150] [--s
 - Synthetic: ``--n-synthetic`` SynVA-P1 samples (80 % train / 20 % validation, the paper's
   40,000 / 10,000), and ``--n-trees`` samples on multi-bifurcation procedural trees
   (``synva generate --vessel tree``), the paper's explanation of its synthetic-only gap.
+- SynVA's modular sources, ``--n-sources`` samples each (``dataset.generate(vessel=..., sac=...)``):
+  SynVA-V1 vessels (``models/v1_real.pt``) with P1 sacs; the IntrA healthy segments of the data
+  root with P1 sacs, without the segments of the test split's patients (IntrA names a case
+  ``AN<patient>-<segment>``); P1 vessels with SynVA-A1 sacs (``models/a1_p1_real.pt``, fine-tuned on
+  the 60 training cases only).
 - The eleven configurations of :mod:`synva_lite.segmentation.protocol` with ``--seeds`` seeds each,
-  plus "100 % synthetic data (tree)" and "Synthetic (tree) pretraining + 10 % real data".
+  plus, for each extra source, its "100 % synthetic data (...)" row and "Synthetic (...) pretraining +
+  10 % real data".
 
 Writes figures/tables/downstream.md, downstream.csv (the table), downstream_runs.csv (every run),
 downstream.png (mIoU against the real fraction), and models/seg_p1_pretrained.pt (the seed-0 P1
@@ -23,6 +29,7 @@ so an interrupted run resumes.
 from __future__ import annotations
 
 import json
+import re
 import shutil
 import time
 from pathlib import Path
@@ -50,14 +57,57 @@ COLS = (("miou", "mIoU"), ("macc", "mAcc"), ("allacc", "allAcc"), ("iou_vessel",
         ("iou_aneurysm", "Aneurysm IoU"), ("iou_ostium", "Ostium IoU"))
 
 
-def _synthetic(root: Path, n: int, vessel: str, workers: int) -> Path:
+def _synthetic(root: Path, n: int, vessel, workers: int, sac="p1") -> Path:
     from synva_lite import dataset as D
 
     t = time.perf_counter()
-    card = D.generate(root, n, seed=0, workers=workers, vessel=vessel, progress=True)
+    card = D.generate(root, n, seed=0, workers=workers, vessel=vessel, sac=sac, progress=True)
     D.split(root, test=0.2, seed=0)
-    print(f"{vessel}: {card['counts']['ok']} samples ({time.perf_counter() - t:.0f} s)", flush=True)
+    print(f"{root.name}: {card['counts']['ok']} samples, {card['counts']['failed']} failed "
+          f"({time.perf_counter() - t:.0f} s)", flush=True)
     return root
+
+
+def patient(case: str) -> str:
+    """IntrA's patient of a case id or file name (``AN119-4`` and ``intra_annotated_AN119-1``: ``AN119``)."""
+    m = re.search(r"AN(\d+)", case)
+    if m is None:
+        raise ValueError(f"no IntrA patient id (AN<number>) in {case!r}")
+    return f"AN{m[1]}"
+
+
+def healthy_folder(dst: Path, test_ids) -> tuple[Path, int]:
+    """A folder of the data root's IntrA healthy segments without those of the test cases' patients."""
+    from synva_lite.dataset.sources import surface_files
+
+    src = real_data("intra") / "generated" / "vessel" / "obj"
+    held = {patient(t) for t in test_ids}
+    files = surface_files(src)
+    keep = [f for f in files if patient(f.name) not in held]
+    if not dst.is_dir():
+        tmp = dst.with_name(dst.name + ".tmp")
+        shutil.rmtree(tmp, ignore_errors=True)
+        tmp.mkdir(parents=True)
+        for f in keep:
+            shutil.copyfile(f, tmp / f.name)
+        tmp.rename(dst)
+    return dst, len(files) - len(keep)
+
+
+def extra_sources(work: Path, n: int, workers: int, test_ids) -> tuple[dict, list]:
+    """The modular sources' datasets (V1 vessels, IntrA healthy vessels, A1 sacs) and lines for the header."""
+    from synva_lite.a1 import A1Generator
+    from synva_lite.v1 import V1Generator
+
+    folder, dropped = healthy_folder(work / "intra_healthy", test_ids)
+    out = {"v1": _synthetic(work / "v1", n, V1Generator.load(MODELS / "v1_real.pt"), workers),
+           "intra": _synthetic(work / "intra", n, f"dir:{folder}", workers),
+           "a1": _synthetic(work / "a1", n, "p1", workers, sac=A1Generator.load(MODELS / "a1_p1_real.pt"))}
+    kept = len(list(folder.iterdir()))
+    return out, [f"SynVA-V1 vessels (`models/v1_real.pt`) with P1 sacs; {kept} IntrA healthy segments with P1 sacs "
+                 f"({dropped} segments of the test cases' patients left out); P1 vessels with SynVA-A1 sacs "
+                 "(`models/a1_p1_real.pt`, fine-tuned on the 60 training cases); "
+                 f"{n} samples each"]
 
 
 def write(table, runs, out: Path, header: list) -> Path:
@@ -89,6 +139,13 @@ def write(table, runs, out: Path, header: list) -> Path:
         g = table[(table.kind == "synthetic") & (table.source == src)]
         if len(g):
             ax.axhline(g.miou.iloc[0], color=c, ls=":", label=f"{src} synthetic only")
+    from synva_lite.segmentation.protocol import SOURCE_NAMES
+
+    for (src, name), (c, m) in zip(SOURCE_NAMES.items(), (("tab:purple", "s"), ("tab:brown", "D"), ("tab:red", "^"))):
+        g = table[(table.kind == "finetune") & (table.source == src)]
+        if len(g):  # one fraction each: a point, offset a little so that the error bars do not overlap
+            ax.errorbar(100 * g.fraction + 1.5 * (list(SOURCE_NAMES).index(src) + 1), g.miou, yerr=g.miou_std,
+                        marker=m, ls="none", capsize=3, color=c, label=f"{name} pretraining + real")
     fr = [10, 25, 50, 75, 100]
     ax.plot(fr, [PAPER[f"{f} % real data"][0] for f in fr], color="tab:blue", ls="--", alpha=0.4,
             label="paper: real only (PTv3)")
@@ -108,6 +165,8 @@ def main():
     a = parse(__doc__.splitlines()[0],
               **{"n-synthetic": (int, 400, "SynVA-P1 samples (80 % train, 20 % validation)"),
                  "n-trees": (int, 150, "samples on procedural trees (0: none)"),
+                 "n-sources": (int, 150, "samples per modular source: V1 vessels, IntrA healthy vessels, A1 sacs "
+                                         "(0: none)"),
                  "seeds": (int, 3, "seeds per configuration"),
                  "real-epochs": (int, 20, "epochs of the runs on real data"),
                  "pretrain-epochs": (int, 6, "epochs of synthetic pretraining"),
@@ -130,6 +189,10 @@ def main():
     synthetic = {"p1": _synthetic(work / "p1", a.n_synthetic, "p1", a.workers)}
     if a.n_trees:
         synthetic["tree"] = _synthetic(work / "tree", a.n_trees, "tree", a.workers)
+    source_lines = []
+    if a.n_sources:
+        more, source_lines = extra_sources(work, a.n_sources, a.workers, split["test"])
+        synthetic.update(more)
     t_data = time.perf_counter() - t0
     pp = P.ProtocolParams(seeds=tuple(range(a.seeds)), real=TrainParams(epochs=a.real_epochs, threads=1),
                           pretrain=TrainParams(epochs=a.pretrain_epochs, threads=1), workers=a.workers,
@@ -138,7 +201,8 @@ def main():
     runs = P.run_protocol(real, split, synthetic, work / "protocol", pp)
     t_runs = time.perf_counter() - t1
     table = P.summarise(runs)
-    cmd = (f"python -m figures.table_downstream --n-synthetic {a.n_synthetic} --n-trees {a.n_trees} --seeds "
+    cmd = (f"python -m figures.table_downstream --n-synthetic {a.n_synthetic} --n-trees {a.n_trees} "
+           f"--n-sources {a.n_sources} --seeds "
            f"{a.seeds} --real-epochs {a.real_epochs} --pretrain-epochs {a.pretrain_epochs} --workers {a.workers} "
            f"--synthetic-val-max {a.synthetic_val_max}")
     minutes = (time.perf_counter() - t0) / 60
@@ -161,6 +225,7 @@ def main():
         f"{a.synthetic_val_max} evenly spaced clouds are predicted after each pretraining epoch); "
         + (f"{a.n_trees} samples on multi-bifurcation procedural trees. " if a.n_trees else "")
         + "Paper: 40,000 + 10,000.",
+        *[f"- Modular sources: {x}, each split 80 / 20 as above." for x in source_lines],
         f"- Model: EdgeConv SegNet (k {tp.k}, width {tp.width}; {n_par:,} parameters) instead of PTv3 "
         "(46 M). Recipe as the paper: CE + Lovász-softmax (1:1, ignore -1), AdamW (weight decay "
         f"{tp.weight_decay}), one-cycle cosine schedule (peak lr {tp.lr}), gradient clip {tp.grad_clip}, "

@@ -108,6 +108,11 @@ def evenly_spaced(items: list, n: int | None) -> list:
     return [items[i] for i in idx]
 
 
+#: How the table names a synthetic source (others by their key): SynVA's modular sources
+#: (``dataset.generate(vessel=..., sac=...)``).
+SOURCE_NAMES = {"v1": "V1 vessels", "intra": "IntrA healthy vessels", "a1": "A1 sacs"}
+
+
 def label(kind: str, source: str | None, fraction: float | None) -> str:
     """The table's row name of a configuration (the paper's wording).
 
@@ -115,7 +120,8 @@ def label(kind: str, source: str | None, fraction: float | None) -> str:
     ----------
     kind : {"real", "finetune", "synthetic"}
     source : str or None
-        The synthetic source (``"p1"``, ``"tree"``); None for real-only runs.
+        The synthetic source (``"p1"``, ``"tree"``, a key of :data:`SOURCE_NAMES` ...); None for
+        real-only runs.
     fraction : float or None
         The real-data fraction; None for synthetic-only runs.
 
@@ -124,12 +130,13 @@ def label(kind: str, source: str | None, fraction: float | None) -> str:
     str
     """
     pct = None if fraction is None else f"{100 * fraction:g} % real data"
-    src = {"p1": "Synthetic", None: "Synthetic"}.get(source, f"Synthetic ({source})")
+    name = SOURCE_NAMES.get(source, source)
+    src = {"p1": "Synthetic", None: "Synthetic"}.get(source, f"Synthetic ({name})")
     if kind == "real":
         return pct
     if kind == "finetune":
         return f"{src} pretraining + {pct}"
-    return "100 % synthetic data" if source == "p1" else f"100 % synthetic data ({source})"
+    return "100 % synthetic data" if source == "p1" else f"100 % synthetic data ({name})"
 
 
 def jobs(params: ProtocolParams, sources=("p1",)) -> list:
@@ -350,4 +357,4 @@ def summarise(runs):
     return pd.DataFrame(out)
 
 
-__all__ = ["ProtocolParams", "FRACTIONS", "METRICS", "jobs", "label", "run_job", "run_protocol", "summarise"]
+__all__ = ["ProtocolParams", "FRACTIONS", "METRICS", "SOURCE_NAMES", "jobs", "label", "run_job", "run_protocol", "summarise"]
