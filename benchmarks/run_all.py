@@ -38,6 +38,7 @@ RUNS = {
     "bench_a2": [],
     "bench_editing": [],
     "bench_sources": ["--intra"],
+    "bench_v1_source": [],
 }
 
 

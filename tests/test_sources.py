@@ -258,3 +258,15 @@ def test_the_cli_loads_a_v1_vessel_source_and_names_a_missing_one(tmp_path, caps
     assert main(["generate", "--n", "1", "--out", str(tmp_path / "bad"), "--vessel", "v1:nowhere.pt"]) == 2
     assert "--vessel: v1:CHECKPOINT names no file (nowhere.pt)" in capsys.readouterr().err
     assert not (tmp_path / "bad").exists()
+
+
+def test_a1_sacs_on_v1_vessels():
+    """The V1 source with a learned sac: the sac is grown on the opened healthy V1 vessel."""
+    from synva_lite.a1 import A1Generator
+    from synva_lite.procedural.assemble import SampleParams
+
+    a1 = A1Generator.load(Path(__file__).resolve().parents[1] / "models" / "a1_p1_real.pt")
+    s = sources.generated_sample(5, SampleParams(), _v1(), sac=a1)
+    assert s.validate()["ok"] and set(np.unique(s.labels)) == {0, 1, 2}
+    assert (s.meta["source"]["vessel"], s.meta["source"]["sac"]) == ("SynVA-V1", "SynVA-A1")
+    assert s.meta["strategy"] in ("bifurcation", "curvature")

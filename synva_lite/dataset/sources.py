@@ -371,7 +371,11 @@ def generated_sample(seed: int, params, vessels, *, sac="p1", max_tries: int = 2
             done = s.meta["attempts"]
             rejected += [{**r, "vessel_attempt": va} for r in done["rejected"]]
         else:
-            h = generate_sample_on(hv, p, seed=seed, aneurysm=False, morphology=False, generator=name)
+            try:  # the healthy vessel with its openings
+                h = generate_sample_on(hv, p, seed=seed, aneurysm=False, morphology=False, generator=name)
+            except SynVAGenerationError as exc:
+                rejected.append({"vessel_attempt": va, "aneurysm_attempt": None, "problems": [str(exc)]})
+                continue
             pts = hv.centerlines.points
             segments = (np.concatenate([q[:-1] for q in pts]), np.concatenate([q[1:] for q in pts]))
             s = _grow(seed, p, h.to_physical(h.vertices), h.faces, hv, segments, va, rejected, sac)

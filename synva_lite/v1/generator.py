@@ -20,6 +20,7 @@ from dataclasses import asdict
 import numpy as np
 
 from ..errors import SynVAError, SynVAGenerationError, check_int
+from ..trees.reconstruction.mesh import MeshParams
 from ..trees.representation.tree import TreeStats, VesselTree
 from .flow import CONTACT_GUIDANCE, GUIDANCE_FROM, sample_geometry
 from .treeflownet import FlowParams, build_flow_model
@@ -30,6 +31,11 @@ FORMAT = "synva-v1-1"
 #: V1 vessels with more faces than this are redrawn before the sample stages (whose remeshing scales
 #: with the smallest radius): an undertrained model can give a few huge rings.
 MAX_FACES = 60_000
+
+
+#: The meshing of :meth:`V1Generator.healthy_vessel`: ``trees.to_mesh``'s defaults without its
+#: retries (other remeshings of the union, coarser Poisson depths).
+FAIL_FAST = MeshParams(retry_union_remesh=(), coarser_poisson=0)
 
 
 class V1Generator:
@@ -146,7 +152,7 @@ class V1Generator:
         raise SynVAGenerationError(f"only {len(out)} of {n} V1 trees gave closed surfaces in {max_tries} rounds")
 
     def healthy_vessel(self, rng: int = 0, *, bifurcation: bool = False, openings=None, max_tries: int = 20,
-                       report: dict | None = None):
+                       mesh_params=None, report: dict | None = None):
         """One closed V1 vessel for P1's sample stages, with its ends fitted for opening.
 
         Draws are redrawn, cheapest test first: a tree without a bifurcation when ``bifurcation``
@@ -165,6 +171,10 @@ class V1Generator:
             The opening cut (P1's default when omitted).
         max_tries : int
             Trees drawn before giving up.
+        mesh_params : MeshParams, optional
+            The meshing; by default :data:`FAIL_FAST`: a tree whose first reconstruction fails is
+            redrawn, not retried (on 200 seeds the retries of a few trees took up to 40 s, a redraw
+            takes about 3 s).
         report : dict, optional
             Receives counts ``drawn``, ``unbranched``, ``contacts``, ``implausible``,
             ``mesh_failed``, ``openings_failed`` and the seconds spent meshing (``mesh_seconds``).
@@ -209,7 +219,7 @@ class V1Generator:
                 continue
             t = time.perf_counter()
             try:
-                mesh = to_mesh(tree)
+                mesh = to_mesh(tree, FAIL_FAST if mesh_params is None else mesh_params)
             except (SynVAError, ValueError):
                 rep["mesh_failed"] += 1
                 continue
@@ -303,4 +313,4 @@ def _implausible(tree: VesselTree) -> bool:
     return bool(radii.max() > 12 * r_ref)
 
 
-__all__ = ["V1Generator", "FORMAT"]
+__all__ = ["V1Generator", "FORMAT", "MAX_FACES", "FAIL_FAST"]
