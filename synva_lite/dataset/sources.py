@@ -246,14 +246,11 @@ def procedural_sample(seed: int, params, kind: str, sac):
     SynVASample
         ``meta["source"]`` names the vessel and its seed.
     """
-    import numpy as np
-
     from ..procedural.assemble import generate_sample
 
     h = generate_sample(seed=seed, params=params, aneurysm=False, vessel=kind, keep_parts=True, morphology=False)
     hv = h.parts["vessel"]
-    pts = hv.centerlines.points
-    segments = (np.concatenate([p[:-1] for p in pts]), np.concatenate([p[1:] for p in pts]))
+    segments = _segments(hv.centerlines)
     v, f = h.to_physical(h.vertices), h.faces
     rejected = []
     for va in range(params.vessel_attempts):  # the seed's vessel, more ostia and sacs on it
@@ -359,26 +356,16 @@ def generated_sample(seed: int, params, vessels, *, sac="p1", max_tries: int = 2
         try:
             hv = vessels.healthy_vessel(stage_rng(seed, "source", attempt=va + 1), bifurcation=strategy == "bifurcation",
                                         openings=params.assemble, max_tries=max_tries, report=report)
+            # P1's sac by union, or the healthy vessel with its openings for a learned sac
+            s = generate_sample_on(hv, p, seed=seed, generator=name, aneurysm=sac_name == "p1",
+                                   morphology=sac_name == "p1")
         except SynVAGenerationError as exc:
             rejected.append({"vessel_attempt": va, "aneurysm_attempt": None, "problems": [str(exc)]})
             continue
         if sac_name == "p1":
-            try:
-                s = generate_sample_on(hv, p, seed=seed, generator=name)
-            except SynVAGenerationError as exc:
-                rejected.append({"vessel_attempt": va, "aneurysm_attempt": None, "problems": [str(exc)]})
-                continue
-            done = s.meta["attempts"]
-            rejected += [{**r, "vessel_attempt": va} for r in done["rejected"]]
+            rejected += [{**r, "vessel_attempt": va} for r in s.meta["attempts"]["rejected"]]
         else:
-            try:  # the healthy vessel with its openings
-                h = generate_sample_on(hv, p, seed=seed, aneurysm=False, morphology=False, generator=name)
-            except SynVAGenerationError as exc:
-                rejected.append({"vessel_attempt": va, "aneurysm_attempt": None, "problems": [str(exc)]})
-                continue
-            pts = hv.centerlines.points
-            segments = (np.concatenate([q[:-1] for q in pts]), np.concatenate([q[1:] for q in pts]))
-            s = _grow(seed, p, h.to_physical(h.vertices), h.faces, hv, segments, va, rejected, sac)
+            s = _grow(seed, p, s.to_physical(s.vertices), s.faces, hv, _segments(hv.centerlines), va, rejected, sac)
             if s is None:
                 continue
         s.meta["strategy"] = strategy
@@ -387,6 +374,12 @@ def generated_sample(seed: int, params, vessels, *, sac="p1", max_tries: int = 2
         return s
     raise SynVAGenerationError(f"no valid sample for seed={seed} on {name} vessels after {len(rejected)} "
                                f"attempts; last problems: {rejected[-1]['problems'] if rejected else []}")
+
+
+def _segments(centerlines):
+    """``(starts, ends)`` of the centerlines' segments, the form ``place_ostium(centerline=...)`` takes."""
+    pts = centerlines.points
+    return np.concatenate([q[:-1] for q in pts]), np.concatenate([q[1:] for q in pts])
 
 
 def _grow(seed, params, v, f, hv, centerline, va, rejected, sac):

@@ -193,17 +193,19 @@ def _config(seed, healthy_fraction, params_dict, vessel="p1", sac="p1") -> dict:
     from .sources import is_vessel_generator, sac_description, vessel_description
 
     named = not is_vessel_generator(vessel)
+    sac_d = sac_description(sac)
     config = {"seed": int(seed), "healthy_fraction": float(healthy_fraction), "params": params_dict,
-              "generator": GENERATORS.get(vessel, GENERATORS["dir"]) if named else None}
-    if not named or vessel not in GENERATORS or not isinstance(sac, str):
-        # the folder's surfaces, the vessel or sac model's digest
-        d = sac_description(sac)
-        v = vessel_description(vessel)
-        config["source"] = {**v, **d}
-        where = ({"p1": "SynVA-P1 vessels", "tree": "procedural trees"}.get(vessel, "vessel surfaces") if named
-                 else f"{v['vessel']} vessels")
-        if d["sac"] != "p1" or not named:
-            config["generator"] = f"{'SynVA-P1' if d['sac'] == 'p1' else d['sac']} sacs on {where}"
+              "generator": None}
+    if named and vessel in GENERATORS and sac_d["sac"] == "p1":  # P1 on its own vessels: nothing to record
+        config["generator"] = GENERATORS[vessel]
+        return config
+    # the folder's surfaces, the vessel or sac model's digest
+    v = vessel_description(vessel)
+    where = ({"p1": "SynVA-P1 vessels", "tree": "procedural trees"}.get(vessel, "vessel surfaces") if named
+             else f"{v['vessel']} vessels")
+    config["generator"] = (GENERATORS["dir"] if named and sac_d["sac"] == "p1"
+                           else f"{'SynVA-P1' if sac_d['sac'] == 'p1' else sac_d['sac']} sacs on {where}")
+    config["source"] = {**v, **sac_d}
     return config
 
 
@@ -307,7 +309,8 @@ def _run_dask(tasks, root, params_dict, workers, scheduler, sac="p1", vessel=Non
         sac_arg = sac if isinstance(sac, str) else client.scatter(sac, broadcast=True)  # sent once per worker
         vessel_arg = None if vessel is None else client.scatter(vessel, broadcast=True)
         futs = client.map(make_one, [str(root)] * len(tasks), tasks, [params_dict] * len(tasks),
-                          [sac_arg] * len(tasks), [vessel_arg] * len(tasks), key=[f"synva-{t['id']}-{t['seed']}" for t in tasks], pure=False)
+                          [sac_arg] * len(tasks), [vessel_arg] * len(tasks),
+                          key=[f"synva-{t['id']}-{t['seed']}" for t in tasks], pure=False)
         for f in das_completed(futs):
             yield f.result()
     finally:

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from .topology import extract_submesh
+from .topology import extract_submesh, region_components, vertex_adjacency
 
 
 def cut_levelset(vertices, faces, labels, s, local=None, *, eps: float = 0.0):
@@ -110,26 +110,21 @@ def cut_plane(vertices, faces, labels, *, origin, normal, local_center, local_ra
     eps = 1e-9 * max(local_radius, 1e-12)
     s = (v - origin) @ n
     near = np.linalg.norm(v - local_center, axis=1) < local_radius
-    local = near[f].any(axis=1)
-    if connected:
-        local = _beyond_piece(v, f, s >= eps, near, local_center)  # as cut_levelset counts "beyond"
+    # "beyond" as cut_levelset counts it
+    local = _beyond_piece(v, f, s >= eps, near, local_center) if connected else near[f].any(axis=1)
     return cut_levelset(v, f, labels, s, local, eps=eps)
 
 
 def _beyond_piece(v, f, beyond, near, center):
     """Faces that touch the edge-connected piece of ``beyond & near`` vertices holding the one nearest
     ``center`` (none when no vertex is beyond)."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
-
     cand = beyond & near
     if not cand.any():
         return np.zeros(len(f), bool)
-    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
-    e = e[cand[e[:, 0]] & cand[e[:, 1]]]
-    nv = len(v)
-    _, comp = connected_components(coo_matrix((np.ones(len(e)), (e[:, 0], e[:, 1])), shape=(nv, nv)), directed=False)
+    _, comp = region_components(vertex_adjacency(f, len(v)), cand)
     idx = np.flatnonzero(cand)
     seed = idx[np.argmin(np.linalg.norm(v[idx] - center, axis=1))]
-    piece = cand & (comp == comp[seed])
-    return piece[f].any(axis=1)
+    return (comp == comp[seed])[f].any(axis=1)
+
+
+__all__ = ["cut_levelset", "cut_plane"]

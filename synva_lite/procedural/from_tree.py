@@ -125,14 +125,13 @@ def fit_openings(mesh, ends, end_paths, params) -> list:
         When no tried cut opens an end with one loop, or the cuts together do not.
     """
     from ..errors import SynVAGenerationError, SynVAInputError
-    from ..geometry.cut import cut_plane
     from ..geometry.topology import boundary_loops
     from .assemble import cut_ends
 
     v, f = np.asarray(mesh.vertices), np.asarray(mesh.faces)
     lab = np.zeros(len(v), np.int8)
 
-    def loops(vv, ff):
+    def loops(ff):
         try:
             return len(boundary_loops(ff))
         except SynVAInputError:  # a non-manifold boundary
@@ -141,24 +140,25 @@ def fit_openings(mesh, ends, end_paths, params) -> list:
     out = []
     for k, ((end, t, r), path) in enumerate(zip(ends, end_paths)):
         arc = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(path, axis=0), axis=1))])
-        at = lambda x: np.array([np.interp(x, arc, path[:, c]) for c in range(3)])  # noqa: E731
+
+        def at(x):  # the point at arc length x from the end
+            return np.array([np.interp(x, arc, path[:, c]) for c in range(3)])
+
         for chord, back in OPENING_TRIES:
             tt = t if chord == 0 else (path[0] - at(chord * r))
             if np.linalg.norm(tt) < 1e-12 or back * r >= arc[-1]:
                 continue
-            tt = tt / np.linalg.norm(tt)
-            p = at(back * r)
-            vv, ff, _ = cut_plane(v, f, lab, origin=p - params.cut_offset * r * tt, normal=tt, local_center=p,
-                                  local_radius=params.local_cut_radius * r, connected=True)
-            if len(ff) < len(f) and loops(vv, ff) == 1:
-                out.append((p, tt, r))
+            cut = (at(back * r), tt / np.linalg.norm(tt), r)
+            _, ff, _ = cut_ends(v, f, lab, [cut], params)
+            if len(ff) < len(f) and loops(ff) == 1:
+                out.append(cut)
                 break
         else:
             raise SynVAGenerationError(f"opening {k}: no plane cut of the end leaves one boundary loop "
                                        f"({len(OPENING_TRIES)} tried)")
-    _, ff, _ = cut_ends(v, f, lab, out, params)
-    if loops(None, ff) != len(out):
-        raise SynVAGenerationError(f"the {len(out)} openings together leave {loops(None, ff)} boundary loops")
+    n = loops(cut_ends(v, f, lab, out, params)[1])
+    if n != len(out):
+        raise SynVAGenerationError(f"the {len(out)} openings together leave {n} boundary loops")
     return out
 
 

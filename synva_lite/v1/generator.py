@@ -173,8 +173,8 @@ class V1Generator:
             Trees drawn before giving up.
         mesh_params : MeshParams, optional
             The meshing; by default :data:`FAIL_FAST`: a tree whose first reconstruction fails is
-            redrawn, not retried (on 200 seeds the retries of a few trees took up to 40 s, a redraw
-            takes about 3 s).
+            redrawn, not retried (on 200 seeds the retries of one tree took 27 s; a meshed tree
+            costs 2.6 s on average).
         report : dict, optional
             Receives counts ``drawn``, ``unbranched``, ``contacts``, ``implausible``,
             ``mesh_failed``, ``openings_failed`` and the seconds spent meshing (``mesh_seconds``).
