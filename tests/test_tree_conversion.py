@@ -369,10 +369,11 @@ def test_pockets_of_the_union_are_filled(realdata):
     from synva_lite.geometry.meshing import euler_characteristic
     from synva_lite.trees.reconstruction.mesh import junction_hulls, ring_pairs
 
-    # with the curves' bifurcation points and without the open-end cut, the chain-ring check and the
-    # elongated-cut check: the tree whose union holds the two pockets
+    # with the curves' bifurcation points and without the open-end cut, the chain-ring check, the
+    # elongated-cut check and the one-end cycle cut: the tree whose union holds the two pockets
     t = from_mesh(realdata / "intra" / "generated" / "vessel" / "obj" / "ArteryObjAN215-6.obj",
-                  ExtractParams(junction_point="curves", open_end_trim=False, chain_ring_ratio=0, cut_elongation=0))
+                  ExtractParams(junction_point="curves", open_end_trim=False, chain_ring_ratio=0, cut_elongation=0,
+                                cycle_inside=1e9))
     pieces = ring_pairs(t) + junction_hulls(t)
     vols = sorted(float(p.volume) for p in hull_sweep(pieces).split(only_watertight=False))
     assert len(vols) == 3 and vols[0] < 0 and vols[1] < 0 < vols[2]

@@ -135,9 +135,11 @@ generator, stitched at an ostium P1's strategies choose. `vessel="dir:<folder>"`
 a folder per sample (here three real healthy IntrA segments when IntrA is in the data root, else
 three healthy P1 vessels written as STL), extracts its centerlines and grows P1's sac on it;
 `sac=A1Generator.load(...)` grows SynVA-A1 sacs instead (the committed `models/a1_p1_real.pt`, P1
-pretraining and IntrA fine-tuning). The card records the folder's and the checkpoint's SHA-256, so
-resuming on other files is refused. From a shell: `synva generate --vessel dir:FOLDER` and
-`--sac a1:models/a1_p1_real.pt`.""")
+pretraining and IntrA fine-tuning); `vessel=V1Generator.load(...)` draws the healthy vessels from
+SynVA-V1 (the committed `models/v1_real.pt`, trained on IntrA trees). The card records the folder's
+and the checkpoints' SHA-256, so resuming on other files is refused. From a shell:
+`synva generate --vessel dir:FOLDER`, `--vessel v1:models/v1_real.pt` and
+`--sac a1:models/a1_p1_real.pt`; the two combine.""")
 code("""# NBVAL_CHECK_OUTPUT
 from synva_lite import data, generate_sample
 from synva_lite.a1 import A1Generator
@@ -159,11 +161,25 @@ for card in (real_card, a1_card):
     print(card["config"]["generator"], "|", card["counts"]["ok"], "of 4 valid |",
           len(card["config"]["source"].get("surfaces", {})), "surfaces recorded")
 print("A1 checkpoint recorded:", a1_card["config"]["source"]["checkpoint_sha256"] == a1.checkpoint_sha256)""")
-code("""picks = [load_sample(Path(r) / "samples" / "sample_000000") for r in ("out/07_sources/folder", "out/07_sources/p1_a1")]
+md("""A learned vessel source, combined with a learned sac: V1 trees meshed with P1's SDF and noise, an
+ostium placed by P1's strategies (bifurcation or curvature, drawn per seed as for P1) and an A1 sac.
+V1 redraws a tree that touches itself, has implausible radii or does not mesh (`meta["source"]["draws"]`
+counts them); a sample takes about 5 s on one core. Learned generators give the same bytes for the
+same CPU and thread count; on another CPU torch's kernels can change a tree, so only the counts are
+printed here.""")
+code("""# NBVAL_CHECK_OUTPUT
+from synva_lite.v1 import V1Generator
+
+v1 = V1Generator.load("../models/v1_real.pt")
+v1_card = D.generate("out/07_sources/v1_a1", 2, seed=seed, vessel=v1, sac=a1, progress=False)
+print(v1_card["config"]["generator"], "|", v1_card["counts"]["ok"], "of 2 valid")
+print("V1 checkpoint recorded:", v1_card["config"]["source"]["vessel_checkpoint_sha256"] == v1.checkpoint_sha256)""")
+code("""picks = [load_sample(Path(r) / "samples" / "sample_000000")
+         for r in ("out/07_sources/folder", "out/07_sources/p1_a1", "out/07_sources/v1_a1")]
 print("first samples:", picks[0].meta["source"]["file"], "with a", picks[0].meta["strategy"], "ostium |",
       picks[1].meta["source"]["sac"], "on the P1 vessel of seed", picks[1].meta["source"]["seed"])
-display(Image(render_meshes([(s.mesh, s.labels) for s in picks], "07_sources.png",
-                            window_size=(800, 360), titles=["P1 sac on a folder's vessel", "SynVA-A1 sac on P1"])))""")
+display(Image(render_meshes([(s.mesh, s.labels) for s in picks], "07_sources.png", window_size=(1050, 360),
+                            titles=["P1 sac on a folder's vessel", "SynVA-A1 sac on P1", "SynVA-A1 sac on SynVA-V1"])))""")
 md("""What does a source change? `compare` puts a dataset's morphology quartiles and strategy/bleb shares
 beside those of the P1 dataset with the same size, seed and parameters (`reference_p1` makes it in
 the folder; from a shell: `synva compare DIR`), as `comparison.md` and `comparison.png`. Four samples
@@ -178,8 +194,8 @@ md("""## Summary
   give the same files (timings aside, under keys named `*seconds*`).
 - A dataset folder is resumable: records prove completion, hashes detect damage, reruns redo only
   what is missing or damaged.
-- `vessel="dir:<folder>"` and `sac=<generator>` make datasets from any healthy vessels and any sac
-  generator, recorded with their files' SHA-256.
+- `vessel="dir:<folder>"`, `vessel=<V1Generator>` and `sac=<generator>` make datasets from any
+  healthy vessels and any sac generator, recorded with their files' SHA-256.
 - `index.parquet`, `dataset.json`, `split.json` are plain files any tool reads; `SynVADataset` and
   the Pointcept export feed training.
 

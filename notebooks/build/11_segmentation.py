@@ -139,9 +139,9 @@ else:
     print("skipped")""")
 md("""Five real cases are too few to learn the aneurysm from scratch (the model calls every point vessel);
 P1 pretraining brings the geometric prior (a sac is a round bulge off a tube) that the few real cases
-then adapt. At this scale the fine-tuned model is still patchy and fragile: with the same code, data
-and seed its aneurysm IoU is 35.0 on one of our machines and 15.2 on another (mIoU 38.3 against
-33.1), because 20 epochs on 5 cases turn last-bit rounding differences into a different model. That is why the checks above ask only what
+then adapt. At this scale the fine-tuned model is still patchy and fragile: with an earlier checkpoint,
+the same code, data and seed gave an aneurysm IoU of 35.0 on one of our machines and 15.2 on another
+(mIoU 38.3 against 33.1), because 20 epochs on 5 cases turn last-bit rounding differences into a different model. That is why the checks above ask only what
 holds on both; for the effect itself, read the table's rows with more real cases and three seeds. Below, one real test
 vessel: its annotation and the three predictions (grey vessel, red aneurysm, yellow ostium).""")
 code("""if HAVE_REAL:

@@ -8,7 +8,8 @@ The index has one row per case: ``case``, ``status``, ``reason`` (empty when ok)
 ``piece`` it came from (0: the largest), the file's number of vessel ``pieces``
 (:func:`synva_lite.trees.vessel_pieces`; a whole vessel model has several), the tree's vessel
 ``ends``, its ``coverage`` (the share of the surface within 1.5 local radii of the tree's tubes,
-:func:`synva_lite.trees.extraction.coverage.surface_coverage`) and the ``skeleton_pieces_dropped``.
+:func:`synva_lite.trees.extraction.coverage.surface_coverage`), the ``skeleton_pieces_dropped`` and the
+``skeleton_pieces_reattached`` (pieces a wall between touching vessels had cut off, joined back).
 ``status`` is ``ok``, ``partial`` (a tree was written but covers less than ``min_coverage`` of the
 surface: the reason says how much and what the skeleton lost) or ``failed``. Counts are read from
 the written tree. A case that fails never
@@ -30,7 +31,7 @@ from ..output import check_output_dir, write_marker
 
 
 _COLUMNS = ["case", "status", "reason", "nodes", "bifurcations", "seconds", "tree"]
-_EXTRACT_COLUMNS = ("piece", "pieces", "ends", "coverage", "skeleton_pieces_dropped")
+_EXTRACT_COLUMNS = ("piece", "pieces", "ends", "coverage", "skeleton_pieces_dropped", "skeleton_pieces_reattached")
 
 #: below this share of the surface within 1.5 local radii of its tree, an extracted tree is "partial"
 #: (set from the 151 IntrA healthy segments: see :func:`extract_directory`)
@@ -118,7 +119,7 @@ def _extract_files(files, out, params, pieces, min_fraction, min_coverage, rows,
             count = len(vessel_pieces(f, name=f.name, min_fraction=min_fraction))
         except Exception as exc:  # noqa: BLE001  (any failure of one file is recorded as that file's reason)
             rows.append((f.stem, "failed", f"{type(exc).__name__}: {exc}", 0, 0, time.perf_counter() - t, "", 0, 0,
-                         0, 0.0, 0))
+                         0, 0.0, 0, 0))
             bar.update()
             continue
         if count > 1:
@@ -135,10 +136,11 @@ def _extract_files(files, out, params, pieces, min_fraction, min_coverage, rows,
                     reason = (f"covers {m['coverage']:.1%} of the surface (< {min_coverage:.0%}); the skeleton lost "
                               f"{m['skeleton_pieces_dropped']} pieces ({m['skeleton_voxels_dropped']} voxels)")
                 rows.append((case, status, reason, m["nodes"], m["bifurcations"], time.perf_counter() - t,
-                             f"{case}.npz", k, count, m["ends"], float(m["coverage"]), int(m["skeleton_pieces_dropped"])))
+                             f"{case}.npz", k, count, m["ends"], float(m["coverage"]), int(m["skeleton_pieces_dropped"]),
+                             int(m.get("skeleton_pieces_reattached", 0))))
             except Exception as exc:  # noqa: BLE001  (recorded as this piece's reason)
                 rows.append((case, "failed", f"{type(exc).__name__}: {exc}", 0, 0, time.perf_counter() - t, "",
-                             k, count, 0, 0.0, 0))
+                             k, count, 0, 0.0, 0, 0))
             t = time.perf_counter()
         bar.update()
 

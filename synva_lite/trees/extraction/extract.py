@@ -8,13 +8,17 @@ skeleton (:mod:`synva_lite.geometry.skeleton`) and then follows the paper's step
    smallest radius is estimated from the openings (their loop radius) and from ``2 V / A`` (exact
    for a long tube), so thin branches get enough voxels; the grid is capped at ``max_voxels``.
 2. **Skeletonise** (scikit-image) and take radii from the distance transform; keep the largest
-   connected skeleton piece.
+   connected skeleton piece, and join to it the pieces of vessel that a wall between touching
+   vessels cut off (``reattach_length``, ``reattach_wall``;
+   :func:`synva_lite.trees.extraction.network.reattach_pieces`).
 3. **Prune** spurious branches with the paper's length filter. A terminal branch (an end to a
    junction) is kept when its *reach* beyond the parent wall, ``length + r_tip - r_junction``,
    exceeds ``prune_terminal`` (1.0) local radii: a wall bump's skeleton spur runs from the centre to
    the wall and has reach about 0. Junction-to-junction branches shorter than ``prune_internal``
    (0.30) local radii are contracted (the paper's bifurcation-point merging). Cycles (touching
-   vessels) are broken at their thinnest branch.
+   vessels, loops) are broken at their thinnest branch: the whole branch when it runs inside the
+   other tubes, else only its end at one node, so that a loop or a crossing vessel stays
+   (``cycle_inside``; :func:`synva_lite.trees.extraction.network.cycle_cut`).
 4. **Resample** each smoothed branch with node spacing ``spacing`` local radii, ``dense_spacing``
    within ``dense_zone`` radii of a junction and where the radius changes faster than
    ``radius_change`` per unit length.
@@ -126,6 +130,14 @@ class ExtractParams:
     chain_ring_ratio : float
         A chain ring missing or more than this factor off its neighbours on both sides is cut
         again, or becomes a circle (0: off; :func:`synva_lite.trees.extraction.sections.chain_consistency`).
+    reattach_length, reattach_wall : float
+        A skeleton piece apart from the largest one is joined to it when it extends at least
+        ``reattach_length`` times its median radius (0: never) and the bridge to it leaves the surface
+        by at most ``reattach_wall`` radii (:func:`synva_lite.trees.extraction.network.reattach_pieces`).
+    cycle_inside : float
+        A branch that closes a cycle goes whole when it runs within this many radii of the rest of
+        the skeleton (inside the other tubes); one that leaves them is only cut at one end
+        (:func:`synva_lite.trees.extraction.network.cycle_cut`; a very large value: the old rule).
     """
 
     voxels_per_radius: float = 4.0
@@ -149,6 +161,9 @@ class ExtractParams:
     junction_fit_nodes: int = 4
     junction_point: str = "tubes"
     chain_ring_ratio: float = 1.5
+    reattach_length: float = 3.0
+    reattach_wall: float = 0.75
+    cycle_inside: float = 2.0
 
     def __post_init__(self):
         check_range("voxels_per_radius", self.voxels_per_radius, 1.0)
@@ -170,6 +185,9 @@ class ExtractParams:
         check_int("junction_fit_nodes", self.junction_fit_nodes, 2)
         if self.chain_ring_ratio != 0:
             check_range("chain_ring_ratio (0 or more than 1)", self.chain_ring_ratio, 1.0, lo_open=True)
+        check_range("reattach_length", self.reattach_length, 0.0)
+        check_range("reattach_wall", self.reattach_wall, 0.0)
+        check_range("cycle_inside", self.cycle_inside, 0.0)
         if self.junction_point not in JUNCTION_POINTS:
             raise SynVAInputError(f"junction_point must be one of {JUNCTION_POINTS}, got {self.junction_point!r}")
 
@@ -232,7 +250,7 @@ def from_mesh(mesh, params: ExtractParams | None = None, *, name: str = "mesh", 
 
     t = time.perf_counter()
     report: dict = {}
-    bg = prune_skeleton(skel, params, report)
+    bg = prune_skeleton(skel, params, report, surface=(closed.vertices, closed.faces))
     deg = bg.degree()
     node_pos = np.array([skel.points[vox].mean(axis=0) for vox in bg.node_voxels])
     node_r = np.array([skel.radius[vox].max() for vox in bg.node_voxels])

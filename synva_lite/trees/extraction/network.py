@@ -94,7 +94,148 @@ def path_length(points) -> float:
     return float(np.linalg.norm(np.diff(points, axis=0), axis=1).sum()) if len(points) > 1 else 0.0
 
 
-def prune_skeleton(skel, params, report: dict):
+def reattach_pieces(skel, comp, big, params, report: dict, surface=None):
+    """The skeleton voxels to keep, with the pieces of vessel that the largest piece does not reach
+    joined to it.
+
+    Where two vessels touch in the scan the surface is one piece, but the inside voxels part at the
+    contact (two walls, or overlapping tubes that the parity test counts as outside), and the
+    skeleton falls into pieces: on the shared IntrA segments, up to a whole crossing vessel
+    (AN157-7: 216 skeleton voxels, 39 % of the surface). A piece that extends at least
+    ``params.reattach_length`` times its median radius is joined by one skeleton edge from its voxel
+    nearest to the kept skeleton to that voxel, when the straight bridge between them stays inside
+    the surface but for a stretch that never leaves the wall by more than ``params.reattach_wall``
+    times the thinner of the two tubes' radii (a wall between touching vessels: on those segments
+    0.09-0.66 of that radius; across open space to a separate vessel: 1.6). Pieces are joined nearest
+    first, so a chain of pieces joins too; shorter pieces (specks in a wall bump) and those across
+    open space stay dropped.
+
+    Parameters
+    ----------
+    skel : Skeleton
+    comp : (n,) int
+        Connected-component label of each skeleton voxel.
+    big : int
+        The largest component's label.
+    params : ExtractParams
+    report : dict
+        Receives ``skeleton_pieces_reattached``.
+    surface : (vertices, faces), optional
+        The closed (capped) surface the skeleton came from; without it no piece is joined.
+
+    Returns
+    -------
+    skel : Skeleton
+        With the joining edges added to its adjacency (a new object; the input is not changed).
+    alive : (n,) bool
+        The voxels of the largest piece and of the joined ones.
+    """
+    from dataclasses import replace
+
+    from scipy.sparse import coo_matrix
+    from scipy.spatial import cKDTree
+
+    from ...geometry.skeleton import points_inside
+
+    alive = comp == big
+    report["skeleton_pieces_reattached"] = 0
+    if surface is None or params.reattach_length <= 0 or alive.all():
+        return skel, alive
+    sv, sf = (np.asarray(x) for x in surface)
+    mesh = trimesh.Trimesh(sv, sf, process=False)
+    pts, rad = skel.points, skel.radius
+    pending = {}
+    for c in np.unique(comp[~alive]):
+        idx = np.flatnonzero(comp == c)
+        if np.ptp(pts[idx], axis=0).max() >= params.reattach_length * float(np.median(rad[idx])):
+            pending[int(c)] = idx
+    joins, refused = [], set()
+    while len(refused) < len(pending):
+        kept = np.flatnonzero(alive)
+        kd = cKDTree(pts[kept])
+        cands = []
+        for c, idx in pending.items():
+            if c not in refused:
+                d, j = kd.query(pts[idx])
+                i = int(np.argmin(d))
+                cands.append((float(d[i]), c, int(idx[i]), int(kept[j[i]])))
+        d, c, i, j = min(cands)
+        r_piece = float(np.median(rad[pending[c]]))
+        r_main = float(rad[kept[kd.query_ball_point(pts[j], r_piece + d)]].max())
+        q = pts[i] + np.linspace(0.0, 1.0, 21)[:, None] * (pts[j] - pts[i])
+        out = q[~points_inside(q, sv, sf)]
+        wall = float(trimesh.proximity.closest_point(mesh, out)[1].max()) if len(out) else 0.0
+        if wall > params.reattach_wall * min(r_piece, r_main):
+            refused.add(c)  # across open space: try the next nearest
+            continue
+        joins.append((i, j, max(d, 1e-12)))
+        alive[pending.pop(c)] = True
+        refused.clear()  # a joined piece can bring the others within reach
+        report["skeleton_pieces_reattached"] += 1
+    if not joins:
+        return skel, alive
+    i, j, d = (np.array(x) for x in zip(*joins))
+    extra = coo_matrix((np.r_[d, d], (np.r_[i, j], np.r_[j, i])), shape=skel.adjacency.shape)
+    return replace(skel, adjacency=(skel.adjacency + extra).tocsr()), alive
+
+
+def cycle_cut(skel, bg, a, b, path, node_r, deg, params, alive):
+    """The voxels to remove to break a cycle at the branch ``a``-``b`` that the maximum spanning tree
+    left out.
+
+    A branch that runs inside the other branches' tubes (every voxel's ball overlaps the nearest
+    other skeleton voxel's: their distance is at most ``params.cycle_inside`` times the sum of the
+    two distance-transform radii; the bridge where two vessels touch side by side, or a second
+    medial path through one wide or flattened lumen) goes whole. One that
+    leaves them is vessel, and is cut only where it meets one of its nodes: the voxels within that
+    node's radius of it go, and the rest stays as a terminal branch (it used to go whole: on the
+    shared IntrA segments a loop or a crossing vessel, up to 43 % of the surface, AN173-8). The cut
+    is made at the node of higher degree (a crossing meets more branches than a bifurcation), then
+    the thinner one; a closed loop (``a == b``) is cut at its start.
+
+    Parameters
+    ----------
+    skel : Skeleton
+    bg : BranchGraph
+    a, b : int
+        The branch's end nodes.
+    path : array of int
+        Its voxels, from ``a`` to ``b``.
+    node_r : (k,) float
+        Each node's radius.
+    deg : (k,) int
+        Each node's degree.
+    params : ExtractParams
+    alive : (n,) bool
+        The skeleton voxels kept so far.
+
+    Returns
+    -------
+    array of int
+        Voxel indices.
+    """
+    from scipy.spatial import cKDTree
+
+    path = np.asarray(path)
+    inner = path[1:-1] if len(path) > 2 else path[-1:]
+    rest = alive.copy()
+    rest[inner] = False
+    others = np.flatnonzero(rest)
+    if not len(others):
+        return inner
+    d, j = cKDTree(skel.points[others]).query(skel.points[inner])
+    if np.all(d <= params.cycle_inside * (skel.radius[others[j]] + skel.radius[inner])):
+        return inner
+    at_a = a == b or (deg[a], -node_r[a]) >= (deg[b], -node_r[b])
+    j, seq = (a, path) if at_a else (b, path[::-1])
+    near = np.linalg.norm(skel.points[seq][:, None] - skel.points[bg.node_voxels[j]][None], axis=2).min(axis=1)
+    far = np.flatnonzero(near[1:-1] > node_r[j])  # the leading run inside the node's ball goes, no more
+    if not len(far):
+        return inner
+    return seq[1:1 + max(int(far[0]), 1)]
+
+
+def prune_skeleton(skel, params, report: dict, surface=None):
     """Remove spurs and break cycles until the event graph is a tree.
 
     Parameters
@@ -104,6 +245,8 @@ def prune_skeleton(skel, params, report: dict):
         The paper's length filter.
     report : dict
         Receives the pruning counts.
+    surface : (vertices, faces), optional
+        The closed surface, for :func:`reattach_pieces` (without it only the largest piece is kept).
 
     Returns
     -------
@@ -115,8 +258,8 @@ def prune_skeleton(skel, params, report: dict):
 
     _, comp = connected_components(skel.adjacency, directed=False)
     big = np.argmax(np.bincount(comp))
-    alive = comp == big
-    report["skeleton_pieces_dropped"] = int(len(np.unique(comp)) - 1)
+    skel, alive = reattach_pieces(skel, comp, big, params, report, surface)
+    report["skeleton_pieces_dropped"] = int(len(np.unique(comp[~alive])))
     report["skeleton_voxels_dropped"] = int((~alive).sum())  # their size: skeleton voxels (x pitch: length)
     report["spurs_pruned"] = 0
     report["cycles_broken"] = 0
@@ -149,8 +292,7 @@ def prune_skeleton(skel, params, report: dict):
                 keep = {k for _, _, k in nx.maximum_spanning_tree(G, algorithm="kruskal").edges(keys=True)}
                 for k, (a, b, path) in enumerate(bg.branches):
                     if k not in keep:
-                        inner = path[1:-1] if len(path) > 2 else path[-1:]
-                        alive[inner] = False
+                        alive[cycle_cut(skel, bg, a, b, path, node_r, deg, params, alive)] = False
                         report["cycles_broken"] += 1
                         changed = True
                         break  # one at a time: the graph is re-traced after each cut
@@ -218,4 +360,4 @@ def trim_open_ends(branches, node_pos, node_r, deg2, openings, skel, params, rep
     return branches
 
 
-__all__ = ["openings_of", "voxel_pitch", "prune_skeleton", "path_length"]
+__all__ = ["openings_of", "voxel_pitch", "prune_skeleton", "reattach_pieces", "cycle_cut", "path_length"]
