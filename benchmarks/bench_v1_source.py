@@ -38,16 +38,17 @@ def main(argv=None) -> int:
     torch.set_num_threads(1)
     gen = V1Generator.load(args.checkpoint)
     draw_s = [0.0]
-    sample = gen.sample
 
-    def timed(*a, **k):  # the time in the topology GPT and TreeFlowNet
-        t = time.perf_counter()
-        try:
-            return sample(*a, **k)
-        finally:
-            draw_s[0] += time.perf_counter() - t
+    def timed(stage):  # the time in the topology GPT and TreeFlowNet
+        def run(*a, **k):
+            t = time.perf_counter()
+            try:
+                return stage(*a, **k)
+            finally:
+                draw_s[0] += time.perf_counter() - t
+        return run
 
-    gen.sample = timed
+    gen._topologies, gen._geometry = timed(gen._topologies), timed(gen._geometry)
     rows = []
     t_all = time.perf_counter()
     for seed in range(args.seeds):

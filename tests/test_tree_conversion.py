@@ -151,12 +151,25 @@ def test_p1_vessels_extract_within_tolerance(p1_extracted):
         assert sum(t.meta["timings"][k] for k in ("voxelise", "skeleton", "sections")) < 5.0
 
 
-def test_round_trip_mesh_tree_mesh(p1_extracted):
+@pytest.mark.parametrize("fast", [False, True], ids=["default", "v1_fail_fast"])
+def test_round_trip_mesh_tree_mesh(p1_extracted, fast):
+    """The round trip holds the issue's targets with the default meshing and with V1's faster one
+    (a Poisson octree no finer than a quarter reference radius a cell, complete to depth 3)."""
+    from synva_lite.v1.generator import FAIL_FAST
+
     v, t = p1_extracted[0]
     rep = {}
-    m = to_mesh(t, report=rep)
+    m = to_mesh(t, FAIL_FAST if fast else None, report=rep)
     assert m.is_watertight and m.is_winding_consistent and m.volume > 0
     assert rep["poisson"] is True
+    # the cell rule: the coarsest depth whose cell is at most 0.25 reference radii, and no coarser
+    if fast:
+        ext = 1.1 * np.ptp(m.vertices, axis=0).max()
+        r_ref = max(t.radii.min(), 0.25 * t.radii.max())
+        d = rep["poisson_depth"]
+        assert d < 8 and ext / 2 ** d <= 0.25 * r_ref * 1.05 and ext / 2 ** (d - 1) > 0.25 * r_ref * 0.95, d
+    else:
+        assert rep["poisson_depth"] == 8
     a = trimesh.sample.sample_surface(v.mesh, 8000, seed=0)[0]
     b = trimesh.sample.sample_surface(m, 8000, seed=0)[0]
     cl = v.centerlines

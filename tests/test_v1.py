@@ -235,6 +235,22 @@ def test_ot_pairing_lowers_the_transport_cost():
         map(tuple, z.reshape(4, -1).round(decimals=5).tolist()))
 
 
+def test_the_two_stages_give_the_trees_of_sample(small_v1):
+    """healthy_vessel draws a topology, tests it, and only then integrates its geometry: the two
+    stages give the trees of sample() for the same seed, and the branched test is the tree's."""
+    from synva_lite.v1.generator import _branched
+
+    *_, gen = small_v1
+    for seed in range(4):
+        parents, geometry_seed = gen._topologies(2, seed)
+        for a, b in zip(gen._geometry(parents, geometry_seed), gen.sample(2, seed)):
+            np.testing.assert_array_equal(a.parent, b.parent)
+            np.testing.assert_array_equal(a.position, b.position)
+            deg = b.child_count + (np.arange(len(b)) > 0)
+            assert _branched(a.parent) == bool((deg >= 3).any())
+    assert not _branched([-1, 0, 1, 2]) and _branched([-1, 0, 1, 1]) and _branched([-1, 0, 0, 0])
+
+
 def test_v1_samples_mesh_and_the_checkpoint_round_trips(small_v1, tmp_path):
     from synva_lite.trees import to_mesh
     from synva_lite.v1 import V1Generator
@@ -307,14 +323,17 @@ def test_an_unbranched_v1_vessel_gets_the_curvature_strategy(small_v1, monkeypat
     tree = _arc_tree()
     assert not any(len([c for c in range(len(tree)) if tree.parent[c] == i]) + (tree.parent[i] >= 0) >= 3
                    for i in range(len(tree)))
-    monkeypatch.setattr(gen, "sample", lambda n, rng=0: [tree])
+    geometry = []
+    monkeypatch.setattr(gen, "_topologies", lambda n, rng=0, **k: ([tree.parent.copy()], 0))
+    monkeypatch.setattr(gen, "_geometry", lambda parents, seed, *a: geometry.append(seed) or [tree])
     meshed = []
     real = tm.to_mesh
     monkeypatch.setattr(tm, "to_mesh", lambda t, *a, **k: meshed.append(t) or real(t, *a, **k))
     rep: dict = {}
     with pytest.raises(SynVAGenerationError, match="no usable V1 vessel in 3 draws"):
         gen.healthy_vessel(0, bifurcation=True, max_tries=3, report=rep)
-    assert rep["drawn"] == rep["unbranched"] == 3 and meshed == []
+    # redrawn from the topology alone: neither TreeFlowNet's integration nor the meshing ran
+    assert rep["drawn"] == rep["unbranched"] == 3 and meshed == [] and geometry == []
     v = gen.healthy_vessel(0)
     assert len(v.centerlines.points) == 1 and len(v.centerlines.points[0]) == len(tree)
     assert len(v.centerlines.open_ends()) == 2
@@ -337,7 +356,8 @@ def test_an_unmeshable_draw_is_redrawn(small_v1, monkeypatch):
 
     *_, gen = small_v1
     tree = _arc_tree()
-    monkeypatch.setattr(gen, "sample", lambda n, rng=0: [tree])
+    monkeypatch.setattr(gen, "_topologies", lambda n, rng=0, **k: ([tree.parent.copy()], 0))
+    monkeypatch.setattr(gen, "_geometry", lambda parents, seed, *a: [tree])
     calls = []
     real = tm.to_mesh
 

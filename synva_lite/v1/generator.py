@@ -34,8 +34,19 @@ MAX_FACES = 60_000
 
 
 #: The meshing of :meth:`V1Generator.healthy_vessel`: ``trees.to_mesh``'s defaults without its
-#: retries (other remeshings of the union, coarser Poisson depths).
-FAIL_FAST = MeshParams(retry_union_remesh=(), coarser_poisson=0)
+#: retries (other remeshings of the union, coarser Poisson depths), with a Poisson octree no finer
+#: than a quarter reference radius a cell (``MeshParams.poisson_cell``: depth 5 to 8 on V1's trees)
+#: and complete to depth 3 (``poisson_full_depth``). On 40 V1 trees the meshing took 23 % less time
+#: (81 s against 106 s on one core), the same trees failed, and the surfaces moved by 0.08 smallest
+#: radii at most in the median tree (0.21 in the worst; mean distance 0.008 radii)
+FAIL_FAST = MeshParams(retry_union_remesh=(), coarser_poisson=0, poisson_cell=0.25, poisson_full_depth=3)
+
+
+def _branched(parent) -> bool:
+    """Whether a topology (parent array, root first) has a bifurcation: a node of degree 3 or more."""
+    parent = np.asarray(parent, np.int64)
+    deg = np.bincount(parent[1:], minlength=len(parent)) + (np.arange(len(parent)) > 0)
+    return bool((deg >= 3).any())
 
 
 class V1Generator:
@@ -91,6 +102,11 @@ class V1Generator:
         -------
         list of VesselTree
         """
+        parents, geometry_seed = self._topologies(n, rng, max_events=max_events, min_nodes=min_nodes)
+        return self._geometry(parents, geometry_seed, contact_guidance)
+
+    def _topologies(self, n: int, rng: int, *, max_events: int = 48, min_nodes: int = 4):
+        """The first stage of :meth:`sample`: ``n`` parent arrays, and the seed of the geometry stage."""
         check_int("n", n, 1)
         # one independent stream per stage: the topologies' draws never share bits with the geometry's
         topology_rng, geometry_rng = as_generator(rng).spawn(2)
@@ -103,8 +119,11 @@ class V1Generator:
             k += 1
             if k > 50:
                 raise SynVAGenerationError(f"the topology model gives no tree of >= {min_nodes} nodes in 50 tries")
-        return sample_geometry(self.flow_model, self.stats, parents, self.flow_params,
-                               seed=int(geometry_rng.integers(2**31 - 1)),
+        return parents, int(geometry_rng.integers(2**31 - 1))
+
+    def _geometry(self, parents: list, seed: int, contact_guidance: float = CONTACT_GUIDANCE) -> list:
+        """The second stage of :meth:`sample`: TreeFlowNet's trees for the topologies."""
+        return sample_geometry(self.flow_model, self.stats, parents, self.flow_params, seed=seed,
                                contact_guidance=contact_guidance, guidance_from=GUIDANCE_FROM)
 
     def vessels(self, n: int, rng: int = 0, *, max_tries: int = 4, skip_contacts: bool = True,
@@ -204,13 +223,15 @@ class V1Generator:
         rep.setdefault("mesh_seconds", 0.0)
         g = as_generator(rng)
         for _ in range(max_tries):
-            tree = self.sample(1, int(g.integers(2**31 - 1)))[0]
+            # the topology first: an unbranched one is redrawn before TreeFlowNet's integration (0.55 s
+            # a tree on one core); the stages' streams are independent, so the trees are those of sample()
+            parents, geometry_seed = self._topologies(1, int(g.integers(2**31 - 1)))
             seed = int(g.integers(2**31 - 1))
             rep["drawn"] += 1
-            deg = tree.child_count + (np.arange(len(tree)) > 0)
-            if bifurcation and not (deg >= 3).any():
+            if bifurcation and not _branched(parents[0]):
                 rep["unbranched"] += 1
                 continue
+            tree = self._geometry(parents, geometry_seed)[0]
             if len(branch_contacts(tree)):
                 rep["contacts"] += 1
                 continue

@@ -68,6 +68,18 @@ class MeshParams:
         Smoothing passes inside those balls (HC Laplacian, then Taubin).
     poisson_depth : int
         Octree depth of the global screened-Poisson pass (0 switches the pass off).
+    poisson_cell : float
+        When positive, the Poisson pass uses the smallest octree depth, up to ``poisson_depth``,
+        whose cell (1.1 times the union's largest extent over ``2**depth``, pymeshlab's box) is at
+        most this many reference radii wide; 0: always ``poisson_depth``. Depth 8 gives cells of
+        0.05 to 0.16 reference radii on most V1 trees, far finer than the final edges (0.3): on 25
+        of them, depth 7 moved the surface by 0.06 to 0.63 smallest radii at most and 0.005 to 0.07
+        on average (:data:`synva_lite.v1.generator.FAIL_FAST` uses 0.25).
+    poisson_full_depth : int
+        The depth up to which the Poisson octree is complete (pymeshlab's ``fulldepth``; its default
+        5). The complete levels cost 0.36 s of a depth-6 pass's 0.6 s on a V1 tree; 3 cost 0.24 s
+        in all and moved the surface by about 0.001 radii (the levels only matter far from the
+        points).
     edge_length : float
         Target edge length of the final remeshing, as a fraction (0.3) of the reference radius
         ``max(smallest node radius, a quarter of the largest)``.
@@ -107,6 +119,8 @@ class MeshParams:
     laplacian_iterations: int = 3
     taubin_iterations: int = 10
     poisson_depth: int = 8
+    poisson_cell: float = 0.0
+    poisson_full_depth: int = 5
     edge_length: float = 0.3
     cut_offset: float = 0.0
     junction_fillers: bool = True
@@ -127,6 +141,8 @@ class MeshParams:
         for i in self.retry_union_remesh:
             check_int("retry_union_remesh", i, 0)
         check_int("poisson_depth", self.poisson_depth, 0, 12)
+        check_range("poisson_cell", self.poisson_cell, 0.0)
+        check_int("poisson_full_depth", self.poisson_full_depth, 1, 12)
         check_range("edge_length", self.edge_length, 0.0, lo_open=True)
         check_range("cut_offset", self.cut_offset, 0.0)
         check_int("coarser_poisson", self.coarser_poisson, 0)
@@ -340,7 +356,8 @@ def _full_depth_surface(tree: VesselTree, mesh: trimesh.Trimesh, params: MeshPar
 
     t = time.perf_counter()
     rep["poisson"], rep["poisson_depth"] = False, 0
-    out = _poisson(mesh, params.poisson_depth) if params.poisson_depth else None
+    depth = _depth(tree, mesh, params)
+    out = _poisson(mesh, depth, params.poisson_full_depth) if depth else None
     _clock(rep, "poisson", t)
     if out is None and mesh.is_watertight and euler_characteristic(mesh) != 2:
         # the remeshing keeps the topology of a closed surface (its collapses test the link
@@ -353,8 +370,16 @@ def _full_depth_surface(tree: VesselTree, mesh: trimesh.Trimesh, params: MeshPar
     _clock(rep, "remesh", t)
     bad = check_closed_surface(final)
     if not bad and out is not None:
-        rep["poisson"], rep["poisson_depth"] = True, params.poisson_depth
+        rep["poisson"], rep["poisson_depth"] = True, depth
     return final, bad
+
+
+def _depth(tree: VesselTree, mesh: trimesh.Trimesh, params: MeshParams) -> int:
+    """The Poisson pass's full octree depth (``poisson_depth``, or less by ``poisson_cell``)."""
+    if not params.poisson_depth or not params.poisson_cell:
+        return params.poisson_depth
+    cells = 1.1 * float(np.ptp(np.asarray(mesh.vertices), axis=0).max()) / (params.poisson_cell * _reference_radius(tree))
+    return int(min(params.poisson_depth, max(1, np.ceil(np.log2(max(cells, 2.0))))))
 
 
 # local radii by which the final remeshing may move the surface past a node, at most (a bound with
@@ -368,11 +393,12 @@ def _coarser_surface(tree: VesselTree, mesh: trimesh.Trimesh, params: MeshParams
     depth tried, ``bad`` (those at full depth) when none was."""
     from ...geometry.meshing import check_closed_surface
 
-    if not params.poisson_depth:
+    top = _depth(tree, mesh, params)
+    if not top:
         return None, bad
-    for depth in range(params.poisson_depth - 1, max(params.poisson_depth - 1 - params.coarser_poisson, 0), -1):
+    for depth in range(top - 1, max(top - 1 - params.coarser_poisson, 0), -1):
         t = time.perf_counter()
-        out = _poisson(mesh, depth)
+        out = _poisson(mesh, depth, params.poisson_full_depth)
         if out is not None:
             # a node far outside the raw surface stays outside the remeshed one (the remeshing
             # moves the surface by a small fraction of an edge): refused before the remeshing
@@ -423,7 +449,7 @@ def _lost_nodes(mesh: trimesh.Trimesh, tree: VesselTree, tolerance: float) -> li
     return []
 
 
-def _poisson(mesh: trimesh.Trimesh, depth: int):
+def _poisson(mesh: trimesh.Trimesh, depth: int, full_depth: int = 5):
     """Screened Poisson surface from the mesh's vertices and normals; None unless closed genus 0."""
     import pymeshlab
 
@@ -435,7 +461,8 @@ def _poisson(mesh: trimesh.Trimesh, depth: int):
     # threads=1: with its default of 2 threads, pymeshlab 2025.7's screened Poisson gave different
     # surfaces for the same points in different processes (and left the remeshing after it
     # different too); one thread gives the same bytes everywhere
-    ms.generate_surface_reconstruction_screened_poisson(depth=int(depth), preclean=True, threads=1)
+    ms.generate_surface_reconstruction_screened_poisson(depth=int(depth), fulldepth=int(full_depth), preclean=True,
+                                                        threads=1)
     m = ms.current_mesh()
     from ...geometry.surface import largest_piece
 
