@@ -384,7 +384,8 @@ def whole_models(params, mesh: bool):
                 rows.append(row)
                 continue
             row.update(status="ok", ext=time.perf_counter() - t0, nodes=len(tr), bifs=tr.meta["bifurcations"],
-                       share=tr.meta["piece_share"], pieces=tr.meta["pieces"], contacts=len(branch_contacts(tr)))
+                       share=tr.meta["piece_share"], pieces=tr.meta["pieces"], contacts=len(branch_contacts(tr)),
+                       coverage=float(tr.meta["coverage"]), dropped=int(tr.meta["skeleton_pieces_dropped"]))
             if mesh:
                 rep: dict = {}
                 t0 = time.perf_counter()
@@ -398,11 +399,16 @@ def whole_models(params, mesh: bool):
             rec = f"; reconstruction {row['mesh']}, {row['rec']:.1f} s" if mesh else ""
             print(f"  {row['case']}: {row['faces']} faces ({row['share']:.2f} of {row['pieces']} pieces' faces), "
                   f"{row['nodes']} nodes, {row['bifs']} bifurcations, {row['contacts']} branch contacts, "
+                  f"coverage {row['coverage']:.3f} ({row['dropped']} skeleton pieces dropped), "
                   f"extraction {row['ext']:.1f} s{rec}", flush=True)
     ok = [r for r in rows if r["status"] == "ok"]
     ext = np.array([r["ext"] for r in ok] or [np.nan])
     print(f"vessel pieces (at least 5 % of the largest one's faces): {len(rows)}, converted {len(ok)}; "
           f"extraction mean {ext.mean():.1f} s, max {ext.max():.1f} s; {sum(r['bifs'] for r in ok)} bifurcations")
+    if ok:
+        cov = np.array([r["coverage"] for r in ok])
+        print(f"coverage: quantiles 0/25/50/75/100 % {' '.join(f'{q:.3f}' for q in np.quantile(cov, [0, .25, .5, .75, 1]))}; "
+              f">= 0.98: {int((cov >= 0.98).sum())} of {len(cov)}")
     for r in rows:
         if r["status"] != "ok":
             print(f"  {r['case']}: {r['status']}")
