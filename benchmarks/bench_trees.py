@@ -107,6 +107,27 @@ def surface_errors(a_mesh, b_mesh, P, R, ends, n=20000):
     return float(e.mean()), float(e.max())
 
 
+def real_round_trip(path, tree, surface):
+    """(mean, Hausdorff) of the distances between a real segment's scan (the piece the tree came
+    from) and the tree's reconstruction, both ways, in the nearest tree node's radius; points within
+    1.5 radii of a tree end or of a scan opening are left out (the reconstruction closes its ends
+    with caps where the scan is cut open)."""
+    from synva_lite.geometry.surface import ranked_piece
+    from synva_lite.geometry.topology import boundary_loops
+    from synva_lite.trees.extraction.pieces import prepared_surface
+
+    v, f, _, name = prepared_surface(path)
+    v, f, _ = ranked_piece(v, f, int(tree.meta.get("piece", 0)), arg="piece", name=name)
+    scan = trimesh.Trimesh(v, f, process=False)
+    cc = tree.child_count
+    end = np.flatnonzero(cc == 0).tolist() + ([0] if cc[0] == 1 else [])
+    ends = [(tree.position[i], tree.radii[i]) for i in end]
+    for loop in boundary_loops(f):
+        c = v[loop].mean(axis=0)
+        ends.append((c, float(np.linalg.norm(v[loop] - c, axis=1).mean())))
+    return surface_errors(scan, surface, tree.position, tree.radii, ends)
+
+
 def run_set(name, items, truth, params=None, per_case: bool = False):
     print(f"\n== {name}: {len(items)} surfaces ==")
     stats = {k: [] for k in ("mean", "max", "max_out", "rad", "bif_ok", "ext_s", "rt_mean", "rt_haus", "rec_s")}
@@ -294,7 +315,7 @@ def main():
         ok, reasons, secs, bifs = 0, Counter(), [], Counter()
         meshed, unmeshed, rec_secs, rec_names, depths, union_its = 0, [], [], [], Counter(), Counter()
         spikes, wide_ends = [0, 0], [0, 0]
-        cases, coverage, dropped = {}, [], []
+        cases, coverage, dropped, rt = {}, [], [], []
         for f in files:
             t0 = time.perf_counter()
             try:
@@ -319,7 +340,10 @@ def main():
                     meshed += 1
                     depths[rep["poisson_depth"]] += 1
                     union_its[rep["union_remesh_iterations"]] += 1
+                    rt_mean, rt_haus = real_round_trip(f, tr, m)
+                    rt.append((rt_mean, rt_haus, contact))
                     case = {"status": "ok", "depth": rep["poisson_depth"], "iterations": rep["union_remesh_iterations"],
+                            "rt_mean": round(rt_mean, 4), "rt_hausdorff": round(rt_haus, 4),
                             "digest": hashlib.sha256(np.ascontiguousarray(m.vertices).tobytes()
                                                      + np.ascontiguousarray(m.faces).tobytes()).hexdigest()}
                 except SynVAError as exc:
@@ -347,6 +371,13 @@ def main():
                   f"(reconstruction mean {np.mean(rec_secs):.2f} s, max {np.max(rec_secs):.2f} s); of the "
                   f"{len(unmeshed)} others, {bad} have branch contacts (trees.branch_contacts: vessels that "
                   "touch in the scan)")
+            if rt:
+                e = np.array([(m_, h_) for m_, h_, _ in rt])
+                print(f"  round trip scan -> tree -> surface, in local radii (both ways, 1.5 radii from the ends "
+                      f"left out): mean distance median {np.median(e[:, 0]):.3f}, mean of means {e[:, 0].mean():.3f}; "
+                      f"Hausdorff median {np.median(e[:, 1]):.3f}, 90th percentile {np.quantile(e[:, 1], 0.9):.3f}, "
+                      f"worst {e[:, 1].max():.3f}; <= 0.5: {int((e[:, 1] <= 0.5).sum())}, <= 0.3: "
+                      f"{int((e[:, 1] <= 0.3).sum())} of {len(e)}")
             print("  final Poisson octree depth (0: the remeshed union): "
                   + ", ".join(f"{d}: {c}" for d, c in sorted(depths.items(), reverse=True)))
             print("  iterations of the union's remeshing that gave the surface (MeshParams.retry_union_remesh): "
