@@ -218,12 +218,16 @@ def test_procedural_trees_are_deterministic_and_extract_exactly():
 def test_real_intra_segments_convert(realdata):
     files = sorted((realdata / "intra" / "generated" / "vessel" / "obj").glob("*.obj"))[::15]
     assert len(files) >= 10
-    ok = 0
+    ok, secs = 0, []
     for f in files:
         t = from_mesh(f)
         ok += t.validate() == []
-        assert t.meta["timings"]["total"] < 10
+        secs.append(t.meta["timings"]["total"])
     assert ok == len(files)
+    # quiet, one core: median 0.7 s, 0.14 to 3.2 s (AN137-8: its distance transform and
+    # skeletonisation). Beside make test's other processes the slowest took 10.4 s: the median
+    # guards the speed, the maximum only catches a case gone wrong
+    assert np.median(secs) < 3 and max(secs) < 20, secs
 
 
 def test_a_real_segment_that_loops_gives_branch_contacts_and_no_genus_0_surface(realdata):
