@@ -122,7 +122,7 @@ def real_round_trip(path, tree, surface):
     cc = tree.child_count
     end = np.flatnonzero(cc == 0).tolist() + ([0] if cc[0] == 1 else [])
     ends = [(tree.position[i], tree.radii[i]) for i in end]
-    for loop in boundary_loops(f):
+    for loop in boundary_loops(f, pinched=True):  # a scan's openings can share a vertex
         c = v[loop].mean(axis=0)
         ends.append((c, float(np.linalg.norm(v[loop] - c, axis=1).mean())))
     return surface_errors(scan, surface, tree.position, tree.radii, ends)
@@ -340,10 +340,7 @@ def main():
                     meshed += 1
                     depths[rep["poisson_depth"]] += 1
                     union_its[rep["union_remesh_iterations"]] += 1
-                    rt_mean, rt_haus = real_round_trip(f, tr, m)
-                    rt.append((rt_mean, rt_haus, contact))
                     case = {"status": "ok", "depth": rep["poisson_depth"], "iterations": rep["union_remesh_iterations"],
-                            "rt_mean": round(rt_mean, 4), "rt_hausdorff": round(rt_haus, 4),
                             "digest": hashlib.sha256(np.ascontiguousarray(m.vertices).tobytes()
                                                      + np.ascontiguousarray(m.faces).tobytes()).hexdigest()}
                 except SynVAError as exc:
@@ -351,6 +348,9 @@ def main():
                     case = {"status": "failed", "error": str(exc), "contacts": contact}
                 rec_secs.append(time.perf_counter() - t0)
                 rec_names.append(f.stem)
+                if case["status"] == "ok":  # timed apart from the reconstruction
+                    case["rt_mean"], case["rt_hausdorff"] = (round(x, 4) for x in real_round_trip(f, tr, m))
+                    rt.append((case["rt_mean"], case["rt_hausdorff"], contact))
                 cases[f.stem] = {**case, "retries": rep.get("retries", []), "seconds": round(rec_secs[-1], 3),
                                  "timings": {k: round(v, 3) for k, v in rep.get("timings", {}).items()}}
         print(f"\n== real IntrA segments: {ok}/{len(files)} converted ({100 * ok / max(len(files), 1):.1f} %), "
