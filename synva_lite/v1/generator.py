@@ -24,7 +24,7 @@ from ..trees.reconstruction.mesh import MeshParams
 from ..trees.representation.tree import TreeStats, VesselTree
 from .flow import CONTACT_GUIDANCE, GUIDANCE_FROM, sample_geometry
 from .treeflownet import FlowParams, build_flow_model
-from .topology import TopologyParams, build_model, sample_topologies
+from .topology import TopologyParams, build_model, child_counts_from_parent, sample_topologies
 from .._rng import as_generator
 
 FORMAT = "synva-v1-1"
@@ -44,8 +44,7 @@ FAIL_FAST = MeshParams(retry_union_remesh=(), coarser_poisson=0, poisson_cell=0.
 
 def _branched(parent) -> bool:
     """Whether a topology (parent array, root first) has a bifurcation: a node of degree 3 or more."""
-    parent = np.asarray(parent, np.int64)
-    deg = np.bincount(parent[1:], minlength=len(parent)) + (np.arange(len(parent)) > 0)
+    deg = child_counts_from_parent(parent) + (np.arange(len(parent)) > 0)
     return bool((deg >= 3).any())
 
 

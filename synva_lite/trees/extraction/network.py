@@ -165,8 +165,7 @@ def reattach_pieces(skel, comp, big, params, report: dict, surface=None):
         r_main = float(rad[kept[kd.query_ball_point(pts[j], r_piece + d)]].max())
         q = pts[i] + np.linspace(0.0, 1.0, 21)[:, None] * (pts[j] - pts[i])
         out = q[~points_inside(q, sv, sf)]
-        # exact distances, the same on every CPU (trimesh's closest_point first builds an R-tree of
-        # the whole surface: 1.7 s of AN137-8's 3.2 s extraction)
+        # exact point-to-triangle distances, the same on every CPU
         wall = float(closest_faces(out, sv, sf)[1].max()) if len(out) else 0.0
         if wall > params.reattach_wall * min(r_piece, r_main):
             refused.add(c)  # across open space: try the next nearest

@@ -77,9 +77,10 @@ class MeshParams:
         on average (:data:`synva_lite.v1.generator.FAIL_FAST` uses 0.25).
     poisson_full_depth : int
         The depth up to which the Poisson octree is complete (pymeshlab's ``fulldepth``; its default
-        5). The complete levels cost 0.36 s of a depth-6 pass's 0.6 s on a V1 tree; 3 cost 0.24 s
-        in all and moved the surface by about 0.001 radii (the levels only matter far from the
-        points).
+        5). The complete levels cost 0.36 s of a depth-6 pass's 0.6 s on a V1 tree (3: 0.24 s in
+        all); 4 moved the surface by about 0.001 smallest radii at the 95th percentile (the levels
+        only matter far from the points). With 3 and ``poisson_cell`` 0.25 together, 40 V1 trees
+        moved by 0.21 radii at most (:data:`synva_lite.v1.generator.FAIL_FAST`).
     edge_length : float
         Target edge length of the final remeshing, as a fraction (0.3) of the reference radius
         ``max(smallest node radius, a quarter of the largest)``.
@@ -449,7 +450,7 @@ def _lost_nodes(mesh: trimesh.Trimesh, tree: VesselTree, tolerance: float) -> li
     return []
 
 
-def _poisson(mesh: trimesh.Trimesh, depth: int, full_depth: int = 5):
+def _poisson(mesh: trimesh.Trimesh, depth: int, full_depth: int):
     """Screened Poisson surface from the mesh's vertices and normals; None unless closed genus 0."""
     import pymeshlab
 
