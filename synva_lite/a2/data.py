@@ -150,7 +150,9 @@ def simplify_keep_boundary(vertices, faces, target_faces: int):
     Returns
     -------
     vertices, faces
-        The simplified mesh (unchanged when it already has at most ``target_faces``).
+        The simplified mesh (unchanged when it already has at most ``target_faces``). Where the
+        boundary leaves no room (a disk bounded by ``k`` vertices needs ``k - 2`` faces), the fewest
+        faces the collapse reached, a few over the target.
     """
     import pymeshlab
 
@@ -158,13 +160,22 @@ def simplify_keep_boundary(vertices, faces, target_faces: int):
     f = np.asarray(faces, np.int32)
     if len(f) <= target_faces:
         return v.copy(), f.astype(np.int64)
-    ms = pymeshlab.MeshSet()
-    ms.add_mesh(pymeshlab.Mesh(vertex_matrix=v, face_matrix=f))
-    ms.apply_filter("meshing_decimation_quadric_edge_collapse", targetfacenum=int(target_faces),
-                    preserveboundary=True, boundaryweight=10.0, preservenormal=True, preservetopology=True,
-                    optimalplacement=True, planarquadric=True, autoclean=True)
-    m = ms.current_mesh()
-    return np.asarray(m.vertex_matrix(), float), np.asarray(m.face_matrix(), np.int64)
+    best = None
+    for target in range(int(target_faces), max(0, int(target_faces) - 8), -2):
+        # the collapse can stop a few faces above its target where the fixed boundary and the kept
+        # topology block the last collapses: ask for a little less, at most four times
+        ms = pymeshlab.MeshSet()
+        ms.add_mesh(pymeshlab.Mesh(vertex_matrix=v, face_matrix=f))
+        ms.apply_filter("meshing_decimation_quadric_edge_collapse", targetfacenum=target,
+                        preserveboundary=True, boundaryweight=10.0, preservenormal=True, preservetopology=True,
+                        optimalplacement=True, planarquadric=True, autoclean=True)
+        m = ms.current_mesh()
+        got = (np.asarray(m.vertex_matrix(), float), np.asarray(m.face_matrix(), np.int64))
+        if best is None or len(got[1]) < len(best[1]):
+            best = got
+        if len(best[1]) <= target_faces:
+            break
+    return best
 
 
 def crop_cloud(vertices, faces, n_points: int, rng, *, half: float = 1.0):
@@ -195,8 +206,17 @@ def crop_cloud(vertices, faces, n_points: int, rng, *, half: float = 1.0):
     return np.asarray(pts, float), np.asarray(m.face_normals[fid], float)
 
 
-def prefix_mesh(vertices, faces, ring):
-    """The ostium prefix: the vessel faces holding at least one ring vertex.
+#: the ostium prefixes :func:`prefix_mesh` knows
+PREFIXES = ("ostium_faces", "ring_edges")
+
+
+def prefix_mesh(vertices, faces, ring, kind: str = "ostium_faces"):
+    """The ostium prefix: the vessel faces holding at least one ring vertex (the paper's), or only those
+    holding a ring edge.
+
+    ``"ring_edges"`` keeps one vessel face per ring edge (about a third as many faces for a P1
+    ring): every ring vertex and edge is still in it, so it fixes the ring the sac must close on
+    with a shorter sequence.
 
     Parameters
     ----------
@@ -204,6 +224,7 @@ def prefix_mesh(vertices, faces, ring):
     faces : (m, 3) int
     ring : (k,) int
         Ordered ring vertex ids.
+    kind : {"ostium_faces", "ring_edges"}
 
     Returns
     -------
@@ -212,11 +233,21 @@ def prefix_mesh(vertices, faces, ring):
     ring_ids : (k,) int
         The ring as ids into the prefix's vertices.
     """
+    if kind not in PREFIXES:
+        raise SynVAInputError(f"kind must be one of {PREFIXES}, got {kind!r}")
     f = np.asarray(faces, np.int64)
     ring = np.asarray(ring, np.int64)
     on = np.zeros(len(vertices), bool)
     on[ring] = True
-    pv, pf, ids = extract_submesh(vertices, f, on[f].any(axis=1))
+    if kind == "ostium_faces":
+        keep = on[f].any(axis=1)
+    else:
+        edges = {frozenset((int(a), int(b))) for a, b in zip(ring, np.roll(ring, -1))}
+        keep = np.array([any(frozenset((int(t[i]), int(t[(i + 1) % 3]))) in edges for i in range(3)) for t in f])
+        missing = len(edges) - int(keep.sum())
+        if missing > 0:
+            raise SynVAInputError(f"ring: {missing} of its {len(edges)} edges are not vessel edges")
+    pv, pf, ids = extract_submesh(vertices, f, keep)
     remap = {int(g): i for i, g in enumerate(ids)}
     return pv, pf, np.array([remap[int(r)] for r in ring], np.int64)
 
@@ -265,7 +296,7 @@ def case_from_parts(vessel_vertices, vessel_faces, ring, normal, sac_vertices=No
     ring = np.asarray(ring, np.int64)
     frame = OstiumFrame.from_ring(vv[ring], normal, n_max=p.n_max, z_shift=p.z_shift)
     fv = frame.to_frame(vv)
-    pv, pf, pring = prefix_mesh(fv, vf, ring)
+    pv, pf, pring = prefix_mesh(fv, vf, ring, p.prefix)
     if not _inside(pv, 0.5, radial=True):
         raise SynVAInputError("the ostium prefix leaves the generation cube [-0.5, 0.5]")
     cloud, normals = crop_cloud(fv, vf, p.n_points, rng)
@@ -368,5 +399,5 @@ def sequence(case: A2Case, resolution: int = 256):
     return np.concatenate([head, sac, [T.EOS]]).astype(np.int64), len(head)
 
 
-__all__ = ["OstiumFrame", "A2Case", "simplify_keep_boundary", "crop_cloud", "prefix_mesh", "case_from_parts",
+__all__ = ["OstiumFrame", "A2Case", "simplify_keep_boundary", "crop_cloud", "PREFIXES", "prefix_mesh", "case_from_parts",
            "case_from_labeled", "case_from_sample", "sequence"]

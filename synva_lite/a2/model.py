@@ -50,6 +50,9 @@ class A2Params:
     min_faces, max_faces : int
         Sacs with fewer faces are dropped (the paper's 80); larger ones are simplified to
         ``max_faces`` (the paper: 1600; 160 here so that a sequence stays near 1,100 tokens).
+    prefix : {"ostium_faces", "ring_edges"}
+        The ostium prefix: every vessel face with an ostium vertex (the paper's), or one face per
+        ring edge (shorter; :func:`~synva_lite.a2.data.prefix_mesh`).
     n_points : int
         Conditioning cloud size (the paper: 20,000).
     n_max, z_shift : float
@@ -62,6 +65,12 @@ class A2Params:
         Longest sequence (condition excluded) the positional table holds.
     epochs, batch_size, lr, final_lr_ratio, warmup_steps, weight_decay, grad_clip :
         AdamW with a linear warm-up from ``lr / 100`` and a cosine decay to ``lr * final_lr_ratio``.
+    steps : int
+        When above 0, train for exactly this many optimizer steps instead of ``epochs`` epochs (the
+        scaling study compares data sizes at equal compute).
+    eval_every : int
+        With validation cases, also measure the validation loss every this many steps (0: once per
+        epoch only); the curve goes into the history.
     dropout : float
     noise_amplitude, noise_frequency, noise_falloff : float
         Simplex noise on the sac along its normals (frame units); the weight rises smoothly from 0 at
@@ -79,6 +88,7 @@ class A2Params:
     resolution: int = 256
     min_faces: int = 80
     max_faces: int = 160
+    prefix: str = "ostium_faces"
     n_points: int = 1024
     n_max: float = 0.25
     z_shift: float = -0.3
@@ -96,6 +106,8 @@ class A2Params:
     warmup_steps: int = 50
     weight_decay: float = 0.1
     grad_clip: float = 1.0
+    steps: int = 0
+    eval_every: int = 0
     dropout: float = 0.0
     noise_amplitude: float = 0.004
     noise_frequency: float = 8.0
@@ -120,6 +132,12 @@ class A2Params:
         check_range("lr", self.lr, 0.0, lo_open=True)
         check_range("final_lr_ratio", self.final_lr_ratio, 0.0, 1.0)
         check_range("dropout", self.dropout, 0.0, 1.0, hi_open=True)
+        check_int("steps", self.steps, lo=0)
+        check_int("eval_every", self.eval_every, lo=0)
+        from .data import PREFIXES
+
+        if self.prefix not in PREFIXES:
+            raise SynVAInputError(f"prefix must be one of {PREFIXES}, got {self.prefix!r}")
         check_int("min_new_tokens", self.min_new_tokens, lo=0)
         check_int("max_new_tokens", self.max_new_tokens, lo=1)
 

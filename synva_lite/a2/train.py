@@ -180,7 +180,8 @@ def evaluate_loss(model, cases, params: A2Params | None = None) -> float:
     return tot / max(1, n)
 
 
-def train_a2(cases, params: A2Params | None = None, *, val=None, init=None, progress: bool = True):
+def train_a2(cases, params: A2Params | None = None, *, val=None, init=None, progress: bool = True,
+             snapshots: list | None = None):
     """Train (or fine-tune from ``init``, an :class:`~synva_lite.a2.model.A2Generator` or :class:`~synva_lite.a2.model.A2Model`) on ``cases``.
 
     Parameters
@@ -193,13 +194,17 @@ def train_a2(cases, params: A2Params | None = None, *, val=None, init=None, prog
     init : A2Generator or A2Model, optional
         Start from these weights (same architecture).
     progress : bool
+    snapshots : list, optional
+        Receives ``(step, state_dict)`` at every validation measurement (to decode along the curve).
 
     Returns
     -------
     generator : A2Generator
     history : dict
         Per-epoch ``loss`` and ``val_loss`` (with ``val``), the ``best_epoch`` whose weights are kept
-        (the last epoch without ``val``), ``steps``, ``seconds`` and ``tokens_per_second``.
+        (the last epoch without ``val``; with ``eval_every``, the epoch of the best measurement),
+        ``curve`` (with ``val``: ``step``, ``train_tokens``, ``seconds`` and ``val_loss`` of every
+        measurement), ``steps``, ``seconds`` and ``tokens_per_second``.
     """
     from tqdm.auto import tqdm
 
@@ -223,17 +228,38 @@ def train_a2(cases, params: A2Params | None = None, *, val=None, init=None, prog
         grouping = [groups(c.cloud, p.cond_groups, p.group_size) for c in cases]
         opt = torch.optim.AdamW(model.parameters(), lr=p.lr, weight_decay=p.weight_decay)
         per_epoch = math.ceil(len(cases) / p.batch_size)
-        total = per_epoch * p.epochs
-        hist = {"loss": [], "val_loss": [], "best_epoch": None, "steps": 0}
+        total = p.steps if p.steps > 0 else per_epoch * p.epochs
+        epochs = math.ceil(total / per_epoch)
+        hist = {"loss": [], "val_loss": [], "best_epoch": None, "steps": 0, "curve": []}
         best, best_state = math.inf, None
         t0, n_tok = time.perf_counter(), 0
-        bar = tqdm(range(p.epochs), desc="A2 epochs", disable=not progress)
+        bar = tqdm(range(epochs), desc="A2 epochs", disable=not progress)
         step = 0
+
+        def measure(ep):
+            nonlocal best, best_state
+            score = hist["loss"][-1] if hist["loss"] else math.inf
+            if val is not None and hist["curve"] and hist["curve"][-1]["step"] == step:
+                return hist["curve"][-1]["val_loss"]  # measured at this step already (eval_every)
+            if val is not None:
+                score = evaluate_loss(model, val, p)
+                hist["curve"].append({"step": step, "train_tokens": n_tok, "seconds": time.perf_counter() - t0,
+                                      "val_loss": score})
+                if snapshots is not None:
+                    snapshots.append((step, {k: v.detach().clone() for k, v in model.state_dict().items()}))
+                model.train()
+            if val is None or score < best:
+                best, hist["best_epoch"] = score, ep
+                best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
+            return score
+
         for ep in bar:
             model.train()
             order = rng.permutation(len(cases))
             losses = []
             for b in range(per_epoch):
+                if step >= total:
+                    break
                 idx = order[b * p.batch_size:(b + 1) * p.batch_size]
                 items = [encode_case(cases[i], p, rng) for i in idx]
                 tok, mask, cond = collate(items, [grouping[i] for i in idx])
@@ -247,14 +273,12 @@ def train_a2(cases, params: A2Params | None = None, *, val=None, init=None, prog
                 losses.append(float(loss.detach()))
                 n_tok += int(tok.numel())
                 step += 1
+                if p.eval_every and val is not None and step % p.eval_every == 0 and step < total:
+                    measure(ep)
             hist["loss"].append(float(np.mean(losses)))
-            score = hist["loss"][-1]
+            score = measure(ep)
             if val is not None:
-                score = evaluate_loss(model, val, p)
                 hist["val_loss"].append(score)
-            if val is None or score < best:
-                best, hist["best_epoch"] = score, ep
-                best_state = {k: v.detach().clone() for k, v in model.state_dict().items()}
             bar.set_postfix(loss=f"{hist['loss'][-1]:.3f}", **({"val": f"{score:.3f}"} if val is not None else {}))
         model.load_state_dict(best_state)
         model.eval()

@@ -1,0 +1,124 @@
+"""SynVA-A2's training corpus, the shorter ostium prefix and training at a fixed number of steps."""
+
+import numpy as np
+import pytest
+
+from synva_lite import generate_sample
+from synva_lite.a2 import corpus as C
+from synva_lite.a2 import data as D
+from synva_lite.a2 import model as M
+from synva_lite.a2 import train as TR
+from synva_lite.errors import SynVAInputError
+from synva_lite.geometry.topology import boundary_loops
+
+TINY = dict(hidden=32, layers=1, heads=2, ffn=64, cond_groups=4, group_size=8, batch_size=2, lr=3e-3,
+            warmup_steps=2, noise_amplitude=0.0, min_new_tokens=0, max_new_tokens=50, max_faces=60,
+            min_faces=20, n_points=64, threads=1)
+
+
+@pytest.fixture(scope="module")
+def corpus(tmp_path_factory):
+    root = tmp_path_factory.mktemp("a2corpus")
+    info = C.build_corpus(root, 2, sacs_per_vessel=2, first_seed=7, progress=False)
+    return root, info
+
+
+def _edges(ring):
+    return {frozenset((int(a), int(b))) for a, b in zip(ring, np.roll(ring, -1))}
+
+
+def test_ring_edge_prefix_holds_one_face_per_ring_edge_and_every_ring_edge():
+    s = generate_sample(seed=1)
+    full = D.case_from_sample(s, params=M.A2Params(max_faces=100))
+    short = D.case_from_sample(s, params=M.A2Params(max_faces=100, prefix="ring_edges"))
+    k = len(short.ring)
+    assert len(short.prefix_faces) == k  # a ring edge has one vessel face (its other face is the sac's)
+    have = {frozenset(map(int, (t[i], t[(i + 1) % 3]))) for t in short.prefix_faces for i in range(3)}
+    assert _edges(short.ring) <= have
+    # the same ring, the same frame, a subset of the paper's prefix
+    assert np.allclose(short.prefix_vertices[short.ring], full.prefix_vertices[full.ring])
+    from synva_lite.a2.tokenizer import face_set
+
+    assert face_set(short.prefix_vertices, short.prefix_faces) <= face_set(full.prefix_vertices, full.prefix_faces)
+    assert len(full.prefix_faces) > 1.5 * k
+    assert len(D.sequence(short)[0]) < len(D.sequence(full)[0])
+
+
+def test_ring_edge_prefix_refuses_a_ring_that_is_not_a_vessel_loop():
+    s = generate_sample(seed=1)
+    case = D.case_from_sample(s, params=M.A2Params(max_faces=100))
+    v, f = case.prefix_vertices, case.prefix_faces
+    with pytest.raises(SynVAInputError, match="edges are not vessel edges"):
+        D.prefix_mesh(v, f, case.ring[::2], "ring_edges")
+    with pytest.raises(SynVAInputError, match="kind must be one of"):
+        D.prefix_mesh(v, f, case.ring, "ring")
+    with pytest.raises(SynVAInputError, match="prefix must be one of"):
+        M.A2Params(prefix="ring")
+
+
+def test_corpus_cases_close_on_their_ring_and_the_build_resumes(corpus):
+    root, info = corpus
+    files = C.corpus_files(root)
+    assert info["sacs"] == len(files) >= 3 and info["vessels"] == 2
+    assert info["seconds_per_sac"] > 0
+    # vessel seeds 7 and 8; sample seeds vessel * 2 + k
+    seeds = sorted(int(np.load(f)["seed"]) for f in files)
+    assert set(seeds) <= {14, 15, 16, 17}
+    for p in (M.A2Params(max_faces=60, min_faces=20), M.A2Params(max_faces=60, min_faces=20, prefix="ring_edges")):
+        cases, dropped = C.load_cases(root, p)
+        assert len(cases) + len(dropped) == len(files)
+        for c in cases:
+            loops = boundary_loops(c.sac_faces)
+            assert len(loops) == 1 and len(loops[0]) == len(c.ring)
+            # the sac's open boundary is the prefix's ring, vertex for vertex
+            ring = c.prefix_vertices[c.ring]
+            d = np.linalg.norm(c.sac_vertices[loops[0]][:, None] - ring[None], axis=2).min(axis=1)
+            assert d.max() < 1e-5
+            assert len(c.sac_faces) <= max(60, len(c.ring))  # a ring of k vertices leaves k faces at least
+    # the stored crop keeps every vessel face the cloud and the prefix use: the same case as from the sample
+    s = generate_sample_on_seed(root, files[0])
+    direct = D.case_from_sample(s, params=M.A2Params(max_faces=60, min_faces=20), rng=int(np.load(files[0])["seed"]))
+    stored = C.load_cases(root, M.A2Params(max_faces=60, min_faces=20), limit=1)[0][0]
+    assert np.allclose(direct.prefix_vertices, stored.prefix_vertices, atol=1e-5)
+    assert len(direct.prefix_faces) == len(stored.prefix_faces)
+    assert np.allclose(direct.cloud, stored.cloud, atol=1e-4)
+    before = {f: f.stat().st_mtime_ns for f in files}
+    again = C.build_corpus(root, 2, sacs_per_vessel=2, first_seed=7, progress=False)
+    assert again["sacs"] == info["sacs"] and {f: f.stat().st_mtime_ns for f in files} == before
+    with pytest.raises(SynVAInputError, match="sacs_per_vessel"):
+        C.build_corpus(root, 2, sacs_per_vessel=3, first_seed=7, progress=False)
+    with pytest.raises(SynVAInputError, match="n_max"):
+        C.load_cases(root, M.A2Params(n_max=0.3))
+    odd = C.load_cases(root, M.A2Params(max_faces=60, min_faces=20), vessel_seeds=(8, 9))[0]
+    assert odd and all(c.case_id.startswith("v00000008_") for c in odd)
+
+
+def generate_sample_on_seed(root, file):
+    """The sample a stored sac came from, rebuilt from its vessel seed and sample seed."""
+    from synva_lite.procedural.assemble import generate_sample_on
+    from synva_lite.procedural.vessel import generate_vessel
+
+    z = np.load(file)
+    return generate_sample_on(generate_vessel(int(file.stem[1:9])), seed=int(z["seed"]), morphology=False)
+
+
+def test_training_by_steps_takes_exactly_that_many_steps_and_records_the_curve(corpus):
+    root, _ = corpus
+    p = M.A2Params(**TINY, steps=7, eval_every=3)
+    cases, _ = C.load_cases(root, p)
+    snaps = []
+    gen, hist = TR.train_a2(cases[:3], p, val=cases[-1:], progress=False, snapshots=snaps)
+    assert hist["steps"] == 7
+    # 4 epochs of 2 batches: measured every 3 steps and at every epoch's end, each step once
+    steps = [c["step"] for c in hist["curve"]]
+    assert steps == sorted(set(steps)) and {3, 4, 6, 7} <= set(steps)  # every 3 steps and every epoch end
+    assert [s for s, _ in snaps] == steps
+    best = min(c["val_loss"] for c in hist["curve"])
+    from synva_lite.a2 import A2Model
+
+    m = A2Model(p)
+    m.load_state_dict(dict(snaps[[c["val_loss"] for c in hist["curve"]].index(best)][1]))
+    assert TR.evaluate_loss(m, cases[-1:], p) == pytest.approx(best, rel=1e-6)
+    assert TR.evaluate_loss(gen.model, cases[-1:], p) == pytest.approx(best, rel=1e-6)  # the kept weights
+    with pytest.raises(SynVAInputError, match="steps"):
+        M.A2Params(steps=-1)
