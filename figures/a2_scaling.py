@@ -238,6 +238,7 @@ def main():
                  "decode-cases": (int, 20, "held-out P1 ostia decoded per checkpoint"),
                  "runs": (str, ",".join(RUNS), "comma-separated run names"),
                  "work": (str, str(HERE.parent / "out" / "a2_scaling"), "work folder (resumable)"),
+                 "corpus": (str, "", "the P1 sac corpus folder (default: <work>/corpus; made or completed here)"),
                  "aneurysm-work": (str, str(HERE.parent / "out" / "aneurysm"),
                                    "figures.table_aneurysm's work folder (its held-out P1 ostia)")})
     from figures.table_aneurysm import prepare
@@ -245,7 +246,7 @@ def main():
 
     t0 = time.perf_counter()
     work = Path(a.work)
-    corpus = work / "corpus"
+    corpus = Path(a.corpus) if a.corpus else work / "corpus"
     info = build_corpus(corpus, a.vessels, workers=a.workers, progress=True)
     actx = prepare(Path(a.aneurysm_work), 220, 20, a.workers)
     ctx = {"work": str(work), "corpus": str(corpus), "first_seed": info["first_seed"], "steps": a.steps,

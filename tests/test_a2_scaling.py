@@ -122,3 +122,39 @@ def test_training_by_steps_takes_exactly_that_many_steps_and_records_the_curve(c
     assert TR.evaluate_loss(gen.model, cases[-1:], p) == pytest.approx(best, rel=1e-6)  # the kept weights
     with pytest.raises(SynVAInputError, match="steps"):
         M.A2Params(steps=-1)
+
+
+def test_paper_configuration_has_opt_350m_size_and_the_same_code_path_runs_shrunk(corpus):
+    p = M.A2Params.paper()
+    assert (p.layers, p.hidden, p.heads, p.ffn, p.max_faces, p.resolution, p.cond_groups + 1) == \
+        (24, 1024, 16, 4096, 1600, 256, 257)
+    import torch
+
+    with torch.device("meta"):  # sizes only, no memory
+        n = sum(t.numel() for t in M.A2Model(p).opt.parameters())
+    assert 300e6 < n < 320e6  # OPT-350M is 331 M with its 512-wide embeddings and projections
+    with pytest.raises(SynVAInputError, match="device must be"):
+        M.A2Params(device="tpu")
+    if not torch.cuda.is_available():
+        with pytest.raises(SynVAInputError, match="no CUDA GPU"):
+            M.A2Params(device="cuda").torch_device()
+    # the paper's configuration shrunk to CPU size: train, save, load and decode through the device path
+    small = M.A2Params.paper(hidden=32, layers=1, heads=2, ffn=64, cond_groups=4, group_size=8, n_points=64,
+                             max_faces=60, min_faces=20, steps=2, epochs=1, warmup_steps=1, max_new_tokens=30,
+                             min_new_tokens=0, threads=1, device="cuda" if torch.cuda.is_available() else "cpu")
+    cases, _ = C.load_cases(corpus[0], small, limit=2)
+    gen, hist = TR.train_a2(cases, small, progress=False)
+    assert hist["steps"] == 2
+    from synva_lite.a2 import A2Generator
+    from synva_lite.a2.decoding import decode
+
+    import tempfile
+    from pathlib import Path
+
+    with tempfile.TemporaryDirectory() as d:
+        gen.save(Path(d) / "m.pt")
+        back = A2Generator.load(Path(d) / "m.pt")
+    assert back.params.device == "cpu"
+    a = decode(gen.model, cases[0], max_new_tokens=30)["tokens"]
+    b = decode(back.model, cases[0], max_new_tokens=30)["tokens"]
+    assert len(a) == 30 and np.array_equal(a, b)

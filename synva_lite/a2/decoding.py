@@ -130,8 +130,9 @@ class KVDecoder:
                                 layer.fc2.weight.t().contiguous(), layer.fc2.bias))
         self.lm = self.head.weight.t().contiguous()
         L = len(dec.layers)
-        self.k = torch.zeros(L, self.h, capacity, self.d)
-        self.v = torch.zeros(L, self.h, capacity, self.d)
+        dev = self.lm.device
+        self.k = torch.zeros(L, self.h, capacity, self.d, device=dev)
+        self.v = torch.zeros(L, self.h, capacity, self.d, device=dev)
         self.n = 0
 
     def _run(self, x):
@@ -146,7 +147,7 @@ class KVDecoder:
             if t == 1:
                 att = torch.softmax(torch.bmm(qkv[0], K.transpose(1, 2)), -1).bmm(V)
             else:
-                mask = torch.ones(t, n + t, dtype=torch.bool).tril(n)
+                mask = torch.ones(t, n + t, dtype=torch.bool, device=x.device).tril(n)
                 att = nn.functional.scaled_dot_product_attention(qkv[0], K, V, attn_mask=mask, scale=1.0)
             x = x + torch.addmm(bo, att.transpose(0, 1).reshape(t, h * d), wo)
             x = x + torch.addmm(b2, self.act(torch.addmm(b1, ln2(x), w1)), w2)
@@ -218,12 +219,13 @@ def decode(model, case, *, sample: bool = False, rng=0, temperature: float = 1.0
     head, n_prefix = sequence(A2Case(np.zeros((0, 3)), np.zeros((0, 3), np.int64), case.prefix_vertices,
                                      case.prefix_faces, case.ring, case.cloud, case.cloud_normals, case.frame),
                               p.resolution)
-    head = torch.from_numpy(head[:n_prefix] if prefix else head[:1])[None]
+    dev = next(model.parameters()).device
+    head = torch.from_numpy(head[:n_prefix] if prefix else head[:1])[None].to(dev)
     cond = None
     if model.encoder is not None:
         c, m = groups(case.cloud, p.cond_groups, p.group_size)
-        cond = (torch.from_numpy(np.hstack([case.cloud, case.cloud_normals]).astype(np.float32))[None],
-                torch.from_numpy(c)[None], torch.from_numpy(m)[None])
+        cond = (torch.from_numpy(np.hstack([case.cloud, case.cloud_normals]).astype(np.float32))[None].to(dev),
+                torch.from_numpy(c)[None].to(dev), torch.from_numpy(m)[None].to(dev))
     room = p.max_tokens - head.shape[1]
     hi = min(hi, room)
     if hi <= 0:
@@ -243,10 +245,10 @@ def _decode_loop(model, head, cond, lo, hi, sample, gen, temperature, top_p) -> 
     V = logits.shape[-1]
     toks, eos = [], False
     for i in range(hi):
-        ok = torch.from_numpy(st.allowed(V, i >= lo))
+        ok = torch.from_numpy(st.allowed(V, i >= lo)).to(logits.device)
         lg = logits.masked_fill(~ok, -math.inf)
         if sample:
-            pr = torch.softmax(lg / temperature, -1)
+            pr = torch.softmax(lg / temperature, -1).cpu()  # sampled on the CPU with its seeded generator
             sp, si = torch.sort(pr, descending=True)
             keep = torch.cumsum(sp, 0) - sp < top_p
             sp = sp * keep

@@ -83,6 +83,9 @@ class A2Params:
         EOS is suppressed for the first ``min_new_tokens`` decoded tokens; decoding stops after
         ``max_new_tokens``.
     seed, threads : int
+    device : str
+        Where the model trains and decodes: ``"cpu"``, ``"cuda"`` or ``"cuda:N"`` (the paper-scale
+        configuration, :meth:`paper`, wants a GPU); checkpoints are always written from the CPU.
     """
 
     resolution: int = 256
@@ -118,6 +121,7 @@ class A2Params:
     max_new_tokens: int = 1200
     seed: int = 0
     threads: int = 2
+    device: str = "cpu"
 
     def __post_init__(self):
         check_int("resolution", self.resolution, lo=8, hi=4096)
@@ -138,8 +142,51 @@ class A2Params:
 
         if self.prefix not in PREFIXES:
             raise SynVAInputError(f"prefix must be one of {PREFIXES}, got {self.prefix!r}")
+        if not isinstance(self.device, str) or not (self.device == "cpu" or self.device.startswith("cuda")):
+            raise SynVAInputError(f"device must be 'cpu', 'cuda' or 'cuda:N', got {self.device!r}")
         check_int("min_new_tokens", self.min_new_tokens, lo=0)
         check_int("max_new_tokens", self.max_new_tokens, lo=1)
+
+    @classmethod
+    def paper(cls, **overrides) -> "A2Params":
+        """The paper's configuration: OPT-350M's size (24 layers x 1024, 16 heads, feed-forward 4096),
+        sacs of up to 1,600 faces, AMT at resolution 256, 20,000 cloud points in 257 condition tokens
+        (the ShapeVAE's count), 400 epochs at a peak learning rate of 1e-4.
+
+        It is meant for a GPU (``device="cuda"``); the trainable point encoder stands in for the
+        frozen ShapeVAE, and OPT-350M's 512-wide embedding projection is left out (the key-value
+        decoder needs embeddings as wide as the model).
+
+        Parameters
+        ----------
+        **overrides
+            Any field (a test shrinks it to run the same code path on a CPU).
+
+        Returns
+        -------
+        A2Params
+        """
+        base = dict(hidden=1024, layers=24, heads=16, ffn=4096, max_faces=1600, resolution=256, n_points=20000,
+                    cond_groups=256, group_size=64, max_tokens=8192, epochs=400, lr=1e-4, batch_size=8,
+                    min_new_tokens=150, max_new_tokens=7000)
+        return cls(**{**base, **overrides})
+
+    def torch_device(self):
+        """The ``torch.device`` of :attr:`device`, checked against what this machine has.
+
+        Returns
+        -------
+        torch.device
+
+        Raises
+        ------
+        SynVAInputError
+            For a CUDA device this machine does not have.
+        """
+        dev = torch.device(self.device)
+        if dev.type == "cuda" and not torch.cuda.is_available():
+            raise SynVAInputError(f"device={self.device!r}, but torch finds no CUDA GPU here (use device='cpu')")
+        return dev
 
     def to_dict(self) -> dict:
         """The settings as a plain dict (checkpoints store it).
@@ -211,9 +258,9 @@ class PointEncoder(nn.Module):
         -------
         (B, 1 + m, hidden) tensor
         """
-        b = torch.arange(cloud.shape[0])[:, None, None]
+        b = torch.arange(cloud.shape[0], device=cloud.device)[:, None, None]
         g = cloud[b, members]  # B, m, k, 6
-        c = cloud[torch.arange(cloud.shape[0])[:, None], centres]  # B, m, 6
+        c = cloud[b[:, :, 0], centres]  # B, m, 6
         rel = torch.cat([(g[..., :3] - c[:, :, None, :3]) * 8.0, g[..., 3:]], -1)
         f = self.local(rel).amax(dim=2)  # B, m, width
         tok = self.token(torch.cat([f, c[..., :3]], -1))
@@ -343,19 +390,33 @@ class A2Generator:
         """
         from ..checkpoint import save_checkpoint
 
-        return save_checkpoint(path, {"state_dict": self.model.state_dict(), "params": self.params.to_dict()},
+        state = {k: v.detach().cpu() for k, v in self.model.state_dict().items()}
+        return save_checkpoint(path, {"state_dict": state, "params": self.params.to_dict()},
                                format="synva-a2-1")
 
     @classmethod
-    def load(cls, path) -> "A2Generator":
+    def load(cls, path, *, device: str = "cpu") -> "A2Generator":
+        """A generator from a checkpoint written by :meth:`save`.
+
+        Parameters
+        ----------
+        path : str or Path
+        device : str
+            Where to run it (whatever device it was trained on).
+
+        Returns
+        -------
+        A2Generator
+        """
         from ..checkpoint import load_checkpoint
 
         from ..io import file_sha256
 
         ck = load_checkpoint(path, format="synva-a2-1")
-        m = A2Model(A2Params(**ck["params"]))
+        p = A2Params(**{**ck["params"], "device": device})
+        m = A2Model(p)
         m.load_state_dict(ck["state_dict"])
-        m.eval()
+        m.to(p.torch_device()).eval()
         gen = cls(m)
         gen.checkpoint_sha256 = file_sha256(path)  # a dataset records which model grew its sacs
         return gen
@@ -366,18 +427,19 @@ class A2Generator:
         Parameters
         ----------
         **kw
-            ``min_new_tokens``, ``max_new_tokens``.
+            ``min_new_tokens``, ``max_new_tokens``, ``device``.
 
         Returns
         -------
         A2Generator
         """
-        allowed = {"min_new_tokens", "max_new_tokens"}
+        allowed = {"min_new_tokens", "max_new_tokens", "device"}
         if set(kw) - allowed:
             raise SynVAInputError(f"with_params takes only {sorted(allowed)}, got {sorted(set(kw) - allowed)}")
-        m = A2Model(replace(self.params, **kw))
-        m.load_state_dict(self.model.state_dict())
-        m.eval()
+        p = replace(self.params, **kw)
+        m = A2Model(p)
+        m.load_state_dict({k: v.detach().cpu() for k, v in self.model.state_dict().items()})
+        m.to(p.torch_device()).eval()
         return A2Generator(m)
 
 

@@ -174,6 +174,8 @@ def evaluate_loss(model, cases, params: A2Params | None = None) -> float:
     for c in cases:
         it = encode_case(c, p)
         tok, mask, cond = collate([it], [groups(c.cloud, p.cond_groups, p.group_size)])
+        dev = next(model.parameters()).device
+        tok, mask, cond = tok.to(dev), mask.to(dev), tuple(t.to(dev) for t in cond)
         logits = model(tok, cond if model.encoder is not None else None)
         tot += float(nn.functional.cross_entropy(logits[mask], tok[:, 1:][mask], reduction="sum"))
         n += int(mask.sum())
@@ -224,7 +226,9 @@ def train_a2(cases, params: A2Params | None = None, *, val=None, init=None, prog
                 raise SynVAInputError(f"init differs from params in {bad}: fine-tuning needs the same architecture")
         model = A2Model(p)
         if init is not None:
-            model.load_state_dict(src.state_dict())
+            model.load_state_dict({k: v.detach().cpu() for k, v in src.state_dict().items()})
+        dev = p.torch_device()
+        model.to(dev)
         grouping = [groups(c.cloud, p.cond_groups, p.group_size) for c in cases]
         opt = torch.optim.AdamW(model.parameters(), lr=p.lr, weight_decay=p.weight_decay)
         per_epoch = math.ceil(len(cases) / p.batch_size)
@@ -263,6 +267,7 @@ def train_a2(cases, params: A2Params | None = None, *, val=None, init=None, prog
                 idx = order[b * p.batch_size:(b + 1) * p.batch_size]
                 items = [encode_case(cases[i], p, rng) for i in idx]
                 tok, mask, cond = collate(items, [grouping[i] for i in idx])
+                tok, mask, cond = tok.to(dev), mask.to(dev), tuple(t.to(dev) for t in cond)
                 for g in opt.param_groups:
                     g["lr"] = _lr_at(step, total, p, p.lr)
                 loss = masked_loss(model, tok, mask, cond if p.use_condition else None)
