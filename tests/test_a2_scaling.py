@@ -158,3 +158,50 @@ def test_paper_configuration_has_opt_350m_size_and_the_same_code_path_runs_shrun
     a = decode(gen.model, cases[0], max_new_tokens=30)["tokens"]
     b = decode(back.model, cases[0], max_new_tokens=30)["tokens"]
     assert len(a) == 30 and np.array_equal(a, b)
+
+
+def test_snapper_moves_a_vertex_to_the_nearest_ring_vertex_first_then_to_an_earlier_one():
+    from synva_lite.a2.decoding import Snapper
+
+    ring = np.array([[10, 10, 10], [20, 10, 10]])
+    s = Snapper(ring, 2.5)
+    assert s([11, 11, 10]).tolist() == [10, 10, 10]  # 1.41 levels from the ring
+    assert s([50, 50, 50]).tolist() == [50, 50, 50]  # nothing near: kept, and remembered
+    assert s([51, 50, 51]).tolist() == [50, 50, 50]  # onto the earlier vertex
+    assert s([20, 10, 10]).tolist() == [20, 10, 10]  # exactly a ring vertex
+    assert s([13, 10, 10]).tolist() == [13, 10, 10]  # 3 levels: outside the radius
+    assert s.counts == [1, 1]
+    # brute force over random vertices: the output is within the radius of the input, and either
+    # the input itself or a ring / earlier vertex
+    rng = np.random.default_rng(0)
+    s = Snapper(ring, 3.0)
+    seen = [tuple(r) for r in ring]
+    for v in rng.integers(5, 25, (300, 3)):
+        w = s(v)
+        assert np.linalg.norm(w - v) <= 3.0
+        assert (w == v).all() or tuple(w) in seen
+        seen.append(tuple(w))
+
+
+def test_snapped_decoding_puts_every_vertex_near_the_ring_on_it(corpus):
+    import torch
+
+    from synva_lite.a2 import A2Model
+    from synva_lite.a2.decoding import decode
+    from synva_lite.a2 import tokenizer as T
+
+    p = M.A2Params(**{**TINY, "max_new_tokens": 240, "min_new_tokens": 240, "resolution": 64})
+    case = C.load_cases(corpus[0], p, limit=1)[0][0]
+    torch.manual_seed(0)
+    model = A2Model(p).eval()
+    radius = 0.2 * p.n_max * p.resolution  # in levels
+    ring = T.quantize(case.prefix_vertices[case.ring], p.resolution)
+    for seed in range(3):
+        out = decode(model, case, sample=True, rng=seed, snap=0.2)
+        c = out["tokens"][out["tokens"] != T.separator(p.resolution)] - T.OFFSET
+        v = c[: len(c) // 3 * 3].reshape(-1, 3)  # the last vertex may be cut off by max_new_tokens
+        d = np.linalg.norm(v[:, None] - ring[None], axis=2).min(axis=1)
+        assert ((d == 0) | (d > radius)).all()
+        plain = decode(model, case, sample=True, rng=seed, snap=0.0)
+        assert plain["snapped"] == (0, 0)
+    assert sum(out["snapped"]) > 0

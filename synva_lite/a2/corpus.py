@@ -9,8 +9,9 @@ vessel part near the ostium, the ring, the normal and the sac, so that the same 
 face budget and prefix of a scaling study. Seeds start at ``first_seed`` (one million by default),
 far from the seeds a P1 dataset uses, so the corpus never holds a held-out test ostium.
 
-Measured on this machine (one core): 0.45 s per sac with four sacs per vessel against 0.8 s for a
-whole sample (``benchmarks/results/bench_a2.txt``).
+Measured on this machine (one core): 800 vessels gave 3,193 sacs at 0.35 s per sac (four sacs per
+vessel, morphology off; ``figures/tables/a2_scaling.md``), against 0.55 s for a whole labeled sample
+(``benchmarks/results/bench_sample.txt``). Seven of the 800 vessels gave fewer than four sacs.
 
 Files: ``<root>/raw/v<seed>_<k>.npz`` (written atomically; an interrupted build resumes),
 ``<root>/failed.json`` (vessel seeds whose sacs all failed, with why) and ``<root>/corpus.json``

@@ -168,6 +168,17 @@ class KVDecoder:
         """
         return self._run(embeds)
 
+    def rewind(self, k: int):
+        """Forget the last ``k`` fed positions (the next ones overwrite them in the cache).
+
+        Parameters
+        ----------
+        k : int
+        """
+        if not 0 <= k <= self.n:
+            raise SynVAInputError(f"k must lie in [0, {self.n}], got {k}")
+        self.n -= k
+
     def step(self, token: int):
         """Feed one token.
 
@@ -185,12 +196,19 @@ class KVDecoder:
 
 @torch.no_grad()
 def decode(model, case, *, sample: bool = False, rng=0, temperature: float = 1.0, top_p: float = 0.95,
-           min_new_tokens: int | None = None, max_new_tokens: int | None = None, prefix: bool = True) -> dict:
+           min_new_tokens: int | None = None, max_new_tokens: int | None = None, prefix: bool = True,
+           snap: float | None = None) -> dict:
     """Generate a sac's tokens for a pre-processed case (its sac, if any, is ignored).
 
     The condition tokens, BOS, the prefix and its separator prime the key-value cache in one forward
     pass; then one token per step under the grammar mask, EOS suppressed for ``min_new_tokens``.
     ``prefix=False`` primes with BOS alone (to show what the ostium prefix contributes).
+
+    With ``snap`` above 0, a geometric constraint: every completed vertex that lies within ``snap``
+    ostium diameters of a ring vertex or of a vertex decoded before becomes that vertex (the
+    nearest; the ring first), and the model is fed the snapped coordinates (its cache rewound by
+    three positions). A sac closes on the ring exactly and reuses its own vertices exactly, which
+    a small model learns only approximately.
 
     Parameters
     ----------
@@ -203,12 +221,14 @@ def decode(model, case, *, sample: bool = False, rng=0, temperature: float = 1.0
     min_new_tokens, max_new_tokens : int, optional
         Default: the model's parameters.
     prefix : bool
+    snap : float, optional
+        Default: the model's ``snap`` parameter.
 
     Returns
     -------
     dict
-        ``tokens`` (the continuation, EOS excluded), ``eos`` (whether EOS was chosen), ``seconds``
-        and ``tokens_per_second``.
+        ``tokens`` (the continuation, EOS excluded), ``eos`` (whether EOS was chosen), ``seconds``,
+        ``tokens_per_second`` and ``snapped`` (vertices moved onto the ring, onto earlier vertices).
     """
     p = model.params
     lo = p.min_new_tokens if min_new_tokens is None else min_new_tokens
@@ -231,11 +251,62 @@ def decode(model, case, *, sample: bool = False, rng=0, temperature: float = 1.0
     if hi <= 0:
         raise SynVAGenerationError(f"the prefix ({head.shape[1]} tokens) fills the model's {p.max_tokens} positions")
     gen = torch.Generator().manual_seed(int(as_generator(rng).integers(2**63 - 1)))
+    snap = p.snap if snap is None else snap
+    snapper = None
+    if snap > 0:
+        ring = T.quantize(np.clip(case.prefix_vertices[case.ring], -0.5, 0.5), p.resolution)
+        snapper = Snapper(ring, snap * p.n_max * p.resolution)
     with torch_state(threads=1):  # one token at a time: more threads only add synchronisation
-        return _decode_loop(model, head, cond, lo, hi, sample, gen, temperature, top_p)
+        return _decode_loop(model, head, cond, lo, hi, sample, gen, temperature, top_p, snapper)
 
 
-def _decode_loop(model, head, cond, lo, hi, sample, gen, temperature, top_p) -> dict:
+class Snapper:
+    """The vertex snapping of :func:`decode`: the ring's and the decoded vertices' levels, and the
+    nearest within a radius (in quantisation levels).
+
+    Parameters
+    ----------
+    ring : (k, 3) int
+        The ring vertices' levels.
+    radius : float
+        In levels.
+    """
+
+    def __init__(self, ring, radius: float):
+        self.ring = np.asarray(ring, float)
+        self.seen = np.zeros((0, 3))
+        self.r2 = float(radius) ** 2
+        self.counts = [0, 0]
+
+    def __call__(self, vertex):
+        """The levels ``vertex`` becomes (itself when nothing lies within the radius).
+
+        Parameters
+        ----------
+        vertex : (3,) int
+
+        Returns
+        -------
+        (3,) int
+        """
+        v = np.asarray(vertex, float)
+        out = v
+        for k, pts in enumerate((self.ring, self.seen)):
+            if len(pts):
+                d = ((pts - v) ** 2).sum(axis=1)
+                j = int(np.argmin(d))
+                if 0 < d[j] <= self.r2:
+                    out = pts[j]
+                    self.counts[k] += 1
+                    break
+                if d[j] == 0:
+                    break
+        if not ((self.seen == out).all(axis=1).any() or (self.ring == out).all(axis=1).any()):
+            self.seen = np.vstack([self.seen, out])
+        return out.astype(np.int64)
+
+
+def _decode_loop(model, head, cond, lo, hi, sample, gen, temperature, top_p, snapper=None) -> dict:
     p = model.params
     t0 = time.perf_counter()
     primer = model.embed(head, cond)[0]
@@ -261,8 +332,18 @@ def _decode_loop(model, head, cond, lo, hi, sample, gen, temperature, top_p) -> 
         toks.append(t)
         st.push(t)
         logits = kv.step(t)
+        if snapper is not None and t != st.sep and st.coords == 0:  # a vertex is complete
+            v = np.asarray(toks[-3:]) - T.OFFSET
+            w = snapper(v)
+            if (w != v).any():
+                kv.rewind(3)
+                toks[-3:] = (w + T.OFFSET).tolist()
+                for x in toks[-3:]:
+                    logits = kv.step(int(x))
     dt = time.perf_counter() - t0
-    return {"tokens": np.asarray(toks, np.int64), "eos": eos, "seconds": dt, "tokens_per_second": len(toks) / max(dt, 1e-9)}
+    return {"tokens": np.asarray(toks, np.int64), "eos": eos, "seconds": dt,
+            "tokens_per_second": len(toks) / max(dt, 1e-9),
+            "snapped": tuple(snapper.counts) if snapper is not None else (0, 0)}
 
 
-__all__ = ["decode", "KVDecoder", "grammar_mask", "GrammarState"]
+__all__ = ["decode", "KVDecoder", "Snapper", "grammar_mask", "GrammarState"]

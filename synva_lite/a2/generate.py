@@ -167,7 +167,8 @@ def generate_case(generator, case, *, rng=0, sample: bool = False):
     out = decode(generator.model, case, sample=sample, rng=rng)
     v, f = T.detokenize(out["tokens"], p.resolution)
     sv, sf, rep = postprocess(v, f, case, p)
-    rep.update(tokens=int(len(out["tokens"])), eos=out["eos"], decode_seconds=round(out["seconds"], 3))
+    rep.update(tokens=int(len(out["tokens"])), eos=out["eos"], decode_seconds=round(out["seconds"], 3),
+               snapped_to_ring=int(out["snapped"][0]), snapped_to_earlier=int(out["snapped"][1]))
     return sv, sf, rep
 
 

@@ -82,6 +82,9 @@ class A2Params:
     min_new_tokens, max_new_tokens : int
         EOS is suppressed for the first ``min_new_tokens`` decoded tokens; decoding stops after
         ``max_new_tokens``.
+    snap : float
+        Decoding's vertex snapping radius in ostium diameters (0: off;
+        :func:`~synva_lite.a2.decoding.decode`).
     seed, threads : int
     device : str
         Where the model trains and decodes: ``"cpu"``, ``"cuda"`` or ``"cuda:N"`` (the paper-scale
@@ -119,6 +122,7 @@ class A2Params:
     use_condition: bool = True
     min_new_tokens: int = 150
     max_new_tokens: int = 1200
+    snap: float = 0.0
     seed: int = 0
     threads: int = 2
     device: str = "cpu"
@@ -145,6 +149,7 @@ class A2Params:
         if not isinstance(self.device, str) or not (self.device == "cpu" or self.device.startswith("cuda")):
             raise SynVAInputError(f"device must be 'cpu', 'cuda' or 'cuda:N', got {self.device!r}")
         check_int("min_new_tokens", self.min_new_tokens, lo=0)
+        check_range("snap", self.snap, 0.0, 0.5)
         check_int("max_new_tokens", self.max_new_tokens, lo=1)
 
     @classmethod
@@ -427,13 +432,13 @@ class A2Generator:
         Parameters
         ----------
         **kw
-            ``min_new_tokens``, ``max_new_tokens``, ``device``.
+            ``min_new_tokens``, ``max_new_tokens``, ``device``, ``snap``.
 
         Returns
         -------
         A2Generator
         """
-        allowed = {"min_new_tokens", "max_new_tokens", "device"}
+        allowed = {"min_new_tokens", "max_new_tokens", "device", "snap"}
         if set(kw) - allowed:
             raise SynVAInputError(f"with_params takes only {sorted(allowed)}, got {sorted(set(kw) - allowed)}")
         p = replace(self.params, **kw)
