@@ -30,9 +30,27 @@ def params(steps: int, *, threads: int = 2, seed: int = 0, **over):
     return A2Params(**{**CONFIG, **over}, steps=steps, eval_every=max(1, steps // 20), threads=threads, seed=seed)
 
 
+class Snapshots(list):
+    """Every validation measurement's weights written to ``folder/step_N.pt`` as the training goes (to
+    decode along the curve, and so that an interrupted training leaves its checkpoints)."""
+
+    def __init__(self, folder: Path, params):
+        super().__init__()
+        self.folder, self.params = Path(folder), params
+
+    def append(self, item):
+        from synva_lite.checkpoint import save_checkpoint
+
+        step, state = item
+        save_checkpoint(self.folder / f"step_{step:06d}.pt", {"state_dict": state, "params": self.params.to_dict()},
+                        format="synva-a2-1")
+        super().append(step)
+
+
 def main():
     a = parse(__doc__.splitlines()[0],
               steps=(int, 9000, "optimizer steps (batch 4)"),
+              threads=(int, 2, "torch threads"),
               vessels=(int, 800, "P1 vessels of the corpus (four sacs each)"),
               checkpoint=(str, str(HERE.parent / "models" / "a2_p1.pt"), "where the checkpoint goes"),
               work=(str, str(HERE.parent / "out" / "a2_scaling"), "work folder, shared with figures.a2_scaling"),
@@ -53,10 +71,11 @@ def main():
     info = build_corpus(corpus, a.vessels, workers=2, progress=True)
     actx = prepare(Path(a.aneurysm_work), 220, 20, 2)
     ctx = {"work": str(work), "corpus": str(corpus), "first_seed": info["first_seed"]}
-    p = params(a.steps)
+    p = params(a.steps, threads=a.threads)
     tr = S._cases(ctx, p)
     va = S._cases(ctx, p, val=True)
-    gen, hist = train_a2(tr, p, val=va, progress=True)
+    snaps = Snapshots(work / "train_a2_snapshots", p)
+    gen, hist = train_a2(tr, p, val=va, progress=True, snapshots=snaps)
     out = Path(a.checkpoint)
     gen.save(out)
     held = {}
@@ -76,7 +95,7 @@ def main():
                                                            "best_epoch": hist["best_epoch"], "held_out": held,
                                                            "rows": rows, "minutes": minutes,
                                                            "train_seconds": hist["seconds"]}))
-    cmd = f"python -m figures.train_a2 --steps {a.steps}"
+    cmd = f"python -m figures.train_a2 --steps {a.steps} --threads {a.threads}"
     digest = record_checkpoint(out, f"SynVA-A2 (OPT {p.layers} x {p.hidden}, AMT resolution {p.resolution}, sacs of "
                                     f"{p.max_faces} faces, the {p.prefix.replace('_', '-')} prefix) trained {a.steps} "
                                     f"steps on {len(tr)} SynVA-P1 corpus sacs, for `figures.table_aneurysm` and "
