@@ -43,6 +43,7 @@ RUNS = {
     "model_2x96": ({"layers": 2, "hidden": 96, "heads": 4, "ffn": 384}, 1000),
     "model_4x192": ({"layers": 4, "hidden": 192, "heads": 6, "ffn": 768}, 1000),
     "resolution_128": ({"resolution": 128}, 1000),
+    "role_embedding": ({"role_embedding": True}, 1000),
 }
 KNOBS = {  # plot panel -> runs in order
     "training sacs": ["data_200", "base", "data_3000"],
@@ -50,6 +51,7 @@ KNOBS = {  # plot panel -> runs in order
     "prefix": ["base", "prefix_ring_edges"],
     "model": ["model_2x96", "base", "model_4x192"],
     "resolution": ["resolution_128", "base"],
+    "role embedding": ["base", "role_embedding"],
 }
 HELD_OUT_VESSELS = 30  # their sacs give the validation loss
 

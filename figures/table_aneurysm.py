@@ -1,15 +1,17 @@
 """``make tables``: the paper's Tables "Quantitative comparison of SynVA-A1 and SynVA-A2" and
 "Comparison of SynVA-A2 training configurations" at CPU scale.
 
-Run: python -m figures.table_aneurysm [--n-p1 220] [--n-p1-test 20] [--seeds 2] [--a2-epochs 30]
-     [--a2-ft-epochs 20] [--workers 2]
+Run: python -m figures.table_aneurysm [--n-p1 220] [--n-p1-test 20] [--seeds 2] [--a2-ft-epochs 20]
+     [--a2-nopc-steps 3000] [--a2-snap 0] [--workers 2]
 
 - Held-out ostia: ``--n-p1-test`` SynVA-P1 samples (a split of ``--n-p1`` generated ones) and the 20
   real IntrA test cases of ``data_fetch/splits/intra_annotated.json``; every method is conditioned on
   the ground-truth ostium (ring and normal) and vessel of the case (:mod:`synva_lite.evaluation.sacs`).
 - Training: SynVA-P1 training sacs (synthetic), then the 60 real training cases (fine-tuning at a
   tenth of the learning rate), as the paper does for both models; 10 % of each training set is held
-  out for validation (the epoch with the lowest validation loss is kept for A2).
+  out for validation (the epoch with the lowest validation loss is kept for A2). SynVA-A2's synthetic
+  training is the committed checkpoint ``models/a2_p1.pt`` (``python -m figures.train_a2``, on the
+  P1 sac corpus of ``figures.a2_scaling``), which this script evaluates and fine-tunes.
 - Methods: SynVA-P1's own sac generator (the baseline, no training); SynVA-A1 with every part of the
   paper (``A1Params.paper()``: vessel branch, interface losses, latent 108), conditioned on the true
   sac's nine descriptors (the paper's paired evaluation); SynVA-A2 synthetic only, synthetic + real
@@ -116,21 +118,34 @@ def run_job(job: dict, ctx: dict) -> dict:
     elif kind.startswith("a2"):
         from synva_lite.a2 import A2Generator, A2Params, train_a2
 
-        base = A2Params(seed=seed, threads=1, epochs=ctx["a2_epochs"], use_condition=kind != "a2_nopc")
-        if kind == "a2_synreal":
-            p = A2Params(**{**base.to_dict(), "epochs": ctx["a2_ft_epochs"], "lr": base.lr / 10, "warmup_steps": 10})
-            cases, dropped = _a2_cases(_samples(Path(ctx["real"]), sp["real_train"]), p)
-            init = A2Generator.load(models / f"a2_syn_s{seed}.pt")
+        ck = A2Generator.load(ctx["a2_checkpoint"])
+        info["checkpoint_sha256"] = ck.checkpoint_sha256
+        if kind == "a2_syn":  # the committed checkpoint (figures.train_a2), as it is
+            gen = ck.with_params(snap=ctx["a2_snap"])
+            info.update(train_cases=None, dropped=None)
         else:
-            p = base
-            cases, dropped = _a2_cases(_samples(Path(ctx["p1"]), sp["p1_train"]), p)
-            init = None
-        tr, va = _holdout(cases)
-        gen, hist = train_a2(tr, p, val=va, init=init, progress=False)
-        gen.save(models / f"{job['name']}.pt")
-        info.update(train_cases=len(tr), val_cases=len(va), dropped=len(dropped), best_epoch=hist["best_epoch"],
-                    val_loss=min(hist["val_loss"]), train_seconds=round(hist["seconds"], 1),
-                    tokens_per_second=round(hist["tokens_per_second"]))
+            if kind == "a2_synreal":  # fine-tuned at a tenth of the learning rate on the real training sacs
+                p = A2Params(**{**ck.params.to_dict(), "epochs": ctx["a2_ft_epochs"], "lr": ck.params.lr / 10,
+                                "warmup_steps": 10, "steps": 0, "eval_every": 0, "seed": seed, "threads": 1})
+                cases, dropped = _a2_cases(_samples(Path(ctx["real"]), sp["real_train"]), p)
+                init = ck
+            else:  # the paper's ablation: the same recipe without the point cloud, from scratch on the corpus
+                from figures.a2_scaling import HELD_OUT_VESSELS
+                from synva_lite.a2.corpus import corpus_files, load_cases
+
+                p = A2Params(**{**ck.params.to_dict(), "use_condition": False, "steps": ctx["a2_nopc_steps"],
+                                "eval_every": max(1, ctx["a2_nopc_steps"] // 10), "seed": seed, "threads": 1})
+                first = int(corpus_files(ctx["a2_corpus"])[0].stem[1:9])
+                cases, dropped = load_cases(ctx["a2_corpus"], p, vessel_seeds=(first + HELD_OUT_VESSELS, 10**8))
+                val, _ = load_cases(ctx["a2_corpus"], p, vessel_seeds=(0, first + HELD_OUT_VESSELS))
+                init = None
+            tr, va = (_holdout(cases) if kind == "a2_synreal" else (cases, val))
+            gen, hist = train_a2(tr, p, val=va, init=init, progress=False)
+            gen.save(models / f"{job['name']}.pt")
+            gen = gen.with_params(snap=ctx["a2_snap"])
+            info.update(train_cases=len(tr), val_cases=len(va), dropped=len(dropped), best_epoch=hist["best_epoch"],
+                        val_loss=min(hist["val_loss"]), train_seconds=round(hist["seconds"], 1),
+                        tokens_per_second=round(hist["tokens_per_second"]), steps=hist["steps"])
         method = E.a2_method(gen)
     else:
         from synva_lite import a1
@@ -169,7 +184,7 @@ def jobs(seeds: int) -> list:
         js.append({"name": f"a2_syn_s{s}", "kind": "a2_syn", "seed": s, "requires": None})
     js.append({"name": "a2_nopc_s0", "kind": "a2_nopc", "seed": 0, "requires": None})
     for s in range(seeds):
-        js.append({"name": f"a2_synreal_s{s}", "kind": "a2_synreal", "seed": s, "requires": f"a2_syn_s{s}"})
+        js.append({"name": f"a2_synreal_s{s}", "kind": "a2_synreal", "seed": s, "requires": None})
         js.append({"name": f"a1_syn_s{s}", "kind": "a1_syn", "seed": s, "requires": None})
         js.append({"name": f"a1_synreal_s{s}", "kind": "a1_synreal", "seed": s, "requires": f"a1_syn_s{s}"})
     return js
@@ -316,33 +331,41 @@ def main():
               **{"n-p1": (int, 220, "SynVA-P1 samples generated (train + test)"),
                  "n-p1-test": (int, 20, "held-out SynVA-P1 ostia"),
                  "seeds": (int, 2, "seeds of every trained method"),
-                 "a2-epochs": (int, 30, "A2 synthetic training epochs"),
+                 "a2-checkpoint": (str, str(HERE.parent / "models" / "a2_p1.pt"),
+                                   "the SynVA-A2 checkpoint trained on P1 sacs (figures.train_a2)"),
                  "a2-ft-epochs": (int, 20, "A2 real fine-tuning epochs"),
+                 "a2-nopc-steps": (int, 3000, "steps of the A2 ablation without the point cloud (from scratch)"),
+                 "a2-snap": (float, 0.0, "A2 decoding's vertex snapping radius in ostium diameters (0: off)"),
+                 "a2-corpus": (str, str(HERE.parent / "out" / "a2_scaling" / "corpus"),
+                               "figures.a2_scaling's P1 sac corpus (the ablation trains on it)"),
                  "workers": (int, 2, "runs side by side (one thread each)"),
                  "finished-only": (int, 0, "1: write the table from the runs finished so far, start none"),
                  "work": (str, str(HERE.parent / "out" / "aneurysm"), "work folder (resumable)"),
                  "real": (str, "", "IntrA folder with annotated/obj and annotated/ad (default: the data root's, synva fetch intra)")})
     t0 = time.perf_counter()
     ctx = prepare(Path(a.work), a.n_p1, a.n_p1_test, a.workers, a.real)
-    ctx.update(seeds=a.seeds, a2_epochs=a.a2_epochs, a2_ft_epochs=a.a2_ft_epochs)
+    ctx.update(seeds=a.seeds, a2_checkpoint=a.a2_checkpoint, a2_ft_epochs=a.a2_ft_epochs,
+               a2_nopc_steps=a.a2_nopc_steps, a2_snap=a.a2_snap, a2_corpus=a.a2_corpus)
     t_data = time.perf_counter() - t0
     t1 = time.perf_counter()
     if a.finished_only:
-        runs_dir = work / "runs"
+        runs_dir = Path(a.work) / "runs"
         results = [json.loads((runs_dir / f"{j['name']}.json").read_text()) for j in jobs(a.seeds)
                    if (runs_dir / f"{j['name']}.json").is_file()]
     else:
         results = run_all(ctx, a.workers)
     t_runs = time.perf_counter() - t1
     table, cases = summarise(results)
-    from synva_lite.a2 import A2Params
+    from synva_lite.a2 import A2Generator
 
-    p = A2Params()
+    ckpt = A2Generator.load(a.a2_checkpoint)
+    p = ckpt.params
     info = {r["info"]["name"]: r["info"] for r in results}
-    syn = info.get("a2_syn_s0", {})
     ft = info.get("a2_synreal_s0", {})
+    nopc = info.get("a2_nopc_s0", {})
     cmd = (f"python -m figures.table_aneurysm --n-p1 {a.n_p1} --n-p1-test {a.n_p1_test} --seeds {a.seeds} "
-           f"--a2-epochs {a.a2_epochs} --a2-ft-epochs {a.a2_ft_epochs} --workers {a.workers}")
+           f"--a2-ft-epochs {a.a2_ft_epochs} --a2-nopc-steps {a.a2_nopc_steps} --a2-snap {a.a2_snap} "
+           f"--workers {a.workers}")
     header = [
         "# SynVA-A1 against SynVA-A2 (and the SynVA-P1 sac generator) at CPU scale, on held-out ostia",
         "",
@@ -353,14 +376,21 @@ def main():
            else "."),
         f"- Held out: {a.n_p1_test} SynVA-P1 ostia and the 20 real IntrA test ostia of "
         "`data_fetch/splits/intra_annotated.json` (paper: 100 real). Every method gets the true ostium and "
-        "vessel; a success is a sac that stitches into a sample passing `validate()`.",
-        f"- SynVA-A2: OPT {p.layers} x {p.hidden} ({p.heads} heads) with a trainable point encoder "
+        "vessel; a success is a sac that stitches into a sample passing `validate()`, its rim within a quarter "
+        "ostium diameter of the ring, without self-intersection.",
+        f"- SynVA-A2 (syn only) is the committed checkpoint `models/a2_p1.pt` (SHA-256 "
+        f"`{(ckpt.checkpoint_sha256 or '')[:12]}…`, `python -m figures.train_a2`; `models/README.md` gives its "
+        f"command and minutes): OPT {p.layers} x {p.hidden} ({p.heads} heads) with a trainable point encoder "
         f"({p.cond_groups + 1} condition tokens; the paper's frozen ShapeVAE cannot be downloaded), AMT at "
-        f"resolution {p.resolution}, sacs of {p.min_faces} to {p.max_faces} faces (paper: up to 1600), "
-        f"{a.a2_epochs} epochs on {syn.get('train_cases', '?')} P1 sacs ({syn.get('dropped', '?')} dropped by "
-        f"the paper's checks), then {a.a2_ft_epochs} epochs at a tenth of the learning rate on "
-        f"{ft.get('train_cases', '?')} real sacs (paper: 400 epochs of OPT-350M); argmax decoding with EOS "
-        f"suppressed for {p.min_new_tokens} tokens.",
+        f"resolution {p.resolution}, sacs of {p.min_faces} to {p.max_faces} faces (paper: up to 1600), the "
+        f"{p.prefix.replace('_', '-')} prefix, {p.steps} steps of batch {p.batch_size} on the SynVA-P1 sac corpus "
+        "of `figures/tables/a2_scaling.md`. (syn + real): fine-tuned "
+        f"{a.a2_ft_epochs} epochs at a tenth of the learning rate on {ft.get('train_cases', '?')} real sacs "
+        f"(paper: 400 epochs of OPT-350M). (syn, no point cloud): the same recipe without the condition, "
+        f"trained from scratch for only {nopc.get('steps', a.a2_nopc_steps)} steps (the table's budget), so it "
+        "is not the checkpoint's equal. Decoding: one argmax decode per ostium, EOS suppressed for "
+        f"{p.min_new_tokens} tokens" + (f", vertices snapped within {a.a2_snap} ostium diameters of the ring or of "
+                                        "an earlier vertex." if a.a2_snap else "."),
         "- SynVA-A1: `A1Params.paper()` (vessel branch, interface losses, latent 108) with 96 graph-harmonic "
         "modes, fitted and trained on the same P1 sacs, fine-tuned on the real ones; conditioned on the "
         "true sac's nine descriptors (the paper's paired evaluation).",

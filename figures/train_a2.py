@@ -1,6 +1,6 @@
 """The committed SynVA-A2 checkpoint (``models/a2_p1.pt``): trained on a corpus of SynVA-P1 sacs.
 
-    python -m figures.train_a2 [--steps 9000] [--checkpoint models/a2_p1.pt] [--work out/a2_scaling]
+    python -m figures.train_a2 [--steps 8000] [--threads 2] [--checkpoint models/a2_p1.pt] [--work out/a2_scaling]
 
 The configuration the scaling study chose (``figures/tables/a2_scaling.md``; :data:`CONFIG`), trained
 on the study's corpus of SynVA-P1 sacs (:mod:`synva_lite.a2.corpus`; the first 30 vessels' sacs held
@@ -21,7 +21,7 @@ from figures._common import HERE, parse, record_checkpoint
 
 #: the scaling study's choice (figures/tables/a2_scaling.md says why)
 CONFIG = {"max_faces": 80, "min_faces": 80, "prefix": "ring_edges", "layers": 3, "hidden": 128, "heads": 4,
-          "ffn": 512, "resolution": 128, "min_new_tokens": 150}
+          "ffn": 512, "resolution": 128, "role_embedding": True, "min_new_tokens": 150}
 
 
 def params(steps: int, *, threads: int = 2, seed: int = 0, **over):
@@ -49,7 +49,7 @@ class Snapshots(list):
 
 def main():
     a = parse(__doc__.splitlines()[0],
-              steps=(int, 9000, "optimizer steps (batch 4)"),
+              steps=(int, 8000, "optimizer steps (batch 4)"),
               threads=(int, 2, "torch threads"),
               vessels=(int, 800, "P1 vessels of the corpus (four sacs each)"),
               checkpoint=(str, str(HERE.parent / "models" / "a2_p1.pt"), "where the checkpoint goes"),

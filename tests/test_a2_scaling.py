@@ -205,3 +205,45 @@ def test_snapped_decoding_puts_every_vertex_near_the_ring_on_it(corpus):
         plain = decode(model, case, sample=True, rng=seed, snap=0.0)
         assert plain["snapped"] == (0, 0)
     assert sum(out["snapped"]) > 0
+
+
+def test_token_roles_follow_the_grammar_and_the_kv_decoder_adds_them_as_the_forward_pass_does(corpus):
+    import torch
+
+    from synva_lite.a2 import A2Model
+    from synva_lite.a2 import decoding as DEC
+    from synva_lite.a2 import tokenizer as T
+    from synva_lite.a2.model import token_roles
+
+    r = 16
+    sep = T.separator(r)
+    # BOS, a strip of 3 vertices, separator, a strip of 4 vertices (the sac from index 12), EOS
+    seq = [T.BOS] + [5] * 9 + [sep] + [6] * 12 + [T.EOS]
+    want = [0] + [1, 2, 3] * 3 + [0] + [1, 2, 3] * 4 + [0]
+    got = token_roles(torch.tensor([seq]), r, torch.tensor([11]))[0].tolist()
+    assert got == [w + 4 * (i >= 11) for i, w in enumerate(want)]
+    assert token_roles(torch.tensor([seq]), r)[0].tolist() == want
+    # a model with role embeddings: the cached decoder's logits are the forward pass's
+    p = M.A2Params(**{**TINY, "role_embedding": True})
+    case = C.load_cases(corpus[0], p, limit=1)[0][0]
+    torch.manual_seed(0)
+    model = A2Model(p).eval()
+    with torch.no_grad():
+        model.roles.weight.normal_(0, 1.0)  # large, so that a missing or misplaced role shows
+    seq, n_prefix = D.sequence(case, p.resolution)
+    tok = torch.from_numpy(seq[: n_prefix + 40])[None]
+    c, m = M.groups(case.cloud, p.cond_groups, p.group_size)
+    cond = (torch.from_numpy(np.hstack([case.cloud, case.cloud_normals]).astype(np.float32))[None],
+            torch.from_numpy(c)[None], torch.from_numpy(m)[None])
+    with torch.no_grad():
+        ref = model(torch.cat([tok, tok[:, :1]], 1), cond, torch.tensor([n_prefix]))[0]  # logits after each token
+        kv = DEC.KVDecoder(model, model.n_cond + tok.shape[1])
+        out = kv.prime(model.embed(tok[:, :n_prefix], cond)[0])
+        errs = [float((out - ref[n_prefix - 1]).abs().max())]
+        st = DEC.GrammarState(p.resolution)
+        for i in range(n_prefix, tok.shape[1]):
+            t = int(tok[0, i])
+            role = 4 + (1 + st.coords if t != st.sep else 0)
+            st.push(t)
+            errs.append(float((kv.step(t, role) - ref[i]).abs().max()))
+    assert max(errs) < 1e-4

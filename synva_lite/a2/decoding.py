@@ -117,6 +117,7 @@ class KVDecoder:
         if dec.project_in is not None or dec.project_out is not None or not model.opt.config.do_layer_norm_before:
             raise SynVAInputError("KVDecoder needs word_embed_proj_dim == hidden and pre-layer-norm OPT")
         self.dec, self.head = dec, model.opt.lm_head
+        self.roles = model.roles
         self.act = dec.layers[0].activation_fn
         cfg = model.opt.config
         self.h, self.d = cfg.num_attention_heads, cfg.hidden_size // cfg.num_attention_heads
@@ -179,19 +180,24 @@ class KVDecoder:
             raise SynVAInputError(f"k must lie in [0, {self.n}], got {k}")
         self.n -= k
 
-    def step(self, token: int):
+    def step(self, token: int, role: int = 0):
         """Feed one token.
 
         Parameters
         ----------
         token : int
+        role : int
+            Its role (:func:`~synva_lite.a2.model.token_roles`), for a model with the role embedding.
 
         Returns
         -------
         (V,) tensor
             The next logits.
         """
-        return self._run(self.dec.embed_tokens.weight[token][None])
+        e = self.dec.embed_tokens.weight[token]
+        if self.roles is not None:
+            e = e + self.roles.weight[role]
+        return self._run(e[None])
 
 
 @torch.no_grad()
@@ -330,16 +336,17 @@ def _decode_loop(model, head, cond, lo, hi, sample, gen, temperature, top_p, sna
             eos = True
             break
         toks.append(t)
+        role = 4 + (1 + st.coords if t != st.sep else 0)  # a sac token: x, y, z or separator
         st.push(t)
-        logits = kv.step(t)
+        logits = kv.step(t, role)
         if snapper is not None and t != st.sep and st.coords == 0:  # a vertex is complete
             v = np.asarray(toks[-3:]) - T.OFFSET
             w = snapper(v)
             if (w != v).any():
                 kv.rewind(3)
                 toks[-3:] = (w + T.OFFSET).tolist()
-                for x in toks[-3:]:
-                    logits = kv.step(int(x))
+                for j, x in enumerate(toks[-3:]):
+                    logits = kv.step(int(x), 5 + j)
     dt = time.perf_counter() - t0
     return {"tokens": np.asarray(toks, np.int64), "eos": eos, "seconds": dt,
             "tokens_per_second": len(toks) / max(dt, 1e-9),

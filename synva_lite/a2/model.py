@@ -79,6 +79,9 @@ class A2Params:
         The augmentation's random z-rotation (off only to overfit a test case).
     use_condition : bool
         False: no point-cloud tokens (the paper's ablation).
+    role_embedding : bool
+        Add a learned embedding of each token's grammatical role (x, y or z coordinate, separator;
+        prefix or sac) to its input embedding (:func:`token_roles`).
     min_new_tokens, max_new_tokens : int
         EOS is suppressed for the first ``min_new_tokens`` decoded tokens; decoding stops after
         ``max_new_tokens``.
@@ -120,6 +123,7 @@ class A2Params:
     noise_falloff: float = 0.05
     rotate: bool = True
     use_condition: bool = True
+    role_embedding: bool = False
     min_new_tokens: int = 150
     max_new_tokens: int = 1200
     snap: float = 0.0
@@ -295,38 +299,84 @@ class A2Model(nn.Module):
                         bos_token_id=T.BOS, eos_token_id=T.EOS, pad_token_id=T.PAD)
         self.opt = OPTForCausalLM(cfg)
         self.encoder = PointEncoder(p.hidden) if p.use_condition else None
+        self.roles = None
+        if p.role_embedding:
+            self.roles = nn.Embedding(N_ROLES, p.hidden)
+            nn.init.normal_(self.roles.weight, std=0.02)
 
-    def embed(self, tokens, cond=None):
-        """Input embeddings: the condition tokens (when the model has them) before the token embeddings.
+    def embed(self, tokens, cond=None, sac_start=None):
+        """Input embeddings: the condition tokens (when the model has them) before the token embeddings
+        (plus, with ``role_embedding``, each token's role, :func:`token_roles`).
 
         Parameters
         ----------
         tokens : (B, L) long tensor
         cond : (cloud, centres, members), optional
+        sac_start : (B,) long tensor, optional
+            Where each row's sac begins (``n_prefix``); default: no sac token in ``tokens``.
 
         Returns
         -------
         (B, n_cond + L, hidden) tensor
         """
         e = self.opt.get_input_embeddings()(tokens)
+        if self.roles is not None:
+            e = e + self.roles(token_roles(tokens, self.params.resolution, sac_start))
         if self.encoder is None:
             return e
         return torch.cat([self.encoder(*cond), e], 1)
 
-    def forward(self, tokens, cond=None):
+    def forward(self, tokens, cond=None, sac_start=None):
         """Logits predicting ``tokens[:, 1:]`` from the condition and ``tokens[:, :-1]``.
 
         Parameters
         ----------
         tokens : (B, L) long tensor
         cond : (cloud, centres, members), optional
+        sac_start : (B,) long tensor, optional
+            Each row's ``n_prefix`` (only the role embedding reads it).
 
         Returns
         -------
         (B, L - 1, V) tensor
         """
-        out = self.opt(inputs_embeds=self.embed(tokens[:, :-1], cond), use_cache=False)
+        out = self.opt(inputs_embeds=self.embed(tokens[:, :-1], cond, sac_start), use_cache=False)
         return out.logits[:, self.n_cond:]
+
+
+#: role ids of :func:`token_roles`: 0 special or separator, 1-3 an x, y or z coordinate; +4 in the sac
+N_ROLES = 8
+
+
+def token_roles(tokens, resolution: int, sac_start=None):
+    """Each token's role: special or separator (0), or the x, y or z coordinate of a vertex (1, 2, 3),
+    plus 4 from the sac's first token on.
+
+    The role follows from the AMT grammar (coordinates in triples, restarted after every separator),
+    so it is known at every decoding step; as an input embedding it spares a small model inferring
+    which coordinate comes next from the count since the last separator (PolyGen's vertex model
+    embeds the coordinate index the same way).
+
+    Parameters
+    ----------
+    tokens : (B, L) long tensor
+    resolution : int
+    sac_start : (B,) long tensor, optional
+        The index of each row's first sac token; None: no sac token.
+
+    Returns
+    -------
+    (B, L) long tensor
+    """
+    sep = T.separator(resolution)
+    coord = (tokens >= T.OFFSET) & (tokens < sep)
+    c = torch.cumsum(coord.long(), 1)
+    last = torch.cummax(torch.where(coord, torch.zeros_like(c), c), 1).values  # coordinates before the last break
+    role = torch.where(coord, 1 + (c - last - 1) % 3, torch.zeros_like(c))
+    if sac_start is not None:
+        pos = torch.arange(tokens.shape[1], device=tokens.device)[None]
+        role = role + 4 * (pos >= sac_start.to(tokens.device)[:, None]).long()
+    return role
 
 
 class A2Generator:
@@ -448,4 +498,4 @@ class A2Generator:
         return A2Generator(m)
 
 
-__all__ = ["A2Params", "A2Model", "A2Generator", "PointEncoder", "groups"]
+__all__ = ["A2Params", "A2Model", "A2Generator", "PointEncoder", "groups", "token_roles", "N_ROLES"]

@@ -131,8 +131,22 @@ def masked_loss(model, tokens, mask, cond) -> "torch.Tensor":
     torch.Tensor
         A scalar.
     """
-    logits = model(tokens, cond)
+    logits = model(tokens, cond, sac_start(mask))
     return nn.functional.cross_entropy(logits[mask], tokens[:, 1:][mask])
+
+
+def sac_start(mask):
+    """Each row's first sac token (``n_prefix``) from the loss mask of :func:`collate`.
+
+    Parameters
+    ----------
+    mask : (B, L - 1) bool tensor
+
+    Returns
+    -------
+    (B,) long tensor
+    """
+    return mask.long().argmax(1) + 1
 
 
 def _lr_at(step: int, total: int, p: A2Params, lr: float) -> float:
@@ -176,7 +190,7 @@ def evaluate_loss(model, cases, params: A2Params | None = None) -> float:
         tok, mask, cond = collate([it], [groups(c.cloud, p.cond_groups, p.group_size)])
         dev = next(model.parameters()).device
         tok, mask, cond = tok.to(dev), mask.to(dev), tuple(t.to(dev) for t in cond)
-        logits = model(tok, cond if model.encoder is not None else None)
+        logits = model(tok, cond if model.encoder is not None else None, sac_start(mask))
         tot += float(nn.functional.cross_entropy(logits[mask], tok[:, 1:][mask], reduction="sum"))
         n += int(mask.sum())
     return tot / max(1, n)
@@ -220,7 +234,8 @@ def train_a2(cases, params: A2Params | None = None, *, val=None, init=None, prog
             src = init.model if isinstance(init, A2Generator) else init
             if not isinstance(src, A2Model):
                 raise SynVAInputError(f"init must be an A2Generator or A2Model, got {type(init).__name__}")
-            arch = ("resolution", "hidden", "layers", "heads", "ffn", "cond_groups", "use_condition", "max_tokens")
+            arch = ("resolution", "hidden", "layers", "heads", "ffn", "cond_groups", "use_condition", "max_tokens",
+                    "role_embedding")
             bad = [k for k in arch if getattr(src.params, k) != getattr(p, k)]
             if bad:
                 raise SynVAInputError(f"init differs from params in {bad}: fine-tuning needs the same architecture")
@@ -293,4 +308,4 @@ def train_a2(cases, params: A2Params | None = None, *, val=None, init=None, prog
         return A2Generator(model), hist
 
 
-__all__ = ["train_a2", "evaluate_loss", "encode_case", "collate", "masked_loss", "sac_noise"]
+__all__ = ["train_a2", "evaluate_loss", "encode_case", "collate", "masked_loss", "sac_noise", "sac_start"]
