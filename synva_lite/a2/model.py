@@ -38,6 +38,8 @@ from .._rng import as_generator
 torch = require("torch")
 nn = torch.nn
 
+from .encoder import PointEncoder, groups  # noqa: E402  (the condition encoder; re-exported here)
+
 
 @dataclass(frozen=True)
 class A2Params:
@@ -205,75 +207,6 @@ class A2Params:
         dict
         """
         return asdict(self)
-
-
-# ---- condition encoder -------------------------------------------------------------------------
-
-def groups(points, m: int, k: int) -> tuple:
-    """Centres (farthest-point sampling) and the ``k`` nearest points of each.
-
-    Distances do not change under the augmentation's z-rotation, so a case's groups are computed once.
-
-    Parameters
-    ----------
-    points : (n, 3) float
-    m, k : int
-        Groups and members per group.
-
-    Returns
-    -------
-    centres : (m,) int64
-    members : (m, k) int64
-        Indices into ``points``.
-    """
-    from scipy.spatial import cKDTree
-
-    from ..geometry.sampling import farthest_points
-
-    c = farthest_points(points, m)
-    _, nn_ = cKDTree(points).query(np.asarray(points)[c], k=min(k, len(points)))
-    return c, np.asarray(nn_, np.int64).reshape(len(c), -1)
-
-
-class PointEncoder(nn.Module):
-    """Point cloud with normals -> ``1 + m`` condition tokens (one global, one per group).
-
-    Parameters
-    ----------
-    hidden : int
-        The decoder's width (the tokens' size).
-    width : int
-        The per-group feature width.
-    """
-
-    def __init__(self, hidden: int, width: int = 128):
-        super().__init__()
-        self.local = nn.Sequential(nn.Linear(6, 64), nn.GELU(), nn.Linear(64, width), nn.GELU(), nn.Linear(width, width))
-        self.token = nn.Sequential(nn.Linear(width + 3, hidden), nn.GELU(), nn.Linear(hidden, hidden))
-        self.glob = nn.Linear(width, hidden)
-
-    def forward(self, cloud, centres, members):
-        """The condition tokens of a batch of clouds.
-
-        Parameters
-        ----------
-        cloud : (B, N, 6) tensor
-            Points and normals.
-        centres : (B, m) long tensor
-        members : (B, m, k) long tensor
-            From :func:`groups`.
-
-        Returns
-        -------
-        (B, 1 + m, hidden) tensor
-        """
-        b = torch.arange(cloud.shape[0], device=cloud.device)[:, None, None]
-        g = cloud[b, members]  # B, m, k, 6
-        c = cloud[b[:, :, 0], centres]  # B, m, 6
-        rel = torch.cat([(g[..., :3] - c[:, :, None, :3]) * 8.0, g[..., 3:]], -1)
-        f = self.local(rel).amax(dim=2)  # B, m, width
-        tok = self.token(torch.cat([f, c[..., :3]], -1))
-        return torch.cat([self.glob(f.amax(dim=1))[:, None], tok], 1)
 
 
 class A2Model(nn.Module):
