@@ -190,7 +190,7 @@ def jobs(seeds: int) -> list:
     return js
 
 
-def run_all(ctx: dict, workers: int) -> list:
+def run_all(ctx: dict, workers: int, only=None) -> list:
     from tqdm.auto import tqdm
 
     runs = Path(ctx["work"]) / "runs"
@@ -201,7 +201,7 @@ def run_all(ctx: dict, workers: int) -> list:
         f = runs / f"{j['name']}.json"
         if f.is_file():
             done[j["name"]] = json.loads(f.read_text())
-        else:
+        elif only is None or j["kind"] in only:
             todo[j["name"]] = j
     bar = tqdm(total=len(todo), desc="aneurysm runs", unit="run", disable=not todo)
     # spawned workers: a fork would copy this process's embree thread pool (used by the conversion
@@ -217,7 +217,7 @@ def run_all(ctx: dict, workers: int) -> list:
             for fu in fin:
                 done[running.pop(fu)] = fu.result()
                 bar.update(1)
-    return [done[j["name"]] for j in jobs(ctx["seeds"])]
+    return [done[j["name"]] for j in jobs(ctx["seeds"]) if j["name"] in done]
 
 
 # ---- the table ---------------------------------------------------------------------------------
@@ -340,9 +340,13 @@ def main():
                                "figures.a2_scaling's P1 sac corpus (the ablation trains on it)"),
                  "workers": (int, 2, "runs side by side (one thread each)"),
                  "finished-only": (int, 0, "1: write the table from the runs finished so far, start none"),
+                 "only": (str, "", "comma-separated kinds to run now (p1, a1_syn, a1_synreal, a2_syn, a2_synreal, "
+                                   "a2_nopc); the table is written from every finished run"),
                  "work": (str, str(HERE.parent / "out" / "aneurysm"), "work folder (resumable)"),
                  "real": (str, "", "IntrA folder with annotated/obj and annotated/ad (default: the data root's, synva fetch intra)")})
     t0 = time.perf_counter()
+    if not Path(a.a2_checkpoint).is_file():
+        raise SystemExit(f"--a2-checkpoint {a.a2_checkpoint} is missing: python -m figures.train_a2 makes it")
     ctx = prepare(Path(a.work), a.n_p1, a.n_p1_test, a.workers, a.real)
     ctx.update(seeds=a.seeds, a2_checkpoint=a.a2_checkpoint, a2_ft_epochs=a.a2_ft_epochs,
                a2_nopc_steps=a.a2_nopc_steps, a2_snap=a.a2_snap, a2_corpus=a.a2_corpus)
@@ -353,11 +357,13 @@ def main():
         results = [json.loads((runs_dir / f"{j['name']}.json").read_text()) for j in jobs(a.seeds)
                    if (runs_dir / f"{j['name']}.json").is_file()]
     else:
-        results = run_all(ctx, a.workers)
+        results = run_all(ctx, a.workers, set(a.only.split(",")) if a.only else None)
     t_runs = time.perf_counter() - t1
     table, cases = summarise(results)
     from synva_lite.a2 import A2Generator
 
+    if not Path(a.a2_checkpoint).is_file():
+        raise SystemExit(f"--a2-checkpoint {a.a2_checkpoint} is missing: python -m figures.train_a2 makes it")
     ckpt = A2Generator.load(a.a2_checkpoint)
     p = ckpt.params
     info = {r["info"]["name"]: r["info"] for r in results}
@@ -372,8 +378,8 @@ def main():
         f"- `{cmd}`: {(time.perf_counter() - t0) / 60:.1f} min on 2 cores (data {t_data / 60:.1f} min; "
         f"{len(results)} runs {t_runs / 60:.1f} min, {a.workers} side by side, one thread each). Finished runs "
         "are reused, so the minutes count only this call"
-        + (f"; written from the {len(results)} of {len(jobs(a.seeds))} runs finished so far." if a.finished_only
-           else "."),
+        + (f"; written from the {len(results)} of {len(jobs(a.seeds))} runs finished so far."
+           if len(results) < len(jobs(a.seeds)) else "."),
         f"- Held out: {a.n_p1_test} SynVA-P1 ostia and the 20 real IntrA test ostia of "
         "`data_fetch/splits/intra_annotated.json` (paper: 100 real). Every method gets the true ostium and "
         "vessel; a success is a sac that stitches into a sample passing `validate()`, its rim within a quarter "
