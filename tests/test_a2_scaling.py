@@ -247,3 +247,68 @@ def test_token_roles_follow_the_grammar_and_the_kv_decoder_adds_them_as_the_forw
             st.push(t)
             errs.append(float((kv.step(t, role) - ref[i]).abs().max()))
     assert max(errs) < 1e-4
+
+
+def test_the_grammar_forbids_a_vertex_equal_to_one_of_the_two_before_it_and_every_real_sequence_obeys_it(corpus):
+    from synva_lite.a2 import decoding as DEC
+    from synva_lite.a2 import tokenizer as T
+
+    r = 16
+    V = T.vocab_size(r)
+    st = DEC.GrammarState(r)
+    for t in (5, 6, 7, 5, 6, 8):  # two vertices of a strip
+        st.push(t)
+    st.push(5)
+    st.push(6)  # the third vertex starts as (5, 6, ?): z 7 and 8 would repeat one of them
+    ok = st.allowed(V, True)
+    assert not ok[7] and not ok[8] and ok[9]
+    st.push(9)
+    for t in (5, 6):
+        st.push(t)
+    ok = st.allowed(V, True)
+    assert not ok[8] and not ok[9] and ok[10]  # the last two; 7 is not theirs, but it would close the first face again
+    assert not ok[7]
+    st.push(T.separator(r))
+    st.push(5)
+    st.push(6)
+    assert st.allowed(V, True)[9]  # a new strip forgets them
+    # every corpus sac's true sequence obeys the whole grammar, at both resolutions
+    for res in (128, 256):
+        for c in C.load_cases(corpus[0], M.A2Params(max_faces=60, min_faces=20))[0]:
+            tok = T.tokenize(c.sac_vertices, c.sac_faces, res).tokens
+            assert DEC.grammar_mask(np.concatenate([tok, [T.EOS]]), res)
+
+
+def test_the_grammar_forbids_a_face_emitted_before_or_in_the_prefix():
+    from synva_lite.a2 import decoding as DEC
+    from synva_lite.a2 import tokenizer as T
+
+    r = 16
+    V = T.vocab_size(r)
+    A, B, Cv, D4 = (5, 5, 5), (6, 5, 5), (5, 6, 5), (6, 6, 5)
+    st = DEC.GrammarState(r)
+    st.add_faces([(A, B, D4)])  # a prefix face
+    for v in (A, B, Cv):  # the face A B C
+        for t in v:
+            st.push(t)
+    for t in (5, 5):  # now B C (5, 5, ?): z 5 is A and would close A B C again
+        st.push(t)
+    assert not st.allowed(V, True)[5] and st.allowed(V, True)[6]
+    st.push(6)
+    st.push(T.separator(r))
+    for v in (A, B):
+        for t in v:
+            st.push(t)
+    st.push(6)
+    st.push(6)  # A B (6, 6, ?): z 5 gives the prefix face A B D
+    assert not st.allowed(V, True)[5]
+    st.push(7)
+    st.push(T.separator(r))
+    for v in (B, Cv):
+        for t in v:
+            st.push(t)
+    st.push(5)
+    st.push(5)  # B C (5, 5, ?): z 5 closes A B C again, z 6 the face B C (5, 5, 6) of the first strip
+    ok = st.allowed(V, True)
+    assert not ok[5] and not ok[6] and ok[7]
+    assert st.closes_known_face(A) is False  # the strip has only two vertices: no face closes yet

@@ -43,6 +43,7 @@ from synva_lite.a2 import model as M
 from synva_lite.a2 import train as TR
 from synva_lite.checkpoint import n_parameters
 from synva_lite.a2 import tokenizer as T
+from synva_lite.render import render_meshes
 
 torch.set_num_threads(1)  # small tensors: a second thread adds CPU, not speed
 sample = synva_lite.generate_sample(seed=2)
@@ -220,12 +221,66 @@ try:
     print("edited sample valid:", edited.validate()["ok"], "| generator:", edited.meta["edit"]["sac"]["generator"])
 except synva_lite.SynVAError as exc:
     print("editing failed:", exc)""")
+md("""## The committed model on held-out real ostia
+
+`models/a2_p1.pt` is SynVA-A2 trained on about 3,000 SynVA-P1 sacs (`python -m figures.train_a2`;
+`models/README.md` gives its command, minutes and digest, and `figures/tables/a2_scaling.md` why this
+configuration: sacs of 80 faces, AMT at resolution 128, one prefix face per ring edge, and a learned
+embedding of each token's role, x, y or z coordinate or separator). It grows one sac by argmax on each
+real IntrA test ostium below, ostia it never saw, with the true vessel and ostium, and the table's
+success test: the sac stitches into a sample that passes `validate()`, its rim within a quarter ostium
+diameter of the ring, without self-intersection. Which ostia succeed can change with the processor
+(an argmax flips on a rounding difference), so the cell prints the count without nbval checking it.""")
+code("""import json
+from data_fetch.convert import intra_cases, to_sample
+from synva_lite import data
+from synva_lite.evaluation import sacs
+gen_p1 = a2.A2Generator.load("../models/a2_p1.pt")
+q = gen_p1.params
+print(f"OPT {q.layers} x {q.hidden}, resolution {q.resolution}, sacs of {q.max_faces} faces, prefix {q.prefix!r},",
+      f"role embedding {q.role_embedding}; {n_parameters(gen_p1.model):,} parameters")
+shown = None
+if data.available("intra"):
+    test_ids = json.loads(Path("../data_fetch/splits/intra_annotated.json").read_text())["test"][:N_TRY]
+    by_id = {f"intra_{c.case_id}": c for c in intra_cases(data.locate("intra"))}
+    rows = []
+    for cid in test_ids:
+        s_real = to_sample(*by_id[cid].load()[:3], dataset="intra", case_id=cid)
+        held_real = sacs.HeldOutCase.from_sample(s_real, cid)
+        got = {}
+
+        def method(case, rng, got=got):
+            v, f = sacs.a2_method(gen_p1)(case, rng)
+            got["sac"] = (v, f)
+            return v, f
+
+        row = sacs.evaluate_case(held_real, method, name="SynVA-A2", rng=0)
+        rows.append(row)
+        if row["success"] and shown is None:
+            shown = (cid, s_real, held_real, got["sac"])
+    print(f"valid A2 sacs: {sum(r['success'] for r in rows)} of the first {len(rows)} real test ostia")
+    for r in rows:
+        print(" ", r["case"], "ok" if r["success"] else r["error"][:90])
+else:
+    print("IntrA is not in the data root; get it with:", data.fetch_command("intra"))""".replace("N_TRY", "8"))
+code("""if shown is not None:
+    cid, s_real, held_real, (sv_r, sf_r) = shown
+    grown = sacs.stitched_sample(held_real, sv_r, sf_r, "SynVA-A2")
+    render_meshes([(grown.mesh, grown.labels), (s_real.mesh, s_real.labels)], "a2_real.png",
+                  titles=[f"A2 sac grown on {cid}", "the real aneurysm"], window_size=(900, 420))
+    display(Image("a2_real.png"))
+    mine, truth = sacs.sac_parameters(sv_r, sf_r), sacs.sac_parameters(held_real.sac_vertices, held_real.sac_faces)
+    print("parameter   A2 sac   real sac   (normalised units)")
+    for k in sacs.SAC_PARAMETERS:
+        print(f"{k:<10} {mine[k]:8.4f} {truth[k]:9.4f}")
+elif data.available("intra"):
+    print("no valid sac among these ostia")""")
 md("""## A1 against A2 on held-out ostia (the stored table)
 
-`make tables` runs `figures/table_aneurysm.py`: P1 sacs for training, the 60 real IntrA training
-cases for fine-tuning, and every method conditioned on the true ostium and vessel of 20 held-out P1
-and 20 held-out real cases. A success is a sac that stitches into a valid sample. Its command, time
-and settings are in the table's header.""")
+`make tables` runs `figures/table_aneurysm.py`: the committed A2 checkpoint as it is and fine-tuned
+on the 60 real IntrA training cases, A1 trained on P1 sacs and fine-tuned on the real ones, and P1's
+own sac law, every method conditioned on the true ostium and vessel of 20 held-out P1 and 20
+held-out real cases. Its command, time and settings are in the table's header.""")
 code("""table = Path("../figures/tables/aneurysm.md")
 if table.is_file():
     display(Markdown(table.read_text()))
@@ -238,11 +293,7 @@ md("""## Take-aways
   the ring are a prefix the model continues.
 - The one-sac model above memorises its sac and, given the prefix, decodes it exactly; without the
   prefix it does not come back. Tokenisation, training, decoding and stitching work end to end.
-- **At CPU scale A2 does not yet grow a valid sac for an unseen ostium.** In the stored table A2
-  reaches 0 valid sacs of 200 decodes: its validation loss stays near 4 nats per sac token
-  (uniform: 5.6), and the decodes either never return to the ostium ring or leave too few faces
-  there. The paper trains OPT-350M for 400 epochs on GPUs and reports 66 %. SynVA-A1 (notebook 12)
-  is the learned sac generator that works at this scale.""")
+- SUMMARY""")
 md("""## Exercises
 
 1. Tokenise the same sac at resolution 128 and 512: how do the tokens per face and the number of

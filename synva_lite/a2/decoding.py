@@ -3,7 +3,10 @@
 At inference (Appendix "SynVA-A2") the condition tokens and the ostium prefix prime the key-value
 cache, EOS is suppressed for ``min_new_tokens`` steps and each token is chosen by argmax (nucleus
 sampling as an option) among those the grammar allows (:class:`GrammarState`): coordinates come in
-triples, a separator or EOS only after a complete vertex of a strip with at least three vertices.
+triples, a separator or EOS only after a complete vertex of a strip with at least three vertices, and
+no vertex equal to one of the two before it in its strip, no face emitted twice or repeating a prefix
+face (a face has three distinct vertices and a mesh holds it once: every AMT sequence of a sac obeys
+this, and an undertrained model's commonest slips are to repeat a vertex or a face).
 """
 
 from __future__ import annotations
@@ -37,6 +40,53 @@ class GrammarState:
         self.sep = T.separator(resolution)
         self.coords = 0  # coordinates of the current vertex emitted so far
         self.strip = 0   # complete vertices in the current strip
+        self.cur: list = []  # the current vertex's tokens so far
+        self.last: list = []  # the strip's last three complete vertices (token triples)
+        self.thirds: dict = {}  # an edge (two vertices, unordered) -> the third vertices of its faces so far
+
+    def add_faces(self, faces):
+        """Count faces as emitted already (the prefix's), so that none is emitted again.
+
+        Parameters
+        ----------
+        faces : iterable of three token triples
+        """
+        for f in faces:
+            a, b, c = (tuple(int(t) for t in x) for x in f)
+            for e, third in (((a, b), c), ((b, c), a), ((a, c), b)):
+                self.thirds.setdefault(frozenset(e), set()).add(third)
+
+    def closes_known_face(self, tokens) -> bool:
+        """Whether the last complete vertex, as ``tokens``, would close a face emitted already.
+
+        Parameters
+        ----------
+        tokens : sequence of 3 int
+
+        Returns
+        -------
+        bool
+        """
+        if self.strip < 3:
+            return False
+        a, b = (tuple(x) for x in self.last[-3:-1])
+        return tuple(int(t) for t in tokens) in self.thirds.get(frozenset((a, b)), ())
+
+    def replace_vertex(self, tokens):
+        """The last complete vertex becomes ``tokens`` (decoding's snapping moved it), and so does the
+        face it closed.
+
+        Parameters
+        ----------
+        tokens : sequence of 3 int
+        """
+        if self.strip >= 3:  # forget the face as it was
+            a, b, c = (tuple(x) for x in self.last[-3:])
+            for e, third in (((a, b), c), ((b, c), a), ((a, c), b)):
+                self.thirds.get(frozenset(e), set()).discard(third)
+        self.last[-1] = [int(t) for t in tokens]
+        if self.strip >= 3:
+            self.add_faces([self.last[-3:]])
 
     def allowed(self, vocab: int, eos_ok: bool) -> np.ndarray:
         """The tokens the grammar allows next.
@@ -53,6 +103,14 @@ class GrammarState:
         """
         ok = np.zeros(vocab, bool)
         ok[T.OFFSET:self.sep] = True
+        if self.coords == 2:  # a face's three vertices differ: not the z that repeats one of the last two
+            for w in self.last[-2:]:
+                if w[0] == self.cur[0] and w[1] == self.cur[1]:
+                    ok[w[2]] = False
+            if self.strip >= 2:  # and the face it closes is new: not a z that repeats an emitted face
+                for w in self.thirds.get(frozenset((tuple(self.last[-2]), tuple(self.last[-1]))), ()):
+                    if w[0] == self.cur[0] and w[1] == self.cur[1]:
+                        ok[w[2]] = False
         if self.coords == 0 and self.strip >= 3:
             ok[self.sep] = True
             ok[T.EOS] = eos_ok
@@ -67,10 +125,16 @@ class GrammarState:
         """
         if tok == self.sep:
             self.strip = 0
+            self.last = []
         elif tok >= T.OFFSET:
             self.coords += 1
+            self.cur.append(int(tok))
             if self.coords == 3:
                 self.coords, self.strip = 0, self.strip + 1
+                self.last = (self.last + [self.cur])[-3:]
+                self.cur = []
+                if self.strip >= 3:
+                    self.add_faces([self.last[-3:]])
 
 
 def grammar_mask(tokens, resolution: int) -> bool:
@@ -262,8 +326,10 @@ def decode(model, case, *, sample: bool = False, rng=0, temperature: float = 1.0
     if snap > 0:
         ring = T.quantize(np.clip(case.prefix_vertices[case.ring], -0.5, 0.5), p.resolution)
         snapper = Snapper(ring, snap * p.n_max * p.resolution)
+    pre = T.tokenize(case.prefix_vertices, case.prefix_faces, p.resolution)
+    prefix_faces = pre.levels[pre.faces] + T.OFFSET  # the sac repeats none of them
     with torch_state(threads=1):  # one token at a time: more threads only add synchronisation
-        return _decode_loop(model, head, cond, lo, hi, sample, gen, temperature, top_p, snapper)
+        return _decode_loop(model, head, cond, lo, hi, sample, gen, temperature, top_p, snapper, prefix_faces)
 
 
 class Snapper:
@@ -312,13 +378,14 @@ class Snapper:
         return out.astype(np.int64)
 
 
-def _decode_loop(model, head, cond, lo, hi, sample, gen, temperature, top_p, snapper=None) -> dict:
+def _decode_loop(model, head, cond, lo, hi, sample, gen, temperature, top_p, snapper=None, prefix_faces=()) -> dict:
     p = model.params
     t0 = time.perf_counter()
     primer = model.embed(head, cond)[0]
     kv = KVDecoder(model, primer.shape[0] + hi)
     logits = kv.prime(primer)
     st = GrammarState(p.resolution)
+    st.add_faces(prefix_faces)
     V = logits.shape[-1]
     toks, eos = [], False
     for i in range(hi):
@@ -342,9 +409,12 @@ def _decode_loop(model, head, cond, lo, hi, sample, gen, temperature, top_p, sna
         if snapper is not None and t != st.sep and st.coords == 0:  # a vertex is complete
             v = np.asarray(toks[-3:]) - T.OFFSET
             w = snapper(v)
-            if (w != v).any():
+            before = [np.asarray(x) - T.OFFSET for x in st.last[:-1][-2:]]  # the two before it in its strip
+            if (w != v).any() and not any((w == b).all() for b in before) \
+                    and not st.closes_known_face(w + T.OFFSET):  # never snap into a degenerate or repeated face
                 kv.rewind(3)
                 toks[-3:] = (w + T.OFFSET).tolist()
+                st.replace_vertex(toks[-3:])
                 for j, x in enumerate(toks[-3:]):
                     logits = kv.step(int(x), 5 + j)
     dt = time.perf_counter() - t0

@@ -21,7 +21,9 @@ an option). What the scale changes:
   it after a linear warm-up, the paper's ratio; fine-tuning at a tenth, as the paper's).
 
 Decoding follows the AMT grammar with a hard mask (:func:`~synva_lite.a2.decoding.grammar_mask`): coordinates come in
-triples, a separator or EOS only after a complete vertex of a strip with at least three vertices.
+triples, a separator or EOS only after a complete vertex of a strip with at least three vertices, and
+no vertex equal to one of the two before it in its strip, no face emitted twice or repeating a prefix
+face (every AMT sequence of a sac obeys this).
 """
 
 from __future__ import annotations
