@@ -272,11 +272,14 @@ def test_the_grammar_forbids_a_vertex_equal_to_one_of_the_two_before_it_and_ever
     st.push(5)
     st.push(6)
     assert st.allowed(V, True)[9]  # a new strip forgets them
-    # every corpus sac's true sequence obeys the whole grammar, at both resolutions
+    # every corpus sac's true sequence obeys the whole grammar after its prefix, at both resolutions,
+    # with either prefix (so the edge rule holds: ring edges take one sac face, other prefix edges none)
     for res in (128, 256):
-        for c in C.load_cases(corpus[0], M.A2Params(max_faces=60, min_faces=20))[0]:
-            tok = T.tokenize(c.sac_vertices, c.sac_faces, res).tokens
-            assert DEC.grammar_mask(np.concatenate([tok, [T.EOS]]), res)
+        for kind in ("ostium_faces", "ring_edges"):
+            for c in C.load_cases(corpus[0], M.A2Params(max_faces=60, min_faces=20, prefix=kind))[0]:
+                tok = np.concatenate([T.tokenize(c.sac_vertices, c.sac_faces, res).tokens, [T.EOS]])
+                assert DEC.grammar_mask(tok, res) and DEC.grammar_mask(tok, res, c)
+                assert not DEC.grammar_mask(np.concatenate([tok[:-1], tok[:9], [T.EOS]]), res, c)  # a face again
 
 
 def test_the_grammar_forbids_a_face_emitted_before_or_in_the_prefix():
@@ -311,4 +314,4 @@ def test_the_grammar_forbids_a_face_emitted_before_or_in_the_prefix():
     st.push(5)  # B C (5, 5, ?): z 5 closes A B C again, z 6 the face B C (5, 5, 6) of the first strip
     ok = st.allowed(V, True)
     assert not ok[5] and not ok[6] and ok[7]
-    assert st.closes_known_face(A) is False  # the strip has only two vertices: no face closes yet
+    assert st.snap_ok(B) is False and st.snap_ok((9, 9, 9))  # B C B is degenerate

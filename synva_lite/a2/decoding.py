@@ -2,11 +2,11 @@
 
 At inference (Appendix "SynVA-A2") the condition tokens and the ostium prefix prime the key-value
 cache, EOS is suppressed for ``min_new_tokens`` steps and each token is chosen by argmax (nucleus
-sampling as an option) among those the grammar allows (:class:`GrammarState`): coordinates come in
+sampling as an option) among those the grammar allows (:class:`~synva_lite.a2.grammar.GrammarState`): coordinates come in
 triples, a separator or EOS only after a complete vertex of a strip with at least three vertices, and
-no vertex equal to one of the two before it in its strip, no face emitted twice or repeating a prefix
-face (a face has three distinct vertices and a mesh holds it once: every AMT sequence of a sac obeys
-this, and an undertrained model's commonest slips are to repeat a vertex or a face).
+a face's three vertices distinct, no face twice, no edge with more than two faces counting the
+prefix's (every AMT sequence of a sac obeys this, and an undertrained model's
+commonest slips are to repeat a vertex or a face, or to stack faces on one edge).
 """
 
 from __future__ import annotations
@@ -22,144 +22,12 @@ from . import tokenizer as T
 from .model import A2Model, groups
 from .._rng import as_generator
 from ..torch_state import torch_state
+from .grammar import GrammarState, Snapper, grammar_mask, prefix_tokens  # noqa: F401  (re-exported)
 
 torch = require("torch")
 nn = torch.nn
 
 # ---- decoding ----------------------------------------------------------------------------------
-
-class GrammarState:
-    """The AMT grammar of the continuation (after the prefix's separator), step by step.
-
-    Parameters
-    ----------
-    resolution : int
-    """
-
-    def __init__(self, resolution: int):
-        self.sep = T.separator(resolution)
-        self.coords = 0  # coordinates of the current vertex emitted so far
-        self.strip = 0   # complete vertices in the current strip
-        self.cur: list = []  # the current vertex's tokens so far
-        self.last: list = []  # the strip's last three complete vertices (token triples)
-        self.thirds: dict = {}  # an edge (two vertices, unordered) -> the third vertices of its faces so far
-
-    def add_faces(self, faces):
-        """Count faces as emitted already (the prefix's), so that none is emitted again.
-
-        Parameters
-        ----------
-        faces : iterable of three token triples
-        """
-        for f in faces:
-            a, b, c = (tuple(int(t) for t in x) for x in f)
-            for e, third in (((a, b), c), ((b, c), a), ((a, c), b)):
-                self.thirds.setdefault(frozenset(e), set()).add(third)
-
-    def closes_known_face(self, tokens) -> bool:
-        """Whether the last complete vertex, as ``tokens``, would close a face emitted already.
-
-        Parameters
-        ----------
-        tokens : sequence of 3 int
-
-        Returns
-        -------
-        bool
-        """
-        if self.strip < 3:
-            return False
-        a, b = (tuple(x) for x in self.last[-3:-1])
-        return tuple(int(t) for t in tokens) in self.thirds.get(frozenset((a, b)), ())
-
-    def replace_vertex(self, tokens):
-        """The last complete vertex becomes ``tokens`` (decoding's snapping moved it), and so does the
-        face it closed.
-
-        Parameters
-        ----------
-        tokens : sequence of 3 int
-        """
-        if self.strip >= 3:  # forget the face as it was
-            a, b, c = (tuple(x) for x in self.last[-3:])
-            for e, third in (((a, b), c), ((b, c), a), ((a, c), b)):
-                self.thirds.get(frozenset(e), set()).discard(third)
-        self.last[-1] = [int(t) for t in tokens]
-        if self.strip >= 3:
-            self.add_faces([self.last[-3:]])
-
-    def allowed(self, vocab: int, eos_ok: bool) -> np.ndarray:
-        """The tokens the grammar allows next.
-
-        Parameters
-        ----------
-        vocab : int
-        eos_ok : bool
-            Whether EOS may be chosen now (it is suppressed for ``min_new_tokens``).
-
-        Returns
-        -------
-        (vocab,) bool
-        """
-        ok = np.zeros(vocab, bool)
-        ok[T.OFFSET:self.sep] = True
-        if self.coords == 2:  # a face's three vertices differ: not the z that repeats one of the last two
-            for w in self.last[-2:]:
-                if w[0] == self.cur[0] and w[1] == self.cur[1]:
-                    ok[w[2]] = False
-            if self.strip >= 2:  # and the face it closes is new: not a z that repeats an emitted face
-                for w in self.thirds.get(frozenset((tuple(self.last[-2]), tuple(self.last[-1]))), ()):
-                    if w[0] == self.cur[0] and w[1] == self.cur[1]:
-                        ok[w[2]] = False
-        if self.coords == 0 and self.strip >= 3:
-            ok[self.sep] = True
-            ok[T.EOS] = eos_ok
-        return ok
-
-    def push(self, tok: int):
-        """Advance the state by one emitted token.
-
-        Parameters
-        ----------
-        tok : int
-        """
-        if tok == self.sep:
-            self.strip = 0
-            self.last = []
-        elif tok >= T.OFFSET:
-            self.coords += 1
-            self.cur.append(int(tok))
-            if self.coords == 3:
-                self.coords, self.strip = 0, self.strip + 1
-                self.last = (self.last + [self.cur])[-3:]
-                self.cur = []
-                if self.strip >= 3:
-                    self.add_faces([self.last[-3:]])
-
-
-def grammar_mask(tokens, resolution: int) -> bool:
-    """Whether a continuation obeys the grammar.
-
-    Parameters
-    ----------
-    tokens : sequence of int
-        The tokens after the prefix separator, EOS included or not.
-    resolution : int
-
-    Returns
-    -------
-    bool
-    """
-    st = GrammarState(resolution)
-    V = T.vocab_size(resolution)
-    for t in np.asarray(tokens).tolist():
-        if not st.allowed(V, True)[t]:
-            return False
-        if t == T.EOS:
-            return True
-        st.push(t)
-    return True
-
 
 class KVDecoder:
     """OPT inference with a preallocated key-value cache, one token per step.
@@ -326,66 +194,20 @@ def decode(model, case, *, sample: bool = False, rng=0, temperature: float = 1.0
     if snap > 0:
         ring = T.quantize(np.clip(case.prefix_vertices[case.ring], -0.5, 0.5), p.resolution)
         snapper = Snapper(ring, snap * p.n_max * p.resolution)
-    pre = T.tokenize(case.prefix_vertices, case.prefix_faces, p.resolution)
-    prefix_faces = pre.levels[pre.faces] + T.OFFSET  # the sac repeats none of them
     with torch_state(threads=1):  # one token at a time: more threads only add synchronisation
-        return _decode_loop(model, head, cond, lo, hi, sample, gen, temperature, top_p, snapper, prefix_faces)
+        return _decode_loop(model, head, cond, lo, hi, sample, gen, temperature, top_p, snapper,
+                            prefix_tokens(case, p.resolution) if prefix else None)
 
 
-class Snapper:
-    """The vertex snapping of :func:`decode`: the ring's and the decoded vertices' levels, and the
-    nearest within a radius (in quantisation levels).
-
-    Parameters
-    ----------
-    ring : (k, 3) int
-        The ring vertices' levels.
-    radius : float
-        In levels.
-    """
-
-    def __init__(self, ring, radius: float):
-        self.ring = np.asarray(ring, float)
-        self.seen = np.zeros((0, 3))
-        self.r2 = float(radius) ** 2
-        self.counts = [0, 0]
-
-    def __call__(self, vertex):
-        """The levels ``vertex`` becomes (itself when nothing lies within the radius).
-
-        Parameters
-        ----------
-        vertex : (3,) int
-
-        Returns
-        -------
-        (3,) int
-        """
-        v = np.asarray(vertex, float)
-        out = v
-        for k, pts in enumerate((self.ring, self.seen)):
-            if len(pts):
-                d = ((pts - v) ** 2).sum(axis=1)
-                j = int(np.argmin(d))
-                if 0 < d[j] <= self.r2:
-                    out = pts[j]
-                    self.counts[k] += 1
-                    break
-                if d[j] == 0:
-                    break
-        if not ((self.seen == out).all(axis=1).any() or (self.ring == out).all(axis=1).any()):
-            self.seen = np.vstack([self.seen, out])
-        return out.astype(np.int64)
-
-
-def _decode_loop(model, head, cond, lo, hi, sample, gen, temperature, top_p, snapper=None, prefix_faces=()) -> dict:
+def _decode_loop(model, head, cond, lo, hi, sample, gen, temperature, top_p, snapper=None, prefix=None) -> dict:
     p = model.params
     t0 = time.perf_counter()
     primer = model.embed(head, cond)[0]
     kv = KVDecoder(model, primer.shape[0] + hi)
     logits = kv.prime(primer)
     st = GrammarState(p.resolution)
-    st.add_faces(prefix_faces)
+    if prefix is not None:
+        st.add_prefix(*prefix)
     V = logits.shape[-1]
     toks, eos = [], False
     for i in range(hi):
@@ -409,9 +231,7 @@ def _decode_loop(model, head, cond, lo, hi, sample, gen, temperature, top_p, sna
         if snapper is not None and t != st.sep and st.coords == 0:  # a vertex is complete
             v = np.asarray(toks[-3:]) - T.OFFSET
             w = snapper(v)
-            before = [np.asarray(x) - T.OFFSET for x in st.last[:-1][-2:]]  # the two before it in its strip
-            if (w != v).any() and not any((w == b).all() for b in before) \
-                    and not st.closes_known_face(w + T.OFFSET):  # never snap into a degenerate or repeated face
+            if (w != v).any() and st.snap_ok(w + T.OFFSET):  # never into a degenerate, repeated or fourth face
                 kv.rewind(3)
                 toks[-3:] = (w + T.OFFSET).tolist()
                 st.replace_vertex(toks[-3:])
@@ -423,4 +243,4 @@ def _decode_loop(model, head, cond, lo, hi, sample, gen, temperature, top_p, sna
             "snapped": tuple(snapper.counts) if snapper is not None else (0, 0)}
 
 
-__all__ = ["decode", "KVDecoder", "Snapper", "grammar_mask", "GrammarState"]
+__all__ = ["decode", "KVDecoder"]

@@ -22,8 +22,8 @@ an option). What the scale changes:
 
 Decoding follows the AMT grammar with a hard mask (:func:`~synva_lite.a2.decoding.grammar_mask`): coordinates come in
 triples, a separator or EOS only after a complete vertex of a strip with at least three vertices, and
-no vertex equal to one of the two before it in its strip, no face emitted twice or repeating a prefix
-face (every AMT sequence of a sac obeys this).
+a face's three vertices distinct, no face twice and no edge with more than two faces, the prefix's
+counted (every AMT sequence of a sac obeys this).
 """
 
 from __future__ import annotations
