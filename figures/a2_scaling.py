@@ -38,7 +38,7 @@ RUNS = {
     "data_200": ({}, 200),
     "data_3000": ({}, 3000),
     "faces_48": ({"max_faces": 48, "min_faces": 48}, 1000),
-    "faces_160": ({"max_faces": 160}, 1000),
+    "faces_160": ({"max_faces": 160, "max_tokens": 3072}, 1000),
     "prefix_ring_edges": ({"prefix": "ring_edges"}, 1000),
     "model_2x96": ({"layers": 2, "hidden": 96, "heads": 4, "ffn": 384}, 1000),
     "model_4x192": ({"layers": 4, "hidden": 192, "heads": 6, "ffn": 768}, 1000),

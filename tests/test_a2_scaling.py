@@ -315,3 +315,10 @@ def test_the_grammar_forbids_a_face_emitted_before_or_in_the_prefix():
     ok = st.allowed(V, True)
     assert not ok[5] and not ok[6] and ok[7]
     assert st.snap_ok(B) is False and st.snap_ok((9, 9, 9))  # B C B is degenerate
+
+
+def test_a_sequence_longer_than_the_positional_table_is_refused_with_the_fix(corpus):
+    p = M.A2Params(**{**TINY, "max_tokens": 50, "steps": 1})
+    cases, _ = C.load_cases(corpus[0], p, limit=1)
+    with pytest.raises(SynVAInputError, match="exceeds the model's max_tokens"):
+        TR.train_a2(cases, p, progress=False)

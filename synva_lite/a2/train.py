@@ -73,7 +73,7 @@ def encode_case(case, params: A2Params, rng=None) -> dict:
     Returns
     -------
     dict
-        ``tokens``, ``n_prefix`` and ``cloud`` ((N, 6) float32 points and normals).
+        ``tokens``, ``n_prefix``, ``cloud`` ((N, 6) float32 points and normals) and ``max_tokens``.
     """
     from .data import A2Case, sequence
 
@@ -85,7 +85,8 @@ def encode_case(case, params: A2Params, rng=None) -> dict:
                       case.prefix_faces, case.ring, cloud @ R.T, normals @ R.T, case.frame, case.case_id)
         cloud, normals = case.cloud, case.cloud_normals
     tokens, n_prefix = sequence(case, params.resolution)
-    return {"tokens": tokens, "n_prefix": n_prefix, "cloud": np.hstack([cloud, normals]).astype(np.float32)}
+    return {"tokens": tokens, "n_prefix": n_prefix, "cloud": np.hstack([cloud, normals]).astype(np.float32),
+            "max_tokens": params.max_tokens}
 
 
 def collate(items: list, grouping: list) -> tuple:
@@ -105,6 +106,9 @@ def collate(items: list, grouping: list) -> tuple:
     cond : (cloud, centres, members) tensors
     """
     n = max(len(it["tokens"]) for it in items)
+    if items and "max_tokens" in items[0] and n > items[0]["max_tokens"]:
+        raise SynVAInputError(f"a sequence of {n} tokens exceeds the model's max_tokens ({items[0]['max_tokens']}): "
+                              "raise A2Params.max_tokens or lower max_faces")
     tok = np.full((len(items), n), T.PAD, np.int64)
     mask = np.zeros((len(items), n - 1), bool)
     for i, it in enumerate(items):
