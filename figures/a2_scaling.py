@@ -144,6 +144,44 @@ def run_job(name: str, ctx: dict) -> dict:
     return res
 
 
+def redecode(ctx: dict, results: dict) -> dict:
+    """The validity of every finished run again, from its saved model, with today's decoder (the
+    decoding grammar can change after a run was trained)."""
+    from synva_lite.a2 import A2Generator
+    from synva_lite.io import json_bytes, write_bytes_atomic
+
+    held = _held_out(ctx)
+    for name, res in results.items():
+        gen = A2Generator.load(Path(ctx["work"]) / "models" / f"{name}.pt")
+        res["validity"] = validity(gen, held)
+        res["redecoded"] = True
+        write_bytes_atomic(Path(ctx["work"]) / "runs" / f"{name}.json", json_bytes(res))
+    return results
+
+
+def long_run(ctx: dict, every: int = 4) -> dict | None:
+    """The committed checkpoint's training (``figures.train_a2``, same work folder): its validation
+    curve, and the validity of every ``every``-th saved snapshot and of the last, with today's decoder."""
+    from synva_lite.a2 import A2Generator, A2Model, A2Params
+    from synva_lite.checkpoint import load_checkpoint
+
+    path = Path(ctx["work"]) / "train_a2.json"
+    snaps = sorted((Path(ctx["work"]) / "train_a2_snapshots").glob("step_*.pt"))
+    if not path.is_file() or not snaps:
+        return None
+    info = json.loads(path.read_text())
+    held = _held_out(ctx)
+    along = []
+    for f in snaps[every - 1::every] + ([snaps[-1]] if len(snaps) % every else []):
+        ck = load_checkpoint(f, format="synva-a2-1")
+        m = A2Model(A2Params(**{**ck["params"], "device": "cpu"}))
+        m.load_state_dict(ck["state_dict"])
+        m.eval()
+        along.append({"step": int(f.stem.split("_")[1]), **validity(A2Generator(m), held)})
+    info["validity_along"] = along
+    return info
+
+
 def run_all(ctx: dict, workers: int, names) -> dict:
     from tqdm.auto import tqdm
 
@@ -180,6 +218,10 @@ def plot(results: dict, path: Path) -> Path:
             r = results[n]
             ax.plot([c["train_tokens"] / 1e6 for c in r["curve"]], [c["val_loss"] for c in r["curve"]], marker=".",
                     label=n)
+        long = results.get("_long")
+        if long:
+            ax.plot([c["train_tokens"] / 1e6 for c in long["curve"]], [c["val_loss"] for c in long["curve"]],
+                    color="grey", ls="--", lw=1, label="committed checkpoint (its own settings)")
         ax.set_title(knob)
         ax.set_xlabel("training tokens (millions)")
         ax.set_ylabel("validation loss (nats per sac token)")
@@ -214,12 +256,28 @@ def write(results: dict, ctx: dict, header: list, tables: Path) -> Path:
     md = list(header) + ["", df.to_markdown(index=False)]
     base = results.get("base", {})
     if base.get("validity_along"):
-        md += ["", "### The base run: validity along its curve", "",
+        md += ["", "### The base run: validity along its curve" + (" (decoded when it was trained, with the "
+                                                                     "token-structure grammar only)"
+                                                                     if base.get("redecoded") else ""), "",
                "| step | validation loss | valid decodes | why the others failed |", "|---|---|---|---|"]
         loss = {c["step"]: c["val_loss"] for c in base["curve"]}
         for a in base["validity_along"]:
             why = "; ".join(f"{k} x {v}" for k, v in sorted(a["failures"].items(), key=lambda kv: -kv[1]))
             md.append(f"| {a['step']} | {loss.get(a['step'], float('nan')):.3f} | {a['valid']}/{a['cases']} | {why} |")
+    long = ctx.get("long_run")
+    if long:
+        p = long["params"]
+        loss = {c["step"]: c["val_loss"] for c in long["curve"]}
+        md += ["", f"### The committed checkpoint's training: {p['steps']} steps (`python -m figures.train_a2`, "
+                   f"{long['train_seconds'] / 60:.0f} min of training)", "",
+               f"Its configuration: {p['max_faces']} sac faces, the {p['prefix'].replace('_', '-')} prefix, OPT "
+               f"{p['layers']} x {p['hidden']}, resolution {p['resolution']}, role embedding {p['role_embedding']}; "
+               "the same held-out loss and ostia as above, decoded with today's decoder.", "",
+               "| step | validation loss | valid decodes | why the others failed |", "|---|---|---|---|"]
+        for a in long["validity_along"]:
+            why = "; ".join(f"{k} x {v}" for k, v in sorted(a["failures"].items(), key=lambda kv: -kv[1]))
+            near = min(loss, key=lambda k: abs(k - a["step"])) if loss else None
+            md.append(f"| {a['step']} | {loss.get(near, float('nan')):.3f} | {a['valid']}/{a['cases']} | {why} |")
     md += ["", "### Why the kept checkpoints' decodes failed", ""]
     for n in RUNS:
         if n in results:
@@ -239,6 +297,7 @@ def main():
                  "workers": (int, 2, "runs side by side (one thread each)"),
                  "decode-cases": (int, 20, "held-out P1 ostia decoded per checkpoint"),
                  "runs": (str, ",".join(RUNS), "comma-separated run names"),
+                 "redecode": (int, 0, "1: decode every finished run's saved model again with the current decoder"),
                  "work": (str, str(HERE.parent / "out" / "a2_scaling"), "work folder (resumable)"),
                  "corpus": (str, "", "the P1 sac corpus folder (default: <work>/corpus; made or completed here)"),
                  "aneurysm-work": (str, str(HERE.parent / "out" / "aneurysm"),
@@ -259,6 +318,9 @@ def main():
     if bad:
         raise SystemExit(f"--runs: unknown {bad}; known: {list(RUNS)}")
     results = run_all(ctx, a.workers, names)
+    if a.redecode:
+        results = redecode(ctx, results)
+    ctx["long_run"] = long_run(ctx)
     cmd = (f"python -m figures.a2_scaling --vessels {a.vessels} --steps {a.steps} --workers {a.workers} "
            f"--decode-cases {a.decode_cases}")
     header = [
@@ -275,7 +337,7 @@ def main():
         "defines it.",
     ]
     md = write(results, ctx, header, Path(a.out) / "tables")
-    plot(results, Path(a.out) / "a2_scaling.png")
+    plot({**results, "_long": ctx["long_run"]}, Path(a.out) / "a2_scaling.png")
     print(md.read_text())
 
 
