@@ -47,10 +47,25 @@ class Snapshots(list):
         super().append(step)
 
 
+def first_valid(case, gen, k: int) -> dict:
+    """The first of ``k`` nucleus-sampled decodes (seeds 0 to k - 1) that succeeds, or the last failure."""
+    from synva_lite.evaluation import sacs as E
+
+    for j in range(k):
+        r = E.evaluate_case(case, E.a2_method(gen, sample=True), name="a2", rng=j)
+        if r["success"]:
+            break
+    return {**r, "tries": j + 1}
+
+
 def main():
     a = parse(__doc__.splitlines()[0],
               steps=(int, 8000, "optimizer steps (batch 4)"),
               threads=(int, 2, "torch threads"),
+              snap=(float, 0.0, "decoding's vertex snapping radius in ostium diameters for the held-out check"),
+              k=(int, 8, "sampled decodes per ostium for the first-valid-of-k check"),
+              **{"evaluate-only": (int, 0, "1: only the held-out checks and the models/README.md entry of the "
+                                           "checkpoint trained before (its curve and minutes from the work folder)")},
               vessels=(int, 800, "P1 vessels of the corpus (four sacs each)"),
               checkpoint=(str, str(HERE.parent / "models" / "a2_p1.pt"), "where the checkpoint goes"),
               work=(str, str(HERE.parent / "out" / "a2_scaling"), "work folder, shared with figures.a2_scaling"),
@@ -73,11 +88,20 @@ def main():
     ctx = {"work": str(work), "corpus": str(corpus), "first_seed": info["first_seed"]}
     p = params(a.steps, threads=a.threads)
     tr = S._cases(ctx, p)
-    va = S._cases(ctx, p, val=True)
-    snaps = Snapshots(work / "train_a2_snapshots", p)
-    gen, hist = train_a2(tr, p, val=va, progress=True, snapshots=snaps)
     out = Path(a.checkpoint)
-    gen.save(out)
+    if a.evaluate_only:  # the held-out checks of a checkpoint this command trained before
+        from synva_lite.a2 import A2Generator
+
+        gen = A2Generator.load(out)
+        old = json.loads((work / "train_a2.json").read_text())
+        p = gen.params
+        hist = {"curve": old["curve"], "best_epoch": old["best_epoch"], "seconds": old["train_seconds"]}
+        t0 -= 60 * old["minutes"]  # the minutes recorded are the training's
+    else:
+        va = S._cases(ctx, p, val=True)
+        snaps = Snapshots(work / "train_a2_snapshots", p)
+        gen, hist = train_a2(tr, p, val=va, progress=True, snapshots=snaps)
+        gen.save(out)
     held = {}
     rows = []
     for domain, root, key in (("p1", actx["p1"], None), ("real", actx["real"], "test")):
@@ -86,22 +110,28 @@ def main():
         else:
             ids = json.loads(Path(actx["split"]).read_text())[key]
         cases = [E.HeldOutCase.from_sample(load_sample(Path(root) / "samples" / i), i) for i in ids]
-        got = [E.evaluate_case(c, E.a2_method(gen), name="a2", rng=0) for c in cases]
-        rows += [{**r, "domain": domain} for r in got]
+        g = gen.with_params(snap=a.snap)
+        got = [E.evaluate_case(c, E.a2_method(g), name="a2", rng=0) for c in cases]
+        rows += [{**r, "domain": domain, "decoding": "argmax"} for r in got]
         held[domain] = f"{sum(r['success'] for r in got)}/{len(got)}"
-        print(f"{domain}: {held[domain]} valid sacs (one argmax decode per held-out ostium)")
+        first = [first_valid(c, g, a.k) for c in cases]
+        rows += [{**r, "domain": domain, "decoding": f"first valid of {a.k} sampled"} for r in first]
+        held[f"{domain}_k"] = f"{sum(r['success'] for r in first)}/{len(first)}"
+        print(f"{domain}: {held[domain]} valid sacs by one argmax decode per held-out ostium, "
+              f"{held[f'{domain}_k']} by the first valid of {a.k} sampled (top-p 0.95)")
     minutes = (time.perf_counter() - t0) / 60
     write_bytes_atomic(work / "train_a2.json", json_bytes({"params": p.to_dict(), "curve": hist["curve"],
                                                            "best_epoch": hist["best_epoch"], "held_out": held,
                                                            "rows": rows, "minutes": minutes,
                                                            "train_seconds": hist["seconds"]}))
-    cmd = f"python -m figures.train_a2 --steps {a.steps} --threads {a.threads}"
+    cmd = f"python -m figures.train_a2 --steps {p.steps} --threads {p.threads} --snap {a.snap}"
     digest = record_checkpoint(out, f"SynVA-A2 (OPT {p.layers} x {p.hidden}, AMT resolution {p.resolution}, sacs of "
-                                    f"{p.max_faces} faces, the {p.prefix.replace('_', '-')} prefix) trained {a.steps} "
+                                    f"{p.max_faces} faces, the {p.prefix.replace('_', '-')} prefix, the role embedding) trained {p.steps} "
                                     f"steps on {len(tr)} SynVA-P1 corpus sacs, for `figures.table_aneurysm` and "
-                                    f"notebook 15; valid argmax sacs on `figures.table_aneurysm`'s held-out ostia: "
-                                    f"{held['p1']} P1, {held['real']} real. Made by `{cmd}` ({minutes:.0f} min on 2 "
-                                    f"cores, data included; validation loss {min(c['val_loss'] for c in hist['curve']):.3f}).")
+                                    f"notebook 15; valid sacs on `figures.table_aneurysm`'s held-out ostia, one argmax decode: "
+                                    f"{held['p1']} P1, {held['real']} real; the first valid of {a.k} sampled: "
+                                    f"{held['p1_k']} P1, {held['real_k']} real. Made by `{cmd}` ({minutes:.0f} min with "
+                                    f"{p.threads} thread(s), data and checks included; validation loss {min(c['val_loss'] for c in hist['curve']):.3f}).")
     print(f"{out}: SHA-256 {digest}")
 
 
