@@ -2,7 +2,7 @@
 "Comparison of SynVA-A2 training configurations" at CPU scale.
 
 Run: python -m figures.table_aneurysm [--n-p1 220] [--n-p1-test 20] [--seeds 2] [--a2-ft-epochs 20]
-     [--a2-nopc-steps 3000] [--a2-snap 0] [--workers 2]
+     [--a2-nopc-steps 1000] [--a2-snap 0] [--workers 2]
 
 - Held-out ostia: ``--n-p1-test`` SynVA-P1 samples (a split of ``--n-p1`` generated ones) and the 20
   real IntrA test cases of ``data_fetch/splits/intra_annotated.json``; every method is conditioned on
@@ -334,7 +334,7 @@ def main():
                  "a2-checkpoint": (str, str(HERE.parent / "models" / "a2_p1.pt"),
                                    "the SynVA-A2 checkpoint trained on P1 sacs (figures.train_a2)"),
                  "a2-ft-epochs": (int, 20, "A2 real fine-tuning epochs"),
-                 "a2-nopc-steps": (int, 3000, "steps of the A2 ablation without the point cloud (from scratch)"),
+                 "a2-nopc-steps": (int, 1000, "steps of the A2 ablation without the point cloud (from scratch)"),
                  "a2-snap": (float, 0.0, "A2 decoding's vertex snapping radius in ostium diameters (0: off)"),
                  "a2-corpus": (str, str(HERE.parent / "out" / "a2_scaling" / "corpus"),
                                "figures.a2_scaling's P1 sac corpus (the ablation trains on it)"),
