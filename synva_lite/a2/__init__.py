@@ -7,12 +7,16 @@
 
 - :mod:`~synva_lite.a2.tokenizer`: MeshAnything V2's Adjacent Mesh Tokenization and its decoder;
 - :mod:`~synva_lite.a2.data`: the paper's A2 frame, sac simplification, ostium prefix, cropped cloud;
+- :mod:`~synva_lite.a2.corpus`: many P1 training sacs, cheaply (several ostia per P1 vessel);
+- :mod:`~synva_lite.a2.encoder`: the point-cloud condition encoder;
 - :mod:`~synva_lite.a2.model`: the parameters, the point encoder + OPT, :class:`A2Generator`;
 - :mod:`~synva_lite.a2.train`: augmentation, batches, the masked loss, training and fine-tuning;
-- :mod:`~synva_lite.a2.decoding`: KV-cache decoding under the AMT grammar;
+- :mod:`~synva_lite.a2.grammar`: what every sac's token sequence obeys, as a hard mask, and vertex snapping;
+- :mod:`~synva_lite.a2.decoding`: KV-cache decoding under that grammar;
 - :mod:`~synva_lite.a2.generate`: post-processing of decoded sacs.
 """
 
+from . import corpus, grammar  # noqa: F401  (a2.corpus, a2.grammar)
 from .data import A2Case, OstiumFrame, case_from_labeled, case_from_parts, case_from_sample, sequence
 from .decoding import decode
 from .model import A2Generator, A2Model, A2Params
