@@ -214,6 +214,7 @@ def plot(results: dict, path: Path) -> Path:
     fig, axes = plt.subplots(2, len(KNOBS), figsize=(4 * len(KNOBS), 7), constrained_layout=True)
     for j, (knob, names) in enumerate(KNOBS.items()):
         ax, bx = axes[0, j], axes[1, j]
+        names = [n for n in names if n in results]
         for n in names:
             r = results[n]
             ax.plot([c["train_tokens"] / 1e6 for c in r["curve"]], [c["val_loss"] for c in r["curve"]], marker=".",
