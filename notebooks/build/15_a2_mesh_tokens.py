@@ -226,11 +226,12 @@ md("""## The committed model on held-out real ostia
 `models/a2_p1.pt` is SynVA-A2 trained on about 3,000 SynVA-P1 sacs (`python -m figures.train_a2`;
 `models/README.md` gives its command, minutes and digest, and `figures/tables/a2_scaling.md` why this
 configuration: sacs of 80 faces, AMT at resolution 128, one prefix face per ring edge, and a learned
-embedding of each token's role, x, y or z coordinate or separator). It grows one sac by argmax on each
-real IntrA test ostium below, ostia it never saw, with the true vessel and ostium, and the table's
-success test: the sac stitches into a sample that passes `validate()`, its rim within a quarter ostium
-diameter of the ring, without self-intersection. Which ostia succeed can change with the processor
-(an argmax flips on a rounding difference), so the cell prints the count without nbval checking it.""")
+embedding of each token's role, x, y or z coordinate or separator). It grows a sac on each of the
+first real IntrA test ostia, ostia it never saw, with the true vessel and ostium: one argmax decode,
+and where that fails up to 8 nucleus-sampled ones, each judged by the table's success test (the sac
+stitches into a sample that passes `validate()`, its rim within a quarter ostium diameter of the
+ring, without self-intersection). Which ostia succeed can change with the processor (an argmax flips
+on a rounding difference), so the cell prints the counts without nbval checking them.""")
 code("""import json
 from data_fetch.convert import intra_cases, to_sample
 from synva_lite import data
@@ -243,31 +244,38 @@ shown = None
 if data.available("intra"):
     test_ids = json.loads(Path("../data_fetch/splits/intra_annotated.json").read_text())["test"][:N_TRY]
     by_id = {f"intra_{c.case_id}": c for c in intra_cases(data.locate("intra"))}
-    rows = []
+    argmax_ok, sampled_ok = 0, 0
     for cid in test_ids:
         s_real = to_sample(*by_id[cid].load()[:3], dataset="intra", case_id=cid)
         held_real = sacs.HeldOutCase.from_sample(s_real, cid)
         got = {}
 
-        def method(case, rng, got=got):
-            v, f = sacs.a2_method(gen_p1)(case, rng)
+        def method(case, rng, sample=False, got=got):
+            v, f = sacs.a2_method(gen_p1, sample=sample)(case, rng)
             got["sac"] = (v, f)
             return v, f
 
         row = sacs.evaluate_case(held_real, method, name="SynVA-A2", rng=0)
-        rows.append(row)
-        if row["success"] and shown is None:
-            shown = (cid, s_real, held_real, got["sac"])
-    print(f"valid A2 sacs: {sum(r['success'] for r in rows)} of the first {len(rows)} real test ostia")
-    for r in rows:
-        print(" ", r["case"], "ok" if r["success"] else r["error"][:90])
+        how = "argmax" if row["success"] else None
+        argmax_ok += row["success"]
+        for j in range(8 if not row["success"] else 0):  # the first valid of 8 nucleus-sampled decodes
+            r = sacs.evaluate_case(held_real, lambda c, rng: method(c, rng, sample=True), name="SynVA-A2", rng=j)
+            if r["success"]:
+                how = f"sampled decode {j + 1}"
+                break
+        sampled_ok += how is not None
+        print(f"  {cid}: " + (how if how else "no valid sac: " + (r if not row["success"] else row)["error"][:80]))
+        if how and shown is None:
+            shown = (cid, s_real, held_real, got["sac"], how)
+    print(f"valid A2 sacs on the first {len(test_ids)} real test ostia: {argmax_ok} by one argmax decode,",
+          f"{sampled_ok} by the first valid of 8 sampled ones")
 else:
-    print("IntrA is not in the data root; get it with:", data.fetch_command("intra"))""".replace("N_TRY", "8"))
+    print("IntrA is not in the data root; get it with:", data.fetch_command("intra"))""".replace("N_TRY", "6"))
 code("""if shown is not None:
-    cid, s_real, held_real, (sv_r, sf_r) = shown
+    cid, s_real, held_real, (sv_r, sf_r), how = shown
     grown = sacs.stitched_sample(held_real, sv_r, sf_r, "SynVA-A2")
     render_meshes([(grown.mesh, grown.labels), (s_real.mesh, s_real.labels)], "a2_real.png",
-                  titles=[f"A2 sac grown on {cid}", "the real aneurysm"], window_size=(900, 420))
+                  titles=[f"A2 sac grown on {cid} ({how})", "the real aneurysm"], window_size=(900, 420))
     display(Image("a2_real.png"))
     mine, truth = sacs.sac_parameters(sv_r, sf_r), sacs.sac_parameters(held_real.sac_vertices, held_real.sac_faces)
     print("parameter   A2 sac   real sac   (normalised units)")
