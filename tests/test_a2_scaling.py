@@ -322,3 +322,27 @@ def test_a_sequence_longer_than_the_positional_table_is_refused_with_the_fix(cor
     cases, _ = C.load_cases(corpus[0], p, limit=1)
     with pytest.raises(SynVAInputError, match="exceeds the model's max_tokens"):
         TR.train_a2(cases, p, progress=False)
+
+
+def test_eos_waits_for_every_ring_edge_when_asked():
+    from synva_lite.a2 import decoding as DEC
+    from synva_lite.a2 import tokenizer as T
+
+    r = 16
+    V = T.vocab_size(r)
+    ring = [(5, 5, 5), (9, 5, 5), (9, 9, 5), (5, 9, 5)]
+    top = (7, 7, 9)
+    prefix = [(ring[i], ring[(i + 1) % 4], (7, 7, 3)) for i in range(4)]  # one vessel face per ring edge
+    for needs in (False, True):
+        st = DEC.GrammarState(r)
+        st.add_prefix(prefix, ring, eos_needs_ring=needs)
+        for v in (ring[0], ring[1], top, ring[2]):  # faces on ring edges 0-1 and 1-2
+            for t in v:
+                st.push(t)
+        assert st.open_ring_edges() == 2
+        assert st.allowed(V, True)[T.EOS] == (not needs)
+        st.push(T.separator(r))
+        for v in (ring[2], ring[3], top, ring[0]):  # the other two
+            for t in v:
+                st.push(t)
+        assert st.open_ring_edges() == 0 and st.allowed(V, True)[T.EOS]

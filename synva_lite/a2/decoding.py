@@ -207,7 +207,7 @@ def _decode_loop(model, head, cond, lo, hi, sample, gen, temperature, top_p, sna
     logits = kv.prime(primer)
     st = GrammarState(p.resolution)
     if prefix is not None:
-        st.add_prefix(*prefix)
+        st.add_prefix(*prefix, eos_needs_ring=p.eos_needs_ring)
     V = logits.shape[-1]
     toks, eos = [], False
     for i in range(hi):

@@ -36,6 +36,8 @@ class GrammarState:
         self.thirds: dict = {}  # an edge (two vertices, unordered) -> the third vertices of its faces
         self.count: dict = {}  # an edge -> its number of faces
         self.full: dict = {}  # a vertex -> the vertices it shares a full (two-face) edge with
+        self.ring_edges: set = set()
+        self.eos_needs_ring = False  # EOS only once every ring edge has its sac face (add_prefix)
 
     def _edge(self, a, b, d: int):
         e = frozenset((a, b))
@@ -62,7 +64,7 @@ class GrammarState:
                 t.add(third) if sign > 0 else t.discard(third)
                 self._edge(x, y, sign)
 
-    def add_prefix(self, faces, ring):
+    def add_prefix(self, faces, ring, *, eos_needs_ring: bool = False):
         """The prefix: its faces are emitted already, and only its ring edges take a sac face.
 
         Parameters
@@ -70,10 +72,13 @@ class GrammarState:
         faces : iterable of three token triples
         ring : (k, 3) int
             The ring's vertices as token triples, in order.
+        eos_needs_ring : bool
+            Allow EOS only once every ring edge has its sac face (a sac closes on the whole ring).
         """
         self.add_faces(faces)
         rv = [tuple(int(t) for t in x) for x in ring]
         ring_edges = {frozenset(e) for e in zip(rv, rv[1:] + rv[:1])}
+        self.ring_edges, self.eos_needs_ring = ring_edges, eos_needs_ring
         for e, n in list(self.count.items()):
             if e not in ring_edges and n < 2:
                 self._edge(*tuple(e), 2 - n)
@@ -153,8 +158,17 @@ class GrammarState:
                     ok[w[2]] = False
         if self.coords == 0 and self.strip >= 3:
             ok[self.sep] = True
-            ok[T.EOS] = eos_ok
+            ok[T.EOS] = eos_ok and not (self.eos_needs_ring and self.open_ring_edges())
         return ok
+
+    def open_ring_edges(self) -> int:
+        """Ring edges without their sac face yet.
+
+        Returns
+        -------
+        int
+        """
+        return sum(self.count.get(e, 0) < 2 for e in self.ring_edges)
 
     def push(self, tok: int):
         """Advance the state by one emitted token.

@@ -92,6 +92,8 @@ class A2Params:
     snap : float
         Decoding's vertex snapping radius in ostium diameters (0: off;
         :func:`~synva_lite.a2.decoding.decode`).
+    eos_needs_ring : bool
+        Decoding allows EOS only once every ring edge has its sac face (besides ``min_new_tokens``).
     seed, threads : int
     device : str
         Where the model trains and decodes: ``"cpu"``, ``"cuda"`` or ``"cuda:N"`` (the paper-scale
@@ -131,6 +133,7 @@ class A2Params:
     min_new_tokens: int = 150
     max_new_tokens: int = 1200
     snap: float = 0.0
+    eos_needs_ring: bool = False
     seed: int = 0
     threads: int = 2
     device: str = "cpu"
@@ -417,13 +420,13 @@ class A2Generator:
         Parameters
         ----------
         **kw
-            ``min_new_tokens``, ``max_new_tokens``, ``device``, ``snap``.
+            ``min_new_tokens``, ``max_new_tokens``, ``device``, ``snap``, ``eos_needs_ring``.
 
         Returns
         -------
         A2Generator
         """
-        allowed = {"min_new_tokens", "max_new_tokens", "device", "snap"}
+        allowed = {"min_new_tokens", "max_new_tokens", "device", "snap", "eos_needs_ring"}
         if set(kw) - allowed:
             raise SynVAInputError(f"with_params takes only {sorted(allowed)}, got {sorted(set(kw) - allowed)}")
         p = replace(self.params, **kw)
