@@ -254,7 +254,8 @@ def write(results: dict, ctx: dict, header: list, tables: Path) -> Path:
                      "best val loss": round(r["best_val_loss"], 3),
                      "valid decodes": f"{r['validity']['valid']}/{r['validity']['cases']}"})
     df = pd.DataFrame(rows)
-    md = list(header) + ["", df.to_markdown(index=False)]
+    md = list(header) + ["", "| " + " | ".join(df.columns) + " |", "|" + "---|" * len(df.columns)]
+    md += ["| " + " | ".join(str(x) for x in row) + " |" for row in df.itertuples(index=False)]
     base = results.get("base", {})
     if base.get("validity_along"):
         md += ["", "### The base run: validity along its curve" + (" (decoded when it was trained, with the "
