@@ -17,13 +17,14 @@ decoder-only transformer continues the prefix, and the decoded sac is stitched o
 - key-value-cache decoding under the token grammar, post-processing and stitching;
 - how A2 compares with A1 and with P1's own sac law on held-out ostia (the stored table).
 
-**Prerequisites:** notebooks 05, 08 and 12. **Runtime:** about 2 minutes on 2 cores.
+**Prerequisites:** notebooks 05, 08 and 12. **Runtime:** about 3 minutes on 2 cores.
 
 Where this differs from the paper: the model is a 1 M-parameter OPT instead of OPT-350M, the point
 encoder is small and trained (the paper's frozen ShapeVAE weights cannot be downloaded here), sacs
-have at most 160 faces (the paper: 1600), and training takes minutes, not 400 GPU epochs. The tiny
-model trained below memorises one sac: it shows the mechanics, not generalisation; the table at the
-end shows what the small models trained by `make tables` do on held-out ostia.""")
+have at most 80 to 160 faces (the paper: 1600), and training takes an hour on one core, not 400 GPU
+epochs. The tiny model trained below memorises one sac: it shows the mechanics, not generalisation;
+the committed checkpoint (`models/a2_p1.pt`) and the stored tables at the end show what A2 does on
+held-out ostia at this scale.""")
 code("""import os
 os.environ.setdefault("VTK_DEFAULT_OPENGL_WINDOW", "vtkEGLRenderWindow")
 from pathlib import Path
@@ -301,7 +302,16 @@ md("""## Take-aways
   the ring are a prefix the model continues.
 - The one-sac model above memorises its sac and, given the prefix, decodes it exactly; without the
   prefix it does not come back. Tokenisation, training, decoding and stitching work end to end.
-- SUMMARY""")
+- **At CPU scale A2 does not yet grow a valid sac for an unseen ostium.** The committed checkpoint
+  (8,000 steps on about 3,000 P1 sacs, 85 minutes on one core) reaches 2.09 nats per sac token on
+  held-out P1 sacs (uniform: 4.9), against about 4.4 for the 30-epoch model before, and learned the
+  local geometry: its vertices lie near the ring and the grammar now keeps every decode a manifold
+  strip set. But its decodes still break into pieces or close on only part of the ring: 0 of 20 P1
+  and 0 of 20 real held-out ostia, by argmax or by the first valid of 8 sampled decodes. What it has
+  not learned is to copy the ring's vertices exactly (they cost 2.1 nats per token where a copy costs
+  almost nothing); the scaling study (`figures/tables/a2_scaling.md`) shows the loss still falling.
+  The paper trains OPT-350M for 400 epochs on GPUs and reports 66 %. SynVA-A1 (notebook 12) is the
+  learned sac generator that works at this scale.""")
 md("""## Exercises
 
 1. Tokenise the same sac at resolution 128 and 512: how do the tokens per face and the number of
