@@ -337,6 +337,16 @@ def main():
         f"- Valid decodes: one argmax decode on each of the {a.decode_cases} held-out SynVA-P1 test ostia of "
         "`figures/tables/aneurysm.md`, with the true vessel and ostium; success as `synva_lite.evaluation.sacs` "
         "defines it.",
+        "- Reading it: at this compute no knob gives a valid decode, and the training set size (200 to 3,000), "
+        "the face budget and the model size move the loss by 0.1 nats at most; the two that move it are the "
+        "resolution (128: 3.67 against 4.44, most of it the smaller vocabulary) and the role embedding (3.83 "
+        "against 4.44 at the same resolution). At equal steps the 2 x 96 model matches 3 x 128 in 58 % of the "
+        "time and 4 x 192 is no better: the runs are compute-bound, not capacity-bound.",
+        "- The choice (`figures/train_a2.py`): the role embedding and resolution 128 (the two measured gains), "
+        "the ring-edge prefix (4.41 against 4.44, and 25 % fewer tokens per step), 80 sac faces (48 leaves "
+        "sacs with one interior vertex where the ring is long, 160 costs 1.8 x the time for 0.05 nats), 3 x 128 "
+        "(the smaller model's speed matters less once training runs 8,000 steps), and all 2,982 corpus sacs "
+        "(more data costs nothing per step). Its own curve is below.",
     ]
     md = write(results, ctx, header, Path(a.out) / "tables")
     plot({**results, "_long": ctx["long_run"]}, Path(a.out) / "a2_scaling.png")

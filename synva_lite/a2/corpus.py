@@ -139,8 +139,9 @@ def build_corpus(root, n_vessels: int, *, sacs_per_vessel: int = 4, first_seed: 
     Returns
     -------
     dict
-        ``sacs``, ``vessels``, ``seconds`` (this call), ``seconds_per_sac`` and ``errors`` (counts by
-        reason); also written to ``<root>/corpus.json``.
+        ``sacs``, ``vessels``, ``seconds`` (this call), ``seconds_per_sac`` (of the sacs this call made,
+        or as recorded when it made none) and ``errors`` (counts by reason); also written to
+        ``<root>/corpus.json``.
     """
     import multiprocessing as mp
     from concurrent.futures import ProcessPoolExecutor
@@ -154,6 +155,7 @@ def build_corpus(root, n_vessels: int, *, sacs_per_vessel: int = 4, first_seed: 
     root = Path(root)
     (root / "raw").mkdir(parents=True, exist_ok=True)
     meta_path = root / "corpus.json"
+    old = {}
     if meta_path.is_file():
         old = json.loads(meta_path.read_text())
         if (old.get("n_max"), old.get("z_shift"), old.get("sacs_per_vessel")) != (n_max, z_shift, sacs_per_vessel):
@@ -186,7 +188,7 @@ def build_corpus(root, n_vessels: int, *, sacs_per_vessel: int = 4, first_seed: 
             errors[key] = errors.get(key, 0) + 1
     info = {"sacs": n_sacs, "vessels": n_vessels, "sacs_per_vessel": sacs_per_vessel, "first_seed": first_seed,
             "n_max": n_max, "z_shift": z_shift, "seconds": round(time.perf_counter() - t0, 1),
-            "seconds_per_sac": round(busy / new, 3) if new else None,
+            "seconds_per_sac": round(busy / new, 3) if new else old.get("seconds_per_sac"),
             "errors": errors}
     write_bytes_atomic(meta_path, json_bytes(info))
     return info
