@@ -29,7 +29,7 @@ import numpy as np
 
 from ..errors import SynVAGenerationError, SynVAInputError, check_int
 
-#: the A2 frame scale and shift the stored crop assumes
+#: half-width (A2 frame units) of the box whose faces the stored vessel crop keeps (the cloud needs [-1, 1]^3)
 CROP_HALF = 1.25
 
 
