@@ -281,10 +281,40 @@ def cmd_segment_train(args):
     from .segmentation import TrainParams, save_model, train
 
     check_output_file(args.out, arg="--out", overwrite=args.overwrite, suffixes=(".pt",))
-    model, hist = train(args.dir, TrainParams(epochs=args.epochs, n_points=args.n_points, seed=args.seed))
+    model, hist = train(args.dir, TrainParams(epochs=args.epochs, n_points=args.n_points, seed=args.seed,
+                                              backbone=args.backbone))
     save_model(model, args.out)
     print(f"wrote {args.out}: final loss {hist['loss'][-1]:.3f}, point accuracy {hist['accuracy'][-1]:.3f} "
           f"(best epoch {hist['best_epoch'] + 1} of {len(hist['loss'])})")
+
+
+def cmd_segment_predict(args):
+    import time
+
+    import numpy as np
+
+    from .io import npy_bytes, read_surface, write_bytes_atomic, write_ply_atomic
+    from .output import check_output_file
+    from .palette import label_rgb
+    from .segmentation import load_model, predict_surface
+
+    out = check_output_file(args.out, arg="--out", overwrite=args.overwrite, suffixes=(".ply",))
+    lab_path = Path(args.labels) if args.labels else out.with_name(out.stem + "_labels.npy")
+    check_output_file(lab_path, arg="--labels", overwrite=args.overwrite, suffixes=(".npy",))
+    if lab_path.resolve() == out.resolve():
+        from .errors import SynVAInputError
+
+        raise SynVAInputError("--labels: must differ from --out")
+    model = load_model(args.model)
+    v, f = read_surface(args.mesh, name="mesh")
+    t = time.perf_counter()
+    lab = predict_surface(model, v, f, seed=args.seed)
+    dt = time.perf_counter() - t
+    write_bytes_atomic(lab_path, npy_bytes(lab.astype(np.int8)))
+    write_ply_atomic(out, v, f, colors=label_rgb(lab), scalars={"label": lab.astype(np.int32)})
+    counts = np.bincount(lab, minlength=3)
+    print(f"{args.mesh}: {len(v)} vertices labeled in {dt:.2f} s: vessel {counts[0]}, aneurysm {counts[1]}, "
+          f"ostium {counts[2]} -> {out}, {lab_path}")
 
 
 def cmd_segment_eval(args):

@@ -401,3 +401,50 @@ def test_cli_protocol_and_eval(root, tmp_path, capsys):
     rep = json.loads(printed[printed.index("{"):])
     assert rep["samples"] == 2 and set(rep["iou"]) == set(S.CLASS_NAMES)
     assert main(["segment", "protocol", str(root), "--synthetic", str(tmp_path / "none"), "--out", str(out)]) == 2
+
+
+def test_predict_surface_is_the_samples_prediction_in_any_units_and_winding(root, trained):
+    """A sample's mesh scaled to millimetres and moved, or with its winding reversed, gets the labels
+    that ``predict`` gives its stored (normalised) point cloud."""
+    import trimesh
+
+    from synva_lite.sample import load_sample
+
+    model, _ = trained
+    from synva_lite.dataset.folders import sample_folders
+
+    s = load_sample(sorted(sample_folders(root).values())[0])
+    v, f = np.asarray(s.mesh.vertices), np.asarray(s.mesh.faces)
+    nrm = np.asarray(trimesh.Trimesh(v, f, process=False).vertex_normals)
+    ref = S.predict(model, v, nrm)
+    mm = 7.5 * v + np.array([120.0, -40.0, 3.0])
+    got = S.predict_surface(model, mm, f)
+    assert got.shape == (len(v),) and (got == ref).mean() > 0.995
+    assert np.array_equal(S.predict_surface(model, mm, f[:, ::-1]), got)  # normals oriented outward either way
+    with pytest.raises(SynVAInputError, match="faces"):
+        S.predict_surface(model, mm, f + len(v))
+
+
+def test_cli_segment_predict_writes_labels_and_a_coloured_ply(root, trained, tmp_path, capsys):
+    from synva_lite.cli import main
+    from synva_lite.io import read_ply
+    from synva_lite.palette import label_rgb
+
+    model, _ = trained
+    ck = S.save_model(model, tmp_path / "m.pt")
+    from synva_lite.dataset.folders import sample_folders
+
+    mesh = Path(sorted(sample_folders(root).values())[0]) / "mesh.ply"
+    out = tmp_path / "pred.ply"
+    assert main(["segment", "predict", str(mesh), "--model", str(ck), "--out", str(out)]) == 0
+    assert "vertices labeled" in capsys.readouterr().out
+    lab = np.load(tmp_path / "pred_labels.npy")
+    rec = read_ply(out)
+    assert lab.dtype == np.int8 and len(lab) == len(rec["vertex"]["x"])
+    assert np.array_equal(rec["vertex"]["label"], lab)
+    rgb = np.stack([rec["vertex"][c] for c in ("red", "green", "blue")], 1)
+    assert np.array_equal(rgb, label_rgb(lab))
+    before = out.read_bytes()
+    assert main(["segment", "predict", str(mesh), "--model", str(ck), "--out", str(out)]) == 2  # no overwrite
+    assert out.read_bytes() == before
+    assert main(["segment", "predict", str(mesh), "--model", str(ck), "--out", str(tmp_path / "x.obj")]) == 2

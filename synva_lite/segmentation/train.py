@@ -59,8 +59,11 @@ class TrainParams:
         Grid-sampling voxel in normalised units (the paper: 0.01); 0 turns grid sampling off.
     augment : AugmentParams or None
         Training augmentation (the paper's by default); ``None`` for none.
+    backbone : {"edgeconv", "dgcnn", "pointnet2"}
+        The network (:func:`~.backbones.build_model`): the compact EdgeConv ``SegNet``, DGCNN or
+        PointNet++.
     k, width : int
-        EdgeConv neighbours and base channel width (``SegNet``).
+        Neighbours per EdgeConv layer or PointNet++ group, and base channel width.
     seed : int
         Seeds the weights, the order, the point draws and the augmentation.
     threads : int
@@ -81,6 +84,7 @@ class TrainParams:
     class_weighting: bool = False
     voxel: float = 0.01
     augment: AugmentParams | None = field(default_factory=AugmentParams)
+    backbone: str = "edgeconv"
     k: int = 16
     width: int = 32
     seed: int = 0
@@ -103,6 +107,10 @@ class TrainParams:
         check_range("voxel", self.voxel, 0.0, 1.0)
         if self.augment is not None and not isinstance(self.augment, AugmentParams):
             raise SynVAInputError(f"augment must be an AugmentParams or None, got {type(self.augment).__name__}")
+        from .backbones import BACKBONES
+
+        if self.backbone not in BACKBONES:
+            raise SynVAInputError(f"backbone must be one of {sorted(BACKBONES)}, got {self.backbone!r}")
         check_int("k", self.k, lo=2, hi=64)
         check_int("width", self.width, lo=4, hi=512)
         check_int("seed", self.seed, lo=0)
@@ -204,7 +212,7 @@ def train(data, params: TrainParams | None = None, *, val=None, init=None, split
     """
     from tqdm.auto import tqdm
 
-    from .model import SegNet
+    from .backbones import build_model
 
     p = TrainParams() if params is None else params
     if not isinstance(p, TrainParams):
@@ -213,12 +221,12 @@ def train(data, params: TrainParams | None = None, *, val=None, init=None, split
     if not clouds:
         raise SynVAInputError("data: no training clouds")
     with torch_state(threads=p.threads, seed=p.seed):
-        model = SegNet(k=p.k, width=p.width, n_classes=N_CLASSES)
+        model = build_model(p.backbone, k=p.k, width=p.width, n_classes=N_CLASSES)
         if init is not None:
             ip = getattr(init, "synva_params", None)
-            if ip is not None and (ip.k, ip.width) != (p.k, p.width):
-                raise SynVAInputError(f"init: a k={ip.k}, width={ip.width} model cannot start a k={p.k}, "
-                                      f"width={p.width} run")
+            if ip is not None and (ip.backbone, ip.k, ip.width) != (p.backbone, p.k, p.width):
+                raise SynVAInputError(f"init: a {ip.backbone} k={ip.k}, width={ip.width} model cannot start a "
+                                      f"{p.backbone} k={p.k}, width={p.width} run")
             model.load_state_dict(init.state_dict())
         counts = np.zeros(N_CLASSES)
         for c in clouds:
@@ -334,6 +342,47 @@ def predict(model, points, normals, *, n_points: int | None = None, seed: int = 
     return acc if proba else acc.argmax(1).astype(np.int8)
 
 
+def predict_surface(model, vertices, faces, *, seed: int = 0, proba: bool = False):
+    """Labels of every vertex of a triangle surface in any units (a scan in millimetres, a sample).
+
+    The surface is normalised as the samples are (bounding-box centre at 0, largest half-extent 1,
+    :func:`~synva_lite.labeled.normalize`), its area-weighted vertex normals are oriented outward
+    (the sign of the enclosed volume; an open surface keeps its winding), and :func:`predict` labels
+    the vertices.
+
+    Parameters
+    ----------
+    model : torch.nn.Module
+        A model from :func:`train` or :func:`load_model`.
+    vertices : (n, 3) float
+    faces : (m, 3) int
+    seed : int
+    proba : bool
+
+    Returns
+    -------
+    numpy.ndarray
+        (n,) int8 labels (0 vessel, 1 aneurysm, 2 ostium), or (n, 3) probabilities.
+    """
+    import trimesh
+
+    from ..labeled import normalize
+
+    v = np.asarray(vertices, np.float64)
+    f = np.asarray(faces, np.int64)
+    if v.ndim != 2 or v.shape[1] != 3 or len(v) < 3:
+        raise SynVAInputError(f"vertices must be (n, 3) with n >= 3, got shape {v.shape}")
+    if f.ndim != 2 or f.shape[1] != 3 or len(f) == 0 or f.min() < 0 or f.max() >= len(v):
+        raise SynVAInputError(f"faces must be (m, 3) indices into the {len(v)} vertices")
+    vn, _, _ = normalize(v)
+    mesh = trimesh.Trimesh(vn, f, process=False)
+    nrm = np.asarray(mesh.vertex_normals, np.float64)
+    tri = vn[f]
+    if np.einsum("ij,ij->i", tri[:, 0], np.cross(tri[:, 1], tri[:, 2])).sum() < 0:
+        nrm = -nrm  # inward winding: the normals point outward as in the training samples
+    return predict(model, vn, nrm, seed=seed, proba=proba)
+
+
 def evaluate(model, data, *, split: str | None = "test", ids=None, progress: bool = False) -> dict:
     """Pointcept's metrics (:func:`scores`) over every point of the clouds, plus per-cloud mIoU.
 
@@ -399,15 +448,15 @@ def load_model(path):
     SegNet
     """
     from ..checkpoint import load_checkpoint
-    from .model import SegNet
+    from .backbones import build_model
 
     ck = load_checkpoint(path, format=FORMAT)
     p = TrainParams.from_dict(ck["params"])
-    m = SegNet(k=p.k, width=p.width, n_classes=N_CLASSES)
+    m = build_model(p.backbone, k=p.k, width=p.width, n_classes=N_CLASSES)
     m.load_state_dict(ck["state_dict"])
     m.eval()
     m.synva_params = p
     return m
 
 
-__all__ = ["TrainParams", "train", "evaluate", "predict", "save_model", "load_model", "training_view", "FORMAT"]
+__all__ = ["TrainParams", "train", "evaluate", "predict", "predict_surface", "save_model", "load_model", "training_view", "FORMAT"]
