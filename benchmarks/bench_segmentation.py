@@ -119,6 +119,50 @@ def main():
     dt, _ = clock(lambda: [S.predict(model, c.points, c.normals) for c in test])
     n_pts = sum(len(c.points) for c in test)
     print(f"predict {len(test)} whole clouds: {1e3 * dt / len(test):.0f} ms per cloud ({n_pts / dt:,.0f} points/s)")
+    backbones(train, test, rng)
+
+
+def dense_cloud(cloud, at_least=10_000):
+    """A cloud of at least ``at_least`` points: the real case's points plus jittered copies (a
+    10k-point scan's density, for timing only)."""
+    g = np.random.default_rng(0)
+    reps = int(np.ceil(at_least / len(cloud.points)))
+    pts = np.concatenate([cloud.points] + [cloud.points + 0.002 * g.normal(size=cloud.points.shape)
+                                           for _ in range(reps - 1)]).astype(np.float32)
+    nrm = np.concatenate([cloud.normals] * reps).astype(np.float32)
+    return pts, nrm
+
+
+def backbones(train, test, rng):
+    """Each backbone at its table recipe: parameters, a training step, prediction per real cloud."""
+    print("\nbackbones (1 thread; batch 4; the table's recipe of each):")
+    big = max(test, key=lambda c: len(c.points))
+    dense = dense_cloud(big)
+    for name, kw in (("edgeconv", dict(k=16, width=32, n_points=1024)),
+                     ("dgcnn", dict(k=20, width=64, n_points=1024)),
+                     ("pointnet2", dict(k=32, width=64, n_points=2048))):
+        p = S.TrainParams(backbone=name, threads=1, **kw)
+        model = S.build_model(name, k=p.k, width=p.width)
+        opt = torch.optim.AdamW(model.parameters(), lr=1e-3)
+        loss = S.SegLoss()
+        views = [training_view(c, p, rng) for c in train[:4]]
+        x, y = torch.stack([v[0] for v in views]), torch.stack([v[1] for v in views])
+
+        def step():
+            opt.zero_grad()
+            out = loss(model(x), y)
+            out.backward()
+            opt.step()
+
+        step()
+        t_step, _ = clock(step, 3)
+        model.eval()
+        model.synva_params = p
+        t_pred, _ = clock(lambda: [S.predict(model, c.points, c.normals) for c in test])
+        t_dense, _ = clock(lambda: S.predict(model, *dense), 3)
+        print(f"  {name:10s} {n_parameters(model):>9,} parameters, {p.n_points} points: step {t_step:.3f} s; "
+              f"predict {1e3 * t_pred / len(test):.0f} ms per real test cloud, "
+              f"{1e3 * t_dense:.0f} ms for {len(dense[0]):,} points")
 
 
 if __name__ == "__main__":

@@ -2,7 +2,7 @@
 (Appendix "Downstream Task") at CPU scale.
 
 Run: python -m figures.table_downstream [--n-synthetic 400] [--n-trees 150] [--n-sources 150] [--seeds 3]
-     [--real-epochs 20] [--pretrain-epochs 6] [--workers 2]
+     [--real-epochs 20] [--pretrain-epochs 6] [--workers 2] [--backbone pointnet2] [--n-points 2048]
 
 - Real cases: the 80 IntrA annotated segments of the data root (``synva fetch intra``) converted with
   ``synva convert intra``, split by ``data_fetch/splits/intra_annotated.json`` (60 train in a
@@ -53,6 +53,8 @@ PAPER = {
     "Synthetic pretraining + 100 % real data": (66.93, 87.86, 98.95, 99.20, 88.45, 13.13),
     "100 % synthetic data": (36.78, 42.09, 92.24, 92.15, 17.80, 0.38),
 }
+#: the table's name of each backbone
+NETS = {"edgeconv": "EdgeConv SegNet", "dgcnn": "DGCNN", "pointnet2": "PointNet++"}
 COLS = (("miou", "mIoU"), ("macc", "mAcc"), ("allacc", "allAcc"), ("iou_vessel", "Vessel IoU"),
         ("iou_aneurysm", "Aneurysm IoU"), ("iou_ostium", "Ostium IoU"))
 
@@ -172,6 +174,10 @@ def main():
                  "pretrain-epochs": (int, 6, "epochs of synthetic pretraining"),
                  "workers": (int, 2, "runs side by side"),
                  "synthetic-val-max": (int, 16, "synthetic validation clouds predicted per pretraining epoch"),
+                 "backbone": (str, "pointnet2", "edgeconv (the compact SegNet), dgcnn or pointnet2"),
+                 "n-points": (int, 2048, "points per cloud per training step"),
+                 "k": (int, 32, "neighbours per EdgeConv layer or PointNet++ group"),
+                 "width": (int, 64, "base channel width"),
                  "work": (str, str(HERE.parent / "out" / "downstream"), "work folder (resumable)"),
                  "real": (str, "", "IntrA folder with annotated/obj and annotated/ad (default: the data root's, synva fetch intra)")})
     from data_fetch import convert
@@ -194,8 +200,9 @@ def main():
         more, source_lines = extra_sources(work, a.n_sources, a.workers, split["test"])
         synthetic.update(more)
     t_data = time.perf_counter() - t0
-    pp = P.ProtocolParams(seeds=tuple(range(a.seeds)), real=TrainParams(epochs=a.real_epochs, threads=1),
-                          pretrain=TrainParams(epochs=a.pretrain_epochs, threads=1), workers=a.workers,
+    net = dict(backbone=a.backbone, n_points=a.n_points, k=a.k, width=a.width)
+    pp = P.ProtocolParams(seeds=tuple(range(a.seeds)), real=TrainParams(epochs=a.real_epochs, threads=1, **net),
+                          pretrain=TrainParams(epochs=a.pretrain_epochs, threads=1, **net), workers=a.workers,
                           synthetic_val_max=a.synthetic_val_max)
     t1 = time.perf_counter()
     runs = P.run_protocol(real, split, synthetic, work / "protocol", pp)
@@ -204,13 +211,14 @@ def main():
     cmd = (f"python -m figures.table_downstream --n-synthetic {a.n_synthetic} --n-trees {a.n_trees} "
            f"--n-sources {a.n_sources} --seeds "
            f"{a.seeds} --real-epochs {a.real_epochs} --pretrain-epochs {a.pretrain_epochs} --workers {a.workers} "
-           f"--synthetic-val-max {a.synthetic_val_max}")
+           f"--synthetic-val-max {a.synthetic_val_max} --backbone {a.backbone} --n-points {a.n_points} --k {a.k} "
+           f"--width {a.width}")
     minutes = (time.perf_counter() - t0) / 60
     tp = pp.real
     from synva_lite.checkpoint import n_parameters
-    from synva_lite.segmentation import SegNet
+    from synva_lite.segmentation import build_model
 
-    n_par = n_parameters(SegNet(k=tp.k, width=tp.width))
+    n_par = n_parameters(build_model(tp.backbone, k=tp.k, width=tp.width))
     header = [
         "# The downstream task at CPU scale: vessel / aneurysm / ostium segmentation on real IntrA test cases",
         "",
@@ -226,7 +234,7 @@ def main():
         + (f"{a.n_trees} samples on multi-bifurcation procedural trees. " if a.n_trees else "")
         + "Paper: 40,000 + 10,000.",
         *[f"- Modular sources: {x}, each split 80 / 20 as above." for x in source_lines],
-        f"- Model: EdgeConv SegNet (k {tp.k}, width {tp.width}; {n_par:,} parameters) instead of PTv3 "
+        f"- Model: {NETS.get(tp.backbone, tp.backbone)} (k {tp.k}, width {tp.width}; {n_par:,} parameters) instead of PTv3 "
         "(46 M). Recipe as the paper: CE + Lovász-softmax (1:1, ignore -1), AdamW (weight decay "
         f"{tp.weight_decay}), one-cycle cosine schedule (peak lr {tp.lr}), gradient clip {tp.grad_clip}, "
         f"grid sampling {tp.voxel}, Pointcept's augmentation; {tp.n_points} points per cloud per step, batch "
@@ -242,7 +250,7 @@ def main():
         MODELS.mkdir(exist_ok=True)
         dst = MODELS / "seg_p1_pretrained.pt"
         shutil.copyfile(src, dst)
-        record_checkpoint(dst, f"the segmentation SegNet pretrained on {int(0.8 * a.n_synthetic)} SynVA-P1 samples "
+        record_checkpoint(dst, f"the segmentation {NETS.get(a.backbone, a.backbone)} pretrained on {int(0.8 * a.n_synthetic)} SynVA-P1 samples "
                           f"for {a.pretrain_epochs} epochs (seed 0), used by notebook 11. Made by `{cmd}`.")
 
 

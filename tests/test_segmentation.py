@@ -297,6 +297,24 @@ def test_protocol_runs_resumes_and_summarises(root, tmp_path):
         P.run_protocol(root, split, {}, tmp_path / "x", pp, progress=False)
 
 
+def test_protocol_on_dataset_subsets_runs_only_the_selected_configurations(root, tmp_path):
+    """The scaling curve's use: sources that are id subsets of one dataset, no real-only runs."""
+    sp = json.loads((root / "split.json").read_text())
+    tiny = replace(FAST, epochs=1)
+    pp = P.ProtocolParams(fractions=(1.0,), extra_fractions=(1.0,), seeds=(0,), real=tiny,
+                          pretrain=replace(FAST, steps=3), workers=1)
+    syn = {"p1": {"root": root, "train": sp["train"][:2], "val": sp["test"]},
+           "p1_4": {"root": root, "train": sp["train"][:4], "val": sp["test"]}}
+    split = {"train": sp["train"], "test": sp["test"]}
+    runs = P.run_protocol(root, split, syn, tmp_path / "proto", pp, select=lambda j: j["kind"] == "finetune",
+                          progress=False)
+    assert list(runs.name) == ["synthetic_p1_s0", "synthetic_p1_4_s0", "finetune_p1_100_s0", "finetune_p1_4_100_s0"]
+    assert runs.n_train.tolist()[:2] == [2, 4] and runs.steps.tolist()[:2] == [3, 3]
+    assert runs.epochs.tolist()[:2] == [3, 2]  # 1 and 2 steps per epoch
+    with pytest.raises(SynVAInputError, match="subset"):
+        P.run_protocol(root, split, {"p1": {"root": root, "train": []}}, tmp_path / "x", pp, progress=False)
+
+
 def test_protocol_lists_the_papers_eleven_configurations():
     pp = P.ProtocolParams(seeds=(0,))
     names = {P.label(j["kind"], j["source"], j["fraction"]) for j in P.jobs(pp)}
@@ -448,3 +466,16 @@ def test_cli_segment_predict_writes_labels_and_a_coloured_ply(root, trained, tmp
     assert main(["segment", "predict", str(mesh), "--model", str(ck), "--out", str(out)]) == 2  # no overwrite
     assert out.read_bytes() == before
     assert main(["segment", "predict", str(mesh), "--model", str(ck), "--out", str(tmp_path / "x.obj")]) == 2
+
+
+def test_training_by_steps(clouds, trained):
+    """``steps`` trains exactly that many steps; the whole epochs' count gives the epochs' run."""
+    model, hist = trained
+    per_epoch = int(np.ceil(len(clouds[0]) / FAST.batch_size))
+    same, h = S.train(clouds[0], replace(FAST, epochs=1, steps=FAST.epochs * per_epoch), progress=False)
+    assert h["steps"] == hist["steps"] and h["loss"] == hist["loss"]
+    assert all(torch.equal(a, b) for a, b in zip(model.state_dict().values(), same.state_dict().values()))
+    part, h = S.train(clouds[0], replace(FAST, steps=per_epoch + 1), progress=False)
+    assert h["steps"] == per_epoch + 1 and len(h["loss"]) == 2 and h["best_epoch"] == 1
+    with pytest.raises(SynVAInputError, match="steps"):
+        S.TrainParams(steps=-1)

@@ -207,8 +207,11 @@ def run_job(job: dict, ctx: dict) -> dict:
         t0 = time.perf_counter()
         init = None
         if job["kind"] == "synthetic":
-            root = ctx["synthetic"][job["source"]]
-            tr, va = load_clouds(root, split="train"), load_clouds(root, split="test")
+            src = ctx["synthetic"][job["source"]]
+            if isinstance(src, dict):  # a subset of a dataset: its train and validation ids
+                tr, va = load_clouds(src["root"], ids=src["train"]), load_clouds(src["root"], ids=src["val"])
+            else:
+                tr, va = load_clouds(src, split="train"), load_clouds(src, split="test")
             va = evenly_spaced(va, params.synthetic_val_max)
         else:
             ids = fraction(ctx["split"]["train"], job["fraction"])
@@ -222,7 +225,7 @@ def run_job(job: dict, ctx: dict) -> dict:
         rep = evaluate(model, load_clouds(ctx["real_root"], ctx["split"]["test"]))
         row = {**{k: job[k] for k in ("name", "kind", "source", "fraction", "seed")},
                "config": label(job["kind"], job["source"], job["fraction"]), "n_train": len(tr), "n_val": len(va),
-               "epochs": p.epochs, "steps": hist["steps"], "best_epoch": hist["best_epoch"],
+               "epochs": len(hist["loss"]), "steps": hist["steps"], "best_epoch": hist["best_epoch"],
                "seconds": round(time.perf_counter() - t0, 1), "points_per_second": round(hist["points_per_second"]),
                "miou": rep["miou"], "macc": rep["macc"], "allacc": rep["allacc"],
                **{f"iou_{c}": rep["iou"][c] for c in CLASS_NAMES}, **{f"acc_{c}": rep["acc"][c] for c in CLASS_NAMES},
@@ -233,7 +236,7 @@ def run_job(job: dict, ctx: dict) -> dict:
 
 
 def run_protocol(real_root, split: dict, synthetic: dict, out, params: ProtocolParams | None = None, *,
-                 progress: bool = True):
+                 select=None, progress: bool = True):
     """Run (or resume) every configuration; returns the per-run rows as a pandas DataFrame.
 
     Parameters
@@ -244,10 +247,14 @@ def run_protocol(real_root, split: dict, synthetic: dict, out, params: ProtocolP
         ``{"train": ordered ids, "test": ids}`` (:func:`~synva_lite.segmentation.data.stratified_split`).
     synthetic : dict
         ``{source: dataset folder}`` with a ``split.json`` each (train, and test used as
-        validation); ``"p1"`` is required, others (e.g. ``"tree"``) add rows.
+        validation), or ``{source: {"root": folder, "train": ids, "val": ids}}`` for a part of a
+        dataset; ``"p1"`` is required, others (e.g. ``"tree"``) add rows.
     out : path
         Working folder: ``runs/*.json``, ``models/*.pt``, ``split.json``.
     params : ProtocolParams, optional
+    select : callable, optional
+        Keeps only the runs (entries of :func:`jobs`) for which it is true, and the pretraining
+        they start from (e.g. the synthetic-data scaling curve runs no real-only configuration).
     progress : bool
 
     Returns
@@ -265,7 +272,10 @@ def run_protocol(real_root, split: dict, synthetic: dict, out, params: ProtocolP
     if "p1" not in synthetic:
         raise SynVAInputError("synthetic must name a 'p1' dataset folder")
     for src, root in synthetic.items():
-        if not (Path(root) / "split.json").is_file():
+        if isinstance(root, dict):
+            if not {"root", "train", "val"} <= set(root) or not root["train"] or not root["val"]:
+                raise SynVAInputError(f"synthetic[{src!r}]: a subset needs 'root' and non-empty 'train' and 'val' id lists")
+        elif not (Path(root) / "split.json").is_file():
             raise SynVAInputError(f"synthetic[{src!r}]: {root} has no split.json (make it with dataset.split)")
     if not isinstance(split, dict) or not split.get("train") or not split.get("test"):
         raise SynVAInputError("split must have non-empty 'train' and 'test' id lists")
@@ -277,9 +287,16 @@ def run_protocol(real_root, split: dict, synthetic: dict, out, params: ProtocolP
     write_marker(out, "protocol")
     write_bytes_atomic(out / "split.json", json_bytes({"train": list(split["train"]), "test": list(split["test"])}))
     ctx = {"real_root": str(real_root), "split": {"train": list(split["train"]), "test": list(split["test"])},
-           "synthetic": {k: str(v) for k, v in synthetic.items()}, "out": str(out), "params": params}
+           "synthetic": {k: (dict(root=str(v["root"]), train=list(v["train"]), val=list(v["val"]))
+                             if isinstance(v, dict) else str(v)) for k, v in synthetic.items()},
+           "out": str(out), "params": params}
+    planned = jobs(params, tuple(synthetic))
+    if select is not None:
+        keep = {j["name"] for j in planned if select(j)}
+        keep |= {j["requires"] for j in planned if j["name"] in keep and j["requires"]}
+        planned = [j for j in planned if j["name"] in keep]
     todo, rows = {}, {}
-    for j in jobs(params, tuple(synthetic)):
+    for j in planned:
         j["digest"] = _digest({"job": {k: j[k] for k in ("kind", "source", "fraction", "seed")},
                                "recipe": _recipe(j, params).to_dict(), "split": ctx["split"],
                                "val_fraction": params.val_fraction,
@@ -318,8 +335,7 @@ def run_protocol(real_root, split: dict, synthetic: dict, out, params: ProtocolP
                     rows[name] = fut.result()
                     bar.update(1)
     bar.close()
-    order = [j["name"] for j in jobs(params, tuple(synthetic))]
-    return pd.DataFrame([rows[n] for n in order])
+    return pd.DataFrame([rows[j["name"]] for j in planned])
 
 
 METRICS = ("miou", "macc", "allacc", "iou_vessel", "iou_aneurysm", "iou_ostium")

@@ -41,6 +41,9 @@ class TrainParams:
     ----------
     epochs, batch_size : int
         Passes over the training clouds; clouds per step (the paper: 100 epochs, batch 4).
+    steps : int
+        When positive, train exactly this many steps instead (``epochs`` is then ignored; the last
+        epoch may be partial): the same compute for training sets of different sizes.
     n_points : int
         Points per cloud per step after grid sampling (drawn without replacement, with replacement
         from smaller clouds): the fixed-size stand-in for Pointcept's variable-size batches.
@@ -71,6 +74,7 @@ class TrainParams:
     """
 
     epochs: int = 30
+    steps: int = 0
     batch_size: int = 4
     n_points: int = 1024
     lr: float = 2e-3
@@ -92,6 +96,7 @@ class TrainParams:
 
     def __post_init__(self):
         check_int("epochs", self.epochs, lo=1)
+        check_int("steps", self.steps, lo=0)
         check_int("batch_size", self.batch_size, lo=1)
         check_int("n_points", self.n_points, lo=32)
         check_range("lr", self.lr, 0.0, 1.0, lo_open=True)
@@ -240,14 +245,17 @@ def train(data, params: TrainParams | None = None, *, val=None, init=None, split
                           class_weights=w if p.class_weighting else None)
         opt = torch.optim.AdamW(model.parameters(), lr=p.lr, weight_decay=p.weight_decay)
         per_epoch = int(np.ceil(len(clouds) / p.batch_size))
-        sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=p.lr, total_steps=p.epochs * per_epoch,
+        total_steps = p.steps if p.steps > 0 else p.epochs * per_epoch
+        n_epochs = int(np.ceil(total_steps / per_epoch))
+        sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=p.lr, total_steps=total_steps,
                                                     pct_start=p.pct_start, anneal_strategy="cos",
                                                     div_factor=p.div_factor, final_div_factor=p.final_div_factor)
         hist = {"loss": [], "accuracy": [], "val_miou": [], "seconds": [], "class_weights": w.tolist(),
-                "class_frequency": freq.tolist(), "best_epoch": None, "steps": p.epochs * per_epoch}
+                "class_frequency": freq.tolist(), "best_epoch": None, "steps": total_steps}
         best, best_state = -1.0, None
         n_seen, t_train = 0, 0.0
-        bar = tqdm(range(p.epochs), desc="train", unit="epoch", disable=not progress)
+        n_steps = 0
+        bar = tqdm(range(n_epochs), desc="train", unit="epoch", disable=not progress)
         for epoch in bar:
             t0 = time.perf_counter()
             rng = np.random.default_rng(np.random.SeedSequence(entropy=p.seed, spawn_key=(0x5E9, epoch)))
@@ -255,6 +263,9 @@ def train(data, params: TrainParams | None = None, *, val=None, init=None, split
             order = rng.permutation(len(clouds))
             losses, correct, total = [], 0, 0
             for b in range(0, len(clouds), p.batch_size):
+                if n_steps == total_steps:
+                    break
+                n_steps += 1
                 idx = [int(i) for i in order[b:b + p.batch_size]]
                 if len(idx) == 1 and p.batch_size > 1:
                     idx = idx + [int(order[0])]  # BatchNorm needs two clouds
@@ -287,7 +298,7 @@ def train(data, params: TrainParams | None = None, *, val=None, init=None, split
         if best_state is not None:
             model.load_state_dict(best_state)
         else:
-            hist["best_epoch"] = p.epochs - 1
+            hist["best_epoch"] = n_epochs - 1
         hist["points_per_second"] = n_seen / max(t_train, 1e-9)
         model.eval()
         model.synva_params = p
