@@ -7,7 +7,7 @@ export VTK_DEFAULT_OPENGL_WINDOW := vtkEGLRenderWindow
 export PYVISTA_OFF_SCREEN := true
 export OMP_NUM_THREADS ?= 1
 
-.PHONY: demo test test-unit test-notebooks test-emulated-cpu notebooks figures tables docs bench venv clean
+.PHONY: demo test test-unit test-notebooks test-emulated-cpu notebooks figures tables tables-long docs bench venv clean
 
 venv: $(STAMP)
 
@@ -95,9 +95,15 @@ tables: $(STAMP)
 	OMP_NUM_THREADS=1 $(PY) -m figures.table_v1_ablation --source procedural --only-seed 0 & pid=$$!; \
 	OMP_NUM_THREADS=1 $(PY) -m figures.table_v1_ablation --source procedural --only-seed 1; rb=$$?; \
 	wait $$pid; ra=$$?; [ $$ra -eq 0 ] && [ $$rb -eq 0 ]
-	$(PY) -m figures.table_downstream --n-synthetic 400 --n-trees 150 --n-sources 150 --seeds 3 --real-epochs 20 --pretrain-epochs 6
+	$(PY) -m figures.table_downstream --n-synthetic 400 --n-trees 150 --n-sources 150 --seeds 3 --real-epochs 40 --pretrain-epochs 6 --backbone pointnet2 --n-points 2048
 	$(PY) -m figures.a2_scaling --vessels 800 --steps 450 --workers 2 --decode-cases 20
 	$(PY) -m figures.table_aneurysm --n-p1 220 --n-p1-test 20 --seeds 2 --a2-ft-epochs 20 --a2-nopc-steps 1000
+
+# longer studies beside the tables: the segmentation's synthetic-data scaling curve (3,080 P1 samples,
+# 24 runs; about 50 min on 2 cores)
+tables-long: $(STAMP)
+	$(PY) -c 'from figures._common import real_data; real_data("intra")'
+	$(PY) -m figures.table_downstream_scaling --sizes 100 320 1000 3000 --seeds 2 --steps 480 --real-epochs 40 --n-points 2048
 
 bench: $(STAMP)
 	$(PY) benchmarks/run_all.py

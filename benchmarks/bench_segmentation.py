@@ -122,14 +122,14 @@ def main():
     backbones(train, test, rng)
 
 
-def dense_cloud(cloud, at_least=10_000):
-    """A cloud of at least ``at_least`` points: the real case's points plus jittered copies (a
-    10k-point scan's density, for timing only)."""
+def dense_cloud(cloud, n=10_000):
+    """A cloud of ``n`` points: the real case's points, then jittered copies of them (a 10k-point
+    scan's density, for timing only)."""
     g = np.random.default_rng(0)
-    reps = int(np.ceil(at_least / len(cloud.points)))
+    reps = int(np.ceil(n / len(cloud.points)))
     pts = np.concatenate([cloud.points] + [cloud.points + 0.002 * g.normal(size=cloud.points.shape)
-                                           for _ in range(reps - 1)]).astype(np.float32)
-    nrm = np.concatenate([cloud.normals] * reps).astype(np.float32)
+                                           for _ in range(reps - 1)])[:n].astype(np.float32)
+    nrm = np.concatenate([cloud.normals] * reps)[:n].astype(np.float32)
     return pts, nrm
 
 

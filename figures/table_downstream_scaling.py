@@ -41,7 +41,7 @@ def parse_args():
     ap.add_argument("--real-epochs", type=int, default=40)
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--backbone", default="pointnet2")
-    ap.add_argument("--n-points", type=int, default=1024)
+    ap.add_argument("--n-points", type=int, default=2048)
     ap.add_argument("--k", type=int, default=32)
     ap.add_argument("--width", type=int, default=64)
     ap.add_argument("--work", default=str(HERE.parent / "out" / "downstream_scaling"), help="work folder (resumable)")

@@ -116,6 +116,11 @@ def test_backbones_train_repeat_and_round_trip(backbone, tmp_path):
     assert np.array_equal(S.predict(back, cl[0].points, cl[0].normals), pred)
     with pytest.raises(SynVAInputError, match="init"):  # another backbone cannot start from these weights
         S.train(cl, replace(p, backbone="edgeconv"), init=model, progress=False)
+    # groups of one size go through the network together: the same probabilities as one at a time
+    pts = np.concatenate([cl[0].points, cl[1].points])
+    nrm = np.concatenate([cl[0].normals, cl[1].normals])
+    one = S.predict(model, pts, nrm, n_points=200, batch=1, proba=True)
+    assert np.allclose(S.predict(model, pts, nrm, n_points=200, proba=True), one, atol=1e-5)
 
 
 def test_unknown_backbone_is_refused():

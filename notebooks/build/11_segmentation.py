@@ -16,7 +16,9 @@ Here we ask that question on real IntrA cases, at a scale that runs on 2 CPU cor
 - how mIoU, mAcc and allAcc are computed (Pointcept's way: counts summed over the test set);
 - the fixed, stratified real split and its nested 10 / 25 / 50 / 75 / 100 % training subsets;
 - pretraining on P1, fine-tuning on 5 real cases, and predictions on a real vessel beside its annotation;
-- the eleven-configuration table (`make tables`) and how to run it on your own data.
+- labeling your own surface file (`synva segment predict`);
+- the eleven-configuration table (`make tables`), the synthetic-data scaling curve, and how to run
+  them on your own data.
 
 **Prerequisites:** notebooks 07 and 10. **Runtime:** about 2 minutes on 2 cores.""")
 code("""import os
@@ -106,51 +108,71 @@ if HAVE_REAL:
     print("10 %:", len(few), "training cases and", len(val), "for validation;", len(test), "test cases")
 else:
     print("IntrA is not in the data root, the real-data cells below are skipped; get it with:", data.fetch_command("intra"))""")
-md("""## Three models on the same real test cases
+md("""## Four models on the same real test cases
 
-1. **Synthetic only**: the SegNet pretrained on 320 P1 samples for 6 epochs (the table's seed-0 model,
+1. **Synthetic only**: the network pretrained on 320 P1 samples for 6 epochs (the table's seed-0 model,
    `models/seg_p1_pretrained.pt`; its command and SHA-256 are in `models/README.md`).
 2. **Real only**: trained from scratch on the 5 training cases of the 10 % subset.
 3. **Pretrained + fine-tuned** on the same 5 cases, with the same recipe.
+4. **Pretrained + fine-tuned on all 54 real training cases** for 40 epochs: the table's seed-0 model
+   of its last real row (`models/seg_p1_finetuned.pt`), the one to use on your own vessels.
 
-SegNet is a compact EdgeConv network (90k parameters; the paper's PTv3 has 46 M and a GPU): three
-EdgeConv layers on k = 16 neighbours, a global feature, a per-point head. Runs are seeded end to end.""")
+The network is PointNet++ (Qi et al. 2017; 0.86 M parameters; the paper's PTv3 has 46 M and a GPU):
+four set-abstraction levels (farthest point sampling, the 32 nearest points of each centre, a shared
+MLP, max pooling) take 2,048 points down to 8, and four feature-propagation levels bring the features
+back to every point. It replaced a 90 k-parameter EdgeConv network, which reached 47 mIoU with all
+the real cases against PointNet++'s 62 (the guide's backbone comparison). Runs are seeded end to end.""")
 code("""pre = S.load_model("../models/seg_p1_pretrained.pt")
+best = S.load_model("../models/seg_p1_finetuned.pt")
 recipe = replace(pre.synva_params, epochs=20, seed=0, threads=1)  # one thread: the same models as two, 25 % less CPU
-print({k: getattr(recipe, k) for k in ("epochs", "batch_size", "n_points", "lr", "weight_decay", "grad_clip", "voxel")})
+print({k: getattr(recipe, k) for k in ("backbone", "epochs", "batch_size", "n_points", "lr", "weight_decay",
+                                       "grad_clip", "voxel")})
 if HAVE_REAL:
     scratch, h_scratch = S.train(few, recipe, val=val, progress=False)
     tuned, h_tuned = S.train(few, recipe, val=val, init=pre, progress=False)
-    reports = {name: S.evaluate(m, test) for name, m in
-               (("synthetic only", pre), ("real only (5 cases)", scratch), ("pretrained + fine-tuned", tuned))}
+    models = {"synthetic only": pre, "real only (5 cases)": scratch, "pretrained + 5 cases": tuned,
+              "pretrained + 54 cases": best}
+    reports = {name: S.evaluate(m, test) for name, m in models.items()}
     for name, r in reports.items():
         print(f"{name:24s} mIoU {100 * r['miou']:5.1f}  mAcc {100 * r['macc']:5.1f}  allAcc {100 * r['allacc']:5.1f}  "
               + "  ".join(f"{k} {100 * v:5.1f}" for k, v in r["iou"].items()))""")
 code("""# NBVAL_CHECK_OUTPUT
 if HAVE_REAL:
     r = {k: v["miou"] for k, v in reports.items()}
-    print("pretraining then fine-tuning beats real-only training by more than 5 mIoU points:",
-          r["pretrained + fine-tuned"] - r["real only (5 cases)"] > 0.05)
-    print("the real-only model misses the aneurysm (its IoU below 0.05):",
-          reports["real only (5 cases)"]["iou"]["aneurysm"] < 0.05)
-    print("the fine-tuned model finds part of it (IoU above 0.1):",
-          reports["pretrained + fine-tuned"]["iou"]["aneurysm"] > 0.1)
+    print("pretraining then fine-tuning on 5 cases beats real-only training on them by more than 5 mIoU points:",
+          r["pretrained + 5 cases"] - r["real only (5 cases)"] > 0.05)
+    print("the model fine-tuned on all the real cases is the best of the four:", max(r, key=r.get))
+    print("it labels more than 88 % of the test points right:", reports["pretrained + 54 cases"]["allacc"] > 0.88)
 else:
     print("skipped")""")
-md("""Five real cases are too few to learn the aneurysm from scratch (the model calls every point vessel);
-P1 pretraining brings the geometric prior (a sac is a round bulge off a tube) that the few real cases
-then adapt. At this scale the fine-tuned model is still patchy and fragile: with an earlier checkpoint,
-the same code, data and seed gave an aneurysm IoU of 35.0 on one of our machines and 15.2 on another
-(mIoU 38.3 against 33.1), because 20 epochs on 5 cases turn last-bit rounding differences into a different model. That is why the checks above ask only what
-holds on both; for the effect itself, read the table's rows with more real cases and three seeds. Below, one real test
-vessel: its annotation and the three predictions (grey vessel, red aneurysm, yellow ostium).""")
+md("""Five real cases are too few to learn the aneurysm well from scratch; P1 pretraining brings the
+geometric prior (a sac is a round bulge off a tube) that the few real cases then adapt, and all 54
+real cases make the best model. At 5 cases the models are fragile: 20 epochs on 5 cases turn
+last-bit rounding differences between CPUs into a different model (with an earlier network the
+aneurysm IoU of the same run was 35.0 on one of our machines and 15.2 on another). That is why the
+checks above ask only what holds on both; for the effect itself, read the table's rows with more
+real cases and three seeds. Below, one real test vessel: its annotation and the four predictions (grey
+vessel, red aneurysm, yellow ostium).""")
 code("""if HAVE_REAL:
     sid = split["test"][3]
     s = load_sample(work / "real" / "samples" / sid)
-    preds = [S.predict(m, s.vertices, s.normals) for m in (pre, scratch, tuned)]
+    preds = [S.predict(m, s.vertices, s.normals) for m in models.values()]
     display(Image(render_meshes([(s.mesh, s.labels)] + [(s.mesh, p) for p in preds], "seg_pred.png",
-                                window_size=(1200, 340),
-                                titles=["annotation", "synthetic only", "real only", "pretrained + fine-tuned"])))""")
+                                window_size=(1500, 340),
+                                titles=["annotation", "synthetic only", "real only (5)", "pretrained + 5",
+                                        "pretrained + 54"])))""")
+md("""**Your own vessel.** `synva segment predict MESH --model models/seg_p1_finetuned.pt --out labeled.ply`
+labels every vertex of a surface file in any units (it normalises the mesh as the samples are and
+orients the normals outward) and writes the labels as `.npy` beside a PLY coloured as above. In
+Python it is `S.predict_surface(model, vertices, faces)`:""")
+code("""# NBVAL_CHECK_OUTPUT
+if HAVE_REAL:
+    mm = 12.0 * s.vertices + 40.0  # the same vessel in "millimetres", moved
+    lab = S.predict_surface(best, mm, s.faces)
+    print("the same labels as on the normalised sample for more than 99 % of the vertices:",
+          bool((lab == preds[-1]).mean() > 0.99))
+else:
+    print("skipped")""")
 md("""## The paper's table at CPU scale
 
 `make tables` runs `figures/table_downstream.py`: the eleven configurations (real only on the five
@@ -160,6 +182,16 @@ single-bifurcation anatomy), all evaluated on the same 20 real test cases. The s
 code("""text = Path("../figures/tables/downstream.md").read_text()
 display(Markdown(text[text.index("| Training data"):]))
 display(Image("../figures/tables/downstream.png"))""")
+md("""## Does more synthetic data help?
+
+The paper pretrains on 40,000 samples; we on 320. `make tables-long` runs
+`figures/table_downstream_scaling.py`: pretraining on 100, 320, 1,000 and 3,000 P1 samples for the same
+number of steps, each fine-tuned on 10 % and 100 % of the real cases. The stored curve:""")
+code("""scaling = Path("../figures/tables/downstream_scaling.md")
+if scaling.is_file():
+    text = scaling.read_text()
+    display(Markdown(text[text.index("| synthetic samples"):]))
+    display(Image("../figures/tables/downstream_scaling.png"))""")
 md("""## Your data, and the paper's model
 
 - Any labeled real dataset converted with `synva convert` (the full IntrA, AneuX, CMHA) runs the same

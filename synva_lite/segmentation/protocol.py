@@ -13,7 +13,8 @@ multi-bifurcation procedural trees) add their synthetic-only row and fine-tuned 
 
 Every run is one job with its own seed and one torch thread, so that a run's result does not depend
 on how many jobs run side by side; finished runs are stored as ``out/runs/<name>.json`` (the
-pretrained weights as ``out/models/<name>.pt``) and a rerun skips them (resumable).
+pretrained weights, and those fine-tuned on all the real training cases, as ``out/models/<name>.pt``)
+and a rerun skips them (resumable).
 """
 
 from __future__ import annotations
@@ -220,7 +221,7 @@ def run_job(job: dict, ctx: dict) -> dict:
             if job["kind"] == "finetune":
                 init = load_model(out / "models" / f"{job['requires']}.pt")
         model, hist = train(tr, p, val=va or None, init=init, progress=False)
-        if job["kind"] == "synthetic":
+        if job["kind"] == "synthetic" or (job["kind"] == "finetune" and job["fraction"] == 1.0):
             save_model(model, out / "models" / f"{job['name']}.pt")
         rep = evaluate(model, load_clouds(ctx["real_root"], ctx["split"]["test"]))
         row = {**{k: job[k] for k in ("name", "kind", "source", "fraction", "seed")},

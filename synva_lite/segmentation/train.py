@@ -306,7 +306,8 @@ def train(data, params: TrainParams | None = None, *, val=None, init=None, split
 
 
 @torch.no_grad()
-def predict(model, points, normals, *, n_points: int | None = None, seed: int = 0, proba: bool = False):
+def predict(model, points, normals, *, n_points: int | None = None, seed: int = 0, proba: bool = False,
+            batch: int = 16):
     """Labels (N,) of every point of one cloud (or class probabilities (N, 3) with ``proba``).
 
     As at training: centred, grid-sampled at the training voxel (Pointcept's test-mode fragments,
@@ -324,6 +325,10 @@ def predict(model, points, normals, *, n_points: int | None = None, seed: int = 
         Seeds the grouping.
     proba : bool
         Return the probabilities instead of the labels.
+    batch : int
+        Groups of the same size go through the network up to this many at a time (the network
+        treats each group on its own in eval mode; batching only saves per-call overhead, such as
+        PointNet++'s farthest point sampling loop).
 
     Returns
     -------
@@ -338,17 +343,26 @@ def predict(model, points, normals, *, n_points: int | None = None, seed: int = 
         raise SynVAInputError(f"points and normals must be (N, 3), got {pts.shape} and {nrm.shape}")
     n = len(pts)
     n_points = (p.n_points if p is not None else n) if n_points is None else check_int("n_points", n_points, lo=2)
+    batch = check_int("batch", batch, lo=1)
     voxel = p.voxel if p is not None else 0.0
     frags = grid_sample(pts, voxel, mode="test") if voxel > 0 else [np.arange(n)]
     rng = as_generator(seed, name="seed")
     acc = np.zeros((n, N_CLASSES), np.float64)
+    groups = []
     for frag in frags:
-        groups = max(1, int(round(len(frag) / n_points)))
-        for g in np.array_split(frag[rng.permutation(len(frag))], groups):
-            if len(g) < 2:
-                g = np.concatenate([g, frag[:2]])[:2]
-            prob = model(_features(center(pts[g])[0], nrm[g])[None]).softmax(1)[0].T.numpy()
-            acc[g] += prob
+        k = max(1, int(round(len(frag) / n_points)))
+        for g in np.array_split(frag[rng.permutation(len(frag))], k):
+            groups.append(g if len(g) >= 2 else np.concatenate([g, frag[:2]])[:2])
+    by_size: dict = {}
+    for g in groups:  # groups of one size go through the network together
+        by_size.setdefault(len(g), []).append(g)
+    for same in by_size.values():
+        for b in range(0, len(same), batch):
+            part = same[b:b + batch]
+            x = torch.stack([_features(center(pts[g])[0], nrm[g]) for g in part])
+            prob = model(x).softmax(1).transpose(1, 2).numpy()
+            for g, pg in zip(part, prob):
+                acc[g] += pg
     acc /= acc.sum(1, keepdims=True)
     return acc if proba else acc.argmax(1).astype(np.int8)
 
