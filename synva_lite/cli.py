@@ -205,8 +205,9 @@ def build_parser() -> argparse.ArgumentParser:
     e.add_argument("dir")
     e.add_argument("--out", required=True, help="checkpoint file")
     e.add_argument("--epochs", type=_COUNT, default=30)
-    e.add_argument("--n-points", type=_COUNT, default=1024)
-    e.add_argument("--backbone", choices=("edgeconv", "dgcnn", "pointnet2"), default="edgeconv")
+    e.add_argument("--n-points", type=_COUNT, default=2048)
+    e.add_argument("--backbone", choices=("pointnet2", "dgcnn", "edgeconv"), default="pointnet2",
+                   help="PointNet++ (k 32, width 64), DGCNN (k 20, width 64) or the compact EdgeConv (k 16, width 32)")
     e.add_argument("--seed", type=_SEED, default=0)
     _overwrite_flag(e)
     e.set_defaults(func=C.cmd_segment_train)

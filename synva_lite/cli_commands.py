@@ -281,8 +281,9 @@ def cmd_segment_train(args):
     from .segmentation import TrainParams, save_model, train
 
     check_output_file(args.out, arg="--out", overwrite=args.overwrite, suffixes=(".pt",))
+    size = {"pointnet2": (32, 64), "dgcnn": (20, 64), "edgeconv": (16, 32)}[args.backbone]
     model, hist = train(args.dir, TrainParams(epochs=args.epochs, n_points=args.n_points, seed=args.seed,
-                                              backbone=args.backbone))
+                                              backbone=args.backbone, k=size[0], width=size[1]))
     save_model(model, args.out)
     print(f"wrote {args.out}: final loss {hist['loss'][-1]:.3f}, point accuracy {hist['accuracy'][-1]:.3f} "
           f"(best epoch {hist['best_epoch'] + 1} of {len(hist['loss'])})")

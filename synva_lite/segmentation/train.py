@@ -46,10 +46,12 @@ class TrainParams:
         epoch may be partial): the same compute for training sets of different sizes.
     n_points : int
         Points per cloud per step after grid sampling (drawn without replacement, with replacement
-        from smaller clouds): the fixed-size stand-in for Pointcept's variable-size batches.
+        from smaller clouds): the fixed-size stand-in for Pointcept's variable-size batches. 2,048
+        holds a whole real IntrA case (1,681 points in the median) after grid sampling.
     lr, weight_decay : float
         AdamW peak learning rate of the one-cycle schedule and weight decay (the paper: 5e-4 for
-        PTv3, 0.05; 2e-3 suits this small network, measured in ``benchmarks/bench_segmentation.py``).
+        PTv3, 0.05; 2e-3 was measured for the EdgeConv SegNet in ``benchmarks/bench_segmentation.py``
+        and is kept for PointNet++).
     pct_start, div_factor, final_div_factor : float
         One-cycle schedule (Pointcept's PTv3 values 0.05, 10, 1000), cosine annealing.
     grad_clip : float
@@ -62,11 +64,12 @@ class TrainParams:
         Grid-sampling voxel in normalised units (the paper: 0.01); 0 turns grid sampling off.
     augment : AugmentParams or None
         Training augmentation (the paper's by default); ``None`` for none.
-    backbone : {"edgeconv", "dgcnn", "pointnet2"}
-        The network (:func:`~.backbones.build_model`): the compact EdgeConv ``SegNet``, DGCNN or
-        PointNet++.
+    backbone : {"pointnet2", "dgcnn", "edgeconv"}
+        The network (:func:`~.backbones.build_model`): PointNet++ (the default: measured the best
+        on real test cases, see the segmentation guide), DGCNN, or the compact EdgeConv ``SegNet``
+        of earlier versions (``backbone="edgeconv", k=16, width=32, n_points=1024``).
     k, width : int
-        Neighbours per EdgeConv layer or PointNet++ group, and base channel width.
+        Neighbours per PointNet++ group or EdgeConv layer, and base channel width.
     seed : int
         Seeds the weights, the order, the point draws and the augmentation.
     threads : int
@@ -76,7 +79,7 @@ class TrainParams:
     epochs: int = 30
     steps: int = 0
     batch_size: int = 4
-    n_points: int = 1024
+    n_points: int = 2048
     lr: float = 2e-3
     weight_decay: float = 0.05
     pct_start: float = 0.05
@@ -88,9 +91,9 @@ class TrainParams:
     class_weighting: bool = False
     voxel: float = 0.01
     augment: AugmentParams | None = field(default_factory=AugmentParams)
-    backbone: str = "edgeconv"
-    k: int = 16
-    width: int = 32
+    backbone: str = "pointnet2"
+    k: int = 32
+    width: int = 64
     seed: int = 0
     threads: int = 2
 
@@ -137,6 +140,7 @@ class TrainParams:
     def from_dict(cls, d: dict) -> "TrainParams":
         """Inverse of :meth:`to_dict`."""
         d = dict(d)
+        d.setdefault("backbone", "edgeconv")  # checkpoints from before the field held the EdgeConv SegNet
         aug = d.get("augment")
         if isinstance(aug, dict):
             d["augment"] = AugmentParams(**{**aug, "scale": tuple(aug.get("scale", (0.9, 1.1)))})
