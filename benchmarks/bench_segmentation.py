@@ -4,8 +4,10 @@ hand-written pieces against their naive baselines.
     python benchmarks/bench_segmentation.py [--real IntrA_FOLDER]   # default: the data root's IntrA
 
 Per stage: loading the clouds, one training view (centre, Pointcept augmentation, grid sampling,
-1024 points), a training step (batch 4 x 1024, forward + backward + AdamW) on 1 and 2 threads, an
-epoch over the real training cases (points per second), prediction of a whole real cloud. Baselines:
+2048 points), a training step (batch 4, forward + backward + AdamW) on 1 and 2 threads, an epoch
+over the real training cases (points per second), prediction of a whole real cloud; then each
+backbone's step and prediction times (a real test cloud, and a 10,000-point one), and the committed
+fine-tuned model's metrics over every point against one subsampled view per cloud. Baselines:
 grid sampling with a Python dict of voxels (against ``np.unique``) and the Lovász-softmax from its
 definition (an integral over thresholds, O(P^2)) against the sorted form (O(P log P)).
 """
@@ -94,7 +96,7 @@ def main():
 
     for threads in (1, 2):
         torch.set_num_threads(threads)
-        model = S.SegNet(k=p.k, width=p.width)
+        model = S.build_model(p.backbone, k=p.k, width=p.width)
         opt = torch.optim.AdamW(model.parameters(), lr=1e-3)
         loss = S.SegLoss()
         views = [training_view(c, p, rng) for c in train[:4]]
@@ -111,7 +113,7 @@ def main():
         print(f"training step, batch 4 x {p.n_points}, {threads} thread(s): {dt:.3f} s "
               f"({4 * p.n_points / dt:,.0f} points/s)")
     torch.set_num_threads(1)
-    print(f"SegNet: {n_parameters(model):,} parameters")
+    print(f"{p.backbone}: {n_parameters(model):,} parameters")
     t = time.perf_counter()
     model, hist = S.train(train, S.TrainParams(epochs=1, threads=1), progress=False)
     print(f"one epoch over {len(train)} clouds (1 thread): {time.perf_counter() - t:.1f} s, "
@@ -120,6 +122,32 @@ def main():
     n_pts = sum(len(c.points) for c in test)
     print(f"predict {len(test)} whole clouds: {1e3 * dt / len(test):.0f} ms per cloud ({n_pts / dt:,.0f} points/s)")
     backbones(train, test, rng)
+    whole_against_subsampled(test)
+
+
+def whole_against_subsampled(test):
+    """The committed fine-tuned model on the real test cases: metrics over every point (what the
+    tables report) against one grid-sampled, n_points view per cloud (what a training-time
+    validation sees), and the time per cloud."""
+    from dataclasses import replace
+
+    ck = ROOT / "models" / "seg_p1_finetuned.pt"
+    if not ck.is_file() or len(test) > 40:
+        return
+    model = S.load_model(ck)
+    dt, rep = clock(lambda: S.evaluate(model, test))
+    p = replace(model.synva_params, augment=None)
+    g = np.random.default_rng(0)
+    c = np.zeros((3, 3), np.int64)
+    with torch.no_grad():
+        for cl in test:
+            x, y = training_view(cl, p, g)
+            c += S.confusion(model(x[None]).argmax(1)[0].numpy(), y.numpy())
+    sub = S.scores(c)
+    print(f"\n{ck.name} on {len(test)} real test clouds: every point mIoU {100 * rep['miou']:.1f}, allAcc "
+          f"{100 * rep['allacc']:.1f} ({1e3 * dt / len(test):.0f} ms per cloud); one {p.n_points}-point grid-sampled "
+          f"view per cloud mIoU {100 * sub['miou']:.1f}, allAcc {100 * sub['allacc']:.1f} (difference "
+          f"{100 * (rep['miou'] - sub['miou']):+.1f} mIoU points)")
 
 
 def dense_cloud(cloud, n=10_000):

@@ -251,6 +251,21 @@ def test_the_two_stages_give_the_trees_of_sample(small_v1):
     assert not _branched([-1, 0, 1, 2]) and _branched([-1, 0, 1, 1]) and _branched([-1, 0, 0, 0])
 
 
+def test_the_generator_pickles_for_worker_processes(small_v1):
+    """dataset.generate(workers=2) sends the generator to spawned workers: it comes back with the
+    same weights and draws the same trees (TreeFlowNet's local classes cannot be pickled by name)."""
+    import pickle
+
+    *_, gen = small_v1
+    gen.checkpoint_sha256 = "abc"
+    back = pickle.loads(pickle.dumps(gen))
+    assert back.checkpoint_sha256 == "abc" and back.meta == gen.meta
+    for a, b in zip(gen.sample(2, 5), back.sample(2, 5)):
+        np.testing.assert_array_equal(a.parent, b.parent)
+        np.testing.assert_array_equal(a.position, b.position)
+        np.testing.assert_array_equal(a.radii, b.radii)
+
+
 def test_v1_samples_mesh_and_the_checkpoint_round_trips(small_v1, tmp_path):
     from synva_lite.trees import to_mesh
     from synva_lite.v1 import V1Generator

@@ -295,10 +295,17 @@ class V1Generator:
         """
         from ..checkpoint import save_checkpoint
 
-        payload = {"topology_params": asdict(self.topology_params), "flow_params": asdict(self.flow_params),
-                   "topology_state": self.topology_model.state_dict(), "flow_state": self.flow_model.state_dict(),
-                   "stats": self.stats.to_dict(), "meta": self.meta}
-        return save_checkpoint(path, payload, format=FORMAT)
+        return save_checkpoint(path, self._payload(), format=FORMAT)
+
+    def _payload(self) -> dict:
+        return {"topology_params": asdict(self.topology_params), "flow_params": asdict(self.flow_params),
+                "topology_state": self.topology_model.state_dict(), "flow_state": self.flow_model.state_dict(),
+                "stats": self.stats.to_dict(), "meta": self.meta}
+
+    def __reduce__(self):
+        # TreeFlowNet's classes are built inside a function, so pickle cannot name them: a worker
+        # process (dataset.generate(workers=2)) rebuilds the models from the checkpoint's plain data
+        return (_from_payload, (self._payload(), self.checkpoint_sha256))
 
     @classmethod
     def load(cls, path) -> "V1Generator":
@@ -306,24 +313,28 @@ class V1Generator:
         from ..checkpoint import load_checkpoint
         from ..io import file_sha256
 
-        d = load_checkpoint(path, format=FORMAT)
-        tp = TopologyParams(**d["topology_params"])
-        fp_d = dict(d["flow_params"])
-        fp_d["block_weights"] = tuple(fp_d["block_weights"])
-        fp_d.setdefault("ring_frame", "world")  # checkpoints from before the setting learned world-axis rings
-        fp_d.setdefault("position_frame", "world")  # and world-axis steps
-        fp = FlowParams(**fp_d)
-        topo = build_model(tp)
-        topo.load_state_dict(d["topology_state"])
-        topo.eval()
-        flow = build_flow_model(fp)
-        flow.load_state_dict(d["flow_state"])
-        flow.eval()
-        st = d["stats"]
-        stats = TreeStats.from_dict({k: (np.asarray(v) if k != "clip" else v) for k, v in st.items()})
-        gen = cls(topo, tp, flow, fp, stats, meta=d.get("meta", {}))
-        gen.checkpoint_sha256 = file_sha256(path)
-        return gen
+        return _from_payload(load_checkpoint(path, format=FORMAT), file_sha256(path))
+
+
+def _from_payload(d: dict, sha256=None) -> V1Generator:
+    """The generator of a checkpoint's plain data (:meth:`V1Generator.load`, and unpickling)."""
+    tp = TopologyParams(**d["topology_params"])
+    fp_d = dict(d["flow_params"])
+    fp_d["block_weights"] = tuple(fp_d["block_weights"])
+    fp_d.setdefault("ring_frame", "world")  # checkpoints from before the setting learned world-axis rings
+    fp_d.setdefault("position_frame", "world")  # and world-axis steps
+    fp = FlowParams(**fp_d)
+    topo = build_model(tp)
+    topo.load_state_dict(d["topology_state"])
+    topo.eval()
+    flow = build_flow_model(fp)
+    flow.load_state_dict(d["flow_state"])
+    flow.eval()
+    st = d["stats"]
+    stats = TreeStats.from_dict({k: (np.asarray(v) if k != "clip" else v) for k, v in st.items()})
+    gen = V1Generator(topo, tp, flow, fp, stats, meta=d.get("meta", {}))
+    gen.checkpoint_sha256 = sha256
+    return gen
 
 
 def _implausible(tree: VesselTree) -> bool:
