@@ -68,7 +68,8 @@ def write(rows, out: Path, header: list) -> Path:
     md = header + ["", "| synthetic samples | pretraining epochs | training data | seeds | "
                    + " | ".join(c for _, c in COLS) + " |", "|---|---|---|---|" + "---|" * len(COLS)]
     for _, r in table.sort_values(["kind_f", "n_synthetic"]).iterrows():
-        cells = [f"{r[m + '_mean']:.1f} ± {r[m + '_std']:.1f}" for m, _ in COLS]
+        cells = [f"{r[m + '_mean']:.1f}" + ("" if r[m + "_std"] != r[m + "_std"] else f" ± {r[m + '_std']:.1f}")
+                 for m, _ in COLS]
         md.append(f"| {r.n_synthetic:,} | {r.pretrain_epochs:g} | {names[r.kind_f]} | {r.seeds} | " + " | ".join(cells) + " |")
     (out / "tables" / "downstream_scaling.md").write_text("\n".join(md) + "\n")
     table.to_csv(out / "tables" / "downstream_scaling.csv", index=False, float_format="%.3f")
@@ -124,6 +125,9 @@ def main():
     runs = P.run_protocol(real, split, synthetic, work / "protocol", pp, select=lambda j: j["kind"] != "real")
     t_runs = time.perf_counter() - t1
     n_of = {v: k for k, v in key.items()}
+    from synva_lite.segmentation import fraction, holdout
+
+    n_real = {f: len(holdout(fraction(split["train"], f), pp.val_fraction)[0]) for f in (0.1, 1.0)}
     rows = []
     for r in runs.to_dict(orient="records"):
         n = n_of[r["source"]]
@@ -132,7 +136,7 @@ def main():
            + f" --n-val {a.n_val} --seeds {a.seeds} --steps {a.steps} --real-epochs {a.real_epochs} "
            f"--workers {a.workers} --backbone {a.backbone} --n-points {a.n_points} --k {a.k} --width {a.width}")
     header = [
-        "# Does more synthetic data help? Segmentation pretrained on 100 to 3,000 SynVA-P1 samples",
+        f"# Does more synthetic data help? Segmentation pretrained on {sizes[0]:,} to {sizes[-1]:,} SynVA-P1 samples",
         "",
         f"- `{cmd}`: {(time.perf_counter() - t0) / 60:.1f} min on 2 cores (data {t_data / 60:.1f} min; "
         f"{len(runs)} training runs {t_runs / 60:.1f} min, {a.workers} side by side, one thread each). Runs "
@@ -141,9 +145,11 @@ def main():
         f"spaced ones pick the kept epoch). Every pretraining runs {a.steps} steps of batch 4, so the epochs "
         "fall as n grows: the curve measures more distinct samples at the same compute.",
         f"- Backbone {a.backbone} (k {a.k}, width {a.width}), {a.n_points} points per cloud per step; fine-tuning "
-        f"on 10 % (5 cases) and 100 % (54 cases) of the real training split for {a.real_epochs} epochs, the "
-        "downstream table's recipe; evaluation on its 20 real test cases, every point.",
-        f"- Every cell: mean ± standard deviation over {a.seeds} seeds, percent. Paper: 40,000 synthetic samples.",
+        f"on 10 % ({n_real[0.1]} cases) and 100 % ({n_real[1.0]} cases) of the real training split for "
+        f"{a.real_epochs} epochs, the downstream table's recipe; evaluation on its {len(split['test'])} real test "
+        "cases, every point.",
+        f"- Every cell: mean ± standard deviation over {a.seeds} seeds (the mean alone for one), percent. The "
+        "paper pretrains on 40,000 synthetic samples.",
     ]
     print(write(rows, Path(a.out), header).read_text())
 
