@@ -57,20 +57,23 @@ def write(rows, out: Path, header: list) -> Path:
     import pandas as pd
 
     df = pd.DataFrame(rows)
-    df["kind_f"] = df.kind.where(df.kind == "synthetic", "finetune_" + (100 * df.fraction.fillna(0)).round().astype(int).astype(str))
+    pct = (100 * df.fraction.fillna(0)).round().astype(int).astype(str)
+    df["kind_f"] = df.kind.where(df.kind == "synthetic", "finetune_" + pct)
     g = df.groupby(["n_synthetic", "kind_f"])
     table = g[[m for m, _ in COLS]].agg(["mean", "std"]) * 100
     table.columns = [f"{m}_{s}" for m, s in table.columns]
     table = table.reset_index()
     table["seeds"] = g.size().values
     table["pretrain_epochs"] = g.pretrain_epochs.first().values
-    names = {"synthetic": "synthetic only", "finetune_10": "pretraining + 10 % real", "finetune_100": "pretraining + 100 % real"}
+    names = {"synthetic": "synthetic only", "finetune_10": "pretraining + 10 % real",
+             "finetune_100": "pretraining + 100 % real"}
     md = header + ["", "| synthetic samples | pretraining epochs | training data | seeds | "
                    + " | ".join(c for _, c in COLS) + " |", "|---|---|---|---|" + "---|" * len(COLS)]
     for _, r in table.sort_values(["kind_f", "n_synthetic"]).iterrows():
         cells = [f"{r[m + '_mean']:.1f}" + ("" if r[m + "_std"] != r[m + "_std"] else f" ± {r[m + '_std']:.1f}")
                  for m, _ in COLS]
-        md.append(f"| {r.n_synthetic:,} | {r.pretrain_epochs:g} | {names[r.kind_f]} | {r.seeds} | " + " | ".join(cells) + " |")
+        md.append(f"| {r.n_synthetic:,} | {r.pretrain_epochs:g} | {names[r.kind_f]} | {r.seeds} | "
+                  + " | ".join(cells) + " |")
     (out / "tables" / "downstream_scaling.md").write_text("\n".join(md) + "\n")
     table.to_csv(out / "tables" / "downstream_scaling.csv", index=False, float_format="%.3f")
     df.drop(columns=["digest", "kind_f"], errors="ignore").to_csv(out / "tables" / "downstream_scaling_runs.csv",

@@ -219,7 +219,8 @@ def build_parser() -> argparse.ArgumentParser:
     e.set_defaults(func=C.cmd_segment_eval)
     e = ssub.add_parser("predict", help="label every vertex of a surface file; write a coloured PLY and the labels")
     e.add_argument("mesh", help="a surface file (PLY, STL, OBJ, VTP, VTK), in any units")
-    e.add_argument("--model", required=True, help="a checkpoint of synva segment train (e.g. models/seg_p1_pretrained.pt)")
+    e.add_argument("--model", required=True,
+                   help="a checkpoint of synva segment train (e.g. models/seg_p1_finetuned.pt)")
     e.add_argument("--out", required=True, help="the coloured PLY to write (vertex colours and a 'label' property)")
     e.add_argument("--labels", default=None, help="the labels as int8 .npy (default: OUT with _labels.npy)")
     e.add_argument("--seed", type=_SEED, default=0, help="seeds the grouping of the points")
