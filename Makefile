@@ -95,7 +95,7 @@ tables: $(STAMP)
 	OMP_NUM_THREADS=1 $(PY) -m figures.table_v1_ablation --source procedural --only-seed 0 & pid=$$!; \
 	OMP_NUM_THREADS=1 $(PY) -m figures.table_v1_ablation --source procedural --only-seed 1; rb=$$?; \
 	wait $$pid; ra=$$?; [ $$ra -eq 0 ] && [ $$rb -eq 0 ]
-	$(PY) -m figures.table_downstream --n-synthetic 400 --n-trees 150 --n-sources 150 --seeds 3 --real-epochs 40 --pretrain-epochs 6 --backbone pointnet2 --n-points 2048
+	$(PY) -m figures.table_downstream --n-synthetic 400 --n-trees 150 --n-sources 150 --seeds 3 --real-epochs 20 --pretrain-epochs 6 --backbone pointnet2 --n-points 2048
 	$(PY) -m figures.a2_scaling --vessels 800 --steps 450 --workers 2 --decode-cases 20
 	$(PY) -m figures.table_aneurysm --n-p1 220 --n-p1-test 20 --seeds 2 --a2-ft-epochs 20 --a2-nopc-steps 1000
 

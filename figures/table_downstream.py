@@ -20,9 +20,8 @@ Run: python -m figures.table_downstream [--n-synthetic 400] [--n-trees 150] [--n
   10 % real data".
 
 Writes figures/tables/downstream.md, downstream.csv (the table), downstream_runs.csv (every run),
-downstream.png (mIoU against the real fraction), and models/seg_p1_pretrained.pt and
-seg_p1_finetuned.pt (the seed-0 P1 model and its fine-tuning on all the real training cases, for
-notebook 11) with their command and SHA-256 in models/README.md. The work folder
+downstream.png (mIoU against the real fraction), and models/seg_p1_pretrained.pt (the seed-0 P1
+model, for notebook 11) with its command and SHA-256 in models/README.md. The work folder
 (``--work``, default out/downstream) keeps the converted cases, the datasets and every finished run,
 so an interrupted run resumes.
 """
@@ -246,18 +245,14 @@ def main():
     ]
     p = write(table, runs, tables, header)
     print(p.read_text())
-    net_name = NETS.get(a.backbone, a.backbone)
-    for name, dst, what in (("synthetic_p1_s0", "seg_p1_pretrained.pt",
-                             f"pretrained on {int(0.8 * a.n_synthetic)} SynVA-P1 samples for {a.pretrain_epochs} epochs"),
-                            ("finetune_p1_100_s0", "seg_p1_finetuned.pt",
-                             f"pretrained as seg_p1_pretrained.pt, then fine-tuned on the 54 real IntrA training cases "
-                             f"for {a.real_epochs} epochs")):
-        src = work / "protocol" / "models" / f"{name}.pt"
-        if src.is_file():
-            MODELS.mkdir(exist_ok=True)
-            shutil.copyfile(src, MODELS / dst)
-            record_checkpoint(MODELS / dst, f"the segmentation {net_name} {what} (seed 0), used by notebook 11. "
-                              f"Made by `{cmd}`.")
+    src = work / "protocol" / "models" / "synthetic_p1_s0.pt"
+    if src.is_file():
+        MODELS.mkdir(exist_ok=True)
+        dst = MODELS / "seg_p1_pretrained.pt"
+        shutil.copyfile(src, dst)
+        record_checkpoint(dst, f"the segmentation {NETS.get(a.backbone, a.backbone)} pretrained on "
+                          f"{int(0.8 * a.n_synthetic)} SynVA-P1 samples for {a.pretrain_epochs} epochs (seed 0), used by "
+                          f"notebook 11. Made by `{cmd}`.")
 
 
 if __name__ == "__main__":
