@@ -1,6 +1,6 @@
 """``make tables-long``: does more synthetic data help? The segmentation's synthetic-data scaling curve.
 
-Run: python -m figures.table_downstream_scaling [--sizes 100 320 1000 3000] [--seeds 2] [--steps 480]
+Run: python -m figures.table_downstream_scaling [--sizes 100 320 1000 3000] [--seeds 1] [--steps 480]
      [--real-epochs 40] [--workers 2]
 
 One SynVA-P1 dataset (seed 0) of ``max(sizes)`` training samples plus ``--n-val`` held-out samples.
@@ -37,8 +37,8 @@ def parse_args():
     ap.add_argument("--out", default=str(HERE), help="output folder (default: figures/)")
     ap.add_argument("--sizes", type=int, nargs="+", default=[100, 320, 1000, 3000],
                     help="synthetic training samples of each pretraining")
-    ap.add_argument("--n-val", type=int, default=80, help="held-out synthetic samples (16 of them validate)")
-    ap.add_argument("--seeds", type=int, default=2)
+    ap.add_argument("--n-val", type=int, default=16, help="held-out synthetic samples (at most 16 of them validate)")
+    ap.add_argument("--seeds", type=int, default=1)
     ap.add_argument("--steps", type=int, default=480, help="pretraining steps, the same for every size")
     ap.add_argument("--real-epochs", type=int, default=40)
     ap.add_argument("--workers", type=int, default=2)
