@@ -114,14 +114,15 @@ md("""## Four models on the same real test cases
    `models/seg_p1_pretrained.pt`; its command and SHA-256 are in `models/README.md`).
 2. **Real only**: trained from scratch on the 5 training cases of the 10 % subset.
 3. **Pretrained + fine-tuned** on the same 5 cases, with the same recipe.
-4. **Pretrained + fine-tuned on all 54 real training cases** for 40 epochs: the table's seed-0 model
-   of its last real row (`models/seg_p1_finetuned.pt`), the one to use on your own vessels.
+4. **Pretrained + fine-tuned on all 54 real training cases** (`models/seg_p1_finetuned.pt`, with its
+   command in `models/README.md`): the one to use on your own vessels.
 
 The network is PointNet++ (Qi et al. 2017; 0.86 M parameters; the paper's PTv3 has 46 M and a GPU):
 four set-abstraction levels (farthest point sampling, the 32 nearest points of each centre, a shared
 MLP, max pooling) take 2,048 points down to 8, and four feature-propagation levels bring the features
-back to every point. It replaced a 90 k-parameter EdgeConv network, which reached 47 mIoU with all
-the real cases against PointNet++'s 62 (the guide's backbone comparison). Runs are seeded end to end.""")
+back to every point. It replaced a 90 k-parameter EdgeConv network: trained on all the real cases
+the same way, EdgeConv reached 45.2 mIoU, DGCNN 48.9 and PointNet++ 52.2 (the segmentation guide's
+comparison). Runs are seeded end to end.""")
 code("""pre = S.load_model("../models/seg_p1_pretrained.pt")
 best = S.load_model("../models/seg_p1_finetuned.pt")
 recipe = replace(pre.synva_params, epochs=20, seed=0, threads=1)  # one thread: the same models as two, 25 % less CPU
@@ -204,9 +205,11 @@ md("""## Your data, and the paper's model
 ## Summary
 - The recipe is the paper's: CE + Lovász-softmax, Pointcept's augmentation and grid sampling, AdamW
   one-cycle, the best validation epoch; only the network and the data sizes are small.
-- With 5 real cases, training from scratch misses the aneurysm entirely; P1 pretraining finds about a
-  third of it (aneurysm IoU about 0.35), and more real cases add to that (the table).
+- With 5 real cases, training from scratch misses the aneurysm entirely; P1 pretraining finds part of
+  it (aneurysm IoU about 0.45), and more real cases add to that (the table: 58.5 mIoU and 90 % of the
+  points right after pretraining and all 54 cases, against the paper's 66.9 with PTv3 and 662 cases).
 - Synthetic-only training lags behind real data, as in the paper: the domain gap.
+- The network is PointNet++ at CPU scale; the paper's PTv3 runs from the Pointcept export.
 
 ## Exercises
 1. Fine-tune on the 25 % subset (`S.fraction(split["train"], 0.25)`) and compare with the table's row.
