@@ -20,8 +20,9 @@ Run: python -m figures.table_downstream [--n-synthetic 400] [--n-trees 150] [--n
   10 % real data".
 
 Writes figures/tables/downstream.md, downstream.csv (the table), downstream_runs.csv (every run),
-downstream.png (mIoU against the real fraction), and models/seg_p1_pretrained.pt (the seed-0 P1
-model, for notebook 11) with its command and SHA-256 in models/README.md. The work folder
+downstream.png (mIoU against the real fraction), and models/seg_p1_pretrained.pt and
+seg_p1_finetuned.pt (the seed-0 P1 model, and its fine-tuning on all the real training cases, for
+notebook 11 and ``synva segment predict``) with their command and SHA-256 in models/README.md. The work folder
 (``--work``, default out/downstream) keeps the converted cases, the datasets and every finished run,
 so an interrupted run resumes.
 """
@@ -245,14 +246,23 @@ def main():
     ]
     p = write(table, runs, tables, header)
     print(p.read_text())
-    src = work / "protocol" / "models" / "synthetic_p1_s0.pt"
-    if src.is_file():
-        MODELS.mkdir(exist_ok=True)
-        dst = MODELS / "seg_p1_pretrained.pt"
-        shutil.copyfile(src, dst)
-        record_checkpoint(dst, f"the segmentation {NETS.get(a.backbone, a.backbone)} pretrained on "
-                          f"{int(0.8 * a.n_synthetic)} SynVA-P1 samples for {a.pretrain_epochs} epochs (seed 0), used by "
-                          f"notebook 11. Made by `{cmd}`.")
+    net = NETS.get(a.backbone, a.backbone)
+    n_real = int(table.loc[table.config == "100 % real data", "n_train"].iloc[0])
+    ft = runs.set_index("name").loc["finetune_p1_100_s0"]
+    for name, dst, what in (
+            ("synthetic_p1_s0", "seg_p1_pretrained.pt",
+             f"the segmentation {net} pretrained on {int(0.8 * a.n_synthetic)} SynVA-P1 samples for "
+             f"{a.pretrain_epochs} epochs (seed 0), used by notebook 11. Made by `{cmd}`."),
+            ("finetune_p1_100_s0", "seg_p1_finetuned.pt",
+             f"the segmentation {net} of seg_p1_pretrained.pt fine-tuned on the {n_real} real IntrA training cases "
+             f"for {a.real_epochs} epochs (seed 0; {100 * ft.miou:.1f} mIoU, {100 * ft.allacc:.1f} allAcc on the "
+             f"{int(ft.test_cases)} real test cases), used by notebook 11 and `synva segment predict`. Made by the "
+             "same command as seg_p1_pretrained.pt (its run finetune_p1_100_s0).")):
+        src = work / "protocol" / "models" / f"{name}.pt"
+        if src.is_file():
+            MODELS.mkdir(exist_ok=True)
+            shutil.copyfile(src, MODELS / dst)
+            record_checkpoint(MODELS / dst, what)
 
 
 if __name__ == "__main__":

@@ -11,9 +11,7 @@ table), validated on 16 evenly spaced held-out clouds; each pretrained model fin
 evaluated on the 20 real test cases.
 
 Writes figures/tables/downstream_scaling.md, .csv, _runs.csv and downstream_scaling.png (mIoU
-against the number of synthetic samples, log scale), and models/seg_p1_finetuned.pt (the 320-sample
-pretraining of seed 0 fine-tuned on all the real training cases: the best model here, for notebook 11
-and ``synva segment predict``) with its command and SHA-256 in models/README.md. The work folder (``--work``, default
+against the number of synthetic samples, log scale). The work folder (``--work``, default
 out/downstream_scaling) keeps the dataset and every finished run, so an interrupted run resumes.
 """
 
@@ -157,20 +155,6 @@ def main():
         "paper pretrains on 40,000 synthetic samples.",
     ]
     print(write(rows, Path(a.out), header).read_text())
-    src = work / "protocol" / "models" / "finetune_p1_100_s0.pt"
-    if src.is_file() and 320 in sizes:
-        import shutil
-
-        from figures._common import record_checkpoint
-        from figures.table_downstream import MODELS, NETS
-
-        r = next(x for x in rows if x["name"] == "finetune_p1_100_s0")
-        dst = MODELS / "seg_p1_finetuned.pt"
-        shutil.copyfile(src, dst)
-        record_checkpoint(dst, f"the segmentation {NETS.get(a.backbone, a.backbone)} pretrained on 320 SynVA-P1 samples "
-                          f"({a.steps} steps), then fine-tuned on the {n_real[1.0]} real IntrA training cases for "
-                          f"{a.real_epochs} epochs (seed 0; {100 * r['miou']:.1f} mIoU, {100 * r['allacc']:.1f} allAcc on "
-                          f"the 20 real test cases), used by notebook 11 and `synva segment predict`. Made by `{cmd}`.")
 
 
 if __name__ == "__main__":
