@@ -187,12 +187,15 @@ md("""## Does more synthetic data help?
 
 The paper pretrains on 40,000 samples; we on 320. `make tables-long` runs
 `figures/table_downstream_scaling.py`: pretraining on 100, 320, 1,000 and 3,000 P1 samples for the same
-number of steps, each fine-tuned on 10 % and 100 % of the real cases. The stored curve:""")
+number of steps, each fine-tuned on 10 % and 100 % of the real cases (about 40 minutes on 2 cores).
+Once it has run, its table and curve show here:""")
 code("""scaling = Path("../figures/tables/downstream_scaling.md")
 if scaling.is_file():
     text = scaling.read_text()
     display(Markdown(text[text.index("| synthetic samples"):]))
-    display(Image("../figures/tables/downstream_scaling.png"))""")
+    display(Image("../figures/tables/downstream_scaling.png"))
+else:
+    print("not run yet: make tables-long writes", scaling.name, "and downstream_scaling.png")""")
 md("""## Your data, and the paper's model
 
 - Any labeled real dataset converted with `synva convert` (the full IntrA, AneuX, CMHA) runs the same
