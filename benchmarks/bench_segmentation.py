@@ -49,6 +49,22 @@ def clock(f, n=1):
     return (time.perf_counter() - t) / n, r
 
 
+def step_seconds(model, p, train, rng, n) -> float:
+    """Mean seconds of one training step (batch 4: forward, loss, backward, AdamW) after a warm-up."""
+    opt = torch.optim.AdamW(model.parameters(), lr=1e-3)
+    loss = S.SegLoss()
+    views = [training_view(c, p, rng) for c in train[:4]]
+    x, y = torch.stack([v[0] for v in views]), torch.stack([v[1] for v in views])
+
+    def step():
+        opt.zero_grad()
+        loss(model(x), y).backward()
+        opt.step()
+
+    step()
+    return clock(step, n)[0]
+
+
 def main():
     ap = argparse.ArgumentParser()
     ap.add_argument("--real", default=None, help="IntrA folder (default: the data root's, synva fetch intra)")
@@ -97,19 +113,7 @@ def main():
     for threads in (1, 2):
         torch.set_num_threads(threads)
         model = S.build_model(p.backbone, k=p.k, width=p.width)
-        opt = torch.optim.AdamW(model.parameters(), lr=1e-3)
-        loss = S.SegLoss()
-        views = [training_view(c, p, rng) for c in train[:4]]
-        x, y = torch.stack([v[0] for v in views]), torch.stack([v[1] for v in views])
-
-        def step():
-            opt.zero_grad()
-            out = loss(model(x), y)
-            out.backward()
-            opt.step()
-
-        step()
-        dt, _ = clock(step, 5)
+        dt = step_seconds(model, p, train, rng, 5)
         print(f"training step, batch 4 x {p.n_points}, {threads} thread(s): {dt:.3f} s "
               f"({4 * p.n_points / dt:,.0f} points/s)")
     torch.set_num_threads(1)
@@ -171,19 +175,7 @@ def backbones(train, test, rng):
                      ("pointnet2", dict(k=32, width=64, n_points=2048))):
         p = S.TrainParams(backbone=name, threads=1, **kw)
         model = S.build_model(name, k=p.k, width=p.width)
-        opt = torch.optim.AdamW(model.parameters(), lr=1e-3)
-        loss = S.SegLoss()
-        views = [training_view(c, p, rng) for c in train[:4]]
-        x, y = torch.stack([v[0] for v in views]), torch.stack([v[1] for v in views])
-
-        def step():
-            opt.zero_grad()
-            out = loss(model(x), y)
-            out.backward()
-            opt.step()
-
-        step()
-        t_step, _ = clock(step, 3)
+        t_step = step_seconds(model, p, train, rng, 3)
         model.eval()
         model.synva_params = p
         t_pred, _ = clock(lambda: [S.predict(model, c.points, c.normals) for c in test])
