@@ -376,8 +376,9 @@ def predict_surface(model, vertices, faces, *, seed: int = 0, proba: bool = Fals
 
     The surface is normalised as the samples are (bounding-box centre at 0, largest half-extent 1,
     :func:`~synva_lite.labeled.normalize`), its area-weighted vertex normals are oriented outward
-    (the sign of the enclosed volume; an open surface keeps its winding), and :func:`predict` labels
-    the vertices.
+    (by the sign of the signed volume about the bounding-box centre, which on a vessel with open
+    ends still tells an outward winding from an inward one; tested with both windings), and
+    :func:`predict` labels the vertices.
 
     Parameters
     ----------
