@@ -100,7 +100,8 @@ tables: $(STAMP)
 	$(PY) -m figures.table_aneurysm --n-p1 220 --n-p1-test 20 --seeds 2 --a2-ft-epochs 20 --a2-nopc-steps 1000
 
 # longer studies beside the tables: the segmentation's synthetic-data scaling curve (3,016 P1 samples,
-# 12 runs of one seed; about 40 min on 2 cores; --seeds 2 adds 12 runs, about 20 min)
+# 12 runs of one seed; estimated from the runs' measured costs at about 40 min on 2 cores, 13 of them for the data;
+# --seeds 2 adds 12 runs, about 20 min)
 tables-long: $(STAMP)
 	$(PY) -c 'from figures._common import real_data; real_data("intra")'
 	$(PY) -m figures.table_downstream_scaling --sizes 100 320 1000 3000 --seeds 1 --steps 480 --real-epochs 40 --n-points 2048
