@@ -170,10 +170,11 @@ def backbones(train, test, rng):
     print("\nbackbones (1 thread; batch 4; the table's recipe of each):")
     big = max(test, key=lambda c: len(c.points))
     dense = dense_cloud(big)
-    for name, kw in (("edgeconv", dict(k=16, width=32, n_points=1024)),
-                     ("dgcnn", dict(k=20, width=64, n_points=1024)),
-                     ("pointnet2", dict(k=32, width=64, n_points=2048))):
-        p = S.TrainParams(backbone=name, threads=1, **kw)
+    from synva_lite.segmentation.backbones import BACKBONES
+
+    for name, n_points in (("edgeconv", 1024), ("dgcnn", 1024), ("pointnet2", 2048)):
+        k, width = BACKBONES[name]
+        p = S.TrainParams(backbone=name, threads=1, k=k, width=width, n_points=n_points)
         model = S.build_model(name, k=p.k, width=p.width)
         t_step = step_seconds(model, p, train, rng, 3)
         model.eval()

@@ -235,7 +235,8 @@ def main():
         + (f"{a.n_trees} samples on multi-bifurcation procedural trees. " if a.n_trees else "")
         + "Paper: 40,000 + 10,000.",
         *[f"- Modular sources: {x}, each split 80 / 20 as above." for x in source_lines],
-        f"- Model: {NETS.get(tp.backbone, tp.backbone)} (k {tp.k}, width {tp.width}; {n_par:,} parameters) instead of PTv3 "
+        f"- Model: {NETS.get(tp.backbone, tp.backbone)} (k {tp.k}, width {tp.width}; {n_par:,} parameters) instead "
+        "of PTv3 "
         "(46 M). Recipe as the paper: CE + Lovász-softmax (1:1, ignore -1), AdamW (weight decay "
         f"{tp.weight_decay}), one-cycle cosine schedule (peak lr {tp.lr}), gradient clip {tp.grad_clip}, "
         f"grid sampling {tp.voxel}, Pointcept's augmentation; {tp.n_points} points per cloud per step, batch "
@@ -246,15 +247,15 @@ def main():
     ]
     p = write(table, runs, tables, header)
     print(p.read_text())
-    net = NETS.get(a.backbone, a.backbone)
+    net_name = NETS.get(a.backbone, a.backbone)
     n_real = int(table.loc[table.config == "100 % real data", "n_train"].iloc[0])
     ft = runs.set_index("name").loc["finetune_p1_100_s0"]
     for name, dst, what in (
             ("synthetic_p1_s0", "seg_p1_pretrained.pt",
-             f"the segmentation {net} pretrained on {int(0.8 * a.n_synthetic)} SynVA-P1 samples for "
+             f"the segmentation {net_name} pretrained on {int(0.8 * a.n_synthetic)} SynVA-P1 samples for "
              f"{a.pretrain_epochs} epochs (seed 0), used by notebook 11. Made by `{cmd}`."),
             ("finetune_p1_100_s0", "seg_p1_finetuned.pt",
-             f"the segmentation {net} of seg_p1_pretrained.pt fine-tuned on the {n_real} real IntrA training cases "
+             f"the segmentation {net_name} of seg_p1_pretrained.pt fine-tuned on the {n_real} real IntrA training cases "
              f"for {a.real_epochs} epochs (seed 0; {100 * ft.miou:.1f} mIoU, {100 * ft.allacc:.1f} allAcc on the "
              f"{int(ft.test_cases)} real test cases), used by notebook 11 and `synva segment predict`. Made by the "
              "same command as seg_p1_pretrained.pt (its run finetune_p1_100_s0).")):

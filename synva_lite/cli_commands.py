@@ -279,11 +279,12 @@ def cmd_convert(args):
 def cmd_segment_train(args):
     from .output import check_output_file
     from .segmentation import TrainParams, save_model, train
+    from .segmentation.backbones import BACKBONES
 
     check_output_file(args.out, arg="--out", overwrite=args.overwrite, suffixes=(".pt",))
-    size = {"pointnet2": (32, 64), "dgcnn": (20, 64), "edgeconv": (16, 32)}[args.backbone]
+    k, width = BACKBONES[args.backbone]
     model, hist = train(args.dir, TrainParams(epochs=args.epochs, n_points=args.n_points, seed=args.seed,
-                                              backbone=args.backbone, k=size[0], width=size[1]))
+                                              backbone=args.backbone, k=k, width=width))
     save_model(model, args.out)
     print(f"wrote {args.out}: final loss {hist['loss'][-1]:.3f}, point accuracy {hist['accuracy'][-1]:.3f} "
           f"(best epoch {hist['best_epoch'] + 1} of {len(hist['loss'])})")

@@ -68,15 +68,24 @@ def test_dgcnn_is_permutation_equivariant():
     assert torch.allclose(a[:, :, perm], b, atol=1e-9)
 
 
-def test_pointnet2_propagation_interpolates_exactly_and_net_shapes():
-    fp = B.FeaturePropagation([4, 4])
-    # the interpolation weights sum to one: a constant coarse feature stays that constant
-    fine, coarse = torch.rand(1, 30, 3), torch.rand(1, 8, 3)
-    d, i = B.knn_query(fine, coarse, 3)
-    w = 1.0 / (d + 1e-8)
-    w = w / w.sum(-1, keepdim=True)
-    assert torch.allclose(w.sum(-1), torch.ones(1, 30))
-    assert fp(fine, coarse, None, torch.ones(1, 8, 4)).shape == (1, 30, 4)
+def test_pointnet2_propagation_interpolates_and_net_shapes():
+    g = torch.Generator().manual_seed(0)
+    fine, coarse = torch.rand(1, 30, 3, generator=g, dtype=torch.float64), torch.rand(1, 8, 3, generator=g,
+                                                                                       dtype=torch.float64)
+    feat = torch.rand(1, 8, 4, generator=g, dtype=torch.float64)
+    up = B.FeaturePropagation.interpolate(fine, coarse, feat)
+    # a constant coarse feature stays that constant; a fine point on a coarse one takes its feature
+    assert torch.allclose(B.FeaturePropagation.interpolate(fine, coarse, torch.full((1, 8, 4), 2.5,
+                                                                                   dtype=torch.float64)), 2.5 + 0 * up)
+    on = B.FeaturePropagation.interpolate(coarse, coarse, feat)
+    assert torch.allclose(on, feat, atol=1e-6)
+    # against brute force: inverse squared distances of the three nearest coarse points
+    d2 = ((fine[0, :, None] - coarse[0, None]) ** 2).sum(-1).numpy()
+    near = np.argsort(d2, 1)[:, :3]
+    w = 1.0 / (np.take_along_axis(d2, near, 1) + 1e-8)
+    ref = (feat[0].numpy()[near] * (w / w.sum(1, keepdims=True))[..., None]).sum(1)
+    assert np.allclose(up[0].numpy(), ref)
+    assert B.FeaturePropagation([4, 4])(fine.float(), coarse.float(), None, feat.float()).shape == (1, 30, 4)
     torch.manual_seed(0)
     net = B.PointNet2(k=8, width=8).eval()
     with torch.no_grad():

@@ -28,21 +28,18 @@ from .model import EdgeConv, SegNet, edge_features, knn
 torch = require("torch")
 nn = torch.nn
 
-#: the names :func:`build_model` accepts, with the default width of each
-BACKBONES = {"edgeconv": 32, "dgcnn": 64, "pointnet2": 64}
+#: the names :func:`build_model` accepts, with the ``(k, width)`` each was measured with (the
+#: segmentation guide's comparison; the classes' defaults)
+BACKBONES = {"pointnet2": (32, 64), "dgcnn": (20, 64), "edgeconv": (16, 32)}
 
 
-def _mlp1d(sizes, *, last_act=True):
-    layers = []
-    for i, (a, b) in enumerate(zip(sizes[:-1], sizes[1:])):
-        layers += [nn.Conv1d(a, b, 1, bias=False), nn.BatchNorm1d(b), nn.LeakyReLU(0.2)]
-    return nn.Sequential(*layers)
-
-
-def _mlp2d(sizes):
+def _mlp(sizes, dim: int = 1):
+    """Shared 1 x 1 convolutions (no bias), batch norm and LeakyReLU(0.2) over ``sizes``, on
+    (B, C, N) tensors (``dim=1``) or (B, C, M, K) ones (``dim=2``)."""
+    conv, norm = (nn.Conv1d, nn.BatchNorm1d) if dim == 1 else (nn.Conv2d, nn.BatchNorm2d)
     layers = []
     for a, b in zip(sizes[:-1], sizes[1:]):
-        layers += [nn.Conv2d(a, b, 1, bias=False), nn.BatchNorm2d(b), nn.LeakyReLU(0.2)]
+        layers += [conv(a, b, 1, bias=False), norm(b), nn.LeakyReLU(0.2)]
     return nn.Sequential(*layers)
 
 
@@ -51,7 +48,7 @@ class _EdgeBlock(nn.Module):
 
     def __init__(self, sizes):
         super().__init__()
-        self.mlp = _mlp2d([2 * sizes[0], *sizes[1:]])
+        self.mlp = _mlp([2 * sizes[0], *sizes[1:]], dim=2)
 
     def forward(self, x, idx):
         return self.mlp(edge_features(x, idx)).max(dim=-1)[0]
@@ -84,9 +81,9 @@ class DGCNN(nn.Module):
         self.e1 = _EdgeBlock([in_channels, w, w])
         self.e2 = _EdgeBlock([w, w, w])
         self.e3 = EdgeConv(w, w)
-        self.glob = _mlp1d([3 * w, 16 * w])
+        self.glob = _mlp([3 * w, 16 * w])
         h = 4 * w
-        self.head = nn.Sequential(_mlp1d([19 * w, h, h]), nn.Dropout(dropout), _mlp1d([h, 2 * w]),
+        self.head = nn.Sequential(_mlp([19 * w, h, h]), nn.Dropout(dropout), _mlp([h, 2 * w]),
                                   nn.Dropout(dropout), nn.Conv1d(2 * w, n_classes, 1))
 
     def forward(self, x):
@@ -193,7 +190,7 @@ class SetAbstraction(nn.Module):
     def __init__(self, ratio: float, k: int, sizes):
         super().__init__()
         self.ratio, self.k = float(ratio), int(k)
-        self.mlp = _mlp2d([sizes[0] + 3, *sizes[1:]])
+        self.mlp = _mlp([sizes[0] + 3, *sizes[1:]], dim=2)
 
     def forward(self, xyz, feat):
         """Centres and their features.
@@ -230,7 +227,26 @@ class FeaturePropagation(nn.Module):
 
     def __init__(self, sizes):
         super().__init__()
-        self.mlp = _mlp1d(sizes)
+        self.mlp = _mlp(sizes)
+
+    @staticmethod
+    def interpolate(xyz_fine, xyz_coarse, feat_coarse):
+        """The coarse features at the fine points: inverse-distance weights of the three nearest.
+
+        Parameters
+        ----------
+        xyz_fine : (B, N, 3) tensor
+        xyz_coarse : (B, M, 3) tensor
+        feat_coarse : (B, M, C) tensor
+
+        Returns
+        -------
+        (B, N, C) tensor
+        """
+        dist, idx = knn_query(xyz_fine, xyz_coarse, 3)
+        w = 1.0 / (dist + 1e-8)
+        w = w / w.sum(-1, keepdim=True)
+        return (gather(feat_coarse, idx) * w[..., None]).sum(2)
 
     def forward(self, xyz_fine, xyz_coarse, feat_fine, feat_coarse):
         """Features of every fine point.
@@ -246,10 +262,7 @@ class FeaturePropagation(nn.Module):
         -------
         (B, N, C_out) tensor
         """
-        dist, idx = knn_query(xyz_fine, xyz_coarse, 3)
-        w = 1.0 / (dist + 1e-8)
-        w = w / w.sum(-1, keepdim=True)
-        up = (gather(feat_coarse, idx) * w[..., None]).sum(2)
+        up = self.interpolate(xyz_fine, xyz_coarse, feat_coarse)
         f = up if feat_fine is None else torch.cat([up, feat_fine], dim=-1)
         return self.mlp(f.transpose(1, 2)).transpose(1, 2)
 
@@ -286,7 +299,7 @@ class PointNet2(nn.Module):
                                  FeaturePropagation([4 * w + 2 * w, 4 * w, 2 * w]),
                                  FeaturePropagation([2 * w + w, 2 * w, 2 * w]),
                                  FeaturePropagation([2 * w + c0, 2 * w, 2 * w, 2 * w])])
-        self.head = nn.Sequential(_mlp1d([2 * w, 2 * w]), nn.Dropout(dropout), nn.Conv1d(2 * w, n_classes, 1))
+        self.head = nn.Sequential(_mlp([2 * w, 2 * w]), nn.Dropout(dropout), nn.Conv1d(2 * w, n_classes, 1))
 
     def forward(self, x):
         """Class logits of every point.

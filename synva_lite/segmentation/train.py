@@ -489,4 +489,5 @@ def load_model(path):
     return m
 
 
-__all__ = ["TrainParams", "train", "evaluate", "predict", "predict_surface", "save_model", "load_model", "training_view", "FORMAT"]
+__all__ = ["TrainParams", "train", "evaluate", "predict", "predict_surface", "save_model", "load_model",
+           "training_view", "FORMAT"]
